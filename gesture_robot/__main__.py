@@ -1,0 +1,5 @@
+"""Allow `python -m gesture_robot`."""
+
+from gesture_robot.cli import main
+
+raise SystemExit(main())

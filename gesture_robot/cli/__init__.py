@@ -1,0 +1,73 @@
+"""The `gesture-robot` command.
+
+`gesture-robot [run options]` runs the daemon (speech in, gestures out). Subcommands do the
+offline jobs. Each subcommand lives in its own module in this package, exposing
+`register(subparsers)` which adds its parser and sets `func=run(args) -> int` as default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+
+from gesture_robot import __version__
+from gesture_robot.errors import GestureRobotError
+
+log = logging.getLogger("gesture_robot")
+
+#: Subcommand modules, in the order `--help` lists them.
+SUBCOMMAND_MODULES: list[str] = [
+]
+
+EPILOG = """\
+examples:
+  gesture-robot --sim --input speech.wav      gesture to a WAV on the simulated robot
+  gesture-robot --port /dev/ttyUSB0           listen to the microphone, drive a real bus
+  gesture-robot generate speech.wav -o out.npz  3D joint positions for a file
+  gesture-robot SUBCOMMAND --help             more on each subcommand
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="gesture-robot",
+        description="Make a humanoid robot gesture while speech is heard (Kucherenko et al., IVA 2019).",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"gesture-robot {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
+    parser.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors")
+    subparsers = parser.add_subparsers(dest="command", metavar="SUBCOMMAND")
+    for module_name in SUBCOMMAND_MODULES:
+        importlib.import_module(f"gesture_robot.cli.{module_name}").register(subparsers)
+    return parser
+
+
+def setup_logging(verbose: int, quiet: bool) -> None:
+    level = logging.WARNING if quiet else (logging.INFO if verbose < 2 else logging.DEBUG)
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)-7s %(name)s: %(message)s",
+                        datefmt="%H:%M:%S", stream=sys.stderr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args, rest = parser.parse_known_args(argv)
+    if args.command is None:
+        # No subcommand: the daemon. Its options are parsed by the `run` subcommand.
+        if "run" not in SUBCOMMAND_MODULES:
+            parser.print_help()
+            return 0
+        args = parser.parse_args(["run", *(argv if argv is not None else sys.argv[1:])])
+    elif rest:
+        parser.error(f"unrecognised arguments: {' '.join(rest)}")
+    setup_logging(args.verbose, args.quiet)
+    try:
+        return int(args.func(args) or 0)
+    except GestureRobotError as exc:
+        print(f"gesture-robot: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130

@@ -1,0 +1,254 @@
+"""Loading and validating `robots/*.toml`.
+
+A robot file lists joints (NAO-like names) with their limits, rest pose, retargeting soft-limit
+settings and, for real buses, the servo behind each joint. Every problem is reported as a
+`ConfigError` naming the file, the key and the fix.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from gesture_robot.description.nao import NAO_JOINTS, NAO_KINEMATICS
+from gesture_robot.description.servo_models import SERVO_MODELS, ServoModel
+from gesture_robot.errors import ConfigError
+from gesture_robot.paths import resolve_robot
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class ServoSpec(_Strict):
+    """The servo behind a joint. `zero_offset_ticks` is the tick count at joint angle 0."""
+
+    id: int = Field(ge=0, le=252)
+    model: str
+    direction: Literal[1, -1] = 1
+    zero_offset_ticks: int = 2048
+    ticks_per_rev: int | None = None
+
+
+class JointFileEntry(_Strict):
+    min_rad: float | None = None
+    max_rad: float | None = None
+    vel_max_rad_s: float | None = Field(default=None, gt=0)
+    acc_max_rad_s2: float = Field(gt=0)
+    jerk_max_rad_s3: float = Field(gt=0)
+    rest_rad: float = 0.0
+    # Retargeting: angle_robot = soft_limit(gain * (angle_human - human_center) + robot_center + offset)
+    retarget_gain: float = 1.0
+    retarget_offset_rad: float = 0.0
+    soft_margin_rad: float = Field(default=0.15, ge=0)
+    servo: ServoSpec | None = None
+
+
+class BusFileEntry(_Strict):
+    protocol: Literal["dynamixel", "feetech", "mujoco"]
+    baud: int = Field(default=1_000_000, gt=0)
+    protocol_version: float = 2.0
+    return_delay_us: int = Field(default=0, ge=0, le=508)
+
+
+class KinematicsFileEntry(_Strict):
+    upper_arm_m: float = Field(default=NAO_KINEMATICS["upper_arm_m"], gt=0)
+    lower_arm_m: float = Field(default=NAO_KINEMATICS["lower_arm_m"], gt=0)
+    shoulder_offset_y_m: float = Field(default=NAO_KINEMATICS["shoulder_offset_y_m"], gt=0)
+    elbow_offset_y_m: float = Field(default=NAO_KINEMATICS["elbow_offset_y_m"], ge=0)
+    shoulder_offset_z_m: float = Field(default=NAO_KINEMATICS["shoulder_offset_z_m"], ge=0)
+    neck_offset_z_m: float = Field(default=NAO_KINEMATICS["neck_offset_z_m"], ge=0)
+    hand_offset_x_m: float = Field(default=NAO_KINEMATICS["hand_offset_x_m"], ge=0)
+
+
+class RobotFile(_Strict):
+    name: str
+    description: str = ""
+    bus: BusFileEntry
+    kinematics: KinematicsFileEntry = KinematicsFileEntry()
+    joints: dict[str, JointFileEntry]
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """One joint as the rest of the program sees it: limits always set, in SI units."""
+
+    name: str
+    min_rad: float
+    max_rad: float
+    vel_max_rad_s: float
+    acc_max_rad_s2: float
+    jerk_max_rad_s3: float
+    rest_rad: float
+    retarget_gain: float
+    retarget_offset_rad: float
+    soft_margin_rad: float
+    servo: ServoSpec | None
+
+    @property
+    def servo_model(self) -> ServoModel | None:
+        return SERVO_MODELS[self.servo.model] if self.servo else None
+
+    @property
+    def ticks_per_rev(self) -> int | None:
+        if self.servo is None:
+            return None
+        return self.servo.ticks_per_rev or SERVO_MODELS[self.servo.model].ticks_per_rev
+
+
+BusSpec = BusFileEntry
+Kinematics = KinematicsFileEntry
+
+
+@dataclass(frozen=True)
+class RobotDescription:
+    """A validated robot file. Joint order is the order of the file and of every array."""
+
+    path: Path
+    name: str
+    description: str
+    bus: BusSpec
+    kinematics: Kinematics
+    joints: tuple[JointSpec, ...]
+    _index: dict[str, int] = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        self._index.update({j.name: i for i, j in enumerate(self.joints)})
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    def index(self, joint_name: str) -> int:
+        return self._index[joint_name]
+
+    def joint(self, joint_name: str) -> JointSpec:
+        return self.joints[self._index[joint_name]]
+
+    def _column(self, attr: str) -> np.ndarray:
+        return np.array([getattr(j, attr) for j in self.joints], dtype=np.float64)
+
+    @property
+    def pos_min(self) -> np.ndarray:
+        return self._column("min_rad")
+
+    @property
+    def pos_max(self) -> np.ndarray:
+        return self._column("max_rad")
+
+    @property
+    def vel_max(self) -> np.ndarray:
+        return self._column("vel_max_rad_s")
+
+    @property
+    def acc_max(self) -> np.ndarray:
+        return self._column("acc_max_rad_s2")
+
+    @property
+    def jerk_max(self) -> np.ndarray:
+        return self._column("jerk_max_rad_s3")
+
+    @property
+    def rest_pose(self) -> np.ndarray:
+        return self._column("rest_rad")
+
+
+def _pydantic_to_config_error(path: Path, error: ValidationError) -> ConfigError:
+    first = error.errors()[0]
+    key = ".".join(str(part) for part in first["loc"])
+    kind = first["type"]
+    if kind == "extra_forbidden":
+        return ConfigError(path, key, "unknown key", "remove it or check its spelling")
+    if kind == "missing":
+        return ConfigError(path, key, "required key is missing", "add it")
+    return ConfigError(path, key, first["msg"], "fix the value")
+
+
+def _joint_spec(path: Path, name: str, entry: JointFileEntry) -> JointSpec:
+    key = f"joints.{name}"
+    if name not in NAO_JOINTS:
+        raise ConfigError(path, key, "unknown joint",
+                          f"use one of the NAO-like joints: {', '.join(NAO_JOINTS)}")
+    nao = NAO_JOINTS[name]
+    lo = nao.min_rad if entry.min_rad is None else entry.min_rad
+    hi = nao.max_rad if entry.max_rad is None else entry.max_rad
+    vel = nao.vel_max_rad_s if entry.vel_max_rad_s is None else entry.vel_max_rad_s
+    tol = 1e-9
+    if lo >= hi:
+        raise ConfigError(path, f"{key}.min_rad", f"min {lo} is not below max {hi}", "swap or correct them")
+    if lo < nao.min_rad - tol:
+        raise ConfigError(path, f"{key}.min_rad", f"min {lo} is below the joint's physical range {nao.min_rad}",
+                          f"raise it to {nao.min_rad} or more")
+    if hi > nao.max_rad + tol:
+        raise ConfigError(path, f"{key}.max_rad", f"max {hi} is above the joint's physical range {nao.max_rad}",
+                          f"lower it to {nao.max_rad} or less")
+    if vel > nao.vel_max_rad_s + tol:
+        raise ConfigError(path, f"{key}.vel_max_rad_s", f"{vel} rad/s is above the joint's maximum speed "
+                          f"{nao.vel_max_rad_s}", f"lower it to {nao.vel_max_rad_s} or less")
+    if not lo <= entry.rest_rad <= hi:
+        raise ConfigError(path, f"{key}.rest_rad", f"rest pose {entry.rest_rad} is outside the limits [{lo}, {hi}]",
+                          "move it inside the limits")
+    for attr in ("acc_max_rad_s2", "jerk_max_rad_s3", "retarget_gain", "retarget_offset_rad", "rest_rad"):
+        if not math.isfinite(getattr(entry, attr)):
+            raise ConfigError(path, f"{key}.{attr}", "must be a finite number", "give a number")
+    return JointSpec(name, lo, hi, vel, entry.acc_max_rad_s2, entry.jerk_max_rad_s3, entry.rest_rad,
+                     entry.retarget_gain, entry.retarget_offset_rad, entry.soft_margin_rad, entry.servo)
+
+
+def _check_servos(path: Path, parsed: RobotFile) -> None:
+    if parsed.bus.protocol == "mujoco":
+        return
+    seen: dict[int, str] = {}
+    for name, entry in parsed.joints.items():
+        key = f"joints.{name}.servo"
+        if entry.servo is None:
+            raise ConfigError(path, key, f"a {parsed.bus.protocol} robot needs a servo for every joint",
+                              "add a [joints.NAME.servo] table with id and model")
+        servo = entry.servo
+        model = SERVO_MODELS.get(servo.model)
+        if model is None:
+            raise ConfigError(path, f"{key}.model", f"unknown servo model '{servo.model}'",
+                              f"use one of: {', '.join(SERVO_MODELS)}")
+        if model.protocol != parsed.bus.protocol:
+            raise ConfigError(path, f"{key}.model", f"{servo.model} is a {model.protocol} servo but the bus is "
+                              f"{parsed.bus.protocol}", "use a servo of the bus's protocol or change bus.protocol")
+        if servo.id in seen:
+            raise ConfigError(path, f"{key}.id", f"servo id {servo.id} is also used by {seen[servo.id]}",
+                              "give every servo its own id")
+        seen[servo.id] = name
+        ticks = servo.ticks_per_rev or model.ticks_per_rev
+        if not model.min_ticks <= servo.zero_offset_ticks <= model.max_ticks:
+            raise ConfigError(path, f"{key}.zero_offset_ticks", f"{servo.zero_offset_ticks} is outside the servo's "
+                              f"range {model.min_ticks}..{model.max_ticks}", "set the tick count the servo reads at angle 0")
+        # Every allowed angle must map to a tick the servo can reach.
+        joint = _joint_spec(path, name, entry)
+        for angle in (joint.min_rad, joint.max_rad):
+            ticks_at = servo.zero_offset_ticks + servo.direction * angle * ticks / (2 * math.pi)
+            if not model.min_ticks <= ticks_at <= model.max_ticks:
+                raise ConfigError(path, f"{key}.zero_offset_ticks", f"joint limit {angle:.4f} rad maps to tick "
+                                  f"{ticks_at:.0f}, outside the servo's range {model.min_ticks}..{model.max_ticks}",
+                                  "centre zero_offset_ticks or narrow the joint limits")
+
+
+def load_robot(name_or_path: str | Path) -> RobotDescription:
+    """Read and validate a robot file given as a path or a shipped name (e.g. `nao_sim`)."""
+    path = resolve_robot(name_or_path)
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(path, None, f"not valid TOML ({exc})", "fix the syntax at that line") from exc
+    try:
+        parsed = RobotFile.model_validate(raw)
+    except ValidationError as exc:
+        raise _pydantic_to_config_error(path, exc) from exc
+    if not parsed.joints:
+        raise ConfigError(path, "joints", "no joints", "add at least one [joints.NAME] table")
+    joints = tuple(_joint_spec(path, name, entry) for name, entry in parsed.joints.items())
+    _check_servos(path, parsed)
+    return RobotDescription(path, parsed.name, parsed.description, parsed.bus, parsed.kinematics, joints)

@@ -1,0 +1,48 @@
+"""Servo models a robot file may name, with what the description layer must know about them.
+
+Control tables (addresses, sizes) live with the bus code in `gesture_robot.robot`; here only the
+facts needed to validate a robot file: protocol family and resolution.
+Sources: ROBOTIS e-Manual X-series pages (4096 ticks/rev, 0..4095 position range in mode 3);
+Feetech STS3215 / SCS0009 datasheets (4096 and 1024 steps).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ServoModel:
+    name: str
+    protocol: str            # "dynamixel" or "feetech"
+    protocol_version: float  # Dynamixel 1.0 / 2.0; Feetech 0 = STS (little-endian), 1 = SCS (big-endian)
+    model_number: int        # what a ping reports
+    ticks_per_rev: int
+    # Usable tick range for goal positions in position mode; 0..ticks_per_rev-1 for full-turn servos,
+    # narrower for servos with a mechanical stop (AX: 0..1023 over 300 degrees).
+    min_ticks: int
+    max_ticks: int
+    # Angle covered by min..max ticks, rad (2*pi for full-turn servos, 300 deg for AX/SCS).
+    range_rad: float
+
+
+_FULL = 6.283185307179586
+_300_DEG = 5.235987755982989
+
+SERVO_MODELS: dict[str, ServoModel] = {
+    m.name: m
+    for m in [
+        # ROBOTIS model numbers from the e-Manual "Model Number" table of each servo.
+        ServoModel("XL330-M288", "dynamixel", 2.0, 1200, 4096, 0, 4095, _FULL),
+        ServoModel("XL330-M077", "dynamixel", 2.0, 1190, 4096, 0, 4095, _FULL),
+        ServoModel("XC330-M288", "dynamixel", 2.0, 1240, 4096, 0, 4095, _FULL),
+        ServoModel("XC330-T288", "dynamixel", 2.0, 1220, 4096, 0, 4095, _FULL),
+        ServoModel("XL430-W250", "dynamixel", 2.0, 1060, 4096, 0, 4095, _FULL),
+        ServoModel("XM430-W350", "dynamixel", 2.0, 1020, 4096, 0, 4095, _FULL),
+        ServoModel("AX-12A", "dynamixel", 1.0, 12, 1024, 0, 1023, _300_DEG),
+        ServoModel("MX-28", "dynamixel", 1.0, 29, 4096, 0, 4095, _FULL),
+        # Feetech: model numbers as read from address 3 (STS3215 reports 777 = 0x0309).
+        ServoModel("STS3215", "feetech", 0, 777, 4096, 0, 4095, _FULL),
+        ServoModel("SCS0009", "feetech", 1, 1284, 1024, 0, 1023, _300_DEG),
+    ]
+}

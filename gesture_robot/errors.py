@@ -1,0 +1,45 @@
+"""Error types whose messages tell a user what to do.
+
+Every error raised on purpose by gesture-robot derives from `GestureRobotError`; the CLI prints
+its message on one line and exits non-zero instead of showing a traceback.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class GestureRobotError(Exception):
+    """Base class: the message alone must be enough for the user to act on."""
+
+
+class ConfigError(GestureRobotError):
+    """A config or robot file is invalid. Names the file, the key and the fix."""
+
+    def __init__(self, path: str | Path | None, key: str | None, problem: str, fix: str | None = None):
+        self.path = str(path) if path is not None else None
+        self.key = key
+        self.problem = problem
+        self.fix = fix
+        parts = [p for p in (self.path, f"'{key}'" if key else None) if p]
+        where = ": ".join(parts)
+        message = f"{where}: {problem}" if where else problem
+        if fix:
+            message += f"; {fix}"
+        super().__init__(message)
+
+
+class AudioError(GestureRobotError):
+    """Audio could not be read, or is unusable (empty, non-finite, no device)."""
+
+
+class CheckpointError(GestureRobotError):
+    """A model checkpoint is missing, corrupt or from an unsupported format version."""
+
+
+class BusError(GestureRobotError):
+    """A servo bus could not be opened or used (port busy, no permission, no servos)."""
+
+
+class SafetyError(GestureRobotError):
+    """A request would break a safety rule and was refused."""

@@ -1,0 +1,106 @@
+"""The one interface every servo bus implements: angles in radians outside, ticks only inside.
+
+Callers (the safety layer's output, the runtime) only ever see radians in the robot file's joint
+order. Implementations: `DynamixelBus`, `FeetechBus` (real wire protocols through the vendors'
+SDKs) and `MujocoBus` (the simulated robot).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gesture_robot.description import RobotDescription
+
+
+@dataclass(frozen=True)
+class ServoInfo:
+    """What a scan finds at one id."""
+
+    servo_id: int
+    model_number: int
+    model_name: str | None          # None when the model number is not one we know
+    joint_name: str | None          # None when the robot file does not use this id
+    position_rad: float | None      # None when it could not be read
+    hardware_error: int = 0         # raw hardware-error bits (0 = none)
+    errors: tuple[str, ...] = ()    # the same bits in words
+
+
+@dataclass
+class ServoHealth:
+    """Slow-changing state of one servo, read by the monitor a few times per second at most."""
+
+    joint_name: str
+    temperature_c: float | None = None
+    voltage_v: float | None = None
+    load_fraction: float | None = None   # -1..1 of the rated torque
+    hardware_error: int = 0
+    errors: tuple[str, ...] = ()
+    responding: bool = True
+
+
+@dataclass
+class BusStats:
+    """Counters a bus keeps so the runtime and `bench` can report them."""
+
+    writes: int = 0
+    reads: int = 0
+    failed_writes: int = 0
+    failed_reads: int = 0
+    retries: int = 0
+    reconnects: int = 0
+    not_responding: set[str] = field(default_factory=set)
+
+
+class ServoBus(ABC):
+    """Open, scan, torque, write all goals in one sync write, read state, close.
+
+    Implementations must be safe to call from one control thread and one monitor thread at the
+    same time (one lock around every transaction), must never block `write_goals` for longer than
+    one control cycle, and must survive a pulled cable (report, reconnect with backoff).
+    """
+
+    def __init__(self, robot: RobotDescription):
+        self.robot = robot
+        self.stats = BusStats()
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self.robot.joint_names
+
+    @abstractmethod
+    def open(self) -> None:
+        """Open the port (or world). Raises `BusError` with the fix when it cannot."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """Disable torque (with retries) and release the port. Safe to call twice."""
+
+    @abstractmethod
+    def scan(self, ids: range | None = None) -> list[ServoInfo]:
+        """Ping ids (default: the robot file's) and report what answers."""
+
+    @abstractmethod
+    def enable_torque(self, enabled: bool) -> None:
+        """Torque on or off for every joint of the robot file."""
+
+    @abstractmethod
+    def write_goals(self, goal_rad: np.ndarray) -> bool:
+        """One sync write of goal angles (rad, robot joint order). False when the write failed."""
+
+    @abstractmethod
+    def read_positions(self) -> np.ndarray:
+        """Present angles (rad, robot joint order); NaN for every joint whose read failed."""
+
+    @abstractmethod
+    def read_health(self) -> list[ServoHealth]:
+        """Temperature, voltage, load and hardware errors per joint (slow; call from the monitor)."""
+
+    def __enter__(self) -> "ServoBus":
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,19 @@
+"""Shared fixtures: the authors' reference data (skipped where absent) and small real files."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+REFERENCE_DIR = Path(os.environ.get("GESTURE_ROBOT_REFERENCE", REPO_ROOT.parent / "shared" / "reference" / "iva19_trinity"))
+
+
+@pytest.fixture(scope="session")
+def iva19_dir() -> Path:
+    """The authors' published model and golden outputs; tests that need it skip without it."""
+    if not (REFERENCE_DIR / "Model_MFCC_Pros_Best.hdf5").exists():
+        pytest.skip(f"reference data not found at {REFERENCE_DIR} (set GESTURE_ROBOT_REFERENCE to its folder)")
+    return REFERENCE_DIR
