@@ -19,6 +19,7 @@ log = logging.getLogger("gesture_robot")
 
 #: Subcommand modules, in the order `--help` lists them.
 SUBCOMMAND_MODULES: list[str] = [
+    "bench",
 ]
 
 EPILOG = """\

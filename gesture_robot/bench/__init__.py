@@ -1,0 +1,83 @@
+"""`gesture-robot bench`: every speed figure of the project in one table (and JSON).
+
+Each area adds a module here with `run(options: BenchOptions) -> list[BenchRow]` and lists it in
+`BENCH_MODULES`. Figures are measured on this machine when the command runs; goals come from the
+issues that asked for them. Nothing here runs in the unit tests' timing: tests only check that a
+bench module produces well-formed rows on a tiny budget.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import logging
+import platform
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+#: Bench modules in the order their rows are printed.
+BENCH_MODULES: list[str] = [
+]
+
+
+@dataclass
+class BenchOptions:
+    """`quick` shrinks every measurement to seconds (for tests and a first look)."""
+
+    quick: bool = False
+    port: str | None = None      # measure a real bus instead of the emulator
+    robot: str = "nao_sim"
+    only: list[str] = field(default_factory=list)
+
+
+@dataclass
+class BenchRow:
+    area: str
+    figure: str
+    value: float
+    unit: str
+    goal: str = ""            # e.g. "<= 1 ms"
+    met: bool | None = None   # None where there is no goal
+    note: str = ""
+
+
+def _format_value(value: float) -> str:
+    if value != value:  # NaN
+        return "n/a"
+    if abs(value) >= 100:
+        return f"{value:.0f}"
+    if abs(value) >= 1:
+        return f"{value:.2f}"
+    return f"{value:.4f}"
+
+
+def format_table(rows: list[BenchRow]) -> str:
+    """A plain-text table a person reads in a terminal."""
+    header = ("area", "figure", "value", "unit", "goal", "met")
+    cells = [header] + [
+        (r.area, r.figure, _format_value(r.value), r.unit, r.goal,
+         "" if r.met is None else ("yes" if r.met else "NO")) for r in rows
+    ]
+    widths = [max(len(row[i]) for row in cells) for i in range(len(header))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in cells]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def run_bench(options: BenchOptions) -> list[BenchRow]:
+    rows: list[BenchRow] = []
+    for name in BENCH_MODULES:
+        if options.only and name not in options.only:
+            continue
+        log.info("bench: %s", name)
+        rows.extend(importlib.import_module(f"gesture_robot.bench.{name}").run(options))
+    return rows
+
+
+def save_json(rows: list[BenchRow], path: Path) -> None:
+    payload = {"machine": {"python": platform.python_version(), "processor": platform.processor(),
+                           "system": platform.platform()},
+               "rows": [asdict(r) for r in rows]}
+    path.write_text(json.dumps(payload, indent=2), encoding="utf-8")
