@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Installs everything gesture-robot needs on a fresh Debian (12 or newer) machine:
+# the Debian packages (PortAudio, espeak-ng, offscreen GL, PulseAudio for CI audio, ffmpeg),
+# then PyTorch 2.13.0 (CPU build) and the package itself, editable, with its test extras.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+
+DEBIAN_PACKAGES=(
+    libportaudio2          # sounddevice (microphone, speakers)
+    libsndfile1            # soundfile (WAV/FLAC/OGG/MP3)
+    espeak-ng              # speech for tests and the synthetic corpus
+    libegl1 libgl1-mesa-dri libosmesa6   # MuJoCo offscreen rendering (MUJOCO_GL=egl or osmesa)
+    pulseaudio pulseaudio-utils          # a null-sink audio server for capture tests
+    ffmpeg sox             # video muxing and audio checks
+)
+$SUDO apt-get update -qq
+DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${DEBIAN_PACKAGES[@]}"
+
+# torch first and pinned: an unpinned torch would pull a multi-GB CUDA build.
+python3 -m pip install --quiet "torch==2.13.0"
+python3 -m pip install --quiet -e ".[test]"
+python3 -c "import torch; print('torch', torch.__version__, 'cuda' if torch.cuda.is_available() else 'cpu')"
