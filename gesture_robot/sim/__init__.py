@@ -1,0 +1,6 @@
+"""Simulated hardware: the servo emulator (virtual Dynamixel / Feetech servos behind a real
+pseudo-terminal) and the MuJoCo world.
+
+Submodules are imported on demand (`gesture_robot.sim.emulator`, `gesture_robot.sim.world`) so
+that importing the package costs nothing and MuJoCo is only loaded where it is used.
+"""
