@@ -1,0 +1,355 @@
+"""Speech sources for the daemon: a live microphone, a file (real time or as fast as possible),
+and the speech player of speak mode.
+
+Every source hands the features stage `AudioChunk`s (mono float32, the source's `sample_rate`,
+stamped with the host monotonic time of the newest sample) through a `SampleRingBuffer`, so the
+features stage neither knows nor cares where speech comes from. The microphone's blocks are
+stamped from PortAudio's stream clock (the ADC time of the block), converted to the monotonic base.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from abc import ABC, abstractmethod
+from pathlib import Path
+
+import numpy as np
+
+from gesture_robot.audio.devices import (DeviceInfo, format_device_list, negotiate_sample_rate,
+                                         resolve_device, _sounddevice)
+from gesture_robot.audio.ring_buffer import AudioChunk, SampleRingBuffer
+from gesture_robot.errors import AudioError
+
+log = logging.getLogger(__name__)
+
+RING_SECONDS = 10.0
+
+
+class SpeechSource(ABC):
+    """Start, read chunks of new samples, supervise, stop."""
+
+    sample_rate: int
+
+    @abstractmethod
+    def start(self) -> None:
+        """Begin producing audio. Raises `AudioError` with the fix when it cannot."""
+
+    @abstractmethod
+    def stop(self) -> None:
+        """Stop producing audio; safe to call twice."""
+
+    @abstractmethod
+    def read(self, timeout_s: float) -> AudioChunk:
+        """Samples that arrived since the last read (waits up to `timeout_s` when none)."""
+
+    @property
+    def finished(self) -> bool:
+        """True once a finite source has delivered everything."""
+        return False
+
+    @property
+    def lost(self) -> bool:
+        """True while a live device is gone (the robot rests; `supervise` tries to reopen)."""
+        return False
+
+    def supervise(self) -> None:
+        """Called a few times a second by the features thread: detect loss, reopen."""
+
+
+def load_speech_file(path: str | Path, target_sample_rate: int | None = None) -> tuple[np.ndarray, int]:
+    """Mono float32 samples of a speech file, through the features module's `load_audio`."""
+    from gesture_robot.audio import load_audio
+
+    samples, rate = load_audio(path, target_sample_rate)
+    if samples.size == 0:
+        raise AudioError(f"{path}: the file holds no samples; give a file with speech in it")
+    return samples, rate
+
+
+class FileSource(SpeechSource):
+    """A file played in real time: a thread writes `block_seconds` blocks on absolute deadlines,
+    each stamped with the time it was "captured", exactly as a microphone would deliver them."""
+
+    def __init__(self, path: str | Path, block_seconds: float = 0.01, trailing_silence_s: float = 0.0):
+        self.path = Path(path)
+        samples, self.sample_rate = load_speech_file(self.path)
+        # Trailing silence lets the model's lookahead flush and the robot blend to rest at the end.
+        pad = np.zeros(int(trailing_silence_s * self.sample_rate), dtype=np.float32)
+        self.samples = np.concatenate([samples, pad])
+        self.block_samples = max(1, int(round(block_seconds * self.sample_rate)))
+        self.ring = SampleRingBuffer(int(RING_SECONDS * self.sample_rate), self.sample_rate)
+        self._stop = threading.Event()
+        self._done = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    @property
+    def duration_s(self) -> float:
+        return self.samples.size / self.sample_rate
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._play, name="file-source", daemon=True)
+        self._thread.start()
+
+    def _play(self) -> None:
+        start = time.monotonic()
+        for begin in range(0, self.samples.size, self.block_samples):
+            end = min(begin + self.block_samples, self.samples.size)
+            due = start + end / self.sample_rate
+            if self._stop.wait(max(0.0, due - time.monotonic())):
+                break
+            self.ring.write(self.samples[begin:end], newest_sample_time_s=time.monotonic())
+        self._done.set()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+
+    def read(self, timeout_s: float) -> AudioChunk:
+        return self.ring.read_all(timeout_s)
+
+    @property
+    def finished(self) -> bool:
+        return self._done.is_set() and self.ring.available() == 0
+
+
+class DelayLine:
+    """Microphone -> speakers delayed by `delay_s` (for `--delay-audio`): writer and reader are
+    two PortAudio callbacks; the reader starts `delay_s` behind and re-synchronises if the two
+    device clocks drift apart by more than `resync_s`."""
+
+    def __init__(self, delay_s: float, sample_rate: int, resync_s: float = 0.05):
+        self.delay_samples = int(round(delay_s * sample_rate))
+        self._buffer = np.zeros(self.delay_samples + 4 * sample_rate, dtype=np.float32)
+        self._resync = int(resync_s * sample_rate)
+        self._written = 0
+        self._read = -self.delay_samples
+        self.resyncs = 0
+
+    def write(self, block: np.ndarray) -> None:
+        n = block.size
+        idx = (self._written + np.arange(n)) % self._buffer.size
+        self._buffer[idx] = block
+        self._written += n
+
+    def read_into(self, out: np.ndarray) -> None:
+        n = out.size
+        lag = self._written - self._read
+        if abs(lag - self.delay_samples) > self._resync:
+            self._read = self._written - self.delay_samples
+            self.resyncs += 1
+        positions = self._read + np.arange(n)
+        valid = (positions >= 0) & (positions < self._written)
+        out[:] = 0.0
+        out[valid] = self._buffer[positions[valid] % self._buffer.size]
+        self._read += n
+
+
+class MicrophoneSource(SpeechSource):
+    """Live capture through PortAudio, callback into a ring buffer.
+
+    `device`: index, name substring, or None for the default input. The device is opened at
+    `preferred_rate` when it takes it, otherwise at a rate it supports (the features stage
+    resamples). A stream that stops delivering for `lost_after_s` counts as lost: it is closed
+    and reopened every `retry_s` until the device is back.
+    """
+
+    def __init__(self, device: str | int | None, preferred_rate: int, block_seconds: float = 0.01,
+                 lost_after_s: float = 0.5, retry_s: float = 1.0, delay_output_s: float | None = None,
+                 output_device: str | int | None = None):
+        self.device_spec = device
+        self.device: DeviceInfo = resolve_device(device, "input")
+        self.sample_rate = negotiate_sample_rate(self.device, preferred_rate, "input")
+        self.block_samples = max(1, int(round(block_seconds * self.sample_rate)))
+        self.ring = SampleRingBuffer(int(RING_SECONDS * self.sample_rate), self.sample_rate)
+        self.lost_after_s = lost_after_s
+        self.retry_s = retry_s
+        self.overflows = 0
+        self.reopens = 0
+        self._stream = None
+        self._last_callback_s = 0.0
+        self._next_retry_s = 0.0
+        self._lost = False
+        self._stopped = False
+        self._delay = DelayLine(delay_output_s, self.sample_rate) if delay_output_s else None
+        self._output_device = output_device
+        self._output_stream = None
+
+    # -- PortAudio callbacks (real-time thread: no locks held long, no logging) --
+    def _on_input(self, indata: np.ndarray, frames: int, stream_time, status) -> None:
+        now = time.monotonic()
+        if status.input_overflow:
+            self.overflows += 1
+        # ADC time of the block's first sample on the stream clock -> monotonic time of its last.
+        newest = now - (stream_time.currentTime - stream_time.inputBufferAdcTime) + (frames - 1) / self.sample_rate
+        if not np.isfinite(newest) or stream_time.inputBufferAdcTime == 0:
+            newest = now
+        mono = indata[:, 0]
+        self.ring.write(mono, min(newest, now))
+        if self._delay is not None:
+            self._delay.write(mono.copy())
+        self._last_callback_s = now
+
+    def _on_output(self, outdata: np.ndarray, frames: int, stream_time, status) -> None:
+        self._delay.read_into(outdata[:, 0])
+
+    def _open(self) -> None:
+        sd = _sounddevice()
+        self.device = resolve_device(self.device_spec, "input")
+        try:
+            stream = sd.InputStream(device=self.device.index, channels=1, samplerate=self.sample_rate,
+                                    blocksize=self.block_samples, dtype="float32", callback=self._on_input)
+            stream.start()
+        except Exception as exc:   # PortAudioError / ValueError from sounddevice
+            raise AudioError(f"cannot open microphone '{self.device.name}' ({exc}); devices:\n"
+                             f"{format_device_list('input')}") from exc
+        self._stream = stream
+        self._last_callback_s = time.monotonic()
+        if self._delay is not None and self._output_stream is None:
+            out_device = resolve_device(self._output_device, "output")
+            self._output_stream = sd.OutputStream(device=out_device.index, channels=1,
+                                                  samplerate=self.sample_rate, dtype="float32",
+                                                  blocksize=self.block_samples, callback=self._on_output)
+            self._output_stream.start()
+            log.info("--delay-audio: microphone -> '%s' delayed by %.0f ms", out_device.name,
+                     self._delay.delay_samples / self.sample_rate * 1e3)
+        log.info("microphone '%s' open at %d Hz, %d-sample blocks", self.device.name,
+                 self.sample_rate, self.block_samples)
+
+    def start(self) -> None:
+        self._stopped = False
+        self._open()
+
+    def _close_stream(self) -> None:
+        stream, self._stream = self._stream, None
+        if stream is not None:
+            try:
+                stream.abort()
+                stream.close()
+            except Exception as exc:   # the device may already be gone
+                log.debug("closing the lost stream: %s", exc)
+
+    def stop(self) -> None:
+        self._stopped = True
+        self._close_stream()
+        if self._output_stream is not None:
+            try:
+                self._output_stream.abort()
+                self._output_stream.close()
+            except Exception as exc:
+                log.debug("closing the delay output: %s", exc)
+            self._output_stream = None
+
+    def read(self, timeout_s: float) -> AudioChunk:
+        chunk = self.ring.read_all(timeout_s)
+        if chunk.dropped_samples:
+            log.warning("audio: %d samples overwritten before they were read (features stage too slow)",
+                        chunk.dropped_samples)
+        return chunk
+
+    @property
+    def lost(self) -> bool:
+        return self._lost
+
+    def supervise(self) -> None:
+        if self._stopped:
+            return
+        now = time.monotonic()
+        if not self._lost:
+            silent_for = now - self._last_callback_s
+            inactive = self._stream is None or not self._stream.active
+            if inactive or silent_for > self.lost_after_s:
+                self._lost = True
+                log.warning("microphone '%s' lost (no audio for %.1f s): resting, retrying every %.0f s",
+                            self.device.name, silent_for, self.retry_s)
+                self._close_stream()
+                self._next_retry_s = now + self.retry_s
+            return
+        if now >= self._next_retry_s:
+            self._next_retry_s = now + self.retry_s
+            try:
+                self._open()
+            except AudioError as exc:
+                log.info("microphone still unavailable: %s", str(exc).splitlines()[0])
+                return
+            self._lost = False
+            self.reopens += 1
+            log.warning("microphone back: '%s'", self.device.name)
+
+
+class SpeechPlayer:
+    """Speak mode: plays samples through an output stream and tells where playback is.
+
+    Why the stream clock: gestures computed ahead for the whole utterance must move with the
+    voice the listener hears, i.e. with the DAC, not with when we handed samples to PortAudio.
+    Each callback stores which sample index reaches the DAC at which monotonic time;
+    `position_s(now)` extrapolates from the latest such pair.
+    """
+
+    def __init__(self, samples: np.ndarray, sample_rate: int, device: str | int | None = None):
+        self.device = resolve_device(device, "output")
+        self.sample_rate = negotiate_sample_rate(self.device, sample_rate, "output")
+        if self.sample_rate != sample_rate:
+            import scipy.signal
+
+            samples = scipy.signal.resample_poly(samples, self.sample_rate, sample_rate).astype(np.float32)
+        self.samples = np.ascontiguousarray(samples, dtype=np.float32)
+        self._next_index = 0
+        self._anchor: tuple[int, float] | None = None    # (sample index, monotonic DAC time)
+        self._lock = threading.Lock()
+        self._done = threading.Event()
+        self._stream = None
+
+    @property
+    def duration_s(self) -> float:
+        return self.samples.size / self.sample_rate
+
+    def _on_output(self, outdata: np.ndarray, frames: int, stream_time, status) -> None:
+        now = time.monotonic()
+        start = self._next_index
+        chunk = self.samples[start:start + frames]
+        outdata[:chunk.size, 0] = chunk
+        outdata[chunk.size:, 0] = 0.0
+        dac = now + (stream_time.outputBufferDacTime - stream_time.currentTime)
+        if not np.isfinite(dac) or stream_time.outputBufferDacTime == 0:
+            dac = now
+        with self._lock:
+            self._anchor = (start, dac)
+        self._next_index = start + frames
+        if self._next_index >= self.samples.size + self.sample_rate // 10:
+            self._done.set()
+
+    def start(self) -> None:
+        sd = _sounddevice()
+        try:
+            self._stream = sd.OutputStream(device=self.device.index, channels=1, samplerate=self.sample_rate,
+                                           dtype="float32", callback=self._on_output)
+            self._stream.start()
+        except Exception as exc:
+            raise AudioError(f"cannot open speaker '{self.device.name}' ({exc}); devices:\n"
+                             f"{format_device_list('output')}") from exc
+        log.info("speaking %.1f s through '%s' at %d Hz", self.duration_s, self.device.name, self.sample_rate)
+
+    def position_s(self, now_s: float) -> float | None:
+        """Seconds of the utterance heard at monotonic time `now_s`; None before the first callback."""
+        with self._lock:
+            anchor = self._anchor
+        if anchor is None:
+            return None
+        index, dac_s = anchor
+        return index / self.sample_rate + (now_s - dac_s)
+
+    @property
+    def finished(self) -> bool:
+        return self._done.is_set()
+
+    def stop(self) -> None:
+        stream, self._stream = self._stream, None
+        if stream is not None:
+            try:
+                stream.abort()
+                stream.close()
+            except Exception as exc:
+                log.debug("closing the speaker stream: %s", exc)
