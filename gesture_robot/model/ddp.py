@@ -48,6 +48,18 @@ class DistributedContext:
         dist.all_reduce(both, op=dist.ReduceOp.SUM)
         return float(both[0] / both[1].clamp(min=1.0))
 
+    def sync_buffers(self, module: nn.Module) -> None:
+        """Copy rank 0's buffers (BatchNorm running statistics) to every rank.
+
+        DDP broadcasts buffers at the start of each training forward, so after the last batch of
+        an epoch each rank holds statistics updated by its own share; validation and checkpoints
+        need the same values everywhere.
+        """
+        if not self.distributed:
+            return
+        for buffer in module.buffers():
+            dist.broadcast(buffer.data, src=0)
+
     def barrier(self) -> None:
         if self.distributed:
             dist.barrier()

@@ -158,6 +158,7 @@ def fit(network: nn.Module, loss_fn: LossFunction, train_source: BatchSource, va
         epoch = state.epochs_done + 1
         started = time.perf_counter()
         train_loss = _train_one_epoch(wrapped, optimizer, loss_fn, train_source, settings, epoch, context)
+        context.sync_buffers(network)
         val_loss = evaluate_loss(network, loss_fn, val_source, max(settings.batch_size, 1024), context.device)
         if not math.isfinite(train_loss):
             raise GestureRobotError(f"{settings.name} epoch {epoch}: the training loss became {train_loss}; "

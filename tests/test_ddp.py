@@ -1,0 +1,63 @@
+"""Training under torchrun: 2 CPU processes (gloo) really train and end with identical weights."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+import torch
+
+WORKER = textwrap.dedent("""
+    import json, sys
+    from pathlib import Path
+    import torch
+    from torch import nn
+    from gesture_robot.model.ddp import setup_distributed, shutdown_distributed
+    from gesture_robot.model.train_loop import StageSettings, TensorSource, fit
+
+    out = Path(sys.argv[1])
+    context = setup_distributed("cpu")
+    generator = torch.Generator().manual_seed(0)     # the same data on every rank
+    inputs = torch.randn(512, 4, generator=generator)
+    targets = torch.tanh(inputs @ torch.tensor([[1.0], [-2.0], [0.5], [3.0]]))
+    train, val = TensorSource(inputs[:384], targets[:384]), TensorSource(inputs[384:], targets[384:])
+    torch.manual_seed(100 + context.rank)             # different initial weights: DDP must sync them
+    network = nn.Sequential(nn.Linear(4, 32), nn.BatchNorm1d(32), nn.Tanh(), nn.Dropout(0.1), nn.Linear(32, 1))
+    initial = {k: v.clone() for k, v in network.state_dict().items()}
+    loss = lambda net, batch, training: nn.functional.mse_loss(net(batch[0]), batch[1])
+    state = fit(network, loss, train, val, StageSettings("toy", epochs=6, batch_size=64, learning_rate=1e-2),
+                context, state_path=out / "toy.state")
+    torch.save({"final": network.state_dict(), "initial": initial}, out / f"rank{context.rank}.pt")
+    (out / f"rank{context.rank}.json").write_text(json.dumps(
+        {"world_size": context.world_size, "val": [r.val_loss for r in state.history],
+         "train": [r.train_loss for r in state.history]}))
+    shutdown_distributed(context)
+""")
+
+
+@pytest.mark.slow
+def test_two_gloo_processes_train_and_agree(tmp_path: Path) -> None:
+    worker = tmp_path / "worker.py"
+    worker.write_text(WORKER)
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    result = subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+         str(worker), str(tmp_path)], env=env, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-3000:]
+    reports = [json.loads((tmp_path / f"rank{r}.json").read_text()) for r in (0, 1)]
+    assert [r["world_size"] for r in reports] == [2, 2]
+    # Both ranks saw the same (all-reduced) training loss and the same validation loss every epoch.
+    assert reports[0]["train"] == pytest.approx(reports[1]["train"], rel=1e-9)
+    assert reports[0]["val"] == pytest.approx(reports[1]["val"], rel=1e-9)
+    assert min(reports[0]["val"]) < 0.5 * reports[0]["val"][0]    # it really learned
+    weights = [torch.load(tmp_path / f"rank{r}.pt") for r in (0, 1)]
+    assert not torch.equal(weights[0]["initial"]["0.weight"], weights[1]["initial"]["0.weight"])
+    for name, value in weights[0]["final"].items():
+        assert torch.allclose(value.float(), weights[1]["final"][name].float(), atol=1e-6), name
+    assert not torch.allclose(weights[0]["final"]["0.weight"], weights[0]["initial"]["0.weight"])
+    assert (tmp_path / "toy.state").exists()          # written by rank 0
