@@ -1,0 +1,124 @@
+"""Offline feature extraction: `extract_features(samples, sample_rate, recipe) -> (T, F) float32`.
+
+Every recipe is computed by a `FeaturePipeline`: one incremental stream per component (MFCC,
+spectrogram, prosody) whose rows are joined column-wise and cut to the shortest component (the
+authors' `shorten`). Offline extraction is one push of the whole signal followed by `flush()`;
+the live `StreamingExtractor` pushes blocks through the same pipeline, which is why both agree.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from gesture_robot.audio.framing import FrameLayout, FrameStream
+from gesture_robot.audio.mfcc import make_mfcc_kernel, round_half_up
+from gesture_robot.audio.prosody import PraatSettings, ProsodyStream
+from gesture_robot.audio.recipes import FeatureRecipe, MfccParams, ProsodyParams, SpectrogramParams
+from gesture_robot.audio.resample import resample
+from gesture_robot.audio.spectrogram import make_mel_kernel
+from gesture_robot.errors import AudioError
+
+log = logging.getLogger(__name__)
+
+
+def mfcc_stream(params: MfccParams, sample_rate: int) -> FrameStream:
+    window = round_half_up(params.window_seconds * sample_rate)
+    hop = round_half_up(params.hop_seconds * sample_rate)
+    kernel = make_mfcc_kernel(sample_rate, window, params.n_fft, params.n_filters, params.n_ceps,
+                              params.ceplifter, params.append_energy, params.window)
+    layout = FrameLayout(window_samples=window, hop_samples=hop, used_samples=kernel.used_samples,
+                         framing=params.framing, decimation=params.decimation,
+                         decimation_factor=params.decimation_factor)
+    return FrameStream(layout, kernel.coefficients, params.n_ceps, sample_scale=params.sample_scale,
+                       preemphasis_coefficient=params.preemphasis if params.preemphasis else None)
+
+
+def spectrogram_stream(params: SpectrogramParams, sample_rate: int) -> FrameStream:
+    window = round_half_up(params.window_seconds * sample_rate)
+    hop = round_half_up(params.hop_seconds * sample_rate)
+    kernel = make_mel_kernel(sample_rate, window, params.n_fft, params.n_mels, params.fmin_hz,
+                             params.fmax_hz, params.log_floor)
+    layout = FrameLayout(window_samples=window, hop_samples=hop, used_samples=window, framing="valid",
+                         decimation="mean", decimation_factor=params.average_frames)
+    return FrameStream(layout, kernel.band_power, params.n_mels, finish=kernel.log)
+
+
+def prosody_stream(params: ProsodyParams, sample_rate: int) -> ProsodyStream:
+    settings = PraatSettings(step_seconds=params.step_seconds, pitch_floor_hz=params.pitch_floor_hz,
+                             pitch_ceiling_hz=params.pitch_ceiling_hz,
+                             intensity_min_pitch_hz=params.intensity_min_pitch_hz)
+    return ProsodyStream(settings, sample_rate, params.average_frames, params.scope, params.segment_seconds,
+                         params.margin_seconds, params.energy_offset, params.pitch_offset)
+
+
+class FeaturePipeline:
+    """All components of a recipe, fed the same samples at the recipe's rate.
+
+    `push(samples) -> (n, F) float64` rows every component has finished; `flush()` ends the
+    signal and returns the remaining rows, cut to the shortest component.
+    """
+
+    def __init__(self, recipe: FeatureRecipe):
+        self.recipe = recipe
+        builders = {"mfcc": lambda: mfcc_stream(recipe.mfcc, recipe.sample_rate),
+                    "spectrogram": lambda: spectrogram_stream(recipe.spectrogram, recipe.sample_rate),
+                    "prosody": lambda: prosody_stream(recipe.prosody, recipe.sample_rate)}
+        self.streams = [builders[name]() for name in recipe.components]
+        self._queues = [np.zeros((0, s.n_features)) for s in self.streams]
+
+    def push(self, samples: np.ndarray) -> np.ndarray:
+        for i, stream in enumerate(self.streams):
+            rows = stream.push(samples)
+            if rows.shape[0]:
+                self._queues[i] = np.concatenate([self._queues[i], rows])
+        return self._take(min(q.shape[0] for q in self._queues))
+
+    def flush(self) -> np.ndarray:
+        for i, stream in enumerate(self.streams):
+            rows = stream.flush()
+            if rows.shape[0]:
+                self._queues[i] = np.concatenate([self._queues[i], rows])
+        out = self._take(min(q.shape[0] for q in self._queues))
+        self._queues = [q[:0] for q in self._queues]   # the longer components' tails are cut
+        return out
+
+    def _take(self, n: int) -> np.ndarray:
+        rows = np.concatenate([q[:n] for q in self._queues], axis=1)
+        self._queues = [q[n:] for q in self._queues]
+        return rows
+
+
+def as_mono_samples(samples: np.ndarray, where: str = "audio") -> np.ndarray:
+    """(N,) or (N, channels) float/int samples -> (N,) float64; AudioError for NaN/inf."""
+    samples = np.asarray(samples)
+    if samples.ndim == 2:
+        samples = samples.mean(axis=1, dtype=np.float64)
+    elif samples.ndim != 1:
+        raise AudioError(f"{where}: samples must be (N,) or (N, channels), got shape {samples.shape}")
+    if np.issubdtype(samples.dtype, np.integer):
+        raise AudioError(f"{where}: integer samples given; pass float samples in [-1, 1] "
+                         "(load_audio does the scaling)")
+    samples = samples.astype(np.float64, copy=False)
+    bad = int(np.count_nonzero(~np.isfinite(samples)))
+    if bad:
+        raise AudioError(f"{where}: {bad} of {samples.size} samples are NaN or infinite")
+    return samples
+
+
+def extract_features(samples: np.ndarray, sample_rate: int, recipe: FeatureRecipe) -> np.ndarray:
+    """Features of a whole signal: (frames, recipe.n_features) float32 at recipe.fps.
+
+    `samples`: mono float in [-1, 1] (stereo (N, 2) is averaged) at `sample_rate` Hz; resampled
+    to the recipe's rate first when they differ.
+    """
+    samples = as_mono_samples(samples)
+    if samples.size == 0:
+        raise AudioError("audio: no samples to extract features from")
+    if int(sample_rate) != recipe.sample_rate:
+        samples = resample(samples, int(sample_rate), recipe.sample_rate)
+    pipeline = FeaturePipeline(recipe)
+    head = pipeline.push(samples)
+    tail = pipeline.flush()
+    return np.concatenate([head, tail]).astype(np.float32)

@@ -1,0 +1,210 @@
+"""Prosodic features from Praat (through praat-parselmouth): energy, dE, log F0, dF0.
+
+The series follow the authors' feature code (IVA'19, `extract_prosodic_features`): Praat's pitch
+(`To Pitch`, autocorrelation) and intensity (`To Intensity`) sampled every `step` seconds at
+`t = arange(0, duration - step, step)`; NaN (unvoiced / outside) -> 0; intensity clipped below at
+machine epsilon; `energy = max(log(I) - 3, 0)`, `pitch = max(log(F0 + 1) - 4, 0)`; derivatives are
+first differences divided by the step in milliseconds, the first one set to 0; each series is
+averaged over complete blocks of `average_frames` -> 20 fps. Columns: [E, dE, P, dP].
+
+Praat's pitch tracker normalises by the *global* peak of the sound it is given and picks the
+voiced path with a Viterbi search over *all* frames, so its value at one time depends on the
+whole file. Two analysis scopes are therefore offered:
+
+- `"whole"`: one Praat analysis of the whole signal. This is what the authors did; it cannot be
+  computed incrementally, so a stream of a whole-scope recipe runs its segmented twin.
+- `"segments"`: the signal is cut on a fixed grid of `segment_seconds`; each segment is analysed
+  by Praat together with `margin_seconds` of audio on both sides (the margins give the pitch
+  window, the peak normalisation and the Viterbi search local context), and only the samples
+  whose times fall inside the segment are kept. The samples handed to Praat depend only on the
+  absolute stream position, never on how the audio was blocked, so a stream equals the offline
+  extraction exactly. Latency: `segment_seconds + margin_seconds`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import parselmouth
+
+log = logging.getLogger(__name__)
+
+FLOAT_EPS = float(np.finfo(np.float64).eps)
+
+
+@dataclass(frozen=True)
+class PraatSettings:
+    """Praat analysis parameters (Praat's own defaults for pitch floor / ceiling and intensity)."""
+
+    step_seconds: float
+    pitch_floor_hz: float = 75.0          # Praat "To Pitch" default
+    pitch_ceiling_hz: float = 600.0       # Praat "To Pitch" default
+    intensity_min_pitch_hz: float = 100.0  # Praat "To Intensity" default
+
+
+def grid_count(n_samples: int, sample_rate: int, step_seconds: float,
+               duration_seconds: float | None = None) -> int:
+    """len(np.arange(0, duration - step, step)): how many sampling times the signal has."""
+    duration = n_samples / sample_rate if duration_seconds is None else duration_seconds
+    return max(0, math.ceil((duration - step_seconds) / step_seconds))
+
+
+def praat_raw_values(samples: np.ndarray, sample_rate: int, start_sample: int, times_s: np.ndarray,
+                     settings: PraatSettings) -> tuple[np.ndarray, np.ndarray]:
+    """Pitch (Hz, NaN unvoiced) and intensity (dB, NaN undefined) of `samples` at absolute times.
+
+    `samples[0]` is absolute sample `start_sample`. A sound too short for Praat's analysis
+    windows gives NaN everywhere (the features then read as silence), rather than an error.
+    """
+    pitch_hz = np.full(times_s.shape, np.nan)
+    intensity_db = np.full(times_s.shape, np.nan)
+    if times_s.size == 0 or samples.size == 0:
+        return pitch_hz, intensity_db
+    sound = parselmouth.Sound(np.asarray(samples, dtype=np.float64), sampling_frequency=sample_rate,
+                              start_time=start_sample / sample_rate)
+    try:
+        pitch = sound.to_pitch(time_step=settings.step_seconds, pitch_floor=settings.pitch_floor_hz,
+                               pitch_ceiling=settings.pitch_ceiling_hz)
+        pitch_hz = np.array([pitch.get_value_at_time(t) for t in times_s], dtype=np.float64)
+    except parselmouth.PraatError as exc:
+        log.debug("Praat pitch skipped on %d samples: %s", samples.size, exc)
+    try:
+        intensity = sound.to_intensity(minimum_pitch=settings.intensity_min_pitch_hz,
+                                       time_step=settings.step_seconds)
+        intensity_db = np.array([intensity.get_value(t) for t in times_s], dtype=np.float64)
+    except parselmouth.PraatError as exc:
+        log.debug("Praat intensity skipped on %d samples: %s", samples.size, exc)
+    return pitch_hz, intensity_db
+
+
+def log_energy(intensity_db: np.ndarray, offset: float) -> np.ndarray:
+    """max(log(I) - offset, 0) with NaN -> 0 and I clipped below at machine epsilon."""
+    intensity = np.maximum(np.nan_to_num(intensity_db, nan=0.0), FLOAT_EPS)
+    return np.maximum(np.log(intensity) - offset, 0.0)
+
+
+def log_pitch(pitch_hz: np.ndarray, offset: float) -> np.ndarray:
+    """max(log(F0 + 1) - offset, 0) with NaN (unvoiced) -> 0."""
+    return np.maximum(np.log(np.nan_to_num(pitch_hz, nan=0.0) + 1.0) - offset, 0.0)
+
+
+class ProsodyStream:
+    """Incremental [E, dE, P, dP] at the model rate: `push(samples) -> (n, 4)`, `flush() -> (m, 4)`."""
+
+    n_features = 4
+
+    def __init__(self, settings: PraatSettings, sample_rate: int, average_frames: int, scope: str,
+                 segment_seconds: float, margin_seconds: float, energy_offset: float = 3.0,
+                 pitch_offset: float = 4.0):
+        if scope not in ("whole", "segments"):
+            raise ValueError(f"prosody scope must be 'whole' or 'segments', not '{scope}'")
+        self.settings = settings
+        self.sample_rate = sample_rate
+        self.average_frames = average_frames
+        self.scope = scope
+        self.segment_samples = max(1, round(segment_seconds * sample_rate))
+        self.margin_samples = max(0, round(margin_seconds * sample_rate))
+        self.energy_offset = energy_offset
+        self.pitch_offset = pitch_offset
+        self.step_ms = settings.step_seconds * 1000.0
+        self._chunks: list[np.ndarray] = []
+        self._buffer = np.zeros(0)
+        self._buffer_start = 0
+        self._n_seen = 0
+        self._next_grid = 0
+        self._next_segment = 0
+        self._previous: tuple[float, float] | None = None   # (E, P) of the last grid point
+        self._pending = np.zeros((0, 4))                    # rows not yet in a complete block
+        self._flushed = False
+
+    def push(self, samples: np.ndarray) -> np.ndarray:
+        samples = np.asarray(samples, dtype=np.float64).reshape(-1)
+        if samples.size:
+            self._chunks.append(samples)
+            self._n_seen += samples.size
+        if self.scope == "whole":
+            return np.zeros((0, 4))
+        rows = []
+        while (self._next_segment + 1) * self.segment_samples + self.margin_samples <= self._n_seen:
+            rows.append(self._analyse_segment(self._next_segment, final=False))
+            self._next_segment += 1
+        return self._average(rows)
+
+    def flush(self) -> np.ndarray:
+        if self._flushed:
+            return np.zeros((0, 4))
+        self._flushed = True
+        if self.scope == "whole":
+            return self._average([self._analyse_whole()])
+        rows = []
+        total = grid_count(self._n_seen, self.sample_rate, self.settings.step_seconds)
+        while self._next_grid < total:
+            rows.append(self._analyse_segment(self._next_segment, final=True))
+            self._next_segment += 1
+        return self._average(rows)
+
+    def _collect(self) -> None:
+        if self._chunks:
+            self._buffer = np.concatenate([self._buffer, *self._chunks])
+            self._chunks = []
+
+    def _segment_of(self, grid_index: int) -> int:
+        return int(grid_index * self.settings.step_seconds * self.sample_rate // self.segment_samples)
+
+    def _analyse_segment(self, segment: int, final: bool) -> np.ndarray:
+        """Rows [E, dE, P, dP] for the grid times inside `segment`, Praat run on it plus margins."""
+        self._collect()
+        limit = grid_count(self._n_seen, self.sample_rate, self.settings.step_seconds)
+        first = self._next_grid
+        last = first
+        while last < limit and self._segment_of(last) == segment:
+            last += 1
+        start = max(0, segment * self.segment_samples - self.margin_samples)
+        stop = min(self._n_seen, (segment + 1) * self.segment_samples + self.margin_samples)
+        audio = self._buffer[start - self._buffer_start: stop - self._buffer_start]
+        times = np.arange(first, last) * self.settings.step_seconds
+        pitch_hz, intensity_db = praat_raw_values(audio, self.sample_rate, start, times, self.settings)
+        self._next_grid = last
+        keep_from = max(0, (segment + 1) * self.segment_samples - self.margin_samples)
+        if keep_from > self._buffer_start:
+            self._buffer = self._buffer[keep_from - self._buffer_start:]
+            self._buffer_start = keep_from
+        return self._rows(pitch_hz, intensity_db)
+
+    def _analyse_whole(self) -> np.ndarray:
+        self._collect()
+        sound_duration = self._n_seen / self.sample_rate
+        if self._n_seen:
+            sound_duration = parselmouth.Sound(self._buffer, sampling_frequency=self.sample_rate).get_total_duration()
+        total = grid_count(self._n_seen, self.sample_rate, self.settings.step_seconds, sound_duration)
+        times = np.arange(total) * self.settings.step_seconds
+        pitch_hz, intensity_db = praat_raw_values(self._buffer, self.sample_rate, 0, times, self.settings)
+        self._next_grid = total
+        return self._rows(pitch_hz, intensity_db)
+
+    def _rows(self, pitch_hz: np.ndarray, intensity_db: np.ndarray) -> np.ndarray:
+        """Transform and differentiate, continuing the derivative from the previous call."""
+        energy = log_energy(intensity_db, self.energy_offset)
+        pitch = log_pitch(pitch_hz, self.pitch_offset)
+        if energy.size == 0:
+            return np.zeros((0, 4))
+        if self._previous is None:
+            previous_energy, previous_pitch = energy[0], pitch[0]   # first derivative is 0
+        else:
+            previous_energy, previous_pitch = self._previous
+        d_energy = np.diff(energy, prepend=previous_energy) / self.step_ms
+        d_pitch = np.diff(pitch, prepend=previous_pitch) / self.step_ms
+        self._previous = (float(energy[-1]), float(pitch[-1]))
+        return np.stack([energy, d_energy, pitch, d_pitch], axis=1)
+
+    def _average(self, row_blocks: list[np.ndarray]) -> np.ndarray:
+        """Mean over each complete block of `average_frames` rows; the rest waits for more."""
+        rows = np.concatenate([self._pending, *row_blocks]) if row_blocks else self._pending
+        complete = rows.shape[0] // self.average_frames * self.average_frames
+        self._pending = rows[complete:]
+        if complete == 0:
+            return np.zeros((0, 4))
+        return rows[:complete].reshape(-1, self.average_frames, 4).mean(axis=1)

@@ -1,0 +1,284 @@
+"""Feature recipes: plain, serialisable descriptions of how speech becomes 20 fps feature frames.
+
+A recipe is data (frozen dataclasses of numbers and strings), stored inside every checkpoint so a
+model always gets the features it was trained on. `RECIPES` holds the paper's inputs (Kucherenko
+et al., IVA 2019, Section 3.2: MFCC, spectrogram, prosody and their combinations) and
+`iva19_trinity`, the exact recipe of the authors' published English model
+(see ../shared/reference/iva19_trinity/README.md).
+
+Columns are the components in `components` order; combined recipes are cut to the shortest
+component (as the authors' `shorten`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from gesture_robot.errors import ConfigError
+
+COMPONENT_NAMES = ("mfcc", "spectrogram", "prosody")
+
+
+@dataclass(frozen=True)
+class MfccParams:
+    """MFCC as python_speech_features computes it (see `gesture_robot.audio.mfcc`).
+
+    `sample_scale` multiplies the float samples first: 32768 turns [-1, 1] back into the raw
+    int16 values the authors fed in. `framing` "pad_end" is the library's (last frames zero-padded),
+    "valid" keeps only whole frames. `decimation` "pick" keeps frames 0, k, 2k ... ("[0::3]"),
+    "mean" averages blocks of k frames.
+    """
+
+    window_seconds: float
+    hop_seconds: float
+    n_ceps: int = 26
+    n_filters: int = 26
+    n_fft: int = 512
+    preemphasis: float = 0.97
+    ceplifter: float = 22.0
+    append_energy: bool = True
+    window: str = "rectangular"
+    framing: str = "pad_end"
+    decimation: str = "pick"
+    decimation_factor: int = 3
+    sample_scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class SpectrogramParams:
+    """Log mel spectrogram: `n_mels` bands between `fmin_hz` and `fmax_hz`, power averaged over
+    `average_frames` frames of `window_seconds` every `hop_seconds`."""
+
+    n_mels: int = 64
+    window_seconds: float = 0.005
+    hop_seconds: float = 0.005
+    n_fft: int = 512
+    fmin_hz: float = 20.0
+    fmax_hz: float = 8000.0
+    average_frames: int = 10
+    log_floor: float = 1e-10
+
+
+@dataclass(frozen=True)
+class ProsodyParams:
+    """Praat prosody [E, dE, P, dP] every `step_seconds`, averaged over `average_frames`.
+
+    `scope` "whole" analyses the whole signal at once (the authors' way; not streamable),
+    "segments" analyses fixed `segment_seconds` pieces with `margin_seconds` context each side
+    (streams exactly; see `gesture_robot.audio.prosody`).
+    """
+
+    step_seconds: float
+    average_frames: int
+    scope: str = "segments"
+    segment_seconds: float = 0.5
+    margin_seconds: float = 0.5
+    pitch_floor_hz: float = 75.0
+    pitch_ceiling_hz: float = 600.0
+    intensity_min_pitch_hz: float = 100.0
+    energy_offset: float = 3.0
+    pitch_offset: float = 4.0
+
+
+@dataclass(frozen=True)
+class FeatureRecipe:
+    """How audio at `sample_rate` becomes `n_features` columns at `fps` frames per second."""
+
+    name: str
+    sample_rate: int
+    components: tuple[str, ...]
+    mfcc: MfccParams | None = None
+    spectrogram: SpectrogramParams | None = None
+    prosody: ProsodyParams | None = None
+    fps: float = 20.0
+    pad: str = "silence"
+    description: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "components", tuple(self.components))
+        validate_recipe(self)
+
+    @property
+    def n_features(self) -> int:
+        return sum(component_width(self, name) for name in self.components)
+
+    @property
+    def streams_exactly(self) -> bool:
+        """False where a stream must run a segmented twin (Praat over the whole file)."""
+        return self.prosody is None or "prosody" not in self.components or self.prosody.scope != "whole"
+
+    def streaming_twin(self) -> "FeatureRecipe":
+        """The recipe a stream computes: the same, with whole-file Praat made segmented."""
+        if self.streams_exactly:
+            return self
+        assert self.prosody is not None
+        return dataclasses.replace(self, prosody=dataclasses.replace(self.prosody, scope="segments"))
+
+    def column_slices(self) -> dict[str, slice]:
+        """Where each component's columns lie in a feature frame."""
+        slices, start = {}, 0
+        for name in self.components:
+            width = component_width(self, name)
+            slices[name] = slice(start, start + width)
+            start += width
+        return slices
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able dict; `FeatureRecipe.from_dict(r.to_dict()) == r`."""
+        out = dataclasses.asdict(self)
+        out["components"] = list(self.components)
+        out["n_features"] = self.n_features
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str | None = None) -> "FeatureRecipe":
+        """Rebuild a recipe (e.g. from a checkpoint); unknown or missing keys raise `ConfigError`."""
+        return recipe_from_dict(data, source)
+
+
+def component_width(recipe: FeatureRecipe, name: str) -> int:
+    if name == "mfcc":
+        return recipe.mfcc.n_ceps if recipe.mfcc else 0
+    if name == "spectrogram":
+        return recipe.spectrogram.n_mels if recipe.spectrogram else 0
+    return 4
+
+
+def _fail(key: str, problem: str, fix: str) -> None:
+    raise ConfigError(None, f"recipe.{key}", problem, fix)
+
+
+def _check_rate(key: str, hop_seconds: float, factor: int, fps: float) -> None:
+    if abs(hop_seconds * factor * fps - 1.0) > 1e-6:
+        _fail(key, f"hop {hop_seconds} s x {factor} frames gives {1 / (hop_seconds * factor):.3f} fps, "
+                   f"not the recipe's {fps}", "make hop_seconds x factor equal 1 / fps")
+
+
+def validate_recipe(recipe: FeatureRecipe) -> None:
+    """Reject recipes that could not produce consistent frames, naming the key and the fix."""
+    if not recipe.components:
+        _fail("components", "no components", f"list one or more of {COMPONENT_NAMES}")
+    for name in recipe.components:
+        if name not in COMPONENT_NAMES:
+            _fail("components", f"unknown component '{name}'", f"use one of {COMPONENT_NAMES}")
+        if getattr(recipe, name) is None:
+            _fail(name, f"component '{name}' is listed but has no parameters", f"give recipe.{name}")
+    if recipe.sample_rate < 8000:
+        _fail("sample_rate", f"{recipe.sample_rate} Hz is too low for speech features", "use 8000 Hz or more")
+    if recipe.mfcc and "mfcc" in recipe.components:
+        m = recipe.mfcc
+        if m.framing not in ("pad_end", "valid"):
+            _fail("mfcc.framing", f"unknown framing '{m.framing}'", "use 'pad_end' or 'valid'")
+        if m.decimation not in ("pick", "mean"):
+            _fail("mfcc.decimation", f"unknown decimation '{m.decimation}'", "use 'pick' or 'mean'")
+        if m.window not in ("rectangular", "hamming"):
+            _fail("mfcc.window", f"unknown window '{m.window}'", "use 'rectangular' or 'hamming'")
+        if m.n_ceps > m.n_filters:
+            _fail("mfcc.n_ceps", f"{m.n_ceps} coefficients from {m.n_filters} filters", "keep n_ceps <= n_filters")
+        _check_rate("mfcc.hop_seconds", m.hop_seconds, m.decimation_factor, recipe.fps)
+    if recipe.spectrogram and "spectrogram" in recipe.components:
+        s = recipe.spectrogram
+        if s.fmax_hz > recipe.sample_rate / 2:
+            _fail("spectrogram.fmax_hz", f"{s.fmax_hz} Hz is above Nyquist ({recipe.sample_rate / 2} Hz)",
+                  "lower fmax_hz or raise sample_rate")
+        _check_rate("spectrogram.hop_seconds", s.hop_seconds, s.average_frames, recipe.fps)
+    if recipe.prosody and "prosody" in recipe.components:
+        p = recipe.prosody
+        if p.scope not in ("whole", "segments"):
+            _fail("prosody.scope", f"unknown scope '{p.scope}'", "use 'whole' or 'segments'")
+        if p.margin_seconds < p.step_seconds or p.segment_seconds < p.step_seconds:
+            _fail("prosody.margin_seconds", "segments and margins must be at least one step long",
+                  f"use at least {p.step_seconds} s")
+        _check_rate("prosody.step_seconds", p.step_seconds, p.average_frames, recipe.fps)
+
+
+_PARAM_TYPES = {"mfcc": MfccParams, "spectrogram": SpectrogramParams, "prosody": ProsodyParams}
+
+
+def _params_from_dict(key: str, data: Any, source: str | None) -> Any:
+    if data is None:
+        return None
+    kind = _PARAM_TYPES[key]
+    names = {f.name for f in dataclasses.fields(kind)}
+    if not isinstance(data, dict):
+        raise ConfigError(source, f"recipe.{key}", "must be a table of parameters", "store it as a dict")
+    unknown = set(data) - names
+    if unknown:
+        raise ConfigError(source, f"recipe.{key}.{sorted(unknown)[0]}", "unknown parameter",
+                          f"known: {', '.join(sorted(names))}")
+    try:
+        return kind(**data)
+    except TypeError as exc:
+        raise ConfigError(source, f"recipe.{key}", f"incomplete parameters ({exc})", "give every required key") from None
+
+
+def recipe_from_dict(data: dict[str, Any], source: str | None = None) -> FeatureRecipe:
+    names = {f.name for f in dataclasses.fields(FeatureRecipe)}
+    unknown = set(data) - names - {"n_features"}
+    if unknown:
+        raise ConfigError(source, f"recipe.{sorted(unknown)[0]}", "unknown recipe key",
+                          f"known: {', '.join(sorted(names))}")
+    for required in ("name", "sample_rate", "components"):
+        if required not in data:
+            raise ConfigError(source, f"recipe.{required}", "missing", "store the full recipe (FeatureRecipe.to_dict())")
+    kwargs = {k: v for k, v in data.items() if k in names}
+    for key in _PARAM_TYPES:
+        kwargs[key] = _params_from_dict(key, data.get(key), source)
+    kwargs["components"] = tuple(kwargs["components"])
+    try:
+        recipe = FeatureRecipe(**kwargs)
+    except ConfigError as exc:
+        if source is not None and exc.path is None:
+            raise ConfigError(source, exc.key, exc.problem, exc.fix) from None
+        raise
+    if "n_features" in data and int(data["n_features"]) != recipe.n_features:
+        raise ConfigError(source, "recipe.n_features", f"says {data['n_features']} but the parameters give "
+                          f"{recipe.n_features}", "re-save the recipe with FeatureRecipe.to_dict()")
+    return recipe
+
+
+# --- The recipes -------------------------------------------------------------------------------
+
+#: 16 kHz covers speech up to the spectrogram's 8 kHz top band (paper, Section 3.2).
+PAPER_SAMPLE_RATE = 16000
+
+#: Paper Section 3.2: 26 MFCCs, 20 ms window, 10 ms hop, averaged over 5 frames -> 20 fps.
+#: Other MFCC settings follow python_speech_features' defaults, the library the authors used.
+PAPER_MFCC = MfccParams(window_seconds=0.02, hop_seconds=0.01, n_ceps=26, framing="valid",
+                        decimation="mean", decimation_factor=5)
+#: Paper Section 3.2: 64 mel bands, 5 ms window and hop, 20 Hz..8 kHz, averaged over 10 -> 20 fps.
+PAPER_SPECTROGRAM = SpectrogramParams()
+#: Paper Section 3.2: Praat energy / log F0 and derivatives every 5 ms, averaged over 10 -> 20 fps.
+PAPER_PROSODY = ProsodyParams(step_seconds=0.005, average_frames=10, scope="segments")
+
+#: The published model's recipe, as ../shared/reference/iva19_trinity/README.md states it.
+IVA19_MFCC = MfccParams(window_seconds=0.06666666666, hop_seconds=0.0166666666, n_ceps=26, n_filters=26,
+                        n_fft=512, preemphasis=0.97, ceplifter=22.0, append_energy=True,
+                        window="rectangular", framing="pad_end", decimation="pick", decimation_factor=3,
+                        sample_scale=32768.0)
+IVA19_PROSODY = ProsodyParams(step_seconds=5.555555555 / 1000, average_frames=9, scope="whole")
+
+
+def _recipe(name: str, components: tuple[str, ...], description: str) -> FeatureRecipe:
+    return FeatureRecipe(name=name, sample_rate=PAPER_SAMPLE_RATE, components=components,
+                         mfcc=PAPER_MFCC if "mfcc" in components else None,
+                         spectrogram=PAPER_SPECTROGRAM if "spectrogram" in components else None,
+                         prosody=PAPER_PROSODY if "prosody" in components else None,
+                         description=description)
+
+
+RECIPES: dict[str, FeatureRecipe] = {
+    "mfcc": _recipe("mfcc", ("mfcc",), "26 MFCCs, 20 ms / 10 ms, mean of 5 -> 20 fps (paper)"),
+    "spectrogram": _recipe("spectrogram", ("spectrogram",), "64-band log mel, 5 ms, mean of 10 -> 20 fps (paper)"),
+    "prosody": _recipe("prosody", ("prosody",), "Praat energy, dE, log F0, dF0, 5 ms, mean of 10 (paper)"),
+    "mfcc+prosody": _recipe("mfcc+prosody", ("mfcc", "prosody"), "MFCC then prosody (paper)"),
+    "spectrogram+prosody": _recipe("spectrogram+prosody", ("spectrogram", "prosody"),
+                                   "spectrogram then prosody (paper)"),
+    "iva19_trinity": FeatureRecipe(
+        name="iva19_trinity", sample_rate=44100, components=("mfcc", "prosody"), mfcc=IVA19_MFCC,
+        prosody=IVA19_PROSODY, pad="iva19_silence",
+        description="the authors' published English model: python_speech_features MFCC on int16 "
+                    "values [0::3] + whole-file Praat prosody, 44.1 kHz"),
+}

@@ -1,0 +1,99 @@
+"""Feature recipes and offline extraction: the golden case, an independent MFCC, the paper's recipes."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import soundfile
+
+from gesture_robot.audio import RECIPES, FeatureRecipe, extract_features, load_audio
+from gesture_robot.audio.recipes import IVA19_MFCC
+from gesture_robot.errors import AudioError, ConfigError
+
+
+def synthetic_voice(seconds: float, sample_rate: int, seed: int = 0) -> np.ndarray:
+    """A voice-like test signal: harmonic 'syllables' with a gliding F0, pauses, a little noise."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(seconds * sample_rate)) / sample_rate
+    f0 = 150 + 50 * np.sin(2 * np.pi * 0.7 * t)
+    phase = 2 * np.pi * np.cumsum(f0) / sample_rate
+    voiced = sum(np.sin(k * phase) / k for k in range(1, 12))
+    syllables = np.clip(np.sin(2 * np.pi * 2.5 * t), 0, None) ** 2 * (np.sin(2 * np.pi * 0.3 * t) > -0.6)
+    signal = 0.3 * voiced * syllables + 0.003 * rng.standard_normal(t.size)
+    return (signal / np.max(np.abs(signal)) * 0.8).astype(np.float32)
+
+
+def test_iva19_features_of_golden_wav_equal_the_authors_to_float32_precision(iva19_dir):
+    golden = np.load(iva19_dir / "golden" / "golden_synthetic_voice_44k.npz")["features"]
+    samples, rate = load_audio(iva19_dir / "golden" / "synthetic_voice_44k.wav")
+    features = extract_features(samples, rate, RECIPES["iva19_trinity"])
+    assert features.shape == golden.shape == (159, 30)
+    assert features.dtype == np.float32
+    # float32 rounding of values up to ~48 is ~3e-6; we reach ~2e-6 (4e-14 before the cast).
+    np.testing.assert_allclose(features, golden, rtol=1e-6, atol=1e-5)
+
+
+def test_iva19_mfcc_equals_python_speech_features_on_raw_int16(tmp_path):
+    psf = pytest.importorskip("python_speech_features")
+    rate = 44100
+    samples = synthetic_voice(2.0, rate, seed=3)
+    int16 = np.round(samples * 32767).astype(np.int16)
+    wav = tmp_path / "voice.wav"
+    soundfile.write(wav, int16, rate, subtype="PCM_16")
+    loaded, loaded_rate = load_audio(wav)
+    ours = extract_features(loaded, loaded_rate, RECIPES["iva19_trinity"])[:, :26]
+    theirs = psf.mfcc(int16.astype(np.float64), samplerate=rate, winlen=IVA19_MFCC.window_seconds,
+                      winstep=IVA19_MFCC.hop_seconds, numcep=26)[0::3]
+    n = ours.shape[0]
+    assert theirs.shape[0] >= n >= theirs.shape[0] - 1   # cut to the prosody's length
+    np.testing.assert_allclose(ours, theirs[:n], rtol=1e-5, atol=1e-4)
+
+
+def test_paper_mfcc_equals_python_speech_features_averaged_over_five():
+    psf = pytest.importorskip("python_speech_features")
+    rate = 16000
+    samples = synthetic_voice(1.5, rate, seed=4).astype(np.float64)
+    ours = extract_features(samples, rate, RECIPES["mfcc"])
+    frames = psf.mfcc(samples, samplerate=rate, winlen=0.02, winstep=0.01, numcep=26)
+    n_valid = 1 + (samples.size - 320) // 160          # frames that fit without padding
+    expected = frames[: n_valid // 5 * 5].reshape(-1, 5, 26).mean(axis=1)
+    assert ours.shape == expected.shape == (29, 26)
+    np.testing.assert_allclose(ours, expected, rtol=1e-5, atol=1e-4)
+
+
+@pytest.mark.parametrize("name", sorted(RECIPES))
+def test_recipe_round_trips_through_json(name):
+    recipe = RECIPES[name]
+    restored = FeatureRecipe.from_dict(json.loads(json.dumps(recipe.to_dict())))
+    assert restored == recipe
+    assert restored.n_features == recipe.n_features
+
+
+def test_recipe_widths_and_rates_match_the_paper():
+    widths = {name: r.n_features for name, r in RECIPES.items()}
+    assert widths == {"mfcc": 26, "spectrogram": 64, "prosody": 4, "mfcc+prosody": 30,
+                      "spectrogram+prosody": 68, "iva19_trinity": 30}
+    assert all(r.fps == 20 for r in RECIPES.values())
+    assert RECIPES["iva19_trinity"].sample_rate == 44100
+
+
+def test_recipe_from_dict_names_an_unknown_key():
+    data = RECIPES["mfcc"].to_dict()
+    data["mfcc"]["hop_secs"] = 0.01
+    with pytest.raises(ConfigError, match=r"recipe\.mfcc\.hop_secs.*unknown parameter"):
+        FeatureRecipe.from_dict(data, source="model.pt")
+
+
+def test_recipe_with_inconsistent_rate_is_refused():
+    with pytest.raises(ConfigError, match=r"recipe\.mfcc\.hop_seconds.*fps"):
+        dataclasses.replace(RECIPES["mfcc"], mfcc=dataclasses.replace(RECIPES["mfcc"].mfcc, hop_seconds=0.02))
+
+
+def test_extract_refuses_non_finite_samples():
+    samples = synthetic_voice(0.5, 16000)
+    samples[100] = np.nan
+    with pytest.raises(AudioError, match="NaN or infinite"):
+        extract_features(samples, 16000, RECIPES["mfcc"])
