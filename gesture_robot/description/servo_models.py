@@ -2,8 +2,9 @@
 
 Control tables (addresses, sizes) live with the bus code in `gesture_robot.robot`; here only the
 facts needed to validate a robot file: protocol family and resolution.
-Sources: ROBOTIS e-Manual X-series pages (4096 ticks/rev, 0..4095 position range in mode 3);
-Feetech STS3215 / SCS0009 datasheets (4096 and 1024 steps).
+Sources: ROBOTIS e-Manual X-series pages (4096 ticks/rev, 0..4095 position range in mode 3;
+no-load speeds from each page's spec table); Feetech STS3215 / SCS0009 datasheets (4096 and
+1024 steps; 0.222 s/60 deg at 7.4 V and 0.1 s/60 deg at 6 V).
 """
 
 from __future__ import annotations
@@ -24,25 +25,28 @@ class ServoModel:
     max_ticks: int
     # Angle covered by min..max ticks, rad (2*pi for full-turn servos, 300 deg for AX/SCS).
     range_rad: float
+    # No-load speed at the nominal voltage, rad/s: the fastest an emulated servo moves.
+    no_load_speed_rad_s: float = 6.0
 
 
 _FULL = 6.283185307179586
 _300_DEG = 5.235987755982989
+_RPM = 0.10471975511965977  # rad/s per rev/min
 
 SERVO_MODELS: dict[str, ServoModel] = {
     m.name: m
     for m in [
         # ROBOTIS model numbers from the e-Manual "Model Number" table of each servo.
-        ServoModel("XL330-M288", "dynamixel", 2.0, 1200, 4096, 0, 4095, _FULL),
-        ServoModel("XL330-M077", "dynamixel", 2.0, 1190, 4096, 0, 4095, _FULL),
-        ServoModel("XC330-M288", "dynamixel", 2.0, 1240, 4096, 0, 4095, _FULL),
-        ServoModel("XC330-T288", "dynamixel", 2.0, 1220, 4096, 0, 4095, _FULL),
-        ServoModel("XL430-W250", "dynamixel", 2.0, 1060, 4096, 0, 4095, _FULL),
-        ServoModel("XM430-W350", "dynamixel", 2.0, 1020, 4096, 0, 4095, _FULL),
-        ServoModel("AX-12A", "dynamixel", 1.0, 12, 1024, 0, 1023, _300_DEG),
-        ServoModel("MX-28", "dynamixel", 1.0, 29, 4096, 0, 4095, _FULL),
+        ServoModel("XL330-M288", "dynamixel", 2.0, 1200, 4096, 0, 4095, _FULL, 103 * _RPM),
+        ServoModel("XL330-M077", "dynamixel", 2.0, 1190, 4096, 0, 4095, _FULL, 383 * _RPM),
+        ServoModel("XC330-M288", "dynamixel", 2.0, 1240, 4096, 0, 4095, _FULL, 81 * _RPM),
+        ServoModel("XC330-T288", "dynamixel", 2.0, 1220, 4096, 0, 4095, _FULL, 65 * _RPM),
+        ServoModel("XL430-W250", "dynamixel", 2.0, 1060, 4096, 0, 4095, _FULL, 57 * _RPM),
+        ServoModel("XM430-W350", "dynamixel", 2.0, 1020, 4096, 0, 4095, _FULL, 46 * _RPM),
+        ServoModel("AX-12A", "dynamixel", 1.0, 12, 1024, 0, 1023, _300_DEG, 59 * _RPM),
+        ServoModel("MX-28", "dynamixel", 1.0, 29, 4096, 0, 4095, _FULL, 55 * _RPM),
         # Feetech: model numbers as read from address 3 (STS3215 reports 777 = 0x0309).
-        ServoModel("STS3215", "feetech", 0, 777, 4096, 0, 4095, _FULL),
-        ServoModel("SCS0009", "feetech", 1, 1284, 1024, 0, 1023, _300_DEG),
+        ServoModel("STS3215", "feetech", 0, 777, 4096, 0, 4095, _FULL, 45 * _RPM),
+        ServoModel("SCS0009", "feetech", 1, 1284, 1024, 0, 1023, _300_DEG, 100 * _RPM),
     ]
 }

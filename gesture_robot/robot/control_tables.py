@@ -1,0 +1,226 @@
+"""Control tables of the servos we drive: register addresses, sizes, access and memory area.
+
+One table per family, shared by the bus code (what to read and write) and the emulator (what
+memory to present). Sources:
+- ROBOTIS e-Manual, X-series control tables (XL330-M288, XC330, XL430-W250, XM430-W350):
+  addresses, sizes, EEPROM area 0..63 writable only with torque off, units
+  (velocity 0.229 rev/min, profile acceleration 214.577 rev/min^2, voltage 0.1 V,
+  return delay 2 us), hardware error status bits.
+- Feetech STS3215 memory table (SMS/STS series manual) and SCS series table (SCSCL): EEPROM
+  area 0..39 writable only with Lock (55 on STS, 48 on SCS) at 0; sign-magnitude values with
+  bit 15 as sign for position/speed and bit 10 for load.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Register:
+    """One register: byte address, size in bytes, writable or not, in EEPROM or RAM."""
+
+    address: int
+    size: int
+    writable: bool = True
+    eeprom: bool = False
+
+
+def _ro(address: int, size: int, eeprom: bool = False) -> Register:
+    return Register(address, size, writable=False, eeprom=eeprom)
+
+
+def _ee(address: int, size: int) -> Register:
+    return Register(address, size, writable=True, eeprom=True)
+
+
+#: Dynamixel X-series, protocol 2.0 (the registers we use or the emulator must present).
+DYNAMIXEL_X_TABLE: dict[str, Register] = {
+    "model_number": _ro(0, 2, eeprom=True),
+    "model_information": _ro(2, 4, eeprom=True),
+    "firmware_version": _ro(6, 1, eeprom=True),
+    "id": _ee(7, 1),
+    "baud_rate": _ee(8, 1),
+    "return_delay_time": _ee(9, 1),
+    "drive_mode": _ee(10, 1),
+    "operating_mode": _ee(11, 1),
+    "protocol_type": _ee(13, 1),
+    "homing_offset": _ee(20, 4),
+    "temperature_limit": _ee(31, 1),
+    "max_voltage_limit": _ee(32, 2),
+    "min_voltage_limit": _ee(34, 2),
+    "velocity_limit": _ee(44, 4),
+    "max_position_limit": _ee(48, 4),
+    "min_position_limit": _ee(52, 4),
+    "shutdown": _ee(63, 1),
+    "torque_enable": Register(64, 1),
+    "led": Register(65, 1),
+    "status_return_level": Register(68, 1),
+    "hardware_error_status": _ro(70, 1),
+    "goal_velocity": Register(104, 4),
+    "profile_acceleration": Register(108, 4),
+    "profile_velocity": Register(112, 4),
+    "goal_position": Register(116, 4),
+    "moving": _ro(122, 1),
+    "moving_status": _ro(123, 1),
+    "present_current": _ro(126, 2),
+    "present_velocity": _ro(128, 4),
+    "present_position": _ro(132, 4),
+    "present_input_voltage": _ro(144, 2),
+    "present_temperature": _ro(146, 1),
+}
+DYNAMIXEL_X_TABLE_SIZE = 148
+DYNAMIXEL_X_EEPROM_END = 64          # addresses below this are EEPROM
+DYNAMIXEL_POSITION_MODE = 3          # Operating Mode(11): 3 = position control
+
+#: Hardware Error Status(70) bits (ROBOTIS e-Manual, X-series).
+DYNAMIXEL_HARDWARE_ERRORS: dict[int, str] = {
+    0: "input voltage out of range",
+    2: "overheating",
+    3: "motor encoder error",
+    4: "electrical shock",
+    5: "overload",
+}
+
+#: Status packet error field (protocol 2.0): bit 7 = Alert, bits 0..6 = error number.
+DYNAMIXEL_ALERT_BIT = 0x80
+DYNAMIXEL_STATUS_ERRORS: dict[int, str] = {
+    1: "result fail", 2: "instruction error", 3: "CRC error", 4: "data range error",
+    5: "data length error", 6: "data limit error", 7: "access error",
+}
+
+DYNAMIXEL_VELOCITY_UNIT_RPM = 0.229           # Profile Velocity(112), Present Velocity(128)
+DYNAMIXEL_ACCELERATION_UNIT_RPM2 = 214.577    # Profile Acceleration(108)
+DYNAMIXEL_RETURN_DELAY_UNIT_US = 2            # Return Delay Time(9)
+
+
+@dataclass(frozen=True)
+class DynamixelModelInfo:
+    """Model facts the bus and emulator need beyond the description layer's `ServoModel`.
+
+    `current_unit_ma`: Present Current(126) unit; `rated_current_ma`: the current treated as
+    100 % load (stall current at nominal voltage). `fast_sync_read`: supports instruction 0x8A
+    (ROBOTIS lists XL330, XC330 and XM/XH 430 from firmware v45 on; XL430 does not).
+    """
+
+    current_unit_ma: float
+    rated_current_ma: float
+    nominal_voltage_v: float
+    fast_sync_read: bool
+
+
+#: ROBOTIS e-Manual spec tables (stall current at the nominal voltage).
+DYNAMIXEL_MODEL_INFO: dict[str, DynamixelModelInfo] = {
+    "XL330-M288": DynamixelModelInfo(1.0, 1470.0, 5.0, True),
+    "XL330-M077": DynamixelModelInfo(1.0, 1470.0, 5.0, True),
+    "XC330-M288": DynamixelModelInfo(1.0, 1800.0, 5.0, True),
+    "XC330-T288": DynamixelModelInfo(1.0, 800.0, 12.0, True),
+    "XL430-W250": DynamixelModelInfo(1.0, 1400.0, 11.1, False),
+    "XM430-W350": DynamixelModelInfo(2.69, 2300.0, 12.0, True),
+}
+
+
+#: Feetech STS series (STS3215), little-endian.
+FEETECH_STS_TABLE: dict[str, Register] = {
+    "firmware_major": _ro(0, 1, eeprom=True),
+    "firmware_minor": _ro(1, 1, eeprom=True),
+    "model_number": _ro(3, 2, eeprom=True),
+    "id": _ee(5, 1),
+    "baud_rate": _ee(6, 1),
+    "return_delay_time": _ee(7, 1),
+    "status_return_level": _ee(8, 1),
+    "min_position_limit": _ee(9, 2),
+    "max_position_limit": _ee(11, 2),
+    "max_temperature_limit": _ee(13, 1),
+    "max_voltage_limit": _ee(14, 1),
+    "min_voltage_limit": _ee(15, 1),
+    "max_torque_limit": _ee(16, 2),
+    "offset": _ee(31, 2),
+    "operating_mode": _ee(33, 1),
+    "torque_enable": Register(40, 1),
+    "acceleration": Register(41, 1),
+    "goal_position": Register(42, 2),
+    "goal_time": Register(44, 2),
+    "goal_speed": Register(46, 2),
+    "torque_limit": Register(48, 2),
+    "lock": Register(55, 1),
+    "present_position": _ro(56, 2),
+    "present_speed": _ro(58, 2),
+    "present_load": _ro(60, 2),
+    "present_voltage": _ro(62, 1),
+    "present_temperature": _ro(63, 1),
+    "status": _ro(65, 1),
+    "moving": _ro(66, 1),
+    "present_current": _ro(69, 2),
+}
+FEETECH_STS_TABLE_SIZE = 71
+
+#: Feetech SCS series (SCS0009), big-endian, 1024 steps, no acceleration register.
+FEETECH_SCS_TABLE: dict[str, Register] = {
+    "firmware_major": _ro(0, 1, eeprom=True),
+    "firmware_minor": _ro(1, 1, eeprom=True),
+    "model_number": _ro(3, 2, eeprom=True),
+    "id": _ee(5, 1),
+    "baud_rate": _ee(6, 1),
+    "return_delay_time": _ee(7, 1),
+    "status_return_level": _ee(8, 1),
+    "min_position_limit": _ee(9, 2),
+    "max_position_limit": _ee(11, 2),
+    "max_temperature_limit": _ee(13, 1),
+    "max_voltage_limit": _ee(14, 1),
+    "min_voltage_limit": _ee(15, 1),
+    "max_torque_limit": _ee(16, 2),
+    "torque_enable": Register(40, 1),
+    "goal_position": Register(42, 2),
+    "goal_time": Register(44, 2),
+    "goal_speed": Register(46, 2),
+    "lock": Register(48, 1),
+    "present_position": _ro(56, 2),
+    "present_speed": _ro(58, 2),
+    "present_load": _ro(60, 2),
+    "present_voltage": _ro(62, 1),
+    "present_temperature": _ro(63, 1),
+    "moving": _ro(66, 1),
+}
+FEETECH_SCS_TABLE_SIZE = 70
+FEETECH_EEPROM_END = 40
+
+#: Status packet error bits (Feetech SDK `protocol_packet_handler` ERRBIT_*).
+FEETECH_STATUS_ERRORS: dict[int, str] = {
+    0: "input voltage out of range",
+    1: "angle limit error",
+    2: "overheating",
+    3: "overcurrent (electrical)",
+    5: "overload",
+}
+FEETECH_STS_SPEED_UNIT_STEPS_S = 1.0          # Goal Speed(46): steps/s (STS manual; 50 steps/s = 0.732 rpm)
+FEETECH_STS_ACCELERATION_UNIT_STEPS_S2 = 100.0  # Acceleration(41): 100 steps/s^2 per unit
+FEETECH_RETURN_DELAY_UNIT_US = 2
+FEETECH_POSITION_SIGN_BIT = 15
+FEETECH_LOAD_SIGN_BIT = 10
+FEETECH_LOAD_FULL_SCALE = 1000                # Present Load(60): 0.1 % of max torque per unit
+
+
+def feetech_table(protocol_end: int) -> dict[str, Register]:
+    """STS table for byte order 0 (little-endian), SCS table for 1 (big-endian)."""
+    return FEETECH_STS_TABLE if protocol_end == 0 else FEETECH_SCS_TABLE
+
+
+def bits_in_words(bits: int, names: dict[int, str]) -> tuple[str, ...]:
+    """Error bits as words, e.g. 0b100100 -> ("overheating", "overload")."""
+    words = [name for bit, name in sorted(names.items()) if bits & (1 << bit)]
+    unknown = bits & ~sum(1 << bit for bit in names)
+    if unknown:
+        words.append(f"unknown error bits 0x{unknown:02x}")
+    return tuple(words)
+
+
+def to_sign_magnitude(value: int, sign_bit: int) -> int:
+    """Signed int -> Feetech sign-magnitude register value (sign in `sign_bit`)."""
+    return (-value) | (1 << sign_bit) if value < 0 else value
+
+
+def from_sign_magnitude(raw: int, sign_bit: int) -> int:
+    """Feetech sign-magnitude register value -> signed int."""
+    magnitude = raw & ((1 << sign_bit) - 1)
+    return -magnitude if raw & (1 << sign_bit) else magnitude

@@ -1,0 +1,77 @@
+"""The vendors' `PortHandler`s with our timeouts, waits and input flushing.
+
+Both SDKs time a reply out after `bytes * 10 / baud + 2 * LATENCY_TIMER + 2` ms with
+LATENCY_TIMER fixed at 16 ms, so one missing servo costs ~34 ms, three control cycles. Here the
+latency term is the adapter's real latency timer (1 ms when set up right), and reading waits on
+the file descriptor (select) instead of spinning, which keeps a core free for the model.
+`clearPort` discards stale input before every transaction (Feetech's SDK only flushes output).
+"""
+
+from __future__ import annotations
+
+import select
+import time
+
+import dynamixel_sdk
+import scservo_sdk
+import serial
+
+#: Slack on top of wire time and adapter latency, ms. Covers the servo's own processing
+#: (tens of microseconds) and the host's scheduling jitter on a busy machine.
+DEFAULT_MARGIN_MS = 3.0
+DEFAULT_LATENCY_MS = 1.0
+
+
+class TimedPortMixin:
+    """Overrides shared by both SDKs' PortHandler (same attribute names in both)."""
+
+    latency_ms: float = DEFAULT_LATENCY_MS
+    margin_ms: float = DEFAULT_MARGIN_MS
+
+    def configure_timing(self, latency_ms: float, margin_ms: float) -> None:
+        self.latency_ms = latency_ms
+        self.margin_ms = margin_ms
+
+    def setupPort(self, cflag_baud: int) -> bool:  # noqa: N802 (SDK name)
+        if self.is_open:
+            self.closePort()
+        self.ser = serial.Serial(port=self.port_name, baudrate=self.baudrate, bytesize=serial.EIGHTBITS,
+                                 timeout=0, exclusive=True)
+        self.is_open = True
+        self.ser.reset_input_buffer()
+        self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
+        return True
+
+    def clearPort(self) -> None:  # noqa: N802
+        self.ser.reset_input_buffer()
+
+    def closePort(self) -> None:  # noqa: N802
+        try:
+            if self.ser is not None:
+                self.ser.close()
+        finally:
+            self.is_open = False
+
+    def getCurrentTime(self) -> float:  # noqa: N802  (ms, monotonic: wall-clock jumps must not time out)
+        return time.monotonic() * 1000.0
+
+    def setPacketTimeout(self, packet_length: int) -> None:  # noqa: N802
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + self.margin_ms
+
+    def readPort(self, length: int) -> bytes:  # noqa: N802
+        if length <= 0:
+            return b""
+        if self.ser.in_waiting == 0:
+            remaining_ms = self.packet_timeout - (self.getCurrentTime() - self.packet_start_time)
+            if remaining_ms > 0:
+                select.select([self.ser.fileno()], [], [], remaining_ms / 1000.0)
+        return self.ser.read(length)
+
+
+class DynamixelPort(TimedPortMixin, dynamixel_sdk.PortHandler):
+    """dynamixel_sdk.PortHandler with our timing."""
+
+
+class FeetechPort(TimedPortMixin, scservo_sdk.PortHandler):
+    """scservo_sdk.PortHandler with our timing."""

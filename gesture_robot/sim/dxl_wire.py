@@ -1,0 +1,149 @@
+"""Dynamixel protocol 2.0 on the wire: CRC16, byte stuffing, packet parsing and building.
+
+Packet: FF FF FD 00 | ID | LEN_L LEN_H | INST | PARAMS... | CRC_L CRC_H, where LEN counts
+INST..CRC after stuffing, the CRC (polynomial 0x8005, MSB first, initial value 0) covers
+everything before it after stuffing, and stuffing inserts an extra FD after every FF FF FD
+inside INST..PARAMS so a header never appears in a payload (ROBOTIS e-Manual, "Protocol 2.0").
+Written for the emulator; the bus side uses the vendor SDK's own implementation, and the tests
+check that the two agree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+HEADER = b"\xff\xff\xfd\x00"
+STATUS_INSTRUCTION = 0x55
+BROADCAST_ID = 0xFE
+MAX_PACKET_BYTES = 1024          # the SDK's TXPACKET_MAX_LEN
+
+
+def _crc_table() -> list[int]:
+    table = []
+    for byte in range(256):
+        crc = byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x8005) if crc & 0x8000 else (crc << 1)
+        table.append(crc & 0xFFFF)
+    return table
+
+
+_CRC_TABLE = _crc_table()
+
+
+def crc16(data: bytes | bytearray, crc: int = 0) -> int:
+    """CRC-16 (poly 0x8005, init 0, no reflection) as Dynamixel 2.0 uses it."""
+    for byte in data:
+        crc = ((crc << 8) ^ _CRC_TABLE[((crc >> 8) ^ byte) & 0xFF]) & 0xFFFF
+    return crc
+
+
+def stuff(body: bytes, before: bytes = b"\x00\x00") -> bytes:
+    """Insert FD after every FF FF FD in `body` (INST..PARAMS). `before`: the two bytes before it."""
+    out = bytearray()
+    last_two = bytearray(before[-2:])
+    for byte in body:
+        out.append(byte)
+        if last_two == b"\xff\xff" and byte == 0xFD:
+            out.append(0xFD)
+        last_two = bytearray([last_two[1], byte])
+    return bytes(out)
+
+
+def unstuff(body: bytes, before: bytes = b"\x00\x00") -> bytes:
+    """Undo `stuff`: drop the FD that follows every FF FF FD."""
+    out = bytearray()
+    last_two = bytearray(before[-2:])
+    index = 0
+    while index < len(body):
+        byte = body[index]
+        out.append(byte)
+        index += 1
+        if last_two == b"\xff\xff" and byte == 0xFD and index < len(body) and body[index] == 0xFD:
+            index += 1
+        last_two = bytearray([last_two[1], byte])
+    return bytes(out)
+
+
+@dataclass(frozen=True)
+class Packet:
+    """One instruction (or status) packet after CRC check and unstuffing."""
+
+    servo_id: int
+    instruction: int
+    params: bytes
+    wire_bytes: int      # bytes it took on the wire (for the timing model)
+
+
+def build_packet(servo_id: int, instruction: int, params: bytes, stuffed: bool = True) -> bytes:
+    """A complete packet with stuffing (unless `stuffed` is False) and CRC."""
+    body = bytes([instruction]) + bytes(params)
+    length_guess = len(body) + 2
+    before = bytes([length_guess & 0xFF, length_guess >> 8])
+    body = stuff(body, before) if stuffed else body
+    length = len(body) + 2
+    head = HEADER + bytes([servo_id, length & 0xFF, length >> 8])
+    packet = head + body
+    crc = crc16(packet)
+    return packet + bytes([crc & 0xFF, crc >> 8])
+
+
+def build_status(servo_id: int, error: int, params: bytes = b"") -> bytes:
+    """A status packet: INST 0x55, then the error byte, then the parameters."""
+    return build_packet(servo_id, STATUS_INSTRUCTION, bytes([error]) + bytes(params))
+
+
+class PacketParser:
+    """Turns a byte stream into packets, resynchronising after noise or a bad CRC.
+
+    `feed(data)` appends bytes; `packets()` yields every complete packet. A bad CRC drops one
+    byte and searches for the next header, so garbage can never swallow a real packet.
+    """
+
+    def __init__(self) -> None:
+        self.buffer = bytearray()
+        self.crc_errors = 0
+        self.discarded_bytes = 0
+
+    def feed(self, data: bytes) -> None:
+        self.buffer.extend(data)
+
+    def drop_partial(self) -> None:
+        """Give up on an incomplete packet (inter-byte timeout): skip its first byte."""
+        if self.buffer:
+            del self.buffer[0]
+            self.discarded_bytes += 1
+
+    def packets(self) -> list[Packet]:
+        found: list[Packet] = []
+        while True:
+            start = self.buffer.find(HEADER)
+            if start < 0:
+                keep = 3 if len(self.buffer) >= 3 else len(self.buffer)
+                self.discarded_bytes += len(self.buffer) - keep
+                del self.buffer[: len(self.buffer) - keep]
+                return found
+            if start:
+                self.discarded_bytes += start
+                del self.buffer[:start]
+            if len(self.buffer) < 7:
+                return found
+            length = self.buffer[5] | (self.buffer[6] << 8)
+            if length < 3 or length > MAX_PACKET_BYTES:
+                self._skip_one()
+                continue
+            total = 7 + length
+            if len(self.buffer) < total:
+                return found
+            raw = bytes(self.buffer[:total])
+            if crc16(raw[:-2]) != (raw[-2] | (raw[-1] << 8)):
+                self.crc_errors += 1
+                self._skip_one()
+                continue
+            del self.buffer[:total]
+            body = unstuff(raw[7:-2], raw[5:7])
+            found.append(Packet(raw[4], body[0], body[1:], total))
+
+    def _skip_one(self) -> None:
+        del self.buffer[0]
+        self.discarded_bytes += 1

@@ -1,0 +1,295 @@
+"""The MuJoCo NAO-like robot (`sim/nao_like.xml`): load, command, step and render.
+
+`SimWorld` is the one object that holds a MuJoCo model and its data. Everything that simulates
+(the `MujocoBus`, the emulator's `MujocoServoBackend`, `render`, the daemon's `--sim`) goes
+through it, so the mapping robot file <-> MJCF is made and checked in one place:
+
+- every joint of the robot file must exist in the MJCF as a hinge joint with a position
+  actuator of the same name (else a `ConfigError` naming the joint and the fix);
+- the actuators' control ranges are narrowed to the robot file's limits, so the physics can
+  never be commanded past a limit even if a caller skipped the safety layer;
+- all arrays in and out are in the robot file's joint order, rad and rad/s.
+
+Rendering is offscreen (EGL, else OSMesa; `gesture_robot.sim.viewer` picks before MuJoCo is
+imported) at 640x480 by default.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from gesture_robot.sim.viewer import ensure_offscreen_context, select_gl_backend
+
+select_gl_backend()
+import mujoco  # noqa: E402  (MUJOCO_GL must be set first)
+
+from gesture_robot.description import RobotDescription, load_robot  # noqa: E402
+from gesture_robot.errors import ConfigError, GestureRobotError  # noqa: E402
+from gesture_robot.paths import sim_dir  # noqa: E402
+
+log = logging.getLogger(__name__)
+
+#: The shipped MJCF.
+DEFAULT_MODEL_PATH_NAME = "nao_like.xml"
+#: Cameras the MJCF defines, by the names the CLI accepts.
+CAMERAS: tuple[str, ...] = ("front", "three_quarter")
+#: Sites at the NAO frames of each arm, in `site_positions` order (see sim/nao_like.xml).
+ARM_SITES: tuple[str, ...] = (
+    "l_shoulder_site", "l_elbow_site", "l_wrist_site", "l_hand_site",
+    "r_shoulder_site", "r_elbow_site", "r_wrist_site", "r_hand_site",
+)
+
+
+class SimError(GestureRobotError):
+    """The simulation cannot do what was asked (no GL for rendering, a broken model file)."""
+
+
+def default_model_path() -> Path:
+    return sim_dir() / DEFAULT_MODEL_PATH_NAME
+
+
+def load_mjcf(path: str | Path | None = None) -> mujoco.MjModel:
+    """Compile an MJCF file; a `ConfigError` naming the file when MuJoCo rejects it."""
+    model_path = Path(path) if path is not None else default_model_path()
+    if not model_path.exists():
+        raise ConfigError(model_path, None, "MJCF model file not found",
+                          f"give an existing .xml or use the shipped {default_model_path()}")
+    try:
+        return mujoco.MjModel.from_xml_path(str(model_path))
+    except ValueError as exc:
+        raise ConfigError(model_path, None, f"MuJoCo cannot compile it ({exc})", "fix the MJCF") from exc
+
+
+class SimWorld:
+    """A MuJoCo model and its state, addressed in the robot file's joint order.
+
+    `robot` defaults to `robots/nao_sim.toml`. Time advances only through `step` (the caller's
+    clock decides: the control loop, the emulator or the renderer), so runs are reproducible.
+    A lock makes stepping and reading safe from two threads (control loop and viewer/monitor).
+    """
+
+    def __init__(self, robot: RobotDescription | None = None, model_path: str | Path | None = None):
+        self.robot = robot if robot is not None else load_robot("nao_sim")
+        self.model_path = Path(model_path) if model_path is not None else default_model_path()
+        self.model = load_mjcf(self.model_path)
+        self.data = mujoco.MjData(self.model)
+        self.lock = threading.RLock()
+        self._qpos_index, self._dof_index, self._actuator_index = self._map_joints()
+        self._narrow_control_ranges()
+        self._gain_kp = self.model.actuator_gainprm[self._actuator_index, 0].copy()
+        self._torque_on = True
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self.reset()
+
+    # ------------------------------------------------------------------ mapping
+    def _map_joints(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        qpos, dof, act = [], [], []
+        for joint in self.robot.joints:
+            key = f"joints.{joint.name}"
+            joint_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, joint.name)
+            if joint_id < 0:
+                raise ConfigError(self.robot.path, key, f"joint not found in the MuJoCo model {self.model_path}",
+                                  "use a robot file made for the simulated NAO-like robot (robots/nao_sim.toml) "
+                                  "or add the joint to the MJCF")
+            if self.model.jnt_type[joint_id] != mujoco.mjtJoint.mjJNT_HINGE:
+                raise ConfigError(self.model_path, key, "is not a hinge joint", "make it type='hinge'")
+            actuator_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, joint.name)
+            if actuator_id < 0 or self.model.actuator_trnid[actuator_id, 0] != joint_id:
+                raise ConfigError(self.model_path, key, "has no position actuator of the same name on it",
+                                  f"add <position name='{joint.name}' joint='{joint.name}'/> to <actuator>")
+            qpos.append(self.model.jnt_qposadr[joint_id])
+            dof.append(self.model.jnt_dofadr[joint_id])
+            act.append(actuator_id)
+        return np.array(qpos), np.array(dof), np.array(act)
+
+    def _narrow_control_ranges(self) -> None:
+        """ctrlrange := intersection of the MJCF joint range and the robot file's limits."""
+        ranges = self.model.jnt_range[[self.model.actuator_trnid[a, 0] for a in self._actuator_index]]
+        low = np.maximum(ranges[:, 0], self.robot.pos_min)
+        high = np.minimum(ranges[:, 1], self.robot.pos_max)
+        bad = np.flatnonzero(low >= high)
+        if bad.size:
+            name = self.robot.joints[bad[0]].name
+            raise ConfigError(self.robot.path, f"joints.{name}", f"limits do not overlap the MJCF range "
+                              f"{ranges[bad[0]].tolist()}", "move the limits inside the simulated joint's range")
+        self.model.actuator_ctrlrange[self._actuator_index] = np.stack([low, high], axis=1)
+        self.model.actuator_ctrllimited[self._actuator_index] = 1
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self.robot.joint_names
+
+    @property
+    def control_low(self) -> np.ndarray:
+        return self.model.actuator_ctrlrange[self._actuator_index, 0].copy()
+
+    @property
+    def control_high(self) -> np.ndarray:
+        return self.model.actuator_ctrlrange[self._actuator_index, 1].copy()
+
+    @property
+    def timestep_s(self) -> float:
+        return float(self.model.opt.timestep)
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    # ------------------------------------------------------------------ state
+    def reset(self, joint_angles_rad: np.ndarray | None = None) -> None:
+        """Put the robot at rest (or at the given angles), at rest velocity, time 0."""
+        angles = self.robot.rest_pose if joint_angles_rad is None else self._checked(joint_angles_rad)
+        angles = np.clip(angles, self.control_low, self.control_high)
+        with self.lock:
+            mujoco.mj_resetData(self.model, self.data)
+            self._peak_speed = np.zeros(len(self.robot.joints))
+            self.data.qpos[self._qpos_index] = angles
+            self.data.ctrl[self._actuator_index] = angles
+            mujoco.mj_forward(self.model, self.data)
+
+    def _checked(self, joint_angles_rad: np.ndarray) -> np.ndarray:
+        values = np.asarray(joint_angles_rad, dtype=np.float64)
+        if values.shape != (len(self.robot.joints),):
+            raise ValueError(f"expected {len(self.robot.joints)} joint angles in robot order "
+                             f"({', '.join(self.joint_names)}), got shape {values.shape}")
+        return values
+
+    def set_targets(self, joint_angles_rad: np.ndarray) -> np.ndarray:
+        """Set the position actuators' goals (rad, robot order); returns the goals after clamping.
+
+        Non-finite goals are refused (ValueError): the safety layer must never let them through,
+        and the physics would diverge on them.
+        """
+        goals = self._checked(joint_angles_rad)
+        if not np.all(np.isfinite(goals)):
+            raise ValueError(f"non-finite joint goals for {[n for n, g in zip(self.joint_names, goals) if not math.isfinite(g)]}")
+        goals = np.clip(goals, self.control_low, self.control_high)
+        with self.lock:
+            self.data.ctrl[self._actuator_index] = goals
+        return goals
+
+    def targets(self) -> np.ndarray:
+        with self.lock:
+            return self.data.ctrl[self._actuator_index].copy()
+
+    def step(self, seconds: float) -> int:
+        """Advance the physics by `seconds` (rounded to whole timesteps, at least one); returns steps.
+
+        The largest |joint velocity| seen at any physics step is kept (`peak_joint_speeds`), so a
+        check of speed limits misses nothing between control cycles.
+        """
+        steps = max(1, int(round(seconds / self.timestep_s)))
+        dofs = self._dof_index
+        with self.lock:
+            for _ in range(steps):
+                mujoco.mj_step(self.model, self.data)
+                np.maximum(self._peak_speed, np.abs(self.data.qvel[dofs]), out=self._peak_speed)
+        return steps
+
+    def peak_joint_speeds(self) -> np.ndarray:
+        """(n,) rad/s: the largest |velocity| of each joint at any physics step since `reset`."""
+        with self.lock:
+            return self._peak_speed.copy()
+
+    def joint_positions(self) -> np.ndarray:
+        """(n,) rad, robot order."""
+        with self.lock:
+            return self.data.qpos[self._qpos_index].copy()
+
+    def joint_velocities(self) -> np.ndarray:
+        """(n,) rad/s, robot order."""
+        with self.lock:
+            return self.data.qvel[self._dof_index].copy()
+
+    def actuator_forces(self) -> np.ndarray:
+        """(n,) N m each position actuator applies now, robot order."""
+        with self.lock:
+            return self.data.actuator_force[self._actuator_index].copy()
+
+    def force_limits(self) -> np.ndarray:
+        """(n,) N m, the actuators' force range (symmetric) in robot order."""
+        return np.abs(self.model.actuator_forcerange[self._actuator_index]).max(axis=1)
+
+    def set_torque(self, enabled: bool) -> None:
+        """Torque off makes the actuators produce no force (the arm goes limp under gravity)."""
+        with self.lock:
+            kp = self._gain_kp if enabled else np.zeros_like(self._gain_kp)
+            self.model.actuator_gainprm[self._actuator_index, 0] = kp
+            self.model.actuator_biasprm[self._actuator_index, 1] = -kp
+            if enabled:
+                # Like a real servo when torque comes on: hold where it is, do not jump.
+                self.data.ctrl[self._actuator_index] = np.clip(self.data.qpos[self._qpos_index],
+                                                               self.control_low, self.control_high)
+            self._torque_on = enabled
+
+    @property
+    def torque_enabled(self) -> bool:
+        return self._torque_on
+
+    def site_positions(self, site_names: tuple[str, ...] = ARM_SITES) -> np.ndarray:
+        """(len(site_names), 3) world positions (m) of named sites, after the last step."""
+        with self.lock:
+            return np.stack([self.data.site(name).xpos.copy() for name in site_names])
+
+    def site_positions_in_torso(self, site_names: tuple[str, ...] = ARM_SITES) -> np.ndarray:
+        """(len(site_names), 3) site positions (m) in NAO's torso frame (X fwd, Y left, Z up)."""
+        with self.lock:
+            torso = self.data.body("torso")
+            world = np.stack([self.data.site(name).xpos for name in site_names])
+            return (world - torso.xpos) @ torso.xmat.reshape(3, 3)
+
+    # ------------------------------------------------------------------ rendering
+    def renderer(self, width: int = 640, height: int = 480) -> mujoco.Renderer:
+        """An offscreen renderer of this size (made once, reused)."""
+        key = (width, height)
+        if key not in self._renderers:
+            ensure_offscreen_context()
+            try:
+                self._renderers[key] = mujoco.Renderer(self.model, height=height, width=width)
+            except Exception as exc:  # GL backends raise assorted types (ImportError, RuntimeError, GLError)
+                raise SimError(f"cannot render offscreen with MUJOCO_GL={select_gl_backend()!r} ({exc}); "
+                               "set MUJOCO_GL=egl or MUJOCO_GL=osmesa before starting, and install "
+                               "libegl1 / libosmesa6") from exc
+        return self._renderers[key]
+
+    def camera_id(self, camera: str) -> int:
+        camera_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if camera_id < 0:
+            raise ConfigError(self.model_path, f"camera {camera}", "no such camera",
+                              f"use one of: {', '.join(CAMERAS)}")
+        return camera_id
+
+    def render(self, camera: str | mujoco.MjvCamera = "front", width: int = 640, height: int = 480,
+               decorate: Callable[[mujoco.MjvScene], None] | None = None) -> np.ndarray:
+        """(height, width, 3) uint8 RGB frame of the current state from a named or free camera.
+
+        `decorate(scene)` may add extra geoms (e.g. a skeleton beside the robot) before drawing.
+        """
+        renderer = self.renderer(width, height)
+        cam = self.camera_id(camera) if isinstance(camera, str) else camera
+        with self.lock:
+            renderer.update_scene(self.data, camera=cam)
+        if decorate is not None:
+            decorate(renderer.scene)
+        return renderer.render()
+
+    def close(self) -> None:
+        """Free the GL contexts (safe to call twice)."""
+        for renderer in self._renderers.values():
+            try:
+                renderer.close()
+            except Exception as exc:  # OSMesa's free() raises on some MuJoCo builds; nothing to recover
+                log.debug("renderer close: %s", exc)
+        self._renderers.clear()
+
+    def __enter__(self) -> "SimWorld":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
