@@ -19,7 +19,10 @@ log = logging.getLogger("gesture_robot")
 
 #: Subcommand modules, in the order `--help` lists them.
 SUBCOMMAND_MODULES: list[str] = [
+    "run",
     "bench",
+    "import_iva19",
+    "generate",
 ]
 
 EPILOG = """\
@@ -53,17 +56,29 @@ def setup_logging(verbose: int, quiet: bool) -> None:
                         datefmt="%H:%M:%S", stream=sys.stderr)
 
 
+_GLOBAL_FLAGS = ("-v", "--verbose", "-q", "--quiet", "--version", "-h", "--help")
+
+
+def _is_verbosity(arg: str) -> bool:
+    return len(arg) > 1 and arg[0] == "-" and set(arg[1:]) == {"v"}
+
+
+def _subcommand_names(parser: argparse.ArgumentParser) -> set[str]:
+    return {name for action in parser._subparsers._group_actions for name in action.choices}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args, rest = parser.parse_known_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # No subcommand: the daemon. Global options (-v, -q, ...) may come first; `run` goes after them.
+    first = next((i for i, a in enumerate(argv) if a not in _GLOBAL_FLAGS and not _is_verbosity(a)), len(argv))
+    if "run" in SUBCOMMAND_MODULES and (first == len(argv) or argv[first] not in _subcommand_names(parser)) \
+            and not any(a in ("-h", "--help", "--version") for a in argv[:first]):
+        argv.insert(first, "run")
+    args = parser.parse_args(argv)
     if args.command is None:
-        # No subcommand: the daemon. Its options are parsed by the `run` subcommand.
-        if "run" not in SUBCOMMAND_MODULES:
-            parser.print_help()
-            return 0
-        args = parser.parse_args(["run", *(argv if argv is not None else sys.argv[1:])])
-    elif rest:
-        parser.error(f"unrecognised arguments: {' '.join(rest)}")
+        parser.print_help()
+        return 0
     setup_logging(args.verbose, args.quiet)
     try:
         return int(args.func(args) or 0)

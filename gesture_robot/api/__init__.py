@@ -1,0 +1,1 @@
+"""Local control API for dialogue systems: HTTP + JSON on loopback (see `server`)."""

@@ -1,0 +1,150 @@
+"""Retarget + safety + bus stage: one cycle per control period, on absolute deadlines.
+
+Each cycle: take the poses the model stage finished (retarget each to robot angles and hand them
+to the `GestureController`), decide whether the robot should gesture or rest (speech activity,
+watchdog stalls, a lost microphone, the API, shutdown), step the controller (whose
+`MotionLimiter` is the only source of commands), write the goals in one sync write, account
+latency/jitter, record. The cycle reuses its arrays; the only allocations are the controller's.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+from typing import Callable
+
+import numpy as np
+
+from gesture_robot.description import RobotDescription
+from gesture_robot.robot.bus import ServoBus
+from gesture_robot.runtime.clocks import Clock
+from gesture_robot.runtime.latency import RuntimeStats
+from gesture_robot.runtime.pipeline import PoseFrame
+from gesture_robot.runtime.recorder import CommandRecorder
+from gesture_robot.runtime.scheduler import DeadlineScheduler
+from gesture_robot.runtime.watchdog import Watchdog
+
+log = logging.getLogger(__name__)
+
+#: A shutdown blend ends when every joint is this close to rest (rad) ...
+REST_TOLERANCE_RAD = 0.01
+#: ... or after this long, whichever is first (the limiter keeps every limit either way).
+SHUTDOWN_BLEND_MAX_S = 4.0
+
+
+class ControlLoop:
+    """One control cycle per `run_cycle(now_s)`; `run(stop)` loops on a `DeadlineScheduler`.
+
+    `rest_reasons()` (optional) returns why the robot must rest right now besides silence (e.g.
+    "microphone lost"); `present_every` reads present positions every N cycles (1 for the
+    simulated bus, more for a serial bus where a read costs wire time).
+    """
+
+    def __init__(self, robot: RobotDescription, bus: ServoBus, controller, retargeter,
+                 poses: "queue.Queue[PoseFrame]", clock: Clock, period_s: float, watchdog: Watchdog,
+                 stats: RuntimeStats, recorder: CommandRecorder | None = None,
+                 rest_reasons: Callable[[], list[str]] | None = None, present_every: int = 1,
+                 bus_stall_s: float = 0.5):
+        self.robot = robot
+        self.bus = bus
+        self.controller = controller
+        self.retargeter = retargeter
+        self.poses = poses
+        self.clock = clock
+        self.period_s = period_s
+        self.watchdog = watchdog
+        self.stats = stats
+        self.recorder = recorder
+        self.rest_reasons = rest_reasons or (lambda: [])
+        self.present_every = max(1, present_every)
+        self.gestures_enabled = True
+        #: Optional `feeder(now_s) -> bool` run first each cycle (speak mode); True: it owns the targets.
+        self.feeder: Callable[[float], bool] | None = None
+        self.force_rest = False                 # set at shutdown
+        self.t0_s: float | None = None
+        self.newest_audio_s = float("nan")      # of the newest pose handed to the controller
+        self.speaking = False
+        self.last_commanded = robot.rest_pose.copy()
+        self._present = np.full(len(robot.joints), np.nan)
+        self._cycle = 0
+        self._resting_reason = ""
+        self.watchdog.limits_s.setdefault("bus", bus_stall_s)
+
+    # -- per-cycle parts --
+    def offer_target(self, angles_rad: np.ndarray, speaking: bool, newest_audio_s: float) -> None:
+        """A 20 fps target (robot order, rad) for the controller, with its speech activity."""
+        self.controller.push_target(angles_rad)
+        self.speaking = speaking
+        self.newest_audio_s = newest_audio_s
+
+    def _take_poses(self, now_s: float) -> None:
+        # While speak mode owns the targets, live poses are drained unused (the microphone may
+        # well be hearing the robot's own voice).
+        owned_by_feeder = self.feeder(now_s) if self.feeder is not None else False
+        while True:
+            try:
+                pose = self.poses.get_nowait()
+            except queue.Empty:
+                return
+            if not owned_by_feeder:
+                self.offer_target(self.retargeter.frame(pose.positions), pose.speaking, pose.newest_audio_s)
+
+    def _resting_reason_now(self) -> str:
+        if self.force_rest:
+            return "shutting down"
+        if not self.gestures_enabled:
+            return "gestures stopped (API)"
+        reasons = [f"{stage} stalled" for stage in self.watchdog.stalled()] + self.rest_reasons()
+        if reasons:
+            return ", ".join(reasons)
+        return "" if self.speaking else "silence"
+
+    def run_cycle(self, now_s: float) -> np.ndarray:
+        """One cycle at time `now_s` (seconds, the clock's base); returns the command written."""
+        if self.t0_s is None:
+            self.t0_s = now_s
+        self._take_poses(now_s)
+        reason = self._resting_reason_now()
+        if reason != self._resting_reason and reason not in ("", "silence"):
+            log.warning("resting: %s", reason)
+        elif self._resting_reason not in ("", "silence") and reason in ("", "silence"):
+            log.warning("gesturing again (%s cleared)", self._resting_reason)
+        self._resting_reason = reason
+        self.controller.set_speaking(reason == "")
+        commanded = self.controller.step(now_s)
+        ok = self.bus.write_goals(commanded)
+        written_s = self.clock.now()
+        if ok:
+            self.watchdog.beat("bus")
+        latency = written_s - self.newest_audio_s if ok and reason == "" else None
+        self.stats.record_write(ok, latency if latency is not None and np.isfinite(latency) else None)
+        present = None
+        if self._cycle % self.present_every == 0:
+            present = self.bus.read_positions()
+        if self.recorder is not None:
+            self.recorder.append(now_s - self.t0_s, commanded, present, reason == "")
+        self.last_commanded = commanded
+        self.stats.speaking = self.speaking
+        self.stats.resting_reason = reason if reason != "silence" else ""
+        self._cycle += 1
+        return commanded
+
+    def at_rest(self) -> bool:
+        return bool(np.all(np.abs(self.last_commanded - self.robot.rest_pose) <= REST_TOLERANCE_RAD)
+                    and self.controller.settled())
+
+    def run(self, stop: threading.Event, scheduler: DeadlineScheduler) -> None:
+        """Loop until `stop` is set, then blend to rest (bounded time) and return."""
+        self.watchdog.arm("bus")
+        while True:
+            tick = scheduler.wait_next()
+            self.stats.record_cycle(tick.lateness_s, tick.skipped)
+            if stop.is_set() and not self.force_rest:
+                self.force_rest = True
+                shutdown_started = tick.started_s
+            self.run_cycle(tick.started_s)
+            if self.force_rest and (self.at_rest() or tick.started_s - shutdown_started > SHUTDOWN_BLEND_MAX_S):
+                log.info("at rest (%.2f s after the stop request)", tick.started_s - shutdown_started)
+                break
+        self.watchdog.disarm("bus")
