@@ -1,0 +1,202 @@
+"""`DynamixelBus`: X-series servos on protocol 2.0 through dynamixel-sdk.
+
+Goals go out in one GroupSyncWrite of Goal Position(116). Positions come back by Fast Sync Read
+(one status packet for all servos, instruction 0x8A) when every servo supports it and all of them
+answer, otherwise by a Sync Read whose status packets are collected one by one, so one silent
+servo costs its own entry and not the others'. Packet timeouts are ours (`serial_port`), not
+the SDK's 34 ms. At open the bus checks each servo's model, puts it in position mode and writes
+the robot file's joint limits into Min/Max Position Limit, so the servo itself refuses any goal
+past a joint limit.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import dynamixel_sdk as sdk
+
+from gesture_robot.description import RobotDescription
+from gesture_robot.errors import BusError
+from gesture_robot.robot import control_tables as ct
+from gesture_robot.robot.bus import ServoHealth
+from gesture_robot.robot.serial_port import DynamixelPort
+from gesture_robot.robot.transaction import Reply, SdkServoBus
+
+log = logging.getLogger(__name__)
+
+_TABLE = ct.DYNAMIXEL_X_TABLE
+_STATUS_MIN_BYTES = 11            # header(4) id len(2) inst err crc(2)
+
+
+class DynamixelBus(SdkServoBus):
+    """Protocol 2.0 X-series bus (XL330, XC330, XL430, XM430). See `SdkServoBus` for the options."""
+
+    protocol = "dynamixel"
+
+    def __init__(self, robot: RobotDescription, port: str, *, fast_sync_read: bool = True, **options: object):
+        if robot.bus.protocol == "dynamixel" and robot.bus.protocol_version != 2.0:
+            raise BusError(f"{robot.path}: bus.protocol_version {robot.bus.protocol_version}: DynamixelBus speaks "
+                           "protocol 2.0 only (AX/MX servos on protocol 1.0 are not supported yet); "
+                           "switch the servos to protocol 2.0 in Dynamixel Wizard and set protocol_version = 2.0")
+        super().__init__(robot, port, **options)  # type: ignore[arg-type]
+        unknown = [j.servo.model for j in robot.joints if j.servo.model not in ct.DYNAMIXEL_MODEL_INFO]
+        if unknown:
+            raise BusError(f"{robot.path}: DynamixelBus has no control table for {', '.join(sorted(set(unknown)))}; "
+                           f"use one of {', '.join(ct.DYNAMIXEL_MODEL_INFO)}")
+        self.info = {j.servo.id: ct.DYNAMIXEL_MODEL_INFO[j.servo.model] for j in robot.joints}
+        self.use_fast_sync_read = fast_sync_read and all(i.fast_sync_read for i in self.info.values())
+        self._handler = sdk.Protocol2PacketHandler()
+        self._goal_writer: sdk.GroupSyncWrite | None = None
+
+    # ---------------------------------------------------------------------------- wire --
+    def _make_port(self) -> DynamixelPort:
+        port = DynamixelPort(self.port_name)
+        goal = _TABLE["goal_position"]
+        self._goal_writer = sdk.GroupSyncWrite(port, self._handler, goal.address, goal.size)
+        return port
+
+    def _wire_ping(self, servo_id: int) -> int | None:
+        model, result, _ = self._handler.ping(self._port, servo_id)
+        return model if result == sdk.COMM_SUCCESS else None
+
+    def _wire_read(self, servo_id: int, address: int, length: int) -> Reply | None:
+        data, result, error = self._handler.readTxRx(self._port, servo_id, address, length)
+        if result != sdk.COMM_SUCCESS or len(data) != length:
+            return None
+        return Reply(bytes(data), error)
+
+    def _wire_write(self, servo_id: int, address: int, size: int, value: int) -> int | None:
+        data = list((value & ((1 << (8 * size)) - 1)).to_bytes(size, "little"))
+        result, error = self._handler.writeTxRx(self._port, servo_id, address, size, data)
+        return error if result == sdk.COMM_SUCCESS else None
+
+    def _wire_sync_write_goals(self, goal_ticks: dict[int, int]) -> bool:
+        writer = self._goal_writer
+        writer.clearParam()
+        for servo_id, ticks in goal_ticks.items():
+            writer.addParam(servo_id, list(int(ticks).to_bytes(4, "little", signed=True)))
+        return writer.txPacket() == sdk.COMM_SUCCESS
+
+    def _wire_sync_read(self, address: int, length: int, ids: list[int]) -> dict[int, Reply]:
+        if self.use_fast_sync_read and len(ids) > 1 and not self._silent:
+            replies = self._fast_sync_read(address, length, ids)
+            if len(replies) == len(ids):
+                return replies
+            self.stats.retries += 1         # one block bad: ask again the slow way to see who
+        return self._sync_read(address, length, ids)
+
+    def _sync_read(self, address: int, length: int, ids: list[int]) -> dict[int, Reply]:
+        """Sync Read, then collect status packets until all ids answered or the timeout passes."""
+        port, handler = self._port, self._handler
+        if handler.syncReadTx(port, address, length, ids, len(ids), False) != sdk.COMM_SUCCESS:
+            return {}
+        port.setPacketTimeout((_STATUS_MIN_BYTES + length) * len(ids))
+        replies: dict[int, Reply] = {}
+        wanted = set(ids)
+        while len(replies) < len(wanted):
+            packet, result = handler.rxPacket(port, False)
+            if result == sdk.COMM_SUCCESS:
+                servo_id = packet[4]
+                data = bytes(packet[9: 9 + length])
+                if servo_id in wanted and len(data) == length:
+                    replies[servo_id] = Reply(data, packet[8])
+                continue
+            if result == sdk.COMM_RX_TIMEOUT or port.isPacketTimeout():
+                break
+        return replies
+
+    def _fast_sync_read(self, address: int, length: int, ids: list[int]) -> dict[int, Reply]:
+        """Fast Sync Read: one packet, blocks ERR ID DATA CRC per servo (only the last CRC is checked)."""
+        port, handler = self._port, self._handler
+        if handler.syncReadTx(port, address, length, ids, len(ids), True) != sdk.COMM_SUCCESS:
+            return {}
+        block = length + 4
+        raw, result, _ = handler.fastSyncReadRx(port, sdk.BROADCAST_ID, block * len(ids))
+        if result != sdk.COMM_SUCCESS or len(raw) != block * len(ids):
+            return {}
+        replies: dict[int, Reply] = {}
+        for index, expected in enumerate(ids):
+            start = index * block
+            if raw[start + 1] != expected:
+                return {}
+            replies[expected] = Reply(bytes(raw[start + 2: start + 2 + length]), raw[start])
+        return replies
+
+    def _wire_reboot(self, servo_id: int) -> bool:
+        result, _ = self._handler.reboot(self._port, servo_id)
+        return result == sdk.COMM_SUCCESS
+
+    # ---------------------------------------------------------------------- table facts --
+    def _decode_position(self, data: bytes) -> int:
+        return int.from_bytes(data, "little", signed=True)
+
+    def _alert(self, error: int) -> bool:
+        return bool(error & ct.DYNAMIXEL_ALERT_BIT)
+
+    def _hardware_error_of(self, servo_id: int, status_error: int) -> int | None:
+        reg = _TABLE["hardware_error_status"]
+        reply = self._wire_read(servo_id, reg.address, reg.size)
+        return reply.data[0] if reply is not None else None
+
+    def _error_words(self, bits: int) -> tuple[str, ...]:
+        return ct.bits_in_words(bits, ct.DYNAMIXEL_HARDWARE_ERRORS)
+
+    def _torque_register(self) -> tuple[int, int]:
+        reg = _TABLE["torque_enable"]
+        return reg.address, reg.size
+
+    def _position_register(self) -> tuple[int, int]:
+        reg = _TABLE["present_position"]
+        return reg.address, reg.size
+
+    def _configure(self) -> None:
+        """Torque off, position mode, joint limits as position limits, no profile (the safety layer shapes motion)."""
+        low, high = self.tick_map.joint_limits_ticks()
+        settings = [("torque_enable", None), ("operating_mode", None), ("min_position_limit", low),
+                    ("max_position_limit", high), ("profile_velocity", None), ("profile_acceleration", None)]
+        fixed = {"torque_enable": 0, "operating_mode": ct.DYNAMIXEL_POSITION_MODE,
+                 "profile_velocity": 0, "profile_acceleration": 0}
+        for index, servo_id in enumerate(self.servo_ids):
+            if servo_id in self._silent:
+                continue
+            for name, per_joint in settings:
+                value = int(per_joint[index]) if per_joint is not None else fixed[name]
+                self._ensure(servo_id, name, value)
+
+    def _ensure(self, servo_id: int, name: str, value: int) -> None:
+        """Write a register only when it differs (EEPROM has a limited number of writes)."""
+        reg = _TABLE[name]
+        with self._lock:
+            current = self._transaction(lambda: self._wire_read(servo_id, reg.address, reg.size))
+            if current is not None and int.from_bytes(current.data, "little", signed=True) == value:
+                return
+            error = self._transaction(lambda: self._wire_write(servo_id, reg.address, reg.size, value))
+        if error is None or error & 0x7F:
+            log.warning("could not set %s of id %d to %d (%s)", name, servo_id, value,
+                        "no reply" if error is None else ct.DYNAMIXEL_STATUS_ERRORS.get(error & 0x7F, error))
+
+    def _read_health_of(self, servo_id: int) -> ServoHealth:
+        name = self._joint_of[servo_id]
+        current, voltage, temperature = _TABLE["present_current"], _TABLE["present_input_voltage"], \
+            _TABLE["present_temperature"]
+        span = temperature.address + temperature.size - current.address
+        reply = self._wire_read(servo_id, current.address, span)
+        hardware = self._hardware_error_of(servo_id, 0)
+        if reply is None:
+            return ServoHealth(name, responding=False)
+        data = reply.data
+        info = self.info[servo_id]
+
+        def field(reg: ct.Register) -> int:
+            offset = reg.address - current.address
+            return int.from_bytes(data[offset: offset + reg.size], "little", signed=reg is current)
+
+        bits = hardware or 0
+        return ServoHealth(
+            joint_name=name,
+            temperature_c=float(field(temperature)),
+            voltage_v=field(voltage) / 10.0,
+            load_fraction=max(-1.0, min(1.0, field(current) * info.current_unit_ma / info.rated_current_ma)),
+            hardware_error=bits,
+            errors=self._error_words(bits),
+        )

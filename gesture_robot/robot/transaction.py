@@ -1,0 +1,531 @@
+"""What every SDK-driven servo bus shares: one lock per transaction, bounded retries, servos that
+stop answering, Alert handling, reconnecting after a pulled cable, torque off on close.
+
+`SdkServoBus` implements the `ServoBus` contract once; `DynamixelBus` and `FeetechBus` only
+supply their wire calls (ping, read, write, sync write, sync read, reboot) through the
+`_wire_*` methods. Everything here is in ticks and servo ids; radians are converted at the edge
+by `TickMap`.
+
+Threads: the control thread calls `write_goals` / `read_positions`, a monitor thread may call
+`read_health`; one lock covers every transaction (the SDKs are not thread-safe), and
+`write_goals` waits for it at most `write_budget_s` (half a control cycle), then gives up with
+False rather than stall the loop. A cable pull (`SerialException` / `OSError`) makes the bus
+hold (no writes, NaN reads) while a background thread reconnects with exponential backoff.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import threading
+import time
+from abc import abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+import serial
+
+from gesture_robot.description import SERVO_MODELS, RobotDescription
+from gesture_robot.errors import BusError, SafetyError
+from gesture_robot.robot.bus import ServoBus, ServoHealth, ServoInfo
+from gesture_robot.robot.latency import warn_if_slow
+from gesture_robot.robot.serial_port import DEFAULT_MARGIN_MS, TimedPortMixin
+from gesture_robot.robot.ticks import TickMap
+
+log = logging.getLogger(__name__)
+
+#: Exceptions an SDK raises when the port itself is gone (cable pulled, adapter reset).
+PORT_LOST = (serial.SerialException, OSError)
+#: Exceptions an SDK raises on garbage it did not expect (short or malformed packets).
+GARBLED = (IndexError, ValueError, TypeError, KeyError)
+
+#: After this many failed reads in a row a servo is reported as not responding and left out of
+#: the sync reads (each miss would cost a timeout per cycle) until it answers a ping again.
+MISSES_BEFORE_NOT_RESPONDING = 3
+REPROBE_EVERY_S = 1.0
+ALERT_CHECK_EVERY_S = 1.0
+RECONNECT_BACKOFF_S = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
+CLOSE_RETRIES = 3
+
+
+@dataclass
+class Reply:
+    """One servo's answer to a read: the bytes and the status packet's error field."""
+
+    data: bytes
+    error: int
+
+
+class SdkServoBus(ServoBus):
+    """The robust part of a vendor-SDK bus. Subclasses define the `_wire_*` calls and table facts."""
+
+    protocol = ""                                 # "dynamixel" / "feetech"
+
+    def __init__(self, robot: RobotDescription, port: str, *, baud: int | None = None,
+                 control_period_s: float = 0.01, read_retries: int = 1, reboot_on_error: bool = False,
+                 timeout_margin_ms: float = DEFAULT_MARGIN_MS, reconnect: bool = True):
+        super().__init__(robot)
+        if robot.bus.protocol != self.protocol:
+            raise BusError(f"{robot.path}: bus.protocol is '{robot.bus.protocol}', not {self.protocol}; "
+                           f"use a {self.protocol} robot file (e.g. robots/nao_{self.protocol}.toml)")
+        self.port_name = port
+        self.baud = baud or robot.bus.baud
+        self.tick_map = TickMap.from_robot(robot)
+        self.servo_ids = self.tick_map.servo_ids
+        self.control_period_s = control_period_s
+        self.write_budget_s = control_period_s / 2
+        self.read_retries = read_retries
+        self.reboot_on_error = reboot_on_error
+        self.timeout_margin_ms = timeout_margin_ms
+        self.reconnect = reconnect
+        self.hardware_errors: dict[int, int] = {}
+        self._lock = threading.Lock()
+        self._latency_ms = 1.0
+        self._port: TimedPortMixin | None = None
+        self._connected = False
+        self._closed = True
+        self._torque_wanted = False
+        self._last_goal_ticks: np.ndarray | None = None
+        self._misses = {sid: 0 for sid in self.servo_ids}
+        self._silent: set[int] = set()
+        self._last_probe = 0.0
+        self._last_alert_check: dict[int, float] = {}
+        self._pending_reboots: set[int] = set()
+        self._reconnect_thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._joint_of = {sid: name for sid, name in zip(self.servo_ids, robot.joint_names)}
+
+    # ------------------------------------------------------------------ vendor wire calls --
+    @abstractmethod
+    def _make_port(self) -> TimedPortMixin:
+        """A PortHandler (ours) for `self.port_name`; also sets up the packet handler."""
+
+    @abstractmethod
+    def _wire_ping(self, servo_id: int) -> int | None:
+        """Model number, or None when the servo did not answer."""
+
+    @abstractmethod
+    def _wire_read(self, servo_id: int, address: int, length: int) -> Reply | None:
+        """Read `length` bytes at `address`; None when there was no valid reply."""
+
+    @abstractmethod
+    def _wire_write(self, servo_id: int, address: int, size: int, value: int) -> int | None:
+        """Write one register; the status error field, or None when there was no valid reply."""
+
+    @abstractmethod
+    def _wire_sync_write_goals(self, goal_ticks: dict[int, int]) -> bool:
+        """One sync write of Goal Position for the given ids (no reply on the wire)."""
+
+    @abstractmethod
+    def _wire_sync_read(self, address: int, length: int, ids: list[int]) -> dict[int, Reply]:
+        """Replies of the servos that answered with a valid packet; missing ids are absent."""
+
+    @abstractmethod
+    def _wire_reboot(self, servo_id: int) -> bool:
+        """Reboot one servo (clears its hardware error); False when it did not acknowledge."""
+
+    @abstractmethod
+    def _decode_position(self, data: bytes) -> int:
+        """Present Position bytes -> ticks."""
+
+    @abstractmethod
+    def _alert(self, error: int) -> bool:
+        """True when a status error field says the servo has a hardware problem."""
+
+    @abstractmethod
+    def _hardware_error_of(self, servo_id: int, status_error: int) -> int | None:
+        """The hardware error bits (reading them from the servo if the protocol keeps them there)."""
+
+    @abstractmethod
+    def _error_words(self, bits: int) -> tuple[str, ...]:
+        """Hardware error bits in words (\"overload\", \"overheating\", ...)."""
+
+    @abstractmethod
+    def _configure(self) -> None:
+        """Put the servos into position mode with the robot file's limits (torque off)."""
+
+    @abstractmethod
+    def _torque_register(self) -> tuple[int, int]:
+        """(address, size) of Torque Enable."""
+
+    @abstractmethod
+    def _position_register(self) -> tuple[int, int]:
+        """(address, size) of Present Position."""
+
+    @abstractmethod
+    def _read_health_of(self, servo_id: int) -> ServoHealth:
+        """Temperature, voltage, load and errors of one servo (one or two reads)."""
+
+    # ------------------------------------------------------------------------- open/close --
+    def open(self) -> None:
+        if not self._closed:
+            return
+        if not os.path.exists(self.port_name):
+            raise BusError(f"{self.port_name}: no such serial port; plug in the adapter, check `ls /dev/tty*` "
+                           "or pass --port with the right device")
+        latency_ms = warn_if_slow(self.port_name) or 1
+        self._latency_ms = float(latency_ms)
+        with self._lock:
+            self._open_port_locked()
+            models = {sid: self._ping_locked(sid) for sid in self.servo_ids}
+        found = {sid: m for sid, m in models.items() if m is not None}
+        if not found:
+            self._close_port_locked()
+            raise BusError(f"{self.port_name}: no servo answered at {self.baud} baud (ids {list(self.servo_ids)}); "
+                           "check servo power, the baud rate (--baud), the protocol (--protocol) and the ids")
+        self._check_models(found)
+        self._silent = set(self.servo_ids) - set(found)
+        for sid in self._silent:
+            self._report_silent(sid)
+        self._closed = False
+        self._connected = True
+        self._stop.clear()
+        self._configure()
+        log.info("%s bus on %s: %d of %d servos answer", self.protocol, self.port_name, len(found),
+                 len(self.servo_ids))
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._stop.set()
+        if self._reconnect_thread is not None:
+            self._reconnect_thread.join(timeout=3.0)
+            self._reconnect_thread = None
+        if self._connected:
+            self._torque_off_with_retries()
+        with self._lock:
+            self._close_port_locked()
+        self._connected = False
+        self._closed = True
+
+    def _open_port_locked(self) -> None:
+        try:
+            port = self._make_port()
+            port.configure_timing(self._latency_ms, self.timeout_margin_ms)
+            port.baudrate = self.baud
+            if not port.setBaudRate(self.baud):
+                raise BusError(f"{self.port_name}: baud rate {self.baud} is not one the SDK supports; "
+                               "use 57600, 115200, 1000000, 2000000, 3000000 or 4000000")
+        except serial.SerialException as exc:
+            raise BusError(_port_error_text(self.port_name, exc)) from exc
+        self._port = port
+
+    def _close_port_locked(self) -> None:
+        if self._port is not None:
+            try:
+                self._port.closePort()
+            except PORT_LOST:
+                pass
+            self._port = None
+
+    def _check_models(self, found: dict[int, int]) -> None:
+        for joint in self.robot.joints:
+            number = found.get(joint.servo.id)
+            if number is not None and number != joint.servo_model.model_number:
+                actual = next((m.name for m in SERVO_MODELS.values() if m.model_number == number
+                               and m.protocol == self.protocol), f"model number {number}")
+                self._close_port_locked()
+                raise BusError(f"{self.robot.path}: joint {joint.name} expects a {joint.servo.model} at id "
+                               f"{joint.servo.id} but {actual} answers; fix joints.{joint.name}.servo.model "
+                               "or the servo's id")
+
+    def _torque_off_with_retries(self) -> None:
+        address, size = self._torque_register()
+        for sid in self.servo_ids:
+            for attempt in range(CLOSE_RETRIES):
+                with self._lock:
+                    error = self._transaction(lambda: self._wire_write(sid, address, size, 0))
+                if error is not None:
+                    break
+            else:
+                log.warning("could not disable torque of %s (id %d) after %d tries; it may still hold",
+                            self._joint_of[sid], sid, CLOSE_RETRIES)
+
+    # ---------------------------------------------------------------------------- scanning --
+    def scan(self, ids: range | None = None) -> list[ServoInfo]:
+        wanted = list(ids) if ids is not None else list(self.servo_ids)
+        found: list[ServoInfo] = []
+        by_number = {m.model_number: m.name for m in SERVO_MODELS.values() if m.protocol == self.protocol}
+        address, length = self._position_register()
+        for sid in wanted:
+            with self._lock:
+                number = self._ping_locked(sid)
+                if number is None:
+                    continue
+                reply = self._transaction(lambda: self._wire_read(sid, address, length))
+                hardware = self._transaction(lambda: self._hardware_error_of(sid, reply.error if reply else 0)) or 0
+            joint = self._joint_of.get(sid)
+            position = None
+            if reply is not None and joint is not None:
+                index = self.robot.index(joint)
+                ticks = np.full(len(self.servo_ids), np.nan)
+                ticks[index] = self._decode_position(reply.data)
+                position = float(self.tick_map.ticks_to_angles(ticks)[index])
+            found.append(ServoInfo(sid, number, by_number.get(number), joint, position, hardware,
+                                   self._error_words(hardware)))
+        return found
+
+    def _ping_locked(self, servo_id: int) -> int | None:
+        return self._transaction(lambda: self._wire_ping(servo_id))
+
+    # ------------------------------------------------------------------------------ torque --
+    def enable_torque(self, enabled: bool) -> None:
+        self._require_open()
+        self._torque_wanted = enabled
+        address, size = self._torque_register()
+        failed = []
+        for sid in self.servo_ids:
+            if sid in self._silent:
+                failed.append(sid)
+                continue
+            for _ in range(1 + self.read_retries):
+                with self._lock:
+                    error = self._transaction(lambda: self._wire_write(sid, address, size, int(enabled)))
+                if error is not None:
+                    if error and self._alert(error):
+                        self._note_alert(sid, error)
+                    break
+            else:
+                failed.append(sid)
+        if failed:
+            log.warning("torque %s failed for %s", "on" if enabled else "off",
+                        ", ".join(f"{self._joint_of[s]} (id {s})" for s in failed))
+
+    # ------------------------------------------------------------------------------ goals --
+    def write_goals(self, goal_rad: np.ndarray) -> bool:
+        goal = np.asarray(goal_rad, dtype=np.float64)
+        if goal.shape != (len(self.servo_ids),):
+            raise SafetyError(f"write_goals needs {len(self.servo_ids)} angles in robot joint order, got shape "
+                              f"{goal.shape}")
+        ticks = self.tick_map.angles_to_ticks(np.where(np.isfinite(goal), goal, 0.0))
+        bad = ~np.isfinite(goal)
+        if bad.any():
+            if self._last_goal_ticks is None:
+                log.warning("write_goals: non-finite goals and no previous goal to hold; nothing sent")
+                self.stats.failed_writes += 1
+                return False
+            ticks = np.where(bad, self._last_goal_ticks, ticks)
+        if not self._connected:
+            self.stats.failed_writes += 1
+            return False
+        if not self._lock.acquire(timeout=self.write_budget_s):
+            self.stats.failed_writes += 1
+            return False
+        try:
+            payload = {sid: int(t) for sid, t in zip(self.servo_ids, ticks) if sid not in self._silent}
+            ok = bool(self._transaction(lambda: self._wire_sync_write_goals(payload)))
+        finally:
+            self._lock.release()
+        self.stats.writes += 1
+        if not ok:
+            self.stats.failed_writes += 1
+            return False
+        self._last_goal_ticks = ticks
+        return True
+
+    # -------------------------------------------------------------------------- positions --
+    def read_positions(self) -> np.ndarray:
+        ticks = np.full(len(self.servo_ids), np.nan)
+        self.stats.reads += 1
+        if not self._connected or not self._lock.acquire(timeout=self.control_period_s):
+            self.stats.failed_reads += 1
+            return ticks
+        try:
+            replies = self._read_positions_locked()
+        finally:
+            self._lock.release()
+        for index, sid in enumerate(self.servo_ids):
+            reply = replies.get(sid)
+            if reply is not None:
+                ticks[index] = self._decode_position(reply.data)
+        if np.isnan(ticks).any():
+            self.stats.failed_reads += 1
+        self._service_pending()
+        return self.tick_map.ticks_to_angles(ticks)
+
+    def _read_positions_locked(self) -> dict[int, Reply]:
+        address, length = self._position_register()
+        asking = [sid for sid in self.servo_ids if sid not in self._silent]
+        replies: dict[int, Reply] = {}
+        for attempt in range(1 + self.read_retries):
+            missing = [sid for sid in asking if sid not in replies]
+            if not missing or not self._connected:
+                break
+            if attempt:
+                self.stats.retries += 1
+            got = self._transaction(lambda: self._wire_sync_read(address, length, missing)) or {}
+            replies.update(got)
+        for sid in asking:
+            if sid in replies:
+                self._misses[sid] = 0
+                if replies[sid].error and self._alert(replies[sid].error):
+                    self._note_alert(sid, replies[sid].error)
+            else:
+                self._misses[sid] += 1
+                if self._misses[sid] >= MISSES_BEFORE_NOT_RESPONDING:
+                    self._silent.add(sid)
+                    self._report_silent(sid)
+        return replies
+
+    def _report_silent(self, servo_id: int) -> None:
+        name = self._joint_of[servo_id]
+        if name not in self.stats.not_responding:
+            log.warning("%s (id %d) does not answer on %s; the other joints keep going", name, servo_id,
+                        self.port_name)
+        self.stats.not_responding.add(name)
+
+    # ------------------------------------------------------------------ alerts and probes --
+    def _note_alert(self, servo_id: int, status_error: int) -> None:
+        now = time.monotonic()
+        if now - self._last_alert_check.get(servo_id, -math.inf) < ALERT_CHECK_EVERY_S:
+            return
+        self._last_alert_check[servo_id] = now
+        if self.reboot_on_error:
+            self._pending_reboots.add(servo_id)
+        bits = self._transaction(lambda: self._hardware_error_of(servo_id, status_error))
+        if bits is None:
+            return
+        self.hardware_errors[servo_id] = bits
+        log.warning("%s (id %d) reports a hardware error: %s%s", self._joint_of[servo_id], servo_id,
+                    ", ".join(self._error_words(bits)) or f"status 0x{status_error:02x}",
+                    "; rebooting it" if self.reboot_on_error else "; its torque is off until it is rebooted "
+                    "(gesture-robot --reboot-on-error, or power-cycle)")
+
+    def _service_pending(self) -> None:
+        """Between cycles: reboot servos in error (if asked) and re-probe silent ones, one at a time."""
+        if self._pending_reboots and self._lock.acquire(timeout=0):
+            try:
+                sid = self._pending_reboots.pop()
+                self._reboot_locked(sid)
+            finally:
+                self._lock.release()
+            return
+        now = time.monotonic()
+        if self._silent and now - self._last_probe >= REPROBE_EVERY_S and self._lock.acquire(timeout=0):
+            self._last_probe = now
+            try:
+                for sid in sorted(self._silent):
+                    if self._ping_locked(sid) is not None:
+                        self._silent.discard(sid)
+                        self._misses[sid] = 0
+                        self.stats.not_responding.discard(self._joint_of[sid])
+                        log.info("%s (id %d) answers again", self._joint_of[sid], sid)
+                        self._restore_torque_locked(sid)
+            finally:
+                self._lock.release()
+
+    def _reboot_locked(self, servo_id: int) -> None:
+        if not self._transaction(lambda: self._wire_reboot(servo_id)):
+            log.warning("reboot of %s (id %d) failed", self._joint_of[servo_id], servo_id)
+            return
+        deadline = time.monotonic() + 0.5
+        while time.monotonic() < deadline:
+            if self._ping_locked(servo_id) is not None:
+                break
+            time.sleep(0.01)
+        self.hardware_errors.pop(servo_id, None)
+        self._restore_torque_locked(servo_id)
+        log.info("%s (id %d) rebooted", self._joint_of[servo_id], servo_id)
+
+    def _restore_torque_locked(self, servo_id: int) -> None:
+        """After a reboot or reconnect: goal = last commanded goal, then torque as wanted."""
+        if not self._torque_wanted:
+            return
+        if self._last_goal_ticks is not None:
+            index = self.servo_ids.index(servo_id)
+            self._transaction(lambda: self._wire_sync_write_goals({servo_id: int(self._last_goal_ticks[index])}))
+        address, size = self._torque_register()
+        self._transaction(lambda: self._wire_write(servo_id, address, size, 1))
+
+    # ------------------------------------------------------------------------------ health --
+    def read_health(self) -> list[ServoHealth]:
+        self._require_open()
+        health = []
+        for sid in self.servo_ids:
+            name = self._joint_of[sid]
+            if not self._connected or sid in self._silent:
+                health.append(ServoHealth(name, responding=False))
+                continue
+            with self._lock:
+                item = self._transaction(lambda: self._read_health_of(sid))
+            if item is None:
+                health.append(ServoHealth(name, responding=False))
+                continue
+            if item.hardware_error:
+                self.hardware_errors[sid] = item.hardware_error
+                if self.reboot_on_error:
+                    self._pending_reboots.add(sid)
+            health.append(item)
+        self._service_pending()
+        return health
+
+    # ------------------------------------------------------------------------ transactions --
+    def _transaction(self, call):  # type: ignore[no-untyped-def]
+        """Run one SDK exchange (caller holds the lock). A lost port starts reconnecting; garbage
+        the SDK chokes on counts as no reply."""
+        if self._port is None:
+            return None
+        self._port.is_using = False
+        try:
+            return call()
+        except GARBLED as exc:
+            log.debug("garbled reply (%s)", exc)
+            return None
+        except PORT_LOST as exc:
+            self._lost_connection(exc)
+            return None
+
+    def _lost_connection(self, exc: BaseException) -> None:
+        if self._connected:
+            log.error("%s: serial port lost (%s); holding every joint and reconnecting", self.port_name, exc)
+        self._connected = False
+        self._close_port_locked()
+        if self.reconnect and not self._stop.is_set() and (
+                self._reconnect_thread is None or not self._reconnect_thread.is_alive()):
+            self._reconnect_thread = threading.Thread(target=self._reconnect_loop, name="bus-reconnect",
+                                                      daemon=True)
+            self._reconnect_thread.start()
+
+    def _reconnect_loop(self) -> None:
+        attempt = 0
+        while not self._stop.is_set():
+            delay = RECONNECT_BACKOFF_S[min(attempt, len(RECONNECT_BACKOFF_S) - 1)]
+            if self._stop.wait(delay):
+                return
+            attempt += 1
+            if not os.path.exists(self.port_name):
+                continue
+            with self._lock:
+                try:
+                    self._open_port_locked()
+                except BusError:
+                    continue
+                answering = [sid for sid in self.servo_ids if self._ping_locked(sid) is not None]
+                if not answering or self._port is None:
+                    self._close_port_locked()
+                    continue
+                self._connected = True
+                self.stats.reconnects += 1
+                for sid in answering:
+                    self._restore_torque_locked(sid)
+            log.info("%s: reconnected after %d tries", self.port_name, attempt)
+            return
+
+    def _require_open(self) -> None:
+        if self._closed:
+            raise BusError(f"{self.port_name}: the bus is not open; call open() first")
+
+    @property
+    def connected(self) -> bool:
+        return self._connected
+
+
+def _port_error_text(port: str, exc: BaseException) -> str:
+    text = str(exc)
+    if "Permission denied" in text or "Errno 13" in text:
+        return (f"{port}: permission denied; add yourself to the dialout group "
+                "(sudo usermod -aG dialout $USER, then log in again)")
+    if "Resource temporarily unavailable" in text or "lock" in text.lower() or "busy" in text.lower():
+        return f"{port}: the port is in use by another program; close it (another gesture-robot, a serial monitor)"
+    return f"{port}: cannot open the serial port ({text})"
