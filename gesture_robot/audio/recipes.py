@@ -258,7 +258,11 @@ IVA19_MFCC = MfccParams(window_seconds=0.06666666666, hop_seconds=0.0166666666, 
                         n_fft=512, preemphasis=0.97, ceplifter=22.0, append_energy=True,
                         window="rectangular", framing="pad_end", decimation="pick", decimation_factor=3,
                         sample_scale=32768.0)
-IVA19_PROSODY = ProsodyParams(step_seconds=5.555555555 / 1000, average_frames=9, scope="whole")
+#: `scope="whole"` is what the authors computed. A stream runs the segmented twin; a 1 s margin
+#: keeps it within ~0.1 % of the feature range for energy and moves log F0 on ~1 % of frames
+#: (measured on golden/synthetic_voice_44k.wav).
+IVA19_PROSODY = ProsodyParams(step_seconds=5.555555555 / 1000, average_frames=9, scope="whole",
+                              segment_seconds=0.5, margin_seconds=1.0)
 
 
 def _recipe(name: str, components: tuple[str, ...], description: str) -> FeatureRecipe:

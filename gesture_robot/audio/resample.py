@@ -29,6 +29,9 @@ class PolyphaseFilter:
         self.up = int(output_rate) // common
         self.down = int(input_rate) // common
         self.half_length = HALF_LENGTH_PER_RATE * max(self.up, self.down)
+        if self.identity:   # no filter: samples pass through unchanged
+            self.n_taps, self.phases = 1, np.ones((1, 1))
+            return
         taps = scipy.signal.firwin(2 * self.half_length + 1, 1.0 / max(self.up, self.down),
                                    window=("kaiser", KAISER_BETA)) * self.up
         self.n_taps = -(-taps.size // self.up)

@@ -1,0 +1,77 @@
+"""Live feature extraction: `StreamingExtractor(recipe, input_sample_rate).push(block)`.
+
+Blocks of any size (1 sample to minutes) go in at the input rate; 20 fps feature frames come out
+as soon as no later audio can change them. The extractor resamples with the same polyphase
+arithmetic as the offline path and runs the very same `FeaturePipeline`, so for every recipe
+whose components all stream (MFCC, spectrogram, segmented prosody: every recipe but
+`iva19_trinity`), the concatenated output of `push` + `flush` equals `extract_features` of the
+whole signal, whatever the block sizes.
+
+`iva19_trinity` analyses prosody with Praat over the whole file (the authors' way), which no
+stream can do: its stream computes `recipe.streaming_twin()` (Praat on 0.5 s segments with 1 s of
+context each side). Its MFCC columns still equal the offline ones exactly; its prosody columns
+differ slightly (see `gesture_robot.audio.recipes.IVA19_PROSODY`).
+
+Latency (audio time between a sample and the frame that contains it being emitted): one
+decimated frame (50 ms) plus the analysis look-ahead of the slowest component (MFCC of iva19:
+~50 ms; segmented prosody: segment + margin).
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from gesture_robot.audio.extract import FeaturePipeline, as_mono_samples
+from gesture_robot.audio.recipes import FeatureRecipe
+from gesture_robot.audio.resample import StreamingResampler
+
+log = logging.getLogger(__name__)
+
+
+class StreamingExtractor:
+    """Incremental features: `push(block (n,) float) -> (new_frames, F) float32`, `flush()` at the end."""
+
+    def __init__(self, recipe: FeatureRecipe, input_sample_rate: int):
+        self.recipe = recipe
+        self.computed_recipe = recipe.streaming_twin()
+        if self.computed_recipe is not recipe:
+            log.info("recipe '%s' runs Praat on the whole file offline; streaming uses %.2f s segments "
+                     "with %.2f s margins (MFCC columns exact, prosody approximate)", recipe.name,
+                     recipe.prosody.segment_seconds, recipe.prosody.margin_seconds)
+        self.input_sample_rate = int(input_sample_rate)
+        self.frames_emitted = 0
+        self.samples_pushed = 0
+        self.reset()
+
+    @property
+    def n_features(self) -> int:
+        return self.recipe.n_features
+
+    @property
+    def exact(self) -> bool:
+        """True where the stream equals `extract_features` of the same recipe."""
+        return self.computed_recipe is self.recipe
+
+    def reset(self) -> None:
+        """Start a new, independent signal (e.g. a new utterance); frame 0 comes next."""
+        self._resampler = StreamingResampler(self.input_sample_rate, self.recipe.sample_rate)
+        self._pipeline = FeaturePipeline(self.computed_recipe)
+        self.frames_emitted = 0
+        self.samples_pushed = 0
+
+    def push(self, block: np.ndarray) -> np.ndarray:
+        """Add audio (mono float in [-1, 1], or (n, channels)); return the frames it completes."""
+        samples = as_mono_samples(block, where="audio block")
+        self.samples_pushed += samples.size
+        return self._frames(self._pipeline.push(self._resampler.push(samples)))
+
+    def flush(self) -> np.ndarray:
+        """End of the signal: the last frames (as offline extraction computes them)."""
+        rows = self._pipeline.push(self._resampler.flush())
+        return self._frames(np.concatenate([rows, self._pipeline.flush()]))
+
+    def _frames(self, rows: np.ndarray) -> np.ndarray:
+        self.frames_emitted += rows.shape[0]
+        return rows.astype(np.float32)
