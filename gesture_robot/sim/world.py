@@ -83,7 +83,7 @@ class SimWorld:
         self._qpos_index, self._dof_index, self._actuator_index = self._map_joints()
         self._narrow_control_ranges()
         self._gain_kp = self.model.actuator_gainprm[self._actuator_index, 0].copy()
-        self._torque_on = True
+        self._torque_mask = np.ones(len(self.robot.joints), dtype=bool)
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self.reset()
 
@@ -185,11 +185,7 @@ class SimWorld:
         check of speed limits misses nothing between control cycles.
         """
         steps = max(1, int(round(seconds / self.timestep_s)))
-        dofs = self._dof_index
-        with self.lock:
-            for _ in range(steps):
-                mujoco.mj_step(self.model, self.data)
-                np.maximum(self._peak_speed, np.abs(self.data.qvel[dofs]), out=self._peak_speed)
+        self.step_count(steps)
         return steps
 
     def peak_joint_speeds(self) -> np.ndarray:
@@ -216,21 +212,35 @@ class SimWorld:
         """(n,) N m, the actuators' force range (symmetric) in robot order."""
         return np.abs(self.model.actuator_forcerange[self._actuator_index]).max(axis=1)
 
-    def set_torque(self, enabled: bool) -> None:
-        """Torque off makes the actuators produce no force (the arm goes limp under gravity)."""
+    def set_torque(self, enabled: bool, joint_indices: np.ndarray | list[int] | None = None) -> None:
+        """Torque off makes actuators produce no force (a limp joint falls under gravity).
+
+        `joint_indices` (robot order) picks joints; default all. Torque coming on holds the joint
+        where it is, as a real servo does, instead of jumping to an old goal.
+        """
+        picked = np.arange(len(self.robot.joints)) if joint_indices is None else np.asarray(joint_indices, dtype=int)
+        actuators = self._actuator_index[picked]
         with self.lock:
-            kp = self._gain_kp if enabled else np.zeros_like(self._gain_kp)
-            self.model.actuator_gainprm[self._actuator_index, 0] = kp
-            self.model.actuator_biasprm[self._actuator_index, 1] = -kp
+            kp = self._gain_kp[picked] if enabled else np.zeros(len(picked))
+            self.model.actuator_gainprm[actuators, 0] = kp
+            self.model.actuator_biasprm[actuators, 1] = -kp
             if enabled:
-                # Like a real servo when torque comes on: hold where it is, do not jump.
-                self.data.ctrl[self._actuator_index] = np.clip(self.data.qpos[self._qpos_index],
-                                                               self.control_low, self.control_high)
-            self._torque_on = enabled
+                here = self.data.qpos[self._qpos_index[picked]]
+                self.data.ctrl[actuators] = np.clip(here, self.control_low[picked], self.control_high[picked])
+            self._torque_mask[picked] = enabled
+
+    def step_count(self, steps: int) -> None:
+        """Advance exactly `steps` physics timesteps (0 is allowed), keeping the speed peaks."""
+        dofs = self._dof_index
+        with self.lock:
+            for _ in range(steps):
+                mujoco.mj_step(self.model, self.data)
+                np.maximum(self._peak_speed, np.abs(self.data.qvel[dofs]), out=self._peak_speed)
 
     @property
-    def torque_enabled(self) -> bool:
-        return self._torque_on
+    def torque_enabled(self) -> np.ndarray:
+        """(n,) bool, robot order."""
+        return self._torque_mask.copy()
 
     def site_positions(self, site_names: tuple[str, ...] = ARM_SITES) -> np.ndarray:
         """(len(site_names), 3) world positions (m) of named sites, after the last step."""

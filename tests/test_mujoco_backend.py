@@ -1,0 +1,108 @@
+"""MujocoServoBackend: goals written by the real Dynamixel SDK over a pty move the MuJoCo physics."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from dynamixel_sdk import COMM_SUCCESS, GroupSyncWrite, PacketHandler, PortHandler
+
+from gesture_robot.description import RobotDescription, load_robot
+from gesture_robot.robot.ticks import TickMap
+from gesture_robot.sim.emulator import ServoEmulator
+from gesture_robot.sim.mujoco_backend import MujocoServoBackend
+from gesture_robot.sim.world import SimWorld
+
+# XL330 control table, protocol 2.0 (ROBOTIS e-Manual): Torque Enable 64 (1 byte),
+# Goal Position 116 (4 bytes), Present Velocity 128 (4 bytes), Present Position 132 (4 bytes).
+TORQUE_ENABLE, GOAL_POSITION, PRESENT_VELOCITY, PRESENT_POSITION = 64, 116, 128, 132
+#: Settled error allowed between commanded and present angle, through ticks and physics (rad).
+SETTLED_ERROR_RAD = 0.03
+
+
+@pytest.fixture()
+def servo_robot() -> RobotDescription:
+    return load_robot("nao_dynamixel")
+
+
+@pytest.fixture()
+def rig(servo_robot: RobotDescription):
+    """A MuJoCo world behind an emulated Dynamixel bus on a real pty, and an SDK port on it."""
+    world = SimWorld(load_robot("nao_sim"))
+    backend = MujocoServoBackend(world, servo_robot)
+    with ServoEmulator(servo_robot, backend=backend, wire_timing=False) as emulator:
+        port = PortHandler(emulator.device_path)
+        assert port.openPort() and port.setBaudRate(servo_robot.bus.baud)
+        try:
+            yield world, port, PacketHandler(2.0)
+        finally:
+            port.closePort()
+
+
+def _write_goals(port: PortHandler, packet: PacketHandler, servo_robot: RobotDescription, angles: np.ndarray) -> None:
+    ticks = TickMap.from_robot(servo_robot).angles_to_ticks(angles)
+    sync = GroupSyncWrite(port, packet, GOAL_POSITION, 4)
+    for joint, tick in zip(servo_robot.joints, ticks):
+        sync.addParam(joint.servo.id, int(tick).to_bytes(4, "little", signed=True))
+    assert sync.txPacket() == COMM_SUCCESS
+
+
+def _read_angle(port: PortHandler, packet: PacketHandler, servo_robot: RobotDescription, joint_name: str) -> float:
+    joint = servo_robot.joint(joint_name)
+    value, result, error = packet.read4ByteTxRx(port, joint.servo.id, PRESENT_POSITION)
+    assert result == COMM_SUCCESS and error == 0
+    return float(TickMap.from_robot(servo_robot).ticks_to_angles(
+        np.array([value if value < 2 ** 31 else value - 2 ** 32] * len(servo_robot.joints)))[servo_robot.index(joint_name)])
+
+
+def test_sdk_goals_move_the_simulated_arm(rig, servo_robot: RobotDescription) -> None:
+    world, port, packet = rig
+    for joint in servo_robot.joints:
+        result, error = packet.write1ByteTxRx(port, joint.servo.id, TORQUE_ENABLE, 1)
+        assert result == COMM_SUCCESS and error == 0
+    goal = servo_robot.rest_pose.copy()
+    shoulder = servo_robot.index("LShoulderPitch")
+    goal[shoulder] = 0.2  # raise the left arm from hanging (~1.45) to almost horizontal
+    start_sim_s = world.time_s
+    deadline = time.monotonic() + 3.0
+    while time.monotonic() < deadline:
+        _write_goals(port, packet, servo_robot, goal)  # 100 Hz, like the control loop
+        time.sleep(0.01)
+        if abs(world.joint_positions()[world.robot.index("LShoulderPitch")] - 0.2) < SETTLED_ERROR_RAD / 2:
+            break
+    # The read itself advances the physics to its arrival; the world then holds until the next packet.
+    present_wire = _read_angle(port, packet, servo_robot, "LShoulderPitch")
+    present_physics = world.joint_positions()[world.robot.index("LShoulderPitch")]
+    assert present_physics == pytest.approx(0.2, abs=SETTLED_ERROR_RAD)
+    assert present_wire == pytest.approx(present_physics, abs=2 * math.pi / 4096)
+    assert world.time_s - start_sim_s > 0.2  # physics advanced with the wire's clock
+
+
+def test_torque_off_over_the_wire_leaves_the_simulated_arm_limp(rig, servo_robot: RobotDescription) -> None:
+    world, port, packet = rig
+    index = world.robot.index("LShoulderPitch")
+    world.reset(np.where(np.arange(len(world.joint_names)) == index, 0.0, world.robot.rest_pose))
+    world.set_torque(False)
+    for _ in range(60):  # torque stays off: any packet just advances the physics
+        packet.ping(port, servo_robot.joint("HeadYaw").servo.id)
+        time.sleep(0.01)
+    assert world.joint_positions()[index] > 0.2  # gravity pulled the arm down (pitch > 0 is down)
+
+
+def test_present_velocity_is_read_from_the_physics(rig, servo_robot: RobotDescription) -> None:
+    world, port, packet = rig
+    joint = servo_robot.joint("LShoulderPitch")
+    packet.write1ByteTxRx(port, joint.servo.id, TORQUE_ENABLE, 1)
+    goal = servo_robot.rest_pose.copy()
+    goal[servo_robot.index("LShoulderPitch")] = -0.5
+    peak_ticks_s = 0
+    for _ in range(40):
+        _write_goals(port, packet, servo_robot, goal)
+        value, result, _ = packet.read4ByteTxRx(port, joint.servo.id, PRESENT_VELOCITY)
+        assert result == COMM_SUCCESS
+        signed = value - 2 ** 32 if value >= 2 ** 31 else value
+        peak_ticks_s = max(peak_ticks_s, abs(signed))
+        time.sleep(0.01)
+    assert peak_ticks_s > 0  # XL330 units are 0.229 rev/min per count: a moving arm reads non-zero
