@@ -23,6 +23,8 @@ SUBCOMMAND_MODULES: list[str] = [
     "bench",
     "import_iva19",
     "generate",
+    "train",
+    "evaluate",
 ]
 
 EPILOG = """\

@@ -110,9 +110,10 @@ def evaluate_loss(network: nn.Module, loss_fn: LossFunction, source: BatchSource
     return total / max(count, 1)
 
 
-def _train_one_epoch(wrapped: nn.Module, optimizer: torch.optim.Optimizer, loss_fn: LossFunction,
+def train_one_epoch(wrapped: nn.Module, optimizer: torch.optim.Optimizer, loss_fn: LossFunction,
                      source: BatchSource, settings: StageSettings, epoch: int,
-                     context: DistributedContext) -> float:
+                     context: DistributedContext, progress: bool = True) -> float:
+    """One pass over `source` in the seeded order of `epoch`; returns the mean training loss."""
     generator = torch.Generator().manual_seed(_epoch_seed(settings.seed, epoch))
     order = torch.randperm(len(source), generator=generator)   # identical on every rank
     torch.manual_seed(_epoch_seed(settings.seed, epoch, context.rank))  # noise and dropout
@@ -120,7 +121,7 @@ def _train_one_epoch(wrapped: nn.Module, optimizer: torch.optim.Optimizer, loss_
     wrapped.train()
     total, count = 0.0, 0
     bar = tqdm(range(n_batches), desc=f"{settings.name} epoch {epoch}", unit="batch", leave=False,
-               disable=not context.is_main)
+               disable=not (progress and context.is_main))
     for step in bar:
         global_batch = order[step * settings.batch_size:(step + 1) * settings.batch_size]
         if len(global_batch) < context.world_size:
@@ -139,7 +140,7 @@ def _train_one_epoch(wrapped: nn.Module, optimizer: torch.optim.Optimizer, loss_
 
 def fit(network: nn.Module, loss_fn: LossFunction, train_source: BatchSource, val_source: BatchSource,
         settings: StageSettings, context: DistributedContext, state_path: Path | None = None,
-        resume: bool = False, extra_options: dict[str, Any] | None = None) -> TrainingState:
+        resume: bool = False, extra_options: dict[str, Any] | None = None, progress: bool = True) -> TrainingState:
     """Train `network` in place for up to `settings.epochs` epochs; the best weights end up loaded.
 
     After every epoch rank 0 saves the state atomically to `state_path` (when given), so a kill
@@ -157,7 +158,8 @@ def fit(network: nn.Module, loss_fn: LossFunction, train_source: BatchSource, va
     while not state.finished and state.epochs_done < settings.epochs:
         epoch = state.epochs_done + 1
         started = time.perf_counter()
-        train_loss = _train_one_epoch(wrapped, optimizer, loss_fn, train_source, settings, epoch, context)
+        train_loss = train_one_epoch(wrapped, optimizer, loss_fn, train_source, settings, epoch, context,
+                                     progress)
         context.sync_buffers(network)
         val_loss = evaluate_loss(network, loss_fn, val_source, max(settings.batch_size, 1024), context.device)
         if not math.isfinite(train_loss):
@@ -166,7 +168,7 @@ def fit(network: nn.Module, loss_fn: LossFunction, train_source: BatchSource, va
         record = EpochRecord(epoch=epoch, train_loss=train_loss, val_loss=val_loss,
                              seconds=time.perf_counter() - started)
         _update_state(state, network, optimizer, record, settings)
-        if context.is_main:
+        if context.is_main and progress:
             tqdm.write(f"{settings.name} epoch {epoch}/{settings.epochs}: train loss {train_loss:.6f}, "
                        f"validation loss {val_loss:.6f}{' (best)' if state.best_epoch == epoch else ''}, "
                        f"{record.seconds:.1f} s")

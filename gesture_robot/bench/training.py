@@ -1,0 +1,87 @@
+"""Training speed: DAE and SpeechE throughput on this machine, and one paper-sized SpeechE epoch.
+
+Measured with the real training step (`train_one_epoch`: window gathering, forward, backward,
+Adam) on random data of the paper's shapes: 46 joints (the Trinity skeleton, 138 pose values),
+30 speech features (MFCC + prosody), 61-frame windows (30 past + 30 future), batch 128 for the
+DAE and 2048 for SpeechE. The paper's corpus has about 206,000 training frames at 20 fps
+(Kucherenko et al. 2019, Sec. 4.1: 171 minutes); the goal is one SpeechE epoch under a minute.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+import torch
+from torch import nn
+
+from gesture_robot.bench import BenchOptions, BenchRow
+from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
+from gesture_robot.model.ddp import setup_distributed
+from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
+from gesture_robot.model.train_loop import StageSettings, TensorSource, train_one_epoch
+from gesture_robot.model.training_data import WindowSource
+
+log = logging.getLogger(__name__)
+
+AREA = "training"
+PAPER_CORPUS_FRAMES = 206_000
+N_POSE_VALUES = 138
+N_FEATURES = 30
+
+
+def _mse(network: nn.Module, batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
+    inputs, targets = batch
+    return nn.functional.mse_loss(network(inputs), targets)
+
+
+def _frames_per_second(network: nn.Module, source, batch_size: int, repeats: int) -> float:
+    """Best of `repeats` epochs over `source` (the first also warms up allocators and threads)."""
+    context = setup_distributed("cpu")
+    optimizer = torch.optim.Adam(network.parameters(), lr=1e-3)
+    settings = StageSettings("bench", epochs=1, batch_size=batch_size)
+    best = float("inf")
+    for epoch in range(repeats + 1):
+        started = time.perf_counter()
+        train_one_epoch(network, optimizer, _mse, source, settings, epoch + 1, context, progress=False)
+        if epoch > 0 or repeats == 0:
+            best = min(best, time.perf_counter() - started)
+    return len(source) / best
+
+
+def dae_throughput(n_frames: int, repeats: int) -> float:
+    torch.manual_seed(0)
+    poses = torch.rand(n_frames, N_POSE_VALUES) * 2 - 1
+    config = MotionAutoencoderConfig(n_pose_values=N_POSE_VALUES, representation_size=325)
+    autoencoder = MotionAutoencoder(config, PoseNormalisation(np.zeros(N_POSE_VALUES), np.ones(N_POSE_VALUES)))
+    network = nn.Sequential(autoencoder.motion_e, autoencoder.motion_d)
+    return _frames_per_second(network, TensorSource(poses, poses), 128, repeats)
+
+
+def speech_throughput(n_frames: int, past_frames: int, future_frames: int, repeats: int) -> float:
+    torch.manual_seed(0)
+    features = [np.random.default_rng(0).normal(size=(n_frames, N_FEATURES)).astype(np.float32)]
+    source = WindowSource(features, torch.randn(n_frames, 325), past_frames, future_frames,
+                          np.zeros(N_FEATURES, dtype=np.float32))
+    encoder = SpeechEncoder(SpeechEncoderConfig(n_features=N_FEATURES, output_size=325))
+    return _frames_per_second(encoder, source, 2048, repeats)
+
+
+def run(options: BenchOptions) -> list[BenchRow]:
+    threads = torch.get_num_threads()
+    dae_frames, speech_frames, repeats = (2_560, 4_096, 1) if options.quick else (25_600, 12_288, 2)
+    dae = dae_throughput(dae_frames, repeats)
+    paper = speech_throughput(speech_frames, 30, 30, repeats)
+    live = speech_throughput(speech_frames, 10, 10, repeats)
+    epoch_s = PAPER_CORPUS_FRAMES / paper
+    note = f"CPU, {threads} torch threads"
+    return [
+        BenchRow(AREA, "DAE training throughput (138 -> 325, batch 128)", dae, "frames/s", note=note),
+        BenchRow(AREA, "SpeechE training throughput (61-frame windows, batch 2048)", paper, "frames/s", note=note),
+        BenchRow(AREA, "SpeechE training throughput (21-frame windows, live model)", live, "frames/s", note=note),
+        BenchRow(AREA, "SpeechE epoch of a 206,000-frame corpus (61-frame windows)", epoch_s, "s", goal="< 60 s",
+                 met=epoch_s < 60.0, note=f"extrapolated from {speech_frames} frames; {note}"),
+        BenchRow(AREA, "DAE epoch of a 206,000-frame corpus", PAPER_CORPUS_FRAMES / dae, "s",
+                 note=f"extrapolated from {dae_frames} frames"),
+    ]

@@ -1,0 +1,131 @@
+"""`gesture-robot train`: train the paper's models on a dataset of speech audio + BVH motion."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from gesture_robot.errors import GestureRobotError
+
+DESCRIPTION = """\
+Train a gesture model on a dataset: a folder of audio files and BVH files paired by file stem
+(or a CSV manifest with 'audio' and 'bvh' columns). The files are split by name into train /
+validation / test (--split), aligned from t = 0 and cut to the shorter stream.
+
+Stages (Kucherenko et al., IVA 2019):
+  dae       the denoising motion autoencoder (MotionE + MotionD): Gaussian input noise of
+            0.05 x each dimension's std, Adam 1e-3, batch 128, 20 epochs
+  speech    SpeechE onto the frozen DAE representation: Adam 1e-3, batch 2048, up to 120 epochs
+  all       dae, then speech (the default); writes SpeechE + MotionD to -o
+  baseline  speech straight to pose + velocity (the paper's baseline)
+
+Each stage stops early when the validation loss has not improved for --patience epochs and
+keeps its best epoch. After every epoch a resumable state is saved atomically beside the model
+(MODEL.dae.state, MODEL.speech.state, ...); if training is killed, run the same command with
+--resume to lose at most the epoch in progress. A loss-curve PNG (MODEL_STEM.losses.png) is
+written at the end. A GPU is used when there is one (--device to choose). Several GPUs or
+machines: start the same command through torchrun (PyTorch DDP; gloo on CPUs, NCCL on GPUs).
+"""
+
+EPILOG = """\
+examples:
+  gesture-robot synth-corpus corpus/ && gesture-robot train corpus/ -o model.pt
+  gesture-robot train trinity/ -o live.pt --future-frames 10 --recipe mfcc   0.5 s lookahead for live use
+  gesture-robot train corpus/ -o model.pt --resume                          continue a killed run
+  gesture-robot train corpus/ -o model.pt --stage dae --bottleneck 40       only the autoencoder
+  gesture-robot train corpus/ -o model.pt --stage speech                    then SpeechE on it
+  gesture-robot train corpus/ -o base.pt --stage baseline                   the paper's baseline
+  torchrun --nproc_per_node 2 -m gesture_robot train corpus/ -o model.pt    2 processes (DDP)
+"""
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"widths must be positive integers, got {text!r}")
+    return values
+
+
+def _split(text: str) -> tuple[float, float, float]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected three numbers like 0.9,0.05,0.05 or 957,45,45, got {text!r}") from None
+    if len(values) != 3:
+        raise argparse.ArgumentTypeError(f"expected three numbers (train,validation,test), got {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("train", help="train SpeechE + MotionD (or the baseline) on audio + BVH",
+                              description=DESCRIPTION, epilog=EPILOG,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("dataset", type=Path, metavar="DATASET", help="folder of audio + .bvh pairs, or a CSV manifest")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="MODEL", help="model file to write (.pt)")
+    p.add_argument("--stage", choices=("all", "dae", "speech", "baseline"), default="all",
+                   help="what to train (default: all = dae then speech)")
+    p.add_argument("--recipe", default="mfcc+prosody",
+                   help="speech feature recipe: mfcc, spectrogram, prosody, mfcc+prosody, spectrogram+prosody, "
+                        "iva19_trinity (default: mfcc+prosody)")
+    p.add_argument("--past-frames", type=int, default=30, metavar="N", help="past context frames (default 30 = 1.5 s)")
+    p.add_argument("--future-frames", type=int, default=30, metavar="N",
+                   help="future context frames = lookahead (default 30 = 1.5 s, as the paper; 10 suits live use)")
+    p.add_argument("--bottleneck", type=int, default=325, metavar="N",
+                   help="width of the motion representation (default 325, the paper's)")
+    p.add_argument("--dae-hidden", type=int, default=None, metavar="N",
+                   help="one hidden tanh layer of N units each side of the bottleneck (default: none)")
+    p.add_argument("--epochs", type=int, default=None, metavar="N", help="maximum epochs of every stage")
+    p.add_argument("--dae-epochs", type=int, default=20, metavar="N", help="DAE epochs (default 20)")
+    p.add_argument("--speech-epochs", type=int, default=120, metavar="N",
+                   help="maximum SpeechE / baseline epochs (default 120)")
+    p.add_argument("--dae-batch", type=int, default=128, metavar="N", help="DAE batch size (default 128)")
+    p.add_argument("--speech-batch", type=int, default=2048, metavar="N", help="SpeechE batch size (default 2048)")
+    p.add_argument("--learning-rate", type=float, default=1e-3, metavar="LR", help="Adam learning rate (default 1e-3)")
+    p.add_argument("--patience", type=int, default=10, metavar="N",
+                   help="stop after N epochs without a better validation loss (default 10)")
+    p.add_argument("--noise", type=float, default=0.05, metavar="F",
+                   help="DAE input noise std as a fraction of each dimension's std (default 0.05)")
+    p.add_argument("--frame-widths", type=_int_list, default=(256, 256), metavar="W,W",
+                   help="widths of SpeechE's per-frame layers (default 256,256)")
+    p.add_argument("--gru-units", type=int, default=128, metavar="N", help="SpeechE GRU units (default 128)")
+    p.add_argument("--dropout", type=float, default=0.1, help="SpeechE dropout (default 0.1)")
+    p.add_argument("--split", type=_split, default=(0.9, 0.05, 0.05), metavar="TR,VA,TE",
+                   help="train,validation,test as fractions or file counts (default 0.9,0.05,0.05)")
+    p.add_argument("--seed", type=int, default=0, help="seed for the split, initial weights, shuffling, noise")
+    p.add_argument("--resume", action="store_true", help="continue from the saved state of a killed run")
+    p.add_argument("--device", default="auto", help="auto (GPU if any), cpu, cuda or cuda:N (default auto)")
+    p.add_argument("--units", default="cm", help="units of the BVH positions, recorded in the model (default cm)")
+    p.add_argument("--skeleton-name", default="", help="name recorded for the skeleton (default: from the dataset)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gesture_robot.model.train import TrainOptions, train
+
+    if args.output.suffix == "":
+        raise GestureRobotError(f"-o {args.output}: give the model file a name with an extension, e.g. model.pt")
+    options = TrainOptions(
+        dataset=args.dataset, output=args.output, stage=args.stage, recipe=args.recipe,
+        past_frames=args.past_frames, future_frames=args.future_frames, bottleneck=args.bottleneck,
+        dae_hidden=args.dae_hidden, dae_epochs=args.epochs or args.dae_epochs,
+        speech_epochs=args.epochs or args.speech_epochs, dae_batch=args.dae_batch, speech_batch=args.speech_batch,
+        learning_rate=args.learning_rate, patience=args.patience, noise_fraction=args.noise,
+        frame_widths=args.frame_widths, gru_units=args.gru_units, dropout=args.dropout, split=args.split,
+        seed=args.seed, resume=args.resume, device=args.device, progress=not args.no_progress,
+        units=args.units, skeleton_name=args.skeleton_name)
+    result = train(options)
+    for stage, history in result.histories.items():
+        if history:
+            best = min(history, key=lambda r: r.val_loss)
+            print(f"{stage}: {len(history)} epochs, best validation loss {best.val_loss:.6f} at epoch {best.epoch}")
+    if result.model_path is not None:
+        print(f"saved {result.model_path}")
+    else:
+        print(f"DAE trained; now run: gesture-robot train {args.dataset} -o {args.output} --stage speech")
+    if result.loss_plot is not None and result.loss_plot.exists():
+        print(f"loss curves: {result.loss_plot}")
+    return 0

@@ -1,0 +1,220 @@
+"""Objective evaluation as in the paper's Table 1 and Figure 5 (Kucherenko et al., IVA 2019).
+
+For each model, on the test split of a dataset: APE against the ground truth, average
+acceleration and average jerk (per-frame differences at the model rate, joint norms averaged
+over joints and frames; also per second), each as mean and std over the test files. Two
+reference rows: the static mean pose (the training data's mean pose held still: APE of "doing
+nothing", zero motion) and the ground truth itself (APE 0, the motion statistics to aim for).
+Figure 5: histograms of per-frame acceleration for all joints, the shoulders and the hands.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from tqdm import tqdm
+
+from gesture_robot.errors import GestureRobotError
+from gesture_robot.model.gesture_model import GestureModel
+from gesture_robot.model.metrics import FileMetrics, MetricSummary, acceleration_magnitudes, file_metrics, summarise
+from gesture_robot.motion import Pair, Take, discover_pairs, load_takes, split_pairs
+
+log = logging.getLogger(__name__)
+
+GROUND_TRUTH = "ground truth"
+STATIC_MEAN_POSE = "static mean pose"
+_FINGER_WORDS = ("thumb", "index", "middle", "ring", "pinky", "finger", "end")
+
+
+@dataclass
+class Evaluation:
+    """Table rows in order (models, then the two references) and per-frame accelerations.
+
+    accelerations[name]: (N frames of all test files, J) acceleration norms, units / frame^2.
+    """
+
+    summaries: list[MetricSummary]
+    accelerations: dict[str, np.ndarray]
+    joint_names: tuple[str, ...]
+    units: str
+    test_files: list[str]
+    per_file: dict[str, list[FileMetrics]] = field(default_factory=dict)
+
+
+def _test_names_from_models(models: Sequence[GestureModel]) -> list[str] | None:
+    """The test files the models were trained with (their provenance), where all agree."""
+    lists = [tuple(m.provenance.get("split", {}).get("test", [])) for m in models]
+    if lists and all(lists) and len(set(lists)) == 1:
+        return list(lists[0])
+    return None
+
+
+def choose_test_pairs(dataset: str | Path, models: Sequence[GestureModel], split: Sequence[float] | None,
+                      seed: int) -> list[Pair]:
+    """The test split: the models' own (from training) unless `split` is given, else the default split."""
+    pairs = discover_pairs(dataset)
+    remembered = None if split is not None else _test_names_from_models(models)
+    if remembered is not None:
+        by_name = {p.name: p for p in pairs}
+        found = [by_name[n] for n in remembered if n in by_name]
+        if found:
+            if len(found) < len(remembered):
+                log.warning("%d of the models' %d test files are not in %s", len(remembered) - len(found),
+                            len(remembered), dataset)
+            return found
+    try:
+        return list(split_pairs(pairs, split or (0.9, 0.05, 0.05), seed=seed).test)
+    except ValueError as exc:
+        raise GestureRobotError(f"{dataset}: cannot split {len(pairs)} pairs: {exc}") from None
+
+
+def _check_skeleton(model: GestureModel, name: str, joint_names: tuple[str, ...]) -> None:
+    if tuple(model.joint_names) != tuple(joint_names):
+        raise GestureRobotError(f"model {name} has {len(model.joint_names)} joints ({', '.join(model.joint_names[:3])}"
+                                f" ...) but the dataset's BVH has {len(joint_names)} ({', '.join(joint_names[:3])} ...);"
+                                " evaluate a model on data with its own skeleton")
+
+
+def _load_for(recipe, pairs: Sequence[Pair], cache: dict[str, list[Take]]) -> list[Take]:
+    if recipe.name not in cache:
+        takes = load_takes(pairs, recipe, fps=float(recipe.fps)).takes
+        cache[recipe.name] = [t for t in takes if t.n_frames >= 4]
+    return cache[recipe.name]
+
+
+def evaluate_models(dataset: str | Path, models: dict[str, GestureModel], split: Sequence[float] | None = None,
+                    seed: int = 0) -> Evaluation:
+    """Evaluate each named model on the test split (see module docstring)."""
+    if not models:
+        raise GestureRobotError("no model to evaluate; give --model")
+    pairs = choose_test_pairs(dataset, list(models.values()), split, seed)
+    cache: dict[str, list[Take]] = {}
+    summaries: list[MetricSummary] = []
+    accelerations: dict[str, np.ndarray] = {}
+    per_file: dict[str, list[FileMetrics]] = {}
+    reference_takes: list[Take] = []
+    for name, model in models.items():
+        takes = _load_for(model.recipe, pairs, cache)
+        if not takes:
+            raise GestureRobotError(f"{dataset}: no usable test file (of {len(pairs)}) for model {name}")
+        _check_skeleton(model, name, takes[0].joint_names)
+        predictions = [model.predict_features(t.features)
+                       for t in tqdm(takes, desc=f"evaluating {name}", unit="file", disable=len(takes) < 2)]
+        per_file[name] = [file_metrics(p, t.positions) for p, t in zip(predictions, takes)]
+        summaries.append(summarise(name, per_file[name], model.fps))
+        accelerations[name] = np.concatenate([acceleration_magnitudes(p) for p in predictions])
+        reference_takes = reference_takes or takes
+    first = next(iter(models.values()))
+    mean_pose = first.normalisation.mean.detach().cpu().numpy().reshape(-1, 3)
+    per_file[STATIC_MEAN_POSE] = [file_metrics(np.broadcast_to(mean_pose, t.positions.shape), t.positions)
+                                  for t in reference_takes]
+    per_file[GROUND_TRUTH] = [file_metrics(t.positions, t.positions) for t in reference_takes]
+    summaries.append(summarise(STATIC_MEAN_POSE, per_file[STATIC_MEAN_POSE], first.fps))
+    summaries.append(summarise(GROUND_TRUTH, per_file[GROUND_TRUTH], first.fps))
+    accelerations[GROUND_TRUTH] = np.concatenate([acceleration_magnitudes(t.positions) for t in reference_takes])
+    return Evaluation(summaries=summaries, accelerations=accelerations, joint_names=reference_takes[0].joint_names,
+                      units=first.skeleton.units, test_files=[t.name for t in reference_takes], per_file=per_file)
+
+
+# ------------------------------------------------------------------------------------ table
+CSV_COLUMNS = ("model", "files", "ape_mean", "ape_std", "acceleration_mean", "acceleration_std",
+               "acceleration_per_s2_mean", "acceleration_per_s2_std", "jerk_mean", "jerk_std",
+               "jerk_per_s3_mean", "jerk_per_s3_std", "units")
+
+
+def format_table(evaluation: Evaluation) -> str:
+    """The paper's Table 1 as plain text: mean ± std over test files, per frame and per second."""
+    u = evaluation.units
+    header = ("model", "files", f"APE ({u})", f"acceleration ({u}/frame²)", f"({u}/s²)",
+              f"jerk ({u}/frame³)", f"({u}/s³)")
+    rows = [header]
+    for s in evaluation.summaries:
+        acc_s, acc_s_std = s.acceleration_per_second2
+        jerk_s, jerk_s_std = s.jerk_per_second3
+        rows.append((s.name, str(s.n_files), f"{s.ape_mean:.3f} ± {s.ape_std:.3f}",
+                     f"{s.acceleration_mean:.4f} ± {s.acceleration_std:.4f}", f"{acc_s:.1f} ± {acc_s_std:.1f}",
+                     f"{s.jerk_mean:.4f} ± {s.jerk_std:.4f}", f"{jerk_s:.0f} ± {jerk_s_std:.0f}"))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def save_csv(evaluation: Evaluation, path: str | Path) -> Path:
+    """One row per table row, numbers unrounded, columns `CSV_COLUMNS`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="", encoding="utf-8") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(CSV_COLUMNS)
+        for s in evaluation.summaries:
+            writer.writerow([s.name, s.n_files, s.ape_mean, s.ape_std, s.acceleration_mean, s.acceleration_std,
+                             *s.acceleration_per_second2, s.jerk_mean, s.jerk_std, *s.jerk_per_second3,
+                             evaluation.units])
+    return path
+
+
+# ------------------------------------------------------------------------------------ Figure 5
+def joint_group(joint_names: Sequence[str], group: str) -> list[int]:
+    """Indices of the shoulder or hand (wrist) joints of a skeleton, found by name.
+
+    BVH skeletons of the Trinity / Mixamo kind call the shoulder ball joint "RightArm" (the
+    "RightShoulder" is the clavicle) and the wrist "RightHand"; others say "shoulder"/"wrist".
+    """
+    lower = [n.lower() for n in joint_names]
+    if group == "all":
+        return list(range(len(joint_names)))
+    if group == "shoulders":
+        rules = [lambda n: n in ("rightarm", "leftarm"), lambda n: "upperarm" in n,
+                 lambda n: "shoulder" in n]
+    elif group == "hands":
+        rules = [lambda n: n in ("righthand", "lefthand"), lambda n: "wrist" in n,
+                 lambda n: "hand" in n and not any(w in n for w in _FINGER_WORDS)]
+    else:
+        raise ValueError(f"unknown joint group {group!r}")
+    for rule in rules:
+        found = [i for i, n in enumerate(lower) if rule(n)]
+        if found:
+            return found
+    return []
+
+
+def save_histograms(evaluation: Evaluation, path: str | Path, bins: int = 40) -> Path:
+    """Relative frequency of per-frame acceleration (mean over the group's joints), each model
+    against the ground truth, for all joints, shoulders and hands (the paper's Fig. 5)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = [(g, joint_group(evaluation.joint_names, g)) for g in ("all", "shoulders", "hands")]
+    groups = [(g, idx) for g, idx in groups if idx]
+    figure, axes = plt.subplots(1, len(groups), figsize=(5.2 * len(groups), 4), squeeze=False)
+    for axis, (group, indices) in zip(axes[0], groups):
+        per_frame = {name: acc[:, indices].mean(axis=1) for name, acc in evaluation.accelerations.items()}
+        top = max(float(np.percentile(v, 99.5)) for v in per_frame.values() if len(v)) or 1.0
+        edges = np.linspace(0.0, top, bins + 1)
+        centres = 0.5 * (edges[1:] + edges[:-1])
+        for name, values in per_frame.items():
+            counts, _ = np.histogram(np.clip(values, 0, top), bins=edges)
+            share = 100.0 * counts / max(len(values), 1)
+            style = dict(color="black", linewidth=2.2) if name == GROUND_TRUTH else dict(linewidth=1.5)
+            axis.plot(centres, share, label=name, **style)
+        names = ", ".join(evaluation.joint_names[i] for i in indices[:4]) if group != "all" else "all joints"
+        axis.set_title(f"{group} ({names})" if group != "all" else "all joints", fontsize=10)
+        axis.set_xlabel(f"acceleration ({evaluation.units}/frame²)")
+        axis.set_ylabel("frames (%)")
+        axis.grid(True, alpha=0.3)
+        axis.legend(fontsize=8)
+    figure.suptitle("Acceleration distribution vs ground truth (cf. Kucherenko et al. 2019, Fig. 5)")
+    figure.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+    return path
