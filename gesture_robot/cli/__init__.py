@@ -25,6 +25,7 @@ SUBCOMMAND_MODULES: list[str] = [
     "generate",
     "train",
     "evaluate",
+    "synth_corpus",
 ]
 
 EPILOG = """\

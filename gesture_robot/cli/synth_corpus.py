@@ -1,0 +1,58 @@
+"""`gesture-robot synth-corpus DIR`: write a small speech + motion corpus to train and test on."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from gesture_robot.errors import ConfigError
+from gesture_robot.motion.synth_corpus import write_corpus
+from gesture_robot.motion.synth_voice import VOICES
+
+DESCRIPTION = """\
+Write a small corpus of real files (WAV + BVH) where the motion follows the speech: beat gestures
+on stressed syllables, amplitude from the speech energy, arms at rest during pauses. Speech comes
+from espeak-ng when it is installed (random English phrases with pauses), else from a synthetic
+voice (a harmonic source shaped into syllables). The BVH files use the 46-joint Trinity skeleton
+of the published IVA'19 model (cm, Y up, facing -Z), so models trained on the corpus retarget like
+the published one. The same seed always gives the same corpus.
+
+DIR receives synth_NNN.wav + synth_NNN.bvh per take, manifest.csv (name,audio,bvh) and corpus.json
+(speech intervals and beat times per take)."""
+
+EPILOG = """\
+examples:
+  gesture-robot synth-corpus corpus/                    12 takes of 30 s (6 min of data)
+  gesture-robot synth-corpus corpus/ --takes 2 --seconds 8   a tiny corpus for a quick test
+  gesture-robot synth-corpus corpus/ --voice synthetic --seed 3   no espeak-ng, another draw
+  gesture-robot train corpus/ ...                       then train on it
+"""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("synth-corpus", help="write a small synthetic speech + gesture corpus (WAV + BVH)",
+                              description=DESCRIPTION, epilog=EPILOG,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("dir", type=Path, metavar="DIR", help="output folder (created; same-named takes are replaced)")
+    p.add_argument("--takes", type=int, default=12, metavar="N", help="number of takes (default 12)")
+    p.add_argument("--seconds", type=float, default=30.0, metavar="S", help="length of each take, >= 4 (default 30)")
+    p.add_argument("--seed", type=int, default=0, metavar="K", help="random seed (default 0)")
+    p.add_argument("--voice", choices=("auto",) + VOICES, default="auto",
+                   help="speech source (default auto: espeak-ng when installed)")
+    p.add_argument("--fps", type=float, default=60.0, help="BVH frame rate (default 60, as Trinity's mocap)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.takes < 1:
+        raise ConfigError(None, "--takes", f"must be at least 1, got {args.takes}")
+    if not args.seconds >= 4.0:
+        raise ConfigError(None, "--seconds", f"must be at least 4 (one phrase and its pauses), got {args.seconds}")
+    if not args.fps > 0:
+        raise ConfigError(None, "--fps", f"must be positive, got {args.fps}")
+    info = write_corpus(args.dir, takes=args.takes, seconds=args.seconds, seed=args.seed, voice=args.voice,
+                        fps=args.fps, progress=not args.quiet)
+    total_s = sum(t.seconds for t in info.takes)
+    beats = sum(len(t.beat_times_s) for t in info.takes)
+    print(f"wrote {len(info.takes)} takes ({total_s:.0f} s, {beats} beats, voice {info.voice}) to {args.dir}")
+    return 0

@@ -1,0 +1,124 @@
+"""A small corpus of real files, WAV + BVH on the Trinity skeleton, where motion follows speech.
+
+`write_corpus(folder, takes=12, seconds=30, seed=0)` writes, for k = 0 .. takes - 1:
+
+    synth_000.wav   mono 16-bit PCM at 22,050 Hz: phrases with pauses (espeak-ng or synthetic)
+    synth_000.bvh   the Trinity 46-joint skeleton (cm, Y up, facing -Z) at `fps` (60, as Trinity)
+    manifest.csv    name,audio,bvh (a dataset manifest for `discover_pairs`)
+    corpus.json     seed, voice, rates, and per take the speech intervals and beat times (s)
+
+Each take draws from its own generator seeded with (seed, k), so a take depends only on the seed
+and its index: `--takes 4` writes the first four takes of `--takes 12` exactly. The same seed, voice
+and espeak-ng version give byte-identical files.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import soundfile as sf
+from tqdm import tqdm
+
+from gesture_robot.motion.bvh_write import write_bvh
+from gesture_robot.motion.speech_events import speech_events
+from gesture_robot.motion.synth_gestures import gesture_bvh
+from gesture_robot.motion.synth_voice import espeak_available, synth_speech
+from gesture_robot.motion.trinity_skeleton import DEFAULT_HEIGHT_CM, trinity_joints
+
+log = logging.getLogger(__name__)
+
+CORPUS_INFO_FILE = "corpus.json"
+MANIFEST_FILE = "manifest.csv"
+
+
+@dataclass
+class TakeInfo:
+    name: str
+    seconds: float
+    speaker: str
+    texts: list[str]
+    speech_intervals_s: list[list[float]]
+    beat_times_s: list[float]
+
+
+@dataclass
+class CorpusInfo:
+    """What `write_corpus` wrote (also saved as corpus.json)."""
+
+    seed: int
+    voice: str
+    fps: float
+    sample_rate: int
+    skeleton: str = "trinity46"
+    units: str = "cm"
+    up_axis: str = "Y"
+    facing: str = "-Z"
+    takes: list[TakeInfo] = field(default_factory=list)
+
+    def speech_mask(self, take_name: str, times_s: np.ndarray) -> np.ndarray:
+        """(N,) bool: True where `times_s` lie inside that take's speech."""
+        take = next(t for t in self.takes if t.name == take_name)
+        mask = np.zeros(np.shape(times_s), dtype=bool)
+        for start, end in take.speech_intervals_s:
+            mask |= (times_s >= start) & (times_s < end)
+        return mask
+
+
+def _write_wav(path: Path, samples: np.ndarray, sample_rate: int) -> None:
+    temporary = path.with_name(f".{path.name}.tmp")
+    sf.write(temporary, samples, sample_rate, subtype="PCM_16", format="WAV")
+    os.replace(temporary, path)
+
+
+def write_take(folder: Path, name: str, seconds: float, rng: np.random.Generator, voice: str, fps: float,
+               height_cm: float) -> tuple[TakeInfo, int]:
+    """One WAV + BVH pair; returns its info and the audio sample rate."""
+    audio = synth_speech(seconds, rng, voice)
+    events = speech_events(audio.samples, audio.sample_rate)
+    bvh = gesture_bvh(trinity_joints(height_cm), events, fps, rng)
+    _write_wav(folder / f"{name}.wav", audio.samples, audio.sample_rate)
+    write_bvh(folder / f"{name}.bvh", bvh)
+    info = TakeInfo(name=name, seconds=seconds, speaker=audio.speaker, texts=audio.texts,
+                    speech_intervals_s=[[round(float(a), 3), round(float(b), 3)] for a, b in events.speech_intervals_s],
+                    beat_times_s=[round(float(t), 3) for t in events.beat_times_s])
+    return info, audio.sample_rate
+
+
+def write_corpus(folder: str | Path, takes: int = 12, seconds: float = 30.0, seed: int = 0, voice: str = "auto",
+                 fps: float = 60.0, height_cm: float = DEFAULT_HEIGHT_CM, progress: bool = True) -> CorpusInfo:
+    """Write the corpus into `folder` (created; same-named takes are replaced). See module doc."""
+    if takes < 1:
+        raise ValueError(f"takes must be at least 1, got {takes}")
+    if not (seconds >= 4.0):
+        raise ValueError(f"seconds must be at least 4 (one phrase and its pauses), got {seconds}")
+    if not (fps > 0):
+        raise ValueError(f"fps must be positive, got {fps}")
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    resolved_voice = ("espeak-ng" if espeak_available() else "synthetic") if voice == "auto" else voice
+    if voice == "auto" and resolved_voice == "synthetic":
+        log.info("espeak-ng not found: using the synthetic voice")
+    info = CorpusInfo(seed=seed, voice=resolved_voice, fps=fps, sample_rate=0)
+    for index in tqdm(range(takes), desc="synth-corpus", unit="take", disable=not progress):
+        take, info.sample_rate = write_take(folder, f"synth_{index:03d}", seconds,
+                                            np.random.default_rng([seed, index]), resolved_voice, fps, height_cm)
+        info.takes.append(take)
+    with (folder / MANIFEST_FILE).open("w", newline="", encoding="utf-8") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["name", "audio", "bvh"])
+        writer.writerows([t.name, f"{t.name}.wav", f"{t.name}.bvh"] for t in info.takes)
+    (folder / CORPUS_INFO_FILE).write_text(json.dumps(asdict(info), indent=1), encoding="utf-8")
+    return info
+
+
+def read_corpus_info(folder: str | Path) -> CorpusInfo:
+    """corpus.json of a folder written by `write_corpus`."""
+    data = json.loads((Path(folder) / CORPUS_INFO_FILE).read_text(encoding="utf-8"))
+    data["takes"] = [TakeInfo(**t) for t in data["takes"]]
+    return CorpusInfo(**data)
