@@ -1,0 +1,115 @@
+"""The on-disk checkpoint: one zip file with JSON metadata and named arrays, versioned and checked.
+
+Why this layout:
+- Nothing is unpickled: arrays are `.npy` members read with `allow_pickle=False` and the
+  metadata is JSON, so opening a checkpoint never runs code from the file.
+- numpy alone reads it, so the streaming path (`streaming.load_streamer`) starts without
+  importing torch (about a second of start-up saved).
+- zip checks a CRC-32 per member and a SHA-256 over metadata and arrays is stored too, so a
+  truncated or corrupt file is refused instead of giving wrong poses.
+
+Members: `gesture_robot_model.json` = {"format", "format_version", "metadata", "sha256",
+"arrays": [names]} and `arrays/<name>.npy` for each array (float32 weights, int64 counters).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import logging
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gesture_robot.errors import CheckpointError
+
+log = logging.getLogger(__name__)
+
+FORMAT_NAME = "gesture-robot-model"
+#: Bump when a change would make older code misread a file; older files stay loadable.
+FORMAT_VERSION = 1
+HEADER_MEMBER = "gesture_robot_model.json"
+ARRAY_PREFIX = "arrays/"
+
+
+def _digest(metadata_json: str, arrays: dict[str, np.ndarray]) -> str:
+    digest = hashlib.sha256(metadata_json.encode("utf-8"))
+    for name in sorted(arrays):
+        array = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name}|{array.dtype.str}|{array.shape}|".encode("utf-8"))
+        digest.update(array.tobytes())
+    return digest.hexdigest()
+
+
+def write_checkpoint(path: str | Path, metadata: dict[str, Any], arrays: dict[str, np.ndarray]) -> Path:
+    """Write atomically: a temporary file in the same folder, fsync, then rename over `path`.
+
+    A crash mid-write leaves the old file (or none), never a half-written one.
+    """
+    path = Path(path)
+    if not path.parent.exists():
+        raise CheckpointError(f"{path}: folder {path.parent} does not exist; create it or choose another path")
+    plain = {name: np.ascontiguousarray(array) for name, array in arrays.items()}
+    metadata_json = json.dumps(metadata, sort_keys=True)
+    header = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "metadata": metadata,
+              "arrays": sorted(plain), "sha256": _digest(metadata_json, plain)}
+    handle, temporary_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            with zipfile.ZipFile(stream, "w", compression=zipfile.ZIP_STORED) as archive:
+                archive.writestr(HEADER_MEMBER, json.dumps(header, sort_keys=True, indent=1))
+                for name, array in plain.items():
+                    buffer = io.BytesIO()
+                    np.lib.format.write_array(buffer, array, allow_pickle=False)
+                    archive.writestr(f"{ARRAY_PREFIX}{name}.npy", buffer.getvalue())
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(temporary_name, path)
+    except BaseException:
+        Path(temporary_name).unlink(missing_ok=True)
+        raise
+    log.info("saved model checkpoint %s", path)
+    return path
+
+
+def _read_header(archive: zipfile.ZipFile, path: Path) -> dict[str, Any]:
+    if HEADER_MEMBER not in archive.namelist():
+        raise CheckpointError(f"{path}: not a gesture-robot model checkpoint (no {HEADER_MEMBER})")
+    header = json.loads(archive.read(HEADER_MEMBER))
+    if not isinstance(header, dict) or header.get("format") != FORMAT_NAME:
+        raise CheckpointError(f"{path}: not a gesture-robot model checkpoint (no '{FORMAT_NAME}' marker)")
+    version = header.get("format_version")
+    if not isinstance(version, int) or version > FORMAT_VERSION:
+        raise CheckpointError(f"{path}: checkpoint format version {version} is newer than this gesture-robot "
+                              f"reads (up to {FORMAT_VERSION}); upgrade gesture-robot")
+    return header
+
+
+def read_checkpoint(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """(metadata, arrays) of a checkpoint; `CheckpointError` for missing, corrupt or newer files."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such model file; give a checkpoint written by "
+                              "`gesture-robot import-iva19` or `gesture-robot train`")
+    try:
+        with zipfile.ZipFile(path, "r") as archive:
+            header = _read_header(archive, path)
+            arrays = {name: np.lib.format.read_array(io.BytesIO(archive.read(f"{ARRAY_PREFIX}{name}.npy")),
+                                                     allow_pickle=False)
+                      for name in header["arrays"]}
+    except CheckpointError:
+        raise
+    except (zipfile.BadZipFile, OSError, ValueError, KeyError, TypeError, EOFError) as exc:
+        raise CheckpointError(f"{path}: not a readable gesture-robot checkpoint, corrupt or truncated "
+                              f"({type(exc).__name__}: {exc}); write it again") from exc
+    metadata = header.get("metadata")
+    if not isinstance(metadata, dict):
+        raise CheckpointError(f"{path}: checkpoint has no metadata (corrupt); write it again")
+    if header.get("sha256") != _digest(json.dumps(metadata, sort_keys=True), arrays):
+        raise CheckpointError(f"{path}: checksum mismatch, the file is corrupt; write it again")
+    return metadata, arrays

@@ -1,0 +1,304 @@
+"""GestureModel: speech features -> 3D joint positions, with everything needed to use it.
+
+A model is SpeechE + MotionD (the paper's proposed system, kind "speech_e+motion_d") or the
+baseline SpeechEncoder that outputs the pose directly (kind "baseline"). It knows the feature
+recipe it was trained on, its context (past / future frames and the pad frame used beyond the
+edges), its skeleton (joint names, units, axes), the pose normalisation and its frame rate, and
+it saves all of that in one checkpoint file (see `checkpoint.py`).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from gesture_robot.errors import CheckpointError
+from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
+from gesture_robot.model.checkpoint import read_checkpoint, write_checkpoint
+from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
+from gesture_robot.paths import PACKAGE_DATA_DIR
+
+if TYPE_CHECKING:
+    from gesture_robot.audio import FeatureRecipe
+    from gesture_robot.model.streaming import PoseStreamer
+
+log = logging.getLogger(__name__)
+
+KIND_SPEECH_E_MOTION_D = "speech_e+motion_d"
+KIND_BASELINE = "baseline"
+#: Where the training engineer ships the demo model (issue 3).
+DEFAULT_MODEL_PATH = PACKAGE_DATA_DIR / "demo_model.pt"
+#: Windows per batch in offline prediction: bounds memory (~25 MB of activations) for long files.
+OFFLINE_BATCH_WINDOWS = 1024
+
+
+@dataclass(frozen=True)
+class Skeleton:
+    """The frame the positions are expressed in.
+
+    `joint_names` in output order; `units` of the coordinates ("cm"); `up_axis` and `facing`
+    as signed axes ("+y", "-z": the speaker stands along +Y and looks towards -Z).
+    """
+
+    name: str
+    joint_names: tuple[str, ...]
+    units: str = "cm"
+    up_axis: str = "+y"
+    facing: str = "-z"
+
+    def to_dict(self) -> dict[str, Any]:
+        values = asdict(self)
+        values["joint_names"] = list(self.joint_names)
+        return values
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "Skeleton":
+        return cls(**{**values, "joint_names": tuple(values["joint_names"])})
+
+
+class GestureModel(nn.Module):
+    """SpeechE + MotionD, or the baseline; offline, streaming and file I/O in one object.
+
+    Shapes: features (T, F) at `fps`; windows (N, past + 1 + future, F); positions (T, J, 3)
+    float32 in `skeleton.units`. The module starts in eval mode (inference); training code
+    switches it with `.train()`.
+    """
+
+    def __init__(self, speech_encoder: SpeechEncoder, *, recipe: "FeatureRecipe", skeleton: Skeleton,
+                 past_frames: int, future_frames: int, pad_frame: np.ndarray,
+                 motion_autoencoder: MotionAutoencoder | None = None,
+                 normalisation: PoseNormalisation | None = None,
+                 fps: float | None = None, provenance: dict[str, Any] | None = None):
+        super().__init__()
+        self.speech_encoder = speech_encoder
+        self.motion_autoencoder = motion_autoencoder
+        if motion_autoencoder is None:
+            if normalisation is None:
+                raise ValueError("a baseline model needs the pose normalisation it was trained with")
+            self.baseline_normalisation = normalisation
+        self.recipe = recipe
+        self.skeleton = skeleton
+        self.past_frames = int(past_frames)
+        self.future_frames = int(future_frames)
+        self.fps = float(fps if fps is not None else recipe.fps)
+        self.provenance = dict(provenance or {})
+        self.register_buffer("pad_frame_tensor", torch.as_tensor(np.asarray(pad_frame, dtype=np.float32)))
+        self._check_shapes()
+        self.eval()
+
+    # ----------------------------------------------------------------- what the model is
+    @property
+    def kind(self) -> str:
+        return KIND_BASELINE if self.motion_autoencoder is None else KIND_SPEECH_E_MOTION_D
+
+    @property
+    def normalisation(self) -> PoseNormalisation:
+        if self.motion_autoencoder is not None:
+            return self.motion_autoencoder.normalisation
+        return self.baseline_normalisation
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self.skeleton.joint_names
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.skeleton.joint_names)
+
+    @property
+    def n_features(self) -> int:
+        return self.speech_encoder.config.n_features
+
+    @property
+    def window_frames(self) -> int:
+        return self.past_frames + 1 + self.future_frames
+
+    @property
+    def pad_frame(self) -> np.ndarray:
+        """(F,) float32: the frame assumed before the first and after the last feature frame."""
+        return self.pad_frame_tensor.numpy().copy()
+
+    def _check_shapes(self) -> None:
+        n_pose = 3 * self.n_joints
+        encoder = self.speech_encoder.config
+        if self.past_frames < 0 or self.future_frames < 0:
+            raise ValueError("past_frames and future_frames must be >= 0")
+        if tuple(self.pad_frame_tensor.shape) != (encoder.n_features,):
+            raise ValueError(f"pad_frame has shape {tuple(self.pad_frame_tensor.shape)}, the encoder reads "
+                             f"{encoder.n_features} features")
+        if int(getattr(self.recipe, "n_features", encoder.n_features)) != encoder.n_features:
+            raise ValueError(f"recipe makes {self.recipe.n_features} features, the encoder reads {encoder.n_features}")
+        if self.normalisation.n_values != n_pose:
+            raise ValueError(f"normalisation has {self.normalisation.n_values} values for {self.n_joints} joints")
+        if self.motion_autoencoder is not None:
+            if encoder.output_size != self.motion_autoencoder.config.representation_size:
+                raise ValueError(f"SpeechE outputs {encoder.output_size} values, MotionD reads "
+                                 f"{self.motion_autoencoder.config.representation_size}")
+        elif encoder.output_size not in (n_pose, 2 * n_pose):
+            raise ValueError(f"a baseline outputs the pose ({n_pose}) or pose + velocities ({2 * n_pose}), "
+                             f"not {encoder.output_size}")
+
+    # ----------------------------------------------------------------- inference
+    def decode(self, encoder_output: torch.Tensor) -> torch.Tensor:
+        """Encoder output (B, output_size) -> flat pose (B, J * 3) in skeleton units."""
+        if self.motion_autoencoder is not None:
+            return self.motion_autoencoder.decode(encoder_output)
+        return self.normalisation.denormalise(encoder_output[:, :3 * self.n_joints])
+
+    def forward(self, windows: torch.Tensor) -> torch.Tensor:
+        """(B, window_frames, F) -> flat pose (B, J * 3); differentiable (for fine-tuning)."""
+        return self.decode(self.speech_encoder(windows))
+
+    def _checked_features(self, features: np.ndarray) -> np.ndarray:
+        features = np.asarray(features, dtype=np.float32)
+        if features.ndim != 2 or features.shape[1] != self.n_features:
+            raise ValueError(f"features must be (frames, {self.n_features}), got {features.shape}")
+        if not np.isfinite(features).all():
+            raise ValueError("features contain NaN or infinity")
+        return features
+
+    def padded_features(self, features: np.ndarray) -> np.ndarray:
+        """(T, F) -> (past + T + future, F): the pad frame repeated beyond both edges."""
+        features = self._checked_features(features)
+        pad = self.pad_frame[None, :]
+        return np.concatenate([np.repeat(pad, self.past_frames, 0), features,
+                               np.repeat(pad, self.future_frames, 0)], axis=0)
+
+    @torch.inference_mode()
+    def predict_encoder_outputs(self, features: np.ndarray) -> np.ndarray:
+        """Offline: features (T, F) -> encoder outputs (T, output_size) float32.
+
+        For SpeechE that is the motion representation z, one per feature frame. Frame-wise
+        layers run once per frame of the padded sequence; only the recurrence and the output
+        layers run per window.
+        """
+        was_training = self.training
+        self.eval()
+        try:
+            padded = torch.from_numpy(self.padded_features(features))
+            per_frame = self.speech_encoder.per_frame(padded)                     # (T + W - 1, P)
+            windows = per_frame.unfold(0, self.window_frames, 1).transpose(1, 2)  # (T, W, P), a view
+            outputs = [self.speech_encoder.from_per_frame(windows[i:i + OFFLINE_BATCH_WINDOWS])
+                       for i in range(0, windows.shape[0], OFFLINE_BATCH_WINDOWS)]
+        finally:
+            self.train(was_training)
+        if not outputs:
+            return np.zeros((0, self.speech_encoder.config.output_size), dtype=np.float32)
+        return torch.cat(outputs).numpy()
+
+    @torch.inference_mode()
+    def decode_encoder_outputs(self, encoder_outputs: np.ndarray) -> np.ndarray:
+        """Encoder outputs (T, output_size) -> positions (T, J, 3) float32 (MotionD or the baseline)."""
+        flat = self.decode(torch.from_numpy(np.asarray(encoder_outputs, dtype=np.float32)))
+        return flat.reshape(-1, self.n_joints, 3).numpy()
+
+    def predict_features(self, features: np.ndarray) -> np.ndarray:
+        """Offline: features (T, F) -> positions (T, J, 3) float32, one pose per feature frame."""
+        return self.decode_encoder_outputs(self.predict_encoder_outputs(features))
+
+    @torch.inference_mode()
+    def predict_windows(self, windows: np.ndarray) -> np.ndarray:
+        """Context windows (N, window_frames, F) -> positions (N, J, 3) float32 (the plain path)."""
+        windows = np.asarray(windows, dtype=np.float32)
+        if windows.ndim != 3 or windows.shape[1:] != (self.window_frames, self.n_features):
+            raise ValueError(f"windows must be (N, {self.window_frames}, {self.n_features}), got {windows.shape}")
+        was_training = self.training
+        self.eval()
+        try:
+            flat = self(torch.from_numpy(windows))
+        finally:
+            self.train(was_training)
+        return flat.reshape(-1, self.n_joints, 3).numpy()
+
+    def generate(self, samples: np.ndarray, sample_rate: int) -> np.ndarray:
+        """Audio (mono float32 in [-1, 1]) -> positions (T, J, 3): the model's recipe, then the model."""
+        from gesture_robot.audio import extract_features
+
+        return self.predict_features(extract_features(samples, sample_rate, self.recipe))
+
+    def streamer(self) -> "PoseStreamer":
+        """Streaming inference: push feature frames, get one pose per completed window.
+
+        The streamer works on a snapshot of the current weights (see `streaming.py`).
+        """
+        from gesture_robot.model.streaming import PoseStreamer
+
+        return PoseStreamer(self.metadata(), self.state_arrays())
+
+    # ----------------------------------------------------------------- files
+    def metadata(self) -> dict[str, Any]:
+        return {
+            "kind": self.kind,
+            "recipe": self.recipe.to_dict(),
+            "skeleton": self.skeleton.to_dict(),
+            "past_frames": self.past_frames,
+            "future_frames": self.future_frames,
+            "fps": self.fps,
+            "speech_encoder": self.speech_encoder.config.to_dict(),
+            "motion_autoencoder": (self.motion_autoencoder.config.to_dict()
+                                   if self.motion_autoencoder is not None else None),
+            "provenance": self.provenance,
+        }
+
+    def save(self, path: str | Path) -> Path:
+        """Write the whole model to one checkpoint file, atomically."""
+        return write_checkpoint(path, self.metadata(), self.state_arrays())
+
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        """The state dict as numpy arrays (copies), as the checkpoint stores it."""
+        return {name: tensor.detach().cpu().numpy().copy() for name, tensor in self.state_dict().items()}
+
+    @classmethod
+    def load(cls, path: str | Path) -> "GestureModel":
+        """A model saved by `save`; `CheckpointError` if the file is missing, corrupt or newer."""
+        metadata, arrays = read_checkpoint(path)
+        try:
+            model = cls._from_metadata(metadata, {name: torch.from_numpy(a) for name, a in arrays.items()})
+        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+            raise CheckpointError(f"{path}: checkpoint content does not describe a valid model ({exc}); "
+                                  "write it again") from exc
+        log.info("loaded %s model %s (%d joints, %d+1+%d frames)", model.kind, path, model.n_joints,
+                 model.past_frames, model.future_frames)
+        return model
+
+    @classmethod
+    def _from_metadata(cls, metadata: dict[str, Any], tensors: dict[str, torch.Tensor]) -> "GestureModel":
+        from gesture_robot.audio import FeatureRecipe
+
+        n_pose = 3 * len(metadata["skeleton"]["joint_names"])
+        placeholder = PoseNormalisation(np.zeros(n_pose), np.ones(n_pose))
+        autoencoder = None
+        if metadata["kind"] == KIND_SPEECH_E_MOTION_D:
+            autoencoder = MotionAutoencoder(MotionAutoencoderConfig.from_dict(metadata["motion_autoencoder"]),
+                                            placeholder)
+        elif metadata["kind"] != KIND_BASELINE:
+            raise ValueError(f"unknown model kind {metadata['kind']!r}")
+        model = cls(SpeechEncoder(SpeechEncoderConfig.from_dict(metadata["speech_encoder"])),
+                    recipe=FeatureRecipe.from_dict(metadata["recipe"]),
+                    skeleton=Skeleton.from_dict(metadata["skeleton"]),
+                    past_frames=metadata["past_frames"], future_frames=metadata["future_frames"],
+                    pad_frame=tensors["pad_frame_tensor"].numpy(), motion_autoencoder=autoencoder,
+                    normalisation=None if autoencoder is not None else placeholder,
+                    fps=metadata["fps"], provenance=metadata.get("provenance"))
+        model.load_state_dict(tensors, strict=True)
+        return model
+
+
+def load_default_model(path: str | Path | None = None) -> GestureModel:
+    """The demo model shipped in the package (`gesture_robot/data/demo_model.pt`), or `path`.
+
+    Where no model ships, the error says how to get one.
+    """
+    chosen = Path(path) if path else DEFAULT_MODEL_PATH
+    if not path and not chosen.exists():
+        raise CheckpointError(
+            f"no model given and no demo model shipped at {chosen}; a model is needed: import the authors' "
+            "published one with `gesture-robot import-iva19 ../shared/reference/iva19_trinity -o iva19.pt` "
+            "and pass --model iva19.pt, or train one with `gesture-robot train`")
+    return GestureModel.load(chosen)
