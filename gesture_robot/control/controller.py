@@ -1,0 +1,138 @@
+"""GestureController: 20 fps gesture frames -> control-rate commands, with rest-pose blending.
+
+On top of `MotionLimiter` (so everything it commands is limited):
+
+- Homing: it starts at the robot's present pose and first moves to the rest pose (the limiter
+  makes that move jerk-limited); gesture frames are ignored until the rest pose is reached.
+- Frames: `push_frame(angles, time_s)` / `push_frames(angles (m, n), first_time_s)` queue
+  retargeted angles with the time they should be shown. `step(now_s)` interpolates linearly
+  between the two frames around `now_s`; a convex combination of in-limit frames is in limit
+  and lies between them, so the interpolation itself never overshoots.
+- Blending: a gesture weight moves towards 1 while speech is on and frames cover `now_s`, and
+  towards 0 otherwise (speech stopped, frames ran out), at `1 / blend_seconds` per second, eased
+  with smoothstep; target = rest + weight * amplitude * (gesture - rest).
+- Amplitude 0..1.5 scales gestures around the rest pose; a scaled target past a limit is clamped
+  there (and the limiter still enforces every limit).
+
+Deterministic: time comes only from the caller's `now_s` (a virtual clock in tests, the stream
+clock in the daemon); call `step` once per control period.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import deque
+
+import numpy as np
+
+from gesture_robot.control.limiter import LimiterOutput, MotionLimiter
+from gesture_robot.description import RobotDescription
+from gesture_robot.errors import SafetyError
+
+log = logging.getLogger(__name__)
+
+MAX_AMPLITUDE = 1.5
+#: The rest pose counts as reached within this distance (rad) and speed (rad/s) on every joint.
+HOMED_TOLERANCE_RAD = 1e-3
+HOMED_SPEED_RAD_S = 1e-2
+
+
+def smoothstep(x: float) -> float:
+    """0..1 -> 0..1 with zero slope at both ends (3x^2 - 2x^3)."""
+    x = min(1.0, max(0.0, x))
+    return x * x * (3.0 - 2.0 * x)
+
+
+class GestureController:
+    """Rest-pose homing, frame interpolation, speech blending and amplitude over a MotionLimiter."""
+
+    def __init__(self, robot: RobotDescription, control_rate_hz: float = 100.0,
+                 present_positions: np.ndarray | None = None, amplitude: float = 1.0,
+                 blend_seconds: float = 0.5, frame_fps: float = 20.0):
+        if not (np.isfinite(control_rate_hz) and control_rate_hz > 0):
+            raise SafetyError(f"control rate {control_rate_hz} Hz must be a positive number")
+        if not (np.isfinite(blend_seconds) and blend_seconds > 0):
+            raise SafetyError(f"blend time {blend_seconds} s must be above zero")
+        self.robot = robot
+        self.limiter = MotionLimiter(robot, 1.0 / control_rate_hz, present_positions)
+        self.rest = robot.rest_pose
+        self.blend_seconds = float(blend_seconds)
+        self.frame_period_s = 1.0 / frame_fps
+        self.amplitude = 1.0
+        self.set_amplitude(amplitude)
+        self.speaking = False
+        self.homed = False
+        self.weight = 0.0
+        self.last_target = self.limiter.position.copy()
+        self.last_output: LimiterOutput | None = None
+        self._frames: deque[tuple[float, np.ndarray]] = deque()
+        self._held_gesture = self.rest.copy()
+        self._last_now_s: float | None = None
+
+    # ------------------------------------------------------------------------------ inputs
+    def set_amplitude(self, amplitude: float) -> None:
+        if not (np.isfinite(amplitude) and 0.0 <= amplitude <= MAX_AMPLITUDE):
+            raise SafetyError(f"amplitude {amplitude} is outside 0..{MAX_AMPLITUDE}; "
+                              "0 holds the rest pose, 1 is the model's own size")
+        self.amplitude = float(amplitude)
+
+    def set_speaking(self, speaking: bool) -> None:
+        """Speech on: blend into gestures; off: blend back to rest."""
+        self.speaking = bool(speaking)
+
+    def push_frame(self, angles_rad: np.ndarray, time_s: float) -> None:
+        """Queue one frame of robot angles (n,) to be shown at `time_s` (same clock as `step`)."""
+        angles = np.asarray(angles_rad, dtype=np.float64)
+        if angles.shape != self.rest.shape:
+            raise SafetyError(f"gesture frame has shape {angles.shape}, expected {self.rest.shape} "
+                              "(robot joint order)")
+        if self._frames and time_s <= self._frames[-1][0]:
+            log.debug("controller: frame at %.3f s is not after the last one; dropped", time_s)
+            return
+        self._frames.append((float(time_s), angles))
+
+    def push_frames(self, angles_rad: np.ndarray, first_time_s: float) -> None:
+        """Queue (m, n) frames at `first_time_s + k / frame_fps`."""
+        for k, angles in enumerate(np.atleast_2d(angles_rad)):
+            self.push_frame(angles, first_time_s + k * self.frame_period_s)
+
+    # ------------------------------------------------------------------------------- cycle
+    def step(self, now_s: float) -> np.ndarray:
+        """One control cycle at caller time `now_s`: the commanded angles (n,) for the bus."""
+        elapsed = 0.0 if self._last_now_s is None else min(max(now_s - self._last_now_s, 0.0), 0.1)
+        self._last_now_s = now_s
+        gesture = self._gesture_at(now_s)
+        if not self.homed:
+            target = self.rest
+        else:
+            goal = 1.0 if (self.speaking and gesture is not None) else 0.0
+            rate = elapsed / self.blend_seconds
+            self.weight = min(goal, self.weight + rate) if goal > self.weight else max(goal, self.weight - rate)
+            if gesture is not None:
+                self._held_gesture = gesture
+            scale = smoothstep(self.weight) * self.amplitude
+            target = np.clip(self.rest + scale * (self._held_gesture - self.rest),
+                             self.limiter.limits.pos_min, self.limiter.limits.pos_max)
+        self.last_target = target
+        self.last_output = self.limiter.update(target)
+        if not self.homed:
+            self.homed = bool((np.abs(self.last_output.position - self.rest) < HOMED_TOLERANCE_RAD).all()
+                              and (np.abs(self.last_output.velocity) < HOMED_SPEED_RAD_S).all())
+            if self.homed:
+                log.info("controller: rest pose reached at %.2f s", now_s)
+        return self.last_output.position
+
+    def _gesture_at(self, now_s: float) -> np.ndarray | None:
+        """Linear interpolation of the queued frames at `now_s`; None when no frame covers it."""
+        frames = self._frames
+        while len(frames) >= 2 and frames[1][0] <= now_s:
+            frames.popleft()
+        if not frames or frames[0][0] > now_s:
+            return None
+        t0, first = frames[0]
+        if len(frames) == 1:
+            # The last frame is shown for one frame period, then the gesture counts as ended.
+            return first if now_s - t0 <= self.frame_period_s else None
+        t1, second = frames[1]
+        fraction = (now_s - t0) / (t1 - t0)
+        return first + fraction * (second - first)
