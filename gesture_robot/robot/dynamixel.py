@@ -98,7 +98,8 @@ class DynamixelBus(SdkServoBus):
             if result == sdk.COMM_SUCCESS:
                 servo_id = packet[4]
                 data = bytes(packet[9: 9 + length])
-                if servo_id in wanted and len(data) == length:
+                # The length field must fit this read: a late reply to an older, longer read is not ours.
+                if servo_id in wanted and packet[5] + (packet[6] << 8) - 4 == length == len(data):
                     replies[servo_id] = Reply(data, packet[8])
                 continue
             if result == sdk.COMM_RX_TIMEOUT or port.isPacketTimeout():

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import serial
+import termios
 
 from gesture_robot.description import SERVO_MODELS, RobotDescription
 from gesture_robot.errors import BusError, SafetyError
@@ -36,7 +37,7 @@ from gesture_robot.robot.ticks import TickMap
 log = logging.getLogger(__name__)
 
 #: Exceptions an SDK raises when the port itself is gone (cable pulled, adapter reset).
-PORT_LOST = (serial.SerialException, OSError)
+PORT_LOST = (serial.SerialException, OSError, termios.error)
 #: Exceptions an SDK raises on garbage it did not expect (short or malformed packets).
 GARBLED = (IndexError, ValueError, TypeError, KeyError)
 

@@ -133,6 +133,11 @@ class PacketParser:
                 self._skip_one()
                 continue
             total = 7 + length
+            if self.buffer.find(HEADER, 1, min(len(self.buffer), total - 2)) > 0:
+                # Stuffing keeps FF FF FD 00 out of every real body, so a header inside this one
+                # means it is noise that happened to look like a header.
+                self._skip_one()
+                continue
             if len(self.buffer) < total:
                 return found
             raw = bytes(self.buffer[:total])

@@ -241,11 +241,13 @@ class ServoEmulator:
         for servo_id, reply in replies:
             if reply is None:
                 continue
-            if servo_id in self.faults.corrupt_ids:
+            if servo_id in self.faults.corrupt_ids and packet.instruction != FAST_SYNC_READ:
                 reply = reply[:-1] + bytes([reply[-1] ^ 0x5A])
             if self.wire_timing:
                 t += self._return_delay_s(servo_id) + self.wire_seconds(len(reply))
-            extra = self.faults.late_ids.get(servo_id, 0.0)
+            # A late servo in a Fast Sync Read chain holds up the whole packet.
+            late_ids = packet.params[4:] if packet.instruction == FAST_SYNC_READ else [servo_id]
+            extra = max((self.faults.late_ids.get(sid, 0.0) for sid in late_ids), default=0.0)
             self._queue(t + extra, reply)
         self._wire_free_at = t
 
@@ -363,6 +365,7 @@ class ServoEmulator:
         n_length = 1 + len(ids) * (length + 4)
         packet = bytearray(dxl_wire.HEADER + bytes([dxl_wire.BROADCAST_ID, n_length & 0xFF, n_length >> 8,
                                                      dxl_wire.STATUS_INSTRUCTION]))
+        flipped: list[int] = []
         for sid in ids:
             if not self._replying(sid):
                 # The chain stops at a silent servo: the host gets a truncated packet.
@@ -374,8 +377,12 @@ class ServoEmulator:
             except AccessError as exc:
                 data, error = bytes(length), exc.code
             packet += bytes([error, sid]) + data
+            if sid in self.faults.corrupt_ids:
+                flipped.append(len(packet) - 1)
             crc = dxl_wire.crc16(packet)
             packet += bytes([crc & 0xFF, crc >> 8])
+        for index in flipped:
+            packet[index] ^= 0x5A           # bits flipped on the wire after the CRC was made
         return bytes(packet)
 
     def _reboot(self, servo_id: int) -> None:

@@ -269,7 +269,9 @@ class FeetechServo(VirtualServo):
     def on_write(self, name: str) -> None:
         if name == "torque_enable":
             enabled = self.get("torque_enable") != 0
-            if enabled and self.hardware_error:
+            if not enabled:
+                self.hardware_error = 0                # Feetech clears its protection state with torque off
+            elif self.hardware_error:
                 self.put("torque_enable", 0)
                 raise AccessError(self.hardware_error)
             if enabled:

@@ -1,0 +1,202 @@
+"""`FeetechBus`: STS (STS3215) and SCS (SCS0009) servos through feetech-servo-sdk (`scservo_sdk`).
+
+The SDK keeps the byte order in a module global (`scservo_sdk.scservo_def.SCS_END`, set by
+`PacketHandler(end)`): 0 for STS (little-endian), 1 for SCS (big-endian). Two buses with
+different families in one process would silently corrupt each other's packets, so this module
+keeps a process-wide claim and refuses the second family with a clear message. The SDK's
+GroupSyncRead keeps old data after a failed read; here every sync-read reply is collected fresh
+per transaction and a servo without a valid reply gets NaN, never a stale value.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+
+import scservo_sdk as sdk
+
+from gesture_robot.description import RobotDescription
+from gesture_robot.errors import BusError
+from gesture_robot.robot import control_tables as ct
+from gesture_robot.robot.bus import ServoHealth
+from gesture_robot.robot.serial_port import FeetechPort
+from gesture_robot.robot.transaction import Reply, SdkServoBus
+
+log = logging.getLogger(__name__)
+
+_STATUS_MIN_BYTES = 6             # FF FF id len err checksum
+_FAMILY = {0: "STS (little-endian)", 1: "SCS (big-endian)"}
+
+_claim_lock = threading.Lock()
+_claimed_end: int | None = None
+_claims = 0
+
+
+def _claim_byte_order(end: int) -> None:
+    global _claimed_end, _claims
+    with _claim_lock:
+        if _claimed_end is not None and _claimed_end != end:
+            raise BusError(f"a Feetech {_FAMILY[_claimed_end]} bus is already open in this process and the Feetech "
+                           f"SDK keeps one byte order per process, so a {_FAMILY[end]} bus cannot be opened too; "
+                           "run the other servos from a second gesture-robot process")
+        _claimed_end = end
+        _claims += 1
+        sdk.PacketHandler(end)        # sets the SDK's global byte order
+
+
+def _release_byte_order() -> None:
+    global _claimed_end, _claims
+    with _claim_lock:
+        _claims = max(0, _claims - 1)
+        if _claims == 0:
+            _claimed_end = None
+
+
+class FeetechBus(SdkServoBus):
+    """STS or SCS bus (one family per robot file and per process). See `SdkServoBus` for options."""
+
+    protocol = "feetech"
+
+    def __init__(self, robot: RobotDescription, port: str, **options: object):
+        super().__init__(robot, port, **options)  # type: ignore[arg-type]
+        ends = {int(j.servo_model.protocol_version) for j in robot.joints}
+        if len(ends) != 1:
+            raise BusError(f"{robot.path}: the robot file mixes STS and SCS servos on one bus; the Feetech SDK "
+                           "handles one byte order per process; put them on separate buses and processes")
+        self.end = ends.pop()
+        self.table = ct.feetech_table(self.end)
+        self._handler = sdk.protocol_packet_handler()
+        self._goal_writer: sdk.GroupSyncWrite | None = None
+        self._claimed = False
+
+    def open(self) -> None:
+        if not self._claimed:
+            _claim_byte_order(self.end)
+            self._claimed = True
+        try:
+            super().open()
+        except BaseException:
+            self._unclaim()
+            raise
+
+    def close(self) -> None:
+        try:
+            super().close()
+        finally:
+            self._unclaim()
+
+    def _unclaim(self) -> None:
+        if self._claimed:
+            _release_byte_order()
+            self._claimed = False
+
+    # ---------------------------------------------------------------------------- wire --
+    def _make_port(self) -> FeetechPort:
+        port = FeetechPort(self.port_name)
+        goal = self.table["goal_position"]
+        self._goal_writer = sdk.GroupSyncWrite(port, self._handler, goal.address, goal.size)
+        return port
+
+    def _bytes(self, value: int, size: int) -> list[int]:
+        return list((value & ((1 << (8 * size)) - 1)).to_bytes(size, "little" if self.end == 0 else "big"))
+
+    def _int(self, data: bytes) -> int:
+        return int.from_bytes(data, "little" if self.end == 0 else "big")
+
+    def _wire_ping(self, servo_id: int) -> int | None:
+        model, result, _ = self._handler.ping(self._port, servo_id)
+        return model if result == sdk.COMM_SUCCESS else None
+
+    def _wire_read(self, servo_id: int, address: int, length: int) -> Reply | None:
+        data, result, error = self._handler.readTxRx(self._port, servo_id, address, length)
+        if result != sdk.COMM_SUCCESS or len(data) != length:
+            return None
+        return Reply(bytes(data), error)
+
+    def _wire_write(self, servo_id: int, address: int, size: int, value: int) -> int | None:
+        result, error = self._handler.writeTxRx(self._port, servo_id, address, size, self._bytes(value, size))
+        return error if result == sdk.COMM_SUCCESS else None
+
+    def _wire_sync_write_goals(self, goal_ticks: dict[int, int]) -> bool:
+        writer = self._goal_writer
+        writer.clearParam()
+        size = self.table["goal_position"].size
+        for servo_id, ticks in goal_ticks.items():
+            raw = ct.to_sign_magnitude(int(ticks), ct.FEETECH_POSITION_SIGN_BIT)
+            writer.addParam(servo_id, self._bytes(raw, size))
+        return writer.txPacket() == sdk.COMM_SUCCESS
+
+    def _wire_sync_read(self, address: int, length: int, ids: list[int]) -> dict[int, Reply]:
+        port, handler = self._port, self._handler
+        if handler.syncReadTx(port, address, length, ids, len(ids)) != sdk.COMM_SUCCESS:
+            return {}
+        port.setPacketTimeout((_STATUS_MIN_BYTES + length) * len(ids))
+        replies: dict[int, Reply] = {}
+        wanted = set(ids)
+        while len(replies) < len(wanted):
+            packet, result = handler.rxPacket(port)
+            if result == sdk.COMM_SUCCESS:
+                servo_id = packet[2]
+                data = bytes(packet[5: 5 + length])
+                # The length field must fit this read: a late reply to an older, longer read is not ours.
+                if servo_id in wanted and packet[3] - 2 == length == len(data):
+                    replies[servo_id] = Reply(data, packet[4])
+                continue
+            if result == sdk.COMM_RX_TIMEOUT or port.isPacketTimeout():
+                break
+        return replies
+
+    def _wire_reboot(self, servo_id: int) -> bool:
+        """Feetech servos have no reboot instruction: clear the fault by torque off then on."""
+        reg = self.table["torque_enable"]
+        return self._wire_write(servo_id, reg.address, reg.size, 0) is not None
+
+    # ---------------------------------------------------------------------- table facts --
+    def _decode_position(self, data: bytes) -> int:
+        return ct.from_sign_magnitude(self._int(data), ct.FEETECH_POSITION_SIGN_BIT)
+
+    def _alert(self, error: int) -> bool:
+        return error != 0
+
+    def _hardware_error_of(self, servo_id: int, status_error: int) -> int | None:
+        return status_error       # Feetech reports the fault bits in every status packet
+
+    def _error_words(self, bits: int) -> tuple[str, ...]:
+        return ct.bits_in_words(bits, ct.FEETECH_STATUS_ERRORS)
+
+    def _torque_register(self) -> tuple[int, int]:
+        reg = self.table["torque_enable"]
+        return reg.address, reg.size
+
+    def _position_register(self) -> tuple[int, int]:
+        reg = self.table["present_position"]
+        return reg.address, reg.size
+
+    def _configure(self) -> None:
+        """Torque off; on STS no speed/acceleration profile (the safety layer shapes motion)."""
+        for servo_id in self.servo_ids:
+            if servo_id in self._silent:
+                continue
+            names = ["torque_enable", "goal_speed"] + (["acceleration"] if self.end == 0 else [])
+            for name in names:
+                reg = self.table[name]
+                with self._lock:
+                    error = self._transaction(lambda: self._wire_write(servo_id, reg.address, reg.size, 0))
+                if error is None:
+                    log.warning("could not set %s of id %d (no reply)", name, servo_id)
+
+    def _read_health_of(self, servo_id: int) -> ServoHealth:
+        name = self._joint_of[servo_id]
+        load, temperature = self.table["present_load"], self.table["present_temperature"]
+        span = temperature.address + temperature.size - load.address
+        reply = self._wire_read(servo_id, load.address, span)
+        if reply is None:
+            return ServoHealth(name, responding=False)
+        data = reply.data
+        raw_load = ct.from_sign_magnitude(self._int(data[0:2]), ct.FEETECH_LOAD_SIGN_BIT)
+        voltage = data[self.table["present_voltage"].address - load.address]
+        bits = reply.error
+        return ServoHealth(name, temperature_c=float(data[temperature.address - load.address]),
+                           voltage_v=voltage / 10.0,
+                           load_fraction=max(-1.0, min(1.0, raw_load / ct.FEETECH_LOAD_FULL_SCALE)),
+                           hardware_error=bits, errors=self._error_words(bits))

@@ -1,0 +1,298 @@
+"""DynamixelBus driving the real dynamixel-sdk against the emulator over a real pty."""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gesture_robot.description import RobotDescription, load_robot
+from gesture_robot.errors import BusError, SafetyError
+from gesture_robot.robot.dynamixel import DynamixelBus
+from gesture_robot.robot.latency import latency_warning
+from gesture_robot.robot.ticks import TickMap
+from gesture_robot.sim.emulator import ServoEmulator
+from gesture_robot.sim.faults import FaultPlan
+
+#: Generous timeouts: the test machine is shared and busy; the fault tests use late replies far beyond it.
+MARGIN_MS = 25.0
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotDescription:
+    return load_robot("nao_dynamixel")
+
+
+@pytest.fixture
+def emulator(robot: RobotDescription, tmp_path: Path) -> Iterator[ServoEmulator]:
+    with ServoEmulator(robot, link_path=tmp_path / "ttyDXL") as emu:
+        yield emu
+
+
+def _open(robot: RobotDescription, emulator: ServoEmulator, **options: object) -> DynamixelBus:
+    bus = DynamixelBus(robot, emulator.device_path, timeout_margin_ms=MARGIN_MS, **options)
+    bus.open()
+    return bus
+
+
+def _settle(bus: DynamixelBus, goal: np.ndarray, seconds: float = 0.6) -> np.ndarray:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        bus.write_goals(goal)
+        time.sleep(0.02)
+    return bus.read_positions()
+
+
+def test_scan_finds_all_14_servos_with_models_and_joints(robot: RobotDescription, emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator)
+    try:
+        found = bus.scan(range(0, 20))
+    finally:
+        bus.close()
+    assert [info.servo_id for info in found] == list(range(1, 15))
+    assert {info.model_name for info in found} == {"XL330-M288"}
+    assert [info.joint_name for info in found] == list(robot.joint_names)
+    rest = dict(zip(robot.joint_names, robot.rest_pose))
+    for info in found:
+        assert info.position_rad == pytest.approx(rest[info.joint_name], abs=2e-3)
+
+
+def test_sync_write_then_read_of_14_servos_reaches_the_goals(robot: RobotDescription,
+                                                             emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator)
+    try:
+        bus.enable_torque(True)
+        goal = np.clip(robot.rest_pose + 0.25, robot.pos_min, robot.pos_max)
+        present = _settle(bus, goal)
+    finally:
+        bus.close()
+    # One tick of a 4096-tick servo is 1.5 mrad.
+    assert np.abs(present - goal).max() < 2e-3
+    assert bus.stats.failed_reads == 0 and bus.stats.failed_writes == 0
+
+
+def test_open_writes_joint_limits_into_the_servos_position_limits(robot: RobotDescription,
+                                                                 emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator)
+    bus.close()
+    low, high = TickMap.from_robot(robot).joint_limits_ticks()
+    for index, joint in enumerate(robot.joints):
+        servo = emulator.servo(joint.servo.id)
+        assert (servo.get("min_position_limit"), servo.get("max_position_limit")) == (low[index], high[index])
+
+
+def test_goals_past_joint_limits_are_clamped_before_the_wire(robot: RobotDescription,
+                                                            emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator)
+    try:
+        bus.enable_torque(True)
+        assert bus.write_goals(robot.pos_max + 5.0)
+        assert bus.write_goals(robot.pos_min - 5.0)
+        time.sleep(0.05)
+    finally:
+        bus.close()
+    low, high = TickMap.from_robot(robot).joint_limits_ticks()
+    for index, joint in enumerate(robot.joints):
+        log = emulator.servo(joint.servo.id).goals
+        assert log.count >= 2
+        assert low[index] <= log.min_ticks and log.max_ticks <= high[index]
+
+
+def test_non_finite_goals_hold_the_previous_goal(robot: RobotDescription, emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator)
+    try:
+        bus.enable_torque(True)
+        first = robot.rest_pose.copy()
+        assert bus.write_goals(first)
+        second = first + 0.1
+        second[0] = np.nan
+        assert bus.write_goals(second)
+        time.sleep(0.05)
+        with pytest.raises(SafetyError, match="14 angles"):
+            bus.write_goals(np.zeros(3))
+    finally:
+        bus.close()
+    tick_map = TickMap.from_robot(robot)
+    assert emulator.servo(1).goals.last_ticks == tick_map.angles_to_ticks(first)[0]
+    assert emulator.servo(2).goals.last_ticks == tick_map.angles_to_ticks(np.nan_to_num(second))[1]
+
+
+def test_close_disables_torque_on_every_servo(robot: RobotDescription, emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator)
+    bus.enable_torque(True)
+    assert all(emulator.servo(j.servo.id).get("torque_enable") == 1 for j in robot.joints)
+    bus.close()
+    bus.close()          # twice is fine
+    assert all(emulator.servo(j.servo.id).get("torque_enable") == 0 for j in robot.joints)
+
+
+def test_a_silent_servo_gets_nan_and_is_reported_while_the_others_keep_going(
+        robot: RobotDescription, emulator: ServoEmulator) -> None:
+    emulator.faults.silent_ids.add(5)
+    bus = _open(robot, emulator)
+    try:
+        assert "LElbowYaw" in bus.stats.not_responding
+        positions = bus.read_positions()
+        start = time.monotonic()
+        for _ in range(10):
+            positions = bus.read_positions()
+        per_read_s = (time.monotonic() - start) / 10
+    finally:
+        bus.close()
+    index = robot.index("LElbowYaw")
+    assert np.isnan(positions[index])
+    assert np.isfinite(np.delete(positions, index)).all()
+    # The silent servo is left out of the reads, so it costs no timeout per cycle.
+    assert per_read_s < 0.02
+
+
+def test_a_servo_that_answers_again_is_taken_back(robot: RobotDescription, emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator)
+    try:
+        emulator.faults.silent_ids.add(7)
+        for _ in range(4):
+            bus.read_positions()
+        assert "LWristYaw" in bus.stats.not_responding
+        emulator.faults.silent_ids.clear()
+        deadline = time.monotonic() + 3.0
+        while "LWristYaw" in bus.stats.not_responding and time.monotonic() < deadline:
+            bus.read_positions()
+            time.sleep(0.05)
+        positions = bus.read_positions()
+    finally:
+        bus.close()
+    assert "LWristYaw" not in bus.stats.not_responding
+    assert np.isfinite(positions).all()
+
+
+def test_a_corrupted_reply_costs_only_that_joint(robot: RobotDescription, emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator, read_retries=0)
+    try:
+        emulator.faults.corrupt_ids.add(9)
+        positions = bus.read_positions()
+    finally:
+        emulator.faults.corrupt_ids.clear()
+        bus.close()
+    index = robot.index("RShoulderRoll")
+    assert np.isnan(positions[index])
+    assert np.isfinite(np.delete(positions, index)).all()
+
+
+def test_late_replies_never_show_up_as_another_reads_data(robot: RobotDescription,
+                                                          emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator, read_retries=0)
+    try:
+        bus.enable_torque(True)
+        emulator.faults.late_ids[4] = 0.06       # far past the ~30 ms timeout
+        late = bus.read_positions()
+        health = bus.read_health()               # its late replies land in the next transactions
+        emulator.faults.late_ids.clear()
+        time.sleep(0.1)
+        after = bus.read_positions()
+    finally:
+        bus.close()
+    index = robot.index("LShoulderRoll")
+    assert np.isnan(late[index])
+    assert not health[index].responding
+    assert after[index] == pytest.approx(robot.rest_pose[index], abs=2e-3)
+
+
+def test_overload_alert_is_read_out_in_words_and_reboot_clears_it(
+        robot: RobotDescription, emulator: ServoEmulator, caplog: pytest.LogCaptureFixture) -> None:
+    bus = _open(robot, emulator, reboot_on_error=True)
+    try:
+        bus.enable_torque(True)
+        assert bus.write_goals(robot.rest_pose)
+        emulator.faults.overload_ids.add(6)
+        with caplog.at_level(logging.WARNING):
+            bus.read_positions()
+        assert "overload" in caplog.text and "LElbowRoll" in caplog.text
+        assert "rebooting it" in caplog.text     # done between cycles, right after the read
+        servo = emulator.servo(6)
+        torque_after_reboot = servo.get("torque_enable")
+    finally:
+        bus.close()
+    assert servo.hardware_error == 0
+    assert torque_after_reboot == 1
+    assert servo.goals.count >= 2                # last goal written again before torque went back on
+
+
+def test_overload_without_reboot_is_reported_by_read_health(robot: RobotDescription,
+                                                            emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator)
+    try:
+        bus.enable_torque(True)
+        emulator.faults.overload_ids.add(10)
+        health = bus.read_health()
+    finally:
+        bus.close()
+    item = health[robot.index("RElbowYaw")]
+    assert item.errors == ("overload",)
+    assert item.load_fraction == pytest.approx(1.0)
+    assert emulator.servo(10).get("torque_enable") == 0
+
+
+def test_pulled_cable_holds_then_reconnects_and_restores_torque(robot: RobotDescription,
+                                                                emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator)
+    try:
+        bus.enable_torque(True)
+        assert bus.write_goals(robot.rest_pose)
+        emulator.close_port()
+        assert np.isnan(bus.read_positions()).all()
+        assert not bus.connected
+        assert bus.write_goals(robot.rest_pose) is False
+        time.sleep(0.3)
+        emulator.reopen_port()
+        deadline = time.monotonic() + 5.0
+        while not bus.connected and time.monotonic() < deadline:
+            time.sleep(0.05)
+        positions = bus.read_positions()
+    finally:
+        bus.close()
+    assert bus.stats.reconnects == 1
+    assert np.isfinite(positions).all()
+    assert emulator.stats.closes == 1
+
+
+def test_write_goals_gives_up_within_half_a_cycle_when_the_bus_is_busy(robot: RobotDescription,
+                                                                       emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator, control_period_s=0.01)
+    try:
+        hold = threading.Thread(target=lambda: (bus._lock.acquire(), time.sleep(0.2), bus._lock.release()))
+        hold.start()
+        time.sleep(0.02)
+        start = time.monotonic()
+        ok = bus.write_goals(robot.rest_pose)
+        waited = time.monotonic() - start
+        hold.join()
+    finally:
+        bus.close()
+    assert ok is False
+    assert waited < 0.01
+
+
+def test_missing_port_and_wrong_model_are_clear_errors(robot: RobotDescription, emulator: ServoEmulator,
+                                                       tmp_path: Path) -> None:
+    with pytest.raises(BusError, match="no such serial port"):
+        DynamixelBus(robot, str(tmp_path / "nothing")).open()
+    text = Path(robot.path).read_text().replace('id = 3, model = "XL330-M288"', 'id = 3, model = "XM430-W350"')
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text(text)
+    with pytest.raises(BusError, match="expects a XM430-W350 at id 3 but XL330-M288 answers"):
+        DynamixelBus(load_robot(wrong), emulator.device_path, timeout_margin_ms=MARGIN_MS).open()
+
+
+def test_ftdi_latency_timer_above_1_ms_warns_with_the_udev_rule(tmp_path: Path) -> None:
+    sysfs = tmp_path / "usb-serial"
+    (sysfs / "ttyUSB0").mkdir(parents=True)
+    (sysfs / "ttyUSB0" / "latency_timer").write_text("16\n")
+    message = latency_warning("/dev/ttyUSB0", sysfs)
+    assert message is not None and "16 ms" in message and 'ATTR{latency_timer}="1"' in message
+    (sysfs / "ttyUSB0" / "latency_timer").write_text("1\n")
+    assert latency_warning("/dev/ttyUSB0", sysfs) is None
