@@ -44,8 +44,8 @@ def test_stereo_is_averaged_to_mono(tmp_path):
     np.testing.assert_allclose(samples, (left + right) / 2, atol=1e-7)
 
 
-@pytest.mark.parametrize("fmt, subtype, tolerance", [("FLAC", "PCM_16", 1e-4), ("OGG", "VORBIS", 0.05),
-                                                      ("MP3", "MPEG_LAYER_III", 0.08)])
+@pytest.mark.parametrize("fmt, subtype, tolerance", [("FLAC", "PCM_16", 1e-4), ("OGG", "VORBIS", 0.03),
+                                                      ("MP3", "MPEG_LAYER_III", 0.03)])
 def test_compressed_formats_decode_to_the_signal(tmp_path, fmt, subtype, tolerance):
     signal = tone(1.0, 44100)
     path = tmp_path / f"tone.{fmt.lower()}"

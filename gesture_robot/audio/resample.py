@@ -4,8 +4,9 @@ The filter is the one `scipy.signal.resample_poly` designs (Kaiser window, beta 
 the lower Nyquist, half length 10 x max(up, down) taps of the upsampled rate), applied so that
 output sample n sits at input time n * down / up (the filter is centred, zero phase), with zeros
 assumed outside the signal; the output has ceil(N * up / down) samples, as resample_poly gives.
-Both the offline function and the stream compute each output sample from the same taps in the
-same order, so a stream's concatenated output equals the offline result for any block size.
+The offline function is scipy's resample_poly itself; the stream runs scipy's upfirdn on each
+block's inputs with the filter phase-shifted to the block, so its concatenated output equals the
+offline result to ~1e-15 for any block size (tested).
 """
 
 from __future__ import annotations
@@ -18,11 +19,10 @@ import scipy.signal
 #: resample_poly's default window; its half length is 10 zero crossings of the upsampled filter.
 KAISER_BETA = 5.0
 HALF_LENGTH_PER_RATE = 10
-CHUNK_OUTPUTS = 32768   # bounds the (outputs x taps) gather matrix, ~a few MB
 
 
 class PolyphaseFilter:
-    """Low-pass polyphase bank for up/down: `phases[r, j]` multiplies input `i_max - j`."""
+    """Low-pass filter for up/down; output n reads inputs newest_input(n) - n_taps + 1 .. newest_input(n)."""
 
     def __init__(self, input_rate: int, output_rate: int):
         common = gcd(int(input_rate), int(output_rate))
@@ -30,14 +30,12 @@ class PolyphaseFilter:
         self.down = int(input_rate) // common
         self.half_length = HALF_LENGTH_PER_RATE * max(self.up, self.down)
         if self.identity:   # no filter: samples pass through unchanged
-            self.n_taps, self.phases = 1, np.ones((1, 1))
+            self.n_taps, self.taps = 1, np.ones(1)
             return
         taps = scipy.signal.firwin(2 * self.half_length + 1, 1.0 / max(self.up, self.down),
                                    window=("kaiser", KAISER_BETA)) * self.up
+        self.taps = taps
         self.n_taps = -(-taps.size // self.up)
-        padded = np.zeros(self.n_taps * self.up)
-        padded[: taps.size] = taps
-        self.phases = padded.reshape(self.n_taps, self.up).T.copy()   # (up, n_taps)
 
     @property
     def identity(self) -> bool:
@@ -59,27 +57,36 @@ class PolyphaseFilter:
         return 0 if limit < 0 else limit // self.down + 1
 
     def compute(self, signal: np.ndarray, signal_offset: int, first: int, stop: int) -> np.ndarray:
-        """Outputs [first, stop); `signal[0]` is input sample `signal_offset`; zeros outside it."""
-        pieces = []
-        for chunk_start in range(first, stop, CHUNK_OUTPUTS):
-            n = np.arange(chunk_start, min(stop, chunk_start + CHUNK_OUTPUTS))
-            newest = self.newest_input(n)
-            phase = n * self.down + self.half_length - newest * self.up
-            index = newest[:, None] - np.arange(self.n_taps)[None, :] - signal_offset
-            valid = (index >= 0) & (index < signal.size)
-            gathered = np.where(valid, signal[np.clip(index, 0, max(signal.size - 1, 0))] if signal.size
-                                else 0.0, 0.0)
-            pieces.append(np.sum(self.phases[phase] * gathered, axis=1))
-        return np.concatenate(pieces) if pieces else np.zeros(0)
+        """Outputs [first, stop); `signal[0]` is input sample `signal_offset`; zeros outside it.
+
+        One call of scipy's C `upfirdn` on just the inputs these outputs read; zeros prepended to
+        the filter shift its phase so that upfirdn's every-`down`-th output lands on ours.
+        """
+        if stop <= first:
+            return np.zeros(0)
+        oldest = int(self.newest_input(np.array([first]))[0]) - self.n_taps + 1
+        newest = int(self.newest_input(np.array([stop - 1]))[0])
+        lo, hi = oldest - signal_offset, newest + 1 - signal_offset
+        inputs = np.zeros(hi - lo)
+        src_lo, src_hi = max(lo, 0), min(hi, signal.size)
+        if src_hi > src_lo:
+            inputs[src_lo - lo: src_hi - lo] = signal[src_lo:src_hi]
+        shift = (oldest * self.up - self.half_length) % self.down
+        taps = np.concatenate([np.zeros(shift), self.taps])
+        full = scipy.signal.upfirdn(taps, inputs, self.up, self.down)
+        offset = (self.half_length + first * self.down - oldest * self.up + shift) // self.down
+        return full[offset: offset + (stop - first)]
 
 
 def resample(samples: np.ndarray, input_rate: int, output_rate: int) -> np.ndarray:
     """Resample a 1-D signal (float64 out); the identity when the rates are equal."""
     samples = np.asarray(samples, dtype=np.float64).reshape(-1)
-    bank = PolyphaseFilter(input_rate, output_rate)
-    if bank.identity:
+    common = gcd(int(input_rate), int(output_rate))
+    up, down = int(output_rate) // common, int(input_rate) // common
+    if up == down == 1:
         return samples.copy()
-    return bank.compute(samples, 0, 0, bank.output_count(samples.size))
+    # The same filter and alignment as `PolyphaseFilter` (streams agree with it to ~1e-15).
+    return scipy.signal.resample_poly(samples, up, down, window=("kaiser", KAISER_BETA))
 
 
 class StreamingResampler:
