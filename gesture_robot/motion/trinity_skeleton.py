@@ -50,17 +50,26 @@ _FINGER_BONES_CM: dict[str, tuple[float, float, float]] = {
 _THUMB_DIRECTION = (0.80, 0.0, -0.60)
 
 
+# Spine segment lengths in units of 19 % of the hip-to-shoulder height (lumbar longest, as in Trinity).
+_SPINE_STEPS = (1.45, 1.0, 1.0, 0.8)
+
+
+def _chest_height(height_cm: float) -> float:
+    """Height of Spine3 above the Hips, cm."""
+    return 0.19 * (0.818 - 0.530) * height_cm * sum(_SPINE_STEPS)
+
+
 def _spine_offsets(height_cm: float) -> list[tuple[str, str, tuple[float, float, float]]]:
     """(name, parent, offset) for the trunk and head, from Winter's landmark heights."""
     hip_to_shoulder = (0.818 - 0.530) * height_cm       # 49 cm at H = 170
     spine_step = 0.19 * hip_to_shoulder                  # four vertebral segments up to the chest
-    neck_rise = 0.95 * hip_to_shoulder - 4 * spine_step + 2.0
+    neck_rise = 0.95 * hip_to_shoulder - _chest_height(height_cm) + 2.0
     head_rise = (0.905 - 0.530) * height_cm - 0.95 * hip_to_shoulder - 2.0
     return [
-        ("Spine", "Hips", (0.0, 1.2 * spine_step, 0.8)),
-        ("Spine1", "Spine", (0.0, spine_step, 0.0)),
-        ("Spine2", "Spine1", (0.0, spine_step, -0.4)),
-        ("Spine3", "Spine2", (0.0, 0.8 * spine_step, -0.6)),
+        ("Spine", "Hips", (0.0, _SPINE_STEPS[0] * spine_step, 0.8)),
+        ("Spine1", "Spine", (0.0, _SPINE_STEPS[1] * spine_step, 0.0)),
+        ("Spine2", "Spine1", (0.0, _SPINE_STEPS[2] * spine_step, -0.4)),
+        ("Spine3", "Spine2", (0.0, _SPINE_STEPS[3] * spine_step, -0.6)),
         ("Neck", "Spine3", (0.0, neck_rise, -1.6)),
         ("Neck1", "Neck", (0.0, head_rise / 2, -1.2)),
         ("Head", "Neck1", (0.0, head_rise / 2, -1.2)),
@@ -71,7 +80,7 @@ def _arm_offsets(side: str, height_cm: float) -> list[tuple[str, str, tuple[floa
     """(name, parent, offset) for one arm; the left mirrors the right in X."""
     sign = 1.0 if side == "Right" else -1.0
     hip_to_shoulder = (0.818 - 0.530) * height_cm
-    chest_height = 0.19 * hip_to_shoulder * 4.0   # Spine3 sits this high above the Hips
+    chest_height = _chest_height(height_cm)
     half_width = 0.10 * height_cm
     entries = [
         (f"{side}Shoulder", "Spine3", (sign * 2.5, 0.93 * hip_to_shoulder - chest_height, -0.5)),
