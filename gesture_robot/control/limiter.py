@@ -45,6 +45,8 @@ PLANNER_MARGIN = 0.995
 #: Relative tolerance within which the guard accepts the planner's sample unchanged.
 _ACCEPT_REL_TOL = 1e-9
 _PLAN_OK = (Result.Working, Result.Finished)
+#: Plans may touch a limit by this much (rad) of numerical dust; see `_leaving_range`.
+_EXTREMA_SLACK_RAD = 1e-9
 
 
 @dataclass(frozen=True)
@@ -189,7 +191,10 @@ class MotionLimiter:
         extrema = self._out.trajectory.position_extrema
         low = np.array([e.min for e in extrema])
         high = np.array([e.max for e in extrema])
-        return (low < self.limits.pos_min) | (high > self.limits.pos_max)
+        # Round-off in Ruckig's extrema (~1e-15) must not count as leaving: a joint resting at its
+        # limit would otherwise never be allowed to move away. The guard clamps such dust.
+        slack = _EXTREMA_SLACK_RAD
+        return (low < self.limits.pos_min - slack) | (high > self.limits.pos_max + slack)
 
     # ---------------------------------------------------------------------------------- guard
     def _guard(self, candidate: np.ndarray | None) -> np.ndarray:

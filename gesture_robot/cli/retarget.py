@@ -1,0 +1,71 @@
+"""`gesture-robot retarget MOTION.npz --robot ROBOT -o ANGLES.npz [--plot OUT.png]`."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+DESCRIPTION = """\
+Turn 3D joint positions (as written by `gesture-robot generate`) into the robot's joint angles:
+analytic inverse kinematics in the speaker's torso frame (directions only, so units and body
+size do not matter), then each angle is fitted into the robot's range with the per-joint gain,
+offset and soft margin of the robot file. Writes an .npz with
+  angles        (frames, joints) rad, robot joint order, inside the robot's limits
+  human_angles  (frames, joints) rad, the raw IK angles before fitting
+  joint_names, fps, pos_min, pos_max, robot, mapping
+This is offline and not yet rate-limited: the daemon sends angles through the safety layer."""
+
+EPILOG = """\
+examples:
+  gesture-robot retarget gestures.npz --robot nao_sim -o angles.npz
+  gesture-robot retarget gestures.npz --robot robots/my_robot.toml -o a.npz --plot a.png
+  gesture-robot retarget mocap.npz --robot nao_dynamixel --mapping takeuchi64 -o a.npz
+"""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from gesture_robot.retarget.mapping import MAPPINGS
+
+    parser = subparsers.add_parser(
+        "retarget", help="3D joint positions (npz) -> robot joint angles within limits (npz, optional plot)",
+        description=DESCRIPTION, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("motion", type=Path, metavar="MOTION.npz", help="output of `gesture-robot generate`")
+    parser.add_argument("--robot", default="nao_sim", metavar="ROBOT",
+                        help="robot file: a name in robots/ or a path (default: nao_sim)")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="ANGLES.npz", help="where to write")
+    parser.add_argument("--mapping", choices=sorted(MAPPINGS), default=None,
+                        help="skeleton mapping (default: found from the joint names)")
+    parser.add_argument("--plot", type=Path, metavar="OUT.png", help="also draw every joint's trace with its limits")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gesture_robot.description import load_robot
+    from gesture_robot.errors import ConfigError
+    from gesture_robot.retarget import Retargeter
+    from gesture_robot.retarget.motion_file import load_motion, save_angles
+
+    if args.output.suffix != ".npz":
+        raise ConfigError(None, "--output", f"{args.output} does not end in .npz", "name the output ANGLES.npz")
+    robot = load_robot(args.robot)
+    motion = load_motion(args.motion)
+    retargeter = Retargeter.for_skeleton(robot, motion.joint_names, args.mapping)
+    angles, human = retargeter.sequence(motion.positions)
+    save_angles(args.output, angles, human, robot.joint_names, motion.fps, robot.pos_min, robot.pos_max,
+                robot.name, retargeter.mapping.name)
+    margin = np.minimum(angles - robot.pos_min, robot.pos_max - angles).min(axis=0)
+    print(f"wrote {args.output}: {angles.shape[0]} frames x {angles.shape[1]} joints "
+          f"(mapping {retargeter.mapping.name}, robot {robot.name}); closest approach to a limit "
+          f"{margin.min():.3f} rad ({robot.joint_names[int(np.argmin(margin))]})")
+    if args.plot:
+        from gesture_robot.retarget.plot import plot_joint_traces
+
+        plot_joint_traces(args.plot, angles, human, robot.joint_names, motion.fps, robot.pos_min, robot.pos_max,
+                          title=f"{args.motion.name} on {robot.name}")
+        print(f"wrote {args.plot}")
+    return 0
