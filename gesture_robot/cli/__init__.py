@@ -23,6 +23,7 @@ SUBCOMMAND_MODULES: list[str] = [
     "bench",
     "import_iva19",
     "generate",
+    "retarget",
     "train",
     "evaluate",
     "synth_corpus",
