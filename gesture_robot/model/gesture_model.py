@@ -178,18 +178,19 @@ class GestureModel(nn.Module):
         layers run once per frame of the padded sequence; only the recurrence and the output
         layers run per window.
         """
+        padded_array = self.padded_features(features)
+        if padded_array.shape[0] < self.window_frames:                            # no feature frames
+            return np.zeros((0, self.speech_encoder.config.output_size), dtype=np.float32)
         was_training = self.training
         self.eval()
         try:
-            padded = torch.from_numpy(self.padded_features(features))
+            padded = torch.from_numpy(padded_array)
             per_frame = self.speech_encoder.per_frame(padded)                     # (T + W - 1, P)
             windows = per_frame.unfold(0, self.window_frames, 1).transpose(1, 2)  # (T, W, P), a view
             outputs = [self.speech_encoder.from_per_frame(windows[i:i + OFFLINE_BATCH_WINDOWS])
                        for i in range(0, windows.shape[0], OFFLINE_BATCH_WINDOWS)]
         finally:
             self.train(was_training)
-        if not outputs:
-            return np.zeros((0, self.speech_encoder.config.output_size), dtype=np.float32)
         return torch.cat(outputs).numpy()
 
     @torch.inference_mode()
