@@ -27,6 +27,7 @@ SUBCOMMAND_MODULES: list[str] = [
     "train",
     "evaluate",
     "synth_corpus",
+    "render",
 ]
 
 EPILOG = """\

@@ -1,0 +1,98 @@
+"""`gesture-robot render AUDIO -o OUT.mp4`: an offline video of the simulated robot gesturing."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+DESCRIPTION = """\
+Render a video of the simulated NAO-like robot (sim/nao_like.xml, MuJoCo) gesturing to a speech
+file, with the speech muxed into the MP4. Runs the daemon's pipeline offline and headless
+(MUJOCO_GL=egl, OSMesa where EGL is missing): model -> retarget -> speech/rest blending ->
+safety limiter at the control rate -> MuJoCo physics; a frame is drawn at the video rate.
+--skeleton draws the model's own 3D output beside the robot, to compare what the network
+produced with what the robot's joints and limits allowed."""
+
+EPILOG = """\
+examples:
+  gesture-robot render speech.wav -o robot.mp4                       shipped demo model, front camera
+  gesture-robot render speech.wav -o robot.mp4 --model iva19.pt --skeleton --camera three_quarter
+  gesture-robot render speech.wav -o robot.mp4 --still docs/render_frame.png --still-at 3.5
+"""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "render", help="video (MP4 with sound) of the simulated robot gesturing to a speech file",
+        description=DESCRIPTION, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("audio", type=Path, metavar="AUDIO", help="speech file: WAV, FLAC, OGG or MP3")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.mp4", help="the video to write")
+    parser.add_argument("--model", type=Path, metavar="MODEL",
+                        help="checkpoint from `import-iva19` or `train` (default: the shipped demo model)")
+    parser.add_argument("--robot", default="nao_sim", metavar="ROBOT",
+                        help="robot file (name in robots/ or path) whose limits apply (default: nao_sim)")
+    parser.add_argument("--skeleton", action="store_true", help="also draw the model's 3D skeleton beside the robot")
+    parser.add_argument("--camera", default="front", choices=("front", "three_quarter"), help="view (default: front)")
+    parser.add_argument("--fps", type=float, default=25.0, help="video frames per second (20..60, default 25)")
+    parser.add_argument("--size", default="640x480", metavar="WxH", help="video size in pixels (default 640x480)")
+    parser.add_argument("--amplitude", type=float, default=1.0, help="gesture amplitude 0..1.5 (default 1)")
+    parser.add_argument("--rate", type=float, default=100.0, help="control rate in Hz (default 100, as the daemon)")
+    parser.add_argument("--still", type=Path, metavar="OUT.png", help="also save one frame as PNG")
+    parser.add_argument("--still-at", type=float, metavar="SECONDS", help="time of that frame (default: the middle)")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads for inference (default 1)")
+    parser.set_defaults(func=run)
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    from gesture_robot.errors import ConfigError
+
+    try:
+        width, height = (int(part) for part in text.lower().split("x"))
+    except ValueError as exc:
+        raise ConfigError(None, "--size", f"'{text}' is not WIDTHxHEIGHT", "give e.g. 640x480") from exc
+    if not (64 <= width <= 1280 and 64 <= height <= 960) or width % 8 or height % 8:
+        raise ConfigError(None, "--size", f"{width}x{height} is not supported",
+                          "use multiples of 8 from 64x64 up to 1280x960 (the MJCF's offscreen buffer)")
+    return width, height
+
+
+def _check(args: argparse.Namespace) -> None:
+    from gesture_robot.errors import ConfigError
+
+    if args.output.suffix.lower() != ".mp4":
+        raise ConfigError(None, "--output", f"{args.output} does not end in .mp4", "name the output OUT.mp4")
+    if not 20.0 <= args.fps <= 60.0:
+        raise ConfigError(None, "--fps", f"{args.fps} is outside 20..60", "give a video rate from 20 to 60")
+    if not 0.0 <= args.amplitude <= 1.5:
+        raise ConfigError(None, "--amplitude", f"{args.amplitude} is outside 0..1.5", "give 0 (still) to 1.5")
+    if not 20.0 <= args.rate <= 1000.0:
+        raise ConfigError(None, "--rate", f"{args.rate} Hz is outside 20..1000", "give a control rate in 20..1000 Hz")
+    if args.threads < 1:
+        raise ConfigError(None, "--threads", f"{args.threads} is not a thread count", "give 1 or more")
+    if args.still is not None and args.still.suffix.lower() != ".png":
+        raise ConfigError(None, "--still", f"{args.still} does not end in .png", "name it OUT.png")
+
+
+def run(args: argparse.Namespace) -> int:
+    _check(args)
+    width, height = _parse_size(args.size)
+    import torch
+
+    from gesture_robot.description import load_robot
+    from gesture_robot.model import GestureModel, load_default_model
+    from gesture_robot.sim.render import RenderOptions, render_video
+
+    torch.set_num_threads(args.threads)
+    robot = load_robot(args.robot)
+    model = GestureModel.load(args.model) if args.model else load_default_model()
+    options = RenderOptions(width=width, height=height, fps=args.fps, camera=args.camera, skeleton=args.skeleton,
+                            control_rate_hz=args.rate, amplitude=args.amplitude,
+                            progress=log.getEffectiveLevel() <= logging.WARNING)
+    result = render_video(args.audio, args.output, model, robot, options, still_path=args.still,
+                          still_at_s=args.still_at)
+    print(f"wrote {result.path}: {result.frames} frames at {args.fps:g} fps, {result.duration_s:.1f} s with audio"
+          + (f"; still frame {args.still}" if args.still else ""))
+    return 0
