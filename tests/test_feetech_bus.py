@@ -1,0 +1,153 @@
+"""FeetechBus driving the real scservo_sdk against the emulator over a real pty."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gesture_robot.description import RobotDescription, load_robot
+from gesture_robot.errors import BusError
+from gesture_robot.robot import control_tables as ct
+from gesture_robot.robot.feetech import FeetechBus
+from gesture_robot.sim.emulator import ServoEmulator
+
+MARGIN_MS = 25.0
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotDescription:
+    return load_robot("nao_feetech")
+
+
+@pytest.fixture
+def emulator(robot: RobotDescription) -> Iterator[ServoEmulator]:
+    with ServoEmulator(robot) as emu:
+        yield emu
+
+
+def _open(robot: RobotDescription, emulator: ServoEmulator, **options: object) -> FeetechBus:
+    bus = FeetechBus(robot, emulator.device_path, timeout_margin_ms=MARGIN_MS, **options)
+    bus.open()
+    return bus
+
+
+def _scs_robot(tmp_path: Path, robot: RobotDescription) -> RobotDescription:
+    """Three joints on SCS0009 servos (1024 steps over 300 deg, big-endian)."""
+    joints = "".join(
+        f"[joints.{name}]\nmin_rad = -0.5\nmax_rad = 0.5\nacc_max_rad_s2 = 20.0\njerk_max_rad_s3 = 400.0\n"
+        f"rest_rad = 0.0\nservo = {{ id = {servo_id}, model = \"SCS0009\", zero_offset_ticks = 512 }}\n\n"
+        for servo_id, name in enumerate(("HeadYaw", "HeadPitch", "LWristYaw"), start=1))
+    path = tmp_path / "scs_head.toml"
+    path.write_text(f'name = "SCS head"\n\n[bus]\nprotocol = "feetech"\nprotocol_version = 1\n\n{joints}')
+    return load_robot(path)
+
+
+def test_scan_finds_14_sts3215_servos(robot: RobotDescription, emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator)
+    try:
+        found = bus.scan(range(0, 16))
+    finally:
+        bus.close()
+    assert [info.servo_id for info in found] == list(range(1, 15))
+    assert {(info.model_number, info.model_name) for info in found} == {(777, "STS3215")}
+
+
+def test_sync_write_then_read_of_14_servos_reaches_the_goals(robot: RobotDescription,
+                                                             emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator)
+    try:
+        bus.enable_torque(True)
+        goal = np.clip(robot.rest_pose - 0.2, robot.pos_min, robot.pos_max)
+        deadline = time.monotonic() + 0.8          # STS3215: 4.7 rad/s no-load
+        while time.monotonic() < deadline:
+            bus.write_goals(goal)
+            time.sleep(0.02)
+        present = bus.read_positions()
+    finally:
+        bus.close()
+    assert np.abs(present - goal).max() < 2e-3
+    assert all(emulator.servo(j.servo.id).get("torque_enable") == 0 for j in robot.joints)
+
+
+def test_a_failed_read_gives_nan_never_the_previous_value(robot: RobotDescription,
+                                                          emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator, read_retries=0)
+    try:
+        first = bus.read_positions()
+        emulator.faults.corrupt_ids.add(3)
+        second = bus.read_positions()
+    finally:
+        emulator.faults.corrupt_ids.clear()
+        bus.close()
+    index = robot.index("LShoulderPitch")
+    assert np.isfinite(first[index])
+    assert np.isnan(second[index])
+    assert np.isfinite(np.delete(second, index)).all()
+
+
+def test_overload_shows_in_health_in_words(robot: RobotDescription, emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator)
+    try:
+        bus.enable_torque(True)
+        emulator.faults.overload_ids.add(8)
+        health = bus.read_health()
+    finally:
+        bus.close()
+    item = health[robot.index("RShoulderPitch")]
+    assert item.errors == ("overload",)
+    assert item.voltage_v == pytest.approx(7.4)
+    assert item.load_fraction == pytest.approx(1.0)
+
+
+def test_sts_and_scs_buses_cannot_share_a_process(robot: RobotDescription, emulator: ServoEmulator,
+                                                   tmp_path: Path) -> None:
+    scs = _scs_robot(tmp_path, robot)
+    sts_bus = _open(robot, emulator)
+    try:
+        with ServoEmulator(scs) as scs_emulator:
+            with pytest.raises(BusError, match="one byte order per process"):
+                FeetechBus(scs, scs_emulator.device_path, timeout_margin_ms=MARGIN_MS).open()
+    finally:
+        sts_bus.close()
+
+
+def test_scs_servos_talk_big_endian_with_1024_steps(robot: RobotDescription, tmp_path: Path) -> None:
+    scs = _scs_robot(tmp_path, robot)
+    with ServoEmulator(scs) as emulator:
+        bus = _open(scs, emulator)
+        try:
+            bus.enable_torque(True)
+            goal = np.clip(scs.rest_pose + 0.1, scs.pos_min, scs.pos_max)
+            deadline = time.monotonic() + 0.5
+            while time.monotonic() < deadline:
+                bus.write_goals(goal)
+                time.sleep(0.02)
+            present = bus.read_positions()
+        finally:
+            bus.close()
+        servo = emulator.servo(1)
+        assert servo.little_endian is False
+        raw = bytes(servo.memory[42:44])
+        assert int.from_bytes(raw, "big") == servo.goals.last_ticks
+    # One tick of a 1024-step / 300 deg servo is 5.1 mrad.
+    assert np.abs(present - goal).max() < 6e-3
+
+
+def test_mixing_sts_and_scs_in_one_robot_file_is_refused(robot: RobotDescription, tmp_path: Path) -> None:
+    text = Path(robot.path).read_text().replace(
+        'servo = { id = 14, model = "STS3215", direction = 1, zero_offset_ticks = 2048 }',
+        'servo = { id = 14, model = "SCS0009", direction = 1, zero_offset_ticks = 512 }')
+    path = tmp_path / "mixed.toml"
+    path.write_text(text)
+    with pytest.raises(BusError, match="mixes STS and SCS"):
+        FeetechBus(load_robot(path), "/dev/null")
+
+
+def test_sign_magnitude_round_trips_for_negative_speeds() -> None:
+    raw = ct.to_sign_magnitude(-300, ct.FEETECH_POSITION_SIGN_BIT)
+    assert raw == 300 | 0x8000
+    assert ct.from_sign_magnitude(raw, ct.FEETECH_POSITION_SIGN_BIT) == -300
