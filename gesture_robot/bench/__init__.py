@@ -19,6 +19,7 @@ log = logging.getLogger(__name__)
 
 #: Bench modules in the order their rows are printed.
 BENCH_MODULES: list[str] = [
+    "features",
     "training",
 ]
 
