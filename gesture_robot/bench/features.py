@@ -73,17 +73,17 @@ def run(options: BenchOptions) -> list[BenchRow]:
         goal = name == "iva19_trinity"
         rows.append(BenchRow(AREA, f"offline {name}, 20 s of audio", offline, "s",
                              goal=f"<= {OFFLINE_GOAL_S} s" if goal else "",
-                             met=(offline <= OFFLINE_GOAL_S) if goal else None,
+                             met=bool(offline <= OFFLINE_GOAL_S) if goal else None,
                              note=f"{recipe.sample_rate} Hz input, warm, best of {repeats}"
                                   + ("" if not options.quick else ", scaled from 2 s")))
         costs = block_costs_ms(voice_like(seconds, MIC_SAMPLE_RATE), MIC_SAMPLE_RATE, name)
-        realtime = costs.sum() / 1000.0 / seconds
+        realtime = float(costs.sum() / 1000.0 / seconds)
         note = f"{MIC_SAMPLE_RATE} Hz blocks of 10 ms, {costs.size} blocks"
         rows.append(BenchRow(AREA, f"stream {name}: 10 ms block, median", float(np.median(costs)), "ms",
                              note=note))
         rows.append(BenchRow(AREA, f"stream {name}: 10 ms block, p99", float(np.percentile(costs, 99)), "ms",
                              note=note))
         rows.append(BenchRow(AREA, f"stream {name}: compute per audio second", realtime, "s/s",
-                             goal="< 1 (real time)", met=realtime < 1.0,
+                             goal="< 1 (real time)", met=bool(realtime < 1.0),
                              note=f"max block {costs.max():.1f} ms"))
     return rows
