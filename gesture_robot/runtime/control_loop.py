@@ -1,7 +1,8 @@
 """Retarget + safety + bus stage: one cycle per control period, on absolute deadlines.
 
-Each cycle: take the poses the model stage finished (retarget each to robot angles and hand them
-to the `GestureController`), decide whether the robot should gesture or rest (speech activity,
+Each cycle: take the poses the model stage finished, play them out at the model's rate
+(`PosePlayout`), retarget each to robot angles as it falls due and hand it to the
+`GestureController`; decide whether the robot should gesture or rest (speech activity,
 watchdog stalls, a lost microphone, the API, shutdown), step the controller (whose
 `MotionLimiter` is the only source of commands), write the goals in one sync write, account
 latency/jitter, record. The cycle reuses its arrays; the only allocations are the controller's.
@@ -21,6 +22,7 @@ from gesture_robot.robot.bus import ServoBus
 from gesture_robot.runtime.clocks import Clock
 from gesture_robot.runtime.latency import RuntimeStats
 from gesture_robot.runtime.pipeline import PoseFrame
+from gesture_robot.runtime.playout import PosePlayout
 from gesture_robot.runtime.recorder import CommandRecorder
 from gesture_robot.runtime.scheduler import DeadlineScheduler
 from gesture_robot.runtime.watchdog import Watchdog
@@ -29,6 +31,8 @@ log = logging.getLogger(__name__)
 
 #: A shutdown blend ends when every joint is this close to rest (rad) ...
 REST_TOLERANCE_RAD = 0.01
+#: ... and slower than this (rad/s) ...
+REST_SPEED_RAD_S = 0.01
 #: ... or after this long, whichever is first (the limiter keeps every limit either way).
 SHUTDOWN_BLEND_MAX_S = 4.0
 
@@ -42,7 +46,7 @@ class ControlLoop:
     """
 
     def __init__(self, robot: RobotDescription, bus: ServoBus, controller, retargeter,
-                 poses: "queue.Queue[PoseFrame]", clock: Clock, period_s: float, watchdog: Watchdog,
+                 poses: "queue.Queue[PoseFrame]", clock: Clock, period_s: float, fps: float, watchdog: Watchdog,
                  stats: RuntimeStats, recorder: CommandRecorder | None = None,
                  rest_reasons: Callable[[], list[str]] | None = None, present_every: int = 1,
                  bus_stall_s: float = 0.5):
@@ -51,6 +55,7 @@ class ControlLoop:
         self.controller = controller
         self.retargeter = retargeter
         self.poses = poses
+        self.playout = PosePlayout(fps)
         self.clock = clock
         self.period_s = period_s
         self.watchdog = watchdog
@@ -72,9 +77,10 @@ class ControlLoop:
         self.watchdog.limits_s.setdefault("bus", bus_stall_s)
 
     # -- per-cycle parts --
-    def offer_target(self, angles_rad: np.ndarray, speaking: bool, newest_audio_s: float) -> None:
-        """A 20 fps target (robot order, rad) for the controller, with its speech activity."""
-        self.controller.push_target(angles_rad)
+    def offer_target(self, angles_rad: np.ndarray, speaking: bool, newest_audio_s: float, show_at_s: float) -> None:
+        """A 20 fps frame (robot order, rad) for the controller to reach at `show_at_s`, with
+        its speech activity and the capture time of the newest audio behind it."""
+        self.controller.push_frame(angles_rad, show_at_s)
         self.speaking = speaking
         self.newest_audio_s = newest_audio_s
 
@@ -86,9 +92,16 @@ class ControlLoop:
             try:
                 pose = self.poses.get_nowait()
             except queue.Empty:
-                return
-            if not owned_by_feeder:
-                self.offer_target(self.retargeter.frame(pose.positions), pose.speaking, pose.newest_audio_s)
+                break
+            self.playout.arrive(pose, now_s)
+        if owned_by_feeder:
+            self.playout.clear()
+            return
+        # A pose handed over at its due time is the frame the controller reaches one frame
+        # later, so it always interpolates between two known frames.
+        for pose in self.playout.due(now_s):
+            self.offer_target(self.retargeter.frame(pose.positions), pose.speaking, pose.newest_audio_s,
+                              self.playout.due_s(pose.frame_index) + self.playout.frame_s)
 
     def _resting_reason_now(self) -> str:
         if self.force_rest:
@@ -131,8 +144,9 @@ class ControlLoop:
         return commanded
 
     def at_rest(self) -> bool:
-        return bool(np.all(np.abs(self.last_commanded - self.robot.rest_pose) <= REST_TOLERANCE_RAD)
-                    and self.controller.settled())
+        output = self.controller.last_output
+        still = output is None or bool(np.all(np.abs(output.velocity) < REST_SPEED_RAD_S))
+        return bool(np.all(np.abs(self.last_commanded - self.robot.rest_pose) <= REST_TOLERANCE_RAD)) and still
 
     def run(self, stop: threading.Event, scheduler: DeadlineScheduler) -> None:
         """Loop until `stop` is set, then blend to rest (bounded time) and return."""

@@ -1,14 +1,15 @@
 """The daemon: wires source -> features+model -> retarget+safety+bus, runs, stops cleanly.
 
-Threads, one job each: PortAudio's capture callback (into a ring buffer), `features+model`
-(`FeaturesThread`, 20 fps poses into a bounded queue), `control` (`ControlLoop` on absolute
-deadlines at the control rate), `monitor` (servo health, 1 Hz), the HTTP API, and the main
-thread (signals, --stats, --duration, end of input). `--fast` runs the same stage objects in
-one thread on a virtual clock, as fast as the CPU allows.
+Jobs, one each: the features+model process (`ModelProcess`: speech source, PortAudio capture
+callback into a ring buffer, features, model, 20 fps poses through a pipe; a child process so
+it never holds the control loop's GIL), `control` (`ControlLoop` on absolute deadlines at the
+control rate: playout, retarget, safety, bus), `monitor` (servo health, 1 Hz), the HTTP API,
+and the main thread (signals, --stats, --duration, end of input, viewer). `--fast` runs the
+same stage objects in one thread on a virtual clock, as fast as the CPU allows.
 
-Stopping (SIGINT/SIGTERM, the API, --duration, end of the input file): the control loop blends
-to rest through the safety layer (bounded time), then the bus switches torque off and closes;
---record is written last. Exit status 0.
+Stopping (SIGINT/SIGTERM, the API, --duration, the end of the input file): the control loop
+blends to rest through the safety layer (bounded time), then the bus switches torque off and
+closes; --record is written last. Exit status 0.
 """
 
 from __future__ import annotations
@@ -23,11 +24,12 @@ from pathlib import Path
 import numpy as np
 
 from gesture_robot.description import RobotDescription, load_robot
-from gesture_robot.errors import AudioError, BusError, ConfigError
+from gesture_robot.errors import ConfigError
 from gesture_robot.runtime.clocks import Clock, MonotonicClock, VirtualClock
 from gesture_robot.runtime.control_loop import ControlLoop
 from gesture_robot.runtime.latency import RuntimeStats
-from gesture_robot.runtime.pipeline import FeaturesThread, GesturePipeline, PoseFrame
+from gesture_robot.runtime.model_process import ModelProcess, ModelSpec, SourceSpec
+from gesture_robot.runtime.pipeline import GesturePipeline, PoseFrame
 from gesture_robot.runtime.recorder import CommandRecorder
 from gesture_robot.runtime.scheduler import DeadlineScheduler
 from gesture_robot.runtime.signals import ShutdownRequest
@@ -35,10 +37,12 @@ from gesture_robot.runtime.watchdog import Watchdog
 
 log = logging.getLogger(__name__)
 
-#: Model frames the pose queue holds: 0.5 s at 20 fps; older poses are dropped, never queued up.
-POSE_QUEUE_FRAMES = 10
+#: Poses the queue from the model stage holds (4 s at 20 fps); the playout buffer holds the rest.
+POSE_QUEUE_FRAMES = 80
+#: Speak mode hands frames to the controller this long before they are heard.
+SPEAK_FEED_AHEAD_S = 0.2
 #: Silence appended to an --input file so the lookahead flushes and the robot ends at rest.
-FILE_TRAILING_SILENCE_S = 2.0
+FILE_TRAILING_SILENCE_S = 2.5
 
 
 @dataclass
@@ -72,6 +76,7 @@ class DaemonOptions:
     api_port: int = 0                    # 0: no API
     viewer: bool = True                  # with --sim: open the passive viewer when a display exists
     torch_threads: int = 1
+    log_level: int = logging.INFO
 
 
 def make_bus(options: DaemonOptions, robot: RobotDescription, period_s: float):
@@ -92,41 +97,32 @@ def make_bus(options: DaemonOptions, robot: RobotDescription, period_s: float):
         raise ConfigError(robot.path, "bus.protocol", f"protocol '{protocol}' cannot drive --port",
                           "use --protocol dynamixel or --protocol feetech, or a robot file for a servo bus")
     kwargs = {"baud": options.baud} if options.baud else {}
-    return bus_type(robot, options.port, **kwargs)
+    return bus_type(robot, options.port, control_period_s=period_s, **kwargs)
 
 
-def load_model(options: DaemonOptions):
-    from gesture_robot.model import GestureModel, load_default_model
-
-    if options.model_path:
-        return GestureModel.load(options.model_path)
-    return load_default_model()
-
-
-def make_controller(robot: RobotDescription, period_s: float, initial_rad: np.ndarray,
-                    options: DaemonOptions):
+def make_controller(robot: RobotDescription, period_s: float, initial_rad: np.ndarray, options: DaemonOptions):
     from gesture_robot.control import GestureController
 
-    return GestureController(robot, period_s, initial_rad, amplitude=options.amplitude,
-                             idle=options.idle)
+    return GestureController(robot, 1.0 / period_s, initial_rad, amplitude=options.amplitude)
 
 
-def make_retargeter(robot: RobotDescription, model):
-    from gesture_robot.retarget import Retargeter, find_mapping
+def make_retargeter(robot: RobotDescription, joint_names: tuple[str, ...]):
+    from gesture_robot.retarget import Retargeter
 
-    return Retargeter(robot, find_mapping(model.joint_names))
+    return Retargeter.for_skeleton(robot, joint_names)
 
 
 @dataclass
 class SpeakRequest:
-    """An utterance to say: its samples and the poses computed for it with full lookahead."""
+    """An utterance being said: gestures computed for all of it ahead of playing (full lookahead)."""
 
     path: Path
-    angles_rad: np.ndarray        # (T, n_joints) retargeted at the model's fps
+    angles_rad: np.ndarray        # (T, n_joints) retargeted, at the model's fps
     speaking: np.ndarray          # (T,) speech activity per model frame
     fps: float
     player: object = None
     next_frame: int = 0
+    started_s: float = field(default_factory=time.monotonic)
 
 
 class Daemon:
@@ -135,20 +131,21 @@ class Daemon:
     def __init__(self, options: DaemonOptions):
         self.options = options
         self.period_s = 1.0 / options.rate_hz
-        self.robot = load_robot("nao_sim" if options.sim and options.robot in ("", None) else options.robot)
+        self.robot = load_robot(options.robot or "nao_sim")
         self.shutdown = ShutdownRequest()
-        self.stop_features = threading.Event()
         self.poses: "queue.Queue[PoseFrame]" = queue.Queue(maxsize=POSE_QUEUE_FRAMES)
-        self.model = None
+        self.amplitude = options.amplitude
+        self.live_cpu_fraction = float("nan")   # process CPU time / wall time while live (all processes)
+        self.model_process: ModelProcess | None = None
         self.bus = None
-        self.source = None
+        self.controller = None
         self.control: ControlLoop | None = None
         self.stats: RuntimeStats | None = None
         self.recorder: CommandRecorder | None = None
         self.speak: SpeakRequest | None = None
         self._speak_lock = threading.Lock()
         self.api_server = None
-        self.amplitude = options.amplitude
+        self.control_failed = False
 
     def set_amplitude(self, amplitude: float) -> None:
         """Gesture amplitude around rest, 0..1.5 (the controller keeps every limit at any value)."""
@@ -157,109 +154,100 @@ class Daemon:
         log.info("amplitude %.2f", amplitude)
 
     # -- building --
-    def _open_bus(self) -> None:
+    def _open_bus(self) -> np.ndarray:
+        """Open the bus and return where the robot is (rest pose where a joint did not report)."""
         self.bus = make_bus(self.options, self.robot, self.period_s)
         self.bus.open()
         present = self.bus.read_positions()
-        self.initial_rad = np.where(np.isfinite(present), present, self.robot.rest_pose)
         self.bus.enable_torque(True)
+        return np.where(np.isfinite(present), present, self.robot.rest_pose)
 
-    def _make_source(self, clock: Clock):
-        from gesture_robot.audio.sources import FileSource, MicrophoneSource
-
+    def _build_control(self, clock: Clock, fps: float, lookahead_s: float, joint_names: tuple[str, ...]) -> None:
         o = self.options
-        if o.input_path is not None:
-            return FileSource(o.input_path, o.block_seconds, trailing_silence_s=FILE_TRAILING_SILENCE_S)
-        delay = self.model.future_frames / self.model.fps if o.delay_audio else None
-        return MicrophoneSource(o.device, self.model.recipe.sample_rate, o.block_seconds,
-                                delay_output_s=delay, output_device=o.output_device)
-
-    def _build_stages(self, clock: Clock) -> None:
-        o = self.options
-        import torch
-
-        torch.set_num_threads(o.torch_threads)
-        self.model = load_model(o)
-        self.lookahead_s = self.model.future_frames / self.model.fps
-        self.watchdog = Watchdog(clock, {"model": o.model_stall_seconds, "bus": o.bus_stall_seconds})
-        self.stats = RuntimeStats(self.lookahead_s)
-        self.retargeter = make_retargeter(self.robot, self.model)
-        self._open_bus()
-        self.controller = make_controller(self.robot, self.period_s, self.initial_rad, o)
+        self.stats = RuntimeStats(lookahead_s)
+        self.fps = fps
+        self.retargeter = make_retargeter(self.robot, joint_names)
+        self.joint_names = joint_names
+        initial = self._open_bus()
+        self.controller = make_controller(self.robot, self.period_s, initial, o)
         self.recorder = CommandRecorder(self.robot, self.period_s) if o.record_path else None
         present_every = 1 if self.robot.bus.protocol == "mujoco" or o.sim else 5
         self.control = ControlLoop(self.robot, self.bus, self.controller, self.retargeter, self.poses, clock,
-                                   self.period_s, self.watchdog, self.stats, self.recorder,
+                                   self.period_s, fps, self.watchdog, self.stats, self.recorder,
                                    rest_reasons=self._rest_reasons, present_every=present_every,
                                    bus_stall_s=o.bus_stall_seconds)
         self.control.feeder = self._feed_speech
 
+    def _start_model_process(self, clock: Clock) -> ModelProcess:
+        o = self.options
+        live = o.speak_path is None
+        source = SourceSpec(input_path=str(o.input_path) if o.input_path else None, device=o.device,
+                            block_seconds=o.block_seconds, output_device=o.output_device,
+                            trailing_silence_s=FILE_TRAILING_SILENCE_S, live=live,
+                            delay_output_s=-1.0 if o.delay_audio else None)
+        spec = ModelSpec(o.model_path, o.vad_aggressiveness, o.silence_to_rest_seconds, o.torch_threads, o.log_level)
+        process = ModelProcess(spec, source, self.poses, self.watchdog)
+        process.start()
+        return process
+
     def _rest_reasons(self) -> list[str]:
-        if self.source is not None and self.source.lost:
-            return ["microphone lost"]
-        features = getattr(self, "features_thread", None)
-        if features is not None and features.error is not None:
+        process = self.model_process
+        if process is None:
+            return []
+        if process.error is not None:
             return ["model stage failed"]
+        if process.lost:
+            return ["microphone lost"]
         return []
 
     # -- speak mode --
-    def prepare_speech(self, path: str | Path) -> SpeakRequest:
-        """Compute the gestures for a whole utterance ahead of playing it (full lookahead)."""
-        from gesture_robot.audio.sources import load_speech_file
-        from gesture_robot.audio.vad import SpeechActivity
-
-        samples, rate = load_speech_file(path)
-        positions = self.model.generate(samples, rate)
-        angles = self.make_offline_retargeter().sequence(positions)
-        activity = SpeechActivity(rate, self.options.vad_aggressiveness,
-                                  silence_to_rest_seconds=self.options.silence_to_rest_seconds)
-        hop = int(round(rate / self.model.fps))
-        speaking = np.array([activity.push(samples[i * hop:(i + 1) * hop]) for i in range(angles.shape[0])])
-        log.info("speech %s: %.1f s, %d gesture frames computed ahead", Path(path).name,
-                 samples.size / rate, angles.shape[0])
-        request = SpeakRequest(Path(path), angles, speaking, float(self.model.fps))
-        request.samples, request.rate = samples, rate
-        return request
-
-    def make_offline_retargeter(self):
-        return make_retargeter(self.robot, self.model)
-
     def start_speaking(self, path: str | Path) -> SpeakRequest:
+        """Compute the gestures for the whole utterance (in the model process), then play it
+        through the speakers; the control loop follows the output stream's clock."""
         from gesture_robot.audio.sources import SpeechPlayer
 
-        request = self.prepare_speech(path)
-        request.player = SpeechPlayer(request.samples, request.rate, self.options.output_device)
+        positions, speaking, samples, rate = self.model_process.prepare_speech(path)
+        angles = make_retargeter(self.robot, self.joint_names).sequence(positions)
+        log.info("speech %s: %.1f s, %d gesture frames computed ahead", Path(path).name, samples.size / rate,
+                 angles.shape[0])
+        request = SpeakRequest(Path(path), angles, speaking, self.fps)
+        request.player = SpeechPlayer(samples, rate, self.options.output_device)
         request.player.start()
         with self._speak_lock:
-            if self.speak is not None and self.speak.player is not None:
-                self.speak.player.stop()
-            self.speak = request
+            previous, self.speak = self.speak, request
+        if previous is not None and previous.player is not None:
+            previous.player.stop()
         return request
 
     def _feed_speech(self, now_s: float) -> bool:
-        """Called by the control loop each cycle; while speaking a file, hands the controller the
-        pose of the moment the listener hears (one frame early: the controller interpolates
-        towards each target over one frame). Returns True while speak mode owns the targets."""
+        """Each control cycle while a file is spoken: hand the controller the pose of the moment
+        the listener hears (one frame early: the controller moves towards each target over one
+        frame). True while speak mode owns the targets."""
         with self._speak_lock:
             request = self.speak
         if request is None:
             return False
-        heard_s = request.player.position_s(time.monotonic())
         if request.player.finished:
             with self._speak_lock:
-                self.speak = None
+                if self.speak is request:
+                    self.speak = None
             log.info("finished speaking %s", request.path.name)
             return False
+        heard_s = request.player.position_s(time.monotonic())
         if heard_s is None:
             return True
-        due = min(int((heard_s + 1.0 / request.fps) * request.fps), request.angles_rad.shape[0])
+        # Frames go to the controller SPEAK_FEED_AHEAD_S before they are heard, each with the
+        # monotonic time at which the listener hears it.
+        now = time.monotonic()
+        due = min(int((heard_s + SPEAK_FEED_AHEAD_S) * request.fps) + 1, request.angles_rad.shape[0])
         while request.next_frame < due:
             k = request.next_frame
-            self.control.offer_target(request.angles_rad[k], bool(request.speaking[k]), float("nan"))
+            show_at = now + (k / request.fps - heard_s)
+            self.control.offer_target(request.angles_rad[k], bool(request.speaking[k]), float("nan"), show_at)
             request.next_frame += 1
         return True
 
-    # -- running --
+    # -- running live --
     def _start_api(self) -> None:
         if not self.options.api_port:
             return
@@ -281,34 +269,40 @@ class Daemon:
 
         world = self.bus.world
         handle = mujoco.viewer.launch_passive(world.model, world.data)
-        log.info("MuJoCo viewer open")
+        log.info("MuJoCo viewer open (close it to stop)")
         return handle
 
-    def _print_stats(self) -> None:
+    def print_stats(self) -> None:
         print(f"stats: {self.stats.snapshot().line()}", flush=True)
+
+    def _stop_reason(self, started_s: float, control_thread: threading.Thread) -> str | None:
+        o = self.options
+        if o.duration_s is not None and time.monotonic() - started_s >= o.duration_s:
+            return f"--duration {o.duration_s:g} s reached"
+        if o.speak_path is not None and self.speak is None:
+            return "finished speaking"
+        if o.speak_path is None and self.model_process.finished and self.poses.empty():
+            return "end of the input"
+        if not control_thread.is_alive():
+            return "control loop ended"
+        return None
 
     def _main_wait(self, control_thread: threading.Thread, viewer) -> None:
         """Main thread: until a signal, --duration, the end of the input, or the API says stop."""
         started = time.monotonic()
-        next_stats = started + self.options.stats_every_s if self.options.stats_every_s else float("inf")
+        every = self.options.stats_every_s
+        next_stats = started + every if every else float("inf")
         while not self.shutdown.event.wait(0.05):
-            now = time.monotonic()
-            if now >= next_stats:
-                self._print_stats()
-                next_stats += self.options.stats_every_s
-            if self.options.duration_s is not None and now - started >= self.options.duration_s:
-                self.shutdown.request(f"--duration {self.options.duration_s:g} s reached")
-            elif self.source is not None and self.source.finished and self.poses.empty() and self.speak is None:
-                self.shutdown.request("end of the input")
-            elif self.options.speak_path is not None and self.speak is None:
-                self.shutdown.request("finished speaking")
-            elif not control_thread.is_alive():
-                self.shutdown.request("control loop ended")
-            if viewer is not None:
-                if viewer.is_running():
-                    viewer.sync()
-                else:
-                    self.shutdown.request("viewer closed")
+            if time.monotonic() >= next_stats:
+                self.print_stats()
+                next_stats += every
+            reason = self._stop_reason(started, control_thread)
+            if viewer is not None and not viewer.is_running():
+                reason = "viewer closed"
+            if reason:
+                self.shutdown.request(reason)
+            elif viewer is not None:
+                viewer.sync()
 
     def _control_thread(self, clock: Clock) -> threading.Thread:
         def loop() -> None:
@@ -317,7 +311,6 @@ class Daemon:
             except Exception:
                 log.exception("control loop failed")
                 self.control_failed = True
-        self.control_failed = False
         return threading.Thread(target=loop, name="control", daemon=True)
 
     def run(self) -> int:
@@ -325,40 +318,36 @@ class Daemon:
         if self.options.fast:
             return self.run_fast()
         clock = MonotonicClock()
+        self.watchdog = Watchdog(clock, {"model": self.options.model_stall_seconds,
+                                         "bus": self.options.bus_stall_seconds})
         self.shutdown.install()
-        stop_monitor = threading.Event()
         try:
-            self._build_stages(clock)
-            if self.options.speak_path is None:
-                self.source = self._make_source(clock)
-                self.source.start()
-                pipeline = GesturePipeline(self.model, self.source.sample_rate, self.options.vad_aggressiveness,
-                                           self.options.silence_to_rest_seconds)
-                self.features_thread = FeaturesThread(self.source, pipeline, self.poses, self.watchdog,
-                                                      self.stop_features)
-                self.features_thread.start()
-            else:
+            self.model_process = self._start_model_process(clock)
+            p = self.model_process
+            self._build_control(clock, p.fps, p.lookahead_s, p.joint_names)
+            if self.options.speak_path is not None:
                 self.start_speaking(self.options.speak_path)
             from gesture_robot.runtime.monitor import HealthMonitor
 
-            HealthMonitor(self.bus, stop_monitor).start()
+            self._monitor = HealthMonitor(self.bus, self.shutdown.event)
+            self._monitor.start()
             self._start_api()
             control_thread = self._control_thread(clock)
             control_thread.start()
             log.info("running: %s -> %s at %.0f Hz (lookahead %.0f ms)%s", self._source_name(),
-                     type(self.bus).__name__, self.options.rate_hz, self.lookahead_s * 1e3,
-                     "" if not self.options.api_port else f"; API on http://{self.options.api_host}:"
-                                                          f"{self.api_server.port}")
+                     type(self.bus).__name__, self.options.rate_hz, p.lookahead_s * 1e3,
+                     f"; API on http://{self.options.api_host}:{self.api_server.port}" if self.api_server else "")
             viewer = self._start_viewer()
+            cpu0, wall0 = _cpu_seconds(self.model_process), time.monotonic()
             self._main_wait(control_thread, viewer)
+            self.live_cpu_fraction = (_cpu_seconds(self.model_process) - cpu0) / max(1e-9, time.monotonic() - wall0)
             control_thread.join(timeout=10.0)
             if viewer is not None:
                 viewer.close()
             if self.options.stats_every_s:
-                self._print_stats()
-            return 1 if getattr(self, "control_failed", False) else 0
+                self.print_stats()
+            return 1 if self.control_failed else 0
         finally:
-            stop_monitor.set()
             self._teardown()
 
     def _source_name(self) -> str:
@@ -366,16 +355,15 @@ class Daemon:
             return f"speaking {self.options.speak_path}"
         if self.options.input_path is not None:
             return f"file {self.options.input_path}"
-        return f"microphone '{self.source.device.name}'"
+        return f"microphone '{self.model_process.source_name}'"
 
     def _teardown(self) -> None:
-        self.stop_features.set()
         if self.api_server is not None:
             self.api_server.stop()
         if self.speak is not None and self.speak.player is not None:
             self.speak.player.stop()
-        if self.source is not None:
-            self.source.stop()
+        if self.model_process is not None:
+            self.model_process.stop()
         if self.bus is not None:
             try:
                 self.bus.close()    # torque off, with retries
@@ -389,23 +377,30 @@ class Daemon:
     # -- --fast: one thread, virtual time --
     def run_fast(self) -> int:
         """The whole pipeline as fast as possible on a virtual clock (needs --input)."""
-        from gesture_robot.audio.sources import load_speech_file
         from tqdm import tqdm
 
-        if self.options.input_path is None:
+        from gesture_robot.audio.sources import load_speech_file
+        from gesture_robot.model import GestureModel, load_default_model
+
+        o = self.options
+        if o.input_path is None:
             raise ConfigError(None, "--fast", "--fast needs --input FILE", "add --input speech.wav")
+        import torch
+
+        torch.set_num_threads(o.torch_threads)
         clock = VirtualClock()
+        self.watchdog = Watchdog(clock, {"bus": o.bus_stall_seconds})
         self.shutdown.install()
         try:
-            self._build_stages(clock)
-            samples, rate = load_speech_file(self.options.input_path)
+            model = GestureModel.load(o.model_path) if o.model_path else load_default_model()
+            self._build_control(clock, float(model.fps), model.future_frames / model.fps, tuple(model.joint_names))
+            samples, rate = load_speech_file(o.input_path)
             samples = np.concatenate([samples, np.zeros(int(FILE_TRAILING_SILENCE_S * rate), np.float32)])
-            pipeline = GesturePipeline(self.model, rate, self.options.vad_aggressiveness,
-                                       self.options.silence_to_rest_seconds)
+            pipeline = GesturePipeline(model, rate, o.vad_aggressiveness, o.silence_to_rest_seconds)
             per_cycle = rate * self.period_s
             cycles = int(np.ceil(samples.size / per_cycle))
-            if self.options.duration_s is not None:
-                cycles = min(cycles, int(self.options.duration_s / self.period_s))
+            if o.duration_s is not None:
+                cycles = min(cycles, int(o.duration_s / self.period_s))
             self.watchdog.arm("bus")
             fed = 0
             for k in tqdm(range(cycles), desc="gesturing (fast)", unit="cycle", disable=None):
@@ -415,15 +410,33 @@ class Daemon:
                 for pose in pipeline.push(samples[fed:upto], clock.now()):
                     self.poses.put(pose)
                 fed = upto
-                self.watchdog.beat("model")
                 self.control.run_cycle(clock.now())
                 clock.advance(self.period_s)
-            self.control.force_rest = True
-            for _ in range(int(4.0 / self.period_s)):
-                self.control.run_cycle(clock.now())
-                clock.advance(self.period_s)
-                if self.control.at_rest():
-                    break
+            self._blend_to_rest_fast(clock)
             return 0
         finally:
             self._teardown()
+
+    def _blend_to_rest_fast(self, clock: VirtualClock) -> None:
+        from gesture_robot.runtime.control_loop import SHUTDOWN_BLEND_MAX_S
+
+        self.control.force_rest = True
+        for _ in range(int(SHUTDOWN_BLEND_MAX_S / self.period_s)):
+            self.control.run_cycle(clock.now())
+            clock.advance(self.period_s)
+            if self.control.at_rest():
+                break
+
+
+def _cpu_seconds(process: ModelProcess | None) -> float:
+    """CPU seconds used so far by this process and the model process (Linux /proc)."""
+    total = time.process_time()
+    if process is not None and process.pid is not None:
+        try:
+            fields = Path(f"/proc/{process.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            import os
+
+            total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, IndexError, ValueError):
+            pass
+    return total

@@ -1,8 +1,7 @@
 """Features + model stage: audio blocks in, 3D poses out, one per model frame (20 fps).
 
-`GesturePipeline` is pure (no threads, no clock): it is the same object in the live daemon, in
-`--fast` runs and in tests. `FeaturesThread` runs it on live audio and hands poses to the
-control loop through a bounded queue.
+`GesturePipeline` is pure (no threads, no clock): it is the same object in the live daemon's
+model process (`model_process`), in `--fast` runs and in tests.
 
 Timing: pose k is centred on feature frame k and is only complete once frame k + future_frames
 exists, so it leaves here `lookahead_s` after its own audio. Each `PoseFrame` carries the
@@ -15,16 +14,12 @@ silent, not `lookahead_s` early.
 from __future__ import annotations
 
 import logging
-import queue
-import threading
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
-from gesture_robot.audio.sources import SpeechSource
 from gesture_robot.audio.vad import SpeechActivity
-from gesture_robot.runtime.watchdog import Watchdog
 
 log = logging.getLogger(__name__)
 
@@ -81,56 +76,3 @@ class GesturePipeline:
                                  frame_speaking))
             self._poses_out += 1
         return out
-
-
-class FeaturesThread(threading.Thread):
-    """Reads the source, runs the pipeline, puts `PoseFrame`s into `poses` (bounded: when the
-    control loop falls behind, the oldest pose is dropped — a stale gesture is worth nothing).
-
-    Beats the watchdog's "model" stage every iteration, so a pipeline step taking longer than the
-    model limit (200 ms) makes the robot rest until it catches up.
-    """
-
-    def __init__(self, source: SpeechSource, pipeline: GesturePipeline, poses: "queue.Queue[PoseFrame]",
-                 watchdog: Watchdog, stop: threading.Event):
-        super().__init__(name="features+model", daemon=True)
-        self.source = source
-        self.pipeline = pipeline
-        self.poses = poses
-        self.watchdog = watchdog
-        self.stop_event = stop
-        self.dropped_poses = 0
-        self.error: BaseException | None = None
-
-    def _offer(self, pose: PoseFrame) -> None:
-        while True:
-            try:
-                self.poses.put_nowait(pose)
-                return
-            except queue.Full:
-                try:
-                    self.poses.get_nowait()
-                    self.dropped_poses += 1
-                except queue.Empty:
-                    pass
-
-    def run(self) -> None:
-        import torch
-
-        torch.set_num_threads(1)
-        self.watchdog.arm("model")
-        try:
-            while not self.stop_event.is_set():
-                self.watchdog.beat("model")
-                self.source.supervise()
-                chunk = self.source.read(timeout_s=0.02)
-                for pose in self.pipeline.push(chunk.samples, chunk.newest_sample_time_s):
-                    self._offer(pose)
-                if self.source.finished:
-                    log.info("speech source finished")
-                    break
-        except Exception as exc:  # a crash here must make the robot rest, not die mid-gesture
-            self.error = exc
-            log.exception("features/model stage failed: the robot rests")
-        finally:
-            self.watchdog.disarm("model")

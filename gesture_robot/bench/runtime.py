@@ -1,0 +1,86 @@
+"""Bench area `runtime`: the live daemon on the simulated robot, in real time, while the model runs.
+
+Figures: control-loop jitter p50/p99/max and deadline misses at 100 Hz (goal p99 <= 2 ms, misses
+< 0.1 %), processing latency beyond the lookahead p50/p99 (goal p99 <= 30 ms), CPU use of the
+whole daemon process while live (goal <= 25 % of one core). 60 s (quick: 5 s) of speech with
+pauses from a file played in real time, exactly as a microphone would deliver it; with
+`options.port`, the bus on that port instead of MuJoCo.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import soundfile
+
+from gesture_robot.audio import load_audio
+from gesture_robot.bench import BenchOptions, BenchRow
+
+log = logging.getLogger(__name__)
+
+AREA = "runtime"
+SENTENCES = (
+    "When I talk about the robot, I move my hands to show the size of things.",
+    "This one was big, and that one was very small.",
+    "Then we went over there, and came back again the next day.",
+)
+
+
+def speech_with_pauses(duration_s: float, path: Path, sample_rate: int = 16000) -> Path:
+    """A WAV of espeak-ng sentences separated by 1.5 s pauses, `duration_s` long (a plain
+    voice-like tone sequence where espeak-ng is missing)."""
+    pieces: list[np.ndarray] = []
+    pause = np.zeros(int(1.5 * sample_rate), dtype=np.float32)
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, sentence in enumerate(SENTENCES):
+            if shutil.which("espeak-ng"):
+                wav = Path(tmp) / f"{i}.wav"
+                subprocess.run(["espeak-ng", "-w", str(wav), sentence], check=True, capture_output=True)
+                samples, _ = load_audio(wav, sample_rate)
+            else:
+                t = np.arange(int(2.5 * sample_rate)) / sample_rate
+                pitch = 140 + 30 * np.sin(2 * np.pi * 0.7 * t)
+                samples = (0.3 * np.sin(2 * np.pi * np.cumsum(pitch) / sample_rate)
+                           * (0.5 + 0.5 * np.sin(2 * np.pi * 3 * t) ** 2)).astype(np.float32)
+            pieces += [samples, pause]
+    one_round = np.concatenate(pieces)
+    repeats = int(np.ceil(duration_s * sample_rate / one_round.size))
+    soundfile.write(path, np.tile(one_round, repeats)[:int(duration_s * sample_rate)], sample_rate)
+    return path
+
+
+def _row(figure: str, value: float, unit: str, goal: str = "", met: bool | None = None, note: str = "") -> BenchRow:
+    return BenchRow(AREA, figure, float(value), unit, goal, met, note)
+
+
+def run(options: BenchOptions) -> list[BenchRow]:
+    from gesture_robot.runtime.daemon import Daemon, DaemonOptions
+
+    duration_s = 5.0 if options.quick else 60.0
+    with tempfile.TemporaryDirectory() as tmp:
+        wav = speech_with_pauses(duration_s + 3.0, Path(tmp) / "speech.wav")
+        daemon_options = DaemonOptions(robot=options.robot if options.port else "nao_sim", sim=options.port is None,
+                                       port=options.port, input_path=wav, duration_s=duration_s, api_port=0,
+                                       viewer=False, record_path=Path(tmp) / "bench.npz")
+        daemon = Daemon(daemon_options)
+        status = daemon.run()
+    snap = daemon.stats.snapshot()
+    bus = "MuJoCo" if options.port is None else options.port
+    note = f"{duration_s:.0f} s live, 100 Hz, {bus}, model running" + ("" if status == 0 else f"; exit {status}")
+    cpu_percent = 100.0 * daemon.live_cpu_fraction
+    return [
+        _row("control jitter p50", snap.jitter_p50_ms, "ms", note=note),
+        _row("control jitter p99", snap.jitter_p99_ms, "ms", "<= 2 ms", snap.jitter_p99_ms <= 2.0),
+        _row("control jitter max", snap.jitter_max_ms, "ms"),
+        _row("deadline misses", 100.0 * snap.miss_fraction, "%", "< 0.1 %", snap.miss_fraction < 0.001,
+             note=f"{snap.missed_deadlines} of {snap.cycles + snap.missed_deadlines}"),
+        _row("latency beyond lookahead p50", snap.latency_p50_ms, "ms", note=f"lookahead {snap.lookahead_ms:.0f} ms"),
+        _row("latency beyond lookahead p99", snap.latency_p99_ms, "ms", "<= 30 ms", snap.latency_p99_ms <= 30.0),
+        _row("CPU while live", cpu_percent, "% of one core", "<= 25 %", cpu_percent <= 25.0,
+             note="whole daemon process, all threads, from start of live running to stop"),
+    ]

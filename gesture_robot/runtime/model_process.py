@@ -1,0 +1,274 @@
+"""The features + model stage in a child process, so it never holds the control loop's GIL.
+
+Why a process and not a thread: feature extraction (Praat through parselmouth, MFCC in numpy)
+and the model hold Python's global interpreter lock for tens of milliseconds at a time; in the
+same process the 100 Hz control loop then misses deadlines (measured here: 7 % misses, 80 ms
+worst case with the features in a thread). The child owns the speech source too (microphone
+or file), so capture, features and model share nothing with the control loop but a pipe.
+
+Messages child -> parent (tuples, pickled by `multiprocessing`):
+- ("ready", {"sample_rate", "source"}) once the source is open;
+- ("poses", positions (m, J, 3) float32, first_frame_index, newest_audio_s, speaking (m,) bool);
+- ("beat", lost: bool) at least every `BEAT_EVERY_S` (the watchdog's "model" heartbeat);
+- ("speech", request_id, positions (T, J, 3), speaking (T,), samples (n,), sample_rate) for speak mode;
+- ("finished",) at the end of a file; ("error", kind, message) on failure.
+Parent -> child: ("speak", request_id, path), ("stop",).
+Times are `time.monotonic()` seconds: CLOCK_MONOTONIC, the same in both processes.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import queue
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gesture_robot.errors import AudioError, CheckpointError, GestureRobotError
+from gesture_robot.runtime.pipeline import GesturePipeline, PoseFrame
+from gesture_robot.runtime.watchdog import Watchdog
+
+log = logging.getLogger(__name__)
+
+BEAT_EVERY_S = 0.05
+READY_TIMEOUT_S = 120.0
+_ERRORS = {"AudioError": AudioError, "CheckpointError": CheckpointError}
+
+
+@dataclass(frozen=True)
+class SourceSpec:
+    """What the child opens: a file (real time) or a microphone; None: no live source (speak only)."""
+
+    input_path: str | None = None
+    device: str | None = None
+    block_seconds: float = 0.01
+    delay_output_s: float | None = None
+    output_device: str | None = None
+    trailing_silence_s: float = 2.0
+    live: bool = True
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    model_path: str | None
+    vad_aggressiveness: int = 2
+    silence_to_rest_seconds: float = 0.6
+    torch_threads: int = 1
+    log_level: int = logging.INFO
+
+
+def _load_model(path: str | None):
+    from gesture_robot.model import GestureModel, load_default_model
+
+    return GestureModel.load(path) if path else load_default_model()
+
+
+def _open_source(spec: SourceSpec, model):
+    from gesture_robot.audio.sources import FileSource, MicrophoneSource
+
+    if not spec.live:
+        return None
+    if spec.input_path is not None:
+        return FileSource(spec.input_path, spec.block_seconds, trailing_silence_s=spec.trailing_silence_s)
+    # A negative delay asks for the model's lookahead (`--delay-audio`).
+    delay = model.future_frames / model.fps if spec.delay_output_s is not None and spec.delay_output_s < 0 \
+        else spec.delay_output_s
+    return MicrophoneSource(spec.device, model.recipe.sample_rate, spec.block_seconds,
+                            delay_output_s=delay, output_device=spec.output_device)
+
+
+def _prepare_speech(model, spec: ModelSpec, path: str):
+    """Positions for a whole utterance (full lookahead) and speech activity per model frame."""
+    from gesture_robot.audio.sources import load_speech_file
+    from gesture_robot.audio.vad import SpeechActivity
+
+    samples, rate = load_speech_file(path)
+    positions = model.generate(samples, rate)
+    activity = SpeechActivity(rate, spec.vad_aggressiveness, silence_to_rest_seconds=spec.silence_to_rest_seconds)
+    hop = int(round(rate / model.fps))
+    speaking = np.array([activity.push(samples[i * hop:(i + 1) * hop]) for i in range(positions.shape[0])], bool)
+    return positions, speaking, samples, rate
+
+
+def _serve(conn, model, source, pipeline, spec: ModelSpec) -> None:
+    last_beat = 0.0
+    finished_sent = False
+    while True:
+        while conn.poll():
+            message = conn.recv()
+            if message[0] == "stop":
+                return
+            if message[0] == "speak":
+                try:
+                    conn.send(("speech", message[1], *_prepare_speech(model, spec, message[2])))
+                except GestureRobotError as exc:
+                    conn.send(("speech_error", message[1], str(exc)))
+        now = time.monotonic()
+        if now - last_beat >= BEAT_EVERY_S:
+            conn.send(("beat", bool(source is not None and source.lost)))
+            last_beat = now
+        if source is None or finished_sent:
+            time.sleep(0.02)
+            continue
+        source.supervise()
+        chunk = source.read(timeout_s=0.02)
+        poses = pipeline.push(chunk.samples, chunk.newest_sample_time_s)
+        if poses:
+            conn.send(("poses", np.stack([p.positions for p in poses]), poses[0].frame_index,
+                       poses[-1].newest_audio_s, np.array([p.speaking for p in poses])))
+        if source.finished:
+            conn.send(("finished",))
+            finished_sent = True
+
+
+def child_main(conn, model_spec: ModelSpec, source_spec: SourceSpec) -> None:
+    """Entry point of the child process."""
+    logging.basicConfig(level=model_spec.log_level, format="%(asctime)s %(levelname)-7s %(name)s: %(message)s",
+                        datefmt="%H:%M:%S")
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent decides when to stop
+    source = None
+    try:
+        import torch
+
+        torch.set_num_threads(model_spec.torch_threads)
+        model = _load_model(model_spec.model_path)
+        source = _open_source(source_spec, model)
+        pipeline = None
+        if source is not None:
+            source.start()
+            pipeline = GesturePipeline(model, source.sample_rate, model_spec.vad_aggressiveness,
+                                       model_spec.silence_to_rest_seconds)
+        name = "none" if source is None else getattr(getattr(source, "device", None), "name", source_spec.input_path)
+        conn.send(("ready", {"sample_rate": 0 if source is None else source.sample_rate, "source": name,
+                             "fps": float(model.fps), "future_frames": int(model.future_frames),
+                             "joint_names": tuple(model.joint_names)}))
+        _serve(conn, model, source, pipeline, model_spec)
+    except GestureRobotError as exc:
+        conn.send(("error", type(exc).__name__, str(exc)))
+    except Exception as exc:  # reported to the parent, which rests the robot
+        conn.send(("error", type(exc).__name__, f"features/model process failed: {exc!r}"))
+    finally:
+        if source is not None:
+            source.stop()
+        conn.close()
+
+
+class ModelProcess:
+    """Parent side: starts the child, turns its messages into `PoseFrame`s on `poses`."""
+
+    def __init__(self, model_spec: ModelSpec, source_spec: SourceSpec, poses: "queue.Queue[PoseFrame]",
+                 watchdog: Watchdog):
+        context = multiprocessing.get_context("spawn")
+        self._conn, child_conn = context.Pipe()
+        self._process = context.Process(target=child_main, args=(child_conn, model_spec, source_spec),
+                                        name="gesture-robot-model", daemon=True)
+        self.poses = poses
+        self.watchdog = watchdog
+        self.lost = False
+        self.finished = False
+        self.error: str | None = None
+        self.dropped_poses = 0
+        self.source_name = ""
+        self.sample_rate = 0
+        self._speech: dict[int, tuple] = {}
+        self._speech_ready = threading.Condition()
+        self._next_request = 0
+        self._reader = threading.Thread(target=self._read_loop, name="model-reader", daemon=True)
+        self._send_lock = threading.Lock()
+
+    def start(self) -> None:
+        """Start the child and wait until its model is loaded and its source open."""
+        self._process.start()
+        if not self._conn.poll(READY_TIMEOUT_S):
+            self.stop()
+            raise GestureRobotError(f"the features/model process did not start within {READY_TIMEOUT_S:.0f} s")
+        message = self._conn.recv()
+        if message[0] == "error":
+            self._process.join(timeout=5)
+            raise _ERRORS.get(message[1], GestureRobotError)(message[2])
+        info = message[1]
+        self.source_name = info["source"]
+        self.sample_rate = info["sample_rate"]
+        self.fps = info["fps"]
+        self.lookahead_s = info["future_frames"] / info["fps"]
+        self.joint_names = info["joint_names"]
+        self.watchdog.arm("model")
+        self._reader.start()
+
+    def _offer(self, pose: PoseFrame) -> None:
+        while True:
+            try:
+                self.poses.put_nowait(pose)
+                return
+            except queue.Full:
+                try:
+                    self.poses.get_nowait()
+                    self.dropped_poses += 1
+                except queue.Empty:
+                    pass
+
+    def _handle(self, message: tuple) -> None:
+        kind = message[0]
+        if kind == "beat":
+            if message[1] != self.lost:
+                self.lost = message[1]
+        elif kind == "poses":
+            _, positions, first, newest, speaking = message
+            for i in range(positions.shape[0]):
+                self._offer(PoseFrame(positions[i], first + i, newest, bool(speaking[i])))
+        elif kind in ("speech", "speech_error"):
+            with self._speech_ready:
+                self._speech[message[1]] = message
+                self._speech_ready.notify_all()
+        elif kind == "finished":
+            self.finished = True
+            self.watchdog.disarm("model")
+        elif kind == "error":
+            self.error = message[2]
+            log.error("%s: the robot rests", message[2])
+
+    def _read_loop(self) -> None:
+        try:
+            while True:
+                message = self._conn.recv()
+                if not self.finished:
+                    self.watchdog.beat("model")
+                self._handle(message)
+        except (EOFError, OSError):
+            if self.error is None and not self.finished:
+                self.error = "the features/model process ended"
+
+    def prepare_speech(self, path: str | Path, timeout_s: float = 120.0):
+        """(positions (T, J, 3), speaking (T,), samples, sample_rate) for a file, computed by the child."""
+        with self._send_lock:
+            request = self._next_request
+            self._next_request += 1
+            self._conn.send(("speak", request, str(path)))
+        with self._speech_ready:
+            if not self._speech_ready.wait_for(lambda: request in self._speech, timeout_s):
+                raise GestureRobotError(f"preparing {path} took longer than {timeout_s:.0f} s")
+            message = self._speech.pop(request)
+        if message[0] == "speech_error":
+            raise AudioError(message[2])
+        return message[2:]
+
+    @property
+    def pid(self) -> int | None:
+        return self._process.pid
+
+    def stop(self) -> None:
+        try:
+            with self._send_lock:
+                self._conn.send(("stop",))
+        except (OSError, ValueError):
+            pass
+        self._process.join(timeout=5.0)
+        if self._process.is_alive():
+            self._process.terminate()
+            self._process.join(timeout=2.0)
