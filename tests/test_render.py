@@ -14,15 +14,16 @@ import soundfile
 from gesture_robot.cli import main
 from gesture_robot.description import load_robot
 from gesture_robot.sim.render import (
-    control_targets,
+    RenderOptions,
     interpolate_frames,
-    rest_blend,
+    render_video,
     skeleton_bones,
     skeleton_to_world,
+    speech_per_cycle,
 )
 from gesture_robot.sim.world import SimWorld
 
-CLIP_SECONDS = 2.5
+CLIP_SECONDS = 1.5
 
 
 @pytest.fixture(scope="module")
@@ -61,23 +62,10 @@ def test_interpolation_is_linear_between_model_frames_and_held_past_the_ends() -
     assert out[:, 0] == pytest.approx([0.0, 0.5, 2.0, 3.0])
 
 
-def test_rest_blend_ramps_over_the_stated_time() -> None:
-    speech = np.r_[np.ones(100, bool), np.zeros(100, bool)]
-    weight = rest_blend(speech, period_s=0.01, blend_s=0.5)
-    assert weight[49] == pytest.approx(1.0) and weight[48] < 1.0
-    assert weight[149] == pytest.approx(0.0) and weight[148] > 0.0
-    assert np.abs(np.diff(weight)).max() == pytest.approx(0.02)
-
-
-def test_control_targets_rest_in_pauses_and_gesture_in_speech() -> None:
-    robot = load_robot("nao_sim")
-    angles = np.tile(robot.rest_pose + 0.3, (40, 1))  # 2 s at 20 fps, constant offset gesture
-    speech = np.r_[np.ones(20, bool), np.zeros(20, bool)]
-    targets, speaking = control_targets(angles, speech, 20.0, robot.rest_pose, 0.01, 1.0, 2.0)
-    assert targets.shape == (200, len(robot.joints))
-    assert speaking[:95].all() and not speaking[105:].any()
-    assert np.abs(targets[90] - robot.rest_pose - 0.3).max() < 1e-9   # full gesture after the blend
-    assert np.abs(targets[-1] - robot.rest_pose).max() < 1e-9         # back at rest after the pause
+def test_speech_state_is_held_over_the_control_cycles_of_each_model_frame() -> None:
+    speech = np.array([True, False, True])
+    per_cycle = speech_per_cycle(speech, fps=20.0, cycles=16, control_period_s=0.01)
+    assert per_cycle.tolist() == [True] * 5 + [False] * 5 + [True] * 6
 
 
 def test_skeleton_faces_the_camera_upright_beside_the_robot() -> None:
@@ -121,7 +109,7 @@ def _streams(path: Path) -> str:
 def test_render_command_writes_an_mp4_with_video_and_audio(model_path: Path, speech_clip: Path, tmp_path: Path) -> None:
     out, still = tmp_path / "robot.mp4", tmp_path / "still.png"
     code = main(["-q", "render", str(speech_clip), "-o", str(out), "--model", str(model_path), "--skeleton",
-                 "--still", str(still), "--still-at", "1.0"])
+                 "--still", str(still), "--still-at", "0.75"])
     assert code == 0
     info = _streams(out)
     assert re.search(r"Video: h264.*640x480.*25 fps", info), info
@@ -134,6 +122,27 @@ def test_render_command_writes_an_mp4_with_video_and_audio(model_path: Path, spe
     motion = np.abs(np.diff(video, axis=0)).mean(axis=(1, 2, 3))
     assert motion.max() > 0.3  # robot and skeleton move during speech
     assert still.exists() and still.stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_rendered_robot_gestures_in_speech_and_rests_in_the_pause(model_path: Path, iva19_dir: Path,
+                                                                  tmp_path: Path) -> None:
+    from gesture_robot.model import GestureModel
+
+    samples, rate = soundfile.read(iva19_dir / "golden" / "synthetic_voice_44k.wav", dtype="int16")
+    speech_s, pause_s = 1.5, 2.0
+    clip = np.r_[samples[: int(speech_s * rate)], np.zeros(int(pause_s * rate), np.int16)]
+    audio = tmp_path / "speech_then_pause.wav"
+    soundfile.write(audio, clip, rate)
+    robot = load_robot("nao_sim")
+    result = render_video(audio, tmp_path / "small.mp4", GestureModel.load(model_path), robot,
+                          RenderOptions(width=160, height=120, fps=20.0, progress=False))
+    period = result.control_period_s
+    speaking = result.commanded[int(0.6 / period):int(speech_s / period)]
+    assert np.abs(speaking - robot.rest_pose).max() > 0.1           # arms gesture while speech is heard
+    resting = result.present[-int(0.4 / period):]
+    assert np.abs(resting - robot.rest_pose).max() < 0.03           # and are back at rest in the pause
+    assert result.speech[: int(speech_s / period)].mean() > 0.5 and not result.speech[-10:].any()
 
 
 def test_render_refuses_a_wrong_output_name(tmp_path: Path, capsys) -> None:

@@ -4,9 +4,10 @@ Pipeline (the daemon's, run as fast as the CPU allows instead of in real time):
 
     audio -> model.generate -> positions (T, J, 3) at the model's fps
           -> Retargeter.sequence -> robot angles (T, n) at the model's fps
-          -> control rate: linear interpolation between model frames, rest-pose blending while
-             there is no speech (webrtcvad, as the daemon), amplitude around the rest pose
-          -> MotionLimiter (the only thing whose output reaches a bus) -> MujocoBus.write_goals
+          -> GestureController at the control rate: linear interpolation between model frames,
+             rest-pose blending while there is no speech (webrtcvad, as the daemon), amplitude,
+             and its MotionLimiter (the only thing whose output reaches a bus)
+          -> MujocoBus.write_goals
              (sets the actuators' goals and steps the physics one control period)
           -> a frame at the video rate (offscreen MuJoCo) -> ffmpeg (imageio-ffmpeg's binary),
              H.264 + the speech as AAC in one MP4.
@@ -33,9 +34,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-#: Speech -> rest blending time (s): the robot eases to rest over this long when speech ends
-#: and eases back into gesturing when it starts (matches the daemon's silence_to_rest default).
-REST_BLEND_SECONDS = 0.6
 #: Height of the gesture skeleton's hips above the floor and of its top above its hips (m): the
 #: robot's own (torso at 0.333 m, hips 85 mm below it, top of the head at ~0.57 m).
 SKELETON_HIPS_Z_M = 0.248
@@ -97,26 +95,10 @@ def interpolate_frames(values: np.ndarray, fps: float, times_s: np.ndarray) -> n
     return (1.0 - weight) * values[low] + weight * values[high]
 
 
-def rest_blend(speech: np.ndarray, period_s: float, blend_s: float = REST_BLEND_SECONDS) -> np.ndarray:
-    """(cycles,) 0..1 gesture weight that ramps linearly towards 1 in speech and 0 in silence."""
-    step = period_s / blend_s
-    weight = np.zeros(speech.size)
-    current = 0.0
-    for i, speaking in enumerate(speech):
-        current = min(1.0, current + step) if speaking else max(0.0, current - step)
-        weight[i] = current
-    return weight
-
-
-def control_targets(angles: np.ndarray, speech: np.ndarray, fps: float, rest_pose: np.ndarray,
-                    control_period_s: float, amplitude: float, duration_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Model-rate angles (T, n) -> control-rate targets (cycles, n) and speech (cycles,) bool."""
-    cycles = int(math.ceil(duration_s / control_period_s))
-    times = np.arange(cycles) * control_period_s
-    gesture = interpolate_frames(angles, fps, times)
-    speaking = interpolate_frames(speech.astype(np.float64), fps, times) >= 0.5
-    weight = rest_blend(speaking, control_period_s) * float(np.clip(amplitude, 0.0, 1.5))
-    return rest_pose + weight[:, None] * (gesture - rest_pose), speaking
+def speech_per_cycle(speech_frames: np.ndarray, fps: float, cycles: int, control_period_s: float) -> np.ndarray:
+    """(cycles,) bool: the per-model-frame speech state held over the control cycles it covers."""
+    index = np.minimum((np.arange(cycles) * control_period_s * fps).astype(int), speech_frames.size - 1)
+    return speech_frames[index]
 
 
 # ------------------------------------------------------------------------------- skeleton
@@ -229,7 +211,7 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
     Raises `AudioError` / `ConfigError` / `SimError` with what to fix.
     """
     from gesture_robot.audio import load_audio
-    from gesture_robot.control import MotionLimiter
+    from gesture_robot.control.controller import GestureController
     from gesture_robot.retarget import Retargeter
     from gesture_robot.sim.mujoco_bus import MujocoBus
 
@@ -240,9 +222,9 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
     positions = model.generate(samples, sample_rate)
     angles, _ = Retargeter.for_skeleton(robot, model.joint_names).sequence(positions)
     period_s = 1.0 / options.control_rate_hz
-    speech = speech_per_frame(samples, sample_rate, angles.shape[0], model.fps)
-    targets, speaking = control_targets(angles, speech, model.fps, robot.rest_pose, period_s,
-                                        options.amplitude, duration_s)
+    cycles = int(math.ceil(duration_s / period_s))
+    speaking = speech_per_cycle(speech_per_frame(samples, sample_rate, angles.shape[0], model.fps),
+                                model.fps, cycles, period_s)
     drawer = None
     world = SimWorld(robot)
     if options.skeleton:
@@ -253,17 +235,19 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
     out_path.parent.mkdir(parents=True, exist_ok=True)
     bus = MujocoBus(robot, world, control_period_s=period_s)
     bus.open()
-    limiter = MotionLimiter(robot, period_s, bus.read_positions())
-    commanded = np.zeros_like(targets)
-    present = np.zeros_like(targets)
+    controller = GestureController(robot, options.control_rate_hz, bus.read_positions(), options.amplitude,
+                                   frame_fps=model.fps)
+    controller.push_frames(angles, 0.0)
+    commanded = np.zeros((cycles, len(robot.joints)))
+    present = np.zeros_like(commanded)
     frames = 0
     writer = _open_writer(out_path, options, audio_path)
     try:
         from tqdm import tqdm
 
-        for cycle in tqdm(range(targets.shape[0]), desc="render", unit="cycle", disable=not options.progress,
-                          leave=False):
-            command = limiter.update(targets[cycle]).position
+        for cycle in tqdm(range(cycles), desc="render", unit="cycle", disable=not options.progress, leave=False):
+            controller.set_speaking(bool(speaking[cycle]))
+            command = controller.step(cycle * period_s)
             bus.write_goals(command)
             commanded[cycle], present[cycle] = command, bus.read_positions()
             now_s = (cycle + 1) * period_s
@@ -277,7 +261,7 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
     finally:
         writer.close()
         world.close()
-    log.info("render: %d frames, %d control cycles -> %s", frames, targets.shape[0], out_path)
+    log.info("render: %d frames, %d control cycles -> %s", frames, cycles, out_path)
     return RenderResult(out_path, frames, duration_s, commanded, present, speaking, period_s)
 
 
