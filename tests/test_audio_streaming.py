@@ -104,6 +104,19 @@ def test_prosody_stream_latency_is_segment_plus_margin(speech):
     assert first_frame_at == pytest.approx(recipe.prosody.segment_seconds + recipe.prosody.margin_seconds, abs=0.011)
 
 
+@pytest.mark.parametrize("name", ["mfcc", "spectrogram", "iva19_trinity", "mfcc+prosody"])
+def test_every_frame_comes_out_within_the_latency_bound(speech, name):
+    extractor = StreamingExtractor(RECIPES[name], INPUT_RATE)
+    block = INPUT_RATE // 500      # 2 ms: finer than the bound's slack (10 ms for MFCC)
+    worst = 0.0
+    for start in range(0, speech.size - block + 1, block):
+        frames = extractor.push(speech[start:start + block])
+        now = (start + block) / INPUT_RATE
+        for j in range(extractor.frames_emitted - frames.shape[0], extractor.frames_emitted):
+            worst = max(worst, now - j / 20.0)     # frame j starts at j / 20 s
+    assert 0.05 < worst <= extractor.latency_bound_seconds
+
+
 def test_stream_refuses_a_block_with_nan():
     extractor = StreamingExtractor(RECIPES["mfcc"], 16000)
     with pytest.raises(AudioError, match="NaN or infinite"):

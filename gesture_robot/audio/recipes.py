@@ -251,7 +251,10 @@ PAPER_MFCC = MfccParams(window_seconds=0.02, hop_seconds=0.01, n_ceps=26, framin
 #: Paper Section 3.2: 64 mel bands, 5 ms window and hop, 20 Hz..8 kHz, averaged over 10 -> 20 fps.
 PAPER_SPECTROGRAM = SpectrogramParams()
 #: Paper Section 3.2: Praat energy / log F0 and derivatives every 5 ms, averaged over 10 -> 20 fps.
-PAPER_PROSODY = ProsodyParams(step_seconds=0.005, average_frames=10, scope="segments")
+#: Segmented (streams exactly): 0.25 s pieces with 0.25 s context each side, 0.5 s of latency;
+#: the context is over 6 times Praat's 40 ms pitch window (3 periods of the 75 Hz floor).
+PAPER_PROSODY = ProsodyParams(step_seconds=0.005, average_frames=10, scope="segments",
+                              segment_seconds=0.25, margin_seconds=0.25)
 
 #: The published model's recipe, as ../shared/reference/iva19_trinity/README.md states it.
 IVA19_MFCC = MfccParams(window_seconds=0.06666666666, hop_seconds=0.0166666666, n_ceps=26, n_filters=26,

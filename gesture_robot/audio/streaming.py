@@ -54,6 +54,26 @@ class StreamingExtractor:
         """True where the stream equals `extract_features` of the same recipe."""
         return self.computed_recipe is self.recipe
 
+    @property
+    def latency_bound_seconds(self) -> float:
+        """Upper bound on the audio time between a sample arriving and the frame holding it coming out.
+
+        One frame period (the sample may be the first of its 20 fps frame), plus the slowest
+        component's look-ahead (an analysis window, or a prosody segment and its margin), plus the
+        resampling filter's half length.
+        """
+        recipe = self.computed_recipe
+        lookahead = []
+        if "mfcc" in recipe.components:
+            lookahead.append(recipe.mfcc.window_seconds)
+        if "spectrogram" in recipe.components:
+            lookahead.append(recipe.spectrogram.window_seconds)
+        if "prosody" in recipe.components:
+            lookahead.append(recipe.prosody.segment_seconds + recipe.prosody.margin_seconds)
+        bank = self._resampler.bank
+        resampler_delay = 0.0 if bank.identity else bank.half_length / bank.up / self.input_sample_rate
+        return 1.0 / recipe.fps + max(lookahead) + resampler_delay
+
     def reset(self) -> None:
         """Start a new, independent signal (e.g. a new utterance); frame 0 comes next."""
         self._resampler = StreamingResampler(self.input_sample_rate, self.recipe.sample_rate)
