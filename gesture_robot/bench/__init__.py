@@ -22,6 +22,8 @@ BENCH_MODULES: list[str] = [
     "features",
     "training",
     "runtime",
+    "motion",
+    "sim",
 ]
 
 

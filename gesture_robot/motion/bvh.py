@@ -330,20 +330,12 @@ def _parse_frames(path: str, lines: list[str], first: int, declared: int, joints
     if len(numbered) > declared:
         log.warning("%s: %d frame lines after 'Frames: %d'; using the first %d", path, len(numbered), declared, declared)
         numbered = numbered[:declared]
-    rows = [line.split() for _, line in numbered]
-    for (number, _), row in zip(numbered, rows):
-        if len(row) != n_channels:
-            raise BvhError(path, number, f"expected {n_channels} values (one per channel), found {len(row)}")
-    try:
-        frames = np.array([value for row in rows for value in row], dtype=np.float64).reshape(len(rows), n_channels)
+    try:  # numpy's C reader; on any problem the slow path below finds the line and says what is wrong
+        frames = np.loadtxt([line for _, line in numbered], dtype=np.float64, ndmin=2, comments=None)
+        if frames.shape != (len(numbered), n_channels):
+            raise ValueError("shape")
     except ValueError:
-        for (number, _), row in zip(numbered, rows):
-            for column, value in enumerate(row):
-                try:
-                    float(value)
-                except ValueError:
-                    raise BvhError(path, number, f"expected a number for channel "
-                                                 f"{_channel_label(joints, column)}, found '{value}'") from None
+        _raise_frame_error(path, numbered, joints, n_channels)
         raise
     bad = np.argwhere(~np.isfinite(frames))
     if len(bad):
@@ -352,6 +344,21 @@ def _parse_frames(path: str, lines: list[str], first: int, declared: int, joints
                                                f"{frames[row, column]} ({len(bad)} non-finite values in the file)",
                        "mocap exports write NaN for lost markers; fill the gaps before training")
     return frames
+
+
+def _raise_frame_error(path: str, numbered: list[tuple[int, str]], joints: tuple[BvhJoint, ...],
+                       n_channels: int) -> None:
+    """Find the first bad frame line and raise a BvhError that names it."""
+    for number, line in numbered:
+        row = line.split()
+        if len(row) != n_channels:
+            raise BvhError(path, number, f"expected {n_channels} values (one per channel), found {len(row)}")
+        for column, value in enumerate(row):
+            try:
+                float(value)
+            except ValueError:
+                raise BvhError(path, number, f"expected a number for channel "
+                                             f"{_channel_label(joints, column)}, found '{value}'") from None
 
 
 def _channel_label(joints: tuple[BvhJoint, ...], column: int) -> str:

@@ -36,9 +36,10 @@ def euler_to_matrices(angles_deg: np.ndarray, axes: str) -> np.ndarray:
     angles_deg: (N, len(axes)) degrees, column c about axis `axes[c]`; axes e.g. "ZXY".
     Returns (N, 3, 3) float64: `R = R_axes[0] @ R_axes[1] @ ...`. With no axes, identities.
     """
-    angles = np.asarray(angles_deg, dtype=np.float64)
-    n_frames = angles.shape[0]
-    result = np.broadcast_to(np.eye(3), (n_frames, 3, 3)).copy()
-    for column, axis in enumerate(axes):
-        result = result @ axis_rotation_matrices(axis, np.radians(angles[:, column]))
+    angles = np.radians(np.asarray(angles_deg, dtype=np.float64))
+    if not axes:
+        return np.broadcast_to(np.eye(3), (angles.shape[0], 3, 3)).copy()
+    result = axis_rotation_matrices(axes[0], angles[:, 0])
+    for column in range(1, len(axes)):
+        result = result @ axis_rotation_matrices(axes[column], angles[:, column])
     return result
