@@ -28,6 +28,8 @@ SUBCOMMAND_MODULES: list[str] = [
     "evaluate",
     "synth_corpus",
     "render",
+    "scan",
+    "emulate",
 ]
 
 EPILOG = """\

@@ -8,6 +8,7 @@ SDKs) and `MujocoBus` (the simulated robot).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -79,8 +80,8 @@ class ServoBus(ABC):
         """Disable torque (with retries) and release the port. Safe to call twice."""
 
     @abstractmethod
-    def scan(self, ids: range | None = None) -> list[ServoInfo]:
-        """Ping ids (default: the robot file's) and report what answers."""
+    def scan(self, ids: Iterable[int] | None = None) -> list[ServoInfo]:
+        """Ping ids (a range or any iterable; default: the robot file's) and report what answers."""
 
     @abstractmethod
     def enable_torque(self, enabled: bool) -> None:

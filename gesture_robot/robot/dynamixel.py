@@ -56,14 +56,33 @@ class DynamixelBus(SdkServoBus):
         return port
 
     def _wire_ping(self, servo_id: int) -> int | None:
-        model, result, _ = self._handler.ping(self._port, servo_id)
-        return model if result == sdk.COMM_SUCCESS else None
+        packet = [0] * 10
+        packet[4], packet[5], packet[6], packet[7] = servo_id, 3, 0, sdk.INST_PING
+        if self._handler.txPacket(self._port, packet) != sdk.COMM_SUCCESS:
+            return None
+        self._port.setPacketTimeout(14)
+        reply = self._receive(servo_id, 3)        # model number (2) + firmware version (1)
+        return reply.data[0] | (reply.data[1] << 8) if reply is not None else None
 
     def _wire_read(self, servo_id: int, address: int, length: int) -> Reply | None:
-        data, result, error = self._handler.readTxRx(self._port, servo_id, address, length)
-        if result != sdk.COMM_SUCCESS or len(data) != length:
+        if self._handler.readTx(self._port, servo_id, address, length) != sdk.COMM_SUCCESS:
             return None
-        return Reply(bytes(data), error)
+        return self._receive(servo_id, length)
+
+    def _receive(self, servo_id: int, length: int) -> Reply | None:
+        """The status packet of `servo_id` carrying exactly `length` bytes; None at the timeout.
+
+        The SDK's own readTxRx takes the first packet with the right id, whatever its length, so a
+        late reply to an earlier, different read would be returned as this one's data."""
+        port, handler = self._port, self._handler
+        while True:
+            packet, result = handler.rxPacket(port, False)
+            if result != sdk.COMM_SUCCESS:
+                return None
+            if packet[4] == servo_id and packet[5] + (packet[6] << 8) - 4 == length:
+                return Reply(bytes(packet[9: 9 + length]), packet[8])
+            if port.isPacketTimeout():
+                return None
 
     def _wire_write(self, servo_id: int, address: int, size: int, value: int) -> int | None:
         data = list((value & ((1 << (8 * size)) - 1)).to_bytes(size, "little"))

@@ -104,14 +104,35 @@ class FeetechBus(SdkServoBus):
         return int.from_bytes(data, "little" if self.end == 0 else "big")
 
     def _wire_ping(self, servo_id: int) -> int | None:
-        model, result, _ = self._handler.ping(self._port, servo_id)
-        return model if result == sdk.COMM_SUCCESS else None
+        """Ping, then read the model number (address 3), as the SDK's ping does."""
+        packet = [0] * 6
+        packet[2], packet[3], packet[4] = servo_id, 2, sdk.INST_PING
+        if self._handler.txPacket(self._port, packet) != sdk.COMM_SUCCESS:
+            return None
+        self._port.setPacketTimeout(_STATUS_MIN_BYTES)
+        if self._receive(servo_id, 0) is None:
+            return None
+        model = self.table["model_number"]
+        reply = self._wire_read(servo_id, model.address, model.size)
+        return self._int(reply.data) if reply is not None else None
 
     def _wire_read(self, servo_id: int, address: int, length: int) -> Reply | None:
-        data, result, error = self._handler.readTxRx(self._port, servo_id, address, length)
-        if result != sdk.COMM_SUCCESS or len(data) != length:
+        if self._handler.readTx(self._port, servo_id, address, length) != sdk.COMM_SUCCESS:
             return None
-        return Reply(bytes(data), error)
+        return self._receive(servo_id, length)
+
+    def _receive(self, servo_id: int, length: int) -> Reply | None:
+        """The status packet of `servo_id` carrying exactly `length` bytes; None at the timeout
+        (the SDK's readTxRx would take a late reply to an earlier, longer read as this one's)."""
+        port, handler = self._port, self._handler
+        while True:
+            packet, result = handler.rxPacket(port)
+            if result != sdk.COMM_SUCCESS:
+                return None
+            if packet[2] == servo_id and packet[3] - 2 == length:
+                return Reply(bytes(packet[5: 5 + length]), packet[4])
+            if port.isPacketTimeout():
+                return None
 
     def _wire_write(self, servo_id: int, address: int, size: int, value: int) -> int | None:
         result, error = self._handler.writeTxRx(self._port, servo_id, address, size, self._bytes(value, size))

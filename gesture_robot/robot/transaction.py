@@ -21,6 +21,7 @@ import os
 import threading
 import time
 from abc import abstractmethod
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,6 +84,7 @@ class SdkServoBus(ServoBus):
         self.hardware_errors: dict[int, int] = {}
         self._lock = threading.Lock()
         self._latency_ms = 1.0
+        self._probe_only = False
         self._port: TimedPortMixin | None = None
         self._connected = False
         self._closed = True
@@ -181,10 +183,27 @@ class SdkServoBus(ServoBus):
             self._report_silent(sid)
         self._closed = False
         self._connected = True
+        self._probe_only = False
         self._stop.clear()
         self._configure()
         log.info("%s bus on %s: %d of %d servos answer", self.protocol, self.port_name, len(found),
                  len(self.servo_ids))
+
+    def open_port(self) -> None:
+        """Open the port only, for tools that probe an unknown bus (`scan`): no servo needs to answer,
+        nothing is written, and `close()` leaves every torque as it is."""
+        if not self._closed:
+            return
+        if not os.path.exists(self.port_name):
+            raise BusError(f"{self.port_name}: no such serial port; plug in the adapter, check `ls /dev/tty*` "
+                           "or pass --port with the right device")
+        self._latency_ms = float(warn_if_slow(self.port_name) or 1)
+        with self._lock:
+            self._open_port_locked()
+        self._probe_only = True
+        self._closed = False
+        self._connected = True
+        self._stop.clear()
 
     def close(self) -> None:
         if self._closed:
@@ -193,7 +212,7 @@ class SdkServoBus(ServoBus):
         if self._reconnect_thread is not None:
             self._reconnect_thread.join(timeout=3.0)
             self._reconnect_thread = None
-        if self._connected:
+        if self._connected and not self._probe_only:
             self._torque_off_with_retries()
         with self._lock:
             self._close_port_locked()
@@ -244,7 +263,7 @@ class SdkServoBus(ServoBus):
                             self._joint_of[sid], sid, CLOSE_RETRIES)
 
     # ---------------------------------------------------------------------------- scanning --
-    def scan(self, ids: range | None = None) -> list[ServoInfo]:
+    def scan(self, ids: Iterable[int] | None = None) -> list[ServoInfo]:
         wanted = list(ids) if ids is not None else list(self.servo_ids)
         found: list[ServoInfo] = []
         by_number = {m.model_number: m.name for m in SERVO_MODELS.values() if m.protocol == self.protocol}

@@ -1,0 +1,81 @@
+"""`gesture-robot emulate`: virtual servos of a robot file on a pseudo-terminal, until Ctrl-C."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+
+from gesture_robot.description import load_robot
+from gesture_robot.errors import BusError
+from gesture_robot.sim.faults import FAULT_HELP, FaultPlan
+
+log = logging.getLogger(__name__)
+
+EXAMPLES = f"""\
+examples:
+  gesture-robot emulate --protocol dynamixel            14 XL330 servos (robots/nao_dynamixel.toml)
+  gesture-robot emulate --protocol feetech --link /tmp/ttyEMU
+                                                        STS3215 servos at a fixed path
+  gesture-robot emulate --protocol dynamixel --fault no-reply:5 --fault noise:500
+  gesture-robot emulate --protocol dynamixel --sim      servos moved by the MuJoCo robot's physics
+then, in another terminal:
+  gesture-robot scan --port /dev/pts/N
+  gesture-robot --port /dev/pts/N --robot nao_dynamixel
+
+{FAULT_HELP}
+"""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "emulate", help="serve virtual Dynamixel or Feetech servos on a pseudo-terminal (no hardware needed)",
+        description="Open a pseudo-terminal pair, print the device path, and answer on it as the robot file's "
+                    "servos would: real packets (CRC / checksum checked), control tables, sync read/write, "
+                    "goal -> present motion, wire timing at the baud rate, and injected faults. Any program "
+                    "that talks to a serial servo bus (gesture-robot, the vendors' tools) can use the path.",
+        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--protocol", choices=("dynamixel", "feetech"), default="dynamixel",
+                   help="wire protocol (default dynamixel)")
+    p.add_argument("--robot", help="robot file whose servos to emulate (default nao_dynamixel / nao_feetech)")
+    p.add_argument("--fault", action="append", default=[], metavar="KIND[:ID][:VALUE]",
+                   help="inject a fault (repeatable; see the list below)")
+    p.add_argument("--link", metavar="PATH", help="also make PATH a symlink to the device (stable name)")
+    p.add_argument("--no-wire-timing", action="store_true",
+                   help="answer at once instead of at the time a real wire at the baud rate would")
+    p.add_argument("--sim", action="store_true", help="move the servos with the MuJoCo robot (physics)")
+    p.add_argument("--seconds", type=float, default=0.0, help="stop after this long (default: until Ctrl-C)")
+    p.set_defaults(func=run)
+
+
+def _physics_backend(robot):  # type: ignore[no-untyped-def]
+    """The MuJoCo world behind the servos (imported only with --sim: MuJoCo is heavy)."""
+    from gesture_robot.sim.mujoco_backend import MujocoServoBackend
+    from gesture_robot.sim.world import SimWorld
+
+    return MujocoServoBackend(SimWorld(), robot)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gesture_robot.sim.emulator import ServoEmulator
+
+    robot = load_robot(args.robot or f"nao_{args.protocol}")
+    if robot.bus.protocol != args.protocol:
+        raise BusError(f"robot file {robot.path} is a {robot.bus.protocol} robot but --protocol is "
+                       f"{args.protocol}; make them agree")
+    faults = FaultPlan.parse(args.fault)
+    backend = _physics_backend(robot) if args.sim else None
+    emulator = ServoEmulator(robot, backend=backend, faults=faults, wire_timing=not args.no_wire_timing,
+                             link_path=args.link)
+    with emulator:
+        print(emulator.device_path, flush=True)
+        print(f"{len(emulator.servos)} {args.protocol} servos (ids {min(emulator.servos)}..{max(emulator.servos)}) "
+              f"from {robot.path} at {emulator.baud} baud; Ctrl-C to stop", flush=True)
+        deadline = time.monotonic() + args.seconds if args.seconds > 0 else None
+        try:
+            while deadline is None or time.monotonic() < deadline:
+                time.sleep(0.2)
+        except KeyboardInterrupt:
+            pass
+    log.info("emulator served %d packets", emulator.stats.packets)
+    return 0

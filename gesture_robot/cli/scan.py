@@ -1,0 +1,89 @@
+"""`gesture-robot scan`: which servos answer on a port, as a table."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from gesture_robot.description import RobotDescription, load_robot
+from gesture_robot.errors import BusError
+from gesture_robot.robot.bus import ServoInfo
+
+EXAMPLES = """\
+examples:
+  gesture-robot scan --port /dev/ttyUSB0                      Dynamixel 2.0 at 1 Mbps, ids 0..252
+  gesture-robot scan --port /dev/ttyUSB0 --protocol feetech   Feetech STS at 1 Mbps
+  gesture-robot scan --port /dev/ttyACM0 --baud 57600 --ids 1-20
+  gesture-robot emulate --protocol dynamixel --robot nao_dynamixel &   then scan the path it prints
+"""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "scan", help="list the servos that answer on a serial port (ids, models, positions, errors)",
+        description="Ping every id on a servo bus and print what answers: id, model, the joint the robot file "
+                    "gives it, present angle and hardware errors in words. Use it to check wiring, ids and baud "
+                    "rate before running the robot.",
+        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyUSB0 (or an emulator's path)")
+    p.add_argument("--protocol", choices=("dynamixel", "feetech"), default="dynamixel",
+                   help="wire protocol: dynamixel (2.0) or feetech (STS/SCS); default dynamixel")
+    p.add_argument("--baud", type=int, default=1_000_000, help="baud rate (default 1000000)")
+    p.add_argument("--ids", default="0-252", help="ids to ping, e.g. 1-14 or 1,2,5 (default 0-252)")
+    p.add_argument("--robot", help="robot file naming the joints (default: nao_dynamixel / nao_feetech)")
+    p.add_argument("--timeout-ms", type=float, default=10.0,
+                   help="extra wait for each reply beyond wire time and adapter latency (default 10)")
+    p.set_defaults(func=run)
+
+
+def parse_ids(text: str) -> list[int]:
+    """'1-3,7' -> [1, 2, 3, 7]; ids must be 0..252."""
+    ids: list[int] = []
+    try:
+        for part in text.split(","):
+            low, _, high = part.partition("-")
+            ids.extend(range(int(low), int(high or low) + 1))
+    except ValueError:
+        raise BusError(f"--ids {text!r}: give ids like 1-14 or 1,2,5") from None
+    if not ids or min(ids) < 0 or max(ids) > 252:
+        raise BusError(f"--ids {text!r}: ids run from 0 to 252")
+    return ids
+
+
+def make_bus(robot: RobotDescription, port: str, baud: int, margin_ms: float):  # type: ignore[no-untyped-def]
+    """The bus class of the robot file's protocol (imported here: the SDKs load only when needed)."""
+    if robot.bus.protocol == "dynamixel":
+        from gesture_robot.robot.dynamixel import DynamixelBus
+        return DynamixelBus(robot, port, baud=baud, timeout_margin_ms=margin_ms)
+    from gesture_robot.robot.feetech import FeetechBus
+    return FeetechBus(robot, port, baud=baud, timeout_margin_ms=margin_ms)
+
+
+def format_scan(found: list[ServoInfo]) -> str:
+    header = ("id", "model", "joint", "angle (rad)", "errors")
+    rows = [header] + [(str(i.servo_id), i.model_name or f"#{i.model_number}", i.joint_name or "-",
+                        "-" if i.position_rad is None or math.isnan(i.position_rad) else f"{i.position_rad:+.3f}",
+                        ", ".join(i.errors) or "none") for i in found]
+    widths = [max(len(r[c]) for r in rows) for c in range(len(header))]
+    lines = ["  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip() for row in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    robot = load_robot(args.robot or f"nao_{args.protocol}")
+    if robot.bus.protocol != args.protocol:
+        raise BusError(f"--robot {args.robot} is a {robot.bus.protocol} robot but --protocol is {args.protocol}; "
+                       "make them agree")
+    ids = parse_ids(args.ids)
+    bus = make_bus(robot, args.port, args.baud, args.timeout_ms)
+    bus.open_port()
+    try:
+        found = bus.scan(ids)
+    finally:
+        bus.close()
+    if not found:
+        print(f"no servo answered on {args.port} at {args.baud} baud ({args.protocol})")
+        return 1
+    print(format_scan(found))
+    return 0
