@@ -93,9 +93,17 @@ def test_take_is_aligned_from_zero_and_cut_to_the_shorter_stream(dataset_dir: Pa
     assert take.n_frames == min(n_audio_frames, 64) and take.n_frames <= 61
     assert take.features.shape == (take.n_frames, recipe.n_features) and take.features.dtype == np.float32
     assert take.positions.shape == (take.n_frames, 2, 3) and take.joint_names == ("Hips", "Head")
+    assert (take.audio_seconds, take.motion_seconds) == pytest.approx((3.0, 3.2))
+    # Root-relative by default: the Hips stay at the origin, the Head 10 cm above them.
+    np.testing.assert_allclose(take.positions[:, 0], 0.0, atol=1e-6)
+    np.testing.assert_allclose(take.positions[:, 1], [[0.0, 10.0, 0.0]] * take.n_frames, atol=1e-5)
+
+
+def test_global_positions_keep_the_root_travel_at_the_model_rate(dataset_dir: Path) -> None:
+    take = load_take(discover_pairs(dataset_dir)[0], RECIPES["mfcc"], root_relative=False)
     # Frame k is time k / 20 s: the root has travelled 10 cm/s * k / 20.
     np.testing.assert_allclose(take.positions[:, 0, 0], ROOT_SPEED_CM_S * np.arange(take.n_frames) / 20.0, atol=1e-4)
-    assert (take.audio_seconds, take.motion_seconds) == pytest.approx((3.0, 3.2))
+    np.testing.assert_allclose(take.positions[:, 1, 0], take.positions[:, 0, 0], atol=1e-5)
 
 
 def test_pair_whose_lengths_differ_beyond_tolerance_is_refused(dataset_dir: Path) -> None:

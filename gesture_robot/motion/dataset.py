@@ -14,7 +14,9 @@ a manifest are relative to the manifest's folder.
 
 Alignment: audio and motion both start at t = 0. Motion is resampled to `fps` (20) by
 interpolation and audio features come from `gesture_robot.audio.extract_features` at the same
-rate, so frame k of both is time k / fps; the longer stream is cut to the shorter. A pair whose
+rate, so frame k of both is time k / fps; the longer stream is cut to the shorter. Positions are
+relative to the root joint's position by default (the published model's Hips sit at the origin;
+the speaker walking about the stage is not a gesture); `root_relative=False` keeps them global. A pair whose
 audio and motion durations differ by more than `tolerance_s` is not used: `load_take` raises
 `LengthMismatchError`, `load_takes` logs and lists it in `rejected`.
 
@@ -90,7 +92,7 @@ class Take:
     """One aligned take at `fps`.
 
     features: (T, F) float32 speech features. positions: (T, J, 3) float32 joint positions in the
-    BVH's units and axes, joints in `joint_names` order. audio_seconds / motion_seconds: the
+    BVH's units and axes, joints in `joint_names` order, relative to the root joint by default. audio_seconds / motion_seconds: the
     lengths of the two files before cutting.
     """
 
@@ -268,26 +270,35 @@ def split_pairs(pairs: Sequence[Pair], counts_or_fractions: Sequence[float] = (0
 # Loading
 
 
-def load_motion(bvh_path: str | Path, fps: float = 20.0) -> tuple[np.ndarray, tuple[str, ...], float]:
-    """A BVH file's joint positions at `fps`: ((T, J, 3) float64, joint names, duration in s)."""
+def load_motion(bvh_path: str | Path, fps: float = 20.0,
+                root_relative: bool = True) -> tuple[np.ndarray, tuple[str, ...], float]:
+    """A BVH file's joint positions at `fps`: ((T, J, 3) float64, joint names, duration in s).
+
+    root_relative: subtract the root joint's position in every frame (translation only; the
+    body keeps its orientation), so the root sits at the origin as in the published model's
+    data. False keeps the global positions of the file.
+    """
     bvh = parse_bvh(bvh_path)
-    positions = resample_positions(bvh.global_positions(), bvh.fps, fps)
-    return positions, bvh.joint_names, bvh.duration_s
+    positions = bvh.global_positions()
+    if root_relative:
+        positions -= positions[:, :1]
+    return resample_positions(positions, bvh.fps, fps), bvh.joint_names, bvh.duration_s
 
 
 def load_take(pair: Pair, recipe: "FeatureRecipe", fps: float = 20.0,
-              tolerance_s: float = DEFAULT_TOLERANCE_S) -> Take:
+              tolerance_s: float = DEFAULT_TOLERANCE_S, root_relative: bool = True) -> Take:
     """Load, align from t = 0 and cut one pair to its shorter stream.
 
     Audio is read at `recipe.sample_rate` and turned into (T, recipe.n_features) features;
-    motion is read, forward-kinematised and resampled to `fps` (which must be `recipe.fps`).
+    motion is read, forward-kinematised and resampled to `fps` (which must be `recipe.fps`), with
+    the root at the origin unless root_relative is False (see `load_motion`).
     Raises LengthMismatchError where the durations differ by more than tolerance_s.
     """
     from gesture_robot.audio import extract_features, load_audio
 
     if abs(float(recipe.fps) - fps) > 1e-9:
         raise ValueError(f"feature recipe '{recipe.name}' runs at {recipe.fps} fps but motion is asked at {fps} fps")
-    positions, joint_names, motion_seconds = load_motion(pair.bvh_path, fps)
+    positions, joint_names, motion_seconds = load_motion(pair.bvh_path, fps, root_relative)
     samples, sample_rate = load_audio(pair.audio_path, recipe.sample_rate)
     audio_seconds = len(samples) / sample_rate
     if abs(audio_seconds - motion_seconds) > tolerance_s:
@@ -301,13 +312,14 @@ def load_take(pair: Pair, recipe: "FeatureRecipe", fps: float = 20.0,
 
 
 def load_takes(pairs: Sequence[Pair], recipe: "FeatureRecipe", fps: float = 20.0,
-               tolerance_s: float = DEFAULT_TOLERANCE_S, progress: bool = True) -> LoadedTakes:
+               tolerance_s: float = DEFAULT_TOLERANCE_S, progress: bool = True,
+               root_relative: bool = True) -> LoadedTakes:
     """Load many pairs with a progress bar. Length mismatches are logged and listed in `rejected`;
     a malformed file stops with its error. All takes must share one skeleton (DatasetError)."""
     loaded = LoadedTakes(takes=[])
     for pair in tqdm(pairs, desc="loading takes", unit="take", disable=not progress or len(pairs) < 2):
         try:
-            take = load_take(pair, recipe, fps, tolerance_s)
+            take = load_take(pair, recipe, fps, tolerance_s, root_relative)
         except LengthMismatchError as exc:
             log.warning("not used: %s", exc)
             loaded.rejected.append(Rejected(pair.name, str(exc)))
