@@ -86,6 +86,7 @@ class NaoIK:
         self.previous = np.asarray(initial_angles, dtype=np.float64).copy()
         self._torso = np.eye(3)
         self.held_angles = 0  # how many angle values were held in singular cases (diagnostics)
+        self.last_frame_finite = True
         # Segments read in the torso frame, one gather per frame: the head, then per arm the
         # upper arm, the forearm and the hand's across-the-palm direction (index -> pinky).
         pairs = [(indices.neck, indices.head)]
@@ -113,7 +114,8 @@ class NaoIK:
     def solve(self, positions: np.ndarray) -> np.ndarray:
         """(J, 3) joint positions in any units and frame -> (14,) angles; non-finite input holds all."""
         angles = self.previous.copy()
-        if not np.isfinite(positions).all():
+        self.last_frame_finite = bool(np.isfinite(positions).all())
+        if not self.last_frame_finite:
             self.held_angles += angles.size
             return angles
         torso = torso_rotation(positions, self.indices)

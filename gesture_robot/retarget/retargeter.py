@@ -47,6 +47,7 @@ class Retargeter:
         self.ik = NaoIK(mapping.indices(self.joint_names), initial_human)
         self.last_human_angles = initial_human.copy()
         self.non_finite_frames = 0
+        self._frame_shape = (len(self.joint_names), 3)
 
     @classmethod
     def for_skeleton(cls, robot: RobotDescription, joint_names: tuple[str, ...] | list[str],
@@ -69,12 +70,13 @@ class Retargeter:
     def frame(self, positions: np.ndarray) -> np.ndarray:
         """One pose (J, 3), any units -> robot angles (n,) rad in robot joint order."""
         positions = np.asarray(positions, dtype=np.float64)
-        self._check_shape(positions, ())
-        if not np.isfinite(positions).all():
+        if positions.shape != self._frame_shape:
+            self._check_shape(positions, ())
+        human = self.ik.solve(positions)
+        if not self.ik.last_frame_finite:
             self.non_finite_frames += 1
             if self.non_finite_frames == 1:
                 log.warning("retarget: non-finite joint positions; holding the previous angles")
-        human = self.ik.solve(positions)
         self.last_human_angles = human
         return self.soft_limits.apply(human[self._columns])
 

@@ -50,7 +50,11 @@ class SoftLimits:
 
     def apply(self, human_rad: np.ndarray) -> np.ndarray:
         """Human angles (..., n) rad -> robot angles (..., n), inside [pos_min, pos_max]."""
-        return soft_clip(self.linear(human_rad), self.pos_min, self.pos_max, self.margin)
+        linear = self.linear(human_rad)
+        # Fast path (most frames in the control loop): every joint between its knees is unchanged.
+        if ((linear > self.pos_min + self.margin) & (linear < self.pos_max - self.margin)).all():
+            return linear
+        return soft_clip(linear, self.pos_min, self.pos_max, self.margin)
 
 
 def soft_clip(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, margin: np.ndarray) -> np.ndarray:
