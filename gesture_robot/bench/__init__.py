@@ -24,6 +24,7 @@ BENCH_MODULES: list[str] = [
     "runtime",
     "motion",
     "sim",
+    "bus",
 ]
 
 

@@ -186,11 +186,15 @@ class DynamixelBus(SdkServoBus):
     def _ensure(self, servo_id: int, name: str, value: int) -> None:
         """Write a register only when it differs (EEPROM has a limited number of writes)."""
         reg = _TABLE[name]
-        with self._lock:
-            current = self._transaction(lambda: self._wire_read(servo_id, reg.address, reg.size))
-            if current is not None and int.from_bytes(current.data, "little", signed=True) == value:
+        error: int | None = None
+        for _ in range(1 + self.read_retries):
+            with self._lock:
+                current = self._transaction(lambda: self._wire_read(servo_id, reg.address, reg.size))
+                if current is not None and int.from_bytes(current.data, "little", signed=True) == value:
+                    return
+                error = self._transaction(lambda: self._wire_write(servo_id, reg.address, reg.size, value))
+            if error is not None and not error & 0x7F:
                 return
-            error = self._transaction(lambda: self._wire_write(servo_id, reg.address, reg.size, value))
         if error is None or error & 0x7F:
             log.warning("could not set %s of id %d to %d (%s)", name, servo_id, value,
                         "no reply" if error is None else ct.DYNAMIXEL_STATUS_ERRORS.get(error & 0x7F, error))

@@ -1,0 +1,38 @@
+"""The `bus` bench module: well-formed rows and the wire-time model it compares against."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from gesture_robot.bench import BENCH_MODULES, BenchOptions
+from gesture_robot.bench import bus as bus_bench
+from gesture_robot.description import load_robot
+
+
+def test_wire_time_of_a_14_servo_dynamixel_cycle_is_232_bytes_at_1_mbps() -> None:
+    # sync write 14 + 14*5 = 84, fast sync read request 14 + 14 = 28, reply 8 + 14*8 = 120.
+    robot = load_robot("nao_dynamixel")
+    assert bus_bench.cycle_wire_bytes(robot, fast_sync_read=True) == (232, 1)
+    assert bus_bench.wire_seconds(robot, 1_000_000, fast_sync_read=True) == pytest.approx(2.32e-3)
+    # Plain sync read: one 15-byte status packet per servo.
+    assert bus_bench.cycle_wire_bytes(robot, fast_sync_read=False) == (322, 14)
+
+
+def test_wire_time_of_a_14_servo_feetech_cycle_is_184_bytes() -> None:
+    # sync write 8 + 14*3 = 50, sync read request 8 + 14 = 22, replies 14 * 8 = 112.
+    assert bus_bench.cycle_wire_bytes(load_robot("nao_feetech"), fast_sync_read=False) == (184, 14)
+
+
+@pytest.mark.slow
+def test_bus_bench_produces_rows_for_both_protocols_against_the_emulator() -> None:
+    assert "bus" in BENCH_MODULES
+    rows = bus_bench.run(BenchOptions(quick=True))
+    figures = {row.figure: row for row in rows}
+    assert len(rows) == 10
+    for protocol in ("dynamixel", "feetech"):
+        ratio = figures[f"{protocol} cycle / wire time"]
+        assert ratio.unit == "x" and math.isfinite(ratio.value) and ratio.value > 1.0
+        assert ratio.met is not None
+        assert figures[f"{protocol} read of a silent servo (timeout)"].value > 0
