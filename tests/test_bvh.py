@@ -7,6 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from gesture_robot.errors import ConfigError
 from gesture_robot.motion.bvh import BvhError, BvhFile, BvhJoint, parse_bvh, parse_bvh_text
@@ -157,3 +160,25 @@ def test_a_joint_without_rotation_channels_inherits_its_parents_rotation() -> No
     bvh = BvhFile(joints=joints, frames=np.array([[90.0]]), frame_time_s=0.05)
     np.testing.assert_allclose(bvh.global_positions()[0], [[0, 0, 0], [0, 2, 0], [0, 5, 0]], atol=1e-12)
     assert "CHANNELS 0" in bvh_text(bvh)
+
+
+def test_extra_frame_lines_beyond_the_declared_count_are_ignored_with_a_warning(caplog: pytest.LogCaptureFixture) -> None:
+    with caplog.at_level("WARNING"):
+        bvh = parse_bvh_text(GOOD + "0 0 0 0 0 0   0 0 0   0 0 0   0 0 0\n", "long.bvh")
+    assert bvh.n_frames == 3 and "using the first 3" in caplog.text
+
+
+@settings(max_examples=25, deadline=None)
+@given(angles=arrays(np.float64, (4, 15), elements=st.floats(-360, 360)))
+def test_any_rotation_keeps_every_bone_length(angles: np.ndarray) -> None:
+    """Rotations never stretch bones: |child - parent| equals |OFFSET| for joints without position channels."""
+    base = parse_bvh(DATA / "hand_built.bvh")
+    frames = angles.copy()
+    frames[:, 12:15] = 0.0  # Tail's position channels replace its offset; keep them at the origin
+    bvh = BvhFile(joints=base.joints, frames=frames, frame_time_s=base.frame_time_s)
+    positions = bvh.global_positions(include_end_sites=True)
+    for index, joint in enumerate(bvh.joints):
+        if joint.parent_index < 0 or any(c.endswith("position") for c in joint.channels):
+            continue
+        lengths = np.linalg.norm(positions[:, index] - positions[:, joint.parent_index], axis=1)
+        np.testing.assert_allclose(lengths, np.linalg.norm(joint.offset), rtol=1e-9, atol=1e-9)
