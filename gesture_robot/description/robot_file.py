@@ -43,7 +43,8 @@ class JointFileEntry(_Strict):
     acc_max_rad_s2: float = Field(gt=0)
     jerk_max_rad_s3: float = Field(gt=0)
     rest_rad: float = 0.0
-    # Retargeting: angle_robot = soft_limit(gain * (angle_human - human_center) + robot_center + offset)
+    # Retargeting (gesture_robot/retarget/soft_limits.py):
+    # angle_robot = soft_limit(rest + offset + gain * (angle_human - rest)), soft knee within soft_margin_rad.
     retarget_gain: float = 1.0
     retarget_offset_rad: float = 0.0
     soft_margin_rad: float = Field(default=0.15, ge=0)
@@ -194,11 +195,25 @@ def _joint_spec(path: Path, name: str, entry: JointFileEntry) -> JointSpec:
     if not lo <= entry.rest_rad <= hi:
         raise ConfigError(path, f"{key}.rest_rad", f"rest pose {entry.rest_rad} is outside the limits [{lo}, {hi}]",
                           "move it inside the limits")
-    for attr in ("acc_max_rad_s2", "jerk_max_rad_s3", "retarget_gain", "retarget_offset_rad", "rest_rad"):
+    for attr in ("acc_max_rad_s2", "jerk_max_rad_s3", "retarget_gain", "retarget_offset_rad", "rest_rad",
+                 "soft_margin_rad"):
         if not math.isfinite(getattr(entry, attr)):
             raise ConfigError(path, f"{key}.{attr}", "must be a finite number", "give a number")
+    _check_retarget_keys(path, key, entry, lo, hi)
     return JointSpec(name, lo, hi, vel, entry.acc_max_rad_s2, entry.jerk_max_rad_s3, entry.rest_rad,
                      entry.retarget_gain, entry.retarget_offset_rad, entry.soft_margin_rad, entry.servo)
+
+
+def _check_retarget_keys(path: Path, key: str, entry: JointFileEntry, lo: float, hi: float) -> None:
+    """The soft-limit mapping (gesture_robot/retarget/soft_limits.py) must stay monotonic and fit."""
+    if entry.retarget_gain <= 0:
+        raise ConfigError(path, f"{key}.retarget_gain", f"gain {entry.retarget_gain} is not above 0 (0 freezes the "
+                          "joint, a negative gain mirrors the speaker's motion)",
+                          "use a positive gain; 1 follows the speaker, below 1 shrinks the motion")
+    half_range = 0.5 * (hi - lo)
+    if entry.soft_margin_rad > half_range + 1e-12:
+        raise ConfigError(path, f"{key}.soft_margin_rad", f"margin {entry.soft_margin_rad} is wider than half the "
+                          f"joint's range ({half_range:.4f})", f"lower it to {half_range:.4f} or less")
 
 
 def _check_servos(path: Path, parsed: RobotFile) -> None:

@@ -1,0 +1,87 @@
+"""Robot files: the shipped ones load with NAO H25 V5 figures; every mistake names file, key and fix."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from gesture_robot.description import NAO_JOINTS, load_robot
+from gesture_robot.errors import ConfigError
+
+SHIPPED = ("nao_sim", "nao_dynamixel", "nao_feetech")
+
+
+def write_robot(tmp_path: Path, joint_table: str, name: str = "bad.toml") -> Path:
+    path = tmp_path / name
+    path.write_text('name = "test"\n[bus]\nprotocol = "mujoco"\n' + joint_table)
+    return path
+
+
+@pytest.mark.parametrize("robot_name", SHIPPED)
+def test_shipped_robots_have_the_14_nao_like_joints_within_nao_figures(robot_name: str) -> None:
+    robot = load_robot(robot_name)
+    assert set(robot.joint_names) == set(NAO_JOINTS)
+    for joint in robot.joints:
+        nao = NAO_JOINTS[joint.name]
+        assert nao.min_rad <= joint.min_rad < joint.max_rad <= nao.max_rad
+        assert joint.vel_max_rad_s <= nao.vel_max_rad_s
+        assert joint.acc_max_rad_s2 > 0 and joint.jerk_max_rad_s3 > 0
+        assert joint.min_rad <= joint.rest_rad <= joint.max_rad
+        assert joint.retarget_gain > 0
+    assert load_robot(robot_name).joint("LElbowRoll").min_rad == -1.5446
+    assert load_robot(robot_name).joint("RShoulderRoll").max_rad == 0.3142
+
+
+def test_shipped_robots_share_their_retargeting_and_limits() -> None:
+    """The simulated and the real robots must move alike: same limits, rest pose and retargeting."""
+    reference = load_robot("nao_sim")
+    for name in SHIPPED[1:]:
+        robot = load_robot(name)
+        for joint in robot.joints:
+            sim = reference.joint(joint.name)
+            assert (joint.min_rad, joint.max_rad, joint.rest_rad, joint.retarget_gain, joint.retarget_offset_rad) == \
+                (sim.min_rad, sim.max_rad, sim.rest_rad, sim.retarget_gain, sim.retarget_offset_rad), joint.name
+
+
+@pytest.mark.parametrize(("table", "key", "words"), [
+    ("[joints.LKnee]\nacc_max_rad_s2 = 1.0\njerk_max_rad_s3 = 1.0\n", "joints.LKnee", "unknown joint"),
+    ("[joints.HeadYaw]\nmin_rad = 0.5\nmax_rad = 0.2\nacc_max_rad_s2 = 1.0\njerk_max_rad_s3 = 1.0\nrest_rad = 0.3\n",
+     "joints.HeadYaw.min_rad", "not below max"),
+    ("[joints.LElbowRoll]\nmin_rad = -1.7\nacc_max_rad_s2 = 1.0\njerk_max_rad_s3 = 1.0\nrest_rad = -0.5\n",
+     "joints.LElbowRoll.min_rad", "physical range"),
+    ("[joints.HeadPitch]\nmax_rad = 0.9\nacc_max_rad_s2 = 1.0\njerk_max_rad_s3 = 1.0\n",
+     "joints.HeadPitch.max_rad", "physical range"),
+    ("[joints.HeadYaw]\nvel_max_rad_s = 9.0\nacc_max_rad_s2 = 1.0\njerk_max_rad_s3 = 1.0\n",
+     "joints.HeadYaw.vel_max_rad_s", "maximum speed"),
+    ("[joints.RElbowRoll]\nacc_max_rad_s2 = 1.0\njerk_max_rad_s3 = 1.0\nrest_rad = 0.0\n",
+     "joints.RElbowRoll.rest_rad", "outside the limits"),
+    ("[joints.HeadYaw]\nacc_max_rad_s2 = 1.0\njerk_max_rad_s3 = 1.0\nretarget_gain = 0.0\n",
+     "joints.HeadYaw.retarget_gain", "not above 0"),
+    ("[joints.LElbowRoll]\nacc_max_rad_s2 = 1.0\njerk_max_rad_s3 = 1.0\nrest_rad = -0.5\nsoft_margin_rad = 0.9\n",
+     "joints.LElbowRoll.soft_margin_rad", "wider than half"),
+    ("[joints.HeadYaw]\njerk_max_rad_s3 = 1.0\n", "joints.HeadYaw.acc_max_rad_s2", "missing"),
+    ("[joints.HeadYaw]\nacc_max_rad_s2 = 1.0\njerk_max_rad_s3 = 1.0\nretarget_gian = 1.0\n",
+     "joints.HeadYaw.retarget_gian", "unknown key"),
+])
+def test_a_mistake_is_reported_with_the_file_the_key_and_a_fix(tmp_path: Path, table: str, key: str, words: str) -> None:
+    path = write_robot(tmp_path, table)
+    with pytest.raises(ConfigError) as caught:
+        load_robot(path)
+    error = caught.value
+    assert error.key == key
+    assert words in error.problem
+    assert error.fix, "every error must say how to fix it"
+    assert str(path) in str(error) and f"'{key}'" in str(error)
+
+
+def test_a_robot_file_may_narrow_limits_and_those_are_what_the_program_sees(tmp_path: Path) -> None:
+    path = write_robot(tmp_path, "[joints.HeadYaw]\nmin_rad = -0.5\nmax_rad = 0.5\nvel_max_rad_s = 2.0\n"
+                                 "acc_max_rad_s2 = 5.0\njerk_max_rad_s3 = 50.0\nrest_rad = 0.1\n"
+                                 "retarget_gain = 1.5\nretarget_offset_rad = -0.1\nsoft_margin_rad = 0.05\n")
+    robot = load_robot(path)
+    assert robot.pos_min.tolist() == [-0.5] and robot.pos_max.tolist() == [0.5]
+    assert robot.vel_max.tolist() == [2.0] and robot.acc_max.tolist() == [5.0] and robot.jerk_max.tolist() == [50.0]
+    assert robot.rest_pose.tolist() == [0.1]
+    joint = robot.joint("HeadYaw")
+    assert (joint.retarget_gain, joint.retarget_offset_rad, joint.soft_margin_rad) == (1.5, -0.1, 0.05)
