@@ -11,6 +11,7 @@ latency/jitter, record. The cycle reuses its arrays; the only allocations are th
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import threading
 from typing import Callable
@@ -29,12 +30,27 @@ from gesture_robot.runtime.watchdog import Watchdog
 
 log = logging.getLogger(__name__)
 
+#: SCHED_FIFO priority of the control thread where allowed (below the kernel's IRQ threads at 50).
+REALTIME_PRIORITY = 20
 #: A shutdown blend ends when every joint is this close to rest (rad) ...
 REST_TOLERANCE_RAD = 0.01
 #: ... and slower than this (rad/s) ...
 REST_SPEED_RAD_S = 0.01
 #: ... or after this long, whichever is first (the limiter keeps every limit either way).
 SHUTDOWN_BLEND_MAX_S = 4.0
+
+
+def raise_thread_priority(priority: int = REALTIME_PRIORITY) -> bool:
+    """Real-time (SCHED_FIFO) scheduling for the calling thread where allowed (root, or a user
+    with an rtprio limit, e.g. `@audio - rtprio 95` in /etc/security/limits.d); otherwise the
+    default policy, and the jitter figures show it."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, PermissionError, OSError) as exc:
+        log.info("control loop on the default scheduler (no real-time priority: %s)", exc)
+        return False
+    log.info("control loop thread at SCHED_FIFO priority %d", priority)
+    return True
 
 
 class ControlLoop:
@@ -150,6 +166,7 @@ class ControlLoop:
 
     def run(self, stop: threading.Event, scheduler: DeadlineScheduler) -> None:
         """Loop until `stop` is set, then blend to rest (bounded time) and return."""
+        raise_thread_priority()
         self.watchdog.arm("bus")
         while True:
             tick = scheduler.wait_next()

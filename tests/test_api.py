@@ -1,0 +1,121 @@
+"""The local HTTP control API against a real running daemon (file speech in real time, MuJoCo)."""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+import time
+import urllib.error
+import urllib.request
+
+import numpy as np
+import pytest
+
+from test_daemon import model_path, speech_wav  # noqa: F401  (session fixtures: real model, espeak speech)
+
+from gesture_robot.runtime.daemon import Daemon, DaemonOptions
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def call(port: int, method: str, path: str, body: object | None = None, raw: bytes | None = None) -> tuple[int, dict]:
+    data = raw if raw is not None else (json.dumps(body).encode() if body is not None else None)
+    request = urllib.request.Request(f"http://127.0.0.1:{port}{path}", data=data, method=method,
+                                     headers={"Content-Type": "application/json"})
+    try:
+        with urllib.request.urlopen(request, timeout=10) as reply:
+            return reply.status, json.loads(reply.read())
+    except urllib.error.HTTPError as exc:
+        return exc.code, json.loads(exc.read())
+
+
+def wait_for(condition, timeout_s: float) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+@pytest.fixture(scope="module")
+def running(model_path, speech_wav, tmp_path_factory):  # noqa: F811
+    port = _free_port()
+    record = tmp_path_factory.mktemp("api") / "api.npz"
+    daemon = Daemon(DaemonOptions(sim=True, input_path=speech_wav[0], model_path=str(model_path), api_port=port,
+                                  viewer=False, record_path=record, duration_s=60))
+    result: dict[str, int] = {}
+    thread = threading.Thread(target=lambda: result.setdefault("status", daemon.run()), daemon=True)
+    thread.start()
+    assert wait_for(lambda: daemon.api_server is not None and daemon.control is not None, 60), "daemon did not start"
+    yield daemon, port, thread, result, record
+    daemon.shutdown.request("test teardown")
+    thread.join(timeout=20)
+
+
+def test_status_reports_robot_bus_and_state(running):
+    daemon, port, *_ = running
+    status, body = call(port, "GET", "/status")
+    assert status == 200
+    assert body["robot"] == daemon.robot.name and body["bus"] == "MujocoBus"
+    assert body["gestures_enabled"] is True and body["amplitude"] == 1.0
+
+
+def test_stats_count_control_cycles_as_they_run(running):
+    _, port, *_ = running
+    first = call(port, "GET", "/stats")[1]["cycles"]
+    time.sleep(0.3)
+    second = call(port, "GET", "/stats")[1]
+    assert second["cycles"] - first >= 20          # 100 Hz: ~30 cycles in 0.3 s
+    assert second["lookahead_ms"] > 0 and "jitter_p99_ms" in second
+
+
+def test_stop_gestures_blends_to_rest_and_start_resumes(running):
+    daemon, port, *_ = running
+    rest = daemon.robot.rest_pose
+    assert wait_for(lambda: np.abs(daemon.control.last_commanded - rest).max() > 0.05, 15.0), "never gestured"
+    assert call(port, "POST", "/gestures/stop")[0] == 200
+    stopped_at = time.monotonic()
+    assert wait_for(lambda: np.abs(daemon.control.last_commanded - rest).max() < 0.01, 5.0)
+    blend_s = time.monotonic() - stopped_at
+    assert blend_s < 2.0, f"took {blend_s:.2f} s to reach rest"     # 0.5 s blend + the limiter's ramp
+    assert wait_for(lambda: call(port, "GET", "/status")[1]["resting_reason"] == "gestures stopped (API)", 1.0)
+    assert call(port, "GET", "/status")[1]["gestures_enabled"] is False
+    assert call(port, "POST", "/gestures/start")[1] == {"gestures_enabled": True}
+    assert wait_for(lambda: call(port, "GET", "/status")[1]["resting_reason"] != "gestures stopped (API)", 1.0)
+
+
+def test_amplitude_is_set_and_out_of_range_is_refused(running):
+    daemon, port, *_ = running
+    assert call(port, "POST", "/amplitude", {"amplitude": 0.5}) == (200, {"amplitude": 0.5})
+    assert daemon.controller.amplitude == 0.5
+    status, body = call(port, "POST", "/amplitude", {"amplitude": 3})
+    assert status == 400 and "outside 0.0..1.5" in body["error"]
+    assert daemon.controller.amplitude == 0.5
+    assert call(port, "POST", "/amplitude", {"amplitude": 1.0})[0] == 200
+
+
+def test_bad_requests_get_clear_errors(running):
+    _, port, *_ = running
+    status, body = call(port, "POST", "/amplitude", raw=b"{not json")
+    assert status == 400 and "not JSON" in body["error"]
+    status, body = call(port, "GET", "/nothing")
+    assert status == 404 and "GET /status" in body["error"]
+    status, body = call(port, "GET", "/amplitude")
+    assert status == 405 and "POST /amplitude" in body["error"]
+    status, body = call(port, "POST", "/speak", {"path": "/no/such/file.wav"})
+    assert status == 409 and "file.wav" in body["error"]
+
+
+def test_shutdown_ends_at_rest_with_exit_status_zero(running):
+    daemon, port, thread, result, record = running
+    assert call(port, "POST", "/shutdown")[1] == {"stopping": True}
+    thread.join(timeout=20)
+    assert not thread.is_alive() and result["status"] == 0
+    with np.load(record) as data:
+        assert np.abs(data["commanded"][-1] - daemon.robot.rest_pose).max() < 0.01
