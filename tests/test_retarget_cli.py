@@ -30,6 +30,7 @@ def motion_file(tmp_path: Path) -> tuple[Path, np.ndarray]:
     return path, human
 
 
+@pytest.mark.slow
 def test_retarget_writes_angles_in_robot_order_and_a_plot(motion_file, tmp_path: Path, capsys) -> None:
     path, human = motion_file
     out, plot = tmp_path / "angles.npz", tmp_path / "angles.png"
