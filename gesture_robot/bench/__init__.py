@@ -20,9 +20,11 @@ log = logging.getLogger(__name__)
 #: Bench modules in the order their rows are printed.
 BENCH_MODULES: list[str] = [
     "features",
+    "model",
     "training",
     "runtime",
     "motion",
+    "control",
     "sim",
     "bus",
 ]

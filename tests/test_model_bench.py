@@ -1,0 +1,26 @@
+"""The model bench module produces its figures as well-formed rows (quick budget; no timing asserted)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from gesture_robot.bench import BENCH_MODULES, BenchOptions
+from gesture_robot.bench import model as model_bench
+
+
+@pytest.mark.slow
+def test_model_bench_rows_cover_the_issue_figures_with_goals():
+    assert "model" in BENCH_MODULES
+    rows = model_bench.run(BenchOptions(quick=True))
+    by_figure = {row.figure: row for row in rows}
+    goals = {"streaming, per window (median)": "<= 1.0 ms",
+             "offline 20 s of audio, features + model (warm)": "<= 0.15 s",
+             "start to first pose, fresh process (load_streamer)": "<= 2.0 s"}
+    for figure, goal in goals.items():
+        row = by_figure[figure]
+        assert row.goal == goal and isinstance(row.met, bool)
+        assert math.isfinite(row.value) and row.value > 0
+    assert all(row.area == "model" and row.unit in ("ms", "s") and row.value > 0 for row in rows)
+    assert len(rows) == 7
