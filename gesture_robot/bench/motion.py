@@ -11,6 +11,7 @@ from __future__ import annotations
 import tempfile
 import time
 from pathlib import Path
+from typing import Any, Callable, TypeVar
 
 import numpy as np
 
@@ -24,9 +25,11 @@ from gesture_robot.motion.trinity_skeleton import trinity_joints
 AREA = "motion"
 PAPER_CORPUS_FRAMES = 200_000  # ~206,000 frames at 20 fps in the paper (Sec. 4.1)
 SOURCE_FPS = 60.0
+T = TypeVar("T")
 
 
-def _timed(function, *args):  # type: ignore[no-untyped-def]
+def _timed(function: Callable[..., T], *args: Any) -> tuple[T, float]:
+    """(result, wall seconds) of one call."""
     start = time.perf_counter()
     result = function(*args)
     return result, time.perf_counter() - start

@@ -4,7 +4,8 @@ features and their statistics, datasets of paired audio + BVH, and the synthetic
 Modules: `bvh` (parse_bvh, BvhFile), `bvh_write` (write_bvh), `rotations` (Euler matrices),
 `resample` (resample_positions), `features` (motion_features, MotionNormalizer), `dataset`
 (discover_pairs, load_take, load_takes, split_pairs), `trinity_skeleton` (the 46-joint skeleton of
-the published model), `synth_voice`, `synth_gestures`, `synth_corpus` (gesture-robot synth-corpus).
+the published model), `speech_events` (pauses and stressed syllables in audio), `synth_voice`,
+`synth_gestures`, `synth_corpus` (what `gesture-robot synth-corpus` writes).
 """
 
 from gesture_robot.motion.bvh import BvhError, BvhFile, BvhJoint, parse_bvh
