@@ -125,3 +125,18 @@ def test_all_fourteen_joints_track_a_moving_gesture_within_their_own_limits() ->
     lag = np.abs(positions[-100:] - np.array(targets[-100:])).max()
     assert lag < 0.2, f"tracking error {lag:.3f} rad on a 0.8 Hz gesture"
     assert limiter.stats.guard_corrections == 0, "in normal operation the guard changes nothing"
+
+
+def test_a_planner_that_refuses_its_input_leaves_the_guard_braking_within_limits() -> None:
+    """Ruckig raises on a non-finite or absurd state; the limiter must keep commanding safely
+    and recover once the state is sane again."""
+    limits = one_joint(vel=1.0, acc=10.0, jerk=200.0)
+    limiter = MotionLimiter(limits, DT, np.array([0.0]))
+    before = drive(limiter, [np.array([0.6])] * 20)
+    limiter._inp.current_velocity = [float("nan")]
+    after = drive(limiter, [np.array([0.6])] * 200)[1:]
+    positions = np.vstack([before, after])
+    v, a, j = differences(positions)
+    assert limiter.stats.planner_errors >= 1
+    assert np.isfinite(positions).all() and positions[-1, 0] == pytest.approx(0.6, abs=1e-6)
+    assert np.abs(v).max() <= 1.0 + 1e-6 and np.abs(a).max() <= 10.0 + 1e-6 and np.abs(j).max() <= 200.0 + 1e-6

@@ -32,7 +32,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-from ruckig import InputParameter, OutputParameter, Result, Ruckig, Synchronization
+from ruckig import InputParameter, OutputParameter, Result, Ruckig, RuckigError, Synchronization
 
 from gesture_robot.control.limits import JointLimits
 from gesture_robot.description import RobotDescription
@@ -169,7 +169,7 @@ class MotionLimiter:
     def _plan(self, target: np.ndarray) -> np.ndarray | None:
         """Ruckig's next sample (n,) towards `target`, or None when it has no valid plan."""
         self._inp.target_position = target.tolist()
-        result = self._otg.update(self._inp, self._out)
+        result = self._step_planner()
         if result in _PLAN_OK and not self._out.new_calculation:
             self._planned_target = target
             return np.array(self._out.new_position)
@@ -178,13 +178,21 @@ class MotionLimiter:
             self.stats.rejected_plans += int(leaving.sum())
             target = np.where(leaving, self._planned_target, target)
             self._inp.target_position = target.tolist()
-            result = self._otg.update(self._inp, self._out)
+            result = self._step_planner()
         if result not in _PLAN_OK:
             self.stats.planner_errors += 1
             log.debug("limiter: ruckig returned %s; the guard brakes instead", result)
             return None
         self._planned_target = target
         return np.array(self._out.new_position)
+
+    def _step_planner(self) -> Result:
+        """One Ruckig update; its exceptions (invalid state, e.g. non-finite) count as an error result."""
+        try:
+            return self._otg.update(self._inp, self._out)
+        except RuckigError as exc:
+            log.debug("limiter: ruckig refused the input: %s", str(exc).splitlines()[0] if str(exc) else exc)
+            return Result.Error
 
     def _leaving_range(self) -> np.ndarray:
         """(n,) bool: joints whose freshly computed plan leaves [pos_min, pos_max]."""
@@ -201,6 +209,7 @@ class MotionLimiter:
         """Enforce all four limits on the commanded samples; returns the position to send."""
         dt = self.dt
         p0, v0, a0 = self.position, self.velocity, self.acceleration
+        planned = candidate is not None
         if candidate is None:
             candidate = p0 + v0 * dt  # no plan: ask for zero acceleration; the guard shapes the braking
         velocity = (candidate - p0) / dt
@@ -219,8 +228,11 @@ class MotionLimiter:
             velocity = (position - p0) / dt
             acceleration = (velocity - v0) / dt
         self.position, self.velocity, self.acceleration = position, velocity, acceleration
-        self._out.pass_to_input(self._inp)
-        if not accepted.all():
+        if planned:
+            self._out.pass_to_input(self._inp)
+        else:
+            self._sync_planner(position, velocity, acceleration)
+        if planned and not accepted.all():
             # Corrected joints continue from what was actually sent (their finite-difference state).
             self._inp.current_position = np.where(accepted, self._inp.current_position, position).tolist()
             self._inp.current_velocity = np.where(accepted, self._inp.current_velocity, velocity).tolist()
