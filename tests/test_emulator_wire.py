@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import random
+import time
+from pathlib import Path
 
 import dynamixel_sdk
 import pytest
@@ -115,3 +118,17 @@ def test_fault_options_parse_and_bad_ones_name_the_fix() -> None:
     assert plan.noise_bytes_per_s == 200 and plan.overload_ids == {6} and plan.close_after_s == 2
     with pytest.raises(ConfigError, match="no-reply:ID"):
         FaultPlan.parse(["late:5"])
+
+
+def test_close_after_fault_removes_the_port_like_a_pulled_cable(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    link = tmp_path / "ttyEMU"
+    faults = FaultPlan(close_after_s=0.2)
+    with ServoEmulator(load_robot("nao_dynamixel"), faults=faults, link_path=link) as emulator:
+        assert link.exists()
+        deadline = time.monotonic() + 2.0
+        while link.exists() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert not link.exists()
+        assert emulator.stats.closes == 1
+        emulator.reopen_port()
+        assert link.exists() and Path(os.path.realpath(link)).exists()

@@ -27,16 +27,23 @@ class TimedPortMixin:
 
     latency_ms: float = DEFAULT_LATENCY_MS
     margin_ms: float = DEFAULT_MARGIN_MS
+    #: A write that cannot go out within this long means the adapter is stuck (pyserial raises
+    #: SerialTimeoutException, which the bus treats as a lost port). Writes go to the kernel's
+    #: buffer and never wait in normal use; this must not be near a control cycle, because
+    #: pyserial checks the deadline after the bytes are already written, so a scheduling hiccup
+    #: longer than the timeout would be taken for a stuck adapter.
+    write_timeout_s: float = 1.0
 
-    def configure_timing(self, latency_ms: float, margin_ms: float) -> None:
+    def configure_timing(self, latency_ms: float, margin_ms: float, write_timeout_s: float = 1.0) -> None:
         self.latency_ms = latency_ms
         self.margin_ms = margin_ms
+        self.write_timeout_s = write_timeout_s
 
     def setupPort(self, cflag_baud: int) -> bool:  # noqa: N802 (SDK name)
         if self.is_open:
             self.closePort()
         self.ser = serial.Serial(port=self.port_name, baudrate=self.baudrate, bytesize=serial.EIGHTBITS,
-                                 timeout=0, exclusive=True)
+                                 timeout=0, write_timeout=self.write_timeout_s, exclusive=True)
         self.is_open = True
         self.ser.reset_input_buffer()
         self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
