@@ -163,7 +163,10 @@ def test_non_finite_frame_values_hold_the_last_good_target(robot) -> None:
     positions, _ = run(controller, now, 2.5)
     assert np.isfinite(positions).all()
     assert abs(positions[-1, 3] - pose[3]) < 1e-3
-    assert controller.limiter.stats.dropped_targets > 0
+    assert controller.dropped_frame_values == 30
+    controller.set_speaking(False)
+    resting, _ = run(controller, now + 2.5, 2.0)
+    assert np.abs(resting[-1] - robot.rest_pose).max() < 1e-3, "a joint with missing values must still rest"
 
 
 def test_smoothstep_is_flat_at_both_ends() -> None:

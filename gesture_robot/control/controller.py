@@ -11,6 +11,8 @@ On top of `MotionLimiter` (so everything it commands is limited):
 - Blending: a gesture weight moves towards 1 while speech is on and frames cover `now_s`, and
   towards 0 otherwise (speech stopped, frames ran out), at `1 / blend_seconds` per second, eased
   with smoothstep; target = rest + weight * amplitude * (gesture - rest).
+- Non-finite frame values hold that joint's previous frame value (counted in
+  `dropped_frame_values`, logged once).
 - Amplitude 0..1.5 scales gestures around the rest pose; a scaled target past a limit is clamped
   there (and the limiter still enforces every limit).
 
@@ -67,6 +69,9 @@ class GestureController:
         self.last_output: LimiterOutput | None = None
         self._frames: deque[tuple[float, np.ndarray]] = deque()
         self._held_gesture = self.rest.copy()
+        self._last_pushed = self.rest.copy()
+        self.dropped_frame_values = 0
+        self._warned_non_finite = False
         self._last_now_s: float | None = None
 
     # ------------------------------------------------------------------------------ inputs
@@ -89,6 +94,18 @@ class GestureController:
         if self._frames and time_s <= self._frames[-1][0]:
             log.debug("controller: frame at %.3f s is not after the last one; dropped", time_s)
             return
+        finite = np.isfinite(angles)
+        if not finite.all():
+            # A joint without a value holds its previous frame's, so blending and interpolation
+            # keep working on the others (the limiter would also drop it, but then could not
+            # blend that joint to rest).
+            self.dropped_frame_values += int(angles.size - finite.sum())
+            if not self._warned_non_finite:
+                log.warning("controller: non-finite frame values (joints %s) hold their previous value",
+                            [self.robot.joint_names[i] for i in np.flatnonzero(~finite)])
+                self._warned_non_finite = True
+            angles = np.where(finite, angles, self._last_pushed)
+        self._last_pushed = angles
         self._frames.append((float(time_s), angles))
 
     def push_frames(self, angles_rad: np.ndarray, first_time_s: float) -> None:
