@@ -13,7 +13,7 @@ import pytest
 import soundfile
 import torch
 
-from gesture_robot.audio import RECIPES, extract_features
+from gesture_robot.audio import RECIPES, context_windows, extract_features
 from gesture_robot.errors import CheckpointError
 from gesture_robot.model import gesture_model as gesture_model_module
 from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
@@ -61,8 +61,8 @@ def features(frames: int, seed: int = 1) -> np.ndarray:
 
 
 def windows_of(model: GestureModel, feats: np.ndarray) -> np.ndarray:
-    padded = model.padded_features(feats)
-    return np.stack([padded[i:i + model.window_frames] for i in range(feats.shape[0])])
+    """The contract's context windows (gesture_robot.audio), padded with the model's pad frame."""
+    return context_windows(feats, model.past_frames, model.future_frames, model.pad_frame)
 
 
 # ------------------------------------------------------------------------------- offline

@@ -150,16 +150,15 @@ def _load_vector(path: Path) -> np.ndarray:
 
 
 def iva19_pad_frame_from(silence_path: Path, n_features: int) -> np.ndarray:
-    """The first MFCC frame of `silence.wav` followed by zeros for the prosody values (README)."""
-    from gesture_robot.audio import RECIPES, extract_features, load_audio
+    """(F,) float32: the first MFCC frame of `silence.wav`, then zeros for the prosody (README)."""
+    from gesture_robot.audio import iva19_pad_frame
 
     if not silence_path.exists():
         raise CheckpointError(f"{silence_path}: missing; the IVA'19 folder needs silence.wav for the pad frame")
-    recipe = RECIPES[RECIPE_NAME]
-    samples, sample_rate = load_audio(silence_path)
-    first_frame = extract_features(samples, sample_rate, recipe)[0]
-    n_mfcc = n_features - 4                        # E, dE, P, dP follow the MFCCs
-    return np.concatenate([first_frame[:n_mfcc], np.zeros(4)]).astype(np.float32)
+    pad_frame = iva19_pad_frame(silence_path)
+    if pad_frame.shape != (n_features,):
+        raise CheckpointError(f"{silence_path}: pad frame has {pad_frame.shape[0]} values, SpeechE reads {n_features}")
+    return pad_frame
 
 
 def import_iva19(folder: str | Path) -> GestureModel:

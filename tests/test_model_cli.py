@@ -1,0 +1,33 @@
+"""`import-iva19` and `generate` teach in their --help (description and examples)."""
+
+from __future__ import annotations
+
+import pytest
+
+from gesture_robot.cli import main
+
+
+@pytest.mark.parametrize(("command", "must_say"), [
+    ("import-iva19", ["HDF5 SpeechE", "TensorBundle", "gesture-robot import-iva19 ../shared/reference/iva19_trinity -o iva19.pt"]),
+    ("generate", ["positions", "joint_names", "fps", "--plot", "gesture-robot generate speech.wav --model iva19.pt"]),
+])
+def test_help_describes_the_command_and_gives_examples(command: str, must_say: list[str],
+                                                       capsys: pytest.CaptureFixture[str]):
+    with pytest.raises(SystemExit) as exited:
+        main([command, "--help"])
+    assert exited.value.code == 0
+    text = capsys.readouterr().out
+    assert "examples:" in text
+    for phrase in must_say:
+        assert phrase in text
+
+
+def test_generate_refuses_an_output_that_is_not_npz(tmp_path, capsys: pytest.CaptureFixture[str]):
+    assert main(["generate", str(tmp_path / "a.wav"), "-o", str(tmp_path / "out.csv")]) == 2
+    assert "--output" in capsys.readouterr().err
+
+
+def test_import_of_a_missing_folder_exits_2_naming_it(tmp_path, capsys: pytest.CaptureFixture[str]):
+    assert main(["import-iva19", str(tmp_path / "nowhere"), "-o", str(tmp_path / "m.pt")]) == 2
+    err = capsys.readouterr().err
+    assert "nowhere: not a folder" in err and "Model_MFCC_Pros_Best.hdf5" in err
