@@ -130,6 +130,10 @@ def test_head_nods_on_beats(corpus: Path) -> None:
     beat_frames = np.round(np.array(info.beat_times_s) * bvh.fps).astype(int) + 2
     assert head_pitch[beat_frames].mean() < head_pitch.mean() - 1.5   # nodding down (negative X) at beats
     assert head_pitch.min() < -3.0
+    # The nod shows in the 46 joint positions too: the Head joint moves forward (-Z) of the Neck.
+    positions = bvh.global_positions()
+    head_forward = positions[:, _joint("Neck"), 2] - positions[:, _joint("Head"), 2]
+    assert head_forward[beat_frames].mean() > np.median(head_forward) + 0.4   # cm
 
 
 def test_beat_amplitude_follows_syllable_energy() -> None:

@@ -10,8 +10,8 @@ The motion is built from the `SpeechEvents` of the audio, so it follows whatever
   The lift scales with the phrase's loudness;
 - a beat on each stressed syllable: a biphasic up-down stroke of the forearm whose fastest
   downward motion falls on the syllable (peak beat velocity aligns with the stressed syllable,
-  McNeill 1992; Pouw et al. 2020), amplitude from the syllable's energy, with a head nod
-  and a wrist flick;
+  McNeill 1992; Pouw et al. 2020), amplitude from the syllable's energy, with a nod of head
+  and neck and a wrist flick;
 - slow drifts (0.15-0.6 Hz) of arms, head and torso while speaking so no two phrases look alike.
 
 Angles are composed as rotation matrices and written as the skeleton's ZXY Euler channels.
@@ -162,9 +162,13 @@ def gesture_frames(joints: tuple[BvhJoint, ...], events: SpeechEvents, n_frames:
     nod = np.zeros(n_frames)
     for t_b, strength in zip(events.beat_times_s, events.beat_strengths):
         nod += strength * _bump(times_s - t_b - 0.03, 0.09)
+    # A nod bends the neck as well as the head: only the neck moves the Head *joint*, which is
+    # all a 46-joint position model (and the retargeter) sees of a nod.
     frames[:, columns["Head"] + x] = -style.nod_deg * nod + speaking * _drift(rng, times_s, 2.0)
     frames[:, columns["Head"] + y] = speaking * _drift(rng, times_s, 5.0)
-    frames[:, columns["Neck1"] + x] = -0.4 * style.nod_deg * nod
+    frames[:, columns["Neck1"] + x] = -0.6 * style.nod_deg * nod
+    frames[:, columns["Neck"] + x] = -0.6 * style.nod_deg * nod + speaking * _drift(rng, times_s, 1.5)
+    frames[:, columns["Neck1"] + z] = speaking * _drift(rng, times_s, 3.0)   # sideways tilt while talking
     frames[:, columns["Spine2"] + x] = -2.0 * speaking + 0.4 * np.sin(2 * np.pi * 0.25 * times_s)
     frames[:, columns["Spine1"] + y] = speaking * _drift(rng, times_s, 4.0)
     return frames

@@ -54,6 +54,11 @@ _THUMB_DIRECTION = (0.80, 0.0, -0.60)
 _SPINE_STEPS = (1.45, 1.0, 1.0, 0.8)
 
 
+# The cervical spine carries the head forward of the neck base: the Neck -> Head segment leans
+# ~0.29 rad forward in the published Trinity model's output (robots/nao_sim.toml), tan(0.29) = 0.30.
+_NECK_LEAN = 0.30
+
+
 def _chest_height(height_cm: float) -> float:
     """Height of Spine3 above the Hips, cm."""
     return 0.19 * (0.818 - 0.530) * height_cm * sum(_SPINE_STEPS)
@@ -71,8 +76,8 @@ def _spine_offsets(height_cm: float) -> list[tuple[str, str, tuple[float, float,
         ("Spine2", "Spine1", (0.0, _SPINE_STEPS[2] * spine_step, -0.4)),
         ("Spine3", "Spine2", (0.0, _SPINE_STEPS[3] * spine_step, -0.6)),
         ("Neck", "Spine3", (0.0, neck_rise, -1.6)),
-        ("Neck1", "Neck", (0.0, head_rise / 2, -1.2)),
-        ("Head", "Neck1", (0.0, head_rise / 2, -1.2)),
+        ("Neck1", "Neck", (0.0, head_rise / 2, -_NECK_LEAN * head_rise / 2)),
+        ("Head", "Neck1", (0.0, head_rise / 2, -_NECK_LEAN * head_rise / 2)),
     ]
 
 
