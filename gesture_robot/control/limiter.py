@@ -211,7 +211,7 @@ class MotionLimiter:
         p0, v0, a0 = self.position, self.velocity, self.acceleration
         planned = candidate is not None
         if candidate is None:
-            candidate = p0 + v0 * dt  # no plan: ask for zero acceleration; the guard shapes the braking
+            candidate = p0  # no plan this cycle: ask to stop here; the guard turns that into limited braking
         velocity = (candidate - p0) / dt
         acceleration = (velocity - v0) / dt
         jerk = (acceleration - a0) / dt
