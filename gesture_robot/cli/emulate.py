@@ -6,9 +6,10 @@ import argparse
 import logging
 import time
 
-from gesture_robot.description import load_robot
+from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.errors import BusError
 from gesture_robot.sim.faults import FAULT_HELP, FaultPlan
+from gesture_robot.sim.servo_backend import ServoMotionBackend
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _physics_backend(robot):  # type: ignore[no-untyped-def]
+def _physics_backend(robot: RobotDescription) -> ServoMotionBackend:
     """The MuJoCo world behind the servos (imported only with --sim: MuJoCo is heavy)."""
     from gesture_robot.sim.mujoco_backend import MujocoServoBackend
     from gesture_robot.sim.world import SimWorld

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import TYPE_CHECKING
 
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.errors import BusError
 from gesture_robot.robot.bus import ServoInfo
+
+if TYPE_CHECKING:
+    from gesture_robot.robot.transaction import SdkServoBus
 
 EXAMPLES = """\
 examples:
@@ -50,7 +54,7 @@ def parse_ids(text: str) -> list[int]:
     return ids
 
 
-def make_bus(robot: RobotDescription, port: str, baud: int, margin_ms: float):  # type: ignore[no-untyped-def]
+def make_bus(robot: RobotDescription, port: str, baud: int, margin_ms: float) -> SdkServoBus:
     """The bus class of the robot file's protocol (imported here: the SDKs load only when needed)."""
     if robot.bus.protocol == "dynamixel":
         from gesture_robot.robot.dynamixel import DynamixelBus

@@ -21,12 +21,14 @@ import os
 import threading
 import time
 from abc import abstractmethod
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 import serial
 import termios
+from tqdm import tqdm
 
 from gesture_robot.description import SERVO_MODELS, RobotDescription
 from gesture_robot.errors import BusError, SafetyError
@@ -36,6 +38,7 @@ from gesture_robot.robot.serial_port import DEFAULT_MARGIN_MS, TimedPortMixin
 from gesture_robot.robot.ticks import TickMap
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 #: Exceptions an SDK raises when the port itself is gone (cable pulled, adapter reset).
 PORT_LOST = (serial.SerialException, OSError, termios.error)
@@ -268,7 +271,7 @@ class SdkServoBus(ServoBus):
         found: list[ServoInfo] = []
         by_number = {m.model_number: m.name for m in SERVO_MODELS.values() if m.protocol == self.protocol}
         address, length = self._position_register()
-        for sid in wanted:
+        for sid in tqdm(wanted, desc="scan", unit="id", leave=False, disable=len(wanted) < 32):
             with self._lock:
                 number = self._ping_locked(sid)
                 if number is None:
@@ -481,7 +484,7 @@ class SdkServoBus(ServoBus):
         return health
 
     # ------------------------------------------------------------------------ transactions --
-    def _transaction(self, call):  # type: ignore[no-untyped-def]
+    def _transaction(self, call: Callable[[], T]) -> T | None:
         """Run one SDK exchange (caller holds the lock). A lost port starts reconnecting; garbage
         the SDK chokes on counts as no reply."""
         if self._port is None:
