@@ -97,3 +97,79 @@ def test_extract_refuses_non_finite_samples():
     samples[100] = np.nan
     with pytest.raises(AudioError, match="NaN or infinite"):
         extract_features(samples, 16000, RECIPES["mfcc"])
+
+
+def test_spectrogram_band_power_equals_librosa_melspectrogram():
+    librosa = pytest.importorskip("librosa")
+    recipe = RECIPES["spectrogram"]
+    rate, hop, window, n_fft = recipe.sample_rate, 80, 80, recipe.spectrogram.n_fft
+    samples = synthetic_voice(1.0, rate, seed=6).astype(np.float64)
+    # librosa centres an 80-sample window in each 512-sample frame: shift the signal so that
+    # librosa's window i starts where our frame i starts (power spectra ignore the zero-padding).
+    shifted = np.concatenate([np.zeros((n_fft - window) // 2), samples, np.zeros(n_fft)])
+    power = librosa.feature.melspectrogram(y=shifted, sr=rate, n_fft=n_fft, hop_length=hop, win_length=window,
+                                           window="hann", center=False, power=2.0, n_mels=64, fmin=20.0,
+                                           fmax=8000.0).T
+    n_frames = 1 + (samples.size - window) // hop
+    expected = np.log(power[: n_frames // 10 * 10].reshape(-1, 10, 64).mean(axis=1) + 1e-10)
+    ours = extract_features(samples, rate, recipe)
+    assert ours.shape == expected.shape == (20, 64)
+    np.testing.assert_allclose(ours, expected, rtol=1e-5, atol=1e-4)
+
+
+def harmonic_voice(f0_hz: float, amplitude: float, seconds: float, rate: int) -> np.ndarray:
+    t = np.arange(int(seconds * rate)) / rate
+    return (amplitude * sum(np.sin(2 * np.pi * k * f0_hz * t) / k for k in range(1, 8))).astype(np.float32)
+
+
+@pytest.mark.parametrize("f0_hz", [110.0, 220.0])
+def test_prosody_log_f0_reads_the_pitch_of_a_steady_voice(f0_hz):
+    recipe = RECIPES["prosody"]
+    features = extract_features(harmonic_voice(f0_hz, 0.3, 2.0, 16000), 16000, recipe)
+    inner = features[4:-4]                                  # away from the edges of the sound
+    np.testing.assert_allclose(inner[:, 2], np.log(f0_hz + 1) - 4, atol=0.01)   # log(F0 + 1) - 4
+    np.testing.assert_allclose(inner[:, 3], 0.0, atol=1e-3)                     # steady: dF0 = 0
+
+
+def test_prosody_energy_grows_with_loudness_and_silence_reads_zero():
+    recipe = RECIPES["prosody"]
+    quiet, loud = harmonic_voice(150.0, 0.05, 1.0, 16000), harmonic_voice(150.0, 0.5, 1.0, 16000)
+    silence = np.zeros(16000, dtype=np.float32)
+    features = extract_features(np.concatenate([quiet, loud, silence]), 16000, recipe)
+    energy = features[:, 0]
+    assert energy[25:35].mean() > energy[5:15].mean() + 0.05       # +20 dB is about +0.2 in log(dB)
+    np.testing.assert_array_equal(features[44:56], 0.0)          # E, dE, P, dP all 0 in silence
+    assert features[:, 1].max() > 0 > features[:, 1].min()          # dE rises at the onset, falls after
+
+
+def test_resampled_input_gives_the_features_of_the_resampled_signal():
+    recipe = RECIPES["mfcc"]
+    samples = synthetic_voice(1.0, 48000, seed=8)
+    from gesture_robot.audio import resample
+    direct = extract_features(resample(samples, 48000, 16000), 16000, recipe)
+    np.testing.assert_array_equal(extract_features(samples, 48000, recipe), direct)
+
+
+@pytest.mark.parametrize("rate, n_fft, n_mels, fmin, fmax", [(16000, 512, 64, 20.0, 8000.0), (44100, 2048, 40, 0.0, 22050.0)])
+def test_mel_filterbank_equals_librosa(rate, n_fft, n_mels, fmin, fmax):
+    librosa = pytest.importorskip("librosa")
+    from gesture_robot.audio.spectrogram import slaney_mel_filterbank
+    ours = slaney_mel_filterbank(rate, n_fft, n_mels, fmin, fmax)
+    theirs = librosa.filters.mel(sr=rate, n_fft=n_fft, n_mels=n_mels, fmin=fmin, fmax=fmax)
+    np.testing.assert_allclose(ours, theirs, atol=1e-7)      # librosa rounds to float32
+
+
+def test_dct_matrix_equals_scipy_orthonormal_dct():
+    from scipy.fft import dct
+    from gesture_robot.audio.mfcc import dct_ortho_matrix
+    values = np.random.default_rng(2).standard_normal((7, 26))
+    np.testing.assert_allclose(values @ dct_ortho_matrix(26, 13).T, dct(values, type=2, norm="ortho")[:, :13],
+                               atol=1e-12)
+
+
+def test_importing_the_audio_package_leaves_scipy_signal_and_librosa_unloaded():
+    import subprocess
+    import sys
+    code = "import sys, gesture_robot.audio; print('scipy.signal' in sys.modules, 'librosa' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["False", "False"]      # each costs seconds at daemon start on a busy CPU

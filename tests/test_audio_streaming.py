@@ -201,3 +201,32 @@ def test_silence_pad_frame_has_zero_prosody_and_silent_spectrum():
     assert pad.shape == (68,)
     np.testing.assert_array_equal(pad[64:], 0.0)
     np.testing.assert_allclose(pad[:64], np.log(1e-10), rtol=1e-6)
+
+
+@pytest.mark.slow
+def test_stream_equals_offline_for_random_lengths_and_block_sequences():
+    hypothesis = pytest.importorskip("hypothesis")
+    from hypothesis import strategies as st
+
+    recipe = RECIPES["mfcc+prosody"]
+
+    @hypothesis.settings(max_examples=8, deadline=None, derandomize=True)
+    @hypothesis.given(n_samples=st.integers(200, 12000), seed=st.integers(0, 10_000),
+                      blocks=st.lists(st.integers(1, 3000), min_size=1, max_size=40))
+    def check(n_samples: int, seed: int, blocks: list[int]) -> None:
+        rng = np.random.default_rng(seed)
+        t = np.arange(n_samples) / 16000
+        samples = (0.4 * np.sin(2 * np.pi * 180 * t) + 0.05 * rng.standard_normal(n_samples)).astype(np.float32)
+        extractor = StreamingExtractor(recipe, 16000)
+        parts, start, i = [], 0, 0
+        while start < n_samples:
+            size = blocks[i % len(blocks)]
+            parts.append(extractor.push(samples[start:start + size]))
+            start, i = start + size, i + 1
+        parts.append(extractor.flush())
+        online, offline = np.concatenate(parts), extract_features(samples, 16000, recipe)
+        assert online.shape == offline.shape
+        if offline.size:
+            assert relative_error(online, offline).max() <= TOLERANCE
+
+    check()

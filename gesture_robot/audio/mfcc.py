@@ -22,7 +22,6 @@ from dataclasses import dataclass
 from decimal import ROUND_HALF_UP, Decimal
 
 import numpy as np
-from scipy.fft import dct
 
 FLOAT_EPS = float(np.finfo(np.float64).eps)
 
@@ -55,6 +54,18 @@ def triangular_mel_filterbank(n_filters: int, n_fft: int, sample_rate: int,
         for i in range(centre, right):
             bank[j, i] = (bins[j + 2] - i) / (bins[j + 2] - bins[j + 1])
     return bank
+
+
+def dct_ortho_matrix(n_inputs: int, n_outputs: int) -> np.ndarray:
+    """(n_outputs, n_inputs) orthonormal DCT-II, scipy's `dct(type=2, norm="ortho")` as a matrix.
+
+    A 26 x 26 product is cheaper than the FFT-based transform and needs no scipy import at start.
+    """
+    k = np.arange(n_outputs)[:, None]
+    n = np.arange(n_inputs)[None, :]
+    matrix = np.sqrt(2.0 / n_inputs) * np.cos(np.pi * k * (2 * n + 1) / (2 * n_inputs))
+    matrix[0] /= np.sqrt(2.0)
+    return matrix
 
 
 def preemphasis(samples: np.ndarray, coefficient: float, previous_sample: float | None = None) -> np.ndarray:
@@ -94,6 +105,7 @@ class MfccKernel:
     n_ceps: int
     window: np.ndarray        # (used_samples,) taper applied to the used part of each frame
     filterbank: np.ndarray    # (n_filters, n_fft // 2 + 1)
+    dct: np.ndarray           # (n_ceps, n_filters)
     lifter: np.ndarray        # (n_ceps,)
     append_energy: bool
 
@@ -110,8 +122,7 @@ class MfccKernel:
         energy = np.where(energy == 0.0, FLOAT_EPS, energy)
         filtered = power @ self.filterbank.T
         filtered = np.where(filtered == 0.0, FLOAT_EPS, filtered)
-        cepstra = dct(np.log(filtered), type=2, axis=1, norm="ortho")[:, : self.n_ceps]
-        cepstra = cepstra * self.lifter
+        cepstra = (np.log(filtered) @ self.dct.T) * self.lifter
         if self.append_energy:
             cepstra[:, 0] = np.log(energy)
         return cepstra
@@ -131,8 +142,8 @@ def make_mfcc_kernel(sample_rate: int, window_samples: int, n_fft: int, n_filter
     n = np.arange(n_ceps)
     lifter = 1.0 + (ceplifter / 2.0) * np.sin(np.pi * n / ceplifter) if ceplifter > 0 else np.ones(n_ceps)
     bank = triangular_mel_filterbank(n_filters, n_fft, sample_rate, low_hz, high_hz)
-    return MfccKernel(n_fft=n_fft, n_ceps=n_ceps, window=taper, filterbank=bank, lifter=lifter,
-                      append_energy=append_energy)
+    return MfccKernel(n_fft=n_fft, n_ceps=n_ceps, window=taper, filterbank=bank,
+                      dct=dct_ortho_matrix(n_filters, n_ceps), lifter=lifter, append_energy=append_energy)
 
 
 def gather_frames(signal: np.ndarray, signal_offset: int, frame_starts: np.ndarray, length: int) -> np.ndarray:

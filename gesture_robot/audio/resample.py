@@ -14,7 +14,6 @@ from __future__ import annotations
 from math import gcd
 
 import numpy as np
-import scipy.signal
 
 #: resample_poly's default window; its half length is 10 zero crossings of the upsampled filter.
 KAISER_BETA = 5.0
@@ -32,6 +31,8 @@ class PolyphaseFilter:
         if self.identity:   # no filter: samples pass through unchanged
             self.n_taps, self.taps = 1, np.ones(1)
             return
+        import scipy.signal   # only where rates differ: the import costs ~1 s at start
+
         taps = scipy.signal.firwin(2 * self.half_length + 1, 1.0 / max(self.up, self.down),
                                    window=("kaiser", KAISER_BETA)) * self.up
         self.taps = taps
@@ -73,6 +74,8 @@ class PolyphaseFilter:
             inputs[src_lo - lo: src_hi - lo] = signal[src_lo:src_hi]
         shift = (oldest * self.up - self.half_length) % self.down
         taps = np.concatenate([np.zeros(shift), self.taps])
+        import scipy.signal
+
         full = scipy.signal.upfirdn(taps, inputs, self.up, self.down)
         offset = (self.half_length + first * self.down - oldest * self.up + shift) // self.down
         return full[offset: offset + (stop - first)]
@@ -85,6 +88,8 @@ def resample(samples: np.ndarray, input_rate: int, output_rate: int) -> np.ndarr
     up, down = int(output_rate) // common, int(input_rate) // common
     if up == down == 1:
         return samples.copy()
+    import scipy.signal
+
     # The same filter and alignment as `PolyphaseFilter` (streams agree with it to ~1e-15).
     return scipy.signal.resample_poly(samples, up, down, window=("kaiser", KAISER_BETA))
 
