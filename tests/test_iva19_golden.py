@@ -116,7 +116,6 @@ def test_streaming_from_golden_features_matches_golden_positions(imported_path: 
     assert np.abs(positions.reshape(159, -1) - golden["positions"]).max() < POSITION_TOLERANCE_CM
 
 
-@pytest.mark.slow
 def test_end_to_end_from_the_wav_matches_golden(model: GestureModel, iva19_dir: Path, golden: dict[str, np.ndarray]):
     samples, sample_rate = load_audio(iva19_dir / "golden" / "synthetic_voice_44k.wav")
     from gesture_robot.audio import extract_features

@@ -230,3 +230,11 @@ def test_non_keras_files_are_refused(tmp_path: Path):
         load_keras_speech_encoder(tmp_path / "empty.hdf5")
     with pytest.raises(CheckpointError, match="no such file"):
         load_keras_speech_encoder(tmp_path / "missing.hdf5")
+
+
+def test_keras_model_with_another_layer_order_is_refused(tmp_path: Path):
+    layers = keras_layers()
+    layers[2]["config"]["activation"] = "tanh"            # the paper's blocks use ReLU
+    write_keras(tmp_path / "speech_e.hdf5", layers, keras_weights())
+    with pytest.raises(CheckpointError, match="Activation:tanh"):
+        load_keras_speech_encoder(tmp_path / "speech_e.hdf5")

@@ -359,3 +359,12 @@ def test_generate_cli_without_a_model_explains_and_exits_2(tmp_path: Path, monke
     soundfile.write(tmp_path / "a.wav", np.zeros(16000), 16000)
     assert main(["generate", str(tmp_path / "a.wav"), "-o", str(tmp_path / "o.npz")]) == 2
     assert "import-iva19" in capsys.readouterr().err
+
+
+def test_skeleton_rejects_duplicate_names_and_unknown_axes():
+    with pytest.raises(ValueError, match="unique joint names"):
+        Skeleton(name="bad", joint_names=("Hips", "Hips"))
+    with pytest.raises(ValueError, match="up_axis"):
+        Skeleton(name="bad", joint_names=("Hips",), up_axis="up")
+    with pytest.raises(ValueError, match="must differ"):
+        Skeleton(name="bad", joint_names=("Hips",), up_axis="+y", facing="-y")

@@ -20,11 +20,15 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from tqdm import tqdm
 
 from gesture_robot.bench import BenchOptions, BenchRow
+
+if TYPE_CHECKING:
+    from gesture_robot.model.gesture_model import GestureModel
 
 log = logging.getLogger(__name__)
 
@@ -64,7 +68,7 @@ FIRST_POSE_TORCH_SCRIPT = FIRST_POSE_SCRIPT.replace(
     "load_streamer(sys.argv[1])", "GestureModel.load(sys.argv[1]).streamer()")
 
 
-def _bench_model() -> tuple[object, str]:
+def _bench_model() -> tuple["GestureModel", str]:
     """(GestureModel, what it is)."""
     from gesture_robot.model.gesture_model import DEFAULT_MODEL_PATH, GestureModel
 
@@ -77,7 +81,7 @@ def _bench_model() -> tuple[object, str]:
     return _random_published_architecture(), "published architecture, random weights"
 
 
-def _random_published_architecture() -> object:
+def _random_published_architecture() -> "GestureModel":
     from gesture_robot.audio import RECIPES
     from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
     from gesture_robot.model.gesture_model import GestureModel
@@ -91,7 +95,7 @@ def _random_published_architecture() -> object:
                         pad_frame=np.zeros(recipe.n_features), motion_autoencoder=autoencoder)
 
 
-def _window_costs_ms(model: object, features: np.ndarray) -> np.ndarray:
+def _window_costs_ms(model: "GestureModel", features: np.ndarray) -> np.ndarray:
     """Wall time of each `push` of one frame that completes one window (warm), in ms."""
     streamer = model.streamer()
     streamer.push(features[: streamer.future_frames])          # fill the lookahead first
@@ -104,7 +108,7 @@ def _window_costs_ms(model: object, features: np.ndarray) -> np.ndarray:
     return np.array(costs) * 1000.0
 
 
-def _offline_seconds(model: object, samples: np.ndarray, sample_rate: int, repeats: int) -> tuple[float, float]:
+def _offline_seconds(model: "GestureModel", samples: np.ndarray, sample_rate: int, repeats: int) -> tuple[float, float]:
     """(features + model, model alone) for the whole signal, best of `repeats` warm runs."""
     from gesture_robot.audio import extract_features
 

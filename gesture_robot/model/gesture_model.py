@@ -36,6 +36,7 @@ KIND_BASELINE = "baseline"
 DEFAULT_MODEL_PATH = PACKAGE_DATA_DIR / "demo_model.pt"
 #: Windows per batch in offline prediction: bounds memory (~25 MB of activations) for long files.
 OFFLINE_BATCH_WINDOWS = 1024
+SIGNED_AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,16 @@ class Skeleton:
     units: str = "cm"
     up_axis: str = "+y"
     facing: str = "-z"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "joint_names", tuple(str(name) for name in self.joint_names))
+        if not self.joint_names or len(set(self.joint_names)) != len(self.joint_names):
+            raise ValueError(f"skeleton '{self.name}' needs unique joint names, got {len(self.joint_names)}")
+        for label, axis in (("up_axis", self.up_axis), ("facing", self.facing)):
+            if axis not in SIGNED_AXES:
+                raise ValueError(f"skeleton {label} must be one of {SIGNED_AXES}, not {axis!r}")
+        if self.up_axis[1] == self.facing[1]:
+            raise ValueError(f"skeleton up axis {self.up_axis} and facing {self.facing} must differ")
 
     def to_dict(self) -> dict[str, Any]:
         values = asdict(self)

@@ -56,8 +56,31 @@ def _expect(condition: bool, path: Path, what: str) -> None:
                               "(TimeDistributed Dense + BatchNorm blocks, one GRU, BatchNorm, Dense)")
 
 
+def _layer_signature(layer: KerasLayer) -> str:
+    """'Dense:linear', 'Activation:relu', 'BatchNormalization', ... for checking the layer order."""
+    if layer.class_name == "TimeDistributed":
+        inner = layer.config["layer"]
+        return f"TimeDistributed({inner['class_name']}:{inner['config'].get('activation', 'linear')})"
+    if layer.class_name in ("Dense", "Activation"):
+        return f"{layer.class_name}:{layer.config.get('activation', 'linear')}"
+    return layer.class_name
+
+
+def _check_layer_order(model: KerasModel, path: Path) -> None:
+    """(TD Dense, BN, ReLU, Dropout) x n, GRU, BN, ReLU, Dropout, Dense linear [, linear Activation]."""
+    signatures = [_layer_signature(layer) for layer in model.layers]
+    if signatures and signatures[-1] == "Activation:linear":
+        signatures = signatures[:-1]
+    block = ["TimeDistributed(Dense:linear)", "BatchNormalization", "Activation:relu", "Dropout"]
+    tail = ["GRU", "BatchNormalization", "Activation:relu", "Dropout", "Dense:linear"]
+    n_blocks = (len(signatures) - len(tail)) // len(block)
+    expected = block * max(n_blocks, 1) + tail
+    _expect(signatures == expected, path, f"layers are {signatures}")
+
+
 def speech_encoder_config_from_keras(model: KerasModel, path: Path) -> SpeechEncoderConfig:
     """Read widths, GRU size and options off the Keras layer configs; reject other architectures."""
+    _check_layer_order(model, path)
     dense_frames = _layers_of(model, "TimeDistributed")
     grus = _layers_of(model, "GRU")
     norms = _layers_of(model, "BatchNormalization")
