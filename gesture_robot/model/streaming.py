@@ -106,15 +106,20 @@ class _FrozenSpeechEncoder:
         state = np.zeros(units, dtype=np.float32)
         gate_inputs, candidate_inputs = projected[:, :2 * units], projected[:, 2 * units:]
         if self.keras_flavour:
+            dot, minimum, maximum, tanh = np.dot, np.minimum, np.maximum, np.tanh
+            ones, zeros = self._ones, self._zeros
+            recurrent_gates, recurrent_candidate = self.recurrent_gates, self.recurrent_candidate
             for gate_input, candidate_input in zip(gate_inputs, candidate_inputs):
-                gates = np.dot(state, self.recurrent_gates)
+                gates = dot(state, recurrent_gates)
                 gates += gate_input
-                np.minimum(gates, self._ones, out=gates)
-                np.maximum(gates, self._zeros, out=gates)
-                candidate = np.dot(gates[units:] * state, self.recurrent_candidate)
+                minimum(gates, ones, out=gates)
+                maximum(gates, zeros, out=gates)                # gates = [z, r] = hard_sigmoid(...)
+                candidate = dot(gates[units:] * state, recurrent_candidate)
                 candidate += candidate_input
-                np.tanh(candidate, out=candidate)
-                state = candidate + gates[:units] * (state - candidate)
+                tanh(candidate, out=candidate)
+                state -= candidate                              # h' = hh + z (h - hh), in place
+                state *= gates[:units]
+                state += candidate
             return state
         for gate_input, candidate_input in zip(gate_inputs, candidate_inputs):
             recurrent = self.recurrent(state)
