@@ -11,6 +11,7 @@ import soundfile as sf
 
 from gesture_robot.audio import RECIPES
 from gesture_robot.cli import main
+from gesture_robot.errors import AudioError, ConfigError
 from gesture_robot.motion.bvh import parse_bvh
 from gesture_robot.motion.dataset import discover_pairs, load_motion, load_takes
 from gesture_robot.motion.speech_events import SpeechEvents, speech_events
@@ -184,3 +185,12 @@ def test_cli_writes_a_corpus_and_refuses_bad_options(tmp_path: Path, capsys: pyt
     assert "wrote 1 takes" in capsys.readouterr().out
     assert main(["synth-corpus", str(tmp_path / "d"), "--takes", "0"]) == 2
     assert "'--takes': must be at least 1" in capsys.readouterr().err
+
+
+def test_unusable_output_folder_and_unknown_voice_are_clear_errors(tmp_path: Path) -> None:
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    with pytest.raises(ConfigError, match="cannot create the corpus folder"):
+        write_corpus(blocker / "corpus", takes=1, seconds=5, voice="synthetic", progress=False)
+    with pytest.raises(AudioError, match="unknown voice 'robot'"):
+        write_corpus(tmp_path / "c", takes=1, seconds=5, voice="robot", progress=False)

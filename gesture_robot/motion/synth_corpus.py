@@ -28,7 +28,8 @@ from tqdm import tqdm
 from gesture_robot.motion.bvh_write import write_bvh
 from gesture_robot.motion.speech_events import speech_events
 from gesture_robot.motion.synth_gestures import gesture_bvh
-from gesture_robot.motion.synth_voice import espeak_available, synth_speech
+from gesture_robot.errors import ConfigError
+from gesture_robot.motion.synth_voice import resolve_voice, synth_speech
 from gesture_robot.motion.trinity_skeleton import DEFAULT_HEIGHT_CM, trinity_joints
 
 log = logging.getLogger(__name__)
@@ -100,10 +101,12 @@ def write_corpus(folder: str | Path, takes: int = 12, seconds: float = 30.0, see
     if not (fps > 0):
         raise ValueError(f"fps must be positive, got {fps}")
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    resolved_voice = ("espeak-ng" if espeak_available() else "synthetic") if voice == "auto" else voice
-    if voice == "auto" and resolved_voice == "synthetic":
-        log.info("espeak-ng not found: using the synthetic voice")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(folder, None, f"cannot create the corpus folder ({exc.strerror or exc})",
+                          "give a folder path you may write to") from None
+    resolved_voice = resolve_voice(voice)
     info = CorpusInfo(seed=seed, voice=resolved_voice, fps=fps, sample_rate=0)
     for index in tqdm(range(takes), desc="synth-corpus", unit="take", disable=not progress):
         take, info.sample_rate = write_take(folder, f"synth_{index:03d}", seconds,

@@ -63,6 +63,26 @@ def espeak_available() -> bool:
     return shutil.which("espeak-ng") is not None
 
 
+def resolve_voice(voice: str) -> str:
+    """The voice to use: "auto" gives "espeak-ng" when it is installed and speaks, else
+    "synthetic" (logged); other names are checked. AudioError for an unknown voice or an explicitly asked, missing espeak-ng."""
+    if voice == "auto":
+        if espeak_available():
+            try:
+                espeak_phrase("hello", _ESPEAK_VOICES[0], 160, 50)
+                return "espeak-ng"
+            except AudioError as exc:
+                log.warning("espeak-ng is installed but failed (%s); using the synthetic voice", exc)
+        else:
+            log.info("espeak-ng not found: using the synthetic voice")
+        return "synthetic"
+    if voice not in VOICES:
+        raise AudioError(f"unknown voice '{voice}'; choose one of {', '.join(VOICES)} or auto")
+    if voice == "espeak-ng" and not espeak_available():
+        raise AudioError("espeak-ng is not installed (apt-get install espeak-ng); use --voice synthetic")
+    return voice
+
+
 def random_phrase(rng: np.random.Generator) -> str:
     """3-8 random words, one in four emphasised with SSML."""
     words = [str(w) for w in rng.choice(_WORDS, size=int(rng.integers(3, 9)))]
@@ -129,12 +149,7 @@ def synth_speech(seconds: float, rng: np.random.Generator, voice: str = "auto") 
     voice: "espeak-ng", "synthetic" or "auto" (espeak-ng when installed). Deterministic for the
     state of `rng`.
     """
-    if voice == "auto":
-        voice = "espeak-ng" if espeak_available() else "synthetic"
-    if voice not in VOICES:
-        raise AudioError(f"unknown voice '{voice}'; choose one of {', '.join(VOICES)} or auto")
-    if voice == "espeak-ng" and not espeak_available():
-        raise AudioError("espeak-ng is not installed (apt-get install espeak-ng); use --voice synthetic")
+    voice = resolve_voice(voice)
     total = int(round(seconds * SAMPLE_RATE))
     out = rng.normal(0.0, 10 ** (-70 / 20), total)
     speaker = (str(rng.choice(_ESPEAK_VOICES)) if voice == "espeak-ng" else f"f0 {rng.uniform(95, 210):.0f} Hz")
