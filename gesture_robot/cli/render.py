@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     model = GestureModel.load(args.model) if args.model else load_default_model()
     options = RenderOptions(width=width, height=height, fps=args.fps, camera=args.camera, skeleton=args.skeleton,
                             control_rate_hz=args.rate, amplitude=args.amplitude,
-                            progress=log.getEffectiveLevel() <= logging.WARNING)
+                            progress=logging.getLogger().getEffectiveLevel() < logging.WARNING)
     result = render_video(args.audio, args.output, model, robot, options, still_path=args.still,
                           still_at_s=args.still_at)
     print(f"wrote {result.path}: {result.frames} frames at {args.fps:g} fps, {result.duration_s:.1f} s with audio"
