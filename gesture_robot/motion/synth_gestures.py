@@ -28,7 +28,7 @@ from scipy.spatial.transform import Rotation
 
 from gesture_robot.motion.bvh import BvhFile, BvhJoint
 from gesture_robot.motion.rotations import axis_rotation_matrices
-from gesture_robot.motion.speech_events import SpeechEvents
+from gesture_robot.motion.speech_events import ENVELOPE_HOP_S, SpeechEvents
 from gesture_robot.motion.trinity_skeleton import FINGERS, ROTATION_AXES, channel_columns
 
 
@@ -86,22 +86,20 @@ class _ArmTrack:
 
 def _phrase_levels(events: SpeechEvents) -> np.ndarray:
     """(K,) 0.6..1: each phrase's mean energy relative to the loudest phrase."""
-    hop = len(events.envelope_db) / max(events.duration_s, 1e-9)
-    means = np.array([events.envelope_db[int(s * hop):max(int(e * hop), int(s * hop) + 1)].mean()
-                      for s, e in events.speech_intervals_s]) if len(events.speech_intervals_s) else np.zeros(0)
-    if not len(means):
-        return means
+    if not len(events.speech_intervals_s):
+        return np.zeros(0)
+    rows = [(int(s / ENVELOPE_HOP_S), int(e / ENVELOPE_HOP_S)) for s, e in events.speech_intervals_s]
+    means = np.array([events.envelope_db[a:max(b, a + 1)].mean() for a, b in rows])
     return np.clip(1.0 + (means - means.max()) / 30.0, 0.6, 1.0)
 
 
 def _arm_tracks(events: SpeechEvents, times_s: np.ndarray, rng: np.random.Generator,
-                style: GestureStyle) -> tuple[dict[str, _ArmTrack], np.ndarray, np.ndarray]:
-    """Per-side angle tracks, the overall speaking level A (N,) 0..1, and the phrase index per beat."""
+                style: GestureStyle) -> tuple[dict[str, _ArmTrack], np.ndarray]:
+    """Per-side angle tracks (degrees, (N,) each) and the speaking level (N,) 0..1."""
     n = len(times_s)
     tracks = {side: _ArmTrack(np.full(n, style.rest_abduction_deg), np.full(n, style.rest_flexion_deg),
                               np.full(n, style.rest_elbow_deg), np.zeros(n), np.zeros(n)) for side in ("Right", "Left")}
     speaking = np.zeros(n)
-    beat_phrase = np.full(len(events.beat_times_s), -1)
     levels = _phrase_levels(events)
     for k, (start, end) in enumerate(events.speech_intervals_s):
         box = _smooth_box(times_s, start - style.lead_s, end + style.hold_s, style.ramp_s)
@@ -115,7 +113,6 @@ def _arm_tracks(events: SpeechEvents, times_s: np.ndarray, rng: np.random.Genera
             track.flexion_deg += box * scale * (flexion + rng.uniform(-5, 5) - style.rest_flexion_deg)
             track.abduction_deg += box * scale * (abduction - style.rest_abduction_deg)
         inside = (events.beat_times_s >= start) & (events.beat_times_s < end)
-        beat_phrase[inside] = k
         for b in np.flatnonzero(inside):
             tau = times_s - events.beat_times_s[b]
             strength = events.beat_strengths[b]
@@ -130,7 +127,7 @@ def _arm_tracks(events: SpeechEvents, times_s: np.ndarray, rng: np.random.Genera
         track.elbow_deg += speaking * _drift(rng, times_s, 6.0)
         track.flexion_deg += speaking * _drift(rng, times_s, 4.0)
         track.abduction_deg += speaking * _drift(rng, times_s, 3.0)
-    return tracks, speaking, beat_phrase
+    return tracks, speaking
 
 
 def _shoulder_euler(track: _ArmTrack, side: str) -> np.ndarray:
@@ -147,7 +144,7 @@ def gesture_frames(joints: tuple[BvhJoint, ...], events: SpeechEvents, n_frames:
     times_s = np.arange(n_frames) / fps
     columns = channel_columns(joints)
     frames = np.zeros((n_frames, sum(len(j.channels) for j in joints)))
-    tracks, speaking, _ = _arm_tracks(events, times_s, rng, style)
+    tracks, speaking = _arm_tracks(events, times_s, rng, style)
     z, x, y = 0, 1, 2  # ZXY channel offsets
     for side, sign in (("Right", 1.0), ("Left", -1.0)):
         track = tracks[side]
