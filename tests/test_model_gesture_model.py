@@ -368,3 +368,18 @@ def test_skeleton_rejects_duplicate_names_and_unknown_axes():
         Skeleton(name="bad", joint_names=("Hips",), up_axis="up")
     with pytest.raises(ValueError, match="must differ"):
         Skeleton(name="bad", joint_names=("Hips",), up_axis="+y", facing="-y")
+
+
+def test_checkpoint_with_a_bad_recipe_or_missing_weight_is_refused(tmp_path: Path):
+    from gesture_robot.model.checkpoint import read_checkpoint, write_checkpoint
+
+    metadata, arrays = read_checkpoint(tiny_model().save(tmp_path / "model.pt"))
+    write_checkpoint(tmp_path / "recipe.pt", {**metadata, "recipe": {**metadata["recipe"], "colour": "red"}}, arrays)
+    with pytest.raises(CheckpointError, match="recipe stored in the checkpoint is invalid"):
+        GestureModel.load(tmp_path / "recipe.pt")
+    del arrays["speech_encoder.output.weight"]
+    write_checkpoint(tmp_path / "weights.pt", metadata, arrays)
+    with pytest.raises(CheckpointError, match="does not describe a valid model"):
+        GestureModel.load(tmp_path / "weights.pt")
+    with pytest.raises(CheckpointError, match="does not describe a valid model"):
+        load_streamer(tmp_path / "weights.pt")

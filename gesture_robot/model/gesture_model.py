@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from gesture_robot.errors import CheckpointError
+from gesture_robot.errors import CheckpointError, ConfigError
 from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
 from gesture_robot.model.checkpoint import read_checkpoint, write_checkpoint
 from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
@@ -272,6 +272,8 @@ class GestureModel(nn.Module):
         metadata, arrays = read_checkpoint(path)
         try:
             model = cls._from_metadata(metadata, {name: torch.from_numpy(a) for name, a in arrays.items()})
+        except ConfigError as exc:
+            raise CheckpointError(f"{path}: the feature recipe stored in the checkpoint is invalid ({exc})") from exc
         except (KeyError, TypeError, ValueError, RuntimeError) as exc:
             raise CheckpointError(f"{path}: checkpoint content does not describe a valid model ({exc}); "
                                   "write it again") from exc

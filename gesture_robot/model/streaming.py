@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from gesture_robot.errors import CheckpointError
 from gesture_robot.model.checkpoint import read_checkpoint
 
 #: The authors' decoder scales by max_val + 1e-15 (same constant as autoencoder.SCALE_EPSILON;
@@ -159,7 +160,11 @@ class _FrozenDecoder:
 def load_streamer(path: str | Path) -> "PoseStreamer":
     """A PoseStreamer straight from a checkpoint file, without importing torch (fast start)."""
     metadata, arrays = read_checkpoint(path)
-    return PoseStreamer(metadata, arrays)
+    try:
+        return PoseStreamer(metadata, arrays)
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise CheckpointError(f"{path}: checkpoint content does not describe a valid model ({exc!r}); "
+                              "write it again") from exc
 
 
 class PoseStreamer:
