@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from gesture_robot.audio import RECIPES
 from gesture_robot.bench import BENCH_MODULES, BenchOptions
 from gesture_robot.bench.features import run
 
 
+@pytest.mark.slow
 def test_features_bench_reports_offline_and_stream_figures_for_every_recipe():
     assert "features" in BENCH_MODULES
     rows = run(BenchOptions(quick=True))

@@ -64,7 +64,7 @@ def block_costs_ms(samples: np.ndarray, sample_rate: int, name: str) -> np.ndarr
 
 
 def run(options: BenchOptions) -> list[BenchRow]:
-    seconds, repeats = (2.0, 1) if options.quick else (20.0, 3)
+    seconds, repeats = (1.0, 1) if options.quick else (20.0, 3)
     rows: list[BenchRow] = []
     for name in tqdm(RECIPES, desc="features", unit="recipe", disable=None):
         recipe = RECIPES[name]
@@ -75,7 +75,7 @@ def run(options: BenchOptions) -> list[BenchRow]:
                              goal=f"<= {OFFLINE_GOAL_S} s" if goal else "",
                              met=bool(offline <= OFFLINE_GOAL_S) if goal else None,
                              note=f"{recipe.sample_rate} Hz input, warm, best of {repeats}"
-                                  + ("" if not options.quick else ", scaled from 2 s")))
+                                  + ("" if not options.quick else ", scaled from 1 s")))
         costs = block_costs_ms(voice_like(seconds, MIC_SAMPLE_RATE), MIC_SAMPLE_RATE, name)
         realtime = float(costs.sum() / 1000.0 / seconds)
         note = f"{MIC_SAMPLE_RATE} Hz blocks of 10 ms, {costs.size} blocks"
