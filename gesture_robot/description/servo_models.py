@@ -3,8 +3,9 @@
 Control tables (addresses, sizes) live with the bus code in `gesture_robot.robot`; here only the
 facts needed to validate a robot file: protocol family and resolution.
 Sources: ROBOTIS e-Manual X-series pages (4096 ticks/rev, 0..4095 position range in mode 3;
-no-load speeds from each page's spec table); Feetech STS3215 / SCS0009 datasheets (4096 and
-1024 steps; 0.222 s/60 deg at 7.4 V and 0.1 s/60 deg at 6 V).
+no-load speeds from each page's spec table; AX-12A 1024 ticks over 300 deg); Feetech STS3215 /
+SCS0009 datasheets (4096 steps per turn; 1024 steps over 300 deg; 0.222 s/60 deg at 7.4 V and
+0.1 s/60 deg at 6 V).
 """
 
 from __future__ import annotations
@@ -18,7 +19,9 @@ class ServoModel:
     protocol: str            # "dynamixel" or "feetech"
     protocol_version: float  # Dynamixel 1.0 / 2.0; Feetech 0 = STS (little-endian), 1 = SCS (big-endian)
     model_number: int        # what a ping reports
-    ticks_per_rev: int
+    # Ticks per full turn of the output shaft. Not always an integer: servos with a mechanical stop
+    # spread their 1024 ticks over 300 degrees (0.293 deg per tick), i.e. 1228.8 ticks per turn.
+    ticks_per_rev: float
     # Usable tick range for goal positions in position mode; 0..ticks_per_rev-1 for full-turn servos,
     # narrower for servos with a mechanical stop (AX: 0..1023 over 300 degrees).
     min_ticks: int
@@ -32,6 +35,7 @@ class ServoModel:
 _FULL = 6.283185307179586
 _300_DEG = 5.235987755982989
 _RPM = 0.10471975511965977  # rad/s per rev/min
+_1024_OVER_300_DEG = 1024 * 360 / 300  # ticks per turn of a 300-degree servo (ROBOTIS AX: 0.29 deg/tick)
 
 SERVO_MODELS: dict[str, ServoModel] = {
     m.name: m
@@ -43,10 +47,10 @@ SERVO_MODELS: dict[str, ServoModel] = {
         ServoModel("XC330-T288", "dynamixel", 2.0, 1220, 4096, 0, 4095, _FULL, 65 * _RPM),
         ServoModel("XL430-W250", "dynamixel", 2.0, 1060, 4096, 0, 4095, _FULL, 57 * _RPM),
         ServoModel("XM430-W350", "dynamixel", 2.0, 1020, 4096, 0, 4095, _FULL, 46 * _RPM),
-        ServoModel("AX-12A", "dynamixel", 1.0, 12, 1024, 0, 1023, _300_DEG, 59 * _RPM),
+        ServoModel("AX-12A", "dynamixel", 1.0, 12, _1024_OVER_300_DEG, 0, 1023, _300_DEG, 59 * _RPM),
         ServoModel("MX-28", "dynamixel", 1.0, 29, 4096, 0, 4095, _FULL, 55 * _RPM),
         # Feetech: model numbers as read from address 3 (STS3215 reports 777 = 0x0309).
         ServoModel("STS3215", "feetech", 0, 777, 4096, 0, 4095, _FULL, 45 * _RPM),
-        ServoModel("SCS0009", "feetech", 1, 1284, 1024, 0, 1023, _300_DEG, 100 * _RPM),
+        ServoModel("SCS0009", "feetech", 1, 1284, _1024_OVER_300_DEG, 0, 1023, _300_DEG, 100 * _RPM),
     ]
 }
