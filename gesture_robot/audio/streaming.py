@@ -12,9 +12,12 @@ stream can do: its stream computes `recipe.streaming_twin()` (Praat on 0.5 s seg
 context each side). Its MFCC columns still equal the offline ones exactly; its prosody columns
 differ slightly (see `gesture_robot.audio.recipes.IVA19_PROSODY`).
 
-Latency (audio time between a sample and the frame that contains it being emitted): one
-decimated frame (50 ms) plus the analysis look-ahead of the slowest component (MFCC of iva19:
-~50 ms; segmented prosody: segment + margin).
+Latency (audio time from a sample's arrival to the emission of the frame that holds it) is at
+most `latency_bound_seconds`: one frame (50 ms), plus an analysis window for MFCC / spectrogram
+recipes (20 ms, 5 ms; iva19's 67 ms window needs no extra wait) or a segment plus its margin for
+prosody (0.5 s for the paper's recipes, 1.5 s for the iva19 twin), plus the resampler's filter
+(< 1 ms). Praat runs once per segment while holding the GIL, so prosody recipes cost little per
+block on average but one block in every segment takes a Praat call (see `gesture-robot bench`).
 """
 
 from __future__ import annotations
