@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 import soundfile
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from gesture_robot.audio import RECIPES, context_windows, extract_features
 from gesture_robot.errors import CheckpointError
@@ -383,3 +385,26 @@ def test_checkpoint_with_a_bad_recipe_or_missing_weight_is_refused(tmp_path: Pat
         GestureModel.load(tmp_path / "weights.pt")
     with pytest.raises(CheckpointError, match="does not describe a valid model"):
         load_streamer(tmp_path / "weights.pt")
+
+
+@settings(max_examples=25, deadline=None)
+@given(frames=st.integers(0, 30), blocks=st.lists(st.integers(0, 9), min_size=1, max_size=12))
+def test_streaming_equals_offline_for_any_split_of_the_frames(frames: int, blocks: list[int]):
+    model = _PROPERTY_MODEL
+    feats = features(frames, seed=frames)
+    streamer = model.streamer()
+    poses, start, i = [], 0, 0
+    while start < frames:
+        size = blocks[i % len(blocks)]
+        poses.append(streamer.push(feats[start:start + size]))
+        start, i = start + size, i + 1
+        if i > 200:                                   # only zero-sized blocks drawn: push the rest
+            poses.append(streamer.push(feats[start:]))
+            start = frames
+    poses.append(streamer.finish())
+    streamed = np.concatenate(poses)
+    assert streamed.shape == (frames, len(JOINTS), 3)
+    assert np.abs(streamed - model.predict_features(feats)).max(initial=0.0) < 1e-4
+
+
+_PROPERTY_MODEL = tiny_model(past=3, future=4, seed=11)
