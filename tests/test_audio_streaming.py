@@ -132,6 +132,15 @@ def test_stream_reset_starts_a_new_independent_signal(speech):
     np.testing.assert_array_equal(again, extract_features(speech, INPUT_RATE, recipe))
 
 
+def test_after_flush_the_next_push_starts_a_new_signal(speech):
+    recipe = RECIPES["mfcc"]
+    extractor = StreamingExtractor(recipe, INPUT_RATE)
+    first = stream(extractor, speech[: INPUT_RATE], 300)
+    second = stream(extractor, speech[INPUT_RATE:], 300)
+    np.testing.assert_array_equal(first, extract_features(speech[: INPUT_RATE], INPUT_RATE, recipe))
+    np.testing.assert_array_equal(second, extract_features(speech[INPUT_RATE:], INPUT_RATE, recipe))
+
+
 def test_streaming_resampler_equals_scipy_resample_poly():
     scipy_signal = pytest.importorskip("scipy.signal")
     rng = np.random.default_rng(0)

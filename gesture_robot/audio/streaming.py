@@ -91,9 +91,14 @@ class StreamingExtractor:
         return self._frames(self._pipeline.push(self._resampler.push(samples)))
 
     def flush(self) -> np.ndarray:
-        """End of the signal: the last frames (as offline extraction computes them)."""
+        """End of the signal: the last frames (as offline extraction computes them).
+
+        The extractor then starts over: the next `push` begins a new signal at frame 0.
+        """
         rows = self._pipeline.push(self._resampler.flush())
-        return self._frames(np.concatenate([rows, self._pipeline.flush()]))
+        frames = self._frames(np.concatenate([rows, self._pipeline.flush()]))
+        self.reset()
+        return frames
 
     def _frames(self, rows: np.ndarray) -> np.ndarray:
         self.frames_emitted += rows.shape[0]
