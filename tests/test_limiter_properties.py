@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -70,6 +71,7 @@ def test_any_targets_keep_position_velocity_acceleration_and_jerk_within_limits(
     assert_within(limits, positions, dt)
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(limits=limits_strategy(), data=st.data())
 def test_a_reachable_constant_target_is_reached_and_held(limits: JointLimits, data: st.DataObject) -> None:
