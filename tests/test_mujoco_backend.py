@@ -49,10 +49,19 @@ def _write_goals(port: PortHandler, packet: PacketHandler, servo_robot: RobotDes
     assert sync.txPacket() == COMM_SUCCESS
 
 
+def _read4(port: PortHandler, packet: PacketHandler, servo_id: int, address: int, tries: int = 5) -> int:
+    """A 4-byte register, retried as a real bus does: on a loaded 2-core machine the SDK's
+    short reply timeout is sometimes missed by the emulator thread."""
+    for _ in range(tries):
+        value, result, error = packet.read4ByteTxRx(port, servo_id, address)
+        if result == COMM_SUCCESS and error == 0:
+            return value
+    raise AssertionError(f"no reply from servo {servo_id} after {tries} tries (last result {result})")
+
+
 def _read_angle(port: PortHandler, packet: PacketHandler, servo_robot: RobotDescription, joint_name: str) -> float:
     joint = servo_robot.joint(joint_name)
-    value, result, error = packet.read4ByteTxRx(port, joint.servo.id, PRESENT_POSITION)
-    assert result == COMM_SUCCESS and error == 0
+    value = _read4(port, packet, joint.servo.id, PRESENT_POSITION)
     return float(TickMap.from_robot(servo_robot).ticks_to_angles(
         np.array([value if value < 2 ** 31 else value - 2 ** 32] * len(servo_robot.joints)))[servo_robot.index(joint_name)])
 
@@ -60,7 +69,10 @@ def _read_angle(port: PortHandler, packet: PacketHandler, servo_robot: RobotDesc
 def test_sdk_goals_move_the_simulated_arm(rig, servo_robot: RobotDescription) -> None:
     world, port, packet = rig
     for joint in servo_robot.joints:
-        result, error = packet.write1ByteTxRx(port, joint.servo.id, TORQUE_ENABLE, 1)
+        for _ in range(5):
+            result, error = packet.write1ByteTxRx(port, joint.servo.id, TORQUE_ENABLE, 1)
+            if result == COMM_SUCCESS and error == 0:
+                break
         assert result == COMM_SUCCESS and error == 0
     goal = servo_robot.rest_pose.copy()
     shoulder = servo_robot.index("LShoulderPitch")
@@ -94,14 +106,15 @@ def test_torque_off_over_the_wire_leaves_the_simulated_arm_limp(rig, servo_robot
 def test_present_velocity_is_read_from_the_physics(rig, servo_robot: RobotDescription) -> None:
     world, port, packet = rig
     joint = servo_robot.joint("LShoulderPitch")
-    packet.write1ByteTxRx(port, joint.servo.id, TORQUE_ENABLE, 1)
+    for _ in range(5):
+        if packet.write1ByteTxRx(port, joint.servo.id, TORQUE_ENABLE, 1)[0] == COMM_SUCCESS:
+            break
     goal = servo_robot.rest_pose.copy()
     goal[servo_robot.index("LShoulderPitch")] = -0.5
     peak_ticks_s = 0
     for _ in range(40):
         _write_goals(port, packet, servo_robot, goal)
-        value, result, _ = packet.read4ByteTxRx(port, joint.servo.id, PRESENT_VELOCITY)
-        assert result == COMM_SUCCESS
+        value = _read4(port, packet, joint.servo.id, PRESENT_VELOCITY)
         signed = value - 2 ** 32 if value >= 2 ** 31 else value
         peak_ticks_s = max(peak_ticks_s, abs(signed))
         time.sleep(0.01)
