@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import shutil
 import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,15 +19,13 @@ TOLERANCE = 1e-4     # of each feature's range (issue 2)
 
 
 @pytest.fixture(scope="module")
-def speech() -> np.ndarray:
+def speech(tmp_path_factory: pytest.TempPathFactory) -> np.ndarray:
     """About 3 s of real synthetic speech from espeak-ng (a harmonic stand-in where it is absent)."""
     if shutil.which("espeak-ng"):
-        import tempfile
-        with tempfile.TemporaryDirectory() as folder:
-            wav = Path(folder) / "speech.wav"
-            subprocess.run(["espeak-ng", "-s", "170", "-w", str(wav),
-                            "Hello there. The robot moves its arms while it speaks."], check=True)
-            samples, rate = load_audio(wav)
+        wav = tmp_path_factory.mktemp("speech") / "speech.wav"
+        subprocess.run(["espeak-ng", "-s", "170", "-w", str(wav),
+                        "Hello there. The robot moves its arms while it speaks."], check=True)
+        samples, rate = load_audio(wav)
         assert rate == INPUT_RATE
         return samples
     t = np.arange(3 * INPUT_RATE) / INPUT_RATE
