@@ -32,12 +32,33 @@ log = logging.getLogger(__name__)
 
 #: SCHED_FIFO priority of the control thread where allowed (below the kernel's IRQ threads at 50).
 REALTIME_PRIORITY = 20
+#: The daemon's other threads (main, pose reader, API, monitor) run at this lower real-time
+#: priority: they hold the GIL only for microseconds, but a time-shared thread preempted while
+#: holding it would stall the control loop until the kernel ran it again (priority inversion).
+HELPER_PRIORITY = 10
 #: A shutdown blend ends when every joint is this close to rest (rad) ...
 REST_TOLERANCE_RAD = 0.01
 #: ... and slower than this (rad/s) ...
 REST_SPEED_RAD_S = 0.01
 #: ... or after this long, whichever is first (the limiter keeps every limit either way).
 SHUTDOWN_BLEND_MAX_S = 4.0
+
+
+def current_thread_policy() -> tuple[int, int] | None:
+    """(policy, priority) of the calling thread, to restore later; None where unsupported."""
+    try:
+        return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    except (AttributeError, OSError):
+        return None
+
+
+def restore_thread_policy(saved: tuple[int, int] | None) -> None:
+    if saved is None:
+        return
+    try:
+        os.sched_setscheduler(0, saved[0], os.sched_param(saved[1]))
+    except (AttributeError, PermissionError, OSError) as exc:
+        log.debug("could not restore the scheduling policy: %s", exc)
 
 
 def raise_thread_priority(priority: int = REALTIME_PRIORITY) -> bool:
@@ -47,9 +68,10 @@ def raise_thread_priority(priority: int = REALTIME_PRIORITY) -> bool:
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (AttributeError, PermissionError, OSError) as exc:
-        log.info("control loop on the default scheduler (no real-time priority: %s)", exc)
+        log.info("thread '%s' on the default scheduler (no real-time priority: %s)",
+                 threading.current_thread().name, exc)
         return False
-    log.info("control loop thread at SCHED_FIFO priority %d", priority)
+    log.info("thread '%s' at SCHED_FIFO priority %d", threading.current_thread().name, priority)
     return True
 
 
@@ -83,6 +105,7 @@ class ControlLoop:
         #: Optional `feeder(now_s) -> bool` run first each cycle (speak mode); True: it owns the targets.
         self.feeder: Callable[[float], bool] | None = None
         self.force_rest = False                 # set at shutdown
+        self.realtime = False                   # True when the loop got SCHED_FIFO
         self.t0_s: float | None = None
         self.newest_audio_s = float("nan")      # of the newest pose handed to the controller
         self.speaking = False
@@ -166,7 +189,7 @@ class ControlLoop:
 
     def run(self, stop: threading.Event, scheduler: DeadlineScheduler) -> None:
         """Loop until `stop` is set, then blend to rest (bounded time) and return."""
-        raise_thread_priority()
+        self.realtime = raise_thread_priority()
         self.watchdog.arm("bus")
         while True:
             tick = scheduler.wait_next()

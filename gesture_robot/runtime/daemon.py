@@ -26,7 +26,8 @@ import numpy as np
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.errors import ConfigError
 from gesture_robot.runtime.clocks import Clock, MonotonicClock, VirtualClock
-from gesture_robot.runtime.control_loop import ControlLoop
+from gesture_robot.runtime.control_loop import (HELPER_PRIORITY, ControlLoop, current_thread_policy,
+                                                raise_thread_priority, restore_thread_policy)
 from gesture_robot.runtime.latency import RuntimeStats
 from gesture_robot.runtime.model_process import ModelProcess, ModelSpec, SourceSpec
 from gesture_robot.runtime.pipeline import GesturePipeline, PoseFrame
@@ -323,8 +324,13 @@ class Daemon:
         self.shutdown.install()
         try:
             self.model_process = self._start_model_process(clock)
+            # After the model process is spawned (it must stay time-shared: it computes flat out),
+            # this thread and every thread it starts from here on inherit a real-time policy.
+            self._saved_policy = current_thread_policy()
+            raise_thread_priority(HELPER_PRIORITY)
             p = self.model_process
             self._build_control(clock, p.fps, p.lookahead_s, p.joint_names)
+            p.go()
             if self.options.speak_path is not None:
                 self.start_speaking(self.options.speak_path)
             from gesture_robot.runtime.monitor import HealthMonitor
@@ -373,6 +379,7 @@ class Daemon:
         if self.recorder is not None and self.options.record_path is not None:
             self.recorder.save(self.options.record_path)
         self.shutdown.restore()
+        restore_thread_policy(getattr(self, "_saved_policy", None))
 
     # -- --fast: one thread, virtual time --
     def run_fast(self) -> int:

@@ -12,7 +12,8 @@ Messages child -> parent (tuples, pickled by `multiprocessing`):
 - ("beat", lost: bool) at least every `BEAT_EVERY_S` (the watchdog's "model" heartbeat);
 - ("speech", request_id, positions (T, J, 3), speaking (T,), samples (n,), sample_rate) for speak mode;
 - ("finished",) at the end of a file; ("error", kind, message) on failure.
-Parent -> child: ("speak", request_id, path), ("stop",).
+Parent -> child: ("go",) once the control loop is ready (the source starts then),
+("speak", request_id, path), ("stop",).
 Times are `time.monotonic()` seconds: CLOCK_MONOTONIC, the same in both processes.
 """
 
@@ -140,14 +141,30 @@ def child_main(conn, model_spec: ModelSpec, source_spec: SourceSpec) -> None:
         model = _load_model(model_spec.model_path)
         source = _open_source(source_spec, model)
         pipeline = None
+        from gesture_robot.audio.sources import FileSource
+
+        starts_at_go = isinstance(source, FileSource)
+        if source is not None and not starts_at_go:
+            source.start()        # a microphone opens now, so "no device" errors reach the parent at once
         if source is not None:
-            source.start()
             pipeline = GesturePipeline(model, source.sample_rate, model_spec.vad_aggressiveness,
                                        model_spec.silence_to_rest_seconds)
         name = "none" if source is None else getattr(getattr(source, "device", None), "name", source_spec.input_path)
         conn.send(("ready", {"sample_rate": 0 if source is None else source.sample_rate, "source": name,
                              "fps": float(model.fps), "future_frames": int(model.future_frames),
                              "joint_names": tuple(model.joint_names)}))
+        # Audio starts flowing only once the parent's control loop is ready for it, so a file
+        # played in real time is not half over before the robot listens.
+        while True:
+            message = conn.recv()
+            if message[0] == "stop":
+                return
+            if message[0] == "go":
+                break
+        if source is not None and starts_at_go:
+            source.start()
+        elif source is not None:
+            source.read(timeout_s=0.0)     # drop what the microphone heard while the robot was not ready
         _serve(conn, model, source, pipeline, model_spec)
     except GestureRobotError as exc:
         conn.send(("error", type(exc).__name__, str(exc)))
@@ -257,6 +274,11 @@ class ModelProcess:
         if message[0] == "speech_error":
             raise AudioError(message[2])
         return message[2:]
+
+    def go(self) -> None:
+        """Start the speech source (the child waits for this after "ready")."""
+        with self._send_lock:
+            self._conn.send(("go",))
 
     @property
     def pid(self) -> int | None:

@@ -1,0 +1,67 @@
+"""One real run of more than 30 s: the daemon live at 100 Hz on MuJoCo while the model runs.
+
+Margins: with real-time priority (SCHED_FIFO, which the daemon takes where it is allowed) the
+loop must meet the bench goals with room to spare on this shared 2-core machine: jitter p99 <= 2
+ms, misses < 0.5 %. Without it (a normal user without an rtprio limit) the scheduler makes no
+promise, and the test asks only what a loaded time-sharing kernel still gives: p99 <= 10 ms,
+misses < 3 %. Either way no command may break a limit and the run must end at rest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from test_daemon import assert_limits_held, model_path  # noqa: F401  (session fixture)
+
+from gesture_robot.bench.runtime import speech_with_pauses
+from gesture_robot.runtime.daemon import Daemon, DaemonOptions
+
+RUN_SECONDS = 31.0
+
+
+@pytest.fixture(scope="module")
+def live_run(model_path, tmp_path_factory):  # noqa: F811
+    folder = tmp_path_factory.mktemp("timing")
+    wav = speech_with_pauses(RUN_SECONDS + 5.0, folder / "speech.wav")
+    record = folder / "run.npz"
+    daemon = Daemon(DaemonOptions(sim=True, input_path=wav, model_path=str(model_path), duration_s=RUN_SECONDS,
+                                  record_path=record, viewer=False, api_port=0))
+    status = daemon.run()
+    with np.load(record) as data:
+        return daemon, status, {k: data[k] for k in data.files}
+
+
+@pytest.mark.slow
+def test_a_30_second_live_run_keeps_its_deadlines(live_run):
+    daemon, status, record = live_run
+    assert status == 0
+    snap = daemon.stats.snapshot()
+    total = snap.cycles + snap.missed_deadlines
+    assert total * 0.01 >= 30.0
+    p99_limit_ms, miss_limit = (2.0, 0.005) if daemon.control.realtime else (10.0, 0.03)
+    assert snap.jitter_p99_ms <= p99_limit_ms, snap.line()
+    assert snap.miss_fraction < miss_limit, snap.line()
+
+
+@pytest.mark.slow
+def test_the_recorded_start_times_agree_with_the_loop_statistics(live_run):
+    daemon, _, record = live_run
+    period = float(record["control_period_s"])
+    t = record["t"]
+    # Cycle k starts at k * period (t counts from cycle 0's start) plus its lateness, which is
+    # far below half a period in a run that passes the test above.
+    index = np.round(t / period).astype(int)
+    lateness_ms = (t - index * period) * 1e3
+    snap = daemon.stats.snapshot()
+    assert lateness_ms.max() <= snap.jitter_max_ms + 0.05
+    assert np.percentile(lateness_ms, 99) == pytest.approx(snap.jitter_p99_ms, abs=0.05)
+    assert int(np.sum(np.diff(index) - 1)) == snap.missed_deadlines
+
+
+@pytest.mark.slow
+def test_the_live_run_holds_every_limit_and_ends_at_rest(live_run):
+    daemon, _, record = live_run
+    assert_limits_held(record)
+    assert np.abs(record["commanded"][-1] - daemon.robot.rest_pose).max() < 0.01
+    assert record["speaking"].any() and not record["speaking"].all()
