@@ -33,8 +33,11 @@ def cycle_wire_bytes(robot: RobotDescription, fast_sync_read: bool) -> tuple[int
     Dynamixel 2.0: sync write 14 + n*(1+4); sync read request 14 + n; replies n*(11+4), or one
     Fast Sync Read reply 8 + n*(4+4). Feetech: sync write 8 + n*(1+2); request 8 + n;
     replies n*(6+2) (packet layouts: ROBOTIS e-Manual Protocol 2.0, Feetech SCS protocol).
+    Dynamixel 1.0 (AX/MX) has no sync read: sync write 8 + n*(1+2), then n reads of 8 + 8 bytes.
     """
     n = len(robot.joints)
+    if robot.bus.protocol == "dynamixel" and robot.bus.protocol_version == 1.0:
+        return 8 + n * 3 + n * (8 + 8), n          # no sync read on 1.0: a read per servo
     if robot.bus.protocol == "dynamixel":
         request = 14 + n * 5 + 14 + n
         if fast_sync_read:

@@ -224,3 +224,49 @@ def from_sign_magnitude(raw: int, sign_bit: int) -> int:
     """Feetech sign-magnitude register value -> signed int."""
     magnitude = raw & ((1 << sign_bit) - 1)
     return -magnitude if raw & (1 << sign_bit) else magnitude
+
+
+#: Dynamixel protocol 1.0 servos (AX-12A, MX-28 on 1.0): the registers AX and MX share
+#: (ROBOTIS e-Manual, AX-12A / MX-28 (Protocol 1.0) control tables). Little-endian, unsigned
+#: positions; EEPROM 0..23, locked when Lock(47) is 1; no Hardware Error register: the faults
+#: are the bits of every status packet's error byte.
+DYNAMIXEL_P1_TABLE: dict[str, Register] = {
+    "model_number": _ro(0, 2, eeprom=True),
+    "firmware_version": _ro(2, 1, eeprom=True),
+    "id": _ee(3, 1),
+    "baud_rate": _ee(4, 1),
+    "return_delay_time": _ee(5, 1),
+    "min_position_limit": _ee(6, 2),          # CW Angle Limit
+    "max_position_limit": _ee(8, 2),          # CCW Angle Limit
+    "temperature_limit": _ee(11, 1),
+    "min_voltage_limit": _ee(12, 1),
+    "max_voltage_limit": _ee(13, 1),
+    "max_torque": _ee(14, 2),
+    "status_return_level": _ee(16, 1),
+    "alarm_led": _ee(17, 1),
+    "shutdown": _ee(18, 1),
+    "torque_enable": Register(24, 1),
+    "led": Register(25, 1),
+    "goal_position": Register(30, 2),
+    "moving_speed": Register(32, 2),
+    "torque_limit": Register(34, 2),
+    "present_position": _ro(36, 2),
+    "present_speed": _ro(38, 2),
+    "present_load": _ro(40, 2),
+    "present_voltage": _ro(42, 1),
+    "present_temperature": _ro(43, 1),
+    "moving": _ro(46, 1),
+    "lock": Register(47, 1),
+}
+DYNAMIXEL_P1_TABLE_SIZE = 50
+DYNAMIXEL_P1_EEPROM_END = 24
+#: Status packet error bits, protocol 1.0 (e-Manual "Protocol 1.0", Status Packet).
+DYNAMIXEL_P1_STATUS_ERRORS: dict[int, str] = {
+    0: "input voltage out of range", 1: "angle limit error", 2: "overheating", 3: "range error",
+    4: "checksum error", 5: "overload", 6: "instruction error",
+}
+#: Bits that mean the servo itself is in trouble (the rest are about the packet).
+DYNAMIXEL_P1_HARDWARE_BITS = 0b0010_0101
+DYNAMIXEL_P1_SPEED_UNIT_RPM = 0.111            # Moving Speed(32), AX-12A; 0 = no limit
+DYNAMIXEL_P1_LOAD_SIGN_BIT = 10
+DYNAMIXEL_P1_LOAD_FULL_SCALE = 1023

@@ -33,11 +33,18 @@ class DynamixelBus(SdkServoBus):
 
     protocol = "dynamixel"
 
+    def __new__(cls, robot: RobotDescription, port: str, **options: object) -> "SdkServoBus":
+        """A protocol 1.0 robot file (AX/MX) gets `DynamixelProtocol1Bus`; callers need not know."""
+        if cls is DynamixelBus and robot.bus.protocol_version == 1.0:
+            from gesture_robot.robot.dynamixel_p1 import DynamixelProtocol1Bus
+
+            return DynamixelProtocol1Bus(robot, port, **options)
+        return super().__new__(cls)
+
     def __init__(self, robot: RobotDescription, port: str, *, fast_sync_read: bool = True, **options: object):
         if robot.bus.protocol == "dynamixel" and robot.bus.protocol_version != 2.0:
-            raise BusError(f"{robot.path}: bus.protocol_version {robot.bus.protocol_version}: DynamixelBus speaks "
-                           "protocol 2.0 only (AX/MX servos on protocol 1.0 are not supported yet); "
-                           "switch the servos to protocol 2.0 in Dynamixel Wizard and set protocol_version = 2.0")
+            raise BusError(f"{robot.path}: bus.protocol_version {robot.bus.protocol_version}: Dynamixel speaks "
+                           "protocol 1.0 or 2.0; set protocol_version to one of them")
         super().__init__(robot, port, **options)  # type: ignore[arg-type]
         unknown = [j.servo.model for j in robot.joints if j.servo.model not in ct.DYNAMIXEL_MODEL_INFO]
         if unknown:

@@ -35,7 +35,8 @@ from gesture_robot.sim import dxl_wire, feetech_wire
 from gesture_robot.sim.dxl_wire import Packet
 from gesture_robot.sim.faults import FaultPlan
 from gesture_robot.sim.servo_backend import KinematicServoBackend, ServoMotionBackend
-from gesture_robot.sim.servo_table import AccessError, DynamixelServo, FeetechServo, VirtualServo
+from gesture_robot.sim.servo_table import (AccessError, DynamixelP1Servo, DynamixelServo, FeetechServo,
+                                           VirtualServo)
 
 log = logging.getLogger(__name__)
 
@@ -78,12 +79,15 @@ class ServoEmulator:
         initial = dict(zip(tick_map.servo_ids, (int(t) for t in tick_map.angles_to_ticks(robot.rest_pose))))
         self.backend = backend or KinematicServoBackend.at_ticks(initial, {
             j.servo.id: j.servo_model.no_load_speed_rad_s * j.ticks_per_rev / (2 * math.pi) for j in robot.joints})
-        servo_class = DynamixelServo if self.protocol == "dynamixel" else FeetechServo
+        # Feetech kept the Dynamixel 1.0 packet layout, so both go through the same wire code.
+        self.one_zero_layout = self.protocol == "feetech" or robot.bus.protocol_version == 1.0
+        servo_class = FeetechServo if self.protocol == "feetech" else (
+            DynamixelP1Servo if self.one_zero_layout else DynamixelServo)
         self.servos: dict[int, VirtualServo] = {
             j.servo.id: servo_class(j.servo.id, j.servo_model, self.backend, robot.bus.return_delay_us)
             for j in sorted(robot.joints, key=lambda j: j.servo.id)
         }
-        self._parser = dxl_wire.PacketParser() if self.protocol == "dynamixel" else feetech_wire.PacketParser()
+        self._parser = feetech_wire.PacketParser() if self.one_zero_layout else dxl_wire.PacketParser()
         self._master: int | None = None
         self._slave: int | None = None
         self._slave_name = ""
@@ -233,7 +237,7 @@ class ServoEmulator:
         self.stats.packets += 1
         self._advance(received_at)
         self._apply_overload_faults()
-        replies = self._answer_dynamixel(packet) if self.protocol == "dynamixel" else self._answer_feetech(packet)
+        replies = self._answer_one_zero(packet) if self.one_zero_layout else self._answer_dynamixel(packet)
         start = received_at
         if self.wire_timing:
             start = max(received_at, self._wire_free_at) + self.wire_seconds(packet.wire_bytes)
@@ -390,15 +394,16 @@ class ServoEmulator:
         self._overloaded.discard(servo_id)
         self.servos[servo_id].reset_ram()
 
-    # --- Feetech ------------------------------------------------------------------------------
-    def _answer_feetech(self, packet: Packet) -> list[tuple[int, bytes | None]]:
+    # --- Feetech and Dynamixel 1.0 (one packet layout) ---------------------------------------
+    def _answer_one_zero(self, packet: Packet) -> list[tuple[int, bytes | None]]:
         sid, inst, params = packet.servo_id, packet.instruction, packet.params
         if sid == feetech_wire.BROADCAST_ID:
-            return self._feetech_broadcast(inst, params)
+            return self._one_zero_broadcast(inst, params)
         if not self._replying(sid):
             return []
         servo = self.servos[sid]
-        replies_to_all = servo.get("status_return_level") >= 1
+        # Status Return Level: Feetech 1 = reply to all; Dynamixel 1.0 2 = reply to all.
+        replies_to_all = servo.get("status_return_level") >= (1 if self.protocol == "feetech" else 2)
         if inst == PING:
             return [(sid, feetech_wire.build_status(sid, servo.status_error()))]
         if inst == READ and len(params) == 2:
@@ -412,7 +417,7 @@ class ServoEmulator:
             return [(sid, feetech_wire.build_status(sid, code | servo.status_error()))] if replies_to_all else []
         return []
 
-    def _feetech_broadcast(self, inst: int, params: bytes) -> list[tuple[int, bytes | None]]:
+    def _one_zero_broadcast(self, inst: int, params: bytes) -> list[tuple[int, bytes | None]]:
         if inst == SYNC_WRITE and len(params) >= 2:
             address, length = params[0], params[1]
             for offset in range(2, len(params) - length, length + 1):
@@ -428,7 +433,7 @@ class ServoEmulator:
             replies = []
             for sid in params[2:]:
                 if self._replying(sid):
-                    replies.append((sid, self._answer_feetech(Packet(sid, READ, params[:2], 8))[0][1]))
+                    replies.append((sid, self._answer_one_zero(Packet(sid, READ, params[:2], 8))[0][1]))
             return replies
         return []
 

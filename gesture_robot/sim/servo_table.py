@@ -311,5 +311,86 @@ class FeetechServo(VirtualServo):
             self.put("status", self.hardware_error)
 
 
+class DynamixelP1Servo(VirtualServo):
+    """An AX/MX servo on protocol 1.0: faults ride in every status packet's error byte."""
+
+    overload_bit = 1 << 5
+
+    def __init__(self, servo_id: int, model: ServoModel, backend: ServoMotionBackend, return_delay_us: int):
+        super().__init__(servo_id, model, backend, True, ct.DYNAMIXEL_P1_TABLE, ct.DYNAMIXEL_P1_TABLE_SIZE,
+                         ct.DYNAMIXEL_P1_EEPROM_END)
+        self.put("model_number", model.model_number)
+        self.put("firmware_version", 24)
+        self.put("id", servo_id)
+        self.put("baud_rate", 1)                       # 1 Mbps
+        self.put("return_delay_time", return_delay_us // ct.DYNAMIXEL_RETURN_DELAY_UNIT_US)
+        self.put("min_position_limit", model.min_ticks)
+        self.put("max_position_limit", model.max_ticks)
+        self.put("temperature_limit", 70)
+        self.put("min_voltage_limit", 60)
+        self.put("max_voltage_limit", 140)
+        self.put("max_torque", 1023)
+        self.put("status_return_level", 2)
+        self.put("shutdown", 0b0010_0100)              # overload, overheating
+        self.reset_ram()
+
+    def reset_ram(self) -> None:
+        for name in ("torque_enable", "led", "moving_speed", "lock"):
+            self.put(name, 0)
+        self.put("torque_limit", 1023)
+        self.hardware_error = 0
+        self.backend.set_torque(self.servo_id, False)
+        self.backend.set_profile(self.servo_id, None, None)
+        self.refresh_present()
+        self.put("goal_position", self.get("present_position"))
+
+    def eeprom_locked(self) -> bool:
+        return self.get("lock") != 0
+
+    def error_access(self) -> int:
+        return 1 << 3                                  # range error
+
+    def status_error(self) -> int:
+        return self.hardware_error
+
+    def on_write(self, name: str) -> None:
+        if name == "torque_enable":
+            enabled = self.get("torque_enable") != 0
+            if not enabled:
+                self.hardware_error = 0                # torque off clears the overload shutdown
+            elif self.hardware_error:
+                self.put("torque_enable", 0)
+                raise AccessError(self.hardware_error)
+            if enabled:
+                self.put("goal_position", self.backend.present_ticks(self.servo_id))
+            self.backend.set_torque(self.servo_id, enabled)
+            if enabled:
+                self.backend.set_goal_ticks(self.servo_id, self.get("goal_position"))
+        elif name == "goal_position":
+            goal = self.get("goal_position")
+            self.goals.record(goal)
+            if not self.get("min_position_limit") <= goal <= self.get("max_position_limit"):
+                raise AccessError(1 << 1)              # angle limit error: not applied
+            if self.get("torque_enable"):
+                self.backend.set_goal_ticks(self.servo_id, goal)
+        elif name == "moving_speed":
+            rpm = self.get("moving_speed") * ct.DYNAMIXEL_P1_SPEED_UNIT_RPM
+            self.backend.set_profile(self.servo_id, _rev_per_min_to_ticks_s(rpm, self.model.ticks_per_rev) or None,
+                                     None)
+
+    def refresh_present(self) -> None:
+        ticks = self.backend.present_ticks(self.servo_id)
+        velocity = self.backend.present_velocity_ticks(self.servo_id)
+        self.put("present_position", ticks)
+        rpm = velocity / self.model.ticks_per_rev * 60.0
+        self.put("present_speed", ct.to_sign_magnitude(int(round(rpm / ct.DYNAMIXEL_P1_SPEED_UNIT_RPM)),
+                                                       ct.DYNAMIXEL_P1_LOAD_SIGN_BIT))
+        overloaded = bool(self.hardware_error & self.overload_bit)
+        self.put("present_load", ct.DYNAMIXEL_P1_LOAD_FULL_SCALE if overloaded else 0)
+        self.put("present_voltage", 120)               # 0.1 V: a 12 V supply
+        self.put("present_temperature", 45 if overloaded else 31)
+        self.put("moving", int(velocity != 0))
+
+
 def _signed(value: int, bits: int) -> int:
     return value - (1 << bits) if value & (1 << (bits - 1)) else value

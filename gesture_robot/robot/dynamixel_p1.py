@@ -1,0 +1,153 @@
+"""`DynamixelProtocol1Bus`: AX-12A / MX-28 servos on Dynamixel protocol 1.0 through dynamixel-sdk.
+
+Protocol 1.0 has Sync Write (goals go out in one packet, as on 2.0) but no Sync Read, so
+present positions are read servo by servo: 14 round trips instead of one, i.e. about 14x the
+adapter latency per cycle on USB (use a 1 ms latency timer; see `latency`). There is no
+Hardware Error register and no Reboot: the fault bits (overload, overheating, voltage) come in
+every status packet, and turning torque off and on again clears an overload shutdown.
+`DynamixelBus(robot, port)` hands out this class by itself when the robot file says
+`protocol_version = 1.0`.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import dynamixel_sdk as sdk
+
+from gesture_robot.description import RobotDescription
+from gesture_robot.robot import control_tables as ct
+from gesture_robot.robot.bus import ServoHealth
+from gesture_robot.robot.serial_port import DynamixelPort
+from gesture_robot.robot.transaction import Reply, SdkServoBus
+
+log = logging.getLogger(__name__)
+
+_TABLE = ct.DYNAMIXEL_P1_TABLE
+_STATUS_MIN_BYTES = 6             # FF FF id len err checksum
+
+
+class DynamixelProtocol1Bus(SdkServoBus):
+    """Protocol 1.0 bus (AX-12A, MX-28). See `SdkServoBus` for the options."""
+
+    protocol = "dynamixel"
+
+    def __init__(self, robot: RobotDescription, port: str, **options: object):
+        options.pop("fast_sync_read", None)
+        super().__init__(robot, port, **options)  # type: ignore[arg-type]
+        self._handler = sdk.Protocol1PacketHandler()
+        self._goal_writer: sdk.GroupSyncWrite | None = None
+        self.use_fast_sync_read = False
+
+    # ---------------------------------------------------------------------------- wire --
+    def _make_port(self) -> DynamixelPort:
+        port = DynamixelPort(self.port_name)
+        goal = _TABLE["goal_position"]
+        self._goal_writer = sdk.GroupSyncWrite(port, self._handler, goal.address, goal.size)
+        return port
+
+    def _wire_ping(self, servo_id: int) -> int | None:
+        """Ping (a bare status packet on 1.0), then read Model Number(0)."""
+        packet = [0] * 6
+        packet[2], packet[3], packet[4] = servo_id, 2, sdk.INST_PING
+        if self._handler.txPacket(self._port, packet) != sdk.COMM_SUCCESS:
+            return None
+        self._port.setPacketTimeout(_STATUS_MIN_BYTES)
+        if self._receive(servo_id, 0) is None:
+            return None
+        model = _TABLE["model_number"]
+        reply = self._wire_read(servo_id, model.address, model.size)
+        return int.from_bytes(reply.data, "little") if reply is not None else None
+
+    def _wire_read(self, servo_id: int, address: int, length: int) -> Reply | None:
+        if self._handler.readTx(self._port, servo_id, address, length) != sdk.COMM_SUCCESS:
+            return None
+        return self._receive(servo_id, length)
+
+    def _receive(self, servo_id: int, length: int) -> Reply | None:
+        """The status packet of `servo_id` with exactly `length` data bytes; None at the timeout."""
+        port, handler = self._port, self._handler
+        while True:
+            packet, result = handler.rxPacket(port)
+            if result != sdk.COMM_SUCCESS:
+                return None
+            if packet[2] == servo_id and packet[3] - 2 == length:
+                return Reply(bytes(packet[5: 5 + length]), packet[4])
+            if port.isPacketTimeout():
+                return None
+
+    def _wire_write(self, servo_id: int, address: int, size: int, value: int) -> int | None:
+        data = list((value & ((1 << (8 * size)) - 1)).to_bytes(size, "little"))
+        result, error = self._handler.writeTxRx(self._port, servo_id, address, size, data)
+        return error if result == sdk.COMM_SUCCESS else None
+
+    def _wire_sync_write_goals(self, goal_ticks: dict[int, int]) -> bool:
+        writer = self._goal_writer
+        writer.clearParam()
+        for servo_id, ticks in goal_ticks.items():
+            writer.addParam(servo_id, list(int(ticks).to_bytes(2, "little")))
+        return writer.txPacket() == sdk.COMM_SUCCESS
+
+    def _wire_sync_read(self, address: int, length: int, ids: list[int]) -> dict[int, Reply]:
+        """No Sync Read on 1.0: one read per servo; a silent one costs only its own timeout."""
+        replies: dict[int, Reply] = {}
+        for servo_id in ids:
+            reply = self._wire_read(servo_id, address, length)
+            if reply is not None:
+                replies[servo_id] = reply
+        return replies
+
+    def _wire_reboot(self, servo_id: int) -> bool:
+        """No Reboot on 1.0: torque off clears the overload shutdown (the base class turns it back on)."""
+        reg = _TABLE["torque_enable"]
+        return self._wire_write(servo_id, reg.address, reg.size, 0) is not None
+
+    # ---------------------------------------------------------------------- table facts --
+    def _decode_position(self, data: bytes) -> int:
+        return int.from_bytes(data, "little")
+
+    def _alert(self, error: int) -> bool:
+        return bool(error & ct.DYNAMIXEL_P1_HARDWARE_BITS)
+
+    def _hardware_error_of(self, servo_id: int, status_error: int) -> int | None:
+        return status_error & ct.DYNAMIXEL_P1_HARDWARE_BITS
+
+    def _error_words(self, bits: int) -> tuple[str, ...]:
+        return ct.bits_in_words(bits, ct.DYNAMIXEL_P1_STATUS_ERRORS)
+
+    def _torque_register(self) -> tuple[int, int]:
+        reg = _TABLE["torque_enable"]
+        return reg.address, reg.size
+
+    def _position_register(self) -> tuple[int, int]:
+        reg = _TABLE["present_position"]
+        return reg.address, reg.size
+
+    def _configure(self) -> None:
+        """Torque off, joint limits as CW/CCW angle limits, no speed limit (the safety layer shapes motion)."""
+        low, high = self.tick_map.joint_limits_ticks()
+        for index, servo_id in enumerate(self.servo_ids):
+            if servo_id in self._silent:
+                continue
+            for name, value in (("torque_enable", 0), ("min_position_limit", int(low[index])),
+                                ("max_position_limit", int(high[index])), ("moving_speed", 0)):
+                reg = _TABLE[name]
+                with self._lock:
+                    error = self._transaction(lambda: self._wire_write(servo_id, reg.address, reg.size, value))
+                if error is None or error & ~ct.DYNAMIXEL_P1_HARDWARE_BITS:
+                    log.warning("could not set %s of id %d to %d", name, servo_id, value)
+
+    def _read_health_of(self, servo_id: int) -> ServoHealth:
+        name = self._joint_of[servo_id]
+        load, temperature = _TABLE["present_load"], _TABLE["present_temperature"]
+        span = temperature.address + temperature.size - load.address
+        reply = self._wire_read(servo_id, load.address, span)
+        if reply is None:
+            return ServoHealth(name, responding=False)
+        data = reply.data
+        raw_load = ct.from_sign_magnitude(int.from_bytes(data[0:2], "little"), ct.DYNAMIXEL_P1_LOAD_SIGN_BIT)
+        bits = reply.error & ct.DYNAMIXEL_P1_HARDWARE_BITS
+        return ServoHealth(name, temperature_c=float(data[temperature.address - load.address]),
+                           voltage_v=data[_TABLE["present_voltage"].address - load.address] / 10.0,
+                           load_fraction=max(-1.0, min(1.0, raw_load / ct.DYNAMIXEL_P1_LOAD_FULL_SCALE)),
+                           hardware_error=bits, errors=self._error_words(bits))

@@ -1,0 +1,101 @@
+"""Protocol 1.0 (AX-12A): DynamixelBus hands out the 1.0 bus; real dynamixel-sdk against the emulator."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gesture_robot.description import RobotDescription, load_robot
+from gesture_robot.robot.dynamixel import DynamixelBus
+from gesture_robot.robot.dynamixel_p1 import DynamixelProtocol1Bus
+from gesture_robot.robot.ticks import TickMap
+from gesture_robot.sim.emulator import ServoEmulator
+
+MARGIN_MS = 25.0
+
+
+@pytest.fixture(scope="module")
+def robot(tmp_path_factory: pytest.TempPathFactory) -> RobotDescription:
+    """nao_dynamixel's 14 joints on AX-12A servos (1024 ticks over 300 deg, centred at 512)."""
+    text = (Path(load_robot("nao_dynamixel").path).read_text()
+            .replace('model = "XL330-M288"', 'model = "AX-12A"')
+            .replace("zero_offset_ticks = 2048", "zero_offset_ticks = 512")
+            .replace("protocol_version = 2.0", "protocol_version = 1.0"))
+    path = tmp_path_factory.mktemp("ax") / "nao_ax12.toml"
+    path.write_text(text)
+    return load_robot(path)
+
+
+@pytest.fixture
+def emulator(robot: RobotDescription) -> Iterator[ServoEmulator]:
+    with ServoEmulator(robot) as emu:
+        yield emu
+
+
+def _open(robot: RobotDescription, emulator: ServoEmulator, **options: object) -> DynamixelProtocol1Bus:
+    bus = DynamixelBus(robot, emulator.device_path, timeout_margin_ms=MARGIN_MS, **options)
+    assert isinstance(bus, DynamixelProtocol1Bus)
+    bus.open()
+    return bus
+
+
+def test_scan_finds_14_ax12a_servos_over_protocol_1(robot: RobotDescription, emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator)
+    try:
+        found = bus.scan()
+    finally:
+        bus.close()
+    assert [(i.servo_id, i.model_number, i.model_name) for i in found] == [(n, 12, "AX-12A") for n in range(1, 15)]
+
+
+def test_sync_write_and_per_servo_reads_reach_the_goals(robot: RobotDescription, emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator)
+    try:
+        bus.enable_torque(True)
+        goal = np.clip(robot.rest_pose + 0.2, robot.pos_min, robot.pos_max)
+        deadline = time.monotonic() + 0.6
+        while time.monotonic() < deadline:
+            bus.write_goals(goal)
+            time.sleep(0.02)
+        present = bus.read_positions()
+    finally:
+        bus.close()
+    # One AX tick is 5.1 mrad.
+    assert np.abs(present - goal).max() < 6e-3
+    low, high = TickMap.from_robot(robot).joint_limits_ticks()
+    servo = emulator.servo(3)
+    assert (servo.get("min_position_limit"), servo.get("max_position_limit")) == (low[2], high[2])
+
+
+def test_a_silent_ax_servo_costs_only_its_joint(robot: RobotDescription, emulator: ServoEmulator) -> None:
+    bus = _open(robot, emulator, read_retries=0)
+    try:
+        emulator.faults.silent_ids.add(12)
+        positions = bus.read_positions()
+    finally:
+        bus.close()
+    index = robot.index("RWristYaw")
+    assert np.isnan(positions[index])
+    assert np.isfinite(np.delete(positions, index)).all()
+
+
+def test_overload_bit_in_the_status_is_logged_and_cleared(robot: RobotDescription, emulator: ServoEmulator,
+                                                          caplog: pytest.LogCaptureFixture) -> None:
+    bus = _open(robot, emulator, reboot_on_error=True)
+    try:
+        bus.enable_torque(True)
+        assert bus.write_goals(robot.rest_pose)
+        emulator.faults.overload_ids.add(4)
+        with caplog.at_level(logging.WARNING):
+            bus.read_positions()
+        servo = emulator.servo(4)
+        state = (servo.hardware_error, servo.get("torque_enable"))
+    finally:
+        bus.close()
+    assert "overload" in caplog.text and "LShoulderRoll" in caplog.text
+    assert state == (0, 1)
