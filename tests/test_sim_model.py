@@ -146,3 +146,14 @@ def test_joint_names_cover_nao_joints_in_order(world: SimWorld) -> None:
     assert set(world.joint_names) <= set(NAO_JOINTS)
     assert world.model.opt.timestep == pytest.approx(0.002)
     assert mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_CAMERA, "three_quarter") >= 0
+
+
+@pytest.mark.parametrize("robot_name", sorted(p.stem for p in (default_model_path().parents[1] / "robots").glob("*.toml")))
+def test_every_shipped_robot_file_fits_the_simulated_robot(robot_name: str) -> None:
+    robot = load_robot(robot_name)
+    model = load_mjcf()
+    for joint in robot.joints:
+        low, high = model.joint(joint.name).range
+        assert low - 1e-6 <= joint.min_rad < joint.max_rad <= high + 1e-6, (robot_name, joint.name)
+    world = SimWorld(robot)  # maps every joint to a hinge and an actuator, narrows the control ranges
+    assert world.control_low == pytest.approx(robot.pos_min) and world.control_high == pytest.approx(robot.pos_max)
