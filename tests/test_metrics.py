@@ -12,6 +12,7 @@ from gesture_robot.model.metrics import (
     average_jerk,
     average_position_error,
     file_metrics,
+    speech_pause_motion,
     summarise,
 )
 
@@ -88,3 +89,21 @@ def test_bad_positions_are_refused_with_a_clear_error(bad: np.ndarray, message: 
 def test_ape_refuses_sequences_of_different_length() -> None:
     with pytest.raises(GestureRobotError, match="equal shapes"):
         average_position_error(np.zeros((5, 2, 3)), np.zeros((6, 2, 3)))
+
+
+def test_speech_pause_motion_separates_moving_speech_from_still_pauses() -> None:
+    fps = 20.0
+    times = np.arange(100) / fps                                  # 5 s
+    speaking = (times >= 1.0) & (times < 3.0)
+    x = np.cumsum(np.where(speaking, 0.5, 0.0))                  # 0.5 units / frame = 10 units / s
+    result = speech_pause_motion(_trajectory(x), [[1.0, 3.0]], fps)
+    assert result.speech_speed == pytest.approx(10.0, rel=0.05)
+    assert result.pause_speed == pytest.approx(0.0, abs=1e-9)
+    assert result.ratio > 1e6
+    # pause frames exclude the lead (0.25 s) and settle (0.35 s) margins around the speech
+    assert result.pause_frames == pytest.approx(99 - 0.6 * fps - 40, abs=2)
+
+
+def test_speech_pause_motion_needs_pauses() -> None:
+    with pytest.raises(GestureRobotError, match="both speech and pause"):
+        speech_pause_motion(np.zeros((20, 2, 3)), [[0.0, 10.0]], 20.0)

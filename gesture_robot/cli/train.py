@@ -92,6 +92,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="widths of SpeechE's per-frame layers (default 256,256)")
     p.add_argument("--gru-units", type=int, default=128, metavar="N", help="SpeechE GRU units (default 128)")
     p.add_argument("--dropout", type=float, default=0.1, help="SpeechE dropout (default 0.1)")
+    p.add_argument("--chunk-frames", type=int, default=1, metavar="N",
+                   help="SpeechE batches made of runs of N consecutive frames, whose per-frame layers run once "
+                        "per frame instead of once per window (faster; default 1 = independent windows)")
+    p.add_argument("--threads", type=int, default=0, metavar="N",
+                   help="torch CPU threads (default: torch's choice; 1 is fastest on a busy machine)")
     p.add_argument("--split", type=_split, default=(0.9, 0.05, 0.05), metavar="TR,VA,TE",
                    help="train,validation,test as fractions or file counts (default 0.9,0.05,0.05)")
     p.add_argument("--seed", type=int, default=0, help="seed for the split, initial weights, shuffling, noise")
@@ -114,7 +119,8 @@ def run(args: argparse.Namespace) -> int:
         dae_hidden=args.dae_hidden, dae_epochs=args.epochs or args.dae_epochs,
         speech_epochs=args.epochs or args.speech_epochs, dae_batch=args.dae_batch, speech_batch=args.speech_batch,
         learning_rate=args.learning_rate, patience=args.patience, noise_fraction=args.noise,
-        frame_widths=args.frame_widths, gru_units=args.gru_units, dropout=args.dropout, split=args.split,
+        frame_widths=args.frame_widths, gru_units=args.gru_units, dropout=args.dropout,
+        chunk_frames=args.chunk_frames, threads=args.threads, split=args.split,
         seed=args.seed, resume=args.resume, device=args.device, progress=not args.no_progress,
         units=args.units, skeleton_name=args.skeleton_name)
     result = train(options)

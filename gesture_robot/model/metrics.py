@@ -128,3 +128,47 @@ def summarise(name: str, per_file: list[FileMetrics], fps: float) -> MetricSumma
                          ape_mean=float(ape.mean()), ape_std=float(ape.std()),
                          acceleration_mean=float(acc.mean()), acceleration_std=float(acc.std()),
                          jerk_mean=float(jerk.mean()), jerk_std=float(jerk.std()))
+
+
+@dataclass(frozen=True)
+class SpeechPauseMotion:
+    """Mean joint speed (units / s) while speech is heard and in the pauses between.
+
+    The check that a model gestures with speech and rests when it stops: `ratio` is
+    speech / pause speed (large for a model that rests in pauses).
+    """
+
+    speech_speed: float
+    pause_speed: float
+    speech_frames: int
+    pause_frames: int
+
+    @property
+    def ratio(self) -> float:
+        return self.speech_speed / max(self.pause_speed, 1e-12)
+
+
+def speech_pause_motion(positions: np.ndarray, speech_intervals_s: list[list[float]] | np.ndarray, fps: float,
+                        joint_indices: list[int] | None = None, lead_s: float = 0.25,
+                        settle_s: float = 0.35) -> SpeechPauseMotion:
+    """Mean speed of `joint_indices` (all joints by default) in speech and in pauses.
+
+    positions: (T, J, 3) at `fps`. speech_intervals_s: [[start, end], ...] in seconds. A frame
+    counts as pause only when it lies more than `lead_s` before the next speech and more than
+    `settle_s` after the last (a model with lookahead may start early; a rest takes a moment).
+    """
+    x = _check_positions(positions, "positions", 2)
+    if joint_indices is not None:
+        x = x[:, joint_indices]
+    speed = np.linalg.norm(np.diff(x, axis=0), axis=2).mean(axis=1) * fps    # (T-1,) units / s
+    times = (np.arange(len(speed)) + 0.5) / fps
+    in_speech = np.zeros(len(speed), dtype=bool)
+    near_speech = np.zeros(len(speed), dtype=bool)
+    for start, end in np.asarray(speech_intervals_s, dtype=np.float64).reshape(-1, 2):
+        in_speech |= (times >= start) & (times < end)
+        near_speech |= (times >= start - lead_s) & (times < end + settle_s)
+    in_pause = ~near_speech
+    if not in_speech.any() or not in_pause.any():
+        raise GestureRobotError("speech_pause_motion needs both speech and pause frames in the sequence")
+    return SpeechPauseMotion(speech_speed=float(speed[in_speech].mean()), pause_speed=float(speed[in_pause].mean()),
+                             speech_frames=int(in_speech.sum()), pause_frames=int(in_pause.sum()))

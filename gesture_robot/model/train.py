@@ -26,12 +26,14 @@ import torch
 from torch import nn
 
 from gesture_robot.errors import CheckpointError, GestureRobotError
+from gesture_robot.model.chunked import ChunkedSpeechEncoder
 from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
 from gesture_robot.model.ddp import DistributedContext, setup_distributed, shutdown_distributed
 from gesture_robot.model.gesture_model import GestureModel, Skeleton
 from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
 from gesture_robot.model.train_loop import LossFunction, StageSettings, TensorSource, fit
 from gesture_robot.model.training_data import (
+    ChunkSource,
     PreparedDataset,
     WindowSource,
     fit_motion_normalizer,
@@ -71,6 +73,8 @@ class TrainOptions:
     frame_widths: tuple[int, ...] = (256, 256)
     gru_units: int = 128
     dropout: float = 0.1
+    chunk_frames: int = 1                 # >1: SpeechE batches of consecutive frames (chunked.py)
+    threads: int = 0                      # torch CPU threads, 0 = torch's default
     split: tuple[float, float, float] = (0.9, 0.05, 0.05)
     seed: int = 0
     resume: bool = False
@@ -89,7 +93,7 @@ class TrainOptions:
             if getattr(self, name) < 0:
                 raise GestureRobotError(f"--{name.replace('_', '-')} must be 0 or more, got {getattr(self, name)}")
         for name in ("bottleneck", "dae_epochs", "speech_epochs", "dae_batch", "speech_batch", "patience",
-                     "gru_units"):
+                     "gru_units", "chunk_frames"):
             if getattr(self, name) < 1:
                 raise GestureRobotError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
         if not self.learning_rate > 0 or not 0 <= self.noise_fraction < 10 or not 0 <= self.dropout < 1:
@@ -124,9 +128,30 @@ def _regression_loss(network: nn.Module, batch: tuple[torch.Tensor, ...], traini
 def _stage_settings(options: TrainOptions, stage: str) -> StageSettings:
     if stage == "dae":
         return StageSettings("dae", epochs=options.dae_epochs, batch_size=options.dae_batch,
-                             learning_rate=options.learning_rate, patience=options.patience, seed=options.seed)
-    return StageSettings(stage, epochs=options.speech_epochs, batch_size=options.speech_batch,
+                             learning_rate=options.learning_rate, patience=options.patience, seed=options.seed,
+                             eval_batch_size=4096)
+    # With chunks an item is `chunk_frames` frames; the batch stays about `speech_batch` frames.
+    items = max(1, options.speech_batch // options.chunk_frames)
+    return StageSettings(stage, epochs=options.speech_epochs, batch_size=items,
                          learning_rate=options.learning_rate, patience=options.patience, seed=options.seed)
+
+
+def _speech_sources(options: TrainOptions, data: PreparedDataset, train_targets: torch.Tensor,
+                    val_targets: torch.Tensor, pad_frame: np.ndarray) -> tuple[Any, Any]:
+    """Window sources (one item per frame) or chunk sources (one item per run of frames)."""
+    def source(takes: Sequence, targets: torch.Tensor) -> Any:
+        features = [t.features for t in takes]
+        if options.chunk_frames > 1:
+            return ChunkSource(features, targets, options.past_frames, options.future_frames, pad_frame,
+                               options.chunk_frames)
+        return WindowSource(features, targets, options.past_frames, options.future_frames, pad_frame)
+    return source(data.train, train_targets), source(data.validation, val_targets)
+
+
+def _trainable_encoder(options: TrainOptions, encoder: SpeechEncoder) -> nn.Module:
+    if options.chunk_frames > 1:
+        return ChunkedSpeechEncoder(encoder, options.past_frames + 1 + options.future_frames)
+    return encoder
 
 
 def _pose_normalisation(options: TrainOptions, data: PreparedDataset) -> tuple[PoseNormalisation, Any]:
@@ -176,25 +201,21 @@ def train_speech(options: TrainOptions, data: PreparedDataset, autoencoder: Moti
                  extra: dict[str, Any]) -> TrainingState:
     """Fit SpeechE to the frozen MotionE's representation of each frame's pose."""
     autoencoder.eval()
-    train = WindowSource([t.features for t in data.train], _encoded(autoencoder, data.train),
-                         options.past_frames, options.future_frames, pad_frame)
-    val = WindowSource([t.features for t in data.validation], _encoded(autoencoder, data.validation),
-                       options.past_frames, options.future_frames, pad_frame)
-    return fit(encoder, _regression_loss, train, val, _stage_settings(options, "speech"), context,
-               state_path_for(options.output, "speech"), resume=options.resume,
+    train, val = _speech_sources(options, data, _encoded(autoencoder, data.train),
+                                 _encoded(autoencoder, data.validation), pad_frame)
+    return fit(_trainable_encoder(options, encoder), _regression_loss, train, val, _stage_settings(options, "speech"),
+               context, state_path_for(options.output, "speech"), resume=options.resume,
                extra_options={**extra, "dae_fingerprint": _weights_fingerprint(autoencoder)}, progress=options.progress)
 
 
 def train_baseline(options: TrainOptions, data: PreparedDataset, normalizer: Any, encoder: SpeechEncoder,
                    pad_frame: np.ndarray, context: DistributedContext, extra: dict[str, Any]) -> TrainingState:
     """Fit the speech encoder straight to the normalised pose + velocity (J * 6 values)."""
-    train = WindowSource([t.features for t in data.train], torch.from_numpy(normalised_motion(data.train, normalizer)),
-                         options.past_frames, options.future_frames, pad_frame)
-    val = WindowSource([t.features for t in data.validation],
-                       torch.from_numpy(normalised_motion(data.validation, normalizer)),
-                       options.past_frames, options.future_frames, pad_frame)
-    return fit(encoder, _regression_loss, train, val, _stage_settings(options, "baseline"), context,
-               state_path_for(options.output, "baseline"), resume=options.resume, extra_options=extra, progress=options.progress)
+    train, val = _speech_sources(options, data, torch.from_numpy(normalised_motion(data.train, normalizer)),
+                                 torch.from_numpy(normalised_motion(data.validation, normalizer)), pad_frame)
+    return fit(_trainable_encoder(options, encoder), _regression_loss, train, val,
+               _stage_settings(options, "baseline"), context, state_path_for(options.output, "baseline"),
+               resume=options.resume, extra_options=extra, progress=options.progress)
 
 
 def _weights_fingerprint(module: nn.Module) -> str:
@@ -229,7 +250,7 @@ def _restore_finished_dae(options: TrainOptions, autoencoder: MotionAutoencoder)
 def _base_extra(options: TrainOptions, data: PreparedDataset) -> dict[str, Any]:
     return {"dataset": data.fingerprint(), "recipe": options.recipe, "past_frames": options.past_frames,
             "future_frames": options.future_frames, "frame_widths": list(options.frame_widths),
-            "gru_units": options.gru_units, "dropout": options.dropout}
+            "gru_units": options.gru_units, "dropout": options.dropout, "chunk_frames": options.chunk_frames}
 
 
 def _skeleton(options: TrainOptions, data: PreparedDataset) -> Skeleton:
@@ -263,6 +284,8 @@ def train(options: TrainOptions, data: PreparedDataset | None = None) -> TrainRe
     from gesture_robot.audio import RECIPES
 
     options.check()
+    if options.threads > 0:
+        torch.set_num_threads(options.threads)
     if options.recipe not in RECIPES:
         raise GestureRobotError(f"--recipe {options.recipe!r} is not known; choose one of {', '.join(RECIPES)}")
     recipe = RECIPES[options.recipe]

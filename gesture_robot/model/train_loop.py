@@ -70,6 +70,7 @@ class StageSettings:
     patience: int = 10          # epochs without a better validation loss before stopping
     seed: int = 0
     min_delta: float = 0.0      # an improvement must beat the best by more than this
+    eval_batch_size: int = 0    # items per validation batch; 0 = batch_size (memory stays the same)
 
     def options(self) -> dict[str, Any]:
         return {"stage": self.name, "batch_size": self.batch_size, "learning_rate": self.learning_rate,
@@ -161,17 +162,19 @@ def fit(network: nn.Module, loss_fn: LossFunction, train_source: BatchSource, va
         train_loss = train_one_epoch(wrapped, optimizer, loss_fn, train_source, settings, epoch, context,
                                      progress)
         context.sync_buffers(network)
-        val_loss = evaluate_loss(network, loss_fn, val_source, max(settings.batch_size, 1024), context.device)
+        val_loss = evaluate_loss(network, loss_fn, val_source, settings.eval_batch_size or settings.batch_size,
+                                 context.device)
         if not math.isfinite(train_loss):
             raise GestureRobotError(f"{settings.name} epoch {epoch}: the training loss became {train_loss}; "
                                     "lower --learning-rate or check the dataset for extreme values")
         record = EpochRecord(epoch=epoch, train_loss=train_loss, val_loss=val_loss,
                              seconds=time.perf_counter() - started)
         _update_state(state, network, optimizer, record, settings)
-        if context.is_main and progress:
-            tqdm.write(f"{settings.name} epoch {epoch}/{settings.epochs}: train loss {train_loss:.6f}, "
-                       f"validation loss {val_loss:.6f}{' (best)' if state.best_epoch == epoch else ''}, "
-                       f"{record.seconds:.1f} s")
+        if context.is_main:
+            line = (f"{settings.name} epoch {epoch}/{settings.epochs}: train loss {train_loss:.6f}, "
+                    f"validation loss {val_loss:.6f}{' (best)' if state.best_epoch == epoch else ''}, "
+                    f"{record.seconds:.1f} s")
+            tqdm.write(line) if progress else log.info(line)
             if state_path is not None:
                 save_state(state, state_path)
         context.barrier()

@@ -133,20 +133,59 @@ class WindowSource:
 
 
 def silence_pad_frame(recipe: "FeatureRecipe", train_features: Sequence[np.ndarray]) -> np.ndarray:
-    """The features of one second of silence (what a live model hears before speech starts).
+    """The pad frame beyond each take's edges: the audio stage's silence frame for the recipe.
 
-    Like the authors' pad (the first frame of a silent recording). Where a recipe gives
+    Like the authors' pad (the first frame of a silent recording, prosody 0), so a live model
+    hears before speech starts what it was trained to see beyond the edges. Where a recipe gives
     non-finite values for digital silence, the per-dimension minimum over the training frames
     stands in (the quietest the model has heard).
     """
-    from gesture_robot.audio import extract_features
+    from gesture_robot.audio.windows import silence_pad_frame as audio_silence_pad_frame
 
-    silence = np.zeros(int(recipe.sample_rate), dtype=np.float32)
-    try:
-        frames = extract_features(silence, int(recipe.sample_rate), recipe)
-    except GestureRobotError as exc:
-        log.info("silence gives no features (%s); padding with the training minimum", exc)
-        frames = np.zeros((0, int(recipe.n_features)), dtype=np.float32)
-    if len(frames) and np.all(np.isfinite(frames[len(frames) // 2])):
-        return frames[len(frames) // 2].astype(np.float32)
+    pad = audio_silence_pad_frame(recipe)
+    if np.all(np.isfinite(pad)):
+        return pad.astype(np.float32)
+    log.info("silence gives non-finite %s features; padding with the training minimum", recipe.name)
     return np.concatenate(list(train_features)).min(axis=0).astype(np.float32)
+
+
+class ChunkSource:
+    """Runs of `chunk_frames` consecutive frames of one take, with their context and targets.
+
+    An item is a chunk: the padded feature frames its windows need (chunk + past + future
+    frames) and the chunk's targets. SpeechE's per-frame layers then run once per frame of a
+    chunk instead of once per window that contains the frame (61 times in the paper's setup);
+    `ChunkedSpeechEncoder` unfolds the windows after those layers. Each take is tiled by chunks
+    from its start; the last chunk is aligned to the take's end (it may overlap the one before),
+    so every frame is a target at least once per epoch. Takes shorter than a chunk are one
+    shorter chunk each and are kept out of batches of full chunks by the caller's chunk size.
+    """
+
+    def __init__(self, features: Sequence[np.ndarray], targets: torch.Tensor, past_frames: int,
+                 future_frames: int, pad_frame: np.ndarray, chunk_frames: int):
+        shortest = min(len(f) for f in features)
+        self.chunk_frames = max(1, min(int(chunk_frames), shortest))
+        if self.chunk_frames < chunk_frames:
+            log.info("chunks shortened to %d frames (the shortest take)", self.chunk_frames)
+        self.windows = WindowSource(features, targets, past_frames, future_frames, pad_frame)
+        starts, take_start = [], 0
+        for take_features in features:
+            n_frames = len(take_features)
+            local = list(range(0, n_frames - self.chunk_frames + 1, self.chunk_frames))
+            if local[-1] + self.chunk_frames < n_frames:
+                local.append(n_frames - self.chunk_frames)
+            starts += [take_start + s for s in local]
+            take_start += n_frames
+        self.chunk_starts = torch.tensor(starts, dtype=torch.long)        # first frame index of each chunk
+        self.span = torch.arange(self.chunk_frames + past_frames + future_frames)
+        self.chunk_offsets = torch.arange(self.chunk_frames)
+
+    def __len__(self) -> int:
+        return len(self.chunk_starts)
+
+    def batch(self, indices: torch.Tensor, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+        """(frames (B, chunk + past + future, F), targets (B * chunk, D)) on `device`."""
+        first = self.chunk_starts[indices]
+        padded_rows = self.windows.starts[first][:, None] + self.span[None, :]
+        target_rows = (first[:, None] + self.chunk_offsets[None, :]).reshape(-1)
+        return self.windows.padded[padded_rows].to(device), self.windows.targets[target_rows].to(device)

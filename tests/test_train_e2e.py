@@ -1,0 +1,159 @@
+"""`gesture-robot train` end to end on a small synthetic corpus (real WAV + BVH files).
+
+A tiny model (a few thousand weights, short windows) is trained through the real pipeline:
+dataset discovery, split, feature extraction, BVH forward kinematics, the DAE, SpeechE,
+checkpoint and loss plot. The figures asserted are the issue's: the model beats the static
+mean pose on APE, moves during speech and rests in pauses.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gesture_robot.cli import main
+from gesture_robot.model.evaluate import evaluate_models, joint_group
+from gesture_robot.model.gesture_model import GestureModel
+from gesture_robot.model.metrics import speech_pause_motion
+from gesture_robot.model.training_state import load_state, state_path_for
+from gesture_robot.motion import discover_pairs, load_take
+from gesture_robot.motion.synth_corpus import read_corpus_info, write_corpus
+
+pytestmark = pytest.mark.slow
+
+#: A model small enough to train in seconds on 2 busy cores, but the paper's structure.
+TINY = ["--recipe", "mfcc+prosody", "--past-frames", "6", "--future-frames", "4", "--bottleneck", "24",
+        "--frame-widths", "48,48", "--gru-units", "32", "--dae-batch", "64", "--speech-batch", "128",
+        "--split", "6,1,1", "--threads", "1", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("synth")
+    write_corpus(folder, takes=8, seconds=16, seed=3, progress=False)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def trained(corpus: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    output = tmp_path_factory.mktemp("model") / "tiny.pt"
+    code = main(["-q", "train", str(corpus), "-o", str(output), *TINY, "--dae-epochs", "20", "--speech-epochs", "25"])
+    assert code == 0
+    return output
+
+
+def test_training_writes_a_model_with_its_settings_and_a_loss_plot(trained: Path) -> None:
+    model = GestureModel.load(trained)
+    assert model.kind == "speech_e+motion_d"
+    assert (model.past_frames, model.future_frames) == (6, 4)
+    assert model.recipe.name == "mfcc+prosody" and len(model.joint_names) == 46
+    assert model.provenance["split"]["test"] and model.provenance["stages"]["speech"]["epochs"] >= 1
+    plot = trained.with_name("tiny.losses.png")
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and plot.stat().st_size > 10_000
+
+
+def test_trained_model_beats_the_static_mean_pose_on_ape(trained: Path, corpus: Path) -> None:
+    evaluation = evaluate_models(corpus, {"tiny": GestureModel.load(trained)})
+    by_name = {s.name: s for s in evaluation.summaries}
+    assert by_name["tiny"].ape_mean < 0.9 * by_name["static mean pose"].ape_mean
+    assert by_name["tiny"].acceleration_mean > 0.0
+
+
+def test_trained_model_moves_during_speech_and_rests_in_pauses(trained: Path, corpus: Path) -> None:
+    model = GestureModel.load(trained)
+    info = read_corpus_info(corpus)
+    test_name = model.provenance["split"]["test"][0]
+    pair = next(p for p in discover_pairs(corpus) if p.name == test_name)
+    take = load_take(pair, model.recipe)
+    positions = model.predict_features(take.features)
+    intervals = next(t.speech_intervals_s for t in info.takes if t.name == test_name)
+    hands = joint_group(model.joint_names, "hands")
+    predicted = speech_pause_motion(positions, intervals, model.fps, hands)
+    truth = speech_pause_motion(take.positions, intervals, model.fps, hands)
+    assert truth.ratio > 3.0                       # the corpus itself gestures only with speech
+    assert predicted.ratio > 2.0                   # and so does the trained model
+    assert predicted.speech_speed > 0.2 * truth.speech_speed
+
+
+def test_stage_dae_then_stage_speech_give_a_model(corpus: Path, tmp_path: Path) -> None:
+    output = tmp_path / "two_step.pt"
+    assert main(["-q", "train", str(corpus), "-o", str(output), *TINY, "--stage", "dae", "--dae-epochs", "2"]) == 0
+    assert not output.exists() and load_state(state_path_for(output, "dae")).finished
+    assert main(["-q", "train", str(corpus), "-o", str(output), *TINY, "--stage", "speech",
+                 "--speech-epochs", "2"]) == 0
+    assert GestureModel.load(output).kind == "speech_e+motion_d"
+
+
+def test_stage_speech_without_a_trained_dae_is_refused_clearly(corpus: Path, tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["train", str(corpus), "-o", str(tmp_path / "m.pt"), *TINY, "--stage", "speech"])
+    assert code == 2
+    assert "needs a trained DAE" in capsys.readouterr().err
+
+
+def test_baseline_stage_predicts_pose_and_velocity(corpus: Path, tmp_path: Path) -> None:
+    output = tmp_path / "baseline.pt"
+    assert main(["-q", "train", str(corpus), "-o", str(output), *TINY, "--stage", "baseline",
+                 "--speech-epochs", "3"]) == 0
+    model = GestureModel.load(output)
+    assert model.kind == "baseline"
+    assert model.speech_encoder.config.output_size == 2 * 46 * 3     # pose + velocity
+    assert model.predict_features(np.zeros((30, model.n_features), np.float32)).shape == (30, 46, 3)
+
+
+def _wait_for_epochs(state_file: Path, epochs: int, process: subprocess.Popen, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        assert process.poll() is None, "training ended before it could be killed"
+        if state_file.exists():
+            try:
+                if load_state(state_file).epochs_done >= epochs:
+                    return
+            except Exception:
+                pass   # never happens with atomic writes; tolerated to keep polling honest
+        time.sleep(0.05)
+    raise AssertionError(f"{state_file} did not reach {epochs} epochs in {timeout_s} s")
+
+
+def test_training_killed_mid_run_resumes_losing_at_most_the_epoch_in_progress(corpus: Path, tmp_path: Path) -> None:
+    output = tmp_path / "killed.pt"
+    command = [sys.executable, "-m", "gesture_robot", "-q", "train", str(corpus), "-o", str(output), *TINY,
+               "--stage", "dae", "--dae-batch", "8", "--patience", "1000"]
+    state_file = state_path_for(output, "dae")
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    process = subprocess.Popen([*command, "--dae-epochs", "1000"], env=env, stderr=subprocess.PIPE)
+    try:
+        _wait_for_epochs(state_file, 2, process, timeout_s=120)
+        time.sleep(0.13)                                 # somewhere inside a later epoch
+        process.send_signal(signal.SIGKILL)
+        process.wait(timeout=10)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    saved = load_state(state_file)                       # the file is whole after a kill
+    assert saved.epochs_done >= 2 and not saved.finished
+    done = saved.epochs_done
+    resumed = subprocess.run([*command, "--dae-epochs", str(done + 2), "--resume"], env=env,
+                             capture_output=True, text=True, timeout=120)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    final = load_state(state_file)
+    assert [r.epoch for r in final.history] == list(range(1, done + 3))      # nothing lost, nothing repeated
+    assert [r.train_loss for r in final.history[:done]] == [r.train_loss for r in saved.history]
+    assert final.finished
+
+
+def test_a_corrupt_training_state_is_refused_on_resume(corpus: Path, tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    output = tmp_path / "corrupt.pt"
+    state_file = state_path_for(output, "dae")
+    state_file.write_bytes(b"PK\x03\x04 half a zip archive")
+    code = main(["train", str(corpus), "-o", str(output), *TINY, "--stage", "dae", "--resume"])
+    assert code == 2
+    assert "truncated or corrupt" in capsys.readouterr().err
