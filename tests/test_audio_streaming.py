@@ -82,6 +82,17 @@ def test_iva19_stream_prosody_stays_close_to_whole_file_praat(speech):
     assert np.mean(error[:, 2] < 0.01) >= 0.9
 
 
+def test_iva19_stream_with_shorter_praat_segments_has_lower_latency_and_exact_mfcc(speech):
+    recipe = RECIPES["iva19_trinity"]
+    fast = StreamingExtractor(recipe, INPUT_RATE, twin_segment_seconds=0.25, twin_margin_seconds=0.25)
+    assert fast.latency_bound_seconds < StreamingExtractor(recipe, INPUT_RATE).latency_bound_seconds - 0.9
+    online = stream(fast, speech, 441)
+    offline = extract_features(speech, INPUT_RATE, recipe)
+    assert relative_error(online[:, :26], offline[:, :26]).max() <= TOLERANCE
+    exact = StreamingExtractor(RECIPES["prosody"], INPUT_RATE, twin_margin_seconds=0.1)
+    assert exact.computed_recipe is RECIPES["prosody"]       # trained features are never altered
+
+
 def test_stream_emits_frames_while_audio_arrives_not_only_at_flush(speech):
     extractor = StreamingExtractor(RECIPES["mfcc"], INPUT_RATE)
     block = INPUT_RATE // 100

@@ -109,12 +109,21 @@ class FeatureRecipe:
         """False where a stream must run a segmented twin (Praat over the whole file)."""
         return self.prosody is None or "prosody" not in self.components or self.prosody.scope != "whole"
 
-    def streaming_twin(self) -> "FeatureRecipe":
-        """The recipe a stream computes: the same, with whole-file Praat made segmented."""
+    def streaming_twin(self, segment_seconds: float | None = None,
+                       margin_seconds: float | None = None) -> "FeatureRecipe":
+        """The recipe a stream computes: the same, with whole-file Praat made segmented.
+
+        Segment and margin default to the recipe's; shorter ones lower the stream's latency
+        (segment + margin) at the cost of less context for Praat. Exact recipes return themselves.
+        """
         if self.streams_exactly:
             return self
         assert self.prosody is not None
-        return dataclasses.replace(self, prosody=dataclasses.replace(self.prosody, scope="segments"))
+        segmented = dataclasses.replace(
+            self.prosody, scope="segments",
+            segment_seconds=self.prosody.segment_seconds if segment_seconds is None else segment_seconds,
+            margin_seconds=self.prosody.margin_seconds if margin_seconds is None else margin_seconds)
+        return dataclasses.replace(self, prosody=segmented)
 
     def column_slices(self) -> dict[str, slice]:
         """Where each component's columns lie in a feature frame."""
