@@ -147,6 +147,7 @@ class MotionLimiter:
         candidate = self._plan(target)
         position = self._guard(candidate)
         self.stats.cycles += 1
+        # Copies: a caller changing its command in place must not change the limiter's state.
         return LimiterOutput(position.copy(), self.velocity.copy(), self.acceleration.copy())
 
     def _clean_target(self, target: np.ndarray) -> np.ndarray:
@@ -161,10 +162,12 @@ class MotionLimiter:
         elif self._in_burst:
             self._in_burst = False
             log.info("limiter: targets finite again (%d values dropped so far)", self.stats.dropped_targets)
-        clamped = np.clip(target, self.limits.pos_min, self.limits.pos_max)
-        self.stats.clamped_targets += int((clamped != target).sum())
-        self._last_target = clamped
-        return clamped
+        inside = (target >= self.limits.pos_min) & (target <= self.limits.pos_max)
+        if not inside.all():
+            self.stats.clamped_targets += int(self.n - inside.sum())
+            target = np.clip(target, self.limits.pos_min, self.limits.pos_max)
+        self._last_target = target
+        return target
 
     def _plan(self, target: np.ndarray) -> np.ndarray | None:
         """Ruckig's next sample (n,) towards `target`, or None when it has no valid plan."""

@@ -30,6 +30,7 @@ ARM_ALONG_AXIS_COS = 0.06
 _TINY = 1e-9
 
 _ARM_PARTS = ("ShoulderPitch", "ShoulderRoll", "ElbowYaw", "ElbowRoll", "WristYaw", "Hand")
+_ARM_COLUMNS = {side: {part: ANGLE_INDEX[side + part] for part in _ARM_PARTS} for side in ("L", "R")}
 
 
 def torso_rotation(positions: np.ndarray, idx: MappingIndices) -> np.ndarray | None:
@@ -147,7 +148,7 @@ class NaoIK:
         if not (upper_len > _TINY and fore_len > _TINY):
             self.held_angles += 6
             return
-        col = {part: ANGLE_INDEX[side + part] for part in _ARM_PARTS}
+        col = _ARM_COLUMNS[side]
         roll = math.asin(max(-1.0, min(1.0, upper[1] / upper_len)))
         if math.hypot(upper[0], upper[2]) > ARM_ALONG_AXIS_COS * upper_len:
             out[col["ShoulderPitch"]] = math.atan2(-upper[2], upper[0])
