@@ -109,6 +109,10 @@ def test_arm_sites_agree_with_the_retargeting_forward_kinematics(world: SimWorld
             expected_elbow = shoulder + upper @ np.array([kin.upper_arm_m, sign * kin.elbow_offset_y_m, 0.0])
             expected_wrist = elbow + kin.lower_arm_m * fore[:, 0]
             worst_m = max(worst_m, float(np.abs(elbow - expected_elbow).max()), float(np.abs(wrist - expected_wrist).max()))
+            # WristYaw turns the hand like the retargeting's hand frame: the thumb (index side) is +z.
+            hand = fore @ nao_kinematics.rot_x(angles[world.robot.index(side + "WristYaw")])
+            thumb = world.data.body(f"{prefix}_thumb").xpos - world.data.body("torso").xpos
+            assert float((thumb - wrist) @ hand[:, 2]) > 0.01
     assert worst_m < 1e-6
 
 
