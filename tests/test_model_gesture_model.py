@@ -335,6 +335,7 @@ def test_default_model_path_is_the_fixed_demo_model_name():
     assert gesture_model_module.DEFAULT_MODEL_PATH.parts[-3:] == ("gesture_robot", "data", "demo_model.pt")
 
 
+@pytest.mark.slow
 def test_generate_cli_writes_positions_names_fps_and_a_plot(tmp_path: Path):
     from gesture_robot.cli import main
 
