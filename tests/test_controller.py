@@ -172,3 +172,19 @@ def test_non_finite_frame_values_hold_the_last_good_target(robot) -> None:
 def test_smoothstep_is_flat_at_both_ends() -> None:
     assert smoothstep(0.0) == 0.0 and smoothstep(1.0) == 1.0 and smoothstep(0.5) == 0.5
     assert smoothstep(0.01) < 0.001 and smoothstep(0.99) > 0.999
+
+
+def test_breathe_idle_sways_slowly_around_rest_in_silence_and_rest_idle_holds_still(robot) -> None:
+    from gesture_robot.control.controller import BREATHE_HZ, BREATHE_PEAK_RAD
+
+    breathing = GestureController(robot, RATE_HZ, present_positions=robot.rest_pose, idle="breathe")
+    positions, _ = run(breathing, 0.0, 2.0 / BREATHE_HZ)     # two breaths, from rest
+    pitch = robot.index("LShoulderPitch")
+    sway = positions[:, pitch] - robot.rest_pose[pitch]
+    assert np.ptp(sway) == pytest.approx(2 * abs(BREATHE_PEAK_RAD["LShoulderPitch"]), rel=0.05)
+    assert_within_limits(robot, np.vstack([robot.rest_pose, positions]))
+    still, now = homed_controller(robot, idle="rest")
+    positions, _ = run(still, now, 2.0)
+    assert np.abs(positions - robot.rest_pose).max() == 0.0
+    with pytest.raises(SafetyError, match="idle mode"):
+        GestureController(robot, RATE_HZ, idle="dance")

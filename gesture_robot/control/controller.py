@@ -10,7 +10,8 @@ On top of `MotionLimiter` (so everything it commands is limited):
   and lies between them, so the interpolation itself never overshoots.
 - Blending: a gesture weight moves towards 1 while speech is on and frames cover `now_s`, and
   towards 0 otherwise (speech stopped, frames ran out), at `1 / blend_seconds` per second, eased
-  with smoothstep; target = rest + weight * amplitude * (gesture - rest).
+  with smoothstep; target = idle + weight * (rest + amplitude * (gesture - rest) - idle), where
+  idle is the rest pose, or with `idle="breathe"` the rest pose with a slow breathing sway.
 - Non-finite frame values hold that joint's previous frame value (counted in
   `dropped_frame_values`, logged once).
 - Amplitude 0..1.5 scales gestures around the rest pose; a scaled target past a limit is clamped
@@ -34,6 +35,12 @@ from gesture_robot.errors import SafetyError
 log = logging.getLogger(__name__)
 
 MAX_AMPLITUDE = 1.5
+IDLE_MODES = ("rest", "breathe")
+#: "breathe" idle: a slow sway at a resting breathing rate (15 per minute, inside the usual adult
+#: 12..20 per minute), small enough to read as alive rather than as a gesture (rad, peak).
+BREATHE_HZ = 0.25
+BREATHE_PEAK_RAD = {"HeadPitch": 0.02, "LShoulderPitch": -0.03, "RShoulderPitch": -0.03,
+                    "LShoulderRoll": 0.015, "RShoulderRoll": -0.015}
 #: The rest pose counts as reached within this distance (rad) and speed (rad/s) on every joint.
 HOMED_TOLERANCE_RAD = 1e-3
 HOMED_SPEED_RAD_S = 1e-2
@@ -50,12 +57,16 @@ class GestureController:
 
     def __init__(self, robot: RobotDescription, control_rate_hz: float = 100.0,
                  present_positions: np.ndarray | None = None, amplitude: float = 1.0,
-                 blend_seconds: float = 0.5, frame_fps: float = 20.0):
+                 blend_seconds: float = 0.5, frame_fps: float = 20.0, idle: str = "rest"):
         if not (np.isfinite(control_rate_hz) and control_rate_hz > 0):
             raise SafetyError(f"control rate {control_rate_hz} Hz must be a positive number")
         if not (np.isfinite(blend_seconds) and blend_seconds > 0):
             raise SafetyError(f"blend time {blend_seconds} s must be above zero")
+        if idle not in IDLE_MODES:
+            raise SafetyError(f"idle mode '{idle}' is not one of {', '.join(IDLE_MODES)}")
         self.robot = robot
+        self.idle = idle
+        self._breathe_peak = np.array([BREATHE_PEAK_RAD.get(name, 0.0) for name in robot.joint_names])
         self.limiter = MotionLimiter(robot, 1.0 / control_rate_hz, present_positions)
         self.rest = robot.rest_pose
         self.blend_seconds = float(blend_seconds)
@@ -127,8 +138,10 @@ class GestureController:
             self.weight = min(goal, self.weight + rate) if goal > self.weight else max(goal, self.weight - rate)
             if gesture is not None:
                 self._held_gesture = gesture
-            scale = smoothstep(self.weight) * self.amplitude
-            target = np.clip(self.rest + scale * (self._held_gesture - self.rest),
+            blend = smoothstep(self.weight)
+            gesture_target = self.rest + self.amplitude * (self._held_gesture - self.rest)
+            idle_pose = self._idle_pose(now_s)
+            target = np.clip(idle_pose + blend * (gesture_target - idle_pose),
                              self.limiter.limits.pos_min, self.limiter.limits.pos_max)
         self.last_target = target
         self.last_output = self.limiter.update(target)
@@ -138,6 +151,12 @@ class GestureController:
             if self.homed:
                 log.info("controller: rest pose reached at %.2f s", now_s)
         return self.last_output.position
+
+    def _idle_pose(self, now_s: float) -> np.ndarray:
+        """The pose of silence: the rest pose, or for idle "breathe" the rest pose with a slow sway."""
+        if self.idle == "rest":
+            return self.rest
+        return self.rest + self._breathe_peak * np.sin(2.0 * np.pi * BREATHE_HZ * now_s)
 
     def _gesture_at(self, now_s: float) -> np.ndarray | None:
         """Linear interpolation of the queued frames at `now_s`; None when no frame covers it."""
