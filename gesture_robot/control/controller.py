@@ -62,10 +62,9 @@ class GestureController:
             raise SafetyError(f"control rate {control_rate_hz} Hz must be a positive number")
         if not (np.isfinite(blend_seconds) and blend_seconds > 0):
             raise SafetyError(f"blend time {blend_seconds} s must be above zero")
-        if idle not in IDLE_MODES:
-            raise SafetyError(f"idle mode '{idle}' is not one of {', '.join(IDLE_MODES)}")
         self.robot = robot
-        self.idle = idle
+        self.idle = "rest"
+        self.set_idle(idle)
         self._breathe_peak = np.array([BREATHE_PEAK_RAD.get(name, 0.0) for name in robot.joint_names])
         self.limiter = MotionLimiter(robot, 1.0 / control_rate_hz, present_positions)
         self.rest = robot.rest_pose
@@ -91,6 +90,12 @@ class GestureController:
             raise SafetyError(f"amplitude {amplitude} is outside 0..{MAX_AMPLITUDE}; "
                               "0 holds the rest pose, 1 is the model's own size")
         self.amplitude = float(amplitude)
+
+    def set_idle(self, idle: str) -> None:
+        """Pose of silence: "rest", or "breathe" (a slow sway); set "rest" before shutting down."""
+        if idle not in IDLE_MODES:
+            raise SafetyError(f"idle mode '{idle}' is not one of {', '.join(IDLE_MODES)}")
+        self.idle = idle
 
     def set_speaking(self, speaking: bool) -> None:
         """Speech on: blend into gestures; off: blend back to rest."""
