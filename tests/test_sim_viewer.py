@@ -62,3 +62,14 @@ def test_rendering_works_even_if_mujoco_was_imported_first() -> None:
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split()[-1] == "1"
+
+
+def test_a_stale_display_falls_back_to_offscreen_rendering() -> None:
+    env = {k: v for k, v in os.environ.items() if k not in ("WAYLAND_DISPLAY", "MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    env["DISPLAY"] = ":97"  # no X server behind it, as after an ssh session ended
+    code = ("import os; from gesture_robot.sim.world import SimWorld; "
+            "f = SimWorld().render('front', 64, 48); print(os.environ['MUJOCO_GL'], int(f.std() > 5))")
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    backend, drawn = done.stdout.split()[-2:]
+    assert backend in ("egl", "osmesa") and drawn == "1"

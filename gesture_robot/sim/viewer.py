@@ -79,21 +79,23 @@ def select_gl_backend(want_window: bool = False) -> str:
     """Set MUJOCO_GL for this process unless the user already did; returns the value in force.
 
     Must run before `mujoco` is first imported; after that the choice is fixed and only
-    reported. `want_window` asks for GLFW when a usable display exists.
+    reported. GLFW is taken when a usable display exists; `want_window` only adds a warning
+    when none does.
     """
     chosen = os.environ.get("MUJOCO_GL", "").strip().lower()
     if chosen:
         return chosen
     if "mujoco" in sys.modules:
         return "glfw"  # mujoco already imported without MUJOCO_GL: it took GLFW
-    if want_window and viewer_available()[0]:
-        chosen = "glfw"
-    elif not display_present():
-        # EGL first (GPU or Mesa llvmpipe), OSMesa where EGL cannot make a context; the probe
-        # costs one child process (~0.5 s) once per process.
-        chosen = offscreen_backend()
+    if display_present() and viewer_available()[0]:
+        chosen = "glfw"  # a usable display: the passive viewer and offscreen rendering both work
     else:
-        chosen = "glfw"
+        # Headless, or a display GLFW cannot open (a stale $DISPLAY over ssh): EGL first (GPU or
+        # Mesa llvmpipe), OSMesa where EGL cannot make a context. Each probe is one child process
+        # (~0.5 s), once per process.
+        chosen = offscreen_backend()
+        if want_window:
+            log.warning("no window for the MuJoCo viewer: %s", viewer_available()[1])
     os.environ["MUJOCO_GL"] = chosen
     if chosen in ("egl", "osmesa"):
         # PyOpenGL must agree with MuJoCo's context type, or it looks for GLX.
