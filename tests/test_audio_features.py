@@ -173,3 +173,12 @@ def test_importing_the_audio_package_leaves_scipy_signal_and_librosa_unloaded():
     code = "import sys, gesture_robot.audio; print('scipy.signal' in sys.modules, 'librosa' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "False"]      # each costs seconds at daemon start on a busy CPU
+
+
+@pytest.mark.parametrize("name", sorted(RECIPES))
+def test_features_are_finite_for_digital_silence_and_speech(name):
+    recipe = RECIPES[name]
+    samples = np.concatenate([np.zeros(8000, dtype=np.float32), synthetic_voice(1.0, 16000, seed=9)])
+    features = extract_features(samples, 16000, recipe)
+    assert features.shape[1] == recipe.n_features and abs(features.shape[0] - 30) <= 1   # 1.5 s at 20 fps
+    assert np.isfinite(features).all()

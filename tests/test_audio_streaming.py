@@ -247,3 +247,12 @@ def test_stream_equals_offline_for_random_lengths_and_block_sequences():
             assert relative_error(online, offline).max() <= TOLERANCE
 
     check()
+
+
+def test_pad_frame_for_follows_the_recipe(iva19_dir):
+    from gesture_robot.audio import pad_frame_for
+    np.testing.assert_array_equal(pad_frame_for(RECIPES["iva19_trinity"], iva19_dir / "silence.wav"),
+                                  iva19_pad_frame(iva19_dir / "silence.wav"))
+    np.testing.assert_array_equal(pad_frame_for(RECIPES["mfcc"]), silence_pad_frame(RECIPES["mfcc"]))
+    with pytest.raises(ValueError, match="silence.wav"):
+        pad_frame_for(RECIPES["iva19_trinity"])

@@ -19,6 +19,7 @@ from typing import Any
 from gesture_robot.errors import ConfigError
 
 COMPONENT_NAMES = ("mfcc", "spectrogram", "prosody")
+PAD_KINDS = ("silence", "iva19_silence")
 
 
 @dataclass(frozen=True)
@@ -84,7 +85,12 @@ class ProsodyParams:
 
 @dataclass(frozen=True)
 class FeatureRecipe:
-    """How audio at `sample_rate` becomes `n_features` columns at `fps` frames per second."""
+    """How audio at `sample_rate` becomes `n_features` columns at `fps` frames per second.
+
+    `pad` says what lies beyond the edges of a context window: "silence" (the features of
+    digital silence, prosody 0: `silence_pad_frame`) or "iva19_silence" (the first MFCC frame of
+    the authors' silence.wav, then four zeros: `iva19_pad_frame`); `pad_frame_for` picks it.
+    """
 
     name: str
     sample_rate: int
@@ -167,6 +173,8 @@ def _check_rate(key: str, hop_seconds: float, factor: int, fps: float) -> None:
 
 def validate_recipe(recipe: FeatureRecipe) -> None:
     """Reject recipes that could not produce consistent frames, naming the key and the fix."""
+    if recipe.pad not in PAD_KINDS:
+        _fail("pad", f"unknown pad '{recipe.pad}'", f"use one of {PAD_KINDS}")
     if not recipe.components:
         _fail("components", "no components", f"list one or more of {COMPONENT_NAMES}")
     for name in recipe.components:

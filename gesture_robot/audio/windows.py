@@ -107,3 +107,19 @@ def iva19_pad_frame(silence_wav_path: str | Path) -> np.ndarray:
     """(30,) float32: first MFCC frame of the authors' silence.wav, then four zeros (their padding)."""
     samples, rate = load_audio(silence_wav_path)
     return silence_pad_frame(RECIPES["iva19_trinity"], samples, rate)
+
+
+def pad_frame_for(recipe: FeatureRecipe, silence_wav_path: str | Path | None = None) -> np.ndarray:
+    """(F,) float32: the pad frame the recipe asks for (`recipe.pad`).
+
+    "iva19_silence" needs the authors' silence.wav; "silence" uses the given recording if any,
+    else digital silence.
+    """
+    if recipe.pad == "iva19_silence":
+        if silence_wav_path is None:
+            raise ValueError(f"recipe '{recipe.name}' pads with the authors' silence.wav; give its path")
+        return iva19_pad_frame(silence_wav_path)
+    if silence_wav_path is None:
+        return silence_pad_frame(recipe)
+    samples, rate = load_audio(silence_wav_path)
+    return silence_pad_frame(recipe, samples, rate)
