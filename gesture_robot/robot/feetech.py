@@ -152,6 +152,7 @@ class FeetechBus(SdkServoBus):
         if handler.syncReadTx(port, address, length, ids, len(ids)) != sdk.COMM_SUCCESS:
             return {}
         port.setPacketTimeout((_STATUS_MIN_BYTES + length) * len(ids))
+        port.wait_for_wire((_STATUS_MIN_BYTES + length) * len(ids))
         replies: dict[int, Reply] = {}
         wanted = set(ids)
         while len(replies) < len(wanted):

@@ -66,6 +66,16 @@ class TimedPortMixin:
         self.packet_start_time = self.getCurrentTime()
         self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + self.margin_ms
 
+    def wait_for_wire(self, n_bytes: int) -> None:
+        """Sleep until `n_bytes` of replies could have crossed the wire since the packet timer started.
+
+        A sync read's replies arrive one status packet after another; waking for each costs a
+        thread switch per servo. Nothing useful can be parsed before the last one could be here."""
+        due_ms = self.packet_start_time + self.tx_time_per_byte * n_bytes
+        wait_ms = due_ms - self.getCurrentTime()
+        if wait_ms > 0.05:
+            time.sleep(wait_ms / 1000.0)
+
     def readPort(self, length: int) -> bytes:  # noqa: N802
         if length <= 0:
             return b""
