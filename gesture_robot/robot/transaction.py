@@ -96,6 +96,7 @@ class SdkServoBus(ServoBus):
         self._misses = {sid: 0 for sid in self.servo_ids}
         self._silent: set[int] = set()
         self._last_probe = 0.0
+        self._probe_turn = 0
         self._last_alert_check: dict[int, float] = {}
         self._pending_reboots: set[int] = set()
         self._reconnect_thread: threading.Thread | None = None
@@ -305,9 +306,9 @@ class SdkServoBus(ServoBus):
             for _ in range(1 + self.read_retries):
                 with self._lock:
                     error = self._transaction(lambda: self._wire_write(sid, address, size, int(enabled)))
-                if error is not None:
                     if error and self._alert(error):
                         self._note_alert(sid, error)
+                if error is not None:
                     break
             else:
                 failed.append(sid)
@@ -336,7 +337,8 @@ class SdkServoBus(ServoBus):
             self.stats.failed_writes += 1
             return False
         try:
-            payload = {sid: int(t) for sid, t in zip(self.servo_ids, ticks) if sid not in self._silent}
+            # Silent servos are sent their goals too: one that cannot answer may still hear.
+            payload = {sid: int(t) for sid, t in zip(self.servo_ids, ticks)}
             ok = bool(self._transaction(lambda: self._wire_sync_write_goals(payload)))
         finally:
             self._lock.release()
@@ -425,16 +427,20 @@ class SdkServoBus(ServoBus):
                 self._lock.release()
             return
         now = time.monotonic()
-        if self._silent and now - self._last_probe >= REPROBE_EVERY_S and self._lock.acquire(timeout=0):
+        interval_s = max(0.05, REPROBE_EVERY_S / max(1, len(self._silent)))
+        if self._silent and now - self._last_probe >= interval_s and self._lock.acquire(timeout=0):
+            # One ping per call (each may cost a timeout); silent servos take turns, each about once a second.
             self._last_probe = now
             try:
-                for sid in sorted(self._silent):
-                    if self._ping_locked(sid) is not None:
-                        self._silent.discard(sid)
-                        self._misses[sid] = 0
-                        self.stats.not_responding.discard(self._joint_of[sid])
-                        log.info("%s (id %d) answers again", self._joint_of[sid], sid)
-                        self._restore_torque_locked(sid)
+                candidates = sorted(self._silent)
+                sid = candidates[self._probe_turn % len(candidates)]
+                self._probe_turn += 1
+                if self._ping_locked(sid) is not None:
+                    self._silent.discard(sid)
+                    self._misses[sid] = 0
+                    self.stats.not_responding.discard(self._joint_of[sid])
+                    log.info("%s (id %d) answers again", self._joint_of[sid], sid)
+                    self._restore_torque_locked(sid)
             finally:
                 self._lock.release()
 
