@@ -149,3 +149,11 @@ def test_render_refuses_a_wrong_output_name(tmp_path: Path, capsys) -> None:
     code = main(["render", str(tmp_path / "x.wav"), "-o", str(tmp_path / "video.avi")])
     assert code == 2
     assert "does not end in .mp4" in capsys.readouterr().err
+
+
+def test_render_to_a_folder_is_a_clear_error(model_path: Path, speech_clip: Path, tmp_path: Path, capsys) -> None:
+    folder = tmp_path / "video.mp4"
+    folder.mkdir()
+    code = main(["-q", "render", str(speech_clip), "-o", str(folder), "--model", str(model_path)])
+    assert code == 2
+    assert "is a folder" in capsys.readouterr().err

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
 
-from gesture_robot.sim.world import SimWorld, mujoco
+from gesture_robot.sim.world import SimError, SimWorld, mujoco
 
 if TYPE_CHECKING:
     from gesture_robot.description import RobotDescription
@@ -212,10 +212,13 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
     """
     from gesture_robot.audio import load_audio
     from gesture_robot.control.controller import GestureController
+    from gesture_robot.errors import ConfigError
     from gesture_robot.retarget import Retargeter
     from gesture_robot.sim.mujoco_bus import MujocoBus
 
     audio_path, out_path = Path(audio_path), Path(out_path)
+    if out_path.is_dir():
+        raise ConfigError(None, "--output", f"{out_path} is a folder", "give a file name such as robot.mp4")
     samples, sample_rate = load_audio(audio_path)
     duration_s = samples.size / sample_rate
     log.info("render: %s (%.1f s) -> %s", audio_path, duration_s, out_path)
@@ -232,7 +235,10 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
         widen_camera_for_skeleton(world, options.camera)
     world.camera_id(options.camera)  # a wrong camera name fails before any work
     still_at_s = duration_s / 2 if still_at_s is None else still_at_s
-    out_path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SimError(f"cannot create the folder of {out_path} ({exc}); choose a writable place for -o") from exc
     bus = MujocoBus(robot, world, control_period_s=period_s)
     bus.open()
     controller = GestureController(robot, options.control_rate_hz, bus.read_positions(), options.amplitude,
@@ -241,7 +247,11 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
     commanded = np.zeros((cycles, len(robot.joints)))
     present = np.zeros_like(commanded)
     frames = 0
-    writer = _open_writer(out_path, options, audio_path)
+    try:
+        writer = _open_writer(out_path, options, audio_path)
+    except (OSError, RuntimeError) as exc:
+        raise SimError(f"ffmpeg could not start writing {out_path} ({_first_line(exc)}); "
+                       "check that the folder is writable") from exc
     try:
         from tqdm import tqdm
 
@@ -254,15 +264,27 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
             while frames / options.fps <= now_s and frames / options.fps < duration_s:
                 decorate = drawer.at(frames / options.fps) if drawer is not None else None
                 frame = world.render(options.camera, options.width, options.height, decorate)
-                writer.send(np.ascontiguousarray(frame))
+                try:
+                    writer.send(np.ascontiguousarray(frame))
+                except (OSError, RuntimeError) as exc:  # ffmpeg exited: disk full, unwritable file
+                    raise SimError(f"ffmpeg stopped while writing {out_path} ({_first_line(exc)}); "
+                                   "check the disk and the path") from exc
                 if still_path is not None and abs(frames / options.fps - still_at_s) < 0.5 / options.fps:
                     _save_png(frame, Path(still_path))
                 frames += 1
     finally:
-        writer.close()
+        try:
+            writer.close()
+        except (OSError, RuntimeError) as exc:
+            log.warning("ffmpeg did not finish %s cleanly: %s", out_path, exc)
         world.close()
     log.info("render: %d frames, %d control cycles -> %s", frames, cycles, out_path)
     return RenderResult(out_path, frames, duration_s, commanded, present, speaking, period_s)
+
+
+def _first_line(exc: BaseException) -> str:
+    """ffmpeg errors carry its whole command line and log; the user needs the first line."""
+    return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
 
 
 def _save_png(frame: np.ndarray, path: Path) -> None:
