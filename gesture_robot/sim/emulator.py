@@ -43,6 +43,9 @@ log = logging.getLogger(__name__)
 BITS_PER_BYTE = 10          # start bit, 8 data bits, stop bit
 #: An incomplete packet older than this is abandoned (a real servo's inter-byte timeout).
 PARTIAL_PACKET_TIMEOUT_S = 0.02
+#: Between packets the servos are moved at least this often, so a packet never waits for a
+#: long stretch of simulation to be caught up first.
+IDLE_ADVANCE_S = 0.01
 
 # Instructions (ROBOTIS e-Manual "Protocol 2.0"; Feetech keeps the 1.0 numbers).
 PING, READ, WRITE, REBOOT = 0x01, 0x02, 0x03, 0x08
@@ -111,7 +114,7 @@ class ServoEmulator:
     def start(self) -> "ServoEmulator":
         self._open_pty()
         self._running = True
-        self._started_at = time.monotonic()
+        self._started_at = self._last_advance = time.monotonic()
         self._thread = threading.Thread(target=self._serve, name="servo-emulator", daemon=True)
         self._thread.start()
         return self
@@ -209,9 +212,11 @@ class ServoEmulator:
                 self._handle_input(now)
                 self._emit_noise(now)
                 self._flush_due(time.monotonic())
+                if now - self._last_advance >= IDLE_ADVANCE_S:
+                    self._advance(now)      # motion (and physics) keep real time between packets
 
     def _wait_s(self, now: float) -> float:
-        wait = 0.05
+        wait = IDLE_ADVANCE_S
         if self._outgoing:
             wait = min(wait, max(0.0, self._outgoing[0][0] - now))
         if self.faults.noise_bytes_per_s > 0:
