@@ -53,8 +53,8 @@ class FaultPlan:
             else:
                 raise ValueError(spec)
         except ValueError:
-            raise ConfigError(None, "--fault", f"cannot read fault '{spec}'",
-                              "use one of: " + "; ".join(line.split()[0] for line in FAULT_HELP.splitlines()[1:])) from None
+            forms = "; ".join(line.split()[0] for line in FAULT_HELP.splitlines()[1:])
+            raise ConfigError(None, "--fault", f"cannot read fault '{spec}'", f"use one of: {forms}") from None
 
     @classmethod
     def parse(cls, specs: list[str]) -> "FaultPlan":
