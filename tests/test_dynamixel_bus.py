@@ -296,3 +296,27 @@ def test_ftdi_latency_timer_above_1_ms_warns_with_the_udev_rule(tmp_path: Path) 
     assert message is not None and "16 ms" in message and 'ATTR{latency_timer}="1"' in message
     (sysfs / "ttyUSB0" / "latency_timer").write_text("1\n")
     assert latency_warning("/dev/ttyUSB0", sysfs) is None
+
+
+def test_fast_sync_read_is_used_where_every_servo_supports_it(robot: RobotDescription, emulator: ServoEmulator,
+                                                              tmp_path: Path) -> None:
+    bus = _open(robot, emulator)
+    try:
+        fast_positions = bus.read_positions()
+    finally:
+        bus.close()
+    assert emulator.stats.instructions[0x8A] == 1 and emulator.stats.instructions[0x82] == 0
+    # XL430-W250 has no Fast Sync Read: the same robot on XL430s reads with a plain Sync Read.
+    text = Path(robot.path).read_text().replace('model = "XL330-M288"', 'model = "XL430-W250"')
+    xl430 = tmp_path / "xl430.toml"
+    xl430.write_text(text)
+    xl430_robot = load_robot(xl430)
+    with ServoEmulator(xl430_robot) as other:
+        bus = DynamixelBus(xl430_robot, other.device_path, timeout_margin_ms=MARGIN_MS)
+        bus.open()
+        try:
+            plain_positions = bus.read_positions()
+        finally:
+            bus.close()
+        assert other.stats.instructions[0x8A] == 0 and other.stats.instructions[0x82] == 1
+    np.testing.assert_allclose(plain_positions, fast_positions, atol=2e-3)

@@ -132,3 +132,18 @@ def test_close_after_fault_removes_the_port_like_a_pulled_cable(tmp_path) -> Non
         assert emulator.stats.closes == 1
         emulator.reopen_port()
         assert link.exists() and Path(os.path.realpath(link)).exists()
+
+
+def test_profile_velocity_register_slows_the_emulated_servo() -> None:
+    from gesture_robot.description import SERVO_MODELS
+    from gesture_robot.sim.servo_table import DynamixelServo
+
+    backend = KinematicServoBackend.at_ticks({1: 1000}, {1: 7000.0})
+    servo = DynamixelServo(1, SERVO_MODELS["XL330-M288"], backend, return_delay_us=0)
+    servo.write(112, (100).to_bytes(4, "little"))       # Profile Velocity 100 * 0.229 rev/min
+    servo.write(64, b"\x01")
+    servo.write(116, (3000).to_bytes(4, "little"))
+    backend.advance(0.2)
+    # 22.9 rev/min * 4096 ticks / 60 s = 1563 ticks/s; acceleration unlimited.
+    assert int.from_bytes(servo.read(132, 4), "little") == pytest.approx(1000 + 0.2 * 1563.3, abs=3)
+    assert int.from_bytes(servo.read(128, 4), "little") == 100       # Present Velocity, same unit

@@ -25,7 +25,8 @@ import select
 import threading
 import time
 import tty
-from dataclasses import dataclass
+from collections import Counter
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from gesture_robot.description import RobotDescription
@@ -58,6 +59,7 @@ class EmulatorStats:
     replies: int = 0
     noise_bytes: int = 0
     closes: int = 0
+    instructions: Counter[int] = field(default_factory=Counter)   # instruction byte -> packets
 
 
 class ServoEmulator:
@@ -240,6 +242,7 @@ class ServoEmulator:
 
     def _on_packet(self, packet: Packet, received_at: float) -> None:
         self.stats.packets += 1
+        self.stats.instructions[packet.instruction] += 1
         self._advance(received_at)
         self._apply_overload_faults()
         replies = self._answer_one_zero(packet) if self.one_zero_layout else self._answer_dynamixel(packet)
