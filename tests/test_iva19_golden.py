@@ -124,6 +124,8 @@ def test_end_to_end_from_the_wav_matches_golden(model: GestureModel, iva19_dir: 
     z = model.predict_encoder_outputs(features)
     positions = model.generate(samples, sample_rate)
     assert features.shape == golden["features"].shape
+    feature_range = golden["features"].max(axis=0) - golden["features"].min(axis=0)
+    assert (np.abs(features - golden["features"]).max(axis=0) <= 1e-4 * np.maximum(feature_range, 1e-6)).all()
     assert np.abs(z - golden["z"]).max() < Z_TOLERANCE
     assert np.abs(positions.reshape(159, -1) - golden["positions"]).max() < POSITION_TOLERANCE_CM
 
