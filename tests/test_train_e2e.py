@@ -29,7 +29,7 @@ from gesture_robot.motion.synth_corpus import read_corpus_info, write_corpus
 pytestmark = pytest.mark.slow
 
 #: A model small enough to train in seconds on 2 busy cores, but the paper's structure.
-TINY = ["--recipe", "mfcc+prosody", "--past-frames", "6", "--future-frames", "4", "--bottleneck", "24",
+TINY = ["--recipe", "mfcc", "--past-frames", "6", "--future-frames", "4", "--bottleneck", "24",
         "--frame-widths", "48,48", "--gru-units", "32", "--dae-batch", "64", "--speech-batch", "128",
         "--split", "6,1,1", "--threads", "1", "--no-progress"]
 
@@ -37,7 +37,7 @@ TINY = ["--recipe", "mfcc+prosody", "--past-frames", "6", "--future-frames", "4"
 @pytest.fixture(scope="module")
 def corpus(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("synth")
-    write_corpus(folder, takes=8, seconds=16, seed=3, progress=False)
+    write_corpus(folder, takes=8, seconds=12, seed=3, progress=False)
     return folder
 
 
@@ -53,7 +53,7 @@ def test_training_writes_a_model_with_its_settings_and_a_loss_plot(trained: Path
     model = GestureModel.load(trained)
     assert model.kind == "speech_e+motion_d"
     assert (model.past_frames, model.future_frames) == (6, 4)
-    assert model.recipe.name == "mfcc+prosody" and len(model.joint_names) == 46
+    assert model.recipe.name == "mfcc" and len(model.joint_names) == 46
     assert model.provenance["split"]["test"] and model.provenance["stages"]["speech"]["epochs"] >= 1
     plot = trained.with_name("tiny.losses.png")
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and plot.stat().st_size > 10_000

@@ -289,6 +289,7 @@ def train(options: TrainOptions, data: PreparedDataset | None = None) -> TrainRe
     if options.recipe not in RECIPES:
         raise GestureRobotError(f"--recipe {options.recipe!r} is not known; choose one of {', '.join(RECIPES)}")
     recipe = RECIPES[options.recipe]
+    _check_saved_states(options)
     context = setup_distributed(options.device)
     try:
         if data is None:
@@ -297,6 +298,23 @@ def train(options: TrainOptions, data: PreparedDataset | None = None) -> TrainRe
         return _run_stages(options, data, recipe, context)
     finally:
         shutdown_distributed(context)
+
+
+def _check_saved_states(options: TrainOptions) -> None:
+    """Refuse a corrupt state or a missing DAE before the (slow) dataset is loaded."""
+    stages = {"all": ("dae", "speech"), "dae": ("dae",), "speech": ("speech",), "baseline": ("baseline",)}
+    if options.resume:
+        for stage in stages[options.stage]:
+            path = state_path_for(options.output, stage)
+            if path.exists():
+                load_state(path)
+    if options.stage == "speech":
+        dae_path = state_path_for(options.output, "dae")
+        if not dae_path.exists():
+            raise GestureRobotError(f"--stage speech needs a trained DAE, but {dae_path} does not exist; run "
+                                    f"`gesture-robot train ... --stage dae -o {options.output}` first (or --stage all)")
+        if not load_state(dae_path).finished:
+            raise CheckpointError(f"{dae_path}: the DAE stage did not finish; continue it with --stage dae --resume")
 
 
 def _run_stages(options: TrainOptions, data: PreparedDataset, recipe: Any, context: DistributedContext) -> TrainResult:
