@@ -268,12 +268,16 @@ class MicrophoneSource(SpeechSource):
                 self._next_retry_s = now + self.retry_s
             return
         if now >= self._next_retry_s:
-            self._next_retry_s = now + self.retry_s
             try:
                 self._open()
             except AudioError as exc:
-                log.info("microphone still unavailable: %s", str(exc).splitlines()[0])
+                # Back off (1 s, 2 s, 4 s, at most 5 s): each failed open makes PortAudio print.
+                self._retry_wait_s = min(5.0, 2 * getattr(self, "_retry_wait_s", self.retry_s / 2))
+                self._next_retry_s = now + self._retry_wait_s
+                log.info("microphone still unavailable, next try in %.0f s: %s", self._retry_wait_s,
+                         str(exc).splitlines()[0])
                 return
+            self._retry_wait_s = self.retry_s / 2
             self._lost = False
             self.reopens += 1
             log.warning("microphone back: '%s'", self.device.name)
