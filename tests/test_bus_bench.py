@@ -36,3 +36,15 @@ def test_bus_bench_produces_rows_for_both_protocols_against_the_emulator() -> No
         assert ratio.unit == "x" and math.isfinite(ratio.value) and ratio.value > 1.0
         assert ratio.met is not None
         assert figures[f"{protocol} read of a silent servo (timeout)"].value > 0
+
+
+def test_bus_bench_with_a_port_measures_that_bus() -> None:
+    from gesture_robot.sim.emulator import ServoEmulator
+
+    with ServoEmulator(load_robot("nao_feetech")) as emulator:
+        rows = bus_bench.run(BenchOptions(quick=True, port=emulator.device_path, robot="nao_feetech"))
+    assert [row.figure for row in rows] == [
+        "feetech wire time, sync write + sync read, 14 servos", "feetech cycle median, 14 servos",
+        "feetech cycle p99", "feetech cycle / wire time"]
+    assert rows[0].value == pytest.approx(1.84)
+    assert all(row.note.startswith("real bus on") for row in rows[1:])

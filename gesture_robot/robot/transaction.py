@@ -43,7 +43,8 @@ T = TypeVar("T")
 #: Exceptions an SDK raises when the port itself is gone (cable pulled, adapter reset).
 PORT_LOST = (serial.SerialException, OSError, termios.error)
 #: Exceptions an SDK raises on garbage it did not expect (short or malformed packets).
-GARBLED = (IndexError, ValueError, TypeError, KeyError)
+#: (NameError: the SDKs' parsers leave a loop variable unbound on some short inputs.)
+GARBLED = (IndexError, ValueError, TypeError, KeyError, NameError)
 
 #: After this many failed reads in a row a servo is reported as not responding and left out of
 #: the sync reads (each miss would cost a timeout per cycle) until it answers a ping again.
