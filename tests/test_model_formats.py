@@ -238,3 +238,11 @@ def test_keras_model_with_another_layer_order_is_refused(tmp_path: Path):
     write_keras(tmp_path / "speech_e.hdf5", layers, keras_weights())
     with pytest.raises(CheckpointError, match="Activation:tanh"):
         load_keras_speech_encoder(tmp_path / "speech_e.hdf5")
+
+
+def test_keras_layer_config_missing_a_key_is_a_checkpoint_error(tmp_path: Path):
+    layers = keras_layers()
+    del layers[4]["config"]["units"]                     # the GRU's width
+    write_keras(tmp_path / "speech_e.hdf5", layers, keras_weights())
+    with pytest.raises(CheckpointError, match="lacks what the importer needs.*units"):
+        load_keras_speech_encoder(tmp_path / "speech_e.hdf5")

@@ -122,7 +122,10 @@ def load_keras_speech_encoder(path: str | Path) -> SpeechEncoder:
     """SpeechE from the Keras HDF5 file, weights copied into our layout (Dense kernels transposed)."""
     path = Path(path)
     keras_model = read_keras_hdf5(path)
-    config = speech_encoder_config_from_keras(keras_model, path)
+    try:
+        config = speech_encoder_config_from_keras(keras_model, path)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: Keras layer config lacks what the importer needs ({exc!r})") from exc
     encoder = SpeechEncoder(config)
     norms = _layers_of(keras_model, "BatchNormalization")
     try:
