@@ -40,7 +40,8 @@ _1024_OVER_300_DEG = 1024 * 360 / 300  # ticks per turn of a 300-degree servo (R
 SERVO_MODELS: dict[str, ServoModel] = {
     m.name: m
     for m in [
-        # ROBOTIS model numbers from the e-Manual "Model Number" table of each servo.
+        # ROBOTIS model numbers from the e-Manual "Model Number" table of each servo (cross-checked
+        # against the model enums of public Dynamixel driver libraries: 1200, 1190, 1240, 1220, ...).
         ServoModel("XL330-M288", "dynamixel", 2.0, 1200, 4096, 0, 4095, _FULL, 103 * _RPM),
         ServoModel("XL330-M077", "dynamixel", 2.0, 1190, 4096, 0, 4095, _FULL, 383 * _RPM),
         ServoModel("XC330-M288", "dynamixel", 2.0, 1240, 4096, 0, 4095, _FULL, 81 * _RPM),
