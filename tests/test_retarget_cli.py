@@ -69,3 +69,22 @@ def test_help_teaches_with_examples(capsys) -> None:
         main(["retarget", "--help"])
     text = capsys.readouterr().out
     assert "examples:" in text and "--plot" in text and "soft margin" in text
+
+
+def test_limited_adds_control_rate_commands_inside_every_limit(motion_file, tmp_path: Path) -> None:
+    path, _ = motion_file
+    out = tmp_path / "limited.npz"
+    assert main(["retarget", str(path), "-o", str(out), "--limited", "--control-rate", "50"]) == 0
+    robot = load_robot("nao_sim")
+    with np.load(out) as data:
+        commanded, rate = data["commanded"], float(data["control_rate_hz"])
+    assert rate == 50.0 and commanded.shape == (100, len(robot.joint_names))   # 2 s at 50 Hz
+    dt = 1.0 / rate
+    padded = np.vstack([robot.rest_pose] * 3 + [commanded])
+    velocity = np.diff(padded, axis=0) / dt
+    acceleration = np.diff(velocity, axis=0) / dt
+    jerk = np.diff(acceleration, axis=0) / dt
+    tol = 1e-6
+    assert (commanded >= robot.pos_min - tol).all() and (commanded <= robot.pos_max + tol).all()
+    assert (np.abs(velocity) <= robot.vel_max + tol).all() and (np.abs(acceleration) <= robot.acc_max + tol).all()
+    assert (np.abs(jerk) <= robot.jerk_max + tol).all()

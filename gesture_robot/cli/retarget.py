@@ -18,13 +18,17 @@ offset and soft margin of the robot file. Writes an .npz with
   angles        (frames, joints) rad, robot joint order, inside the robot's limits
   human_angles  (frames, joints) rad, the raw IK angles before fitting
   joint_names, fps, pos_min, pos_max, robot, mapping
-This is offline and not yet rate-limited: the daemon sends angles through the safety layer."""
+and with --limited also what the safety layer would command at the control rate (speech
+assumed throughout, starting at the rest pose):
+  commanded     (cycles, joints) rad at control_rate_hz, inside every position, velocity,
+                acceleration and jerk limit of the robot file"""
 
 EPILOG = """\
 examples:
   gesture-robot retarget gestures.npz --robot nao_sim -o angles.npz
   gesture-robot retarget gestures.npz --robot robots/my_robot.toml -o a.npz --plot a.png
   gesture-robot retarget mocap.npz --robot nao_dynamixel --mapping takeuchi64 -o a.npz
+  gesture-robot retarget gestures.npz -o a.npz --limited --plot a.png   also the limited commands
 """
 
 
@@ -41,6 +45,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--mapping", choices=sorted(MAPPINGS), default=None,
                         help="skeleton mapping (default: found from the joint names)")
     parser.add_argument("--plot", type=Path, metavar="OUT.png", help="also draw every joint's trace with its limits")
+    parser.add_argument("--limited", action="store_true",
+                        help="also run the angles through the safety layer (GestureController) and save the commands")
+    parser.add_argument("--control-rate", type=float, default=100.0, metavar="HZ",
+                        help="control rate for --limited (default 100)")
     parser.set_defaults(func=run)
 
 
@@ -56,8 +64,9 @@ def run(args: argparse.Namespace) -> int:
     motion = load_motion(args.motion)
     retargeter = Retargeter.for_skeleton(robot, motion.joint_names, args.mapping)
     angles, human = retargeter.sequence(motion.positions)
+    commanded = limited_commands(robot, angles, motion.fps, args.control_rate) if args.limited else None
     save_angles(args.output, angles, human, robot.joint_names, motion.fps, robot.pos_min, robot.pos_max,
-                robot.name, retargeter.mapping.name)
+                robot.name, retargeter.mapping.name, commanded, args.control_rate)
     margin = np.minimum(angles - robot.pos_min, robot.pos_max - angles).min(axis=0)
     print(f"wrote {args.output}: {angles.shape[0]} frames x {angles.shape[1]} joints "
           f"(mapping {retargeter.mapping.name}, robot {robot.name}); closest approach to a limit "
@@ -66,6 +75,21 @@ def run(args: argparse.Namespace) -> int:
         from gesture_robot.retarget.plot import plot_joint_traces
 
         plot_joint_traces(args.plot, angles, human, robot.joint_names, motion.fps, robot.pos_min, robot.pos_max,
-                          title=f"{args.motion.name} on {robot.name}")
+                          title=f"{args.motion.name} on {robot.name}", commanded=commanded,
+                          control_rate_hz=args.control_rate)
         print(f"wrote {args.plot}")
     return 0
+
+
+def limited_commands(robot, angles: np.ndarray, fps: float, control_rate_hz: float) -> np.ndarray:
+    """(cycles, n) commands of a GestureController fed `angles` (T, n) at `fps`, speech on, from rest."""
+    from gesture_robot.control import GestureController
+    from gesture_robot.errors import ConfigError
+
+    if not (np.isfinite(control_rate_hz) and 20.0 <= control_rate_hz <= 1000.0):
+        raise ConfigError(None, "--control-rate", f"{control_rate_hz} Hz is outside 20..1000", "use e.g. 100")
+    controller = GestureController(robot, control_rate_hz, present_positions=robot.rest_pose, frame_fps=fps)
+    controller.set_speaking(True)
+    controller.push_frames(angles, 0.0)
+    cycles = int(np.ceil(angles.shape[0] / fps * control_rate_hz))
+    return np.array([controller.step(k / control_rate_hz) for k in range(cycles)])

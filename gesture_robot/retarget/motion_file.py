@@ -3,7 +3,8 @@
 MOTION.npz: `positions` (T, J, 3), `joint_names` (J,), `fps` (scalar); other keys ignored.
 ANGLES.npz: `angles` (T, n) rad in robot joint order, `human_angles` (T, n) the raw IK angles,
 `joint_names` (n,), `fps`, `pos_min` / `pos_max` (n,), `robot` (the robot file's name),
-`mapping` (the skeleton mapping used).
+`mapping` (the skeleton mapping used); optionally `commanded` (cycles, n) at `control_rate_hz`,
+what the safety layer would send.
 """
 
 from __future__ import annotations
@@ -54,10 +55,15 @@ def load_motion(path: str | Path) -> Motion:
 
 
 def save_angles(path: str | Path, angles: np.ndarray, human_angles: np.ndarray, joint_names: tuple[str, ...],
-                fps: float, pos_min: np.ndarray, pos_max: np.ndarray, robot_name: str, mapping_name: str) -> None:
-    """Write ANGLES.npz atomically (a partial file never replaces a good one)."""
+                fps: float, pos_min: np.ndarray, pos_max: np.ndarray, robot_name: str, mapping_name: str,
+                commanded: np.ndarray | None = None, control_rate_hz: float | None = None) -> None:
+    """Write ANGLES.npz atomically (a partial file never replaces a good one).
+
+    `commanded` (cycles, n), when given, is stored with `control_rate_hz`.
+    """
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp.npz")
+    extra = {} if commanded is None else {"commanded": commanded, "control_rate_hz": np.float64(control_rate_hz)}
     np.savez(tmp, angles=angles, human_angles=human_angles, joint_names=np.array(joint_names), fps=np.float64(fps),
-             pos_min=pos_min, pos_max=pos_max, robot=np.array(robot_name), mapping=np.array(mapping_name))
+             pos_min=pos_min, pos_max=pos_max, robot=np.array(robot_name), mapping=np.array(mapping_name), **extra)
     os.replace(tmp, path)

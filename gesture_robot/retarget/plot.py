@@ -8,10 +8,12 @@ import numpy as np
 
 
 def plot_joint_traces(path: str | Path, angles: np.ndarray, human_angles: np.ndarray, joint_names: tuple[str, ...],
-                      fps: float, pos_min: np.ndarray, pos_max: np.ndarray, title: str = "") -> None:
+                      fps: float, pos_min: np.ndarray, pos_max: np.ndarray, title: str = "",
+                      commanded: np.ndarray | None = None, control_rate_hz: float = 100.0) -> None:
     """One panel per joint: robot angle (solid), raw human angle (dashed), limits (red), over time.
 
-    `angles`, `human_angles` (T, n) rad; `pos_min`, `pos_max` (n,). Writes a PNG.
+    `angles`, `human_angles` (T, n) rad; `pos_min`, `pos_max` (n,); `commanded` (cycles, n) at
+    `control_rate_hz`, when given, is drawn too (what the safety layer sends). Writes a PNG.
     """
     import matplotlib
 
@@ -30,6 +32,9 @@ def plot_joint_traces(path: str | Path, angles: np.ndarray, human_angles: np.nda
         ax.axhline(pos_max[i], color="tab:red", lw=0.8)
         ax.plot(seconds, human_angles[:, i], "--", color="0.5", lw=0.9, label="human (IK)")
         ax.plot(seconds, angles[:, i], color="tab:blue", lw=1.3, label="robot")
+        if commanded is not None:
+            ax.plot(np.arange(commanded.shape[0]) / control_rate_hz, commanded[:, i], color="tab:orange", lw=0.9,
+                    label="commanded (limited)")
         ax.set_ylabel(f"{name}\nrad", fontsize=8)
         ax.tick_params(labelsize=7)
     for j in range(n, rows * cols):
