@@ -78,6 +78,22 @@ def test_published_model_output_correlates_with_the_human_angles(robot, iva19_di
             assert r > 0.95, f"{name}: correlation {r:.3f}"
 
 
+@pytest.mark.slow
+def test_synthetic_training_corpus_motion_never_sits_at_a_limit_while_moving(robot, tmp_path) -> None:
+    """The motion the demo model learns from (gesture-robot synth-corpus) flexes the elbows far less
+    (0.2..1.6 rad) than the published model; the same robot file must suit both."""
+    from gesture_robot.motion.bvh import parse_bvh
+    from gesture_robot.motion.synth_corpus import write_corpus
+
+    write_corpus(tmp_path, takes=1, seconds=8.0, seed=3, progress=False)
+    bvh = parse_bvh(tmp_path / "synth_000.bvh")
+    positions = bvh.global_positions()[::3]          # 60 fps -> 20 fps
+    angles, human = Retargeter.for_skeleton(robot, bvh.joint_names).sequence(positions)
+    for i, name in enumerate(robot.joint_names):
+        run = longest_stuck_run(angles[:, i], human[:, i], robot.pos_min[i], robot.pos_max[i])
+        assert run < LONG_FRAMES, f"{name} sat at a limit for {run} frames while the motion moved"
+
+
 def synthetic_motion(robot, seconds: float = 6.0, fps: float = 20.0) -> tuple[np.ndarray, np.ndarray]:
     """FK of human-like angles that swing past NAO's elbow and shoulder-roll limits; (T, 46, 3), (T, 14)."""
     t = np.arange(int(seconds * fps)) / fps
@@ -110,7 +126,7 @@ def test_synthetic_motion_past_the_robot_range_stays_visible_and_correlated(robo
 def test_hard_clamp_would_freeze_the_elbow_that_the_soft_limit_keeps_moving(robot, tmp_path) -> None:
     """The reason for soft limits, measured: the same motion with gain 1, offset 0 and margin 0."""
     text = robot.path.read_text()
-    text = text.replace("retarget_gain = 0.7\nretarget_offset_rad = 0.4\n", "soft_margin_rad = 0.0\n", 1)
+    text = text.replace("retarget_gain = 0.7\nretarget_offset_rad = 0.2\n", "soft_margin_rad = 0.0\n", 1)
     clamped_file = tmp_path / "clamped.toml"
     clamped_file.write_text(text)
     positions, _ = synthetic_motion(robot)
