@@ -115,3 +115,13 @@ def test_named_conventions_match_the_nao_documentation(kinematics) -> None:
     assert upper[1] > 0, "positive LShoulderRoll should move the left arm outward (+y)"
     assert ik.solve(torso)[ANGLE_INDEX["LElbowRoll"]] == pytest.approx(-1.0)
     assert ik.solve(torso)[ANGLE_INDEX["RElbowRoll"]] == pytest.approx(1.0)
+
+
+def test_a_non_finite_joint_the_ik_does_not_read_does_not_hold_the_pose(kinematics) -> None:
+    rng = np.random.default_rng(10)
+    ik = ik_for()
+    angles = random_angles(rng)
+    positions = nao_skeleton_positions(angles, TRINITY46_JOINT_NAMES, MAPPINGS["trinity46"], kinematics)
+    positions[list(TRINITY46_JOINT_NAMES).index("RightHandThumb2")] = np.nan   # no role in retargeting
+    assert np.abs(ik.solve(positions) - angles).max() < 1e-9
+    assert ik.last_frame_finite

@@ -73,66 +73,94 @@ def _norm(v: list[float] | tuple[float, float, float]) -> float:
     return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
+def _dot(a: list[float] | tuple[float, float, float], b: list[float] | tuple[float, float, float]) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
 class NaoIK:
     """Stateful analytic IK for one skeleton; `solve(positions)` -> (14,) raw angles in rad.
 
     Angles are in `NAO_ANGLE_NAMES` order (the hand entries are openness 0..1, unbounded here).
     The state is the previous result, used wherever the pose leaves an angle undefined; it
-    starts at `initial_angles` (e.g. the robot's rest pose). Runs per frame in the control
-    loop, so the per-arm algebra is written out on floats and the vector work is one gather.
+    starts at `initial_angles` (e.g. the robot's rest pose). It runs per frame in the control
+    loop, so a frame is one gather of the joints it reads, and the rest is written out on
+    Python floats (numpy's per-call cost dominates on 3-vectors).
     """
 
     def __init__(self, indices: MappingIndices, initial_angles: np.ndarray):
         self.indices = indices
         self.previous = np.asarray(initial_angles, dtype=np.float64).copy()
-        self._torso = np.eye(3)
+        self._torso: list[list[float]] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
         self.held_angles = 0  # how many angle values were held in singular cases (diagnostics)
         self.last_frame_finite = True
-        # Segments read in the torso frame, one gather per frame: the head, then per arm the
-        # upper arm, the forearm and the hand's across-the-palm direction (index -> pinky).
+        rows: list[int] = []
+
+        def slot(row: int) -> int:
+            if row not in rows:
+                rows.append(row)
+            return rows.index(row)
+
+        self._torso_slots = (slot(indices.hips), slot(indices.spine_upper),
+                             slot(indices.left.shoulder), slot(indices.right.shoulder))
+        # Segments read in the torso frame: the head, then per arm the upper arm, the forearm and
+        # the hand's across-the-palm direction (index -> pinky knuckle).
         pairs = [(indices.neck, indices.head)]
         for arm in (indices.left, indices.right):
             across = (arm.index_knuckle, arm.pinky_knuckle) if arm.index_knuckle is not None else (arm.wrist, arm.wrist)
             pairs += [(arm.shoulder, arm.elbow), (arm.elbow, arm.wrist), across]
-        self._tails = np.array([t for t, _ in pairs], dtype=np.intp)
-        self._heads = np.array([h for _, h in pairs], dtype=np.intp)
-        self._init_hand_tables(indices)
-
-    def _init_hand_tables(self, indices: MappingIndices) -> None:
-        hands = [(arm, side) for arm, side in ((indices.left, "L"), (indices.right, "R")) if arm.knuckles.size]
-        self._hand_columns = np.array([ANGLE_INDEX[side + "Hand"] for _, side in hands], dtype=np.intp)
-        self._wrist_rows = np.array([arm.wrist for arm, _ in hands], dtype=np.intp)
-        self._knuckle_rows = np.concatenate([arm.knuckles for arm, _ in hands] or [np.zeros(0, np.intp)])
-        self._tip_rows = np.concatenate([arm.tips for arm, _ in hands] or [np.zeros(0, np.intp)])
-        self._finger_hand = np.concatenate([np.full(arm.knuckles.size, h, np.intp) for h, (arm, _) in enumerate(hands)]
-                                           or [np.zeros(0, np.intp)])
-        # (hands, n) averaging matrix: row h averages the fingers of hand h.
-        self._hand_mean = np.zeros((len(hands), self._finger_hand.size))
-        for h in range(len(hands)):
-            mask = self._finger_hand == h
-            self._hand_mean[h, mask] = 1.0 / mask.sum()
+        self._segment_slots = [(slot(tail), slot(head)) for tail, head in pairs]
+        # Hands with finger chains: (angle column, wrist slot, knuckle slots, tip slots).
+        self._hands = [(ANGLE_INDEX[side + "Hand"], slot(arm.wrist), [slot(int(k)) for k in arm.knuckles],
+                        [slot(int(t)) for t in arm.tips])
+                       for arm, side in ((indices.left, "L"), (indices.right, "R")) if arm.knuckles.size]
+        self._rows = np.array(rows, dtype=np.intp)
 
     def solve(self, positions: np.ndarray) -> np.ndarray:
-        """(J, 3) joint positions in any units and frame -> (14,) angles; non-finite input holds all."""
-        angles = self.previous.copy()
-        self.last_frame_finite = bool(np.isfinite(positions).all())
+        """(J, 3) joint positions in any units and frame -> (14,) angles.
+
+        A non-finite value in any joint the IK reads holds every angle (`last_frame_finite`).
+        """
+        used = positions[self._rows]
+        self.last_frame_finite = bool(np.isfinite(used).all())
         if not self.last_frame_finite:
-            self.held_angles += angles.size
-            return angles
-        torso = torso_rotation(positions, self.indices)
+            self.held_angles += self.previous.size
+            return self.previous.copy()
+        points = used.tolist()
+        torso = self._torso_axes(points)
         if torso is None:
             self.held_angles += 1
             torso = self._torso
         self._torso = torso
-        segments = ((positions[self._heads] - positions[self._tails]) @ torso.T).tolist()
-        out = angles.tolist()
+        forward, left, up = torso
+        segments = []
+        for tail, head in self._segment_slots:
+            d = [h - t for h, t in zip(points[head], points[tail])]
+            segments.append((_dot(forward, d), _dot(left, d), _dot(up, d)))
+        out = self.previous.tolist()
         self._solve_head(segments[0], out)
         self._solve_arm(segments[1:4], self.indices.left.index_knuckle is not None, "L", out)
         self._solve_arm(segments[4:7], self.indices.right.index_knuckle is not None, "R", out)
-        angles[:] = out
-        self._solve_hands(positions, angles)
-        self.previous = angles
-        return angles.copy()
+        self._solve_hands(points, out)
+        self.previous = np.array(out)
+        return self.previous.copy()
+
+    def _torso_axes(self, points: list[list[float]]) -> list[list[float]] | None:
+        """Rows forward, left, up of the torso frame in skeleton coordinates; None if degenerate."""
+        hips, spine, left_shoulder, right_shoulder = (points[k] for k in self._torso_slots)
+        up = [s - h for s, h in zip(spine, hips)]
+        up_len = _norm(up)
+        if not up_len > _TINY:
+            return None
+        up = [c / up_len for c in up]
+        side = [a - b for a, b in zip(left_shoulder, right_shoulder)]
+        along = _dot(side, up)
+        left = [side[k] - along * up[k] for k in range(3)]
+        left_len = _norm(left)
+        if not left_len > _TINY * max(1.0, _norm(side)):
+            return None
+        left = [c / left_len for c in left]
+        forward = [left[1] * up[2] - left[2] * up[1], left[2] * up[0] - left[0] * up[2], left[0] * up[1] - left[1] * up[0]]
+        return [forward, left, up]
 
     def _solve_head(self, d: list[float], out: list[float]) -> None:
         norm = _norm(d)
@@ -174,20 +202,23 @@ class NaoIK:
         else:
             self.held_angles += 1
 
-    def _solve_hands(self, positions: np.ndarray, angles: np.ndarray) -> None:
+    def _solve_hands(self, points: list[list[float]], out: list[float]) -> None:
         """Openness from the mean finger curl of each hand (angles between vectors: frame-free)."""
-        if self._finger_hand.size == 0:
-            return
-        knuckles = positions[self._knuckle_rows]                                    # (n, 3)
-        axes = self._hand_mean @ knuckles - positions[self._wrist_rows]             # (hands, 3)
-        fingers = positions[self._tip_rows] - knuckles                              # (n, 3)
-        finger_axes = axes[self._finger_hand]                                       # (n, 3)
-        norms = np.sqrt((fingers * fingers).sum(axis=1) * (finger_axes * finger_axes).sum(axis=1))
-        if not (norms > _TINY).all():
-            self.held_angles += 1
-            return
-        curl = np.arccos(np.clip((fingers * finger_axes).sum(axis=1) / norms, -1.0, 1.0))
-        angles[self._hand_columns] = 1.0 - (self._hand_mean @ curl) / HAND_CLOSED_CURL_RAD
+        for column, wrist, knuckles, tips in self._hands:
+            count = len(knuckles)
+            mean = [sum(points[k][c] for k in knuckles) / count for c in range(3)]
+            axis = [m - w for m, w in zip(mean, points[wrist])]
+            axis_len = _norm(axis)
+            curl = 0.0
+            for knuckle, tip in zip(knuckles, tips):
+                finger = [t - k for t, k in zip(points[tip], points[knuckle])]
+                lengths = _norm(finger) * axis_len
+                if not lengths > _TINY:
+                    self.held_angles += 1
+                    break
+                curl += math.acos(max(-1.0, min(1.0, _dot(finger, axis) / lengths)))
+            else:
+                out[column] = 1.0 - curl / count / HAND_CLOSED_CURL_RAD
 
 
 __all__ = ["NaoIK", "torso_rotation", "NAO_ANGLE_NAMES", "STRAIGHT_ELBOW_RAD", "ARM_ALONG_AXIS_COS"]
