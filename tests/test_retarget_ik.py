@@ -125,3 +125,13 @@ def test_a_non_finite_joint_the_ik_does_not_read_does_not_hold_the_pose(kinemati
     positions[list(TRINITY46_JOINT_NAMES).index("RightHandThumb2")] = np.nan   # no role in retargeting
     assert np.abs(ik.solve(positions) - angles).max() < 1e-9
     assert ik.last_frame_finite
+
+
+def test_torso_frame_of_the_published_skeleton_faces_minus_z_with_its_left_at_minus_x(iva19_dir) -> None:
+    """Trinity: Y up, the speaker faces -Z, the right arm at +X (reference README)."""
+    from gesture_robot.retarget.ik import torso_rotation
+
+    golden = np.load(iva19_dir / "golden" / "golden_synthetic_voice_44k.npz")
+    pose = golden["positions"].reshape(-1, 46, 3)[0]
+    forward, left, up = torso_rotation(pose, MAPPINGS["trinity46"].indices(TRINITY46_JOINT_NAMES))
+    assert forward @ [0, 0, -1] > 0.95 and left @ [-1, 0, 0] > 0.95 and up @ [0, 1, 0] > 0.95

@@ -33,22 +33,34 @@ _ARM_PARTS = ("ShoulderPitch", "ShoulderRoll", "ElbowYaw", "ElbowRoll", "WristYa
 _ARM_COLUMNS = {side: {part: ANGLE_INDEX[side + part] for part in _ARM_PARTS} for side in ("L", "R")}
 
 
-def torso_rotation(positions: np.ndarray, idx: MappingIndices) -> np.ndarray | None:
-    """World-to-torso rotation (3, 3) (rows: forward, left, up), or None when degenerate."""
-    up = (positions[idx.spine_upper] - positions[idx.hips]).tolist()
-    side = (positions[idx.left.shoulder] - positions[idx.right.shoulder]).tolist()
+def torso_axes(hips: list[float], spine_upper: list[float], left_shoulder: list[float],
+               right_shoulder: list[float]) -> list[list[float]] | None:
+    """Rows forward, left, up of the torso frame in skeleton coordinates; None when degenerate.
+
+    Up is hips -> upper spine; left is right -> left shoulder made orthogonal to up; forward
+    completes the right-handed frame (NAO: x forward, y left, z up).
+    """
+    up = [s - h for s, h in zip(spine_upper, hips)]
     up_len = _norm(up)
     if not up_len > _TINY:
         return None
     up = [c / up_len for c in up]
-    along = side[0] * up[0] + side[1] * up[1] + side[2] * up[2]
+    side = [a - b for a, b in zip(left_shoulder, right_shoulder)]
+    along = _dot(side, up)
     left = [side[k] - along * up[k] for k in range(3)]
     left_len = _norm(left)
     if not left_len > _TINY * max(1.0, _norm(side)):
         return None
     left = [c / left_len for c in left]
     forward = [left[1] * up[2] - left[2] * up[1], left[2] * up[0] - left[0] * up[2], left[0] * up[1] - left[1] * up[0]]
-    return np.array([forward, left, up])
+    return [forward, left, up]
+
+
+def torso_rotation(positions: np.ndarray, idx: MappingIndices) -> np.ndarray | None:
+    """World-to-torso rotation (3, 3) of one pose (J, 3), or None when degenerate."""
+    axes = torso_axes(*(positions[row].tolist() for row in (idx.hips, idx.spine_upper, idx.left.shoulder,
+                                                             idx.right.shoulder)))
+    return None if axes is None else np.array(axes)
 
 
 def _upper_arm_local(v: list[float], pitch: float, roll: float) -> tuple[float, float, float]:
@@ -126,7 +138,7 @@ class NaoIK:
             self.held_angles += self.previous.size
             return self.previous.copy()
         points = used.tolist()
-        torso = self._torso_axes(points)
+        torso = torso_axes(*(points[k] for k in self._torso_slots))
         if torso is None:
             self.held_angles += 1
             torso = self._torso
@@ -143,24 +155,6 @@ class NaoIK:
         self._solve_hands(points, out)
         self.previous = np.array(out)
         return self.previous.copy()
-
-    def _torso_axes(self, points: list[list[float]]) -> list[list[float]] | None:
-        """Rows forward, left, up of the torso frame in skeleton coordinates; None if degenerate."""
-        hips, spine, left_shoulder, right_shoulder = (points[k] for k in self._torso_slots)
-        up = [s - h for s, h in zip(spine, hips)]
-        up_len = _norm(up)
-        if not up_len > _TINY:
-            return None
-        up = [c / up_len for c in up]
-        side = [a - b for a, b in zip(left_shoulder, right_shoulder)]
-        along = _dot(side, up)
-        left = [side[k] - along * up[k] for k in range(3)]
-        left_len = _norm(left)
-        if not left_len > _TINY * max(1.0, _norm(side)):
-            return None
-        left = [c / left_len for c in left]
-        forward = [left[1] * up[2] - left[2] * up[1], left[2] * up[0] - left[0] * up[2], left[0] * up[1] - left[1] * up[0]]
-        return [forward, left, up]
 
     def _solve_head(self, d: list[float], out: list[float]) -> None:
         norm = _norm(d)
