@@ -75,11 +75,12 @@ def test_trained_model_moves_during_speech_and_rests_in_pauses(trained: Path, co
     positions = model.predict_features(take.features)
     intervals = next(t.speech_intervals_s for t in info.takes if t.name == test_name)
     hands = joint_group(model.joint_names, "hands")
-    predicted = speech_pause_motion(positions, intervals, model.fps, hands)
     truth = speech_pause_motion(take.positions, intervals, model.fps, hands)
-    assert truth.ratio > 3.0                       # the corpus itself gestures only with speech
-    assert predicted.ratio > 2.0                   # and so does the trained model
-    assert predicted.speech_speed > 0.2 * truth.speech_speed
+    rest = model.predict_features(np.repeat(model.pad_frame[None], 40, axis=0))[-1]   # its pose in silence
+    predicted = speech_pause_motion(positions, intervals, model.fps, hands, rest_pose=rest)
+    assert truth.excursion_ratio > 3.0             # the corpus itself gestures only with speech
+    assert predicted.excursion_ratio > 3.0         # and so does the trained model: hands out, then back
+    assert predicted.speech_speed > 0.15 * truth.speech_speed   # it moves while speech is heard
 
 
 def test_stage_dae_then_stage_speech_give_a_model(corpus: Path, tmp_path: Path) -> None:

@@ -1,6 +1,7 @@
 """Training speed: DAE and SpeechE throughput on this machine, and one paper-sized SpeechE epoch.
 
-Measured with the real training step (`train_one_epoch`: window gathering, forward, backward,
+Measured with the real training step (both batch layouts of `gesture-robot train`: independent
+windows, and `--chunk-frames 32` runs of frames) (`train_one_epoch`: window gathering, forward, backward,
 Adam) on random data of the paper's shapes: 46 joints (the Trinity skeleton, 138 pose values),
 30 speech features (MFCC + prosody), 61-frame windows (30 past + 30 future), batch 128 for the
 DAE and 2048 for SpeechE. The paper's corpus has about 206,000 training frames at 20 fps
@@ -21,7 +22,8 @@ from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoder
 from gesture_robot.model.ddp import setup_distributed
 from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
 from gesture_robot.model.train_loop import StageSettings, TensorSource, train_one_epoch
-from gesture_robot.model.training_data import WindowSource
+from gesture_robot.model.chunked import ChunkedSpeechEncoder
+from gesture_robot.model.training_data import ChunkSource, WindowSource
 
 log = logging.getLogger(__name__)
 
@@ -37,7 +39,7 @@ def _mse(network: nn.Module, batch: tuple[torch.Tensor, ...], training: bool) ->
 
 
 def _frames_per_second(network: nn.Module, source, batch_size: int, repeats: int) -> float:
-    """Best of `repeats` epochs over `source` (the first also warms up allocators and threads)."""
+    """Items per second, best of `repeats` epochs over `source` after one warm-up epoch."""
     context = setup_distributed("cpu")
     optimizer = torch.optim.Adam(network.parameters(), lr=1e-3)
     settings = StageSettings("bench", epochs=1, batch_size=batch_size)
@@ -59,29 +61,45 @@ def dae_throughput(n_frames: int, repeats: int) -> float:
     return _frames_per_second(network, TensorSource(poses, poses), 128, repeats)
 
 
-def speech_throughput(n_frames: int, past_frames: int, future_frames: int, repeats: int) -> float:
+def speech_throughput(n_frames: int, past_frames: int, future_frames: int, repeats: int, batch_frames: int = 2048,
+                      chunk_frames: int = 1) -> float:
+    """SpeechE (the paper's sizes) on one take of `n_frames` random feature frames."""
     torch.manual_seed(0)
     features = [np.random.default_rng(0).normal(size=(n_frames, N_FEATURES)).astype(np.float32)]
-    source = WindowSource(features, torch.randn(n_frames, 325), past_frames, future_frames,
-                          np.zeros(N_FEATURES, dtype=np.float32))
+    targets, pad = torch.randn(n_frames, 325), np.zeros(N_FEATURES, dtype=np.float32)
     encoder = SpeechEncoder(SpeechEncoderConfig(n_features=N_FEATURES, output_size=325))
-    return _frames_per_second(encoder, source, 2048, repeats)
+    if chunk_frames > 1:
+        source = ChunkSource(features, targets, past_frames, future_frames, pad, chunk_frames)
+        network: nn.Module = ChunkedSpeechEncoder(encoder, past_frames + 1 + future_frames)
+        return _frames_per_second(network, source, max(1, batch_frames // chunk_frames), repeats) * chunk_frames
+    source = WindowSource(features, targets, past_frames, future_frames, pad)
+    return _frames_per_second(encoder, source, batch_frames, repeats)
+
+
+def measure(dae_frames: int, speech_frames: int, repeats: int, speech_batch: int = 2048) -> list[BenchRow]:
+    """The rows, from epochs over `dae_frames` poses and `speech_frames` windows (best of `repeats`)."""
+    threads = torch.get_num_threads()
+    note = f"CPU, {threads} torch threads"
+    dae = dae_throughput(dae_frames, repeats)
+    paper = speech_throughput(speech_frames, 30, 30, repeats, speech_batch)
+    chunked = speech_throughput(speech_frames, 30, 30, repeats, speech_batch, chunk_frames=32)
+    live = speech_throughput(speech_frames, 10, 10, repeats, speech_batch, chunk_frames=32)
+    rows = [
+        BenchRow(AREA, "DAE training throughput (138 -> 325, batch 128)", dae, "frames/s", note=note),
+        BenchRow(AREA, "SpeechE training throughput (61-frame windows, batch 2048)", paper, "frames/s", note=note),
+        BenchRow(AREA, "SpeechE training throughput, --chunk-frames 32", chunked, "frames/s", note=note),
+        BenchRow(AREA, "SpeechE training throughput, live model (21 frames, chunks)", live, "frames/s", note=note),
+    ]
+    for label, speed in (("independent windows", paper), ("--chunk-frames 32", chunked)):
+        epoch_s = PAPER_CORPUS_FRAMES / speed
+        rows.append(BenchRow(AREA, f"SpeechE epoch of a 206,000-frame corpus ({label})", epoch_s, "s",
+                             goal="< 60 s", met=epoch_s < 60.0, note=f"extrapolated from {speech_frames} frames"))
+    rows.append(BenchRow(AREA, "DAE epoch of a 206,000-frame corpus", PAPER_CORPUS_FRAMES / dae, "s",
+                         note=f"extrapolated from {dae_frames} frames"))
+    return rows
 
 
 def run(options: BenchOptions) -> list[BenchRow]:
-    threads = torch.get_num_threads()
-    dae_frames, speech_frames, repeats = (2_560, 4_096, 1) if options.quick else (25_600, 12_288, 2)
-    dae = dae_throughput(dae_frames, repeats)
-    paper = speech_throughput(speech_frames, 30, 30, repeats)
-    live = speech_throughput(speech_frames, 10, 10, repeats)
-    epoch_s = PAPER_CORPUS_FRAMES / paper
-    note = f"CPU, {threads} torch threads"
-    return [
-        BenchRow(AREA, "DAE training throughput (138 -> 325, batch 128)", dae, "frames/s", note=note),
-        BenchRow(AREA, "SpeechE training throughput (61-frame windows, batch 2048)", paper, "frames/s", note=note),
-        BenchRow(AREA, "SpeechE training throughput (21-frame windows, live model)", live, "frames/s", note=note),
-        BenchRow(AREA, "SpeechE epoch of a 206,000-frame corpus (61-frame windows)", epoch_s, "s", goal="< 60 s",
-                 met=epoch_s < 60.0, note=f"extrapolated from {speech_frames} frames; {note}"),
-        BenchRow(AREA, "DAE epoch of a 206,000-frame corpus", PAPER_CORPUS_FRAMES / dae, "s",
-                 note=f"extrapolated from {dae_frames} frames"),
-    ]
+    if options.quick:
+        return measure(dae_frames=2_560, speech_frames=2_048, repeats=1)
+    return measure(dae_frames=25_600, speech_frames=8_192, repeats=2)
