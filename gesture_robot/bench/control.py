@@ -69,8 +69,9 @@ def run(options: BenchOptions) -> list[BenchRow]:
     rows += [BenchRow(AREA, "retarget + limiter per cycle median", median, "ms", f"<= {GOAL_MS} ms", median <= GOAL_MS,
                       f"{cycles} cycles, {len(robot.joints)} joints, robot {options.robot}"),
              BenchRow(AREA, "retarget + limiter per cycle p99", p99, "ms"),
-             BenchRow(AREA, "mean cycle, retarget at 20 fps of 100 Hz", float(np.mean(limiter_s) * 1e3 + np.mean(retarget_s)
-                      * 1e3 * 20.0 / 100.0), "ms", note="what the daemon's loop spends on average"),
+             BenchRow(AREA, "typical cycle, retarget at 20 fps of 100 Hz",
+                      float(np.median(limiter_s) * 1e3 + np.median(retarget_s) * 1e3 * 20.0 / 100.0), "ms",
+                      note="limiter median + 1/5 of the retarget median: the daemon's loop"),
              BenchRow(AREA, "limiter guard corrections", float(limiter.stats.guard_corrections), "joint-cycles",
                       note="0 expected: the planner keeps inside the limits")]
     return rows
