@@ -61,3 +61,26 @@ def test_two_gloo_processes_train_and_agree(tmp_path: Path) -> None:
         assert torch.allclose(value.float(), weights[1]["final"][name].float(), atol=1e-6), name
     assert not torch.allclose(weights[0]["final"]["0.weight"], weights[0]["initial"]["0.weight"])
     assert (tmp_path / "toy.state").exists()          # written by rank 0
+
+
+@pytest.mark.slow
+def test_gesture_robot_train_runs_under_torchrun_with_two_processes(tmp_path: Path) -> None:
+    from gesture_robot.model.gesture_model import GestureModel
+    from gesture_robot.model.training_state import load_state, state_path_for
+    from gesture_robot.motion.synth_corpus import write_corpus
+
+    corpus = tmp_path / "corpus"
+    write_corpus(corpus, takes=4, seconds=8, seed=1, progress=False)
+    output = tmp_path / "ddp.pt"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    result = subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2", "-m", "gesture_robot",
+         "train", str(corpus), "-o", str(output), "--recipe", "mfcc", "--past-frames", "3", "--future-frames", "2",
+         "--bottleneck", "8", "--frame-widths", "16", "--gru-units", "8", "--dae-epochs", "2", "--speech-epochs", "2",
+         "--speech-batch", "64", "--split", "2,1,1", "--no-progress"],
+        env=env, capture_output=True, text=True, timeout=150)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "rank 1 of 2 joined the gloo process group" in result.stderr
+    model = GestureModel.load(output)
+    assert model.kind == "speech_e+motion_d" and model.n_joints == 46
+    assert [r.epoch for r in load_state(state_path_for(output, "speech")).history] == [1, 2]

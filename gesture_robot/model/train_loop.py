@@ -175,6 +175,9 @@ def fit(network: nn.Module, loss_fn: LossFunction, train_source: BatchSource, va
                     f"validation loss {val_loss:.6f}{' (best)' if state.best_epoch == epoch else ''}, "
                     f"{record.seconds:.1f} s")
             tqdm.write(line) if progress else log.info(line)
+            if state.finished:
+                log.info("%s: stopping early, no better validation loss for %d epochs (best %.6g at epoch %d)",
+                         settings.name, settings.patience, state.best_val_loss, state.best_epoch)
             if state_path is not None:
                 save_state(state, state_path)
         context.barrier()
@@ -201,10 +204,7 @@ def _update_state(state: TrainingState, network: nn.Module, optimizer: torch.opt
         state.epochs_without_improvement = 0
     else:
         state.epochs_without_improvement += 1
-        if state.epochs_without_improvement >= settings.patience:
-            log.info("%s: stopping early, no better validation loss for %d epochs (best %.6g at epoch %d)",
-                     settings.name, settings.patience, state.best_val_loss, state.best_epoch)
-            state.finished = True
+        state.finished = state.epochs_without_improvement >= settings.patience
 
 
 def _cpu_copy(tensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
