@@ -18,7 +18,8 @@ start() {
     local dir
     dir="$(mktemp -d /tmp/gesture-robot-pulse.XXXXXX)"
     chmod 0700 "$dir"
-    export XDG_RUNTIME_DIR="$dir" HOME="$dir"
+    # PULSE_SERVER from an earlier server would point pactl at the wrong socket.
+    export XDG_RUNTIME_DIR="$dir" HOME="$dir" PULSE_SERVER="unix:$dir/pulse/native"
     local extra=()
     if [ "$(id -u)" = 0 ]; then extra+=(--system=no --disallow-exit); fi
     pulseaudio -n --daemonize=no --exit-idle-time=-1 "${extra[@]}" \
@@ -26,7 +27,7 @@ start() {
         -L "module-null-sink sink_name=vsink rate=16000 channels=1" \
         -L module-always-sink >"$dir/pulseaudio.log" 2>&1 &
     local server_pid=$!
-    for _ in $(seq 1 100); do
+    for _ in $(seq 1 300); do
         if pactl info >/dev/null 2>&1; then break; fi
         if ! kill -0 "$server_pid" 2>/dev/null; then
             echo "pulse-null-sink: pulseaudio exited; log:" >&2; cat "$dir/pulseaudio.log" >&2; exit 1

@@ -25,6 +25,11 @@ from gesture_robot.errors import AudioError
 log = logging.getLogger(__name__)
 
 RING_SECONDS = 10.0
+#: Speak mode's output clock counts as known once estimates this far apart in real time agree
+#: within `SETTLED_AGREEMENT_S` (see `SpeechPlayer`).
+SETTLED_AFTER_S = 0.3
+SETTLED_CALLBACKS = 10
+SETTLED_AGREEMENT_S = 0.003
 
 
 class SpeechSource(ABC):
@@ -288,8 +293,15 @@ class SpeechPlayer:
 
     Why the stream clock: gestures computed ahead for the whole utterance must move with the
     voice the listener hears, i.e. with the DAC, not with when we handed samples to PortAudio.
-    Each callback stores which sample index reaches the DAC at which monotonic time;
-    `position_s(now)` extrapolates from the latest such pair.
+    Each callback says at which monotonic time its first sample reaches the DAC, which gives an
+    estimate of when sample 0 was (or will be) heard: `dac_time - index / rate`. While the
+    output buffer first fills, callbacks come back to back and some host APIs (ALSA through
+    PulseAudio, measured here) report too small a latency, so those estimates are early by up
+    to the buffer's length (~0.2 s); once playback runs they settle. The heard clock therefore
+    takes the latest of all estimates (`heard_start_s`), which also follows an underrun (the
+    voice really is late then), and is only trusted once callbacks spread over
+    `SETTLED_AFTER_S` of real time confirm it (measured: the first five callbacks of a stream on
+    the PulseAudio null sink all claimed a start 1.73 s too early, agreeing with each other).
     """
 
     def __init__(self, samples: np.ndarray, sample_rate: int, device: str | int | None = None):
@@ -301,7 +313,10 @@ class SpeechPlayer:
             samples = scipy.signal.resample_poly(samples, self.sample_rate, sample_rate).astype(np.float32)
         self.samples = np.ascontiguousarray(samples, dtype=np.float32)
         self._next_index = 0
-        self._anchor: tuple[int, float] | None = None    # (sample index, monotonic DAC time)
+        self._heard_start_s: float | None = None   # monotonic time at which sample 0 is heard
+        self._candidate_s: float | None = None      # the estimate callbacks are confirming
+        self._agreeing_since_s = float("inf")      # since when they confirm it
+        self._agreeing_callbacks = 0
         self._lock = threading.Lock()
         self._done = threading.Event()
         self._stream = None
@@ -319,8 +334,14 @@ class SpeechPlayer:
         dac = now + (stream_time.outputBufferDacTime - stream_time.currentTime)
         if not np.isfinite(dac) or stream_time.outputBufferDacTime == 0:
             dac = now
+        estimate = dac - start / self.sample_rate
         with self._lock:
-            self._anchor = (start, dac)
+            if self._candidate_s is None or estimate > self._candidate_s + SETTLED_AGREEMENT_S:
+                self._candidate_s = estimate          # a later estimate: wait for it to be confirmed
+                self._agreeing_since_s = now
+                self._agreeing_callbacks = 0
+            self._agreeing_callbacks += 1
+            self._heard_start_s = estimate if self._heard_start_s is None else max(self._heard_start_s, estimate)
         self._next_index = start + frames
         if self._next_index >= self.samples.size + self.sample_rate // 10:
             self._done.set()
@@ -336,14 +357,21 @@ class SpeechPlayer:
                              f"{format_device_list('output')}") from exc
         log.info("speaking %.1f s through '%s' at %d Hz", self.duration_s, self.device.name, self.sample_rate)
 
-    def position_s(self, now_s: float) -> float | None:
-        """Seconds of the utterance heard at monotonic time `now_s`; None before the first callback."""
+    @property
+    def heard_start_s(self) -> float | None:
+        """Monotonic time at which the first sample is heard; None before the first callback."""
         with self._lock:
-            anchor = self._anchor
-        if anchor is None:
+            return self._heard_start_s
+
+    def position_s(self, now_s: float) -> float | None:
+        """Seconds of the utterance heard at monotonic time `now_s` (negative before it starts);
+        None until `SETTLED_CALLBACKS` callbacks spread over `SETTLED_AFTER_S` of real time agree
+        (the back-to-back callbacks that first fill the buffer cannot tell)."""
+        with self._lock:
+            start, since, count = self._heard_start_s, self._agreeing_since_s, self._agreeing_callbacks
+        if start is None or now_s - since < SETTLED_AFTER_S or count < SETTLED_CALLBACKS:
             return None
-        index, dac_s = anchor
-        return index / self.sample_rate + (now_s - dac_s)
+        return now_s - start
 
     @property
     def finished(self) -> bool:

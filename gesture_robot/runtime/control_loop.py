@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import os
 import queue
+from collections import deque
 import threading
 from typing import Callable
 
@@ -109,6 +110,7 @@ class ControlLoop:
         self.t0_s: float | None = None
         self.newest_audio_s = float("nan")      # of the newest pose handed to the controller
         self.speaking = False
+        self._speaking_at: deque[tuple[float, bool]] = deque()
         self.last_commanded = robot.rest_pose.copy()
         self._present = np.full(len(robot.joints), np.nan)
         self._cycle = 0
@@ -120,8 +122,14 @@ class ControlLoop:
         """A 20 fps frame (robot order, rad) for the controller to reach at `show_at_s`, with
         its speech activity and the capture time of the newest audio behind it."""
         self.controller.push_frame(angles_rad, show_at_s)
-        self.speaking = speaking
+        # The frame influences commands from now on (latency); its speech activity counts from
+        # when it is shown, so speak mode's frames, handed over early, do not blend in early.
         self.newest_audio_s = newest_audio_s
+        self._speaking_at.append((show_at_s, speaking))
+
+    def _update_speaking(self, now_s: float) -> None:
+        while self._speaking_at and self._speaking_at[0][0] <= now_s:
+            self.speaking = self._speaking_at.popleft()[1]
 
     def _take_poses(self, now_s: float) -> None:
         # While speak mode owns the targets, live poses are drained unused (the microphone may
@@ -157,6 +165,7 @@ class ControlLoop:
         if self.t0_s is None:
             self.t0_s = now_s
         self._take_poses(now_s)
+        self._update_speaking(now_s)
         reason = self._resting_reason_now()
         if reason != self._resting_reason and reason not in ("", "silence"):
             log.warning("resting: %s", reason)

@@ -208,7 +208,7 @@ class Daemon:
         from gesture_robot.audio.sources import SpeechPlayer
 
         positions, speaking, samples, rate = self.model_process.prepare_speech(path)
-        angles = make_retargeter(self.robot, self.joint_names).sequence(positions)
+        angles, _ = make_retargeter(self.robot, self.joint_names).sequence(positions)   # (robot, human) angles
         log.info("speech %s: %.1f s, %d gesture frames computed ahead", Path(path).name, samples.size / rate,
                  angles.shape[0])
         request = SpeakRequest(Path(path), angles, speaking, self.fps)
@@ -232,18 +232,20 @@ class Daemon:
             with self._speak_lock:
                 if self.speak is request:
                     self.speak = None
+            if self.recorder is not None and self.control.t0_s is not None:
+                self.recorder.utterance_start_t.append(request.player.heard_start_s - self.control.t0_s)
             log.info("finished speaking %s", request.path.name)
             return False
         heard_s = request.player.position_s(time.monotonic())
-        if heard_s is None:
+        if heard_s is None or heard_s < -SPEAK_FEED_AHEAD_S:
             return True
         # Frames go to the controller SPEAK_FEED_AHEAD_S before they are heard, each with the
         # monotonic time at which the listener hears it.
-        now = time.monotonic()
         due = min(int((heard_s + SPEAK_FEED_AHEAD_S) * request.fps) + 1, request.angles_rad.shape[0])
+        heard_start = request.player.heard_start_s
         while request.next_frame < due:
             k = request.next_frame
-            show_at = now + (k / request.fps - heard_s)
+            show_at = heard_start + k / request.fps
             self.control.offer_target(request.angles_rad[k], bool(request.speaking[k]), float("nan"), show_at)
             request.next_frame += 1
         return True

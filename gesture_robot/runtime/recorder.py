@@ -6,7 +6,8 @@ chunks of `chunk_frames` so appending in the control loop copies into preallocat
 File keys: `t` (frames,) s since start; `joint_names` (joints,) str; `commanded` (frames, joints)
 rad; `present` (frames, joints) rad, NaN where the bus did not report; `pos_min`, `pos_max`
 (joints,) rad; `vel_max` rad/s; `acc_max` rad/s²; `jerk_max` rad/s³; `control_period_s` ();
-`speaking` (frames,) bool: speech activity at that command.
+`speaking` (frames,) bool: speech activity at that command; `utterance_start_t` (utterances,) s:
+when each file of speak mode started to be heard (on the same time axis as `t`).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ class CommandRecorder:
         self._present = np.full((chunk_frames, n), np.nan)
         self._speaking = np.zeros(chunk_frames, dtype=bool)
         self.frames = 0
+        self.utterance_start_t: list[float] = []
 
     def _grow(self) -> None:
         extra = self._chunk
@@ -69,7 +71,8 @@ class CommandRecorder:
                  commanded=self.commanded, present=self._present[:self.frames],
                  speaking=self._speaking[:self.frames], pos_min=r.pos_min, pos_max=r.pos_max,
                  vel_max=r.vel_max, acc_max=r.acc_max, jerk_max=r.jerk_max,
-                 control_period_s=np.float64(self.control_period_s))
+                 control_period_s=np.float64(self.control_period_s),
+                 utterance_start_t=np.array(self.utterance_start_t, dtype=np.float64))
         os.replace(tmp, path)
         log.info("recorded %d commands (%.1f s) to %s", self.frames,
                  self.frames * self.control_period_s, path)
