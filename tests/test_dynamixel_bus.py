@@ -259,22 +259,30 @@ def test_pulled_cable_holds_then_reconnects_and_restores_torque(robot: RobotDesc
     assert emulator.stats.closes == 1
 
 
-def test_write_goals_gives_up_instead_of_waiting_when_the_bus_is_busy(robot: RobotDescription,
+def test_a_busy_bus_defers_the_goal_instead_of_blocking_the_control_loop(robot: RobotDescription,
                                                                        emulator: ServoEmulator) -> None:
     bus = _open(robot, emulator, control_period_s=0.01)
     try:
+        bus.enable_torque(True)
+        goal = np.clip(robot.rest_pose + 0.1, robot.pos_min, robot.pos_max)
         hold = threading.Thread(target=lambda: (bus._lock.acquire(), time.sleep(0.2), bus._lock.release()))
         hold.start()
         time.sleep(0.02)
         start = time.monotonic()
-        ok = bus.write_goals(robot.rest_pose)
+        ok = bus.write_goals(goal)
         waited = time.monotonic() - start
+        sent_while_held = emulator.servo(1).goals.count
         hold.join()
+        time.sleep(0.05)
     finally:
         bus.close()
     assert ok is False
     # It gave up after its 5 ms budget instead of waiting out the 200 ms hold (slack for a busy machine).
     assert waited < 0.1
+    # ...and the goal was not lost: the lock holder sent it as it let go.
+    assert sent_while_held == 0
+    assert emulator.servo(1).goals.last_ticks == TickMap.from_robot(robot).angles_to_ticks(goal)[0]
+    assert bus.stats.deferred_writes == 1
 
 
 def test_missing_port_and_wrong_model_are_clear_errors(robot: RobotDescription, emulator: ServoEmulator,

@@ -52,6 +52,7 @@ class BusStats:
     failed_reads: int = 0
     retries: int = 0
     reconnects: int = 0
+    deferred_writes: int = 0     # goals sent right after another transaction instead of at once
     not_responding: set[str] = field(default_factory=set)
 
 

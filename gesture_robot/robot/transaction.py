@@ -55,6 +55,35 @@ RECONNECT_BACKOFF_S = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
 CLOSE_RETRIES = 3
 
 
+class TransactionLock:
+    """A lock whose releaser first runs `before_release` (while still holding it).
+
+    The bus uses it to send a goal that `write_goals` could not send within its budget: the
+    thread that held the bus sends the newest such goal right after its own transaction, so a
+    busy bus delays a goal by at most one transaction and never drops it."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.before_release: Callable[[], None] | None = None
+
+    def acquire(self, timeout: float = -1) -> bool:
+        return self._lock.acquire(timeout=timeout)
+
+    def release(self) -> None:
+        try:
+            if self.before_release is not None:
+                self.before_release()
+        finally:
+            self._lock.release()
+
+    def __enter__(self) -> "TransactionLock":
+        self._lock.acquire()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
 @dataclass
 class Reply:
     """One servo's answer to a read: the bytes and the status packet's error field."""
@@ -86,7 +115,9 @@ class SdkServoBus(ServoBus):
         self.timeout_margin_ms = timeout_margin_ms
         self.reconnect = reconnect
         self.hardware_errors: dict[int, int] = {}
-        self._lock = threading.Lock()
+        self._lock = TransactionLock()
+        self._lock.before_release = self._send_deferred_goal
+        self._deferred_ticks: np.ndarray | None = None
         self._latency_ms = 1.0
         self._probe_only = False
         self._port: TimedPortMixin | None = None
@@ -335,20 +366,34 @@ class SdkServoBus(ServoBus):
             self.stats.failed_writes += 1
             return False
         if not self._lock.acquire(timeout=self.write_budget_s):
+            # Not within the budget: whoever holds the bus sends it when its transaction ends.
+            self._deferred_ticks = ticks
             self.stats.failed_writes += 1
+            self.stats.deferred_writes += 1
             return False
         try:
-            # Silent servos are sent their goals too: one that cannot answer may still hear.
-            payload = {sid: int(t) for sid, t in zip(self.servo_ids, ticks)}
-            ok = bool(self._transaction(lambda: self._wire_sync_write_goals(payload)))
+            self._deferred_ticks = None          # this goal supersedes any deferred one
+            ok = self._send_goal_locked(ticks)
         finally:
             self._lock.release()
         self.stats.writes += 1
         if not ok:
             self.stats.failed_writes += 1
-            return False
-        self._last_goal_ticks = ticks
-        return True
+        return ok
+
+    def _send_goal_locked(self, ticks: np.ndarray) -> bool:
+        # Silent servos are sent their goals too: one that cannot answer may still hear.
+        payload = {sid: int(t) for sid, t in zip(self.servo_ids, ticks)}
+        ok = bool(self._transaction(lambda: self._wire_sync_write_goals(payload)))
+        if ok:
+            self._last_goal_ticks = ticks
+        return ok
+
+    def _send_deferred_goal(self) -> None:
+        """Run by the lock's releaser: send the newest goal write_goals had to leave behind."""
+        ticks, self._deferred_ticks = self._deferred_ticks, None
+        if ticks is not None and self._connected:
+            self._send_goal_locked(ticks)
 
     # -------------------------------------------------------------------------- positions --
     def read_positions(self) -> np.ndarray:
