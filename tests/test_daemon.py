@@ -178,3 +178,32 @@ def test_fast_without_input_is_a_usage_error():
 def test_list_devices_answers_even_without_a_sound_card():
     done = run_cli("--list-devices", timeout=30)
     assert done.returncode == 0 and done.stdout.strip()
+
+
+@pytest.mark.slow
+def test_live_sim_without_a_display_runs_headless_says_so_and_prints_stats(tmp_path, model_path, speech_wav):
+    env_display = {k: v for k, v in __import__("os").environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    done = subprocess.run([sys.executable, "-m", "gesture_robot", "-v", "--sim", "--input", str(speech_wav[0]),
+                           "--model", str(model_path), "--duration", "3", "--stats", "1", "--api-port", "0"],
+                          capture_output=True, text=True, timeout=90, env={**env_display, "MUJOCO_GL": "egl"})
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "running headless" in done.stderr
+    stats = [line for line in done.stdout.splitlines() if line.startswith("stats: cycles")]
+    assert len(stats) >= 3 and "jitter p50" in stats[-1] and "missed" in stats[-1]
+
+
+def test_idle_breathe_sways_gently_in_silence_within_every_limit(tmp_path, model_path, speech_wav):
+    out = tmp_path / "idle.npz"
+    done = run_cli("--sim", "--input", str(speech_wav[0]), "--fast", "--model", str(model_path),
+                   "--record", str(out), "--api-port", "0", "--idle", "breathe")
+    assert done.returncode == 0, done.stderr[-3000:]
+    record = load_record(out)
+    assert_limits_held(record)
+    from gesture_robot.description import load_robot
+
+    rest = load_robot("nao_sim").rest_pose
+    speaking = record["speaking"]
+    onsets, offsets = _edges(speaking)
+    pause = slice(offsets[0] + 100, onsets[1])                # silence after the first sentence
+    sway = np.abs(record["commanded"][pause] - rest).max(axis=0)
+    assert 0.01 < sway.max() <= 0.045, sway                   # visible, but a few hundredths of a radian

@@ -28,6 +28,7 @@ from gesture_robot.errors import ConfigError
 from gesture_robot.runtime.clocks import Clock, MonotonicClock, VirtualClock
 from gesture_robot.runtime.control_loop import (HELPER_PRIORITY, ControlLoop, current_thread_policy,
                                                 raise_thread_priority, restore_thread_policy)
+from gesture_robot.runtime.idle import IdleMotion
 from gesture_robot.runtime.latency import RuntimeStats
 from gesture_robot.runtime.model_process import ModelProcess, ModelSpec, SourceSpec
 from gesture_robot.runtime.pipeline import GesturePipeline, PoseFrame
@@ -176,7 +177,8 @@ class Daemon:
         self.control = ControlLoop(self.robot, self.bus, self.controller, self.retargeter, self.poses, clock,
                                    self.period_s, fps, self.watchdog, self.stats, self.recorder,
                                    rest_reasons=self._rest_reasons, present_every=present_every,
-                                   bus_stall_s=o.bus_stall_seconds)
+                                   bus_stall_s=o.bus_stall_seconds,
+                                   idle=IdleMotion(self.robot) if o.idle == "breathe" else None)
         self.control.feeder = self._feed_speech
 
     def _start_model_process(self, clock: Clock) -> ModelProcess:
