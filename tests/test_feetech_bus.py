@@ -166,3 +166,16 @@ def test_overload_with_reboot_on_error_clears_and_restores_torque(robot: RobotDe
     finally:
         bus.close()
     assert state == (0, 1)
+
+
+def test_open_writes_joint_limits_as_angle_limits_and_relocks_eeprom(robot: RobotDescription,
+                                                                      emulator: ServoEmulator) -> None:
+    from gesture_robot.robot.ticks import TickMap
+
+    bus = _open(robot, emulator)
+    bus.close()
+    low, high = TickMap.from_robot(robot).joint_limits_ticks()
+    for index, joint in enumerate(robot.joints):
+        servo = emulator.servo(joint.servo.id)
+        assert (servo.get("min_position_limit"), servo.get("max_position_limit")) == (low[index], high[index])
+        assert servo.get("lock") == 1

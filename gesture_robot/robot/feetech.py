@@ -195,17 +195,40 @@ class FeetechBus(SdkServoBus):
         return reg.address, reg.size
 
     def _configure(self) -> None:
-        """Torque off; on STS no speed/acceleration profile (the safety layer shapes motion)."""
-        for servo_id in self.servo_ids:
+        """Torque off; no speed/acceleration profile (the safety layer shapes motion); the robot
+        file's joint limits as the servo's angle limits, so it refuses any goal past them."""
+        low, high = self.tick_map.joint_limits_ticks()
+        for index, servo_id in enumerate(self.servo_ids):
             if servo_id in self._silent:
                 continue
             names = ["torque_enable", "goal_speed"] + (["acceleration"] if self.end == 0 else [])
             for name in names:
-                reg = self.table[name]
-                with self._lock:
-                    error = self._transaction(lambda: self._wire_write(servo_id, reg.address, reg.size, 0))
-                if error is None:
-                    log.warning("could not set %s of id %d (no reply)", name, servo_id)
+                self._set(servo_id, name, 0)
+            self._ensure_limits(servo_id, int(low[index]), int(high[index]))
+
+    def _set(self, servo_id: int, name: str, value: int) -> bool:
+        reg = self.table[name]
+        for _ in range(1 + self.read_retries):
+            with self._lock:
+                error = self._transaction(lambda: self._wire_write(servo_id, reg.address, reg.size, value))
+            if error is not None:
+                return True
+        log.warning("could not set %s of id %d to %d (no reply)", name, servo_id, value)
+        return False
+
+    def _ensure_limits(self, servo_id: int, low_ticks: int, high_ticks: int) -> None:
+        """Min/Max Angle Limit (EEPROM): written only when different, between Lock 0 and Lock 1."""
+        low_reg, high_reg = self.table["min_position_limit"], self.table["max_position_limit"]
+        span = high_reg.address + high_reg.size - low_reg.address
+        with self._lock:
+            current = self._transaction(lambda: self._wire_read(servo_id, low_reg.address, span))
+        present = None if current is None else (self._int(current.data[:2]), self._int(current.data[2:]))
+        if present == (low_ticks, high_ticks):
+            return
+        if self._set(servo_id, "lock", 0):
+            self._set(servo_id, "min_position_limit", low_ticks)
+            self._set(servo_id, "max_position_limit", high_ticks)
+        self._set(servo_id, "lock", 1)
 
     def _read_health_of(self, servo_id: int) -> ServoHealth:
         name = self._joint_of[servo_id]
