@@ -15,7 +15,9 @@
     <!-- No multisampling and no shadow maps: software GL (Mesa llvmpipe) then draws a 640x480 frame
          in ~17 ms instead of ~70 ms (measured, see sim/README.md); a soft disc fakes the contact shadow. -->
     <quality shadowsize="1024" offsamples="0"/>
-    <global offwidth="1280" offheight="960" azimuth="160" elevation="-15"/>
+    <!-- The offscreen buffer is the video size: a larger one costs ~10% per frame in clears;
+         gesture_robot/sim/world.py enlarges it when a bigger frame is asked for. -->
+    <global offwidth="640" offheight="480" azimuth="160" elevation="-15"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.45 0.45 0.45" specular="0.05 0.05 0.05"/>
     <rgba haze="0.85 0.88 0.92 1"/>
   </visual>

@@ -55,7 +55,7 @@ def _parse_size(text: str) -> tuple[int, int]:
         raise ConfigError(None, "--size", f"'{text}' is not WIDTHxHEIGHT", "give e.g. 640x480") from exc
     if not (64 <= width <= 1280 and 64 <= height <= 960) or width % 8 or height % 8:
         raise ConfigError(None, "--size", f"{width}x{height} is not supported",
-                          "use multiples of 8 from 64x64 up to 1280x960 (the MJCF's offscreen buffer)")
+                          "use multiples of 8 from 64x64 up to 1280x960")
     return width, height
 
 

@@ -260,6 +260,9 @@ class SimWorld:
         key = (width, height)
         if key not in self._renderers:
             ensure_offscreen_context()
+            # Each renderer makes its own GL context from the model's offscreen buffer size.
+            self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, width)
+            self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, height)
             try:
                 self._renderers[key] = mujoco.Renderer(self.model, height=height, width=width)
             except Exception as exc:  # GL backends raise assorted types (ImportError, RuntimeError, GLError)
