@@ -22,7 +22,7 @@ import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterator
+from typing import TYPE_CHECKING, Generator
 
 import numpy as np
 
@@ -191,7 +191,8 @@ def widen_camera_for_skeleton(world: SimWorld, camera: str) -> None:
 
 
 # ------------------------------------------------------------------------------- video
-def _open_writer(out_path: Path, options: RenderOptions, audio_path: Path) -> "Iterator[None]":
+def _open_writer(out_path: Path, options: RenderOptions, audio_path: Path) -> "Generator[None, np.ndarray, None]":
+    """imageio-ffmpeg's frame writer (a generator fed with `send(frame)`), started; H.264 + AAC."""
     import imageio_ffmpeg
 
     writer = imageio_ffmpeg.write_frames(
