@@ -290,10 +290,10 @@ class ServoEmulator:
         if rate <= 0:
             self._last_noise = now
             return
-        count = int((now - self._last_noise) * rate)
+        count = min(int((now - self._last_noise) * rate), 512)
         if count > 0:
             self._last_noise = now
-            self._write(bytes(self._random.getrandbits(8) for _ in range(min(count, 512))))
+            self._write(bytes(self._random.getrandbits(8) for _ in range(count)))
             self.stats.noise_bytes += count
 
     def _advance(self, now: float) -> None:
