@@ -63,6 +63,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _options(args: argparse.Namespace):
     from gesture_robot.config import load_config
+    from gesture_robot.description import load_robot
     from gesture_robot.errors import ConfigError
     from gesture_robot.runtime.daemon import DaemonOptions
 
@@ -79,6 +80,10 @@ def _options(args: argparse.Namespace):
     if input_path is None and cfg.audio.source != "mic":
         input_path = Path(cfg.audio.source)
     robot = args.robot or ("nao_sim" if args.sim else cfg.robot.file)
+    if args.port and not args.robot and load_robot(robot).bus.protocol == "mujoco":
+        # `gesture-robot --port /dev/ttyUSB0` with the default (simulated) robot file: the
+        # shipped robot for that bus protocol.
+        robot = f"nao_{args.protocol or 'dynamixel'}"
     return DaemonOptions(
         robot=robot, sim=args.sim, port=args.port, protocol=args.protocol, baud=args.baud,
         input_path=input_path, fast=args.fast, speak_path=args.speak, delay_audio=args.delay_audio,
