@@ -158,19 +158,20 @@ class Daemon:
     # -- building --
     def _open_bus(self) -> np.ndarray:
         """Open the bus and return where the robot is (rest pose where a joint did not report)."""
-        self.bus = make_bus(self.options, self.robot, self.period_s)
-        self.bus.open()
+        bus = make_bus(self.options, self.robot, self.period_s)
+        bus.open()
+        self.bus = bus                      # only an opened bus is closed (torque off) at teardown
         present = self.bus.read_positions()
         self.bus.enable_torque(True)
         return np.where(np.isfinite(present), present, self.robot.rest_pose)
 
-    def _build_control(self, clock: Clock, fps: float, lookahead_s: float, joint_names: tuple[str, ...]) -> None:
+    def _build_control(self, clock: Clock, fps: float, lookahead_s: float, joint_names: tuple[str, ...],
+                       initial: np.ndarray) -> None:
         o = self.options
         self.stats = RuntimeStats(lookahead_s)
         self.fps = fps
         self.retargeter = make_retargeter(self.robot, joint_names)
         self.joint_names = joint_names
-        initial = self._open_bus()
         self.controller = make_controller(self.robot, self.period_s, initial, o)
         self.recorder = CommandRecorder(self.robot, self.period_s) if o.record_path else None
         present_every = 1 if self.robot.bus.protocol == "mujoco" or o.sim else 5
@@ -327,13 +328,14 @@ class Daemon:
                                          "bus": self.options.bus_stall_seconds})
         self.shutdown.install()
         try:
+            initial = self._open_bus()      # first: a wrong or busy port fails before the model loads
             self.model_process = self._start_model_process(clock)
             # After the model process is spawned (it must stay time-shared: it computes flat out),
             # this thread and every thread it starts from here on inherit a real-time policy.
             self._saved_policy = current_thread_policy()
             raise_thread_priority(HELPER_PRIORITY)
             p = self.model_process
-            self._build_control(clock, p.fps, p.lookahead_s, p.joint_names)
+            self._build_control(clock, p.fps, p.lookahead_s, p.joint_names, initial)
             p.go()
             if self.options.speak_path is not None:
                 self.start_speaking(self.options.speak_path)
@@ -403,8 +405,10 @@ class Daemon:
         self.watchdog = Watchdog(clock, {"bus": o.bus_stall_seconds})
         self.shutdown.install()
         try:
+            initial = self._open_bus()
             model = GestureModel.load(o.model_path) if o.model_path else load_default_model()
-            self._build_control(clock, float(model.fps), model.future_frames / model.fps, tuple(model.joint_names))
+            self._build_control(clock, float(model.fps), model.future_frames / model.fps, tuple(model.joint_names),
+                                initial)
             samples, rate = load_speech_file(o.input_path)
             samples = np.concatenate([samples, np.zeros(int(FILE_TRAILING_SILENCE_S * rate), np.float32)])
             pipeline = GesturePipeline(model, rate, o.vad_aggressiveness, o.silence_to_rest_seconds)
