@@ -169,3 +169,4 @@ def test_microphone_gone_mid_run_rests_logs_and_exits_cleanly(model_path, tmp_pa
     assert any("torque off, bus closed" in line for line in daemon.lines)
     data = load_record(record)
     assert np.abs(data["commanded"][-1] - load_robot("nao_sim").rest_pose).max() < 0.01
+

@@ -123,9 +123,12 @@ class FileSource(SpeechSource):
 class DelayLine:
     """Microphone -> speakers delayed by `delay_s` (for `--delay-audio`): writer and reader are
     two PortAudio callbacks; the reader starts `delay_s` behind and re-synchronises if the two
-    device clocks drift apart by more than `resync_s`."""
+    device clocks drift apart by more than `resync_s`. The window is wide (0.2 s) because some
+    host APIs run callbacks in bursts (ALSA through PulseAudio: measured), and a narrow one
+    re-synchronised so often that whole words were skipped; the delay therefore holds within
+    that window, not to the sample."""
 
-    def __init__(self, delay_s: float, sample_rate: int, resync_s: float = 0.05):
+    def __init__(self, delay_s: float, sample_rate: int, resync_s: float = 0.2):
         self.delay_samples = int(round(delay_s * sample_rate))
         self._buffer = np.zeros(self.delay_samples + 4 * sample_rate, dtype=np.float32)
         self._resync = int(resync_s * sample_rate)
@@ -217,9 +220,13 @@ class MicrophoneSource(SpeechSource):
             self._output_stream = sd.OutputStream(device=out_device.index, channels=1,
                                                   samplerate=self.sample_rate, dtype="float32",
                                                   blocksize=self.block_samples, callback=self._on_output)
+            # Not compensated: the streams' own buffering comes on top of the delay line (75 ms
+            # measured with ALSA -> PulseAudio, where PortAudio reported 145 ms, so its figure
+            # cannot be subtracted safely); the gestures lag their audio by more than the
+            # lookahead anyway (processing latency, see --stats).
             self._output_stream.start()
-            log.info("--delay-audio: microphone -> '%s' delayed by %.0f ms", out_device.name,
-                     self._delay.delay_samples / self.sample_rate * 1e3)
+            log.info("--delay-audio: microphone -> '%s' delayed by %.0f ms (plus the sound streams' "
+                     "buffering)", out_device.name, self._delay.delay_samples / self.sample_rate * 1e3)
         log.info("microphone '%s' open at %d Hz, %d-sample blocks", self.device.name,
                  self.sample_rate, self.block_samples)
 

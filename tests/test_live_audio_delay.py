@@ -1,0 +1,59 @@
+"""--delay-audio through a real sound server: the microphone comes back out of the speakers one
+lookahead later (a beep played into the PulseAudio null sink, heard again after the delay)."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import soundfile
+
+from test_daemon import model_path  # noqa: F401  (session fixture)
+from test_live_audio import Daemon, start_private_server, stop_private_server
+
+
+def _onsets_s(samples: np.ndarray, rate: int, threshold: float = 0.1) -> list[float]:
+    """Start times of bursts louder than `threshold`, at least 0.2 s apart."""
+    loud = np.flatnonzero(np.abs(samples) > threshold)
+    onsets: list[float] = []
+    for index in loud:
+        if not onsets or index / rate - onsets[-1] > 0.2:
+            onsets.append(index / rate)
+    return onsets
+
+
+@pytest.mark.slow
+def test_delay_audio_replays_the_microphone_one_lookahead_later(model_path, tmp_path):  # noqa: F811
+    env = start_private_server(tmp_path / "state")     # our own sink: the daemon's output feeds back into it
+    try:
+        daemon = Daemon(env, "--model", str(model_path), "--delay-audio", "--duration", "6")
+        assert daemon.wait_for_line("running: microphone 'pulse'", 60), "\n".join(daemon.lines[-30:])
+        delay_line = next(line for line in daemon.lines if "--delay-audio" in line)
+        delay_s = float(delay_line.split("delayed by")[1].split("ms")[0]) / 1e3
+        rate = 16000
+        beep = np.zeros(int(0.1 * rate), np.float32)
+        beep[:800] = 0.5 * np.sin(2 * np.pi * 1000 * np.arange(800) / rate)
+        beep_wav = tmp_path / "beep.wav"
+        soundfile.write(beep_wav, beep, rate)
+        raw = tmp_path / "heard.raw"
+        with open(raw, "wb") as sink_out:
+            recorder = subprocess.Popen(["parec", "--device=vsink.monitor", "--rate=16000", "--channels=1",
+                                         "--format=s16le", "--latency-msec=10"], env=env, stdout=sink_out)
+            time.sleep(0.5)
+            subprocess.run(["paplay", "--device=vsink", str(beep_wav)], env=env, check=True, timeout=10)
+            time.sleep(delay_s + 2.0)
+            recorder.terminate()
+            recorder.wait(timeout=5)
+        assert daemon.finish(30) == 0, "\n".join(daemon.lines[-30:])
+    finally:
+        stop_private_server(env)
+    heard = np.frombuffer(raw.read_bytes(), dtype="<i2").astype(np.float32) / 32768.0
+    onsets = _onsets_s(heard, rate)
+    assert len(onsets) >= 2, (onsets, "\n".join(daemon.lines))
+    # The beep itself, then its copy from the speakers one lookahead later. The delay line counts
+    # samples between two callbacks that the ALSA "pulse" device runs in bursts, so the copy
+    # lands within its re-sync window (0.2 s) of the lookahead: 0.42 to 0.575 s measured for
+    # 0.5 s. Without the delay it would come back after the streams' buffering alone (< 0.1 s).
+    assert abs((onsets[1] - onsets[0]) - delay_s) <= 0.2, (onsets, delay_s)
