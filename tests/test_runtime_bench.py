@@ -1,0 +1,28 @@
+"""`gesture-robot bench --only runtime --quick`: well-formed rows with the figures the issue names
+(measured for real on a 5 s live run; the values are the bench's business, not this test's)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from gesture_robot.bench import BenchOptions, run_bench
+
+FIGURES = ("control jitter p50", "control jitter p99", "control jitter max", "deadline misses",
+           "latency beyond lookahead p50", "latency beyond lookahead p99", "CPU while live")
+
+
+@pytest.mark.slow
+def test_quick_runtime_bench_gives_every_figure_with_units_and_goals():
+    rows = run_bench(BenchOptions(quick=True, only=["runtime"]))
+    by_figure = {row.figure: row for row in rows}
+    assert tuple(by_figure) == FIGURES
+    for row in rows:
+        assert row.area == "runtime" and row.unit and math.isfinite(row.value) and row.value >= 0
+    for figure, goal in (("control jitter p99", "<= 2 ms"), ("deadline misses", "< 0.1 %"),
+                         ("latency beyond lookahead p99", "<= 30 ms"), ("CPU while live", "<= 25 %")):
+        assert by_figure[figure].goal == goal and isinstance(by_figure[figure].met, bool)
+    assert by_figure["control jitter p50"].value <= by_figure["control jitter p99"].value \
+        <= by_figure["control jitter max"].value
+    assert 0 < by_figure["CPU while live"].value < 200      # two processes: at most two cores
