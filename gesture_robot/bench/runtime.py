@@ -64,7 +64,10 @@ def run(options: BenchOptions) -> list[BenchRow]:
     duration_s = 5.0 if options.quick else 60.0
     with tempfile.TemporaryDirectory() as tmp:
         wav = speech_with_pauses(duration_s + 3.0, Path(tmp) / "speech.wav")
-        daemon_options = DaemonOptions(robot=options.robot if options.port else "nao_sim", sim=options.port is None,
+        robot = "nao_sim"
+        if options.port:     # a real bus: the robot file given, or the shipped Dynamixel one
+            robot = options.robot if options.robot != "nao_sim" else "nao_dynamixel"
+        daemon_options = DaemonOptions(robot=robot, sim=options.port is None,
                                        port=options.port, input_path=wav, duration_s=duration_s, api_port=0,
                                        viewer=False, record_path=Path(tmp) / "bench.npz")
         daemon = Daemon(daemon_options)
