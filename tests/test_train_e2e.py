@@ -88,7 +88,7 @@ def test_stage_dae_then_stage_speech_give_a_model(corpus: Path, tmp_path: Path) 
     assert main(["-q", "train", str(corpus), "-o", str(output), *TINY, "--stage", "dae", "--dae-epochs", "2"]) == 0
     assert not output.exists() and load_state(state_path_for(output, "dae")).finished
     assert main(["-q", "train", str(corpus), "-o", str(output), *TINY, "--stage", "speech",
-                 "--speech-epochs", "2"]) == 0
+                 "--speech-epochs", "2", "--chunk-frames", "16"]) == 0         # runs of frames this time
     assert GestureModel.load(output).kind == "speech_e+motion_d"
 
 

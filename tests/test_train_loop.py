@@ -128,3 +128,30 @@ def test_saving_is_atomic_and_leaves_no_temporary_files(tmp_path: Path) -> None:
         save_state(state, state_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["model.pt.dae.state"]
     assert load_state(state_path).epochs_done == 1
+
+
+def test_chunked_speech_encoder_equals_speech_e_on_each_window() -> None:
+    import numpy as np
+
+    from gesture_robot.model.chunked import ChunkedSpeechEncoder
+    from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
+    from gesture_robot.model.training_data import ChunkSource, WindowSource
+
+    torch.manual_seed(0)
+    encoder = SpeechEncoder(SpeechEncoderConfig(n_features=5, frame_widths=(8, 8), gru_units=6, output_size=3)).eval()
+    rng = np.random.default_rng(0)
+    features = [rng.normal(size=(40, 5)).astype(np.float32), rng.normal(size=(25, 5)).astype(np.float32)]
+    targets, pad = torch.randn(65, 3), np.full(5, -1.0, np.float32)
+    chunks = ChunkSource(features, targets, 3, 2, pad, chunk_frames=10)
+    windows = WindowSource(features, targets, 3, 2, pad)
+    # take 0 tiles as 0, 10, 20, 30; take 1 (from frame 40) as 40, 50 and 55 (aligned to its end)
+    assert chunks.chunk_starts.tolist() == [0, 10, 20, 30, 40, 50, 55]
+    picked = torch.tensor([1, 6])
+    chunk_inputs, chunk_targets = chunks.batch(picked, torch.device("cpu"))
+    rows = (chunks.chunk_starts[picked][:, None] + torch.arange(10)).reshape(-1)
+    window_inputs, window_targets = windows.batch(rows, torch.device("cpu"))
+    with torch.no_grad():
+        chunked = ChunkedSpeechEncoder(encoder, 6)(chunk_inputs)
+        plain = encoder(window_inputs)
+    assert torch.allclose(chunked, plain, atol=1e-5)
+    assert torch.equal(chunk_targets, window_targets)
