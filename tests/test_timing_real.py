@@ -54,8 +54,12 @@ def test_the_recorded_start_times_agree_with_the_loop_statistics(live_run):
     index = np.round(t / period).astype(int)
     lateness_ms = (t - index * period) * 1e3
     snap = daemon.stats.snapshot()
-    assert lateness_ms.max() <= snap.jitter_max_ms + 0.05
-    assert np.percentile(lateness_ms, 99) == pytest.approx(snap.jitter_p99_ms, abs=0.05)
+    # The record's time axis starts at cycle 0's (slightly late) start, the statistics' at its
+    # deadline: the two differ by that constant, so compare spreads above the median.
+    spread_record = np.percentile(lateness_ms, 99) - np.percentile(lateness_ms, 50)
+    spread_stats = snap.jitter_p99_ms - snap.jitter_p50_ms
+    assert spread_record == pytest.approx(spread_stats, abs=0.02)
+    assert lateness_ms.max() - np.percentile(lateness_ms, 50) <= snap.jitter_max_ms + 0.02
     assert int(np.sum(np.diff(index) - 1)) == snap.missed_deadlines
 
 

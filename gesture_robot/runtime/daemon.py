@@ -14,6 +14,7 @@ closes; --record is written last. Exit status 0.
 
 from __future__ import annotations
 
+import gc
 import logging
 import queue
 import threading
@@ -344,6 +345,10 @@ class Daemon:
             self._monitor = HealthMonitor(self.bus, self.shutdown.event)
             self._monitor.start()
             self._start_api()
+            # Everything allocated so far lives until exit: freeze it out of the collector, so a
+            # full collection (which stops every thread, the control loop too) stays short.
+            gc.collect()
+            gc.freeze()
             control_thread = self._control_thread(clock)
             control_thread.start()
             log.info("running: %s -> %s at %.0f Hz (lookahead %.0f ms)%s", self._source_name(),
@@ -385,6 +390,7 @@ class Daemon:
         if self.recorder is not None and self.options.record_path is not None:
             self.recorder.save(self.options.record_path)
         self.shutdown.restore()
+        gc.unfreeze()
         restore_thread_policy(getattr(self, "_saved_policy", None))
 
     # -- --fast: one thread, virtual time --
