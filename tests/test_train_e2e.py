@@ -88,7 +88,7 @@ def test_stage_dae_then_stage_speech_give_a_model(corpus: Path, tmp_path: Path) 
     assert main(["-q", "train", str(corpus), "-o", str(output), *TINY, "--stage", "dae", "--dae-epochs", "2"]) == 0
     assert not output.exists() and load_state(state_path_for(output, "dae")).finished
     assert main(["-q", "train", str(corpus), "-o", str(output), *TINY, "--stage", "speech",
-                 "--speech-epochs", "2", "--chunk-frames", "16"]) == 0         # runs of frames this time
+                 "--speech-epochs", "2", "--chunk-frames", "16"]) == 0
     assert GestureModel.load(output).kind == "speech_e+motion_d"
 
 
@@ -102,7 +102,7 @@ def test_stage_speech_without_a_trained_dae_is_refused_clearly(corpus: Path, tmp
 def test_baseline_stage_predicts_pose_and_velocity(corpus: Path, tmp_path: Path) -> None:
     output = tmp_path / "baseline.pt"
     assert main(["-q", "train", str(corpus), "-o", str(output), *TINY, "--stage", "baseline",
-                 "--speech-epochs", "3"]) == 0
+                 "--speech-epochs", "3", "--chunk-frames", "1"]) == 0          # independent windows
     model = GestureModel.load(output)
     assert model.kind == "baseline"
     assert model.speech_encoder.config.output_size == 2 * 46 * 3     # pose + velocity

@@ -92,9 +92,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="widths of SpeechE's per-frame layers (default 256,256)")
     p.add_argument("--gru-units", type=int, default=128, metavar="N", help="SpeechE GRU units (default 128)")
     p.add_argument("--dropout", type=float, default=0.1, help="SpeechE dropout (default 0.1)")
-    p.add_argument("--chunk-frames", type=int, default=1, metavar="N",
+    p.add_argument("--chunk-frames", type=int, default=32, metavar="N",
                    help="SpeechE batches made of runs of N consecutive frames, whose per-frame layers run once "
-                        "per frame instead of once per window (faster; default 1 = independent windows)")
+                        "per frame instead of once per window (about 4x faster on a CPU; default 32; "
+                        "1 = independent windows as in the paper)")
     p.add_argument("--threads", type=int, default=0, metavar="N",
                    help="torch CPU threads (default: torch's choice; 1 is fastest on a busy machine)")
     p.add_argument("--split", type=_split, default=(0.9, 0.05, 0.05), metavar="TR,VA,TE",

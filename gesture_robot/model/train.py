@@ -73,7 +73,7 @@ class TrainOptions:
     frame_widths: tuple[int, ...] = (256, 256)
     gru_units: int = 128
     dropout: float = 0.1
-    chunk_frames: int = 1                 # >1: SpeechE batches of consecutive frames (chunked.py)
+    chunk_frames: int = 32                # >1: SpeechE batches of runs of frames (chunked.py); 1: windows
     threads: int = 0                      # torch CPU threads, 0 = torch's default
     split: tuple[float, float, float] = (0.9, 0.05, 0.05)
     seed: int = 0
