@@ -96,12 +96,22 @@ def test_speech_pause_motion_separates_moving_speech_from_still_pauses() -> None
     times = np.arange(100) / fps                                  # 5 s
     speaking = (times >= 1.0) & (times < 3.0)
     x = np.cumsum(np.where(speaking, 0.5, 0.0))                  # 0.5 units / frame = 10 units / s
+    x = np.where(times >= 3.0, 0.0, x)                           # back to rest when speech ends
     result = speech_pause_motion(_trajectory(x), [[1.0, 3.0]], fps)
     assert result.speech_speed == pytest.approx(10.0, rel=0.05)
     assert result.pause_speed == pytest.approx(0.0, abs=1e-9)
-    assert result.ratio > 1e6
+    assert result.speech_excursion == pytest.approx(np.mean(x[speaking]))   # from the rest at 0
+    assert result.pause_excursion == pytest.approx(0.0, abs=1e-9)
+    assert result.speed_ratio > 1e6 and result.excursion_ratio > 1e6
     # pause frames exclude the lead (0.25 s) and settle (0.35 s) margins around the speech
-    assert result.pause_frames == pytest.approx(99 - 0.6 * fps - 40, abs=2)
+    assert result.pause_frames == 100 - 40 - 12
+
+
+def test_speech_pause_motion_measures_distance_from_a_given_rest_pose() -> None:
+    positions = np.ones((40, 2, 3))
+    result = speech_pause_motion(positions, [[0.5, 1.0]], 20.0, rest_pose=np.zeros((2, 3)))
+    assert result.pause_excursion == pytest.approx(np.sqrt(3.0))
+    assert result.speech_speed == 0.0
 
 
 def test_speech_pause_motion_needs_pauses() -> None:

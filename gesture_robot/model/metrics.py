@@ -132,43 +132,61 @@ def summarise(name: str, per_file: list[FileMetrics], fps: float) -> MetricSumma
 
 @dataclass(frozen=True)
 class SpeechPauseMotion:
-    """Mean joint speed (units / s) while speech is heard and in the pauses between.
+    """How a sequence moves while speech is heard and in the pauses between.
 
-    The check that a model gestures with speech and rests when it stops: `ratio` is
-    speech / pause speed (large for a model that rests in pauses).
+    speed: mean joint speed (units / s). excursion: mean distance of the joints from the rest
+    pose (units). A model that gestures with speech and rests in pauses has a large
+    `excursion_ratio` (speech / pause); `speed_ratio` also counts the moves to and from rest
+    that fall into short pauses.
     """
 
     speech_speed: float
     pause_speed: float
+    speech_excursion: float
+    pause_excursion: float
     speech_frames: int
     pause_frames: int
 
     @property
-    def ratio(self) -> float:
+    def speed_ratio(self) -> float:
         return self.speech_speed / max(self.pause_speed, 1e-12)
+
+    @property
+    def excursion_ratio(self) -> float:
+        return self.speech_excursion / max(self.pause_excursion, 1e-12)
 
 
 def speech_pause_motion(positions: np.ndarray, speech_intervals_s: list[list[float]] | np.ndarray, fps: float,
-                        joint_indices: list[int] | None = None, lead_s: float = 0.25,
-                        settle_s: float = 0.35) -> SpeechPauseMotion:
-    """Mean speed of `joint_indices` (all joints by default) in speech and in pauses.
+                        joint_indices: list[int] | None = None, rest_pose: np.ndarray | None = None,
+                        lead_s: float = 0.25, settle_s: float = 0.35) -> SpeechPauseMotion:
+    """Speed and distance from rest of `joint_indices` (all joints by default), speech vs pauses.
 
-    positions: (T, J, 3) at `fps`. speech_intervals_s: [[start, end], ...] in seconds. A frame
+    positions: (T, J, 3) at `fps`. speech_intervals_s: [[start, end], ...] in seconds.
+    rest_pose: (J, 3) the pose at rest (default: the median pose of the pause frames). A frame
     counts as pause only when it lies more than `lead_s` before the next speech and more than
     `settle_s` after the last (a model with lookahead may start early; a rest takes a moment).
     """
     x = _check_positions(positions, "positions", 2)
+    rest = None if rest_pose is None else np.asarray(rest_pose, dtype=np.float64)
     if joint_indices is not None:
         x = x[:, joint_indices]
-    speed = np.linalg.norm(np.diff(x, axis=0), axis=2).mean(axis=1) * fps    # (T-1,) units / s
-    times = (np.arange(len(speed)) + 0.5) / fps
-    in_speech = np.zeros(len(speed), dtype=bool)
-    near_speech = np.zeros(len(speed), dtype=bool)
+        rest = None if rest is None else rest[joint_indices]
+    times = np.arange(len(x)) / fps
+    in_speech = np.zeros(len(x), dtype=bool)
+    near_speech = np.zeros(len(x), dtype=bool)
     for start, end in np.asarray(speech_intervals_s, dtype=np.float64).reshape(-1, 2):
         in_speech |= (times >= start) & (times < end)
         near_speech |= (times >= start - lead_s) & (times < end + settle_s)
     in_pause = ~near_speech
-    if not in_speech.any() or not in_pause.any():
+    if in_speech[1:].sum() == 0 or in_pause[1:].sum() == 0:
         raise GestureRobotError("speech_pause_motion needs both speech and pause frames in the sequence")
-    return SpeechPauseMotion(speech_speed=float(speed[in_speech].mean()), pause_speed=float(speed[in_pause].mean()),
+    speed = np.concatenate([[0.0], np.linalg.norm(np.diff(x, axis=0), axis=2).mean(axis=1) * fps])
+    rest = np.median(x[in_pause], axis=0) if rest is None else rest
+    excursion = np.linalg.norm(x - rest, axis=2).mean(axis=1)
+    speech_moving, pause_moving = in_speech.copy(), in_pause.copy()
+    speech_moving[0] = pause_moving[0] = False          # frame 0 has no speed
+    return SpeechPauseMotion(speech_speed=float(speed[speech_moving].mean()),
+                             pause_speed=float(speed[pause_moving].mean()),
+                             speech_excursion=float(excursion[in_speech].mean()),
+                             pause_excursion=float(excursion[in_pause].mean()),
                              speech_frames=int(in_speech.sum()), pause_frames=int(in_pause.sum()))
