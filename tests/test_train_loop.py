@@ -130,7 +130,8 @@ def test_saving_is_atomic_and_leaves_no_temporary_files(tmp_path: Path) -> None:
     assert load_state(state_path).epochs_done == 1
 
 
-def test_chunked_speech_encoder_equals_speech_e_on_each_window() -> None:
+@pytest.mark.parametrize("gru_flavour", ["torch", "keras_reset_before"])
+def test_chunked_speech_encoder_equals_speech_e_on_each_window(gru_flavour: str) -> None:
     import numpy as np
 
     from gesture_robot.model.chunked import ChunkedSpeechEncoder
@@ -138,7 +139,8 @@ def test_chunked_speech_encoder_equals_speech_e_on_each_window() -> None:
     from gesture_robot.model.training_data import ChunkSource, WindowSource
 
     torch.manual_seed(0)
-    encoder = SpeechEncoder(SpeechEncoderConfig(n_features=5, frame_widths=(8, 8), gru_units=6, output_size=3)).eval()
+    encoder = SpeechEncoder(SpeechEncoderConfig(n_features=5, frame_widths=(8, 8), gru_units=6, output_size=3,
+                                                gru_flavour=gru_flavour)).eval()
     rng = np.random.default_rng(0)
     features = [rng.normal(size=(40, 5)).astype(np.float32), rng.normal(size=(25, 5)).astype(np.float32)]
     targets, pad = torch.randn(65, 3), np.full(5, -1.0, np.float32)
