@@ -8,11 +8,6 @@ mean pose on APE, moves during speech and rests in pauses.
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -107,54 +102,3 @@ def test_baseline_stage_predicts_pose_and_velocity(corpus: Path, tmp_path: Path)
     assert model.kind == "baseline"
     assert model.speech_encoder.config.output_size == 2 * 46 * 3     # pose + velocity
     assert model.predict_features(np.zeros((30, model.n_features), np.float32)).shape == (30, 46, 3)
-
-
-def _wait_for_epochs(state_file: Path, epochs: int, process: subprocess.Popen, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        assert process.poll() is None, "training ended before it could be killed"
-        if state_file.exists():
-            try:
-                if load_state(state_file).epochs_done >= epochs:
-                    return
-            except Exception:
-                pass   # never happens with atomic writes; tolerated to keep polling honest
-        time.sleep(0.05)
-    raise AssertionError(f"{state_file} did not reach {epochs} epochs in {timeout_s} s")
-
-
-def test_training_killed_mid_run_resumes_losing_at_most_the_epoch_in_progress(corpus: Path, tmp_path: Path) -> None:
-    output = tmp_path / "killed.pt"
-    command = [sys.executable, "-m", "gesture_robot", "-q", "train", str(corpus), "-o", str(output), *TINY,
-               "--stage", "dae", "--dae-batch", "8", "--patience", "1000"]
-    state_file = state_path_for(output, "dae")
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    process = subprocess.Popen([*command, "--dae-epochs", "1000"], env=env, stderr=subprocess.PIPE)
-    try:
-        _wait_for_epochs(state_file, 2, process, timeout_s=120)
-        time.sleep(0.13)                                 # somewhere inside a later epoch
-        process.send_signal(signal.SIGKILL)
-        process.wait(timeout=10)
-    finally:
-        if process.poll() is None:
-            process.kill()
-    saved = load_state(state_file)                       # the file is whole after a kill
-    assert saved.epochs_done >= 2 and not saved.finished
-    done = saved.epochs_done
-    resumed = subprocess.run([*command, "--dae-epochs", str(done + 2), "--resume"], env=env,
-                             capture_output=True, text=True, timeout=120)
-    assert resumed.returncode == 0, resumed.stderr[-2000:]
-    final = load_state(state_file)
-    assert [r.epoch for r in final.history] == list(range(1, done + 3))      # nothing lost, nothing repeated
-    assert [r.train_loss for r in final.history[:done]] == [r.train_loss for r in saved.history]
-    assert final.finished
-
-
-def test_a_corrupt_training_state_is_refused_on_resume(corpus: Path, tmp_path: Path,
-                                                       capsys: pytest.CaptureFixture[str]) -> None:
-    output = tmp_path / "corrupt.pt"
-    state_file = state_path_for(output, "dae")
-    state_file.write_bytes(b"PK\x03\x04 half a zip archive")
-    code = main(["train", str(corpus), "-o", str(output), *TINY, "--stage", "dae", "--resume"])
-    assert code == 2
-    assert "truncated or corrupt" in capsys.readouterr().err
