@@ -120,8 +120,14 @@ DYNAMIXEL_MODEL_INFO: dict[str, DynamixelModelInfo] = {
 }
 
 
-#: Feetech STS series (STS3215), little-endian.
-FEETECH_STS_TABLE: dict[str, Register] = {
+def _in_address_order(*parts: dict[str, Register]) -> dict[str, Register]:
+    """One table from several parts, sorted by address (the order a multi-register write reacts in)."""
+    merged = {name: reg for part in parts for name, reg in part.items()}
+    return dict(sorted(merged.items(), key=lambda item: item[1].address))
+
+
+#: The registers STS and SCS servos share at the same addresses (SCS is the older, smaller table).
+_FEETECH_SHARED: dict[str, Register] = {
     "firmware_major": _ro(0, 1, eeprom=True),
     "firmware_minor": _ro(1, 1, eeprom=True),
     "model_number": _ro(3, 2, eeprom=True),
@@ -135,53 +141,35 @@ FEETECH_STS_TABLE: dict[str, Register] = {
     "max_voltage_limit": _ee(14, 1),
     "min_voltage_limit": _ee(15, 1),
     "max_torque_limit": _ee(16, 2),
+    "torque_enable": Register(40, 1),
+    "goal_position": Register(42, 2),
+    "goal_time": Register(44, 2),
+    "goal_speed": Register(46, 2),
+    "present_position": _ro(56, 2),
+    "present_speed": _ro(58, 2),
+    "present_load": _ro(60, 2),
+    "present_voltage": _ro(62, 1),
+    "present_temperature": _ro(63, 1),
+    "moving": _ro(66, 1),
+}
+
+#: Feetech STS series (STS3215), little-endian.
+FEETECH_STS_TABLE: dict[str, Register] = _in_address_order(_FEETECH_SHARED, {
     "offset": _ee(31, 2),
     "operating_mode": _ee(33, 1),
-    "torque_enable": Register(40, 1),
     "acceleration": Register(41, 1),
-    "goal_position": Register(42, 2),
-    "goal_time": Register(44, 2),
-    "goal_speed": Register(46, 2),
     "torque_limit": Register(48, 2),
     "lock": Register(55, 1),
-    "present_position": _ro(56, 2),
-    "present_speed": _ro(58, 2),
-    "present_load": _ro(60, 2),
-    "present_voltage": _ro(62, 1),
-    "present_temperature": _ro(63, 1),
     "status": _ro(65, 1),
-    "moving": _ro(66, 1),
     "present_current": _ro(69, 2),
-}
+})
 FEETECH_STS_TABLE_SIZE = 71
 
-#: Feetech SCS series (SCS0009), big-endian, 1024 steps, no acceleration register.
-FEETECH_SCS_TABLE: dict[str, Register] = {
-    "firmware_major": _ro(0, 1, eeprom=True),
-    "firmware_minor": _ro(1, 1, eeprom=True),
-    "model_number": _ro(3, 2, eeprom=True),
-    "id": _ee(5, 1),
-    "baud_rate": _ee(6, 1),
-    "return_delay_time": _ee(7, 1),
-    "status_return_level": _ee(8, 1),
-    "min_position_limit": _ee(9, 2),
-    "max_position_limit": _ee(11, 2),
-    "max_temperature_limit": _ee(13, 1),
-    "max_voltage_limit": _ee(14, 1),
-    "min_voltage_limit": _ee(15, 1),
-    "max_torque_limit": _ee(16, 2),
-    "torque_enable": Register(40, 1),
-    "goal_position": Register(42, 2),
-    "goal_time": Register(44, 2),
-    "goal_speed": Register(46, 2),
+#: Feetech SCS series (SCS0009), big-endian, 1024 steps, no acceleration register; Lock sits
+#: where STS has Torque Limit.
+FEETECH_SCS_TABLE: dict[str, Register] = _in_address_order(_FEETECH_SHARED, {
     "lock": Register(48, 1),
-    "present_position": _ro(56, 2),
-    "present_speed": _ro(58, 2),
-    "present_load": _ro(60, 2),
-    "present_voltage": _ro(62, 1),
-    "present_temperature": _ro(63, 1),
-    "moving": _ro(66, 1),
-}
+})
 FEETECH_SCS_TABLE_SIZE = 70
 FEETECH_EEPROM_END = 40
 
