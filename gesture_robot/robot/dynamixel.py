@@ -24,7 +24,6 @@ from gesture_robot.robot.transaction import Reply, SdkServoBus
 
 log = logging.getLogger(__name__)
 
-_TABLE = ct.DYNAMIXEL_X_TABLE
 _STATUS_MIN_BYTES = 11            # header(4) id len(2) inst err crc(2)
 
 
@@ -32,6 +31,8 @@ class DynamixelBus(SdkServoBus):
     """Protocol 2.0 X-series bus (XL330, XC330, XL430, XM430). See `SdkServoBus` for the options."""
 
     protocol = "dynamixel"
+    table = ct.DYNAMIXEL_X_TABLE
+    error_bits = ct.DYNAMIXEL_HARDWARE_ERRORS
 
     def __new__(cls, robot: RobotDescription, port: str, **options: object) -> "SdkServoBus":
         """A protocol 1.0 robot file (AX/MX) gets `DynamixelProtocol1Bus`; callers need not know."""
@@ -58,7 +59,7 @@ class DynamixelBus(SdkServoBus):
     # ---------------------------------------------------------------------------- wire --
     def _make_port(self) -> DynamixelPort:
         port = DynamixelPort(self.port_name)
-        goal = _TABLE["goal_position"]
+        goal = self.table["goal_position"]
         self._goal_writer = sdk.GroupSyncWrite(port, self._handler, goal.address, goal.size)
         return port
 
@@ -162,20 +163,9 @@ class DynamixelBus(SdkServoBus):
         return bool(error & ct.DYNAMIXEL_ALERT_BIT)
 
     def _hardware_error_of(self, servo_id: int, status_error: int) -> int | None:
-        reg = _TABLE["hardware_error_status"]
+        reg = self.table["hardware_error_status"]
         reply = self._wire_read(servo_id, reg.address, reg.size)
         return reply.data[0] if reply is not None else None
-
-    def _error_words(self, bits: int) -> tuple[str, ...]:
-        return ct.bits_in_words(bits, ct.DYNAMIXEL_HARDWARE_ERRORS)
-
-    def _torque_register(self) -> tuple[int, int]:
-        reg = _TABLE["torque_enable"]
-        return reg.address, reg.size
-
-    def _position_register(self) -> tuple[int, int]:
-        reg = _TABLE["present_position"]
-        return reg.address, reg.size
 
     def _configure(self) -> None:
         """Torque off, position mode, joint limits as position limits, no profile (the safety layer shapes motion)."""
@@ -193,7 +183,7 @@ class DynamixelBus(SdkServoBus):
 
     def _ensure(self, servo_id: int, name: str, value: int) -> None:
         """Write a register only when it differs (EEPROM has a limited number of writes)."""
-        reg = _TABLE[name]
+        reg = self.table[name]
         error: int | None = None
         for _ in range(1 + self.read_retries):
             with self._lock:
@@ -209,8 +199,8 @@ class DynamixelBus(SdkServoBus):
 
     def _read_health_of(self, servo_id: int) -> ServoHealth:
         name = self._joint_of[servo_id]
-        current, voltage, temperature = _TABLE["present_current"], _TABLE["present_input_voltage"], \
-            _TABLE["present_temperature"]
+        current, voltage, temperature = self.table["present_current"], self.table["present_input_voltage"], \
+            self.table["present_temperature"]
         span = temperature.address + temperature.size - current.address
         reply = self._wire_read(servo_id, current.address, span)
         hardware = self._hardware_error_of(servo_id, 0)

@@ -23,7 +23,6 @@ from gesture_robot.robot.transaction import Reply, SdkServoBus
 
 log = logging.getLogger(__name__)
 
-_TABLE = ct.DYNAMIXEL_P1_TABLE
 _STATUS_MIN_BYTES = 6             # FF FF id len err checksum
 
 
@@ -31,6 +30,8 @@ class DynamixelProtocol1Bus(SdkServoBus):
     """Protocol 1.0 bus (AX-12A, MX-28). See `SdkServoBus` for the options."""
 
     protocol = "dynamixel"
+    table = ct.DYNAMIXEL_P1_TABLE
+    error_bits = ct.DYNAMIXEL_P1_STATUS_ERRORS
 
     def __init__(self, robot: RobotDescription, port: str, **options: object):
         options.pop("fast_sync_read", None)
@@ -42,7 +43,7 @@ class DynamixelProtocol1Bus(SdkServoBus):
     # ---------------------------------------------------------------------------- wire --
     def _make_port(self) -> DynamixelPort:
         port = DynamixelPort(self.port_name)
-        goal = _TABLE["goal_position"]
+        goal = self.table["goal_position"]
         self._goal_writer = sdk.GroupSyncWrite(port, self._handler, goal.address, goal.size)
         return port
 
@@ -55,7 +56,7 @@ class DynamixelProtocol1Bus(SdkServoBus):
         self._port.setPacketTimeout(_STATUS_MIN_BYTES)
         if self._receive(servo_id, 0) is None:
             return None
-        model = _TABLE["model_number"]
+        model = self.table["model_number"]
         reply = self._wire_read(servo_id, model.address, model.size)
         return int.from_bytes(reply.data, "little") if reply is not None else None
 
@@ -99,7 +100,7 @@ class DynamixelProtocol1Bus(SdkServoBus):
 
     def _wire_reboot(self, servo_id: int) -> bool:
         """No Reboot on 1.0: torque off clears the overload shutdown (the base class turns it back on)."""
-        reg = _TABLE["torque_enable"]
+        reg = self.table["torque_enable"]
         return self._wire_write(servo_id, reg.address, reg.size, 0) is not None
 
     # ---------------------------------------------------------------------- table facts --
@@ -112,17 +113,6 @@ class DynamixelProtocol1Bus(SdkServoBus):
     def _hardware_error_of(self, servo_id: int, status_error: int) -> int | None:
         return status_error & ct.DYNAMIXEL_P1_HARDWARE_BITS
 
-    def _error_words(self, bits: int) -> tuple[str, ...]:
-        return ct.bits_in_words(bits, ct.DYNAMIXEL_P1_STATUS_ERRORS)
-
-    def _torque_register(self) -> tuple[int, int]:
-        reg = _TABLE["torque_enable"]
-        return reg.address, reg.size
-
-    def _position_register(self) -> tuple[int, int]:
-        reg = _TABLE["present_position"]
-        return reg.address, reg.size
-
     def _configure(self) -> None:
         """Torque off, joint limits as CW/CCW angle limits, no speed limit (the safety layer shapes motion)."""
         low, high = self.tick_map.joint_limits_ticks()
@@ -131,7 +121,7 @@ class DynamixelProtocol1Bus(SdkServoBus):
                 continue
             for name, value in (("torque_enable", 0), ("min_position_limit", int(low[index])),
                                 ("max_position_limit", int(high[index])), ("moving_speed", 0)):
-                reg = _TABLE[name]
+                reg = self.table[name]
                 with self._lock:
                     error = self._transaction(lambda: self._wire_write(servo_id, reg.address, reg.size, value))
                 if error is None or error & ~ct.DYNAMIXEL_P1_HARDWARE_BITS:
@@ -139,7 +129,7 @@ class DynamixelProtocol1Bus(SdkServoBus):
 
     def _read_health_of(self, servo_id: int) -> ServoHealth:
         name = self._joint_of[servo_id]
-        load, temperature = _TABLE["present_load"], _TABLE["present_temperature"]
+        load, temperature = self.table["present_load"], self.table["present_temperature"]
         span = temperature.address + temperature.size - load.address
         reply = self._wire_read(servo_id, load.address, span)
         if reply is None:
@@ -148,6 +138,6 @@ class DynamixelProtocol1Bus(SdkServoBus):
         raw_load = ct.from_sign_magnitude(int.from_bytes(data[0:2], "little"), ct.DYNAMIXEL_P1_LOAD_SIGN_BIT)
         bits = reply.error & ct.DYNAMIXEL_P1_HARDWARE_BITS
         return ServoHealth(name, temperature_c=float(data[temperature.address - load.address]),
-                           voltage_v=data[_TABLE["present_voltage"].address - load.address] / 10.0,
+                           voltage_v=data[self.table["present_voltage"].address - load.address] / 10.0,
                            load_fraction=max(-1.0, min(1.0, raw_load / ct.DYNAMIXEL_P1_LOAD_FULL_SCALE)),
                            hardware_error=bits, errors=self._error_words(bits))

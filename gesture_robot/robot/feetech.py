@@ -56,6 +56,7 @@ class FeetechBus(SdkServoBus):
     """STS or SCS bus (one family per robot file and per process). See `SdkServoBus` for options."""
 
     protocol = "feetech"
+    error_bits = ct.FEETECH_STATUS_ERRORS
 
     def __init__(self, robot: RobotDescription, port: str, **options: object):
         super().__init__(robot, port, **options)  # type: ignore[arg-type]
@@ -182,17 +183,6 @@ class FeetechBus(SdkServoBus):
 
     def _hardware_error_of(self, servo_id: int, status_error: int) -> int | None:
         return status_error       # Feetech reports the fault bits in every status packet
-
-    def _error_words(self, bits: int) -> tuple[str, ...]:
-        return ct.bits_in_words(bits, ct.FEETECH_STATUS_ERRORS)
-
-    def _torque_register(self) -> tuple[int, int]:
-        reg = self.table["torque_enable"]
-        return reg.address, reg.size
-
-    def _position_register(self) -> tuple[int, int]:
-        reg = self.table["present_position"]
-        return reg.address, reg.size
 
     def _configure(self) -> None:
         """Torque off; no speed/acceleration profile (the safety layer shapes motion); the robot

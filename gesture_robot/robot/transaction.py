@@ -32,6 +32,7 @@ from tqdm import tqdm
 
 from gesture_robot.description import SERVO_MODELS, RobotDescription
 from gesture_robot.errors import BusError, SafetyError
+from gesture_robot.robot import control_tables as ct
 from gesture_robot.robot.bus import ServoBus, ServoHealth, ServoInfo
 from gesture_robot.robot.latency import warn_if_slow
 from gesture_robot.robot.serial_port import DEFAULT_MARGIN_MS, TimedPortMixin
@@ -96,6 +97,10 @@ class SdkServoBus(ServoBus):
     """The robust part of a vendor-SDK bus. Subclasses define the `_wire_*` calls and table facts."""
 
     protocol = ""                                 # "dynamixel" / "feetech"
+    #: The control table the servos of this bus share (register addresses and sizes).
+    table: dict[str, ct.Register]
+    #: Hardware error bit -> words, for the bits `_hardware_error_of` returns.
+    error_bits: dict[int, str]
 
     def __init__(self, robot: RobotDescription, port: str, *, baud: int | None = None,
                  control_period_s: float = 0.01, read_retries: int = 1, reboot_on_error: bool = False,
@@ -177,24 +182,27 @@ class SdkServoBus(ServoBus):
         """The hardware error bits (reading them from the servo if the protocol keeps them there)."""
 
     @abstractmethod
-    def _error_words(self, bits: int) -> tuple[str, ...]:
-        """Hardware error bits in words (\"overload\", \"overheating\", ...)."""
-
-    @abstractmethod
     def _configure(self) -> None:
         """Put the servos into position mode with the robot file's limits (torque off)."""
 
     @abstractmethod
-    def _torque_register(self) -> tuple[int, int]:
-        """(address, size) of Torque Enable."""
-
-    @abstractmethod
-    def _position_register(self) -> tuple[int, int]:
-        """(address, size) of Present Position."""
-
-    @abstractmethod
     def _read_health_of(self, servo_id: int) -> ServoHealth:
         """Temperature, voltage, load and errors of one servo (one or two reads)."""
+
+    # -------------------------------------------------------------------------- table facts --
+    def _error_words(self, bits: int) -> tuple[str, ...]:
+        """Hardware error bits in words ("overload", "overheating", ...)."""
+        return ct.bits_in_words(bits, self.error_bits)
+
+    def _torque_register(self) -> tuple[int, int]:
+        """(address, size) of Torque Enable."""
+        reg = self.table["torque_enable"]
+        return reg.address, reg.size
+
+    def _position_register(self) -> tuple[int, int]:
+        """(address, size) of Present Position."""
+        reg = self.table["present_position"]
+        return reg.address, reg.size
 
     # ------------------------------------------------------------------------- open/close --
     def open(self) -> None:
