@@ -4,7 +4,7 @@ Memory is a bytearray laid out as the real control table (`gesture_robot.robot.c
 Reads refresh the present-value registers from the motion backend first; writes check access
 (read-only registers, EEPROM locked while torque is on / Lock is set) and the goal position
 limits, then forward torque, goal and profile changes to the backend. Protocol-specific facts
-(byte order, sign encoding, units, error codes) come from a `ServoDialect`.
+(byte order, sign encoding, units, error codes) come from the family's subclass.
 """
 
 from __future__ import annotations
@@ -76,19 +76,19 @@ class VirtualServo(ABC):
     # --- what the protocols call ---------------------------------------------------------
     def read(self, address: int, length: int) -> bytes:
         if length <= 0 or address < 0 or address + length > len(self.memory):
-            raise AccessError(self.error_access())
+            raise AccessError(self.access_error)
         self.refresh_present()
         return bytes(self.memory[address: address + length])
 
     def write(self, address: int, data: bytes) -> None:
         if not data or address < 0 or address + len(data) > len(self.memory):
-            raise AccessError(self.error_access())
+            raise AccessError(self.access_error)
         touched = self.registers_in(address, len(data))
         for name, reg in touched:
             if not reg.writable:
-                raise AccessError(self.error_access())
+                raise AccessError(self.access_error)
             if reg.eeprom and self.eeprom_locked():
-                raise AccessError(self.error_access())
+                raise AccessError(self.access_error)
         previous = bytes(self.memory)
         self.memory[address: address + len(data)] = data
         try:
@@ -98,30 +98,59 @@ class VirtualServo(ABC):
             self.memory[:] = previous
             raise
 
-    # --- what each protocol family defines -----------------------------------------------
-    @abstractmethod
-    def eeprom_locked(self) -> bool:
-        """True while EEPROM writes are refused (torque on / Lock set)."""
-
-    @abstractmethod
-    def error_access(self) -> int:
-        """The status error value for a refused access."""
-
-    @abstractmethod
-    def on_write(self, name: str) -> None:
-        """React to a written register (torque, goal, profile). Raise AccessError to refuse."""
-
-    @abstractmethod
-    def refresh_present(self) -> None:
-        """Copy the backend's present position/velocity into the table."""
-
-    @abstractmethod
+    # --- what every family does the same way ----------------------------------------------
     def reset_ram(self) -> None:
-        """Power-on RAM values (reboot): torque off, errors cleared."""
+        """Power-on RAM values (reboot): the family's defaults, torque off, errors cleared, goal = present."""
+        self.put_power_on_ram()
+        self.hardware_error = 0
+        self.backend.set_torque(self.servo_id, False)
+        self.backend.set_profile(self.servo_id, None, None)
+        self.refresh_present()
+        self.put("goal_position", self.get("present_position"))
 
-    @abstractmethod
-    def status_error(self) -> int:
-        """The error byte every status packet carries now."""
+    def on_write(self, name: str) -> None:
+        """React to a written register (torque, goal, profile). Raises AccessError to refuse."""
+        if name == "torque_enable":
+            enabled = self.get("torque_enable") != 0
+            self.check_torque_switch(enabled)
+            if enabled:        # hold where it is: the goal register may hold an old goal
+                self.put("goal_position", self.encode_position(self.backend.present_ticks(self.servo_id)))
+            self.backend.set_torque(self.servo_id, enabled)
+            if enabled:
+                self.backend.set_goal_ticks(self.servo_id, self.goal_ticks())
+        elif name == "goal_position":
+            goal = self.goal_ticks()
+            self.goals.record(goal)
+            low, high = self.position_limits()
+            if not low <= goal <= high:
+                raise AccessError(self.goal_limit_error)     # the goal is not applied
+            if self.get("torque_enable"):
+                self.backend.set_goal_ticks(self.servo_id, goal)
+        elif name in self.profile_registers:
+            self.apply_profile()
+
+    def goal_ticks(self) -> int:
+        return self.decode_position(self.get("goal_position"))
+
+    def position_limits(self) -> tuple[int, int]:
+        """(min, max) Position Limit in ticks: unsigned registers (X-series overrides: signed)."""
+        return self.get("min_position_limit"), self.get("max_position_limit")
+
+    def encode_position(self, ticks: int) -> int:
+        """Ticks -> position register value: unsigned as on protocol 1.0 (others override)."""
+        return ticks
+
+    def decode_position(self, raw: int) -> int:
+        """Position register value -> ticks (the inverse of `encode_position`)."""
+        return raw
+
+    @property
+    def overloaded(self) -> bool:
+        return bool(self.hardware_error & self.overload_bit)
+
+    def present_temperature_c(self) -> int:
+        """An overloaded motor runs warm; the others sit at room temperature plus a little."""
+        return 45 if self.overloaded else 31
 
     def inject_overload(self) -> None:
         """The arm is blocked: overload error, torque off (what the servo's shutdown does)."""
@@ -129,7 +158,40 @@ class VirtualServo(ABC):
         self.put("torque_enable", 0)
         self.backend.set_torque(self.servo_id, False)
 
-    overload_bit = 0
+    # --- what each protocol family defines -----------------------------------------------
+    #: Overload is bit 5 in X-series Hardware Error Status, protocol 1.0 and Feetech status bytes alike.
+    overload_bit = 1 << 5
+    #: Status error for a refused access (read-only register, locked EEPROM, out of the table).
+    access_error: int
+    #: Status error for a goal past the position limits.
+    goal_limit_error: int
+    #: Registers whose write changes the motion profile (`apply_profile`).
+    profile_registers: tuple[str, ...]
+
+    @abstractmethod
+    def put_power_on_ram(self) -> None:
+        """The family's power-on values of its RAM registers."""
+
+    @abstractmethod
+    def check_torque_switch(self, enabled: bool) -> None:
+        """What a hardware error does as torque is switched: refuse torque on (AccessError), or
+        clear the error on torque off where the family does."""
+
+    @abstractmethod
+    def apply_profile(self) -> None:
+        """Send the profile registers' speed (and acceleration) limits to the backend."""
+
+    @abstractmethod
+    def eeprom_locked(self) -> bool:
+        """True while EEPROM writes are refused (torque on / Lock set)."""
+
+    @abstractmethod
+    def refresh_present(self) -> None:
+        """Copy the backend's present position/velocity into the table."""
+
+    @abstractmethod
+    def status_error(self) -> int:
+        """The error byte every status packet carries now."""
 
 
 def _rev_per_min_to_ticks_s(rpm: float, ticks_per_rev: int) -> float:
@@ -139,13 +201,15 @@ def _rev_per_min_to_ticks_s(rpm: float, ticks_per_rev: int) -> float:
 class DynamixelServo(VirtualServo):
     """An X-series servo on protocol 2.0 (little-endian, two's complement)."""
 
-    overload_bit = 1 << 5        # Hardware Error Status bit 5
+    access_error = 7
+    goal_limit_error = 6                               # Data Limit Error
+    profile_registers = ("profile_velocity", "profile_acceleration")
 
     def __init__(self, servo_id: int, model: ServoModel, backend: ServoMotionBackend, return_delay_us: int):
         super().__init__(servo_id, model, backend, True, ct.DYNAMIXEL_X_TABLE, ct.DYNAMIXEL_X_TABLE_SIZE,
                          ct.DYNAMIXEL_X_EEPROM_END)
-        info = ct.DYNAMIXEL_MODEL_INFO.get(model.name)
-        self.nominal_voltage_v = info.nominal_voltage_v if info else 12.0
+        self.info = ct.DYNAMIXEL_MODEL_INFO.get(model.name)
+        self.nominal_voltage_v = self.info.nominal_voltage_v if self.info else 12.0
         self.put("model_number", model.model_number)
         self.put("firmware_version", 46)
         self.put("id", servo_id)
@@ -162,50 +226,37 @@ class DynamixelServo(VirtualServo):
         self.put("shutdown", 0b110100)                 # overload, electrical shock, overheating
         self.reset_ram()
 
-    def reset_ram(self) -> None:
+    def put_power_on_ram(self) -> None:
         for name in ("torque_enable", "led", "goal_velocity", "profile_acceleration", "profile_velocity"):
             self.put(name, 0)
         self.put("status_return_level", 2)
-        self.hardware_error = 0
-        self.backend.set_torque(self.servo_id, False)
-        self.backend.set_profile(self.servo_id, None, None)
-        self.refresh_present()
-        self.put("goal_position", self.get("present_position"))
 
     def eeprom_locked(self) -> bool:
         return self.get("torque_enable") != 0
 
-    def error_access(self) -> int:
-        return 7
-
     def status_error(self) -> int:
         return ct.DYNAMIXEL_ALERT_BIT if self.hardware_error else 0
 
-    def on_write(self, name: str) -> None:
-        if name == "torque_enable":
-            enabled = self.get("torque_enable") != 0
-            if enabled and self.hardware_error:
-                self.put("torque_enable", 0)           # a servo in shutdown refuses torque until rebooted
-                raise AccessError(7)
-            if enabled:
-                self.put("goal_position", self.backend.present_ticks(self.servo_id))
-            self.backend.set_torque(self.servo_id, enabled)
-            if enabled:
-                self.backend.set_goal_ticks(self.servo_id, self.get("goal_position"))
-        elif name == "goal_position":
-            goal = _signed(self.get("goal_position"), 32)
-            self.goals.record(goal)
-            low, high = _signed(self.get("min_position_limit"), 32), _signed(self.get("max_position_limit"), 32)
-            if not low <= goal <= high:
-                raise AccessError(6)                   # Data Limit Error: the goal is not applied
-            if self.get("torque_enable"):
-                self.backend.set_goal_ticks(self.servo_id, goal)
-        elif name in ("profile_velocity", "profile_acceleration"):
-            velocity = self.get("profile_velocity") * ct.DYNAMIXEL_VELOCITY_UNIT_RPM
-            acceleration = self.get("profile_acceleration") * ct.DYNAMIXEL_ACCELERATION_UNIT_RPM2 / 60.0
-            ticks = self.model.ticks_per_rev
-            self.backend.set_profile(self.servo_id, _rev_per_min_to_ticks_s(velocity, ticks) or None,
-                                     _rev_per_min_to_ticks_s(acceleration, ticks) or None)
+    def check_torque_switch(self, enabled: bool) -> None:
+        if enabled and self.hardware_error:
+            self.put("torque_enable", 0)               # a servo in shutdown refuses torque until rebooted
+            raise AccessError(self.access_error)
+
+    def encode_position(self, ticks: int) -> int:
+        return ticks & 0xFFFF_FFFF
+
+    def decode_position(self, raw: int) -> int:
+        return _signed(raw, 32)
+
+    def position_limits(self) -> tuple[int, int]:
+        return _signed(self.get("min_position_limit"), 32), _signed(self.get("max_position_limit"), 32)
+
+    def apply_profile(self) -> None:
+        velocity = self.get("profile_velocity") * ct.DYNAMIXEL_VELOCITY_UNIT_RPM
+        acceleration = self.get("profile_acceleration") * ct.DYNAMIXEL_ACCELERATION_UNIT_RPM2 / 60.0
+        ticks = self.model.ticks_per_rev
+        self.backend.set_profile(self.servo_id, _rev_per_min_to_ticks_s(velocity, ticks) or None,
+                                 _rev_per_min_to_ticks_s(acceleration, ticks) or None)
 
     def refresh_present(self) -> None:
         ticks = self.backend.present_ticks(self.servo_id)
@@ -215,17 +266,37 @@ class DynamixelServo(VirtualServo):
         self.put("present_velocity", int(round(rpm / ct.DYNAMIXEL_VELOCITY_UNIT_RPM)))
         self.put("moving", int(velocity_ticks_s != 0))
         self.put("present_input_voltage", int(round(self.nominal_voltage_v * 10)))
-        self.put("present_temperature", 45 if self.hardware_error & self.overload_bit else 31)
-        info = ct.DYNAMIXEL_MODEL_INFO.get(self.model.name)
-        overloaded = self.hardware_error & self.overload_bit
-        self.put("present_current", int(info.rated_current_ma / info.current_unit_ma) if overloaded and info else 0)
+        self.put("present_temperature", self.present_temperature_c())
+        info = self.info
+        self.put("present_current", int(info.rated_current_ma / info.current_unit_ma) if self.overloaded and info else 0)
         self.put("hardware_error_status", self.hardware_error)
 
 
-class FeetechServo(VirtualServo):
+class StatusFaultServo(VirtualServo):
+    """The families whose fault bits ride in every status packet's error byte (Feetech, Dynamixel
+    1.0): a Lock register guards EEPROM, and turning torque off clears the protection state."""
+
+    goal_limit_error = 1 << 1                          # angle limit error
+
+    def eeprom_locked(self) -> bool:
+        return self.get("lock") != 0
+
+    def status_error(self) -> int:
+        return self.hardware_error
+
+    def check_torque_switch(self, enabled: bool) -> None:
+        if not enabled:
+            self.hardware_error = 0
+        elif self.hardware_error:
+            self.put("torque_enable", 0)
+            raise AccessError(self.hardware_error)
+
+
+class FeetechServo(StatusFaultServo):
     """An STS (little-endian) or SCS (big-endian) servo; sign-magnitude signed values."""
 
-    overload_bit = 1 << 5        # status error bit 5
+    access_error = 1 << 1        # Feetech has no access error; the nearest bit is the angle/command error
+    profile_registers = ("goal_speed", "acceleration")
 
     def __init__(self, servo_id: int, model: ServoModel, backend: ServoMotionBackend, return_delay_us: int):
         end = int(model.protocol_version)
@@ -245,76 +316,44 @@ class FeetechServo(VirtualServo):
         self.put("max_torque_limit", 1000)
         self.reset_ram()
 
-    def reset_ram(self) -> None:
+    def put_power_on_ram(self) -> None:
         self.put("torque_enable", 0)
         self.put("goal_speed", 0)
         if self.sts:
             self.put("acceleration", 0)
         self.put("lock", 1)
-        self.hardware_error = 0
-        self.backend.set_torque(self.servo_id, False)
-        self.backend.set_profile(self.servo_id, None, None)
-        self.refresh_present()
-        self.put("goal_position", self.get("present_position"))
 
-    def eeprom_locked(self) -> bool:
-        return self.get("lock") != 0
+    def encode_position(self, ticks: int) -> int:
+        return ct.to_sign_magnitude(ticks, ct.FEETECH_POSITION_SIGN_BIT)
 
-    def error_access(self) -> int:
-        return 1 << 1             # Feetech has no access error; the nearest bit is the angle/command error
+    def decode_position(self, raw: int) -> int:
+        return ct.from_sign_magnitude(raw, ct.FEETECH_POSITION_SIGN_BIT)
 
-    def status_error(self) -> int:
-        return self.hardware_error
-
-    def on_write(self, name: str) -> None:
-        if name == "torque_enable":
-            enabled = self.get("torque_enable") != 0
-            if not enabled:
-                self.hardware_error = 0                # Feetech clears its protection state with torque off
-            elif self.hardware_error:
-                self.put("torque_enable", 0)
-                raise AccessError(self.hardware_error)
-            if enabled:
-                self.put("goal_position", ct.to_sign_magnitude(self.backend.present_ticks(self.servo_id),
-                                                               ct.FEETECH_POSITION_SIGN_BIT))
-            self.backend.set_torque(self.servo_id, enabled)
-            if enabled:
-                self.backend.set_goal_ticks(self.servo_id, self._goal())
-        elif name == "goal_position":
-            goal = self._goal()
-            self.goals.record(goal)
-            if not self.get("min_position_limit") <= goal <= self.get("max_position_limit"):
-                raise AccessError(1 << 1)              # angle limit error: not applied
-            if self.get("torque_enable"):
-                self.backend.set_goal_ticks(self.servo_id, goal)
-        elif name in ("goal_speed", "acceleration"):
-            speed = ct.from_sign_magnitude(self.get("goal_speed"), ct.FEETECH_POSITION_SIGN_BIT)
-            acceleration = self.get("acceleration") if self.sts else 0
-            self.backend.set_profile(self.servo_id,
-                                     abs(speed) * ct.FEETECH_STS_SPEED_UNIT_STEPS_S or None,
-                                     acceleration * ct.FEETECH_STS_ACCELERATION_UNIT_STEPS_S2 or None)
-
-    def _goal(self) -> int:
-        return ct.from_sign_magnitude(self.get("goal_position"), ct.FEETECH_POSITION_SIGN_BIT)
+    def apply_profile(self) -> None:
+        speed = ct.from_sign_magnitude(self.get("goal_speed"), ct.FEETECH_POSITION_SIGN_BIT)
+        acceleration = self.get("acceleration") if self.sts else 0
+        self.backend.set_profile(self.servo_id,
+                                 abs(speed) * ct.FEETECH_STS_SPEED_UNIT_STEPS_S or None,
+                                 acceleration * ct.FEETECH_STS_ACCELERATION_UNIT_STEPS_S2 or None)
 
     def refresh_present(self) -> None:
         ticks = self.backend.present_ticks(self.servo_id)
         velocity = self.backend.present_velocity_ticks(self.servo_id)
-        self.put("present_position", ct.to_sign_magnitude(ticks, ct.FEETECH_POSITION_SIGN_BIT))
+        self.put("present_position", self.encode_position(ticks))
         self.put("present_speed", ct.to_sign_magnitude(velocity, ct.FEETECH_POSITION_SIGN_BIT))
-        overloaded = bool(self.hardware_error & self.overload_bit)
-        self.put("present_load", ct.FEETECH_LOAD_FULL_SCALE if overloaded else 0)
+        self.put("present_load", ct.FEETECH_LOAD_FULL_SCALE if self.overloaded else 0)
         self.put("present_voltage", 74 if self.sts else 60)   # 0.1 V: 7.4 V pack / 6 V
-        self.put("present_temperature", 45 if overloaded else 31)
+        self.put("present_temperature", self.present_temperature_c())
         self.put("moving", int(velocity != 0))
         if self.sts:
             self.put("status", self.hardware_error)
 
 
-class DynamixelP1Servo(VirtualServo):
-    """An AX/MX servo on protocol 1.0: faults ride in every status packet's error byte."""
+class DynamixelP1Servo(StatusFaultServo):
+    """An AX/MX servo on protocol 1.0 (little-endian, unsigned positions)."""
 
-    overload_bit = 1 << 5
+    access_error = 1 << 3                              # range error
+    profile_registers = ("moving_speed",)
 
     def __init__(self, servo_id: int, model: ServoModel, backend: ServoMotionBackend, return_delay_us: int):
         super().__init__(servo_id, model, backend, True, ct.DYNAMIXEL_P1_TABLE, ct.DYNAMIXEL_P1_TABLE_SIZE,
@@ -334,49 +373,15 @@ class DynamixelP1Servo(VirtualServo):
         self.put("shutdown", 0b0010_0100)              # overload, overheating
         self.reset_ram()
 
-    def reset_ram(self) -> None:
+    def put_power_on_ram(self) -> None:
         for name in ("torque_enable", "led", "moving_speed", "lock"):
             self.put(name, 0)
         self.put("torque_limit", 1023)
-        self.hardware_error = 0
-        self.backend.set_torque(self.servo_id, False)
-        self.backend.set_profile(self.servo_id, None, None)
-        self.refresh_present()
-        self.put("goal_position", self.get("present_position"))
 
-    def eeprom_locked(self) -> bool:
-        return self.get("lock") != 0
-
-    def error_access(self) -> int:
-        return 1 << 3                                  # range error
-
-    def status_error(self) -> int:
-        return self.hardware_error
-
-    def on_write(self, name: str) -> None:
-        if name == "torque_enable":
-            enabled = self.get("torque_enable") != 0
-            if not enabled:
-                self.hardware_error = 0                # torque off clears the overload shutdown
-            elif self.hardware_error:
-                self.put("torque_enable", 0)
-                raise AccessError(self.hardware_error)
-            if enabled:
-                self.put("goal_position", self.backend.present_ticks(self.servo_id))
-            self.backend.set_torque(self.servo_id, enabled)
-            if enabled:
-                self.backend.set_goal_ticks(self.servo_id, self.get("goal_position"))
-        elif name == "goal_position":
-            goal = self.get("goal_position")
-            self.goals.record(goal)
-            if not self.get("min_position_limit") <= goal <= self.get("max_position_limit"):
-                raise AccessError(1 << 1)              # angle limit error: not applied
-            if self.get("torque_enable"):
-                self.backend.set_goal_ticks(self.servo_id, goal)
-        elif name == "moving_speed":
-            rpm = self.get("moving_speed") * ct.DYNAMIXEL_P1_SPEED_UNIT_RPM
-            self.backend.set_profile(self.servo_id, _rev_per_min_to_ticks_s(rpm, self.model.ticks_per_rev) or None,
-                                     None)
+    def apply_profile(self) -> None:
+        rpm = self.get("moving_speed") * ct.DYNAMIXEL_P1_SPEED_UNIT_RPM
+        self.backend.set_profile(self.servo_id, _rev_per_min_to_ticks_s(rpm, self.model.ticks_per_rev) or None,
+                                 None)
 
     def refresh_present(self) -> None:
         ticks = self.backend.present_ticks(self.servo_id)
@@ -385,10 +390,9 @@ class DynamixelP1Servo(VirtualServo):
         rpm = velocity / self.model.ticks_per_rev * 60.0
         self.put("present_speed", ct.to_sign_magnitude(int(round(rpm / ct.DYNAMIXEL_P1_SPEED_UNIT_RPM)),
                                                        ct.DYNAMIXEL_P1_LOAD_SIGN_BIT))
-        overloaded = bool(self.hardware_error & self.overload_bit)
-        self.put("present_load", ct.DYNAMIXEL_P1_LOAD_FULL_SCALE if overloaded else 0)
+        self.put("present_load", ct.DYNAMIXEL_P1_LOAD_FULL_SCALE if self.overloaded else 0)
         self.put("present_voltage", 120)               # 0.1 V: a 12 V supply
-        self.put("present_temperature", 45 if overloaded else 31)
+        self.put("present_temperature", self.present_temperature_c())
         self.put("moving", int(velocity != 0))
 
 
