@@ -39,6 +39,11 @@ start() {
     pactl set-default-source vsink.monitor
     pacat --playback --device=vsink --rate=16000 --channels=1 --format=s16le </dev/zero >/dev/null 2>&1 &
     local keepalive_pid=$!
+    # Until the keep-alive stream is connected the monitor delivers nothing: wait for it.
+    for _ in $(seq 1 100); do
+        if [ -n "$(pactl list short sink-inputs 2>/dev/null)" ]; then break; fi
+        sleep 0.05
+    done
     printf 'XDG_RUNTIME_DIR=%s\nHOME_DIR=%s\nSERVER_PID=%s\nKEEPALIVE_PID=%s\n' \
         "$dir" "$dir" "$server_pid" "$keepalive_pid" >"$STATE"
     echo "export XDG_RUNTIME_DIR='$dir' PULSE_SERVER='unix:$dir/pulse/native'"

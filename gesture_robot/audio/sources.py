@@ -25,6 +25,9 @@ from gesture_robot.errors import AudioError
 log = logging.getLogger(__name__)
 
 RING_SECONDS = 10.0
+#: A capture stream that has not delivered its first block yet counts as starting, not lost,
+#: for this long.
+STARTUP_GRACE_S = 5.0
 #: Speak mode's output clock counts as known once estimates this far apart in real time agree
 #: within `SETTLED_AGREEMENT_S` (see `SpeechPlayer`).
 SETTLED_AFTER_S = 0.3
@@ -178,6 +181,10 @@ class MicrophoneSource(SpeechSource):
         self.reopens = 0
         self._stream = None
         self._last_callback_s = 0.0
+        self._opened_s = 0.0
+        self._first_callback_s = 0.0
+        self._callbacks = 0
+        self._delivering = False
         self._next_retry_s = 0.0
         self._lost = False
         self._stopped = False
@@ -196,6 +203,9 @@ class MicrophoneSource(SpeechSource):
             newest = now
         mono = indata[:, 0]
         self.ring.write(mono, min(newest, now))
+        if self._callbacks == 0:
+            self._first_callback_s = now
+        self._callbacks += 1
         if self._delay is not None:
             self._delay.write(mono.copy())
         self._last_callback_s = now
@@ -208,13 +218,16 @@ class MicrophoneSource(SpeechSource):
         self.device = resolve_device(self.device_spec, "input")
         try:
             stream = sd.InputStream(device=self.device.index, channels=1, samplerate=self.sample_rate,
-                                    blocksize=self.block_samples, dtype="float32", callback=self._on_input)
+                                    blocksize=self.block_samples, dtype="float32", latency="low",
+                                    callback=self._on_input)
             stream.start()
         except Exception as exc:   # PortAudioError / ValueError from sounddevice
             raise AudioError(f"cannot open microphone '{self.device.name}' ({exc}); devices:\n"
                              f"{format_device_list('input')}") from exc
         self._stream = stream
-        self._last_callback_s = time.monotonic()
+        self._opened_s = self._last_callback_s = time.monotonic()
+        self._callbacks = 0
+        self._delivering = False
         if self._delay is not None and self._output_stream is None:
             out_device = resolve_device(self._output_device, "output")
             self._output_stream = sd.OutputStream(device=out_device.index, channels=1,
@@ -272,6 +285,16 @@ class MicrophoneSource(SpeechSource):
         if not self._lost:
             silent_for = now - self._last_callback_s
             inactive = self._stream is None or not self._stream.active
+            if not self._delivering:
+                # A new capture stream may take a while to deliver its first block (ALSA through
+                # PulseAudio: ~1.9 s measured here, the audio of that time never arrives); that
+                # is a slow start, not a lost device.
+                if self._callbacks > 0:
+                    self._delivering = True
+                    log.info("microphone '%s' delivering audio (first block %.1f s after opening)",
+                             self.device.name, self._first_callback_s - self._opened_s)
+                elif not inactive and now - self._opened_s < STARTUP_GRACE_S:
+                    return
             if inactive or silent_for > self.lost_after_s:
                 self._lost = True
                 log.warning("microphone '%s' lost (no audio for %.1f s): resting, retrying every %.0f s",
