@@ -10,7 +10,7 @@ check that the two agree.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from gesture_robot.sim.packet_stream import NEED_MORE, NOT_A_PACKET, Packet, PacketStream, Verdict
 
 HEADER = b"\xff\xff\xfd\x00"
 STATUS_INSTRUCTION = 0x55
@@ -65,16 +65,6 @@ def unstuff(body: bytes, before: bytes = b"\x00\x00") -> bytes:
     return bytes(out)
 
 
-@dataclass(frozen=True)
-class Packet:
-    """One instruction (or status) packet after CRC check and unstuffing."""
-
-    servo_id: int
-    instruction: int
-    params: bytes
-    wire_bytes: int      # bytes it took on the wire (for the timing model)
-
-
 def build_packet(servo_id: int, instruction: int, params: bytes, stuffed: bool = True) -> bytes:
     """A complete packet with stuffing (unless `stuffed` is False) and CRC."""
     body = bytes([instruction]) + bytes(params)
@@ -93,62 +83,30 @@ def build_status(servo_id: int, error: int, params: bytes = b"") -> bytes:
     return build_packet(servo_id, STATUS_INSTRUCTION, bytes([error]) + bytes(params))
 
 
-class PacketParser:
-    """Turns a byte stream into packets, resynchronising after noise or a bad CRC.
+class PacketParser(PacketStream):
+    """Dynamixel 2.0 byte stream -> packets, resynchronising after noise or a bad CRC."""
 
-    `feed(data)` appends bytes; `packets()` yields every complete packet. A bad CRC drops one
-    byte and searches for the next header, so garbage can never swallow a real packet.
-    """
+    header = HEADER
 
-    def __init__(self) -> None:
-        self.buffer = bytearray()
-        self.crc_errors = 0
-        self.discarded_bytes = 0
+    def _tail_to_keep(self) -> int:
+        return min(3, len(self.buffer))
 
-    def feed(self, data: bytes) -> None:
-        self.buffer.extend(data)
-
-    def drop_partial(self) -> None:
-        """Give up on an incomplete packet (inter-byte timeout): skip its first byte."""
-        if self.buffer:
-            del self.buffer[0]
-            self.discarded_bytes += 1
-
-    def packets(self) -> list[Packet]:
-        found: list[Packet] = []
-        while True:
-            start = self.buffer.find(HEADER)
-            if start < 0:
-                keep = 3 if len(self.buffer) >= 3 else len(self.buffer)
-                self.discarded_bytes += len(self.buffer) - keep
-                del self.buffer[: len(self.buffer) - keep]
-                return found
-            if start:
-                self.discarded_bytes += start
-                del self.buffer[:start]
-            if len(self.buffer) < 7:
-                return found
-            length = self.buffer[5] | (self.buffer[6] << 8)
-            if length < 3 or length > MAX_PACKET_BYTES:
-                self._skip_one()
-                continue
-            total = 7 + length
-            if self.buffer.find(HEADER, 1, min(len(self.buffer), total - 2)) > 0:
-                # Stuffing keeps FF FF FD 00 out of every real body, so a header inside this one
-                # means it is noise that happened to look like a header.
-                self._skip_one()
-                continue
-            if len(self.buffer) < total:
-                return found
-            raw = bytes(self.buffer[:total])
-            if crc16(raw[:-2]) != (raw[-2] | (raw[-1] << 8)):
-                self.crc_errors += 1
-                self._skip_one()
-                continue
-            del self.buffer[:total]
-            body = unstuff(raw[7:-2], raw[5:7])
-            found.append(Packet(raw[4], body[0], body[1:], total))
-
-    def _skip_one(self) -> None:
-        del self.buffer[0]
-        self.discarded_bytes += 1
+    def _frame(self) -> Packet | Verdict:
+        if len(self.buffer) < 7:
+            return NEED_MORE
+        length = self.buffer[5] | (self.buffer[6] << 8)
+        if length < 3 or length > MAX_PACKET_BYTES:
+            return NOT_A_PACKET
+        total = 7 + length
+        if self.buffer.find(HEADER, 1, min(len(self.buffer), total - 2)) > 0:
+            # Stuffing keeps FF FF FD 00 out of every real body, so a header inside this one
+            # means it is noise that happened to look like a header.
+            return NOT_A_PACKET
+        if len(self.buffer) < total:
+            return NEED_MORE
+        raw = bytes(self.buffer[:total])
+        if crc16(raw[:-2]) != (raw[-2] | (raw[-1] << 8)):
+            self.crc_errors += 1
+            return NOT_A_PACKET
+        body = unstuff(raw[7:-2], raw[5:7])
+        return Packet(raw[4], body[0], body[1:], total)

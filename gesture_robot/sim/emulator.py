@@ -33,8 +33,8 @@ from gesture_robot.description import RobotDescription
 from gesture_robot.errors import BusError
 from gesture_robot.robot.ticks import TickMap
 from gesture_robot.sim import dxl_wire, feetech_wire
-from gesture_robot.sim.dxl_wire import Packet
 from gesture_robot.sim.faults import FaultPlan
+from gesture_robot.sim.packet_stream import Packet
 from gesture_robot.sim.servo_backend import KinematicServoBackend, ServoMotionBackend
 from gesture_robot.sim.servo_table import (AccessError, DynamixelP1Servo, DynamixelServo, FeetechServo,
                                            VirtualServo)
