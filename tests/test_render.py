@@ -14,12 +14,15 @@ import soundfile
 from gesture_robot.cli import main
 from gesture_robot.description import load_robot
 from gesture_robot.sim.render import (
+    SKELETON_HEIGHT_M,
     RenderOptions,
+    SkeletonDrawer,
     interpolate_frames,
     render_video,
     skeleton_bones,
     skeleton_to_world,
     speech_per_cycle,
+    widen_camera_for_skeleton,
 )
 from gesture_robot.sim.world import SimWorld
 
@@ -76,12 +79,70 @@ def test_skeleton_faces_the_camera_upright_beside_the_robot() -> None:
     assert head[2] > hips[2] + 0.2                 # up is up
     assert right[1] < left[1]                      # the right hand is on the robot's right (-Y)
     assert nose[0] > head[0]                       # facing +X, towards the front camera
-    assert (head[2] - hips[2]) == pytest.approx(0.32, abs=1e-6)
+    assert (head[2] - hips[2]) == pytest.approx(SKELETON_HEIGHT_M, abs=1e-6)
 
 
-def test_bones_hang_from_the_nearest_earlier_joint() -> None:
+def test_bones_of_unnamed_joints_hang_from_the_nearest_earlier_joint() -> None:
     pose = np.array([[0, 0, 0], [0, 0, 1], [0, 1, 1], [0, 2, 1], [0, -1, 1]], dtype=float)
     assert skeleton_bones(pose) == [(0, 1), (1, 2), (2, 3), (1, 4)]
+
+
+def test_an_elbow_hangs_from_its_shoulder_even_when_the_spine_is_nearer() -> None:
+    # An arm hanging down: the elbow (ForeArm) is 6 cm from Spine1 but 30 cm from its shoulder.
+    names = ("Hips", "Spine", "Spine1", "RightShoulder", "RightArm", "RightForeArm", "RightHand",
+             "RightHandIndex1", "RightHandIndex2", "Neck", "Head")
+    pose = np.array([[0, 0, 0], [0, 12, 0], [0, 22, 0], [3, 45, 0], [17, 48, 0], [6, 20, 0], [8, 0, 0],
+                     [8, -9, 0], [8, -13, 0], [0, 50, 0], [0, 62, 0]], dtype=float)
+    parents = {names[child]: names[parent] for parent, child in skeleton_bones(pose, names)}
+    assert parents == {"Spine": "Hips", "Spine1": "Spine", "RightShoulder": "Spine1", "RightArm": "RightShoulder",
+                       "RightForeArm": "RightArm", "RightHand": "RightForeArm", "RightHandIndex1": "RightHand",
+                       "RightHandIndex2": "RightHandIndex1", "Neck": "Spine1", "Head": "Neck"}
+
+
+def _pixel(world: SimWorld, camera: str, point: np.ndarray, width: int = 640, height: int = 480) -> tuple[int, int]:
+    """(row, column) where a world point (m) lands in a frame of the named camera (pinhole model)."""
+    camera_id = world.camera_id(camera)
+    rotation = world.data.cam_xmat[camera_id].reshape(3, 3)        # columns: camera right, up, backwards
+    local = rotation.T @ (point - world.data.cam_xpos[camera_id])
+    focal = (height / 2) / np.tan(np.radians(world.model.cam_fovy[camera_id]) / 2)
+    return int(round(height / 2 - focal * local[1] / -local[2])), int(round(width / 2 + focal * local[0] / -local[2]))
+
+
+def _skeleton_pixels(frame: np.ndarray, without_skeleton: np.ndarray) -> np.ndarray:
+    """(H, W) bool: pixels the skeleton's blue bones and joints changed (the robot's eyes are cyan)."""
+    red, blue = frame[..., 0].astype(int), frame[..., 2].astype(int)
+    changed = np.abs(frame.astype(int) - without_skeleton.astype(int)).max(axis=2) > 30
+    return changed & (blue > red + 60)
+
+
+def test_front_view_draws_the_models_skeleton_upright_left_of_the_robot() -> None:
+    from gesture_robot.model import load_default_model
+
+    model = load_default_model()
+    positions = model.generate(np.zeros(16000, np.float32), 16000)  # silence: the model's rest pose
+    skeleton = skeleton_to_world(positions, model.skeleton.up_axis, model.skeleton.facing)
+    drawer = SkeletonDrawer(skeleton, model.fps, model.joint_names).at(0.5)
+    with SimWorld(load_robot("nao_sim")) as world:
+        widen_camera_for_skeleton(world, "front")
+        world.reset()
+        frame, robot_only = world.render("front", decorate=drawer), world.render("front")
+        pose = drawer._pose
+        head_row, head_column = _pixel(world, "front", drawer.head_ball()[0])
+        hips_row, hips_column = _pixel(world, "front", pose[0])
+        right_hand, left_hand = (_pixel(world, "front", pose[model.joint_names.index(name)])
+                                 for name in ("RightHand", "LeftHand"))
+        robot_column = _pixel(world, "front", world.data.body("torso").xpos)[1]
+    blue = _skeleton_pixels(frame, robot_only)
+    assert blue[head_row - 3:head_row + 4, head_column - 3:head_column + 4].all()   # the head is drawn
+    assert blue[hips_row - 2:hips_row + 3, hips_column - 2:hips_column + 3].any()   # and the hips
+    assert head_row < hips_row - 60                                                 # head on top, upright
+    assert abs(head_column - hips_column) < 15
+    rows, columns = np.nonzero(blue)
+    assert rows.min() >= head_row - 20                                              # nothing above the head
+    assert columns.max() < robot_column - 60                                        # beside the robot, on its right
+    # Facing the camera like the robot: the speaker's right hand on the image's left, both below the head.
+    assert right_hand[1] < hips_column < left_hand[1]
+    assert right_hand[0] > head_row + 60 and left_hand[0] > head_row + 60
 
 
 @pytest.fixture(scope="module")

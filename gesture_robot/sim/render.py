@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Generator
@@ -34,14 +35,26 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-#: Height of the gesture skeleton's hips above the floor and of its top above its hips (m): the
-#: robot's own (torso at 0.333 m, hips 85 mm below it, top of the head at ~0.57 m).
+#: Height of the gesture skeleton's hips above the floor (m): the robot's (torso at 0.333 m, hips
+#: 85 mm below it).
 SKELETON_HIPS_Z_M = 0.248
-SKELETON_HEIGHT_M = 0.32
+#: Height of the skeleton's highest joint above its hips (m). That joint is the skull base ("Head")
+#: of a BVH skeleton; with human proportions (shoulders at 0.76 of it) the shoulders then sit at
+#: the robot's (0.433 m, 0.185 m above its hips) and the arms come out about as long as the
+#: robot's, so the two can be compared pose for pose.
+SKELETON_HEIGHT_M = 0.245
 #: Where the skeleton stands: on the robot's right, so it shows on the left of the front view.
 SKELETON_OFFSET_Y_M = -0.40
 #: How far the cameras back off when the skeleton is shown too (m, along their view axis).
 SKELETON_CAMERA_BACKOFF_M = 0.45
+#: Radii (m) of body bones, finger bones and body joints, at the skeleton's robot-sized scale.
+BONE_RADIUS_M = 0.007
+FINGER_BONE_RADIUS_M = 0.0025
+JOINT_RADIUS_M = 0.009
+#: Radius of the head ball (m): a human head's (~10 cm) at the skeleton's scale, where the skull
+#: base stands 63 cm above the hips (Trinity) and is drawn SKELETON_HEIGHT_M above them.
+HEAD_RADIUS_M = 0.16 * SKELETON_HEIGHT_M
+_HEAD_RGBA = np.array([0.16, 0.45, 0.85, 0.35], dtype=np.float32)
 _BONE_RGBA = np.array([0.16, 0.45, 0.85, 1.0], dtype=np.float32)
 _JOINT_RGBA = np.array([0.10, 0.22, 0.45, 1.0], dtype=np.float32)
 _STAND_RGBA = np.array([0.45, 0.47, 0.50, 1.0], dtype=np.float32)
@@ -128,48 +141,139 @@ def skeleton_to_world(positions: np.ndarray, up_axis: str, facing: str) -> np.nd
     return scaled + np.array([0.0, SKELETON_OFFSET_Y_M, SKELETON_HIPS_Z_M])
 
 
-def skeleton_bones(reference_pose: np.ndarray) -> list[tuple[int, int]]:
-    """(parent, child) index pairs: each joint hangs from the nearest joint listed before it.
+_NUMBERED = re.compile(r"^(?P<stem>[A-Za-z]+?)(?P<number>\d*)$")
+_FINGER = re.compile(r"^(?P<side>Left|Right)(?P<palm>In)?Hand(?P<finger>Thumb|Index|Middle|Ring|Pinky)(?P<number>\d*)$")
+_LIMB = re.compile(r"^(?P<side>Left|Right)(?P<part>Shoulder|Arm|ForeArm|Hand|UpLeg|Leg|Foot|ToeBase)$")
+#: Each limb part hangs from the part before it; the first of each limb from the trunk ("chest" or "hips").
+_LIMB_PARENT = {"Shoulder": "chest", "Arm": "Shoulder", "ForeArm": "Arm", "Hand": "ForeArm",
+                "UpLeg": "hips", "Leg": "UpLeg", "Foot": "Leg", "ToeBase": "Foot"}
 
-    Skeletons from BVH files list joints depth-first (a parent before its children), so the
-    nearest earlier joint is the parent for every limb; inside a hand it may pick a neighbouring
-    finger's base, which only changes how the drawing looks, not what it shows.
+
+def _chain_top(names: set[str], stem: str) -> str | None:
+    """The highest-numbered joint of a chain such as Spine, Spine1, Spine2 (None when absent)."""
+    numbered = [(int(m["number"] or 0), name) for name in names
+                if (m := _NUMBERED.match(name)) and m["stem"] == stem]
+    return max(numbered)[1] if numbered else None
+
+
+def _named_parent(name: str, names: set[str]) -> str | None:
+    """The parent of `name` in the BVH naming shared by Trinity, Mixamo and Perception Neuron skeletons.
+
+    None when the name follows none of those conventions (or its parent is not in the skeleton);
+    the caller then falls back on geometry. Names matter because geometry misleads: a human elbow
+    is often nearer to the spine than to its own shoulder.
     """
+    hips = "Hips" if "Hips" in names else None
+    chest = _chain_top(names, "Spine") or hips
+    candidates: list[str | None]
+    if (finger := _FINGER.match(name)) is not None:
+        side, digit, number = finger["side"], finger["finger"], int(finger["number"] or 0)
+        if finger["palm"]:
+            candidates = [f"{side}Hand"]
+        elif number > 1:
+            candidates = [f"{side}Hand{digit}{number - 1}"]
+        else:
+            candidates = [f"{side}InHand{digit}", f"{side}Hand"]
+    elif (limb := _LIMB.match(name)) is not None:
+        parent = _LIMB_PARENT[limb["part"]]
+        trunk = hips if limb["part"] in ("UpLeg", "Leg", "Foot", "ToeBase") else chest
+        candidates = [trunk] if parent in ("chest", "hips") else [f"{limb['side']}{parent}", trunk]
+    elif (chain := _NUMBERED.match(name)) is not None and chain["stem"] in ("Spine", "Neck"):
+        number = int(chain["number"] or 0)
+        previous = {0: None, 1: chain["stem"]}.get(number, f"{chain['stem']}{number - 1}")
+        candidates = [previous] if previous else [hips if chain["stem"] == "Spine" else chest]
+    elif name == "Head":
+        candidates = [_chain_top(names, "Neck"), chest]
+    else:
+        candidates = []
+    return next((c for c in candidates if c is not None and c in names and c != name), None)
+
+
+def skeleton_bones(reference_pose: np.ndarray, joint_names: tuple[str, ...] | list[str] | None = None
+                   ) -> list[tuple[int, int]]:
+    """(parent, child) index pairs, one per joint but the first (the root).
+
+    With `joint_names` in the usual BVH naming (Hips, Spine*, Neck*, Head, <Side>Shoulder / Arm /
+    ForeArm / Hand, <Side>Hand<Finger><k>, legs) each joint hangs from its named parent. Joints
+    with other names hang from the nearest joint listed before them (BVH lists a parent before
+    its children), which is right for short chains but not for limbs of unknown skeletons.
+    """
+    names = list(joint_names) if joint_names is not None else []
+    present = set(names)
+    row = {name: index for index, name in enumerate(names)}
     bones = []
     for child in range(1, reference_pose.shape[0]):
+        parent_name = _named_parent(names[child], present) if names else None
+        if parent_name is not None:
+            bones.append((row[parent_name], child))
+            continue
         distances = np.linalg.norm(reference_pose[:child] - reference_pose[child], axis=1)
         bones.append((int(np.argmin(distances)), child))
     return bones
 
 
-class SkeletonDrawer:
-    """Adds one skeleton pose to a MuJoCo scene as capsules and spheres (no model geoms needed)."""
+def _is_finger(name: str) -> bool:
+    return _FINGER.match(name) is not None
 
-    def __init__(self, positions_world: np.ndarray, fps: float):
+
+class SkeletonDrawer:
+    """Adds one skeleton pose to a MuJoCo scene as capsules and spheres (no model geoms needed).
+
+    Body bones are drawn thick and finger bones thin, with no spheres at the finger joints, so a
+    hand reads as a hand rather than a cluster of dots; a translucent ball on the Neck -> Head
+    segment shows where the head is and where it points. The skeleton has no legs, so it stands on
+    a thin pole from its hips to the floor.
+    """
+
+    def __init__(self, positions_world: np.ndarray, fps: float, joint_names: tuple[str, ...] | list[str] | None = None):
         self.positions = positions_world
         self.fps = fps
-        self.bones = skeleton_bones(positions_world.mean(axis=0))
+        names = list(joint_names) if joint_names is not None else [""] * positions_world.shape[1]
+        self.bones = skeleton_bones(positions_world.mean(axis=0), joint_names)
+        self.fine = np.array([_is_finger(name) for name in names], dtype=bool)
+        self.head = names.index("Head") if "Head" in names else None
+        self.head_parent = next((parent for parent, child in self.bones if child == self.head), None)
         self._pose = positions_world[0]
 
     def at(self, time_s: float) -> "SkeletonDrawer":
         self._pose = interpolate_frames(self.positions, self.fps, np.array([time_s]))[0]
         return self
 
-    def __call__(self, scene: mujoco.MjvScene) -> None:
-        identity = np.eye(3).reshape(-1)
-        root = self._pose[0]
-        self._add(scene, mujoco.mjtGeom.mjGEOM_CYLINDER, 0.004, np.array([root[0], root[1], 0.0]), root, _STAND_RGBA)
-        self._add(scene, mujoco.mjtGeom.mjGEOM_CYLINDER, 0.06, np.array([root[0], root[1], 0.0]),
-                  np.array([root[0], root[1], 0.004]), _STAND_RGBA)
-        for parent, child in self.bones:
-            self._add(scene, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.007, self._pose[parent], self._pose[child], _BONE_RGBA)
-        for point in self._pose:
-            if scene.ngeom >= scene.maxgeom:
-                return
-            mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, 0.009), point,
-                                identity, _JOINT_RGBA)
-            scene.ngeom += 1
+    def head_ball(self) -> tuple[np.ndarray, float] | None:
+        """(centre (3,), radius) m of the head drawn at the current pose, None without a Head joint.
 
+        The Head joint of BVH skeletons sits at the base of the skull, so the ball is centred a
+        little beyond it along the neck's line, which also makes nods and turns visible.
+        """
+        if self.head is None or self.head_parent is None:
+            return None
+        neck = self._pose[self.head] - self._pose[self.head_parent]
+        length = float(np.linalg.norm(neck))
+        if length < 1e-6:
+            return None
+        return self._pose[self.head] + neck / length * 0.75 * HEAD_RADIUS_M, HEAD_RADIUS_M
+
+    def __call__(self, scene: mujoco.MjvScene) -> None:
+        root = self._pose[0]
+        floor = np.array([root[0], root[1], 0.0])
+        self._add(scene, mujoco.mjtGeom.mjGEOM_CYLINDER, 0.004, floor, root, _STAND_RGBA)
+        self._add(scene, mujoco.mjtGeom.mjGEOM_CYLINDER, 0.06, floor, floor + np.array([0.0, 0.0, 0.004]), _STAND_RGBA)
+        for parent, child in self.bones:
+            width = FINGER_BONE_RADIUS_M if self.fine[child] else BONE_RADIUS_M
+            self._add(scene, mujoco.mjtGeom.mjGEOM_CAPSULE, width, self._pose[parent], self._pose[child], _BONE_RGBA)
+        for point in self._pose[~self.fine]:
+            self._sphere(scene, point, JOINT_RADIUS_M, _JOINT_RGBA)
+        ball = self.head_ball()
+        if ball is not None:
+            self._sphere(scene, ball[0], ball[1], _HEAD_RGBA)
+
+    @staticmethod
+    def _sphere(scene: mujoco.MjvScene, centre: np.ndarray, radius: float, rgba: np.ndarray) -> None:
+        if scene.ngeom >= scene.maxgeom:
+            return
+        mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, radius), centre,
+                            np.eye(3).reshape(-1), rgba)
+        scene.ngeom += 1
 
     @staticmethod
     def _add(scene: mujoco.MjvScene, kind: int, width: float, start: np.ndarray, end: np.ndarray,
@@ -232,7 +336,8 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
     drawer = None
     world = SimWorld(robot)
     if options.skeleton:
-        drawer = SkeletonDrawer(skeleton_to_world(positions, model.skeleton.up_axis, model.skeleton.facing), model.fps)
+        drawer = SkeletonDrawer(skeleton_to_world(positions, model.skeleton.up_axis, model.skeleton.facing), model.fps,
+                                model.joint_names)
         widen_camera_for_skeleton(world, options.camera)
     world.camera_id(options.camera)  # a wrong camera name fails before any work
     still_at_s = duration_s / 2 if still_at_s is None else still_at_s
