@@ -31,3 +31,26 @@ def test_import_of_a_missing_folder_exits_2_naming_it(tmp_path, capsys: pytest.C
     assert main(["import-iva19", str(tmp_path / "nowhere"), "-o", str(tmp_path / "m.pt")]) == 2
     err = capsys.readouterr().err
     assert "nowhere: not a folder" in err and "Model_MFCC_Pros_Best.hdf5" in err
+
+
+def test_trajectory_plot_says_which_way_each_axis_points_in_the_trinity_frame():
+    from gesture_robot.cli.generate import axis_meanings
+
+    # Trinity: Y up, facing -Z, so the speaker's right arm lies at +X.
+    assert axis_meanings("+y", "-z") == ("+ speaker's right", "+ up", "+ backward")
+    assert axis_meanings("+z", "+x") == ("+ forward", "+ speaker's left", "+ up")
+
+
+def test_trajectory_plot_shades_speech_and_not_silence():
+    import numpy as np
+
+    from gesture_robot.cli.generate import speech_frames
+
+    rate = 16000
+    seconds = np.arange(rate) / rate
+    voice = (0.3 * np.sin(2 * np.pi * 150 * seconds) * (1 + np.sin(2 * np.pi * 4 * seconds))).astype(np.float32)
+    samples = np.r_[np.zeros(rate, np.float32), voice, np.zeros(2 * rate, np.float32)]
+    speaking = speech_frames(samples, rate, 80, 20.0)
+    assert not speaking[:18].any()          # the first second is silent
+    assert speaking[25:40].all()            # a voiced second
+    assert not speaking[-20:].any()         # and silence again once the hang-over has passed

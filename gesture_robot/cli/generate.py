@@ -67,7 +67,8 @@ def run(args: argparse.Namespace) -> int:
           f"({positions.shape[0] / model.fps:.2f} s)")
     if args.plot:
         plot_trajectories(positions, model.joint_names, model.fps, args.plot, title=args.audio.name,
-                          units=model.skeleton.units)
+                          units=model.skeleton.units, up_axis=model.skeleton.up_axis, facing=model.skeleton.facing,
+                          speech=speech_frames(samples, sample_rate, positions.shape[0], model.fps))
         print(f"wrote {args.plot}")
     return 0
 
@@ -92,31 +93,99 @@ def trajectory_joints(joint_names: tuple[str, ...] | list[str]) -> dict[str, int
     return found
 
 
+def speech_frames(samples: np.ndarray, sample_rate: int, n_frames: int, fps: float) -> np.ndarray:
+    """(n_frames,) bool: the daemon's speech state (webrtcvad + hang-over) at each model frame.
+
+    The plot shades these spans because they are when the robot would gesture; outside them the
+    controller blends to rest whatever the model outputs.
+    """
+    from gesture_robot.audio.vad import SpeechActivity
+
+    activity = SpeechActivity(sample_rate)
+    hop = sample_rate / fps
+    states = np.zeros(n_frames, dtype=bool)
+    for i in range(n_frames):
+        block = samples[int(round(i * hop)):int(round((i + 1) * hop))]
+        states[i] = activity.push(block) if block.size else activity.speaking
+    return states
+
+
+def axis_meanings(up_axis: str, facing: str) -> tuple[str, str, str]:
+    """What + means along the skeleton's x, y and z, in the speaker's words ("+ up", "+ speaker's left").
+
+    Model frames differ (Trinity: Y up, facing -Z, right arm at +X), so the plot says it instead of
+    leaving a reader to guess which way is forward.
+    """
+    axes = {"x": 0, "y": 1, "z": 2}
+
+    def vector(signed: str) -> np.ndarray:
+        unit = np.zeros(3)
+        unit[axes[signed[-1].lower()]] = -1.0 if signed.startswith("-") else 1.0
+        return unit
+
+    up, front = vector(up_axis), vector(facing)
+    left = np.cross(up, front)
+    meanings = []
+    for axis in range(3):
+        for direction, positive, negative in ((up, "up", "down"), (front, "forward", "backward"),
+                                              (left, "speaker's left", "speaker's right")):
+            if direction[axis]:
+                meanings.append(f"+ {positive if direction[axis] > 0 else negative}")
+                break
+        else:
+            meanings.append("")
+    return meanings[0], meanings[1], meanings[2]
+
+
 def plot_trajectories(positions: np.ndarray, joint_names: tuple[str, ...] | list[str], fps: float,
-                      path: Path, title: str = "", units: str = "cm") -> None:
+                      path: Path, title: str = "", units: str = "cm", up_axis: str | None = None,
+                      facing: str | None = None, speech: np.ndarray | None = None) -> None:
     """One panel per axis (x, y, z) of the hands' and head's positions (T, J, 3) over time (s).
 
-    Skeletons whose joints are not named like hands and head get their three most moving joints.
+    `up_axis` / `facing` (the model's skeleton frame) let each panel say which way + points;
+    `speech` (T,) bool shades the frames with speech. Skeletons whose joints are not named like
+    hands and head get their three most moving joints.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
+    from matplotlib.patches import Patch
 
     joints = trajectory_joints(joint_names)
     if not joints:
         most_moving = np.argsort(positions.std(axis=0).sum(axis=1))[::-1][:3]
         joints = {str(joint_names[i]): int(i) for i in most_moving}
+    meanings = axis_meanings(up_axis, facing) if up_axis and facing else ("", "", "")
     seconds = np.arange(positions.shape[0]) / fps
     figure, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
     for axis_index, axis in enumerate(axes):
+        if speech is not None:
+            _shade_spans(axis, speech, fps)
         for label, joint in joints.items():
             axis.plot(seconds, positions[:, joint, axis_index], label=f"{label} ({joint_names[joint]})")
-        axis.set_ylabel(f"{'xyz'[axis_index]} ({units})")
+        meaning = f"\n{meanings[axis_index]}" if meanings[axis_index] else ""
+        axis.set_ylabel(f"{'xyz'[axis_index]} ({units}){meaning}")
         axis.grid(True, alpha=0.3)
-    axes[0].legend(loc="upper right", fontsize=8)
-    axes[0].set_title(f"hand and head trajectories{': ' + title if title else ''}")
+    handles, labels = axes[0].get_legend_handles_labels()
+    if speech is not None:
+        handles.append(Patch(color=_SPEECH_COLOUR, label="speech heard (webrtcvad)"))
+        labels.append("speech heard (webrtcvad)")
+    figure.legend(handles, labels, loc="upper center", ncol=len(labels), fontsize=9, frameon=False,
+                  bbox_to_anchor=(0.5, 0.955))
+    figure.suptitle(f"hand and head positions{': ' + title if title else ''}")
     axes[-1].set_xlabel("time (s)")
-    figure.tight_layout()
+    axes[-1].set_xlim(0.0, max(seconds[-1], 1.0 / fps) if seconds.size else 1.0)
+    figure.tight_layout(rect=(0, 0, 1, 0.93))
     figure.savefig(path, dpi=100)
     plt.close(figure)
+
+
+_SPEECH_COLOUR = "#f2e6c9"
+
+
+def _shade_spans(axis: "object", active: np.ndarray, fps: float) -> None:
+    """Shade each run of True frames of `active` (T,) bool as a band over its time span (s)."""
+    edges = np.flatnonzero(np.diff(np.r_[0, active.astype(np.int8), 0]))
+    for start, stop in zip(edges[::2], edges[1::2]):
+        axis.axvspan(start / fps, stop / fps, color=_SPEECH_COLOUR, zorder=0, lw=0)
