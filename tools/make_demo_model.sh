@@ -6,7 +6,7 @@
 # 1. writes a synthetic corpus (60 takes x 30 s of espeak-ng speech + BVH gestures that follow it),
 # 2. trains SpeechE + MotionD on it with a 0.5 s lookahead (10 future frames) for live use,
 # 3. copies the model into the package. The corpus, training states and loss curves stay in WORK_DIR.
-# About 15-30 minutes on 2 CPU cores. Same seed, espeak-ng version and torch build -> same model.
+# 3 to 10 minutes on 2 CPU cores. Same seed, espeak-ng version and torch build -> same model.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WORK_DIR="${1:-$(mktemp -d -t gesture-robot-demo.XXXXXX)}"
