@@ -20,11 +20,10 @@ from gesture_robot.errors import BusError
 from gesture_robot.robot import control_tables as ct
 from gesture_robot.robot.bus import ServoHealth
 from gesture_robot.robot.serial_port import DynamixelPort
-from gesture_robot.robot.transaction import Reply, SdkServoBus
+from gesture_robot.robot.transaction import PROTOCOL_2_STATUS, Reply, SdkServoBus
 
 log = logging.getLogger(__name__)
 
-_STATUS_MIN_BYTES = 11            # header(4) id len(2) inst err crc(2)
 
 
 class DynamixelBus(SdkServoBus):
@@ -33,6 +32,9 @@ class DynamixelBus(SdkServoBus):
     protocol = "dynamixel"
     table = ct.DYNAMIXEL_X_TABLE
     error_bits = ct.DYNAMIXEL_HARDWARE_ERRORS
+    sdk = sdk                     # the module: result codes and GroupSyncWrite for the shared wire calls
+    port_class = DynamixelPort
+    status_layout = PROTOCOL_2_STATUS
 
     def __new__(cls, robot: RobotDescription, port: str, **options: object) -> "SdkServoBus":
         """A protocol 1.0 robot file (AX/MX) gets `DynamixelProtocol1Bus`; callers need not know."""
@@ -54,14 +56,10 @@ class DynamixelBus(SdkServoBus):
         self.info = {j.servo.id: ct.DYNAMIXEL_MODEL_INFO[j.servo.model] for j in robot.joints}
         self.use_fast_sync_read = fast_sync_read and all(i.fast_sync_read for i in self.info.values())
         self._handler = sdk.Protocol2PacketHandler()
-        self._goal_writer: sdk.GroupSyncWrite | None = None
 
     # ---------------------------------------------------------------------------- wire --
-    def _make_port(self) -> DynamixelPort:
-        port = DynamixelPort(self.port_name)
-        goal = self.table["goal_position"]
-        self._goal_writer = sdk.GroupSyncWrite(port, self._handler, goal.address, goal.size)
-        return port
+    def _rx_packet(self) -> tuple[list[int], int]:
+        return self._handler.rxPacket(self._port, False)      # False: a plain (not Fast Sync Read) packet
 
     def _wire_ping(self, servo_id: int) -> int | None:
         packet = [0] * 10
@@ -71,31 +69,6 @@ class DynamixelBus(SdkServoBus):
         self._port.setPacketTimeout(14)
         reply = self._receive(servo_id, 3)        # model number (2) + firmware version (1)
         return reply.data[0] | (reply.data[1] << 8) if reply is not None else None
-
-    def _wire_read(self, servo_id: int, address: int, length: int) -> Reply | None:
-        if self._handler.readTx(self._port, servo_id, address, length) != sdk.COMM_SUCCESS:
-            return None
-        return self._receive(servo_id, length)
-
-    def _receive(self, servo_id: int, length: int) -> Reply | None:
-        """The status packet of `servo_id` carrying exactly `length` bytes; None at the timeout.
-
-        The SDK's own readTxRx takes the first packet with the right id, whatever its length, so a
-        late reply to an earlier, different read would be returned as this one's data."""
-        port, handler = self._port, self._handler
-        while True:
-            packet, result = handler.rxPacket(port, False)
-            if result != sdk.COMM_SUCCESS:
-                return None
-            if packet[4] == servo_id and packet[5] + (packet[6] << 8) - 4 == length:
-                return Reply(bytes(packet[9: 9 + length]), packet[8])
-            if port.isPacketTimeout():
-                return None
-
-    def _wire_write(self, servo_id: int, address: int, size: int, value: int) -> int | None:
-        data = list((value & ((1 << (8 * size)) - 1)).to_bytes(size, "little"))
-        result, error = self._handler.writeTxRx(self._port, servo_id, address, size, data)
-        return error if result == sdk.COMM_SUCCESS else None
 
     def _wire_sync_write_goals(self, goal_ticks: dict[int, int]) -> bool:
         writer = self._goal_writer
@@ -114,25 +87,9 @@ class DynamixelBus(SdkServoBus):
 
     def _sync_read(self, address: int, length: int, ids: list[int]) -> dict[int, Reply]:
         """Sync Read, then collect status packets until all ids answered or the timeout passes."""
-        port, handler = self._port, self._handler
-        if handler.syncReadTx(port, address, length, ids, len(ids), False) != sdk.COMM_SUCCESS:
+        if self._handler.syncReadTx(self._port, address, length, ids, len(ids), False) != sdk.COMM_SUCCESS:
             return {}
-        port.setPacketTimeout((_STATUS_MIN_BYTES + length) * len(ids))
-        port.wait_for_wire((_STATUS_MIN_BYTES + length) * len(ids))
-        replies: dict[int, Reply] = {}
-        wanted = set(ids)
-        while len(replies) < len(wanted):
-            packet, result = handler.rxPacket(port, False)
-            if result == sdk.COMM_SUCCESS:
-                servo_id = packet[4]
-                data = bytes(packet[9: 9 + length])
-                # The length field must fit this read: a late reply to an older, longer read is not ours.
-                if servo_id in wanted and packet[5] + (packet[6] << 8) - 4 == length == len(data):
-                    replies[servo_id] = Reply(data, packet[8])
-                continue
-            if result == sdk.COMM_RX_TIMEOUT or port.isPacketTimeout():
-                break
-        return replies
+        return self._collect_sync_read(length, ids)
 
     def _fast_sync_read(self, address: int, length: int, ids: list[int]) -> dict[int, Reply]:
         """Fast Sync Read: one packet, blocks ERR ID DATA CRC per servo (only the last CRC is checked)."""

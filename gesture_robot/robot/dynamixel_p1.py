@@ -19,11 +19,10 @@ from gesture_robot.description import RobotDescription
 from gesture_robot.robot import control_tables as ct
 from gesture_robot.robot.bus import ServoHealth
 from gesture_robot.robot.serial_port import DynamixelPort
-from gesture_robot.robot.transaction import Reply, SdkServoBus
+from gesture_robot.robot.transaction import PROTOCOL_1_STATUS, Reply, SdkServoBus
 
 log = logging.getLogger(__name__)
 
-_STATUS_MIN_BYTES = 6             # FF FF id len err checksum
 
 
 class DynamixelProtocol1Bus(SdkServoBus):
@@ -32,55 +31,29 @@ class DynamixelProtocol1Bus(SdkServoBus):
     protocol = "dynamixel"
     table = ct.DYNAMIXEL_P1_TABLE
     error_bits = ct.DYNAMIXEL_P1_STATUS_ERRORS
+    sdk = sdk                     # the module: result codes and GroupSyncWrite for the shared wire calls
+    port_class = DynamixelPort
+    status_layout = PROTOCOL_1_STATUS
 
     def __init__(self, robot: RobotDescription, port: str, **options: object):
         options.pop("fast_sync_read", None)
         super().__init__(robot, port, **options)  # type: ignore[arg-type]
         self._handler = sdk.Protocol1PacketHandler()
-        self._goal_writer: sdk.GroupSyncWrite | None = None
         self.use_fast_sync_read = False
 
     # ---------------------------------------------------------------------------- wire --
-    def _make_port(self) -> DynamixelPort:
-        port = DynamixelPort(self.port_name)
-        goal = self.table["goal_position"]
-        self._goal_writer = sdk.GroupSyncWrite(port, self._handler, goal.address, goal.size)
-        return port
-
     def _wire_ping(self, servo_id: int) -> int | None:
         """Ping (a bare status packet on 1.0), then read Model Number(0)."""
         packet = [0] * 6
         packet[2], packet[3], packet[4] = servo_id, 2, sdk.INST_PING
         if self._handler.txPacket(self._port, packet) != sdk.COMM_SUCCESS:
             return None
-        self._port.setPacketTimeout(_STATUS_MIN_BYTES)
+        self._port.setPacketTimeout(self.status_layout.min_bytes)
         if self._receive(servo_id, 0) is None:
             return None
         model = self.table["model_number"]
         reply = self._wire_read(servo_id, model.address, model.size)
-        return int.from_bytes(reply.data, "little") if reply is not None else None
-
-    def _wire_read(self, servo_id: int, address: int, length: int) -> Reply | None:
-        if self._handler.readTx(self._port, servo_id, address, length) != sdk.COMM_SUCCESS:
-            return None
-        return self._receive(servo_id, length)
-
-    def _receive(self, servo_id: int, length: int) -> Reply | None:
-        """The status packet of `servo_id` with exactly `length` data bytes; None at the timeout."""
-        port, handler = self._port, self._handler
-        while True:
-            packet, result = handler.rxPacket(port)
-            if result != sdk.COMM_SUCCESS:
-                return None
-            if packet[2] == servo_id and packet[3] - 2 == length:
-                return Reply(bytes(packet[5: 5 + length]), packet[4])
-            if port.isPacketTimeout():
-                return None
-
-    def _wire_write(self, servo_id: int, address: int, size: int, value: int) -> int | None:
-        data = list((value & ((1 << (8 * size)) - 1)).to_bytes(size, "little"))
-        result, error = self._handler.writeTxRx(self._port, servo_id, address, size, data)
-        return error if result == sdk.COMM_SUCCESS else None
+        return self._from_bytes(reply.data) if reply is not None else None
 
     def _wire_sync_write_goals(self, goal_ticks: dict[int, int]) -> bool:
         writer = self._goal_writer

@@ -20,11 +20,10 @@ from gesture_robot.errors import BusError
 from gesture_robot.robot import control_tables as ct
 from gesture_robot.robot.bus import ServoHealth
 from gesture_robot.robot.serial_port import FeetechPort
-from gesture_robot.robot.transaction import Reply, SdkServoBus
+from gesture_robot.robot.transaction import PROTOCOL_1_STATUS, Reply, SdkServoBus
 
 log = logging.getLogger(__name__)
 
-_STATUS_MIN_BYTES = 6             # FF FF id len err checksum
 _FAMILY = {0: "STS (little-endian)", 1: "SCS (big-endian)"}
 
 _claim_lock = threading.Lock()
@@ -57,6 +56,9 @@ class FeetechBus(SdkServoBus):
 
     protocol = "feetech"
     error_bits = ct.FEETECH_STATUS_ERRORS
+    sdk = sdk                     # the module: result codes and GroupSyncWrite for the shared wire calls
+    port_class = FeetechPort
+    status_layout = PROTOCOL_1_STATUS
 
     def __init__(self, robot: RobotDescription, port: str, **options: object):
         super().__init__(robot, port, **options)  # type: ignore[arg-type]
@@ -66,8 +68,8 @@ class FeetechBus(SdkServoBus):
                            "handles one byte order per process; put them on separate buses and processes")
         self.end = ends.pop()
         self.table = ct.feetech_table(self.end)
+        self.byte_order = "little" if self.end == 0 else "big"
         self._handler = sdk.protocol_packet_handler()
-        self._goal_writer: sdk.GroupSyncWrite | None = None
         self._claimed = False
 
     def open(self) -> None:
@@ -92,52 +94,18 @@ class FeetechBus(SdkServoBus):
             self._claimed = False
 
     # ---------------------------------------------------------------------------- wire --
-    def _make_port(self) -> FeetechPort:
-        port = FeetechPort(self.port_name)
-        goal = self.table["goal_position"]
-        self._goal_writer = sdk.GroupSyncWrite(port, self._handler, goal.address, goal.size)
-        return port
-
-    def _bytes(self, value: int, size: int) -> list[int]:
-        return list((value & ((1 << (8 * size)) - 1)).to_bytes(size, "little" if self.end == 0 else "big"))
-
-    def _int(self, data: bytes) -> int:
-        return int.from_bytes(data, "little" if self.end == 0 else "big")
-
     def _wire_ping(self, servo_id: int) -> int | None:
         """Ping, then read the model number (address 3), as the SDK's ping does."""
         packet = [0] * 6
         packet[2], packet[3], packet[4] = servo_id, 2, sdk.INST_PING
         if self._handler.txPacket(self._port, packet) != sdk.COMM_SUCCESS:
             return None
-        self._port.setPacketTimeout(_STATUS_MIN_BYTES)
+        self._port.setPacketTimeout(self.status_layout.min_bytes)
         if self._receive(servo_id, 0) is None:
             return None
         model = self.table["model_number"]
         reply = self._wire_read(servo_id, model.address, model.size)
-        return self._int(reply.data) if reply is not None else None
-
-    def _wire_read(self, servo_id: int, address: int, length: int) -> Reply | None:
-        if self._handler.readTx(self._port, servo_id, address, length) != sdk.COMM_SUCCESS:
-            return None
-        return self._receive(servo_id, length)
-
-    def _receive(self, servo_id: int, length: int) -> Reply | None:
-        """The status packet of `servo_id` carrying exactly `length` bytes; None at the timeout
-        (the SDK's readTxRx would take a late reply to an earlier, longer read as this one's)."""
-        port, handler = self._port, self._handler
-        while True:
-            packet, result = handler.rxPacket(port)
-            if result != sdk.COMM_SUCCESS:
-                return None
-            if packet[2] == servo_id and packet[3] - 2 == length:
-                return Reply(bytes(packet[5: 5 + length]), packet[4])
-            if port.isPacketTimeout():
-                return None
-
-    def _wire_write(self, servo_id: int, address: int, size: int, value: int) -> int | None:
-        result, error = self._handler.writeTxRx(self._port, servo_id, address, size, self._bytes(value, size))
-        return error if result == sdk.COMM_SUCCESS else None
+        return self._from_bytes(reply.data) if reply is not None else None
 
     def _wire_sync_write_goals(self, goal_ticks: dict[int, int]) -> bool:
         writer = self._goal_writer
@@ -145,29 +113,13 @@ class FeetechBus(SdkServoBus):
         size = self.table["goal_position"].size
         for servo_id, ticks in goal_ticks.items():
             raw = ct.to_sign_magnitude(int(ticks), ct.FEETECH_POSITION_SIGN_BIT)
-            writer.addParam(servo_id, self._bytes(raw, size))
+            writer.addParam(servo_id, self._to_bytes(raw, size))
         return writer.txPacket() == sdk.COMM_SUCCESS
 
     def _wire_sync_read(self, address: int, length: int, ids: list[int]) -> dict[int, Reply]:
-        port, handler = self._port, self._handler
-        if handler.syncReadTx(port, address, length, ids, len(ids)) != sdk.COMM_SUCCESS:
+        if self._handler.syncReadTx(self._port, address, length, ids, len(ids)) != sdk.COMM_SUCCESS:
             return {}
-        port.setPacketTimeout((_STATUS_MIN_BYTES + length) * len(ids))
-        port.wait_for_wire((_STATUS_MIN_BYTES + length) * len(ids))
-        replies: dict[int, Reply] = {}
-        wanted = set(ids)
-        while len(replies) < len(wanted):
-            packet, result = handler.rxPacket(port)
-            if result == sdk.COMM_SUCCESS:
-                servo_id = packet[2]
-                data = bytes(packet[5: 5 + length])
-                # The length field must fit this read: a late reply to an older, longer read is not ours.
-                if servo_id in wanted and packet[3] - 2 == length == len(data):
-                    replies[servo_id] = Reply(data, packet[4])
-                continue
-            if result == sdk.COMM_RX_TIMEOUT or port.isPacketTimeout():
-                break
-        return replies
+        return self._collect_sync_read(length, ids)
 
     def _wire_reboot(self, servo_id: int) -> bool:
         """Feetech servos have no reboot instruction: clear the fault by torque off then on."""
@@ -176,7 +128,7 @@ class FeetechBus(SdkServoBus):
 
     # ---------------------------------------------------------------------- table facts --
     def _decode_position(self, data: bytes) -> int:
-        return ct.from_sign_magnitude(self._int(data), ct.FEETECH_POSITION_SIGN_BIT)
+        return ct.from_sign_magnitude(self._from_bytes(data), ct.FEETECH_POSITION_SIGN_BIT)
 
     def _alert(self, error: int) -> bool:
         return error != 0
@@ -212,7 +164,7 @@ class FeetechBus(SdkServoBus):
         span = high_reg.address + high_reg.size - low_reg.address
         with self._lock:
             current = self._transaction(lambda: self._wire_read(servo_id, low_reg.address, span))
-        present = None if current is None else (self._int(current.data[:2]), self._int(current.data[2:]))
+        present = None if current is None else (self._from_bytes(current.data[:2]), self._from_bytes(current.data[2:]))
         if present == (low_ticks, high_ticks):
             return
         if self._set(servo_id, "lock", 0):
@@ -228,7 +180,7 @@ class FeetechBus(SdkServoBus):
         if reply is None:
             return ServoHealth(name, responding=False)
         data = reply.data
-        raw_load = ct.from_sign_magnitude(self._int(data[0:2]), ct.FEETECH_LOAD_SIGN_BIT)
+        raw_load = ct.from_sign_magnitude(self._from_bytes(data[0:2]), ct.FEETECH_LOAD_SIGN_BIT)
         voltage = data[self.table["present_voltage"].address - load.address]
         bits = reply.error
         return ServoHealth(name, temperature_c=float(data[temperature.address - load.address]),
