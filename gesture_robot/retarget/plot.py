@@ -12,6 +12,9 @@ def plot_joint_traces(path: str | Path, angles: np.ndarray, human_angles: np.nda
                       commanded: np.ndarray | None = None, control_rate_hz: float = 100.0) -> None:
     """One panel per joint: robot angle (solid), raw human angle (dashed), limits (red), over time.
 
+    Every panel spans the joint's whole range, so a reader sees at a glance how much of it the
+    gestures use and how close they come to a limit.
+
     `angles`, `human_angles` (T, n) rad; `pos_min`, `pos_max` (n,); `commanded` (cycles, n) at
     `control_rate_hz`, when given, is drawn too (what the safety layer sends). Writes a PNG.
     """
@@ -19,30 +22,45 @@ def plot_joint_traces(path: str | Path, angles: np.ndarray, human_angles: np.nda
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     n = len(joint_names)
     cols = 2
     rows = (n + cols - 1) // cols
     seconds = np.arange(angles.shape[0]) / fps
-    fig, axes = plt.subplots(rows, cols, figsize=(12, 1.9 * rows), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(12, 1.7 * rows + 1.0), sharex=True, squeeze=False)
     for i, name in enumerate(joint_names):
         ax = axes[i // cols][i % cols]
-        ax.axhspan(pos_min[i], pos_max[i], color="0.93", zorder=0)
+        ax.axhspan(pos_min[i], pos_max[i], color=_RANGE_COLOUR, zorder=0)
         ax.axhline(pos_min[i], color="tab:red", lw=0.8)
         ax.axhline(pos_max[i], color="tab:red", lw=0.8)
-        ax.plot(seconds, human_angles[:, i], "--", color="0.5", lw=0.9, label="human (IK)")
-        ax.plot(seconds, angles[:, i], color="tab:blue", lw=1.3, label="robot")
+        ax.plot(seconds, human_angles[:, i], "--", color="0.5", lw=0.9)
+        ax.plot(seconds, angles[:, i], color="tab:blue", lw=1.3)
         if commanded is not None:
-            ax.plot(np.arange(commanded.shape[0]) / control_rate_hz, commanded[:, i], color="tab:orange", lw=0.9,
-                    label="commanded (limited)")
-        ax.set_ylabel(f"{name}\nrad", fontsize=8)
-        ax.tick_params(labelsize=7)
+            ax.plot(np.arange(commanded.shape[0]) / control_rate_hz, commanded[:, i], color="tab:orange", lw=0.9)
+        ax.set_ylabel(f"{name}\n(rad)", fontsize=9)
+        ax.tick_params(labelsize=8)
+        ax.grid(True, axis="x", alpha=0.3)
     for j in range(n, rows * cols):
         axes[j // cols][j % cols].axis("off")
     for ax in axes[-1]:
-        ax.set_xlabel("time (s)", fontsize=8)
-    axes[0][0].legend(fontsize=7, loc="upper right")
-    fig.suptitle(title or "retargeted joint angles (grey band: robot limits)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
+        ax.set_xlabel("time (s)", fontsize=9)
+        ax.tick_params(labelbottom=True)
+    # One legend for all panels, above them, so that it hides no trace.
+    handles = [Line2D([], [], ls="--", color="0.5", lw=0.9, label="human angle (IK, before mapping)"),
+               Line2D([], [], color="tab:blue", lw=1.3, label="robot angle (retargeted)")]
+    if commanded is not None:
+        handles.append(Line2D([], [], color="tab:orange", lw=0.9,
+                              label=f"commanded by the safety layer ({control_rate_hz:g} Hz, from rest)"))
+    handles += [Line2D([], [], color="tab:red", lw=0.8, label="position limit"),
+                Patch(color=_RANGE_COLOUR, label="allowed range")]
+    fig.legend(handles=handles, loc="upper center", ncol=3, fontsize=9, frameon=False,
+               bbox_to_anchor=(0.5, 1.0 - 0.45 / fig.get_figheight()))
+    fig.suptitle(f"retargeted joint angles{': ' + title if title else ''}", fontsize=11)
+    fig.tight_layout(rect=(0, 0, 1, 1.0 - 0.75 / fig.get_figheight()))
+    fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+_RANGE_COLOUR = "0.93"
