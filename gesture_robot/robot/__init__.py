@@ -4,7 +4,8 @@
 - `dynamixel.DynamixelBus`: protocol 2.0 X-series (and, for protocol 1.0 robot files, the
   `dynamixel_p1.DynamixelProtocol1Bus` for AX/MX) on dynamixel-sdk.
 - `feetech.FeetechBus`: STS / SCS on scservo_sdk (one byte order per process).
-- `transaction.SdkServoBus`: what both share (lock, retries, silent servos, alerts, reconnect).
+- `transaction.SdkServoBus`: what all of them share (lock, retries, silent servos, alerts,
+  reconnect, the SDK wire calls); `transaction.Protocol1LayoutBus`: what 1.0 and Feetech share.
 - `control_tables`, `ticks`, `serial_port`, `latency`: register maps, rad <-> ticks, our
   packet timeouts, the FTDI latency-timer check.
 

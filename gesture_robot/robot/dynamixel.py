@@ -25,7 +25,6 @@ from gesture_robot.robot.transaction import PROTOCOL_2_STATUS, Reply, SdkServoBu
 log = logging.getLogger(__name__)
 
 
-
 class DynamixelBus(SdkServoBus):
     """Protocol 2.0 X-series bus (XL330, XC330, XL430, XM430). See `SdkServoBus` for the options."""
 

@@ -19,13 +19,12 @@ from gesture_robot.description import RobotDescription
 from gesture_robot.robot import control_tables as ct
 from gesture_robot.robot.bus import ServoHealth
 from gesture_robot.robot.serial_port import DynamixelPort
-from gesture_robot.robot.transaction import PROTOCOL_1_STATUS, Reply, SdkServoBus
+from gesture_robot.robot.transaction import Protocol1LayoutBus, Reply
 
 log = logging.getLogger(__name__)
 
 
-
-class DynamixelProtocol1Bus(SdkServoBus):
+class DynamixelProtocol1Bus(Protocol1LayoutBus):
     """Protocol 1.0 bus (AX-12A, MX-28). See `SdkServoBus` for the options."""
 
     protocol = "dynamixel"
@@ -33,7 +32,6 @@ class DynamixelProtocol1Bus(SdkServoBus):
     error_bits = ct.DYNAMIXEL_P1_STATUS_ERRORS
     sdk = sdk                     # the module: result codes and GroupSyncWrite for the shared wire calls
     port_class = DynamixelPort
-    status_layout = PROTOCOL_1_STATUS
 
     def __init__(self, robot: RobotDescription, port: str, **options: object):
         options.pop("fast_sync_read", None)
@@ -42,19 +40,6 @@ class DynamixelProtocol1Bus(SdkServoBus):
         self.use_fast_sync_read = False
 
     # ---------------------------------------------------------------------------- wire --
-    def _wire_ping(self, servo_id: int) -> int | None:
-        """Ping (a bare status packet on 1.0), then read Model Number(0)."""
-        packet = [0] * 6
-        packet[2], packet[3], packet[4] = servo_id, 2, sdk.INST_PING
-        if self._handler.txPacket(self._port, packet) != sdk.COMM_SUCCESS:
-            return None
-        self._port.setPacketTimeout(self.status_layout.min_bytes)
-        if self._receive(servo_id, 0) is None:
-            return None
-        model = self.table["model_number"]
-        reply = self._wire_read(servo_id, model.address, model.size)
-        return self._from_bytes(reply.data) if reply is not None else None
-
     def _wire_sync_write_goals(self, goal_ticks: dict[int, int]) -> bool:
         writer = self._goal_writer
         writer.clearParam()
@@ -70,11 +55,6 @@ class DynamixelProtocol1Bus(SdkServoBus):
             if reply is not None:
                 replies[servo_id] = reply
         return replies
-
-    def _wire_reboot(self, servo_id: int) -> bool:
-        """No Reboot on 1.0: torque off clears the overload shutdown (the base class turns it back on)."""
-        reg = self.table["torque_enable"]
-        return self._wire_write(servo_id, reg.address, reg.size, 0) is not None
 
     # ---------------------------------------------------------------------- table facts --
     def _decode_position(self, data: bytes) -> int:

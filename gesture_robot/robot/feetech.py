@@ -20,7 +20,7 @@ from gesture_robot.errors import BusError
 from gesture_robot.robot import control_tables as ct
 from gesture_robot.robot.bus import ServoHealth
 from gesture_robot.robot.serial_port import FeetechPort
-from gesture_robot.robot.transaction import PROTOCOL_1_STATUS, Reply, SdkServoBus
+from gesture_robot.robot.transaction import Protocol1LayoutBus, Reply
 
 log = logging.getLogger(__name__)
 
@@ -51,14 +51,13 @@ def _release_byte_order() -> None:
             _claimed_end = None
 
 
-class FeetechBus(SdkServoBus):
+class FeetechBus(Protocol1LayoutBus):
     """STS or SCS bus (one family per robot file and per process). See `SdkServoBus` for options."""
 
     protocol = "feetech"
     error_bits = ct.FEETECH_STATUS_ERRORS
     sdk = sdk                     # the module: result codes and GroupSyncWrite for the shared wire calls
     port_class = FeetechPort
-    status_layout = PROTOCOL_1_STATUS
 
     def __init__(self, robot: RobotDescription, port: str, **options: object):
         super().__init__(robot, port, **options)  # type: ignore[arg-type]
@@ -94,19 +93,6 @@ class FeetechBus(SdkServoBus):
             self._claimed = False
 
     # ---------------------------------------------------------------------------- wire --
-    def _wire_ping(self, servo_id: int) -> int | None:
-        """Ping, then read the model number (address 3), as the SDK's ping does."""
-        packet = [0] * 6
-        packet[2], packet[3], packet[4] = servo_id, 2, sdk.INST_PING
-        if self._handler.txPacket(self._port, packet) != sdk.COMM_SUCCESS:
-            return None
-        self._port.setPacketTimeout(self.status_layout.min_bytes)
-        if self._receive(servo_id, 0) is None:
-            return None
-        model = self.table["model_number"]
-        reply = self._wire_read(servo_id, model.address, model.size)
-        return self._from_bytes(reply.data) if reply is not None else None
-
     def _wire_sync_write_goals(self, goal_ticks: dict[int, int]) -> bool:
         writer = self._goal_writer
         writer.clearParam()
@@ -120,11 +106,6 @@ class FeetechBus(SdkServoBus):
         if self._handler.syncReadTx(self._port, address, length, ids, len(ids)) != sdk.COMM_SUCCESS:
             return {}
         return self._collect_sync_read(length, ids)
-
-    def _wire_reboot(self, servo_id: int) -> bool:
-        """Feetech servos have no reboot instruction: clear the fault by torque off then on."""
-        reg = self.table["torque_enable"]
-        return self._wire_write(servo_id, reg.address, reg.size, 0) is not None
 
     # ---------------------------------------------------------------------- table facts --
     def _decode_position(self, data: bytes) -> int:

@@ -1,10 +1,12 @@
 """What every SDK-driven servo bus shares: one lock per transaction, bounded retries, servos that
 stop answering, Alert handling, reconnecting after a pulled cable, torque off on close.
 
-`SdkServoBus` implements the `ServoBus` contract once; `DynamixelBus` and `FeetechBus` only
-supply their wire calls (ping, read, write, sync write, sync read, reboot) through the
-`_wire_*` methods. Everything here is in ticks and servo ids; radians are converted at the edge
-by `TickMap`.
+`SdkServoBus` implements the `ServoBus` contract once, and the wire calls both vendor SDKs make
+the same way (read, write, port set-up, collecting status packets); `DynamixelBus`,
+`DynamixelProtocol1Bus` and `FeetechBus` supply their control table, status packet layout and
+the `_wire_*` calls that differ (ping, sync write, sync read, reboot); `Protocol1LayoutBus` holds
+the ping and reboot that Dynamixel 1.0 and Feetech share. Everything here is in ticks and servo
+ids; radians are converted at the edge by `TickMap`.
 
 Threads: the control thread calls `write_goals` / `read_positions`, a monitor thread may call
 `read_health`; one lock covers every transaction (the SDKs are not thread-safe), and
@@ -698,6 +700,31 @@ class SdkServoBus(ServoBus):
     @property
     def connected(self) -> bool:
         return self._connected
+
+
+class Protocol1LayoutBus(SdkServoBus):
+    """What Dynamixel 1.0 and Feetech buses share beyond the packet layout: a ping is answered by
+    a bare status packet (the model number takes a read), and there is no Reboot instruction."""
+
+    status_layout = PROTOCOL_1_STATUS
+
+    def _wire_ping(self, servo_id: int) -> int | None:
+        """Ping, then read Model Number, as the SDKs' own ping does."""
+        packet = [0] * 6
+        packet[2], packet[3], packet[4] = servo_id, 2, self.sdk.INST_PING
+        if self._handler.txPacket(self._port, packet) != self.sdk.COMM_SUCCESS:
+            return None
+        self._port.setPacketTimeout(self.status_layout.min_bytes)
+        if self._receive(servo_id, 0) is None:
+            return None
+        model = self.table["model_number"]
+        reply = self._wire_read(servo_id, model.address, model.size)
+        return self._from_bytes(reply.data) if reply is not None else None
+
+    def _wire_reboot(self, servo_id: int) -> bool:
+        """No Reboot: torque off clears the fault (the base class turns torque back on)."""
+        address, size = self._torque_register()
+        return self._wire_write(servo_id, address, size, 0) is not None
 
 
 def _port_error_text(port: str, exc: BaseException) -> str:
