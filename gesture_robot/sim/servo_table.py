@@ -268,7 +268,8 @@ class DynamixelServo(VirtualServo):
         self.put("present_input_voltage", int(round(self.nominal_voltage_v * 10)))
         self.put("present_temperature", self.present_temperature_c())
         info = self.info
-        self.put("present_current", int(info.rated_current_ma / info.current_unit_ma) if self.overloaded and info else 0)
+        stall_current = int(info.rated_current_ma / info.current_unit_ma) if info else 0
+        self.put("present_current", stall_current if self.overloaded else 0)
         self.put("hardware_error_status", self.hardware_error)
 
 
