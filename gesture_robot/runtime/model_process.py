@@ -251,6 +251,12 @@ class ModelProcess:
             log.error("%s: the robot rests", message[2])
 
     def _read_loop(self) -> None:
+        from gesture_robot.runtime.control_loop import HELPER_PRIORITY, raise_thread_priority
+
+        # This thread takes the GIL 20+ times a second; time-shared, it could be preempted while
+        # holding it and stall the control loop (it is started before the daemon's own threads
+        # inherit the real-time policy, so it asks for it itself).
+        raise_thread_priority(HELPER_PRIORITY)
         try:
             while True:
                 message = self._conn.recv()
