@@ -310,6 +310,26 @@ class ServoEmulator:
     def _replying(self, servo_id: int) -> bool:
         return servo_id in self.servos and servo_id not in self.faults.silent_ids
 
+    def _write_register(self, servo: VirtualServo, address: int, data: bytes) -> int:
+        """Write into one servo; the status error code (0 = done)."""
+        try:
+            servo.write(address, data)
+        except AccessError as error:
+            return error.code
+        return 0
+
+    def _sync_write(self, address: int, length: int, blocks: bytes) -> None:
+        """Sync Write's blocks (ID, then `length` data bytes): every servo listed takes its data."""
+        for offset in range(0, len(blocks) - length, length + 1):
+            sid = blocks[offset]
+            if sid in self.servos:
+                self._write_register(self.servos[sid], address, blocks[offset + 1: offset + 1 + length])
+
+    def _write_all(self, address: int, data: bytes) -> None:
+        """A broadcast Write: every servo takes it, none replies."""
+        for servo in self.servos.values():
+            self._write_register(servo, address, data)
+
     # --- Dynamixel 2.0 -------------------------------------------------------------------------
     def _answer_dynamixel(self, packet: Packet) -> list[tuple[int, bytes | None]]:
         sid, inst, params = packet.servo_id, packet.instruction, packet.params
@@ -330,7 +350,7 @@ class ServoEmulator:
                 return [(sid, dxl_wire.build_status(sid, error.code | servo.status_error()))] if level >= 1 else []
             return [(sid, dxl_wire.build_status(sid, servo.status_error(), data))] if level >= 1 else []
         if inst == WRITE and len(params) > 2:
-            code = self._dxl_write(servo, _u16(params, 0), params[2:])
+            code = self._write_register(servo, _u16(params, 0), params[2:])
             return [(sid, dxl_wire.build_status(sid, code | servo.status_error()))] if level >= 2 else []
         if inst == REBOOT:
             reply = dxl_wire.build_status(sid, servo.status_error())
@@ -338,27 +358,15 @@ class ServoEmulator:
             return [(sid, reply)]
         return [(sid, dxl_wire.build_status(sid, 2 | servo.status_error()))]   # instruction error
 
-    def _dxl_write(self, servo: VirtualServo, address: int, data: bytes) -> int:
-        try:
-            servo.write(address, data)
-        except AccessError as error:
-            return error.code
-        return 0
-
     def _dxl_broadcast(self, inst: int, params: bytes) -> list[tuple[int, bytes | None]]:
         if inst == PING:
             return [(sid, self._answer_dynamixel(Packet(sid, PING, b"", 10))[0][1])
                     for sid in self.servos if self._replying(sid)]
         if inst == SYNC_WRITE and len(params) >= 4:
-            address, length = _u16(params, 0), _u16(params, 2)
-            for offset in range(4, len(params) - length, length + 1):
-                sid = params[offset]
-                if sid in self.servos:
-                    self._dxl_write(self.servos[sid], address, params[offset + 1: offset + 1 + length])
+            self._sync_write(_u16(params, 0), _u16(params, 2), params[4:])
             return []
         if inst == WRITE and len(params) > 2:
-            for servo in self.servos.values():
-                self._dxl_write(servo, _u16(params, 0), params[2:])
+            self._write_all(_u16(params, 0), params[2:])
             return []
         if inst in (SYNC_READ, FAST_SYNC_READ) and len(params) >= 5:
             address, length = _u16(params, 0), _u16(params, 2)
@@ -421,21 +429,16 @@ class ServoEmulator:
                 return [(sid, feetech_wire.build_status(sid, error.code | servo.status_error()))]
             return [(sid, feetech_wire.build_status(sid, servo.status_error(), data))]
         if inst == WRITE and len(params) > 1:
-            code = self._dxl_write(servo, params[0], params[1:])
+            code = self._write_register(servo, params[0], params[1:])
             return [(sid, feetech_wire.build_status(sid, code | servo.status_error()))] if replies_to_all else []
         return []
 
     def _one_zero_broadcast(self, inst: int, params: bytes) -> list[tuple[int, bytes | None]]:
         if inst == SYNC_WRITE and len(params) >= 2:
-            address, length = params[0], params[1]
-            for offset in range(2, len(params) - length, length + 1):
-                sid = params[offset]
-                if sid in self.servos:
-                    self._dxl_write(self.servos[sid], address, params[offset + 1: offset + 1 + length])
+            self._sync_write(params[0], params[1], params[2:])
             return []
         if inst == WRITE and len(params) > 1:
-            for servo in self.servos.values():
-                self._dxl_write(servo, params[0], params[1:])
+            self._write_all(params[0], params[1:])
             return []
         if inst == SYNC_READ and len(params) >= 3:
             replies = []
