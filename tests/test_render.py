@@ -218,3 +218,24 @@ def test_render_to_a_folder_is_a_clear_error(model_path: Path, speech_clip: Path
     code = main(["-q", "render", str(speech_clip), "-o", str(folder), "--model", str(model_path)])
     assert code == 2
     assert "is a folder" in capsys.readouterr().err
+
+
+def test_a_still_past_the_end_of_the_speech_is_a_clear_error(tmp_path: Path, capsys) -> None:
+    audio = tmp_path / "short.wav"
+    soundfile.write(audio, np.zeros(8000, np.int16), 16000)  # 0.5 s
+    code = main(["-q", "render", str(audio), "-o", str(tmp_path / "r.mp4"), "--still", str(tmp_path / "s.png"),
+                 "--still-at", "3"])
+    assert code == 2
+    assert "outside short.wav (0 to 0.50 s)" in capsys.readouterr().err
+    assert not (tmp_path / "r.mp4").exists()
+
+
+def test_a_still_at_the_very_end_saves_the_last_frame(tmp_path: Path) -> None:
+    from gesture_robot.model import load_default_model
+
+    audio = tmp_path / "short.wav"
+    soundfile.write(audio, np.zeros(9472, np.int16), 16000)  # 0.592 s: the last 25 fps frame is at 0.56 s
+    still = tmp_path / "s.png"
+    render_video(audio, tmp_path / "r.mp4", load_default_model(), load_robot("nao_sim"),
+                 RenderOptions(width=160, height=120, progress=False), still_path=still, still_at_s=0.592)
+    assert still.exists() and still.stat().st_size > 1_000

@@ -312,7 +312,8 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
                  still_at_s: float | None = None) -> RenderResult:
     """Render `audio_path` gestured by `model` on the simulated `robot` to an MP4 at `out_path`.
 
-    `still_path` also saves one frame as PNG (at `still_at_s`, default the middle of the file).
+    `still_path` also saves one frame as PNG: the video frame nearest to `still_at_s` (default the
+    middle of the file), which must lie inside the file so that a promised still is always written.
     Raises `AudioError` / `ConfigError` / `SimError` with what to fix.
     """
     from gesture_robot.audio import load_audio
@@ -326,6 +327,12 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
         raise ConfigError(None, "--output", f"{out_path} is a folder", "give a file name such as robot.mp4")
     samples, sample_rate = load_audio(audio_path)
     duration_s = samples.size / sample_rate
+    still_at_s = duration_s / 2 if still_at_s is None else still_at_s
+    if still_path is not None and not 0.0 <= still_at_s <= duration_s:
+        raise ConfigError(None, "--still-at", f"{still_at_s:g} s is outside {audio_path.name} (0 to {duration_s:.2f} s)",
+                          "give a time inside the speech file")
+    last_frame = max(int(math.ceil(duration_s * options.fps)) - 1, 0)
+    still_frame = min(int(round(still_at_s * options.fps)), last_frame) if still_path is not None else -1
     log.info("render: %s (%.1f s) -> %s", audio_path, duration_s, out_path)
     positions = model.generate(samples, sample_rate)
     angles, _ = Retargeter.for_skeleton(robot, model.joint_names).sequence(positions)
@@ -340,7 +347,6 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
                                 model.joint_names)
         widen_camera_for_skeleton(world, options.camera)
     world.camera_id(options.camera)  # a wrong camera name fails before any work
-    still_at_s = duration_s / 2 if still_at_s is None else still_at_s
     try:
         out_path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -375,7 +381,7 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
                 except (OSError, RuntimeError) as exc:  # ffmpeg exited: disk full, unwritable file
                     raise SimError(f"ffmpeg stopped while writing {out_path} ({_first_line(exc)}); "
                                    "check the disk and the path") from exc
-                if still_path is not None and abs(frames / options.fps - still_at_s) < 0.5 / options.fps:
+                if frames == still_frame:
                     _save_png(frame, Path(still_path))
                 frames += 1
     finally:
