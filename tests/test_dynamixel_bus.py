@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bus_helpers import MARGIN_MS, hold_goal, open_bus
 
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.errors import BusError, SafetyError
@@ -17,11 +18,6 @@ from gesture_robot.robot.dynamixel import DynamixelBus
 from gesture_robot.robot.latency import latency_warning
 from gesture_robot.robot.ticks import TickMap
 from gesture_robot.sim.emulator import ServoEmulator
-from gesture_robot.sim.faults import FaultPlan
-
-#: Generous timeouts: the test machine is shared and busy; the fault tests use late replies far beyond it.
-MARGIN_MS = 25.0
-
 
 @pytest.fixture(scope="module")
 def robot() -> RobotDescription:
@@ -35,17 +31,7 @@ def emulator(robot: RobotDescription, tmp_path: Path) -> Iterator[ServoEmulator]
 
 
 def _open(robot: RobotDescription, emulator: ServoEmulator, **options: object) -> DynamixelBus:
-    bus = DynamixelBus(robot, emulator.device_path, timeout_margin_ms=MARGIN_MS, **options)
-    bus.open()
-    return bus
-
-
-def _settle(bus: DynamixelBus, goal: np.ndarray, seconds: float = 0.6) -> np.ndarray:
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
-        bus.write_goals(goal)
-        time.sleep(0.02)
-    return bus.read_positions()
+    return open_bus(DynamixelBus, robot, emulator, **options)
 
 
 def test_scan_finds_all_14_servos_with_models_and_joints(robot: RobotDescription, emulator: ServoEmulator) -> None:
@@ -68,7 +54,7 @@ def test_sync_write_then_read_of_14_servos_reaches_the_goals(robot: RobotDescrip
     try:
         bus.enable_torque(True)
         goal = np.clip(robot.rest_pose + 0.25, robot.pos_min, robot.pos_max)
-        present = _settle(bus, goal)
+        present = hold_goal(bus, goal, seconds=0.6)
     finally:
         bus.close()
     # One tick of a 4096-tick servo is 1.5 mrad.
@@ -320,8 +306,7 @@ def test_fast_sync_read_is_used_where_every_servo_supports_it(robot: RobotDescri
     xl430.write_text(text)
     xl430_robot = load_robot(xl430)
     with ServoEmulator(xl430_robot) as other:
-        bus = DynamixelBus(xl430_robot, other.device_path, timeout_margin_ms=MARGIN_MS)
-        bus.open()
+        bus = _open(xl430_robot, other)
         try:
             plain_positions = bus.read_positions()
         finally:

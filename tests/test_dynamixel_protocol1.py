@@ -3,21 +3,18 @@
 from __future__ import annotations
 
 import logging
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
+from bus_helpers import hold_goal, open_bus
 
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.robot.dynamixel import DynamixelBus
 from gesture_robot.robot.dynamixel_p1 import DynamixelProtocol1Bus
 from gesture_robot.robot.ticks import TickMap
 from gesture_robot.sim.emulator import ServoEmulator
-
-MARGIN_MS = 25.0
-
 
 @pytest.fixture(scope="module")
 def robot(tmp_path_factory: pytest.TempPathFactory) -> RobotDescription:
@@ -38,9 +35,8 @@ def emulator(robot: RobotDescription) -> Iterator[ServoEmulator]:
 
 
 def _open(robot: RobotDescription, emulator: ServoEmulator, **options: object) -> DynamixelProtocol1Bus:
-    bus = DynamixelBus(robot, emulator.device_path, timeout_margin_ms=MARGIN_MS, **options)
+    bus = open_bus(DynamixelBus, robot, emulator, **options)
     assert isinstance(bus, DynamixelProtocol1Bus)
-    bus.open()
     return bus
 
 
@@ -58,11 +54,7 @@ def test_sync_write_and_per_servo_reads_reach_the_goals(robot: RobotDescription,
     try:
         bus.enable_torque(True)
         goal = np.clip(robot.rest_pose + 0.2, robot.pos_min, robot.pos_max)
-        deadline = time.monotonic() + 0.6
-        while time.monotonic() < deadline:
-            bus.write_goals(goal)
-            time.sleep(0.02)
-        present = bus.read_positions()
+        present = hold_goal(bus, goal, seconds=0.6)
     finally:
         bus.close()
     # One AX tick is 5.1 mrad.

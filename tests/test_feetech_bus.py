@@ -2,21 +2,19 @@
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
+from bus_helpers import MARGIN_MS, hold_goal, open_bus
 
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.errors import BusError
 from gesture_robot.robot import control_tables as ct
 from gesture_robot.robot.feetech import FeetechBus
+from gesture_robot.robot.ticks import TickMap
 from gesture_robot.sim.emulator import ServoEmulator
-
-MARGIN_MS = 25.0
-
 
 @pytest.fixture(scope="module")
 def robot() -> RobotDescription:
@@ -30,9 +28,7 @@ def emulator(robot: RobotDescription) -> Iterator[ServoEmulator]:
 
 
 def _open(robot: RobotDescription, emulator: ServoEmulator, **options: object) -> FeetechBus:
-    bus = FeetechBus(robot, emulator.device_path, timeout_margin_ms=MARGIN_MS, **options)
-    bus.open()
-    return bus
+    return open_bus(FeetechBus, robot, emulator, **options)
 
 
 def _scs_robot(tmp_path: Path, robot: RobotDescription) -> RobotDescription:
@@ -62,11 +58,7 @@ def test_sync_write_then_read_of_14_servos_reaches_the_goals(robot: RobotDescrip
     try:
         bus.enable_torque(True)
         goal = np.clip(robot.rest_pose - 0.2, robot.pos_min, robot.pos_max)
-        deadline = time.monotonic() + 0.8          # STS3215: 4.7 rad/s no-load
-        while time.monotonic() < deadline:
-            bus.write_goals(goal)
-            time.sleep(0.02)
-        present = bus.read_positions()
+        present = hold_goal(bus, goal, seconds=0.8)          # STS3215: 4.7 rad/s no-load
     finally:
         bus.close()
     assert np.abs(present - goal).max() < 2e-3
@@ -122,11 +114,7 @@ def test_scs_servos_talk_big_endian_with_1024_steps(robot: RobotDescription, tmp
         try:
             bus.enable_torque(True)
             goal = np.clip(scs.rest_pose + 0.1, scs.pos_min, scs.pos_max)
-            deadline = time.monotonic() + 0.5
-            while time.monotonic() < deadline:
-                bus.write_goals(goal)
-                time.sleep(0.02)
-            present = bus.read_positions()
+            present = hold_goal(bus, goal, seconds=0.5)
         finally:
             bus.close()
         servo = emulator.servo(1)
@@ -170,8 +158,6 @@ def test_overload_with_reboot_on_error_clears_and_restores_torque(robot: RobotDe
 
 def test_open_writes_joint_limits_as_angle_limits_and_relocks_eeprom(robot: RobotDescription,
                                                                       emulator: ServoEmulator) -> None:
-    from gesture_robot.robot.ticks import TickMap
-
     bus = _open(robot, emulator)
     bus.close()
     low, high = TickMap.from_robot(robot).joint_limits_ticks()
