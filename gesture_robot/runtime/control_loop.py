@@ -88,7 +88,7 @@ class ControlLoop:
                  poses: "queue.Queue[PoseFrame]", clock: Clock, period_s: float, fps: float, watchdog: Watchdog,
                  stats: RuntimeStats, recorder: CommandRecorder | None = None,
                  rest_reasons: Callable[[], list[str]] | None = None, present_every: int = 1,
-                 bus_stall_s: float = 0.5, idle=None):
+                 bus_stall_s: float = 0.5):
         self.robot = robot
         self.bus = bus
         self.controller = controller
@@ -103,7 +103,7 @@ class ControlLoop:
         self.rest_reasons = rest_reasons or (lambda: [])
         self.present_every = max(1, present_every)
         self.gestures_enabled = True
-        self.idle = idle                        # IdleMotion for silence, or None: rest
+        self._idle_mode = getattr(controller, "idle", "rest")   # the configured silence behaviour
         #: Optional `feeder(now_s) -> bool` run first each cycle (speak mode); True: it owns the targets.
         self.feeder: Callable[[float], bool] | None = None
         self.force_rest = False                 # set at shutdown
@@ -122,8 +122,6 @@ class ControlLoop:
     def offer_target(self, angles_rad: np.ndarray, speaking: bool, newest_audio_s: float, show_at_s: float) -> None:
         """A 20 fps frame (robot order, rad) for the controller to reach at `show_at_s`, with
         its speech activity and the capture time of the newest audio behind it."""
-        if not speaking and self.idle is not None:
-            angles_rad = self.idle.frame(show_at_s)      # silence: the idle sway instead of the pose
         self.controller.push_frame(angles_rad, show_at_s)
         # The frame influences commands from now on (latency); its speech activity counts from
         # when it is shown, so speak mode's frames, handed over early, do not blend in early.
@@ -175,8 +173,11 @@ class ControlLoop:
         elif self._resting_reason not in ("", "silence") and reason in ("", "silence"):
             log.warning("gesturing again (%s cleared)", self._resting_reason)
         self._resting_reason = reason
-        # In silence with idle motion on, the controller "gestures" the idle frames.
-        self.controller.set_speaking(reason == "" or (reason == "silence" and self.idle is not None))
+        # A fault or shutdown rests on the rest pose itself, without the idle sway.
+        idle = self._idle_mode if reason in ("", "silence") else "rest"
+        if self.controller.idle != idle:
+            self.controller.set_idle(idle)
+        self.controller.set_speaking(reason == "")
         commanded = self.controller.step(now_s)
         ok = self.bus.write_goals(commanded)
         written_s = self.clock.now()

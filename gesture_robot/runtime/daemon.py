@@ -29,7 +29,6 @@ from gesture_robot.errors import ConfigError
 from gesture_robot.runtime.clocks import Clock, MonotonicClock, VirtualClock
 from gesture_robot.runtime.control_loop import (HELPER_PRIORITY, ControlLoop, current_thread_policy,
                                                 raise_thread_priority, restore_thread_policy)
-from gesture_robot.runtime.idle import IdleMotion
 from gesture_robot.runtime.latency import RuntimeStats
 from gesture_robot.runtime.model_process import ModelProcess, ModelSpec, SourceSpec
 from gesture_robot.runtime.pipeline import GesturePipeline, PoseFrame
@@ -106,7 +105,8 @@ def make_bus(options: DaemonOptions, robot: RobotDescription, period_s: float):
 def make_controller(robot: RobotDescription, period_s: float, initial_rad: np.ndarray, options: DaemonOptions):
     from gesture_robot.control import GestureController
 
-    return GestureController(robot, 1.0 / period_s, initial_rad, amplitude=options.amplitude)
+    # idle "breathe": the controller sways gently around rest in silence (it rests on faults).
+    return GestureController(robot, 1.0 / period_s, initial_rad, amplitude=options.amplitude, idle=options.idle)
 
 
 def make_retargeter(robot: RobotDescription, joint_names: tuple[str, ...]):
@@ -179,8 +179,7 @@ class Daemon:
         self.control = ControlLoop(self.robot, self.bus, self.controller, self.retargeter, self.poses, clock,
                                    self.period_s, fps, self.watchdog, self.stats, self.recorder,
                                    rest_reasons=self._rest_reasons, present_every=present_every,
-                                   bus_stall_s=o.bus_stall_seconds,
-                                   idle=IdleMotion(self.robot) if o.idle == "breathe" else None)
+                                   bus_stall_s=o.bus_stall_seconds)
         self.control.feeder = self._feed_speech
 
     def _start_model_process(self, clock: Clock) -> ModelProcess:
