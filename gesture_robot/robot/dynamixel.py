@@ -126,15 +126,12 @@ class DynamixelBus(SdkServoBus):
     def _configure(self) -> None:
         """Torque off, position mode, joint limits as position limits, no profile (the safety layer shapes motion)."""
         low, high = self.tick_map.joint_limits_ticks()
-        settings = [("torque_enable", None), ("operating_mode", None), ("min_position_limit", low),
-                    ("max_position_limit", high), ("profile_velocity", None), ("profile_acceleration", None)]
-        fixed = {"torque_enable": 0, "operating_mode": ct.DYNAMIXEL_POSITION_MODE,
-                 "profile_velocity": 0, "profile_acceleration": 0}
         for index, servo_id in enumerate(self.servo_ids):
             if servo_id in self._silent:
                 continue
-            for name, per_joint in settings:
-                value = int(per_joint[index]) if per_joint is not None else fixed[name]
+            for name, value in (("torque_enable", 0), ("operating_mode", ct.DYNAMIXEL_POSITION_MODE),
+                                ("min_position_limit", int(low[index])), ("max_position_limit", int(high[index])),
+                                ("profile_velocity", 0), ("profile_acceleration", 0)):
                 self._ensure(servo_id, name, value)
 
     def _ensure(self, servo_id: int, name: str, value: int) -> None:
@@ -149,9 +146,8 @@ class DynamixelBus(SdkServoBus):
                 error = self._transaction(lambda: self._wire_write(servo_id, reg.address, reg.size, value))
             if error is not None and not error & 0x7F:
                 return
-        if error is None or error & 0x7F:
-            log.warning("could not set %s of id %d to %d (%s)", name, servo_id, value,
-                        "no reply" if error is None else ct.DYNAMIXEL_STATUS_ERRORS.get(error & 0x7F, error))
+        log.warning("could not set %s of id %d to %d (%s)", name, servo_id, value,
+                    "no reply" if error is None else ct.DYNAMIXEL_STATUS_ERRORS.get(error & 0x7F, error))
 
     def _read_health_of(self, servo_id: int) -> ServoHealth:
         name = self._joint_of[servo_id]

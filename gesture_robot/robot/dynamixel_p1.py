@@ -17,7 +17,6 @@ import dynamixel_sdk as sdk
 
 from gesture_robot.description import RobotDescription
 from gesture_robot.robot import control_tables as ct
-from gesture_robot.robot.bus import ServoHealth
 from gesture_robot.robot.serial_port import DynamixelPort
 from gesture_robot.robot.transaction import Protocol1LayoutBus, Reply
 
@@ -32,6 +31,8 @@ class DynamixelProtocol1Bus(Protocol1LayoutBus):
     error_bits = ct.DYNAMIXEL_P1_STATUS_ERRORS
     sdk = sdk                     # the module: result codes and GroupSyncWrite for the shared wire calls
     port_class = DynamixelPort
+    load_sign_bit = ct.DYNAMIXEL_P1_LOAD_SIGN_BIT
+    load_full_scale = ct.DYNAMIXEL_P1_LOAD_FULL_SCALE
 
     def __init__(self, robot: RobotDescription, port: str, **options: object):
         options.pop("fast_sync_read", None)
@@ -80,17 +81,3 @@ class DynamixelProtocol1Bus(Protocol1LayoutBus):
                 if error is None or error & ~ct.DYNAMIXEL_P1_HARDWARE_BITS:
                     log.warning("could not set %s of id %d to %d", name, servo_id, value)
 
-    def _read_health_of(self, servo_id: int) -> ServoHealth:
-        name = self._joint_of[servo_id]
-        load, temperature = self.table["present_load"], self.table["present_temperature"]
-        span = temperature.address + temperature.size - load.address
-        reply = self._wire_read(servo_id, load.address, span)
-        if reply is None:
-            return ServoHealth(name, responding=False)
-        data = reply.data
-        raw_load = ct.from_sign_magnitude(int.from_bytes(data[0:2], "little"), ct.DYNAMIXEL_P1_LOAD_SIGN_BIT)
-        bits = reply.error & ct.DYNAMIXEL_P1_HARDWARE_BITS
-        return ServoHealth(name, temperature_c=float(data[temperature.address - load.address]),
-                           voltage_v=data[self.table["present_voltage"].address - load.address] / 10.0,
-                           load_fraction=max(-1.0, min(1.0, raw_load / ct.DYNAMIXEL_P1_LOAD_FULL_SCALE)),
-                           hardware_error=bits, errors=self._error_words(bits))

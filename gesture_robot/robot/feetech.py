@@ -18,7 +18,6 @@ import scservo_sdk as sdk
 from gesture_robot.description import RobotDescription
 from gesture_robot.errors import BusError
 from gesture_robot.robot import control_tables as ct
-from gesture_robot.robot.bus import ServoHealth
 from gesture_robot.robot.serial_port import FeetechPort
 from gesture_robot.robot.transaction import Protocol1LayoutBus, Reply
 
@@ -58,6 +57,8 @@ class FeetechBus(Protocol1LayoutBus):
     error_bits = ct.FEETECH_STATUS_ERRORS
     sdk = sdk                     # the module: result codes and GroupSyncWrite for the shared wire calls
     port_class = FeetechPort
+    load_sign_bit = ct.FEETECH_LOAD_SIGN_BIT
+    load_full_scale = ct.FEETECH_LOAD_FULL_SCALE
 
     def __init__(self, robot: RobotDescription, port: str, **options: object):
         super().__init__(robot, port, **options)  # type: ignore[arg-type]
@@ -153,18 +154,3 @@ class FeetechBus(Protocol1LayoutBus):
             self._set(servo_id, "max_position_limit", high_ticks)
         self._set(servo_id, "lock", 1)
 
-    def _read_health_of(self, servo_id: int) -> ServoHealth:
-        name = self._joint_of[servo_id]
-        load, temperature = self.table["present_load"], self.table["present_temperature"]
-        span = temperature.address + temperature.size - load.address
-        reply = self._wire_read(servo_id, load.address, span)
-        if reply is None:
-            return ServoHealth(name, responding=False)
-        data = reply.data
-        raw_load = ct.from_sign_magnitude(self._from_bytes(data[0:2]), ct.FEETECH_LOAD_SIGN_BIT)
-        voltage = data[self.table["present_voltage"].address - load.address]
-        bits = reply.error
-        return ServoHealth(name, temperature_c=float(data[temperature.address - load.address]),
-                           voltage_v=voltage / 10.0,
-                           load_fraction=max(-1.0, min(1.0, raw_load / ct.FEETECH_LOAD_FULL_SCALE)),
-                           hardware_error=bits, errors=self._error_words(bits))

@@ -306,11 +306,7 @@ class SdkServoBus(ServoBus):
     def open(self) -> None:
         if not self._closed:
             return
-        if not os.path.exists(self.port_name):
-            raise BusError(f"{self.port_name}: no such serial port; plug in the adapter, check `ls /dev/tty*` "
-                           "or pass --port with the right device")
-        latency_ms = warn_if_slow(self.port_name) or 1
-        self._latency_ms = float(latency_ms)
+        self._find_port()
         with self._lock:
             self._open_port_locked()
             models = {sid: self._ping_locked(sid) for sid in self.servo_ids}
@@ -336,10 +332,7 @@ class SdkServoBus(ServoBus):
         nothing is written, and `close()` leaves every torque as it is."""
         if not self._closed:
             return
-        if not os.path.exists(self.port_name):
-            raise BusError(f"{self.port_name}: no such serial port; plug in the adapter, check `ls /dev/tty*` "
-                           "or pass --port with the right device")
-        self._latency_ms = float(warn_if_slow(self.port_name) or 1)
+        self._find_port()
         with self._lock:
             self._open_port_locked()
         self._probe_only = True
@@ -360,6 +353,14 @@ class SdkServoBus(ServoBus):
             self._close_port_locked()
         self._connected = False
         self._closed = True
+
+    def _find_port(self) -> None:
+        """Fail early, with the fix, when the device is missing; take the adapter's latency timer
+        (1 ms when unknown) for the packet timeouts."""
+        if not os.path.exists(self.port_name):
+            raise BusError(f"{self.port_name}: no such serial port; plug in the adapter, check `ls /dev/tty*` "
+                           "or pass --port with the right device")
+        self._latency_ms = float(warn_if_slow(self.port_name) or 1)
 
     def _open_port_locked(self) -> None:
         try:
@@ -707,6 +708,9 @@ class Protocol1LayoutBus(SdkServoBus):
     a bare status packet (the model number takes a read), and there is no Reboot instruction."""
 
     status_layout = PROTOCOL_1_STATUS
+    #: Present Load is sign-magnitude with the sign in this bit; `load_full_scale` units = full torque.
+    load_sign_bit: int
+    load_full_scale: int
 
     def _wire_ping(self, servo_id: int) -> int | None:
         """Ping, then read Model Number, as the SDKs' own ping does."""
@@ -725,6 +729,23 @@ class Protocol1LayoutBus(SdkServoBus):
         """No Reboot: torque off clears the fault (the base class turns torque back on)."""
         address, size = self._torque_register()
         return self._wire_write(servo_id, address, size, 0) is not None
+
+    def _read_health_of(self, servo_id: int) -> ServoHealth:
+        """One read from Present Load to Present Temperature; the fault bits ride in its status byte."""
+        name = self._joint_of[servo_id]
+        load, voltage, temperature = (self.table[n] for n in ("present_load", "present_voltage",
+                                                               "present_temperature"))
+        span = temperature.address + temperature.size - load.address
+        reply = self._wire_read(servo_id, load.address, span)
+        if reply is None:
+            return ServoHealth(name, responding=False)
+        data = reply.data
+        raw_load = ct.from_sign_magnitude(self._from_bytes(data[0:load.size]), self.load_sign_bit)
+        bits = self._hardware_error_of(servo_id, reply.error)
+        return ServoHealth(name, temperature_c=float(data[temperature.address - load.address]),
+                           voltage_v=data[voltage.address - load.address] / 10.0,
+                           load_fraction=max(-1.0, min(1.0, raw_load / self.load_full_scale)),
+                           hardware_error=bits, errors=self._error_words(bits))
 
 
 def _port_error_text(port: str, exc: BaseException) -> str:
