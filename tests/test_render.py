@@ -239,3 +239,20 @@ def test_a_still_at_the_very_end_saves_the_last_frame(tmp_path: Path) -> None:
     render_video(audio, tmp_path / "r.mp4", load_default_model(), load_robot("nao_sim"),
                  RenderOptions(width=160, height=120, progress=False), still_path=still, still_at_s=0.592)
     assert still.exists() and still.stat().st_size > 1_000
+
+
+def test_the_speech_caption_is_orange_while_speech_is_heard_and_grey_in_silence(world: SimWorld) -> None:
+    from gesture_robot.sim.render import Captions
+
+    world.reset()
+    blank = np.full((480, 640, 3), 255, np.uint8)
+    captions = Captions(world, RenderOptions(), skeleton_world=None)
+    speaking, silent = captions(blank, True).astype(int), captions(blank, False).astype(int)
+    corner = (slice(0, 40), slice(0, 320))
+
+    def orange(frame: np.ndarray) -> int:
+        return int(((frame[..., 0] - frame[..., 2] > 100) & (frame[..., 0] > 150))[corner].sum())
+
+    assert orange(speaking) > 100 and orange(silent) == 0
+    assert (np.abs(silent - 255).max(axis=2) > 60)[corner].sum() > 100   # the grey "no speech" caption
+    assert (blank == 255).all()                                          # the renderer's frame is not changed

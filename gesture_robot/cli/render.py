@@ -40,6 +40,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--size", default="640x480", metavar="WxH", help="video size in pixels (default 640x480)")
     parser.add_argument("--amplitude", type=float, default=1.0, help="gesture amplitude 0..1.5 (default 1)")
     parser.add_argument("--rate", type=float, default=100.0, help="control rate in Hz (default 100, as the daemon)")
+    parser.add_argument("--no-labels", dest="labels", action="store_false",
+                        help="leave out the captions (speech state; with --skeleton, which figure is which)")
     parser.add_argument("--still", type=Path, metavar="OUT.png", help="also save one frame as PNG")
     parser.add_argument("--still-at", type=float, metavar="SECONDS", help="time of that frame (default: the middle)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads for inference (default 1)")
@@ -89,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     robot = load_robot(args.robot)
     model = GestureModel.load(args.model) if args.model else load_default_model()
     options = RenderOptions(width=width, height=height, fps=args.fps, camera=args.camera, skeleton=args.skeleton,
-                            control_rate_hz=args.rate, amplitude=args.amplitude,
+                            control_rate_hz=args.rate, amplitude=args.amplitude, labels=args.labels,
                             progress=logging.getLogger().getEffectiveLevel() < logging.WARNING)
     result = render_video(args.audio, args.output, model, robot, options, still_path=args.still,
                           still_at_s=args.still_at)
