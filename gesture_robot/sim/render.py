@@ -231,7 +231,8 @@ class SkeletonDrawer:
     a thin pole from its hips to the floor.
     """
 
-    def __init__(self, positions_world: np.ndarray, fps: float, joint_names: tuple[str, ...] | list[str] | None = None):
+    def __init__(self, positions_world: np.ndarray, fps: float,
+                 joint_names: tuple[str, ...] | list[str] | None = None) -> None:
         self.positions = positions_world
         self.fps = fps
         names = list(joint_names) if joint_names is not None else [""] * positions_world.shape[1]
@@ -356,7 +357,7 @@ def project_to_pixel(world: SimWorld, camera: str, point: np.ndarray, width: int
 class Captions:
     """Pastes the video's captions into each frame: speech state, and the two figures' names."""
 
-    def __init__(self, world: SimWorld, options: RenderOptions, skeleton_world: np.ndarray | None):
+    def __init__(self, world: SimWorld, options: RenderOptions, skeleton_world: np.ndarray | None) -> None:
         size = max(10, options.height // 30)
         margin = max(4, options.height // 60)
         self.margin = margin
