@@ -61,6 +61,9 @@ def setup_logging(verbose: int, quiet: bool) -> None:
     level = logging.WARNING if quiet else (logging.INFO if verbose < 2 else logging.DEBUG)
     logging.basicConfig(level=level, format="%(asctime)s %(levelname)-7s %(name)s: %(message)s",
                         datefmt="%H:%M:%S", stream=sys.stderr)
+    # PyOpenGL (pulled in by MuJoCo's GL bindings) logs at INFO that an optional speed-up module is
+    # missing; that says nothing to a user, so only its warnings pass.
+    logging.getLogger("OpenGL").setLevel(max(level, logging.WARNING))
 
 
 _GLOBAL_FLAGS = ("-v", "--verbose", "-q", "--quiet", "--version", "-h", "--help")
