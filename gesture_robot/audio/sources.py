@@ -107,7 +107,10 @@ class FileSource(SpeechSource):
             due = start + end / self.sample_rate
             if self._stop.wait(max(0.0, due - time.monotonic())):
                 break
-            self.ring.write(self.samples[begin:end], newest_sample_time_s=time.monotonic())
+            # Stamped with when its last sample was "captured" (its real-time due instant), as a
+            # microphone's ADC time is, not when this thread woke: a late wake-up is delay the
+            # daemon's latency figure must count, not hide.
+            self.ring.write(self.samples[begin:end], newest_sample_time_s=due)
         self._done.set()
 
     def stop(self) -> None:
