@@ -8,7 +8,8 @@ or file), so capture, features and model share nothing with the control loop but
 
 Messages child -> parent (tuples, pickled by `multiprocessing`):
 - ("ready", {"sample_rate", "source"}) once the source is open;
-- ("poses", positions (m, J, 3) float32, first_frame_index, newest_audio_s, speaking (m,) bool);
+- ("poses", positions (m, J, 3) float32, first_frame_index, newest_audio_s (m,) float64, speaking (m,) bool):
+  each pose keeps its own audio capture time (a burst's first pose is not credited with its last's audio);
 - ("beat", lost: bool) at least every `BEAT_EVERY_S` (the watchdog's "model" heartbeat);
 - ("speech", request_id, positions (T, J, 3), speaking (T,), samples (n,), sample_rate) for speak mode;
 - ("finished",) at the end of a file; ("error", kind, message) on failure.
@@ -120,7 +121,7 @@ def _serve(conn, model, source, pipeline, spec: ModelSpec) -> None:
         poses = pipeline.push(chunk.samples, chunk.newest_sample_time_s)
         if poses:
             conn.send(("poses", np.stack([p.positions for p in poses]), poses[0].frame_index,
-                       poses[-1].newest_audio_s, np.array([p.speaking for p in poses])))
+                       np.array([p.newest_audio_s for p in poses]), np.array([p.speaking for p in poses])))
         if source.finished:
             conn.send(("finished",))
             finished_sent = True
@@ -238,7 +239,7 @@ class ModelProcess:
         elif kind == "poses":
             _, positions, first, newest, speaking = message
             for i in range(positions.shape[0]):
-                self._offer(PoseFrame(positions[i], first + i, newest, bool(speaking[i])))
+                self._offer(PoseFrame(positions[i], first + i, float(newest[i]), bool(speaking[i])))
         elif kind in ("speech", "speech_error"):
             with self._speech_ready:
                 self._speech[message[1]] = message

@@ -6,7 +6,10 @@ model process (`model_process`), in `--fast` runs and in tests.
 Timing: pose k is centred on feature frame k and is only complete once frame k + future_frames
 exists, so it leaves here `lookahead_s` after its own audio. Each `PoseFrame` carries the
 capture time of the newest audio sample that was fed in before it was computed, so the control
-loop can account for latency beyond that lookahead. Speech activity is attached per pose at the
+loop can account for latency beyond that lookahead. A chunk holding several blocks (the model
+stage fell behind, or a fast run) is fed in `STAMP_SECONDS` pieces, each stamped with its own
+newest sample's time, so a pose completed early in the chunk is not credited with audio that
+arrived after it could have been computed (that would hide latency). Speech activity is attached per pose at the
 pose's own frame (not at the newest audio), so the robot rests when the gesture's own speech is
 silent, not `lookahead_s` early.
 """
@@ -22,6 +25,9 @@ import numpy as np
 from gesture_robot.audio.vad import SpeechActivity
 
 log = logging.getLogger(__name__)
+
+#: Granularity of the audio capture times that poses carry: a microphone block (10 ms).
+STAMP_SECONDS = 0.01
 
 
 @dataclass(frozen=True)
@@ -54,12 +60,22 @@ class GesturePipeline:
         self.activity = SpeechActivity(self.input_sample_rate, vad_aggressiveness,
                                        silence_to_rest_seconds=silence_to_rest_seconds)
         self.lookahead_s = model.future_frames / model.fps
+        self._stamp_samples = max(1, int(round(STAMP_SECONDS * self.input_sample_rate)))
         self._speaking_by_frame: deque[bool] = deque()
         self._frames_in = 0
         self._poses_out = 0
 
     def push(self, samples: np.ndarray, newest_audio_s: float) -> list[PoseFrame]:
-        """Feed (n,) float32 samples at `input_sample_rate`; return the poses they completed."""
+        """Feed (n,) float32 samples at `input_sample_rate` whose last one was captured at monotonic
+        time `newest_audio_s`; return the poses they completed."""
+        out: list[PoseFrame] = []
+        n = samples.size
+        for begin in range(0, n, self._stamp_samples):
+            end = min(n, begin + self._stamp_samples)
+            out += self._push_piece(samples[begin:end], newest_audio_s - (n - end) / self.input_sample_rate)
+        return out
+
+    def _push_piece(self, samples: np.ndarray, newest_audio_s: float) -> list[PoseFrame]:
         if samples.size == 0:
             return []
         speaking = self.activity.push(samples)
