@@ -1,12 +1,18 @@
 """Playout of 20 fps poses on the control clock: a small adaptive jitter buffer.
 
-Why: the model stage delivers poses in bursts (a feature extractor may finish several frames at
-once: 0.5 s of frames at a time for segmented prosody), while the robot must move through them
-at the model's rate. Pose k is due at `anchor + k / fps`. A pose that arrives after its due
+Why: the model stage may deliver poses in bursts (a feature extractor may finish several frames
+at once: 0.25 s of frames at a time for segmented prosody), while the robot must move through
+them at the model's rate. Pose k is due at `anchor + k / fps`. A pose that arrives after its due
 time pushes the anchor later by exactly its lateness (the buffer grows to the burst size); when
 every pose of the last `shrink_window_s` arrived with slack to spare, the anchor moves earlier by
-that spare slack minus `margin_s` (the buffer shrinks back), so one hiccup does not add latency
-for the rest of the run.
+that spare slack (the buffer shrinks back), so one hiccup does not add latency for the rest of
+the run.
+
+Poses arrive, and are handed on, only at control cycles, so every slack is a whole number of
+control periods give or take the cycles' start jitter. `tolerance_s` (well under a period,
+well over that jitter) absorbs the jitter: a pose due within it counts as due now and one late by
+less than it as on time. Without it, a pose whose due time fell a few microseconds after its
+arrival cycle would wait a whole period (10 ms) for the next one, on every pose.
 """
 
 from __future__ import annotations
@@ -20,9 +26,9 @@ log = logging.getLogger(__name__)
 
 
 class PosePlayout:
-    def __init__(self, fps: float, margin_s: float = 0.01, shrink_window_s: float = 5.0):
+    def __init__(self, fps: float, tolerance_s: float = 0.001, shrink_window_s: float = 5.0):
         self.frame_s = 1.0 / fps
-        self.margin_s = margin_s
+        self.tolerance_s = tolerance_s
         self.shrink_window_s = shrink_window_s
         self.anchor_s: float | None = None
         self._pending: deque[PoseFrame] = deque()
@@ -35,7 +41,7 @@ class PosePlayout:
 
     @property
     def delay_s(self) -> float:
-        """How long poses currently wait, on average, beyond their arrival (the buffer size)."""
+        """How long poses currently wait, at most, beyond their arrival (the buffer size)."""
         return self._delay
 
     def arrive(self, pose: PoseFrame, now_s: float) -> None:
@@ -43,7 +49,7 @@ class PosePlayout:
             self.anchor_s = now_s - pose.frame_index * self.frame_s
             self._window_start_s = now_s
         slack = self.due_s(pose.frame_index) - now_s
-        if slack < 0:
+        if slack < -self.tolerance_s:
             self.anchor_s -= slack
             self._delay -= slack
             log.debug("pose %d arrived %.0f ms late: playout delay now %.0f ms", pose.frame_index,
@@ -55,8 +61,8 @@ class PosePlayout:
     def _maybe_shrink(self, now_s: float) -> None:
         if now_s - self._window_start_s < self.shrink_window_s:
             return
-        spare = self._window_min_slack_s - self.margin_s
-        if spare > 0 and spare != float("inf"):
+        spare = self._window_min_slack_s
+        if self.tolerance_s < spare != float("inf"):
             self.anchor_s -= spare
             self._delay = max(0.0, self._delay - spare)
         self._window_start_s = now_s
@@ -68,7 +74,7 @@ class PosePlayout:
             return []
         self._maybe_shrink(now_s)
         out = []
-        while self._pending and self.due_s(self._pending[0].frame_index) <= now_s:
+        while self._pending and self.due_s(self._pending[0].frame_index) <= now_s + self.tolerance_s:
             out.append(self._pending.popleft())
         return out
 
