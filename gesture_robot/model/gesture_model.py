@@ -286,11 +286,12 @@ class GestureModel(nn.Module):
         from gesture_robot.audio import FeatureRecipe
 
         n_pose = 3 * len(metadata["skeleton"]["joint_names"])
-        placeholder = PoseNormalisation(np.zeros(n_pose), np.ones(n_pose))
+        # Buffers of the right shape; load_state_dict below fills them with the stored statistics.
+        initial_normalisation = PoseNormalisation(np.zeros(n_pose), np.ones(n_pose))
         autoencoder = None
         if metadata["kind"] == KIND_SPEECH_E_MOTION_D:
             autoencoder = MotionAutoencoder(MotionAutoencoderConfig.from_dict(metadata["motion_autoencoder"]),
-                                            placeholder)
+                                            initial_normalisation)
         elif metadata["kind"] != KIND_BASELINE:
             raise ValueError(f"unknown model kind {metadata['kind']!r}")
         model = cls(SpeechEncoder(SpeechEncoderConfig.from_dict(metadata["speech_encoder"])),
@@ -298,7 +299,7 @@ class GestureModel(nn.Module):
                     skeleton=Skeleton.from_dict(metadata["skeleton"]),
                     past_frames=metadata["past_frames"], future_frames=metadata["future_frames"],
                     pad_frame=tensors["pad_frame_tensor"].numpy(), motion_autoencoder=autoencoder,
-                    normalisation=None if autoencoder is not None else placeholder,
+                    normalisation=None if autoencoder is not None else initial_normalisation,
                     fps=metadata["fps"], provenance=metadata.get("provenance"))
         model.load_state_dict(tensors, strict=True)
         return model
