@@ -2,7 +2,7 @@
 
 Figures: control-loop jitter p50/p99/max and deadline misses at 100 Hz (goal p99 <= 2 ms, misses
 < 0.1 %), processing latency beyond the lookahead p50/p99 (goal p99 <= 30 ms; per bus write, so it
-includes up to 40 ms of waiting for the next 20 fps pose: see `gesture_robot.runtime.latency`), CPU use of the
+includes 10 to 50 ms of waiting for the next 20 fps pose to move the robot: see `gesture_robot.runtime.latency`), CPU use of the
 whole daemon process while live (goal <= 25 % of one core). 60 s (quick: 5 s) of speech with
 pauses from a file played in real time, exactly as a microphone would deliver it; with
 `options.port`, the bus on that port instead of MuJoCo.

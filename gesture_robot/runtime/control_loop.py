@@ -109,7 +109,10 @@ class ControlLoop:
         self.force_rest = False                 # set at shutdown
         self.realtime = False                   # True when the loop got SCHED_FIFO
         self.t0_s: float | None = None
-        self.newest_audio_s = float("nan")      # of the newest pose handed to the controller
+        self.newest_audio_s = float("nan")      # of the newest frame that has moved a command
+        #: (time after which a frame moves commands, capture time of its newest audio), oldest first.
+        self._audio_in_effect: deque[tuple[float, float]] = deque()
+        self._last_show_at_s: float | None = None
         self.speaking = False
         self._speaking_at: deque[tuple[float, bool]] = deque()
         self.last_commanded = robot.rest_pose.copy()
@@ -123,10 +126,22 @@ class ControlLoop:
         """A 20 fps frame (robot order, rad) for the controller to reach at `show_at_s`, with
         its speech activity and the capture time of the newest audio behind it."""
         self.controller.push_frame(angles_rad, show_at_s)
-        # The frame influences commands from now on (latency); its speech activity counts from
-        # when it is shown, so speak mode's frames, handed over early, do not blend in early.
-        self.newest_audio_s = newest_audio_s
         self._speaking_at.append((show_at_s, speaking))
+        if self._last_show_at_s is not None and show_at_s <= self._last_show_at_s:
+            return      # the controller dropped it (not after the last frame): it moves no command
+        # Latency counts this frame's audio only from the first command it moves: the controller
+        # interpolates from the previous frame (reached at its own show time) towards this one,
+        # so a command at exactly that time is still all the previous frame's (the playout hands
+        # a pose over at that very cycle); a frame with no predecessor moves commands from its
+        # own show time. (Its speech activity counts from when it is shown, so speak mode's
+        # frames, handed over early, do not blend in early.)
+        after_s = show_at_s - 1e-9 if self._last_show_at_s is None else self._last_show_at_s
+        self._audio_in_effect.append((after_s, newest_audio_s))
+        self._last_show_at_s = show_at_s
+
+    def _update_newest_audio(self, now_s: float) -> None:
+        while self._audio_in_effect and self._audio_in_effect[0][0] < now_s:
+            self.newest_audio_s = self._audio_in_effect.popleft()[1]
 
     def _update_speaking(self, now_s: float) -> None:
         while self._speaking_at and self._speaking_at[0][0] <= now_s:
@@ -167,6 +182,7 @@ class ControlLoop:
             self.t0_s = now_s
         self._take_poses(now_s)
         self._update_speaking(now_s)
+        self._update_newest_audio(now_s)
         reason = self._resting_reason_now()
         if reason != self._resting_reason and reason not in ("", "silence"):
             log.warning("resting: %s", reason)

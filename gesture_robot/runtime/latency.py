@@ -7,12 +7,14 @@ printer or the API, never inside the control loop.
 Figures (all seconds inside, milliseconds when reported):
 - jitter: how late each control cycle started after its absolute deadline;
 - processing latency: for each bus write, the time since the newest audio sample that
-  influenced the command was captured (this is latency *beyond* the model's lookahead). Poses
-  come at the model's 20 fps and writes at the control rate, so between two poses the writes
-  carry the same newest audio and age by a control period each: at 100 Hz the figure spans the
-  pipeline's own delay plus 0 to 40 ms, and its p99 cannot be below ~40 ms however fast the
-  features, the model and the playout are (measured with the MFCC demo model, 60 s: features +
-  model + pipe 2-3 ms, waiting for the next control cycle 0-10 ms, p50 33 / p99 53 ms);
+  influenced the command was captured (this is latency *beyond* the model's lookahead). A pose
+  moves commands from the cycle after it is handed over (the controller interpolates from the
+  previous frame towards it), and poses come at the model's 20 fps while writes come at the
+  control rate, so the writes between two poses carry the same newest audio and age by a
+  control period each: at 100 Hz the figure spans the pipeline's own delay plus 10 to 50 ms,
+  and its p99 cannot be below ~50 ms however fast the features, the model and the playout are
+  (measured with the MFCC demo model: features + model + pipe 2-3 ms, then waiting for the
+  next control cycle 0-10 ms);
 - deadline misses: cycles skipped because an earlier one overran a whole period.
 """
 
