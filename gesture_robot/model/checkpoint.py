@@ -18,14 +18,13 @@ import hashlib
 import io
 import json
 import logging
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from gesture_robot.atomic_file import atomic_output
 from gesture_robot.errors import CheckpointError
 
 log = logging.getLogger(__name__)
@@ -58,21 +57,13 @@ def write_checkpoint(path: str | Path, metadata: dict[str, Any], arrays: dict[st
     metadata_json = json.dumps(metadata, sort_keys=True)
     header = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "metadata": metadata,
               "arrays": sorted(plain), "sha256": _digest(metadata_json, plain)}
-    handle, temporary_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            with zipfile.ZipFile(stream, "w", compression=zipfile.ZIP_STORED) as archive:
-                archive.writestr(HEADER_MEMBER, json.dumps(header, sort_keys=True, indent=1))
-                for name, array in plain.items():
-                    buffer = io.BytesIO()
-                    np.lib.format.write_array(buffer, array, allow_pickle=False)
-                    archive.writestr(f"{ARRAY_PREFIX}{name}.npy", buffer.getvalue())
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temporary_name, path)
-    except BaseException:
-        Path(temporary_name).unlink(missing_ok=True)
-        raise
+    with atomic_output(path) as stream:
+        with zipfile.ZipFile(stream, "w", compression=zipfile.ZIP_STORED) as archive:
+            archive.writestr(HEADER_MEMBER, json.dumps(header, sort_keys=True, indent=1))
+            for name, array in plain.items():
+                buffer = io.BytesIO()
+                np.lib.format.write_array(buffer, array, allow_pickle=False)
+                archive.writestr(f"{ARRAY_PREFIX}{name}.npy", buffer.getvalue())
     log.info("saved model checkpoint %s", path)
     return path
 

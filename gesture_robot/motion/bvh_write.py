@@ -8,11 +8,11 @@ leaves half a take behind.
 from __future__ import annotations
 
 import io
-import os
 from pathlib import Path
 
 import numpy as np
 
+from gesture_robot.atomic_file import atomic_output
 from gesture_robot.motion.bvh import BvhFile, BvhJoint
 
 
@@ -54,7 +54,6 @@ def bvh_text(bvh: BvhFile, decimals: int = 4) -> str:
 def write_bvh(path: str | Path, bvh: BvhFile, decimals: int = 4) -> Path:
     """Write atomically (temporary file, then rename). Returns the path written."""
     path = Path(path)
-    temporary = path.with_name(f".{path.name}.tmp")
-    temporary.write_text(bvh_text(bvh, decimals), encoding="utf-8")
-    os.replace(temporary, path)
+    with atomic_output(path) as stream:
+        stream.write(bvh_text(bvh, decimals).encode("utf-8"))
     return path

@@ -13,12 +13,11 @@ when each file of speak mode started to be heard (on the same time axis as `t`).
 from __future__ import annotations
 
 import logging
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from gesture_robot.atomic_file import atomic_output
 from gesture_robot.description import RobotDescription
 
 log = logging.getLogger(__name__)
@@ -65,15 +64,13 @@ class CommandRecorder:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         r = self.robot
-        fd, tmp = tempfile.mkstemp(suffix=".npz", dir=path.parent)
-        os.close(fd)
-        np.savez(tmp, t=self._t[:self.frames], joint_names=np.array(r.joint_names),
-                 commanded=self.commanded, present=self._present[:self.frames],
-                 speaking=self._speaking[:self.frames], pos_min=r.pos_min, pos_max=r.pos_max,
-                 vel_max=r.vel_max, acc_max=r.acc_max, jerk_max=r.jerk_max,
-                 control_period_s=np.float64(self.control_period_s),
-                 utterance_start_t=np.array(self.utterance_start_t, dtype=np.float64))
-        os.replace(tmp, path)
+        with atomic_output(path) as stream:
+            np.savez(stream, t=self._t[:self.frames], joint_names=np.array(r.joint_names),
+                     commanded=self.commanded, present=self._present[:self.frames],
+                     speaking=self._speaking[:self.frames], pos_min=r.pos_min, pos_max=r.pos_max,
+                     vel_max=r.vel_max, acc_max=r.acc_max, jerk_max=r.jerk_max,
+                     control_period_s=np.float64(self.control_period_s),
+                     utterance_start_t=np.array(self.utterance_start_t, dtype=np.float64))
         log.info("recorded %d commands (%.1f s) to %s", self.frames,
                  self.frames * self.control_period_s, path)
         return path
