@@ -44,13 +44,13 @@ def test_trajectory_plot_says_which_way_each_axis_points_in_the_trinity_frame():
 def test_trajectory_plot_shades_speech_and_not_silence():
     import numpy as np
 
-    from gesture_robot.cli.generate import speech_frames
+    from gesture_robot.audio.vad import speech_per_frame
 
     rate = 16000
     seconds = np.arange(rate) / rate
     voice = (0.3 * np.sin(2 * np.pi * 150 * seconds) * (1 + np.sin(2 * np.pi * 4 * seconds))).astype(np.float32)
     samples = np.r_[np.zeros(rate, np.float32), voice, np.zeros(2 * rate, np.float32)]
-    speaking = speech_frames(samples, rate, 80, 20.0)
+    speaking = speech_per_frame(samples, rate, 80, 20.0)
     assert not speaking[:18].any()          # the first second is silent
     assert speaking[25:40].all()            # a voiced second
     assert not speaking[-20:].any()         # and silence again once the hang-over has passed

@@ -123,3 +123,18 @@ class SpeechActivity:
             self._update(self._frame_is_voiced(self._pending[i * _VAD_FRAME_SAMPLES:(i + 1) * _VAD_FRAME_SAMPLES]))
         self._pending = self._pending[whole * _VAD_FRAME_SAMPLES:]
         return self.speaking
+
+
+def speech_per_frame(samples: np.ndarray, sample_rate: int, n_frames: int, fps: float) -> np.ndarray:
+    """(n_frames,) bool: the daemon's speech state (webrtcvad + hang-over) at each model frame.
+
+    Offline tools (plots, rendering) use it to show or replay exactly when the live robot would
+    gesture: outside these spans the controller blends to rest whatever the model outputs.
+    """
+    activity = SpeechActivity(sample_rate)
+    hop = sample_rate / fps
+    states = np.zeros(n_frames, dtype=bool)
+    for i in range(n_frames):
+        block = samples[int(round(i * hop)):int(round((i + 1) * hop))]
+        states[i] = activity.push(block) if block.size else activity.speaking
+    return states

@@ -47,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from gesture_robot.audio import load_audio
+    from gesture_robot.audio.vad import speech_per_frame
     from gesture_robot.errors import ConfigError
     from gesture_robot.model import GestureModel, load_default_model
 
@@ -68,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         plot_trajectories(positions, model.joint_names, model.fps, args.plot, title=args.audio.name,
                           units=model.skeleton.units, up_axis=model.skeleton.up_axis, facing=model.skeleton.facing,
-                          speech=speech_frames(samples, sample_rate, positions.shape[0], model.fps))
+                          speech=speech_per_frame(samples, sample_rate, positions.shape[0], model.fps))
         print(f"wrote {args.plot}")
     return 0
 
@@ -91,23 +92,6 @@ def trajectory_joints(joint_names: tuple[str, ...] | list[str]) -> dict[str, int
                 found[label] = lowered.index(candidate)
                 break
     return found
-
-
-def speech_frames(samples: np.ndarray, sample_rate: int, n_frames: int, fps: float) -> np.ndarray:
-    """(n_frames,) bool: the daemon's speech state (webrtcvad + hang-over) at each model frame.
-
-    The plot shades these spans because they are when the robot would gesture; outside them the
-    controller blends to rest whatever the model outputs.
-    """
-    from gesture_robot.audio.vad import SpeechActivity
-
-    activity = SpeechActivity(sample_rate)
-    hop = sample_rate / fps
-    states = np.zeros(n_frames, dtype=bool)
-    for i in range(n_frames):
-        block = samples[int(round(i * hop)):int(round((i + 1) * hop))]
-        states[i] = activity.push(block) if block.size else activity.speaking
-    return states
 
 
 def axis_meanings(up_axis: str, facing: str) -> tuple[str, str, str]:

@@ -92,19 +92,6 @@ class RenderResult:
 
 
 # ------------------------------------------------------------------------------- planning
-def speech_per_frame(samples: np.ndarray, sample_rate: int, n_frames: int, fps: float) -> np.ndarray:
-    """(n_frames,) bool: the daemon's speech state (webrtcvad + hang-over) at each model frame."""
-    from gesture_robot.audio.vad import SpeechActivity
-
-    activity = SpeechActivity(sample_rate)
-    hop = sample_rate / fps
-    states = np.zeros(n_frames, dtype=bool)
-    for i in range(n_frames):
-        block = samples[int(round(i * hop)):int(round((i + 1) * hop))]
-        states[i] = activity.push(block) if block.size else activity.speaking
-    return states
-
-
 def interpolate_frames(values: np.ndarray, fps: float, times_s: np.ndarray) -> np.ndarray:
     """(T, ...) at `fps` -> (len(times_s), ...) by linear interpolation, held past the ends."""
     position = np.clip(np.asarray(times_s) * fps, 0.0, values.shape[0] - 1)
@@ -408,6 +395,7 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
     Raises `AudioError` / `ConfigError` / `SimError` with what to fix.
     """
     from gesture_robot.audio import load_audio
+    from gesture_robot.audio.vad import speech_per_frame
     from gesture_robot.control.controller import GestureController
     from gesture_robot.errors import ConfigError
     from gesture_robot.retarget import Retargeter
