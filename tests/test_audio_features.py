@@ -11,19 +11,8 @@ import soundfile
 
 from gesture_robot.audio import RECIPES, FeatureRecipe, extract_features, load_audio
 from gesture_robot.audio.recipes import IVA19_MFCC
+from gesture_robot.bench.features import voice_like as synthetic_voice
 from gesture_robot.errors import AudioError, ConfigError
-
-
-def synthetic_voice(seconds: float, sample_rate: int, seed: int = 0) -> np.ndarray:
-    """A voice-like test signal: harmonic 'syllables' with a gliding F0, pauses, a little noise."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(int(seconds * sample_rate)) / sample_rate
-    f0 = 150 + 50 * np.sin(2 * np.pi * 0.7 * t)
-    phase = 2 * np.pi * np.cumsum(f0) / sample_rate
-    voiced = sum(np.sin(k * phase) / k for k in range(1, 12))
-    syllables = np.clip(np.sin(2 * np.pi * 2.5 * t), 0, None) ** 2 * (np.sin(2 * np.pi * 0.3 * t) > -0.6)
-    signal = 0.3 * voiced * syllables + 0.003 * rng.standard_normal(t.size)
-    return (signal / np.max(np.abs(signal)) * 0.8).astype(np.float32)
 
 
 def test_iva19_features_of_golden_wav_equal_the_authors_to_float32_precision(iva19_dir):
