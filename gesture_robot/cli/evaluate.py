@@ -17,6 +17,13 @@ the static mean pose (the training mean pose held still) and the ground truth.
 The test split is the one each model was trained with (recorded in the model file) unless
 --split / --seed are given. --histograms draws the paper's Figure 5: the distribution of
 per-frame acceleration for all joints, the shoulders and the hands, against the ground truth.
+
+Then the gesture statistics (issue 15): arm-pose variance, PCA participation ratio of the arm
+pose, left/right mirror correlation of the wrists, hand speed in speech / in pauses (by the
+daemon's speech activity detector), jerk, and how much the gestures change when the audio's top
+band (above 8 kHz) is removed; per model and for the ground truth, with the goals. DATASET may
+also be a folder of audio alone (no BVH): then only the gesture statistics are computed, so
+anyone can compare models on their own speech.
 """
 
 EPILOG = """\
@@ -24,6 +31,7 @@ examples:
   gesture-robot evaluate corpus/ --model model.pt
   gesture-robot evaluate corpus/ --model model.pt --model base.pt -o table.csv --histograms fig5.png
   gesture-robot evaluate corpus/                     the shipped demo model
+  gesture-robot evaluate my_recordings/ --model a.pt --model b.pt --per-file   audio only: gesture statistics
 """
 
 
@@ -39,6 +47,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--split", type=_split, default=None, metavar="TR,VA,TE",
                    help="split to take the test files from (default: the models' own)")
     p.add_argument("--seed", type=int, default=0, help="split seed, with --split (default 0)")
+    p.add_argument("--no-gestures", action="store_true", help="skip the gesture statistics (they run each model "
+                   "twice more per file: full band and band-limited)")
+    p.add_argument("--per-file", action="store_true", help="also print the gesture statistics of every file")
+    p.add_argument("--gestures-csv", type=Path, metavar="OUT.csv",
+                   help="save the gesture statistics (per file and overall) as CSV")
     p.set_defaults(func=run)
 
 
@@ -53,11 +66,45 @@ def run(args: argparse.Namespace) -> int:
             models[name] = GestureModel.load(path)
     else:
         models = {f"demo ({DEFAULT_MODEL_PATH.name})": load_default_model()}
-    evaluation = evaluate_models(args.dataset, models, split=args.split, seed=args.seed)
+    if _audio_only(args.dataset):
+        from gesture_robot.model.gesture_stats import arm_joints, audio_folder_stats, lateral_axis_of
+
+        first = next(iter(models.values()))
+        arm = arm_joints(first.joint_names, lateral_axis_of(first.skeleton.up_axis, first.skeleton.facing))
+        table = audio_folder_stats(args.dataset, models, arm)
+        table.units = first.skeleton.units
+        print(f"{args.dataset}: audio only ({len(next(iter(table.per_file.values())))} files): gesture statistics")
+        _print_gestures(table, args)
+        return 0
+    evaluation = evaluate_models(args.dataset, models, split=args.split, seed=args.seed,
+                                 gesture_statistics=not args.no_gestures)
     print(f"test split: {len(evaluation.test_files)} files of {args.dataset}")
     print(format_table(evaluation))
     if args.output:
         print(f"saved {save_csv(evaluation, args.output)}")
     if args.histograms:
         print(f"saved {save_histograms(evaluation, args.histograms)}")
+    if evaluation.gestures is not None:
+        print("\ngesture statistics (issue 15; '!' misses the goal):")
+        _print_gestures(evaluation.gestures, args)
     return 0
+
+
+def _audio_only(dataset: Path) -> bool:
+    """A folder with audio files and no BVH anywhere under it."""
+    from gesture_robot.motion.dataset import AUDIO_EXTENSIONS, MOTION_EXTENSION
+
+    if not dataset.is_dir():
+        return False
+    suffixes = {p.suffix.lower() for p in dataset.rglob("*") if p.is_file()}
+    return MOTION_EXTENSION not in suffixes and bool(suffixes & set(AUDIO_EXTENSIONS))
+
+
+def _print_gestures(table, args: argparse.Namespace) -> None:
+    from gesture_robot.model.gesture_stats import format_per_file, format_stats_table, save_stats_csv
+
+    print(format_stats_table(table.overall, table.units))
+    if args.per_file:
+        print(format_per_file(table))
+    if args.gestures_csv:
+        print(f"saved {save_stats_csv(table, args.gestures_csv)}")

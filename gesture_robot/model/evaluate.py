@@ -21,6 +21,7 @@ from tqdm import tqdm
 
 from gesture_robot.errors import GestureRobotError
 from gesture_robot.model.gesture_model import GestureModel
+from gesture_robot.model.gesture_stats import GestureStatsTable, arm_joints, dataset_stats, lateral_axis_of
 from gesture_robot.model.metrics import FileMetrics, MetricSummary, acceleration_magnitudes, file_metrics, summarise
 from gesture_robot.motion import Pair, Take, discover_pairs, load_takes, split_pairs
 
@@ -44,6 +45,7 @@ class Evaluation:
     units: str
     test_files: list[str]
     per_file: dict[str, list[FileMetrics]] = field(default_factory=dict)
+    gestures: GestureStatsTable | None = None
 
 
 def _test_names_from_models(models: Sequence[GestureModel]) -> list[str] | None:
@@ -88,8 +90,10 @@ def _load_for(recipe, pairs: Sequence[Pair], cache: dict[str, list[Take]]) -> li
 
 
 def evaluate_models(dataset: str | Path, models: dict[str, GestureModel], split: Sequence[float] | None = None,
-                    seed: int = 0) -> Evaluation:
-    """Evaluate each named model on the test split (see module docstring)."""
+                    seed: int = 0, gesture_statistics: bool = True) -> Evaluation:
+    """Evaluate each named model on the test split (see module docstring); with
+    `gesture_statistics`, also issue 15's gesture figures (`gesture_stats.py`) of each model on the
+    test files' audio and of the ground truth."""
     if not models:
         raise GestureRobotError("no model to evaluate; give --model")
     pairs = choose_test_pairs(dataset, list(models.values()), split, seed)
@@ -117,8 +121,15 @@ def evaluate_models(dataset: str | Path, models: dict[str, GestureModel], split:
     summaries.append(summarise(STATIC_MEAN_POSE, per_file[STATIC_MEAN_POSE], first.fps))
     summaries.append(summarise(GROUND_TRUTH, per_file[GROUND_TRUTH], first.fps))
     accelerations[GROUND_TRUTH] = np.concatenate([acceleration_magnitudes(t.positions) for t in reference_takes])
+    gestures = None
+    if gesture_statistics:
+        arm = arm_joints(reference_takes[0].joint_names, lateral_axis_of(first.skeleton.up_axis, first.skeleton.facing))
+        gestures = dataset_stats(pairs, models, {t.name: t.positions for t in reference_takes}, arm, GROUND_TRUTH,
+                                 first.fps)
+        gestures.units = first.skeleton.units
     return Evaluation(summaries=summaries, accelerations=accelerations, joint_names=reference_takes[0].joint_names,
-                      units=first.skeleton.units, test_files=[t.name for t in reference_takes], per_file=per_file)
+                      units=first.skeleton.units, test_files=[t.name for t in reference_takes], per_file=per_file,
+                      gestures=gestures)
 
 
 # ------------------------------------------------------------------------------------ table
