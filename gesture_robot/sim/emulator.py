@@ -35,6 +35,7 @@ from gesture_robot.robot.ticks import TickMap
 from gesture_robot.sim import dxl_wire, feetech_wire
 from gesture_robot.sim.faults import FaultPlan
 from gesture_robot.sim.packet_stream import Packet
+from gesture_robot.sim.received import ReceivedGoals, ReceivedTorque, ReceiveLog, RecordingBackend
 from gesture_robot.sim.servo_backend import KinematicServoBackend, ServoMotionBackend
 from gesture_robot.sim.servo_table import (AccessError, DynamixelP1Servo, DynamixelServo, FeetechServo,
                                            VirtualServo)
@@ -86,10 +87,14 @@ class ServoEmulator:
             j.servo.id: j.servo_model.no_load_speed_rad_s * j.ticks_per_rev / (2 * math.pi) for j in robot.joints})
         # Feetech kept the Dynamixel 1.0 packet layout, so both go through the same wire code.
         self.one_zero_layout = self.protocol == "feetech" or robot.bus.protocol_version == 1.0
+        #: What the servos received and when (goals applied, torque switches): `received_goals()`.
+        self._packet_received_at = time.monotonic()
+        self.received = ReceiveLog(lambda: self._packet_received_at)
+        recording = RecordingBackend(self.backend, self.received)
         servo_class = FeetechServo if self.protocol == "feetech" else (
             DynamixelP1Servo if self.one_zero_layout else DynamixelServo)
         self.servos: dict[int, VirtualServo] = {
-            j.servo.id: servo_class(j.servo.id, j.servo_model, self.backend, robot.bus.return_delay_us)
+            j.servo.id: servo_class(j.servo.id, j.servo_model, recording, robot.bus.return_delay_us)
             for j in sorted(robot.joints, key=lambda j: j.servo.id)
         }
         self._parser = feetech_wire.PacketParser() if self.one_zero_layout else dxl_wire.PacketParser()
@@ -153,6 +158,26 @@ class ServoEmulator:
         with self._lock:
             self._advance(time.monotonic())
             return {sid: self.backend.present_ticks(sid) for sid in self.servos}
+
+    def received_goals(self) -> ReceivedGoals:
+        """Every goal a servo accepted and applied, with its packet's arrival time (monotonic s)."""
+        return self.received.goals()
+
+    def received_torque(self) -> ReceivedTorque:
+        """Every torque switch (writes, overload shutdowns, reboots, power loss) with its time."""
+        return self.received.torque_switches()
+
+    def power_loss(self, slumped_ticks: dict[int, int]) -> None:
+        """The servos' supply drops and comes back: RAM back to power-on values (torque off,
+        profiles cleared), each shaft where gravity left it (`slumped_ticks`, servo id -> ticks;
+        the kinematic backend only, a physics backend slumps by itself)."""
+        with self._lock:
+            self._packet_received_at = time.monotonic()
+            for servo_id, ticks in slumped_ticks.items():
+                self.backend.servos[servo_id].position_ticks = float(ticks)
+                self.backend.servos[servo_id].goal_ticks = float(ticks)
+            for servo in self.servos.values():
+                servo.reset_ram()
 
     def wire_seconds(self, n_bytes: int) -> float:
         return n_bytes * BITS_PER_BYTE / self.baud
@@ -243,6 +268,7 @@ class ServoEmulator:
     def _on_packet(self, packet: Packet, received_at: float) -> None:
         self.stats.packets += 1
         self.stats.instructions[packet.instruction] += 1
+        self._packet_received_at = received_at
         self._advance(received_at)
         self._apply_overload_faults()
         replies = self._answer_one_zero(packet) if self.one_zero_layout else self._answer_dynamixel(packet)

@@ -1,0 +1,119 @@
+"""What the emulated servos really received and when: the receiving side of every safety check.
+
+`ReceiveLog` sits between the emulated servos and their motion backend (`RecordingBackend`), so
+it sees exactly what moves a shaft, whichever instruction carried it (Write, Sync Write, any
+later Bulk / Reg Write + Action, on every protocol): a goal the servo accepted and applied
+(torque on, inside its position limits), and every torque switch. Each entry carries the
+`time.monotonic()` at which the emulator read the packet that caused it, so the host's real
+send timing (late cycles, bursts) shows up here as it would at a real servo.
+
+A torque-on is logged as a torque entry followed by a goal at the present position (the servo
+holds where it is, `VirtualServo.on_write`), so a checker sees the servo's real starting point.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from gesture_robot.sim.servo_backend import ServoMotionBackend
+
+
+@dataclass(frozen=True)
+class ReceivedGoals:
+    """Applied goals in arrival order, (k,) each: seconds (time.monotonic), servo id, ticks."""
+
+    time_s: np.ndarray
+    servo_id: np.ndarray
+    goal_ticks: np.ndarray
+
+    def of(self, servo_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """(time_s, goal_ticks) of one servo."""
+        mask = self.servo_id == servo_id
+        return self.time_s[mask], self.goal_ticks[mask]
+
+
+@dataclass(frozen=True)
+class ReceivedTorque:
+    """Torque switches in arrival order, (k,) each: seconds, servo id, enabled (bool)."""
+
+    time_s: np.ndarray
+    servo_id: np.ndarray
+    enabled: np.ndarray
+
+    def of(self, servo_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """(time_s, enabled) of one servo."""
+        mask = self.servo_id == servo_id
+        return self.time_s[mask], self.enabled[mask]
+
+
+class ReceiveLog:
+    """Append-only log of applied goals and torque switches; thread-safe snapshots as arrays.
+
+    `now_s()` gives the time stamped on each entry (the emulator: the arrival time of the packet
+    being handled). 100 Hz x 14 servos x 10 min is 840k entries, ~20 MB as tuples: fine for tests
+    and for `gesture-robot emulate` sessions; `clear()` starts afresh.
+    """
+
+    def __init__(self, now_s: Callable[[], float]):
+        self.now_s = now_s
+        self._lock = threading.Lock()
+        self._goals: list[tuple[float, int, int]] = []
+        self._torque: list[tuple[float, int, bool]] = []
+
+    def goal(self, servo_id: int, ticks: int) -> None:
+        with self._lock:
+            self._goals.append((self.now_s(), int(servo_id), int(ticks)))
+
+    def torque(self, servo_id: int, enabled: bool) -> None:
+        with self._lock:
+            self._torque.append((self.now_s(), int(servo_id), bool(enabled)))
+
+    def clear(self) -> None:
+        with self._lock:
+            self._goals.clear()
+            self._torque.clear()
+
+    def goals(self) -> ReceivedGoals:
+        with self._lock:
+            rows = list(self._goals)
+        t, sid, ticks = (np.array(col) for col in zip(*rows)) if rows else (np.zeros(0), np.zeros(0), np.zeros(0))
+        return ReceivedGoals(t.astype(np.float64), sid.astype(np.int64), ticks.astype(np.int64))
+
+    def torque_switches(self) -> ReceivedTorque:
+        with self._lock:
+            rows = list(self._torque)
+        t, sid, on = (np.array(col) for col in zip(*rows)) if rows else (np.zeros(0), np.zeros(0), np.zeros(0))
+        return ReceivedTorque(t.astype(np.float64), sid.astype(np.int64), on.astype(bool))
+
+
+class RecordingBackend:
+    """A `ServoMotionBackend` that logs goals and torque switches, then forwards every call."""
+
+    def __init__(self, inner: ServoMotionBackend, log: ReceiveLog):
+        self.inner = inner
+        self.log = log
+
+    def set_torque(self, servo_id: int, enabled: bool) -> None:
+        self.log.torque(servo_id, enabled)
+        self.inner.set_torque(servo_id, enabled)
+
+    def set_goal_ticks(self, servo_id: int, ticks: int) -> None:
+        self.log.goal(servo_id, ticks)
+        self.inner.set_goal_ticks(servo_id, ticks)
+
+    def set_profile(self, servo_id: int, velocity_ticks_s: float | None,
+                    acceleration_ticks_s2: float | None) -> None:
+        self.inner.set_profile(servo_id, velocity_ticks_s, acceleration_ticks_s2)
+
+    def present_ticks(self, servo_id: int) -> int:
+        return self.inner.present_ticks(servo_id)
+
+    def present_velocity_ticks(self, servo_id: int) -> int:
+        return self.inner.present_velocity_ticks(servo_id)
+
+    def advance(self, dt_s: float) -> None:
+        self.inner.advance(dt_s)

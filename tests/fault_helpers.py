@@ -1,0 +1,180 @@
+"""Safety checked where the servo is: what the emulator received, when, against the joint limits.
+
+Use (any test that drives a bus against a `ServoEmulator`, in-process or a daemon subprocess):
+
+    with ServoEmulator(robot) as emulator:
+        ... run the daemon / a bus against emulator.device_path, inject faults ...
+        check = received_limit_check(emulator, robot)
+    assert check.ok, check.summary()          # or: assert_received_within_limits(emulator, robot)
+    check.worst["velocity"]                   # measured / allowed, the figure to report
+
+What is checked, per servo, on the goals the servo accepted and applied (torque on), each at
+the `time.monotonic()` at which its packet reached the emulator (`ServoEmulator.received_goals`):
+
+- position inside [pos_min, pos_max] of the robot file;
+- velocity, acceleration and jerk as divided differences over the real arrival times
+  (v = dp/dt over one interval; a = 2 (v_i - v_{i-1}) / (t_i - t_{i-2}); j = 3 (a_i - a_{i-1}) /
+  (t_i - t_{i-3})): exact for a polynomial of that degree, and by the mean value theorem a sampled
+  trajectory whose derivatives stay inside the limits gives divided differences inside them. At
+  a uniform period they are the limiter's own finite differences.
+- Each torque-on starts a new segment: the servo holds where it is (the emulator logs a goal at
+  the present position), at rest, so the first goals after (re)connecting or power loss are
+  measured from where the shaft really was. A torque-off ends a segment (the shaft is free).
+
+Tolerances, and why (the allowed value is the limit plus what these two errors can explain):
+- Tick resolution: a goal is the commanded angle rounded to a tick, so each position carries up
+  to q/2 (q = 2 pi / ticks_per_rev: 1.5 mrad at 4096 ticks/rev). A first difference carries up
+  to q, and the errors propagate through the divided differences. At 100 Hz that alone allows
+  2 q / dt^2 ~ 31 rad/s^2 of acceleration and 4 q / dt^3 ~ 6100 rad/s^3 of jerk: a 12-bit
+  encoder at 100 Hz cannot resolve the jerk limit (600 rad/s^3) from the received samples, so
+  the jerk check catches gross violations (a full step squeezed in after a late write: 10^4 x)
+  rather than small ones; velocity is resolved to q / dt (3 % of 5 rad/s) and acceleration to
+  about one limit.
+- Arrival timing: the emulator stamps a packet when its serving thread reads it, up to
+  `arrival_jitter_s` after the host's write (a thread wake-up; the pty itself is instantaneous,
+  and wire time at the baud rate is the same for every sync write of one size, so it cancels).
+  Each interval may be off by 2 jitter: velocity allows vmax (dt + 2 jitter) + q per step, and
+  the same relative slack (times the measured rate, capped at the limit) enters the higher
+  differences. The default 1 ms covers a loaded 2-core machine with the daemon in its own
+  process; an in-process daemon shares the GIL with the emulator and needs more.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gesture_robot.description import RobotDescription
+from gesture_robot.robot.ticks import TickMap
+from gesture_robot.sim.emulator import ServoEmulator
+
+#: See the module docstring: how late the emulator may stamp a packet after the host wrote it.
+DEFAULT_ARRIVAL_JITTER_S = 1e-3
+QUANTITIES = ("position", "velocity", "acceleration", "jerk")
+
+
+@dataclass
+class Violation:
+    quantity: str
+    joint: str
+    time_s: float
+    ratio: float          # measured / allowed (> 1 is a violation)
+
+    def __str__(self) -> str:
+        return f"{self.joint} {self.quantity} {self.ratio:.3g}x allowed at t={self.time_s:.4f}"
+
+
+@dataclass
+class LimitCheck:
+    """Worst measured/allowed ratio per quantity over all servos (<= 1 everywhere: ok).
+
+    `worst_raw` holds the same ratios against the bare limits (no tolerance), the figure to
+    compare runs by; `violations` lists every sample over its allowed value (the first 50).
+    """
+
+    worst: dict[str, float] = field(default_factory=lambda: dict.fromkeys(QUANTITIES, 0.0))
+    worst_raw: dict[str, float] = field(default_factory=lambda: dict.fromkeys(QUANTITIES, 0.0))
+    violations: list[Violation] = field(default_factory=list)
+    goals_checked: int = 0
+    segments: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations and self.goals_checked > 0
+
+    def summary(self) -> str:
+        ratios = ", ".join(f"{q} {self.worst[q]:.3g} (raw {self.worst_raw[q]:.3g})" for q in QUANTITIES)
+        lines = [f"{self.goals_checked} goals in {self.segments} torque-on segments; worst measured/allowed: {ratios}"]
+        lines += [str(v) for v in self.violations[:10]]
+        return "\n".join(lines)
+
+    def _note(self, quantity: str, joint: str, times: np.ndarray, ratio: np.ndarray, raw: np.ndarray) -> None:
+        if ratio.size == 0:
+            return
+        self.worst[quantity] = max(self.worst[quantity], float(np.max(ratio)))
+        self.worst_raw[quantity] = max(self.worst_raw[quantity], float(np.max(raw)))
+        for index in np.flatnonzero(ratio > 1.0):
+            if len(self.violations) < 50:
+                self.violations.append(Violation(quantity, joint, float(times[index]), float(ratio[index])))
+
+
+def torque_on_segments(emulator: ServoEmulator, servo_id: int, since_s: float = -math.inf) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The servo's applied goals split at torque switches: [(time_s (k,), goal_ticks (k,)), ...].
+
+    Goals before the first torque switch in the log form a segment of their own.
+    """
+    goal_t, goal_ticks = emulator.received_goals().of(servo_id)
+    torque_t, _ = emulator.received_torque().of(servo_id)
+    keep = goal_t >= since_s
+    goal_t, goal_ticks = goal_t[keep], goal_ticks[keep]
+    # A torque entry is logged just before the goal it causes (same time stamp): searchsorted
+    # 'right' puts that goal after the switch.
+    segment_of = np.searchsorted(torque_t, goal_t, side="right")
+    segments = []
+    for value in np.unique(segment_of):
+        mask = segment_of == value
+        segments.append((goal_t[mask], goal_ticks[mask]))
+    return segments
+
+
+def received_limit_check(emulator: ServoEmulator, robot: RobotDescription,
+                         arrival_jitter_s: float = DEFAULT_ARRIVAL_JITTER_S,
+                         since_s: float = -math.inf) -> LimitCheck:
+    """Check every applied goal (arrived at or after `since_s`) against `robot`'s limits."""
+    tick_map = TickMap.from_robot(robot)
+    check = LimitCheck()
+    for index, joint in enumerate(robot.joints):
+        sid = tick_map.servo_ids[index]
+        tick_rad = 1.0 / float(tick_map.ticks_per_rad[index])
+        for times, ticks in torque_on_segments(emulator, sid, since_s):
+            angles = (ticks - tick_map.zero_offset_ticks[index]) * tick_map.direction[index] * tick_rad
+            check.segments += 1
+            check.goals_checked += int(times.size)
+            _check_segment(check, joint.name, times, angles, tick_rad, arrival_jitter_s,
+                           (robot.pos_min[index], robot.pos_max[index], robot.vel_max[index],
+                            robot.acc_max[index], robot.jerk_max[index]))
+    return check
+
+
+def _check_segment(check: LimitCheck, joint: str, times: np.ndarray, angles: np.ndarray, q: float,
+                   jitter: float, limits: tuple[float, float, float, float, float]) -> None:
+    pos_min, pos_max, vel_max, acc_max, jerk_max = limits
+    outside = np.maximum(pos_min - angles, angles - pos_max)
+    # Position: ratio = distance past the limit / half a tick (the rounding a goal may carry).
+    past = np.maximum(0.0, outside) / (q / 2)
+    check._note("position", joint, times, past, past)
+    # The servo held still at its first goal (torque-on at the present position) before it:
+    # two hold samples one first interval apart give it zero velocity and acceleration.
+    first_gap = times[1] - times[0] if times.size > 1 else 1.0
+    t = np.concatenate(([times[0] - 2 * first_gap, times[0] - first_gap], times))
+    p = np.concatenate(([angles[0], angles[0]], angles))
+    dt = np.diff(t)
+    if dt.size == 0 or np.any(dt <= 0):
+        dt = np.maximum(dt, 1e-9)
+    step = np.diff(p)
+    v = step / dt
+    # Velocity: |step| <= vmax (dt + 2 jitter) + q, exactly.
+    check._note("velocity", joint, t[1:], np.maximum(0.0, np.abs(step) - q) / (vel_max * (dt + 2 * jitter)),
+                np.abs(v) / vel_max)
+    v_err = q / dt + np.minimum(np.abs(v), vel_max) * 2 * jitter / dt
+    span2 = t[2:] - t[:-2]
+    a = 2 * np.diff(v) / span2
+    a_noise = 2 * (v_err[1:] + v_err[:-1]) / span2
+    check._note("acceleration", joint, t[2:], np.maximum(0.0, np.abs(a) - a_noise) / (acc_max * (1 + 2 * jitter / span2)),
+                np.abs(a) / acc_max)
+    a_err = a_noise + np.minimum(np.abs(a), acc_max) * 2 * jitter / span2
+    span3 = t[3:] - t[:-3]
+    j = 3 * np.diff(a) / span3
+    j_noise = 3 * (a_err[1:] + a_err[:-1]) / span3
+    check._note("jerk", joint, t[3:], np.maximum(0.0, np.abs(j) - j_noise) / (jerk_max * (1 + 2 * jitter / span3)),
+                np.abs(j) / jerk_max)
+
+
+def assert_received_within_limits(emulator: ServoEmulator, robot: RobotDescription, **kwargs) -> LimitCheck:
+    """`received_limit_check`, asserting it found goals and no violation; returns it for figures."""
+    check = received_limit_check(emulator, robot, **kwargs)
+    assert check.goals_checked > 0, "the servos received no goal"
+    assert not check.violations, check.summary()
+    return check
