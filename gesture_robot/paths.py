@@ -2,6 +2,10 @@
 
 The package is installed editable from the repository (see README), so the top-level folders
 sit next to the package. `GESTURE_ROBOT_HOME` overrides the root for unusual layouts.
+
+Shipped models live in the package (`gesture_robot/data/NAME.pt`, each with its card
+`NAME.md`), so they travel with any install; `resolve_model` is the one place a `--model`
+value (a name or a path) becomes a file.
 """
 
 from __future__ import annotations
@@ -11,6 +15,9 @@ from pathlib import Path
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 PACKAGE_DATA_DIR = PACKAGE_DIR / "data"
+#: The model used when none is given: a shipped model's name.
+DEFAULT_MODEL_NAME = "demo_model"
+MODEL_SUFFIX = ".pt"
 
 
 def project_root() -> Path:
@@ -44,3 +51,40 @@ def resolve_robot(name_or_path: str | Path) -> Path:
     known = ", ".join(sorted(p.stem for p in robots_dir().glob("*.toml"))) or "none"
     raise ConfigError(name_or_path, None, "no such robot file",
                       f"give a path to a .toml file or one of the shipped robots: {known}")
+
+
+def shipped_model_path(name: str) -> Path:
+    """Where the shipped model `name` lives (whether or not it is installed)."""
+    return PACKAGE_DATA_DIR / f"{name}{MODEL_SUFFIX}"
+
+
+def shipped_models() -> dict[str, Path]:
+    """Name -> checkpoint of every model shipped in the package (`gesture_robot/data/NAME.pt`)."""
+    return {path.stem: path for path in sorted(PACKAGE_DATA_DIR.glob(f"*{MODEL_SUFFIX}"))}
+
+
+def model_card_path(model_path: Path) -> Path:
+    """The card (Markdown) that describes a checkpoint: NAME.md beside NAME.pt."""
+    return model_path.with_suffix(".md")
+
+
+def resolve_model(name_or_path: str | Path | None = None) -> Path:
+    """A `--model` value as a checkpoint file: an existing path, or the name of a shipped model.
+
+    None gives the default model (`DEFAULT_MODEL_NAME`). An existing file wins over a shipped name,
+    so a user's own `demo_model` file in the current folder is what they get.
+    """
+    if name_or_path is None or str(name_or_path) == "":
+        name_or_path = DEFAULT_MODEL_NAME
+    candidate = Path(name_or_path)
+    if candidate.is_file():
+        return candidate
+    shipped = shipped_models()
+    if str(name_or_path) in shipped:
+        return shipped[str(name_or_path)]
+    from gesture_robot.errors import CheckpointError
+
+    known = ", ".join(shipped) or "none are installed"
+    raise CheckpointError(f"{name_or_path}: no such model file and no shipped model of that name; give a "
+                          f"checkpoint written by `gesture-robot import-iva19` or `gesture-robot train`, or a "
+                          f"shipped model's name ({known}; `gesture-robot models` describes them)")

@@ -315,18 +315,21 @@ def test_load_streamer_needs_no_torch_and_matches_the_model(tmp_path: Path):
 
 # ------------------------------------------------------------------------------- default model
 def test_missing_default_model_says_how_to_get_one(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
-    monkeypatch.setattr(gesture_model_module, "DEFAULT_MODEL_PATH", tmp_path / "demo_model.pt")
+    import gesture_robot.paths
+
+    monkeypatch.setattr(gesture_robot.paths, "PACKAGE_DATA_DIR", tmp_path)
     with pytest.raises(CheckpointError) as raised:
         load_default_model()
     message = str(raised.value)
-    assert "a model is needed" in message
-    assert "gesture-robot import-iva19 ../shared/reference/iva19_trinity -o iva19.pt" in message
-    assert "gesture-robot train" in message
+    assert "demo_model: no such model file and no shipped model of that name" in message
+    assert "gesture-robot import-iva19" in message and "gesture-robot train" in message
 
 
 def test_default_model_is_loaded_from_the_package_data_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
-    shipped = tiny_model(seed=5).save(tmp_path / "demo_model.pt")
-    monkeypatch.setattr(gesture_model_module, "DEFAULT_MODEL_PATH", shipped)
+    import gesture_robot.paths
+
+    tiny_model(seed=5).save(tmp_path / "demo_model.pt")
+    monkeypatch.setattr(gesture_robot.paths, "PACKAGE_DATA_DIR", tmp_path)
     feats = features(4)
     assert np.array_equal(load_default_model().predict_features(feats), tiny_model(seed=5).predict_features(feats))
 
@@ -356,9 +359,10 @@ def test_generate_cli_writes_positions_names_fps_and_a_plot(tmp_path: Path):
 
 def test_generate_cli_without_a_model_explains_and_exits_2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                           capsys: pytest.CaptureFixture[str]):
+    import gesture_robot.paths
     from gesture_robot.cli import main
 
-    monkeypatch.setattr(gesture_model_module, "DEFAULT_MODEL_PATH", tmp_path / "demo_model.pt")
+    monkeypatch.setattr(gesture_robot.paths, "PACKAGE_DATA_DIR", tmp_path)
     soundfile.write(tmp_path / "a.wav", np.zeros(16000), 16000)
     assert main(["generate", str(tmp_path / "a.wav"), "-o", str(tmp_path / "o.npz")]) == 2
     assert "import-iva19" in capsys.readouterr().err

@@ -22,6 +22,7 @@ SUBCOMMAND_MODULES: list[str] = [
     "run",
     "bench",
     "import_iva19",
+    "models",
     "generate",
     "retarget",
     "train",

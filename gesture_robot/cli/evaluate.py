@@ -40,8 +40,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                               description=DESCRIPTION, epilog=EPILOG,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("dataset", type=Path, metavar="DATASET", help="folder of audio + .bvh pairs, or a CSV manifest")
-    p.add_argument("--model", action="append", type=Path, default=[], metavar="MODEL",
-                   help="model file (repeatable; default: the shipped demo model)")
+    p.add_argument("--model", action="append", default=[], metavar="MODEL",
+                   help="model file or shipped model name (repeatable; default: the shipped demo model; "
+                        "`gesture-robot models` lists the names)")
     p.add_argument("-o", "--output", type=Path, metavar="TABLE.csv", help="also save the table as CSV")
     p.add_argument("--histograms", type=Path, metavar="OUT.png", help="save the acceleration histograms (Fig. 5)")
     p.add_argument("--split", type=_split, default=None, metavar="TR,VA,TE",
@@ -57,15 +58,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gesture_robot.model.evaluate import evaluate_models, format_table, save_csv, save_histograms
-    from gesture_robot.model.gesture_model import DEFAULT_MODEL_PATH, GestureModel, load_default_model
+    from gesture_robot.model.gesture_model import load_model
+    from gesture_robot.paths import DEFAULT_MODEL_NAME
 
-    if args.model:
-        models = {}
-        for path in args.model:
-            name = path.stem if path.stem not in models else str(path)
-            models[name] = GestureModel.load(path)
-    else:
-        models = {f"demo ({DEFAULT_MODEL_PATH.name})": load_default_model()}
+    models = {}
+    for name_or_path in args.model or [DEFAULT_MODEL_NAME]:
+        name = Path(name_or_path).stem
+        models[name if name not in models else str(name_or_path)] = load_model(name_or_path)
     if _audio_only(args.dataset):
         from gesture_robot.model.gesture_stats import arm_joints, audio_folder_stats, lateral_axis_of
 

@@ -24,7 +24,7 @@ and, with --plot, a PNG of the hand and head trajectories over time."""
 EPILOG = """\
 examples:
   gesture-robot generate speech.wav -o gestures.npz                     the shipped demo model
-  gesture-robot generate speech.wav --model iva19.pt -o g.npz --plot g.png
+  gesture-robot generate speech.wav --model iva19_trinity -o g.npz --plot g.png   the authors' model
   python -c "import numpy as np; d = np.load('g.npz'); print(d['positions'].shape)"
 """
 
@@ -34,8 +34,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "generate", help="3D joint positions for a speech file (npz, optional PNG plot)",
         description=DESCRIPTION, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("audio", type=Path, metavar="AUDIO", help="speech file: WAV, FLAC, OGG or MP3")
-    parser.add_argument("--model", type=Path, metavar="MODEL",
-                        help="checkpoint from `import-iva19` or `train` (default: the shipped demo model)")
+    parser.add_argument("--model", metavar="MODEL",
+                        help="a shipped model's name (`gesture-robot models` lists them) or a checkpoint from "
+                             "`import-iva19` or `train` (default: the shipped demo model)")
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.npz", help="where to write")
     parser.add_argument("--plot", type=Path, metavar="OUT.png", help="also draw hand and head trajectories")
     parser.add_argument("--threads", type=int, default=1,
@@ -49,14 +50,14 @@ def run(args: argparse.Namespace) -> int:
     from gesture_robot.audio import load_audio
     from gesture_robot.audio.vad import speech_per_frame
     from gesture_robot.errors import ConfigError
-    from gesture_robot.model import GestureModel, load_default_model
+    from gesture_robot.model import load_model
 
     if args.threads < 1:
         raise ConfigError(None, "--threads", f"{args.threads} is not a thread count", "give 1 or more")
     if args.output.suffix != ".npz":
         raise ConfigError(None, "--output", f"{args.output} does not end in .npz", "name the output OUT.npz")
     torch.set_num_threads(args.threads)
-    model = GestureModel.load(args.model) if args.model else load_default_model()
+    model = load_model(args.model)
     samples, sample_rate = load_audio(args.audio)
     started = time.perf_counter()
     positions = model.generate(samples, sample_rate)

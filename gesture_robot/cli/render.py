@@ -19,7 +19,7 @@ produced with what the robot's joints and limits allowed."""
 EPILOG = """\
 examples:
   gesture-robot render speech.wav -o robot.mp4                       shipped demo model, front camera
-  gesture-robot render speech.wav -o robot.mp4 --model iva19.pt --skeleton --camera three_quarter
+  gesture-robot render speech.wav -o robot.mp4 --model iva19_trinity --skeleton --camera three_quarter
   gesture-robot render speech.wav -o robot.mp4 --still docs/render_frame.png --still-at 3.5
 """
 
@@ -30,8 +30,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=DESCRIPTION, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("audio", type=Path, metavar="AUDIO", help="speech file: WAV, FLAC, OGG or MP3")
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.mp4", help="the video to write")
-    parser.add_argument("--model", type=Path, metavar="MODEL",
-                        help="checkpoint from `import-iva19` or `train` (default: the shipped demo model)")
+    parser.add_argument("--model", metavar="MODEL",
+                        help="a shipped model's name (`gesture-robot models` lists them) or a checkpoint from "
+                             "`import-iva19` or `train` (default: the shipped demo model)")
     parser.add_argument("--robot", default="nao_sim", metavar="ROBOT",
                         help="robot file (name in robots/ or path) whose limits apply (default: nao_sim)")
     parser.add_argument("--skeleton", action="store_true", help="also draw the model's 3D skeleton beside the robot")
@@ -84,12 +85,12 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from gesture_robot.description import load_robot
-    from gesture_robot.model import GestureModel, load_default_model
+    from gesture_robot.model import load_model
     from gesture_robot.sim.render import RenderOptions, render_video
 
     torch.set_num_threads(args.threads)
     robot = load_robot(args.robot)
-    model = GestureModel.load(args.model) if args.model else load_default_model()
+    model = load_model(args.model)
     options = RenderOptions(width=width, height=height, fps=args.fps, camera=args.camera, skeleton=args.skeleton,
                             control_rate_hz=args.rate, amplitude=args.amplitude, labels=args.labels,
                             progress=logging.getLogger().getEffectiveLevel() < logging.WARNING)

@@ -47,7 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     speech.add_argument("--output-device", help="speakers for --speak / --delay-audio (name or index)")
     speech.add_argument("--list-devices", action="store_true", help="list sound devices and exit")
     motion = p.add_argument_group("motion")
-    motion.add_argument("--model", help="model checkpoint (default: the shipped demo model)")
+    motion.add_argument("--model", help="a shipped model's name (`gesture-robot models` lists them) or a "
+                                            "checkpoint file (default: the shipped demo model)")
     motion.add_argument("--amplitude", type=float, help="gesture amplitude around rest, 0..1.5 (default 1)")
     motion.add_argument("--idle", choices=("rest", "breathe"), help="in silence: hold rest or a subtle sway")
     run = p.add_argument_group("run")

@@ -22,7 +22,7 @@ from gesture_robot.errors import CheckpointError, ConfigError
 from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
 from gesture_robot.model.checkpoint import read_checkpoint, write_checkpoint
 from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
-from gesture_robot.paths import PACKAGE_DATA_DIR
+from gesture_robot.paths import DEFAULT_MODEL_NAME, resolve_model, shipped_model_path
 
 if TYPE_CHECKING:
     from gesture_robot.audio import FeatureRecipe
@@ -32,8 +32,8 @@ log = logging.getLogger(__name__)
 
 KIND_SPEECH_E_MOTION_D = "speech_e+motion_d"
 KIND_BASELINE = "baseline"
-#: Where the training engineer ships the demo model (issue 3).
-DEFAULT_MODEL_PATH = PACKAGE_DATA_DIR / "demo_model.pt"
+#: The model used when no `--model` is given (a file shipped in the package).
+DEFAULT_MODEL_PATH = shipped_model_path(DEFAULT_MODEL_NAME)
 #: Windows per batch in offline prediction: bounds memory (~25 MB of activations) for long files.
 OFFLINE_BATCH_WINDOWS = 1024
 SIGNED_AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
@@ -85,7 +85,8 @@ class GestureModel(nn.Module):
                  past_frames: int, future_frames: int, pad_frame: np.ndarray,
                  motion_autoencoder: MotionAutoencoder | None = None,
                  normalisation: PoseNormalisation | None = None,
-                 fps: float | None = None, provenance: dict[str, Any] | None = None):
+                 fps: float | None = None, provenance: dict[str, Any] | None = None,
+                 audio_band_hz: float | None = None):
         super().__init__()
         self.speech_encoder = speech_encoder
         self.motion_autoencoder = motion_autoencoder
@@ -99,6 +100,8 @@ class GestureModel(nn.Module):
         self.future_frames = int(future_frames)
         self.fps = float(fps if fps is not None else recipe.fps)
         self.provenance = dict(provenance or {})
+        #: Top of the audio band the training speech held (Hz); None: unrecorded (the recipe's Nyquist).
+        self.recorded_audio_band_hz = None if audio_band_hz is None else float(audio_band_hz)
         self.register_buffer("pad_frame_tensor", torch.as_tensor(np.asarray(pad_frame, dtype=np.float32)))
         self._check_shapes()
         self.eval()
@@ -125,6 +128,13 @@ class GestureModel(nn.Module):
     @property
     def n_features(self) -> int:
         return self.speech_encoder.config.n_features
+
+    @property
+    def trained_audio_band_hz(self) -> float:
+        """Top of the audio band the model learned from: the recorded one, else the recipe's Nyquist."""
+        if self.recorded_audio_band_hz is not None:
+            return self.recorded_audio_band_hz
+        return self.recipe.sample_rate / 2.0
 
     @property
     def window_frames(self) -> int:
@@ -256,6 +266,7 @@ class GestureModel(nn.Module):
             "motion_autoencoder": (self.motion_autoencoder.config.to_dict()
                                    if self.motion_autoencoder is not None else None),
             "provenance": self.provenance,
+            "audio_band_hz": self.recorded_audio_band_hz,
         }
 
     def save(self, path: str | Path) -> Path:
@@ -300,20 +311,20 @@ class GestureModel(nn.Module):
                     past_frames=metadata["past_frames"], future_frames=metadata["future_frames"],
                     pad_frame=tensors["pad_frame_tensor"].numpy(), motion_autoencoder=autoencoder,
                     normalisation=None if autoencoder is not None else initial_normalisation,
-                    fps=metadata["fps"], provenance=metadata.get("provenance"))
+                    fps=metadata["fps"], provenance=metadata.get("provenance"),
+                    audio_band_hz=metadata.get("audio_band_hz"))
         model.load_state_dict(tensors, strict=True)
         return model
 
 
-def load_default_model(path: str | Path | None = None) -> GestureModel:
-    """The demo model shipped in the package (`gesture_robot/data/demo_model.pt`), or `path`.
+def load_model(name_or_path: str | Path | None = None) -> GestureModel:
+    """The model a `--model` value names: a checkpoint path, a shipped model's name, or None (the default).
 
-    Where no model ships, the error says how to get one.
+    Every command that takes a model loads it here, so names work everywhere (`paths.resolve_model`).
     """
-    chosen = Path(path) if path else DEFAULT_MODEL_PATH
-    if not path and not chosen.exists():
-        raise CheckpointError(
-            f"no model given and no demo model shipped at {chosen}; a model is needed: import the authors' "
-            "published one with `gesture-robot import-iva19 ../shared/reference/iva19_trinity -o iva19.pt` "
-            "and pass --model iva19.pt, or train one with `gesture-robot train`")
-    return GestureModel.load(chosen)
+    return GestureModel.load(resolve_model(name_or_path))
+
+
+def load_default_model() -> GestureModel:
+    """The model used when none is named (`paths.DEFAULT_MODEL_NAME`, shipped in the package)."""
+    return load_model(None)

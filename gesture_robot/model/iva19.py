@@ -1,8 +1,11 @@
 """Import the authors' published IVA'19 English model (Trinity data) as a native GestureModel.
 
-Input folder (as `../shared/reference/iva19_trinity/`): `Model_MFCC_Pros_Best.hdf5` (SpeechE,
-Keras 2.2.4), `DAE_checkpoints/chkpt-final.*` (the motion autoencoder, TF1), `max_val.npy` and
-`mean_pose.npy` (normalisation), `silence.wav` (its first MFCC frame + 4 zeros is the pad frame).
+Input: a checkout of the authors' demo repository
+(github.com/Svito-zar/speech-driven-hand-gesture-generation-demo: the model under `models/`,
+`helpers/silence.wav`) or one flat folder holding the same files: `Model_MFCC_Pros_Best.hdf5`
+(SpeechE, Keras 2.2.4), `DAE_checkpoints/chkpt-final.*` (the motion autoencoder, TF1),
+`max_val.npy` and `mean_pose.npy` (normalisation), `silence.wav` (its first MFCC frame + 4 zeros
+is the pad frame).
 Facts about the model (architecture, skeleton, context) are those of that folder's README.
 """
 
@@ -28,6 +31,9 @@ DAE_PREFIX = Path("DAE_checkpoints") / "chkpt-final"
 RECIPE_NAME = "iva19_trinity"
 #: 30 padding frames before and after: 61-frame windows, 1.5 s of lookahead at 20 fps (README).
 CONTEXT_FRAMES = 30
+#: The Trinity Speech-Gesture recordings the model learned from are 44.1 kHz audio (README: "trained on
+#: 44.1 kHz audio"), so its features saw content up to that rate's Nyquist frequency.
+TRAINING_AUDIO_BAND_HZ = 44100 / 2
 #: TF variable names of MotionE / MotionD in the DAE checkpoint (README).
 DAE_VARIABLES = {"encoder_matrix": "AE_Variables/Variables/matrix1", "encoder_bias": "AE_Variables/Variables/bias1",
                  "decoder_matrix": "AE_Variables/Variables/matrix2", "decoder_bias": "AE_Variables/Variables/bias2"}
@@ -187,27 +193,65 @@ def iva19_pad_frame_from(silence_path: Path, n_features: int) -> np.ndarray:
     return pad_frame
 
 
+def _source_digests(model_folder: Path, silence_path: Path) -> dict[str, str]:
+    """SHA-256 of each file the import read: says which published files a checkpoint came from,
+    without recording a local path (the same files give the same checkpoint anywhere)."""
+    import hashlib
+
+    files = [model_folder / SPEECH_E_FILE, model_folder / "max_val.npy", model_folder / "mean_pose.npy",
+             *sorted(model_folder.glob(f"{DAE_PREFIX}.*"))]
+    digests = {path.relative_to(model_folder).as_posix(): hashlib.sha256(path.read_bytes()).hexdigest()
+               for path in files}
+    digests["silence.wav"] = hashlib.sha256(silence_path.read_bytes()).hexdigest()
+    return digests
+
+
+#: Where the authors' demo repository keeps the files: the model in models/, silence.wav in helpers/.
+REPOSITORY_MODEL_FOLDER = "models"
+REPOSITORY_SILENCE_FOLDER = "helpers"
+
+
+def _model_files_folder(folder: Path) -> Path:
+    """`folder` itself when it holds the SpeechE file, else its `models/` (a repository checkout)."""
+    nested = folder / REPOSITORY_MODEL_FOLDER
+    return nested if not (folder / SPEECH_E_FILE).exists() and (nested / SPEECH_E_FILE).exists() else folder
+
+
+def _silence_path(folder: Path, model_folder: Path) -> Path:
+    for candidate in (model_folder / "silence.wav", folder / "silence.wav",
+                      folder / REPOSITORY_SILENCE_FOLDER / "silence.wav"):
+        if candidate.exists():
+            return candidate
+    return model_folder / "silence.wav"
+
+
 def import_iva19(folder: str | Path) -> GestureModel:
-    """The published model in `folder` as a GestureModel (SpeechE + MotionD, 30 + 1 + 30 frames)."""
+    """The published model in `folder` as a GestureModel (SpeechE + MotionD, 30 + 1 + 30 frames).
+
+    `folder`: a checkout of the authors' demo repository, or a flat folder of its model files.
+    """
     from gesture_robot.audio import RECIPES
 
     folder = Path(folder)
     if not folder.is_dir():
-        raise CheckpointError(f"{folder}: not a folder; give the folder holding {SPEECH_E_FILE}, "
+        raise CheckpointError(f"{folder}: not a folder; give a checkout of the authors' demo repository "
+                              f"(models/ and helpers/silence.wav) or a folder holding {SPEECH_E_FILE}, "
                               "DAE_checkpoints/, max_val.npy, mean_pose.npy and silence.wav")
-    speech_e = load_keras_speech_encoder(folder / SPEECH_E_FILE)
-    autoencoder = load_dae(folder / DAE_PREFIX, _load_vector(folder / "mean_pose.npy"),
-                           _load_vector(folder / "max_val.npy"))
+    model_folder = _model_files_folder(folder)
+    silence_path = _silence_path(folder, model_folder)
+    speech_e = load_keras_speech_encoder(model_folder / SPEECH_E_FILE)
+    autoencoder = load_dae(model_folder / DAE_PREFIX, _load_vector(model_folder / "mean_pose.npy"),
+                           _load_vector(model_folder / "max_val.npy"))
     if autoencoder.config.n_pose_values != 3 * len(TRINITY46_JOINT_NAMES):
         raise CheckpointError(f"{folder}: the DAE has {autoencoder.config.n_pose_values} pose values, the Trinity "
                               f"skeleton {3 * len(TRINITY46_JOINT_NAMES)}")
     recipe = RECIPES[RECIPE_NAME]
     model = GestureModel(speech_e, recipe=recipe, skeleton=TRINITY46, past_frames=CONTEXT_FRAMES,
                          future_frames=CONTEXT_FRAMES,
-                         pad_frame=iva19_pad_frame_from(folder / "silence.wav", speech_e.config.n_features),
-                         motion_autoencoder=autoencoder, fps=recipe.fps,
+                         pad_frame=iva19_pad_frame_from(silence_path, speech_e.config.n_features),
+                         motion_autoencoder=autoencoder, fps=recipe.fps, audio_band_hz=TRAINING_AUDIO_BAND_HZ,
                          provenance={"source": "Kucherenko et al. IVA 2019, published English model "
                                                "(Svito-zar/speech-driven-hand-gesture-generation-demo, Apache-2.0)",
-                                     "imported_from": str(folder.resolve())})
+                                     "imported_files_sha256": _source_digests(model_folder, silence_path)})
     log.info("imported IVA'19 model from %s", folder)
     return model

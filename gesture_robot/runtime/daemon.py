@@ -398,7 +398,7 @@ class Daemon:
         from tqdm import tqdm
 
         from gesture_robot.audio.sources import load_speech_file
-        from gesture_robot.model import GestureModel, load_default_model
+        from gesture_robot.model import load_model
 
         o = self.options
         if o.input_path is None:
@@ -411,7 +411,7 @@ class Daemon:
         self.shutdown.install()
         try:
             initial = self._open_bus()
-            model = GestureModel.load(o.model_path) if o.model_path else load_default_model()
+            model = load_model(o.model_path)
             self._build_control(clock, float(model.fps), model.future_frames / model.fps, tuple(model.joint_names),
                                 initial)
             samples, rate = load_speech_file(o.input_path)

@@ -64,9 +64,9 @@ class ModelSpec:
 
 
 def _load_model(path: str | None):
-    from gesture_robot.model import GestureModel, load_default_model
+    from gesture_robot.model import load_model
 
-    return GestureModel.load(path) if path else load_default_model()
+    return load_model(path)
 
 
 def _open_source(spec: SourceSpec, model):
