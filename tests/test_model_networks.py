@@ -7,11 +7,14 @@ import pytest
 import torch
 
 from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
+from gesture_robot.model.gru_cells import NUMPY_OPS, KerasResetBeforeCell, TorchResetAfterCell
 from gesture_robot.model.speech_encoder import (
+    TORCH_OPS,
     KerasGRU,
     SpeechEncoder,
     SpeechEncoderConfig,
     TorchGRU,
+    WindowRecurrence,
     hard_sigmoid,
 )
 
@@ -78,7 +81,65 @@ def test_torch_gru_recurrence_on_projected_frames_equals_nn_gru():
     gru = randomised(TorchGRU(6, 5), seed=5)
     x = torch.randn(4, 11, 6, generator=torch.Generator().manual_seed(6))
     with torch.no_grad():
-        assert (gru.recur(gru.project(x)) - gru(x)).abs().max() < 1e-5
+        assert (gru.recur(gru.project(x))[:, 0] - gru.gru(x)[1][-1]).abs().max() < 1e-5
+        assert (gru(x) - gru.gru(x)[1][-1]).abs().max() < 1e-5
+
+
+def test_torch_gru_gradients_equal_nn_grus():
+    """The cell's own backward pass gives what autograd gives through torch's fused GRU."""
+    gru = randomised(TorchGRU(6, 5), seed=11).train()
+    x = torch.randn(3, 8, 6, generator=torch.Generator().manual_seed(12), requires_grad=True)
+    target = torch.randn(3, 5, generator=torch.Generator().manual_seed(13))
+    grads = []
+    for run in (lambda: gru(x), lambda: gru.gru(x)[1][-1]):
+        gru.zero_grad()
+        x.grad = None
+        ((run() - target) ** 2).sum().backward()
+        grads.append([x.grad.clone()] + [p.grad.clone() for p in gru.parameters()])
+    for ours, torchs in zip(*grads):
+        assert (ours - torchs).abs().max() < 1e-5
+
+
+@pytest.mark.parametrize("cell", [KerasResetBeforeCell, TorchResetAfterCell])
+def test_window_recurrence_backward_equals_autograd_through_the_cells_step(cell: type):
+    """Overlapping windows (S > W): gradients of the fused backward equal autograd's tape of `step`."""
+    generator = torch.Generator().manual_seed(14)
+    units, window = 4, 5
+    projected = torch.randn(2, 9, 3 * units, generator=generator, requires_grad=True)
+    recurrent = (torch.randn(units, 3 * units, generator=generator) * 0.5).requires_grad_()
+    bias = (torch.randn(3 * units, generator=generator) * 0.3).requires_grad_() if cell is TorchResetAfterCell else None
+    leaves = [t for t in (projected, recurrent, bias) if t is not None]
+    weights = torch.randn(2, 9 - window + 1, units, generator=generator)
+
+    def by_autograd() -> torch.Tensor:
+        n_windows = projected.shape[1] - window + 1
+        state = projected.new_zeros(2, n_windows, units)
+        for step in range(window):
+            state = cell.step(TORCH_OPS, projected[:, step:step + n_windows], state, recurrent, bias)[0]
+        return state
+
+    results = []
+    for run in (by_autograd, lambda: WindowRecurrence.apply(projected, recurrent, bias, cell, window)):
+        state = run()
+        results.append([state.detach()] + list(torch.autograd.grad((state * weights).sum(), leaves)))
+    for fused, taped in zip(*results):
+        assert (fused - taped).abs().max() < 1e-5
+
+
+@pytest.mark.parametrize("cell", [KerasResetBeforeCell, TorchResetAfterCell])
+def test_numpy_and_torch_run_the_same_cell_to_float32_precision(cell: type):
+    generator = np.random.default_rng(15)
+    units = 6
+    projected = generator.standard_normal((7, 3 * units)).astype(np.float32)
+    recurrent = (0.5 * generator.standard_normal((units, 3 * units))).astype(np.float32)
+    bias = (0.3 * generator.standard_normal(3 * units)).astype(np.float32) if cell is TorchResetAfterCell else None
+    state_np = np.zeros(units, dtype=np.float32)
+    state_t = torch.zeros(units)
+    for frame in projected:
+        state_np = cell.step(NUMPY_OPS, frame, state_np, recurrent, bias)[0]
+        state_t = cell.step(TORCH_OPS, torch.from_numpy(frame), state_t, torch.from_numpy(recurrent),
+                            None if bias is None else torch.from_numpy(bias))[0]
+    assert np.abs(state_np - state_t.numpy()).max() < 1e-6
 
 
 @pytest.mark.parametrize("flavour", ["torch", "keras_reset_before"])
@@ -88,7 +149,7 @@ def test_per_frame_split_equals_the_whole_encoder(flavour: str):
     windows = torch.randn(3, 9, 6, generator=torch.Generator().manual_seed(8))
     with torch.no_grad():
         whole = encoder(windows)
-        split = encoder.from_per_frame(encoder.per_frame(windows))
+        split = encoder.from_per_frame(encoder.per_frame(windows))[:, 0]
     assert whole.shape == (3, 7)
     assert (whole - split).abs().max() < 1e-5
 

@@ -205,11 +205,10 @@ class GestureModel(nn.Module):
         was_training = self.training
         self.eval()
         try:
-            padded = torch.from_numpy(padded_array)
-            per_frame = self.speech_encoder.per_frame(padded)                     # (T + W - 1, P)
-            windows = per_frame.unfold(0, self.window_frames, 1).transpose(1, 2)  # (T, W, P), a view
-            outputs = [self.speech_encoder.from_per_frame(windows[i:i + OFFLINE_BATCH_WINDOWS])
-                       for i in range(0, windows.shape[0], OFFLINE_BATCH_WINDOWS)]
+            per_frame = self.speech_encoder.per_frame(torch.from_numpy(padded_array))   # (T + W - 1, P)
+            span = OFFLINE_BATCH_WINDOWS + self.window_frames - 1
+            outputs = [self.speech_encoder.from_per_frame(per_frame[None, first:first + span], self.window_frames)[0]
+                       for first in range(0, per_frame.shape[0] - self.window_frames + 1, OFFLINE_BATCH_WINDOWS)]
         finally:
             self.train(was_training)
         return torch.cat(outputs).numpy()
@@ -251,7 +250,7 @@ class GestureModel(nn.Module):
         """
         from gesture_robot.model.streaming import PoseStreamer
 
-        return PoseStreamer(self.metadata(), self.state_arrays())
+        return PoseStreamer(self.metadata(), self)
 
     # ----------------------------------------------------------------- files
     def metadata(self) -> dict[str, Any]:

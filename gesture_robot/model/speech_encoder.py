@@ -7,9 +7,10 @@ ReLU, dropout and a linear output layer. As the *baseline* the output is the pos
 (joint positions, optionally + velocities); as *SpeechE* it is the motion representation that
 MotionD decodes.
 
-Two GRU flavours:
-- "torch": `torch.nn.GRU` (reset gate applied after the recurrent matmul, sigmoid gates);
-  fast to train.
+Two GRU flavours, each one cell in `gru_cells.py` that every path runs (windows, chunks,
+whole utterances here; the numpy streamer):
+- "torch": `torch.nn.GRU`'s equations (reset gate applied after the recurrent matmul, sigmoid
+  gates), parameters in an `nn.GRU`.
 - "keras_reset_before": Keras 2.2.4 `GRU(reset_after=False, recurrent_activation="hard_sigmoid")`,
   the cell of the authors' published model; the reset gate multiplies the state *before* the
   recurrent matmul, which `torch.nn.GRU` cannot express.
@@ -17,13 +18,15 @@ Two GRU flavours:
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import torch
 from torch import nn
 
-GRU_FLAVOURS = ("torch", "keras_reset_before")
+from gesture_robot.model.gru_cells import GRU_CELLS, ArrayOps, CellWeights, KerasResetBeforeCell, TorchResetAfterCell
+
+GRU_FLAVOURS = tuple(GRU_CELLS)
 
 
 @dataclass(frozen=True)
@@ -68,6 +71,67 @@ def hard_sigmoid(x: torch.Tensor) -> torch.Tensor:
     return torch.clamp(0.2 * x + 0.5, 0.0, 1.0)
 
 
+TORCH_OPS = ArrayOps(sigmoid=torch.sigmoid, tanh=torch.tanh, clip_unit=lambda x: torch.clamp(x, 0.0, 1.0),
+                     concatenate=lambda a, b: torch.cat([a, b], dim=-1))
+
+
+class WindowRecurrence(torch.autograd.Function):
+    """A GRU cell run over every window of `window_frames` consecutive projected frames.
+
+    projected (B, S, 3 units) -> last states (B, S - W + 1, units): window c reads frames
+    c .. c + W - 1 and starts from a zero state, so step t of every window is one slice
+    projected[:, t : t + S - W + 1] and a step of all windows is one matmul. With S = W this is
+    the plain one-window-per-row recurrence.
+
+    The backward pass is the cell's own `step_backward`, not autograd's tape of a dozen small
+    operations per step: it keeps one cache per step and accumulates the recurrent weights'
+    gradient with one in-place matmul per step.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, projected: torch.Tensor, recurrent: torch.Tensor, recurrent_bias: torch.Tensor | None,
+                cell: type, window_frames: int) -> torch.Tensor:
+        batch, span, _ = projected.shape
+        n_windows = span - window_frames + 1
+        state = projected.new_zeros(batch, n_windows, recurrent.shape[0])
+        keep = any(ctx.needs_input_grad[:3])
+        states, caches = [], []
+        for step in range(window_frames):
+            if keep:
+                states.append(state)
+            state, cache = cell.step(TORCH_OPS, projected[:, step:step + n_windows], state, recurrent, recurrent_bias)
+            if keep:
+                caches.append(cache)
+        ctx.cell, ctx.window_frames, ctx.has_bias = cell, window_frames, recurrent_bias is not None
+        ctx.states, ctx.caches = states, caches
+        ctx.save_for_backward(recurrent)
+        ctx.projected_shape = projected.shape
+        return state
+
+    @staticmethod
+    def backward(ctx: Any, grad_state: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        (recurrent,) = ctx.saved_tensors
+        cell, units = ctx.cell, recurrent.shape[0]
+        n_windows = grad_state.shape[1]
+        grad_projected = grad_state.new_zeros(ctx.projected_shape)
+        grad_recurrent = torch.zeros_like(recurrent)
+        grad_bias = grad_state.new_zeros(3 * units) if ctx.has_bias else None
+        grad = grad_state.contiguous()
+        for step in reversed(range(ctx.window_frames)):
+            state, cache = ctx.states[step], ctx.caches[step]
+            grads = cell.step_backward(TORCH_OPS, grad, state, cache, recurrent)
+            grad_projected[:, step:step + n_windows] += grads.projected
+            output = grads.recurrent_output.reshape(-1, 3 * units)
+            grad_recurrent[:, :2 * units].addmm_(state.reshape(-1, units).T, output[:, :2 * units])
+            operand = cell.candidate_operand(state, cache).reshape(-1, units)
+            grad_recurrent[:, 2 * units:].addmm_(operand.T, output[:, 2 * units:])
+            if grad_bias is not None:
+                grad_bias += output.sum(0)
+            grad = grads.state
+        ctx.states = ctx.caches = None
+        return grad_projected, grad_recurrent, grad_bias, None, None
+
+
 class FrameLayer(nn.Module):
     """Dense -> BatchNorm -> ReLU -> Dropout on every frame of (..., frames, inputs) independently."""
 
@@ -84,14 +148,46 @@ class FrameLayer(nn.Module):
         return self.dropout(torch.relu(normed))
 
 
-class KerasGRU(nn.Module):
-    """Keras GRU with reset_after=False and hard_sigmoid gates; returns the last state.
+class GRULayer(nn.Module):
+    """A GRU reading windows of frames and returning last states; the subclass names its cell.
+
+    Subclasses hold the parameters in their source's layout; the cell's `weights` reads them.
+    """
+
+    cell: type
+    units: int
+
+    def cell_weights(self) -> CellWeights:
+        """The parameters as the cell takes them (the cell knows its layer's layout)."""
+        return self.cell.weights(self)
+
+    def project(self, frames: torch.Tensor) -> torch.Tensor:
+        """Input part of all three gates, per frame: (..., inputs) -> (..., 3 units)."""
+        weights = self.cell_weights()
+        return frames @ weights.input + weights.input_bias
+
+    def recur(self, projected: torch.Tensor, window_frames: int | None = None) -> torch.Tensor:
+        """Projected frames (B, S, 3 units) -> last state of every window (B, S - W + 1, units).
+
+        W = `window_frames` (default S: one window per row). Each window starts from a zero state.
+        """
+        weights = self.cell_weights()
+        return WindowRecurrence.apply(projected, weights.recurrent, weights.recurrent_bias, self.cell,
+                                      window_frames or projected.shape[1])
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        """(B, T, inputs) -> last state (B, units)."""
+        return self.recur(self.project(frames))[:, -1]
+
+
+class KerasGRU(GRULayer):
+    """Keras GRU with reset_after=False and hard_sigmoid gates (`KerasResetBeforeCell`).
 
     Parameters are kept in Keras layout so an import is a plain copy: `kernel` (inputs, 3 units),
     `recurrent_kernel` (units, 3 units), `bias` (3 units), gates in the order z, r, h.
-      z = hs(x Wz + bz + h Uz),  r = hs(x Wr + br + h Ur),  hh = tanh(x Wh + bh + (r * h) Uh),
-      h' = z * h + (1 - z) * hh.
     """
+
+    cell = KerasResetBeforeCell
 
     def __init__(self, inputs: int, units: int):
         super().__init__()
@@ -104,60 +200,26 @@ class KerasGRU(nn.Module):
         nn.init.orthogonal_(self.recurrent_kernel.data[:, units:2 * units])
         nn.init.orthogonal_(self.recurrent_kernel.data[:, 2 * units:])
 
-    def project(self, frames: torch.Tensor) -> torch.Tensor:
-        """Input part of all three gates, per frame: (..., inputs) -> (..., 3 units)."""
-        return frames @ self.kernel + self.bias
 
-    def recur(self, projected: torch.Tensor) -> torch.Tensor:
-        """Run the recurrence over projected windows (B, T, 3 units) from a zero state -> (B, units)."""
-        units = self.units
-        recurrent_zr = self.recurrent_kernel[:, :2 * units]
-        recurrent_h = self.recurrent_kernel[:, 2 * units:]
-        state = projected.new_zeros(projected.shape[0], units)
-        for step in range(projected.shape[1]):
-            gates = hard_sigmoid(projected[:, step, :2 * units] + state @ recurrent_zr)
-            update, reset = gates[:, :units], gates[:, units:]
-            candidate = torch.tanh(projected[:, step, 2 * units:] + (reset * state) @ recurrent_h)
-            state = update * state + (1.0 - update) * candidate
-        return state
+class TorchGRU(GRULayer):
+    """`torch.nn.GRU`'s equations (`TorchResetAfterCell`), its parameters kept in an `nn.GRU`.
 
-    def forward(self, frames: torch.Tensor) -> torch.Tensor:
-        """(B, T, inputs) -> last state (B, units)."""
-        return self.recur(self.project(frames))
-
-
-class TorchGRU(nn.Module):
-    """`torch.nn.GRU` returning the last state, with the same project/recur split as KerasGRU.
-
-    Training calls `forward` (the fused kernel). Inference projects every frame once
-    (`project`) and runs the recurrence on windows of projected frames (`recur`), so that
-    overlapping windows do not redo the input matmul.
+    The parameters stay in `nn.GRU` layout (weight_ih_l0 (3 units, inputs), ...) so checkpoints
+    keep their names and, on a GPU, one window per row runs torch's fused kernel (cuDNN) as
+    before. On the CPU every path runs the cell through `WindowRecurrence`.
     """
+
+    cell = TorchResetAfterCell
 
     def __init__(self, inputs: int, units: int):
         super().__init__()
         self.units = units
         self.gru = nn.GRU(inputs, units, batch_first=True)
 
-    def project(self, frames: torch.Tensor) -> torch.Tensor:
-        """(..., inputs) -> (..., 3 units), torch gate order r, z, n."""
-        return nn.functional.linear(frames, self.gru.weight_ih_l0, self.gru.bias_ih_l0)
-
-    def recur(self, projected: torch.Tensor) -> torch.Tensor:
-        """(B, T, 3 units) -> last state (B, units); torch's equations (reset after the matmul)."""
-        units = self.units
-        state = projected.new_zeros(projected.shape[0], units)
-        for step in range(projected.shape[1]):
-            recurrent = nn.functional.linear(state, self.gru.weight_hh_l0, self.gru.bias_hh_l0)
-            inputs = projected[:, step]
-            reset = torch.sigmoid(inputs[:, :units] + recurrent[:, :units])
-            update = torch.sigmoid(inputs[:, units:2 * units] + recurrent[:, units:2 * units])
-            candidate = torch.tanh(inputs[:, 2 * units:] + reset * recurrent[:, 2 * units:])
-            state = candidate + update * (state - candidate)
-        return state
-
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
-        return self.gru(frames)[1][-1]
+        if frames.is_cuda:
+            return self.gru(frames)[1][-1]
+        return super().forward(frames)
 
 
 class SpeechEncoder(nn.Module):
@@ -175,7 +237,7 @@ class SpeechEncoder(nn.Module):
         self.frame_layers = nn.Sequential(*(FrameLayer(widths[i], widths[i + 1], config)
                                             for i in range(len(config.frame_widths))))
         gru_type = KerasGRU if config.gru_flavour == "keras_reset_before" else TorchGRU
-        self.gru: KerasGRU | TorchGRU = gru_type(widths[-1], config.gru_units)
+        self.gru: GRULayer = gru_type(widths[-1], config.gru_units)
         self.post_gru_batch_norm = nn.BatchNorm1d(config.gru_units, eps=config.batchnorm_epsilon,
                                                   momentum=config.batchnorm_momentum)
         self.post_gru_dropout = nn.Dropout(config.dropout)
@@ -189,12 +251,17 @@ class SpeechEncoder(nn.Module):
         """Last GRU state (B, gru_units) -> output (B, output_size)."""
         return self.output(self.post_gru_dropout(torch.relu(self.post_gru_batch_norm(state))))
 
-    def from_per_frame(self, projected_windows: torch.Tensor) -> torch.Tensor:
-        """(B, frames, 3 * gru_units) windows of `per_frame` output -> (B, output_size)."""
-        return self.from_state(self.gru.recur(projected_windows))
+    def from_per_frame(self, projected_frames: torch.Tensor, window_frames: int | None = None) -> torch.Tensor:
+        """(B, S, 3 * gru_units) runs of `per_frame` output -> (B, S - W + 1, output_size).
+
+        Row b's output c is the window of frames c .. c + W - 1 (W = `window_frames`, default S:
+        each row one window), so overlapping windows share their frames' per-frame work.
+        """
+        state = self.gru.recur(projected_frames, window_frames)
+        return self.from_state(state.reshape(-1, state.shape[-1])).reshape(*state.shape[:2], -1)
 
     def forward(self, windows: torch.Tensor) -> torch.Tensor:
-        """(B, frames, F) -> (B, output_size); the path training differentiates through."""
+        """(B, frames, F) -> (B, output_size); one window per row (training without chunks)."""
         if windows.ndim != 3 or windows.shape[-1] != self.config.n_features:
             raise ValueError(f"expected windows (batch, frames, {self.config.n_features}), got {tuple(windows.shape)}")
         return self.from_state(self.gru(self.frame_layers(windows)))

@@ -11,8 +11,9 @@ eager mode. The streamer therefore takes a frozen float32 snapshot of the model'
   at each window's first frame, so it must rerun: that is the model), then the output layers
   and MotionD.
 
-It is built from the checkpoint's metadata and arrays, so it needs neither torch nor a loaded
-GestureModel (`load_streamer(path)`). Changing a model's weights after `streamer()` does not
+It is built by walking the model's modules (`GestureModel.streamer()`) or the same names in a
+checkpoint (`ArrayTree`, for `load_streamer(path)`, which needs neither torch nor a loaded
+GestureModel). Changing a model's weights after `streamer()` does not
 affect an existing streamer.
 """
 
@@ -20,17 +21,57 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
 from gesture_robot.errors import CheckpointError
 from gesture_robot.model.checkpoint import read_checkpoint
+from gesture_robot.model.gru_cells import GRU_CELLS, NUMPY_OPS
 
 #: The authors' decoder scales by max_val + 1e-15 (same constant as autoencoder.SCALE_EPSILON;
 #: repeated here so that this module does not import torch).
 SCALE_EPSILON = 1e-15
-ENCODER = "speech_encoder."
+
+
+class ArrayTree:
+    """A checkpoint's flat arrays ("a.b.0.c") seen as the module tree they came from.
+
+    `tree.speech_encoder.frame_layers[0].dense.weight` is the array stored under that name, so
+    the code below reads a checkpoint exactly as it reads a live `GestureModel` (whose modules
+    have the same attributes) and never spells out a state-dict key.
+    """
+
+    def __init__(self, arrays: dict[str, np.ndarray], prefix: str = ""):
+        self._arrays = arrays
+        self._prefix = prefix
+
+    def __getattr__(self, name: str) -> Any:
+        key = self._prefix + name
+        if key in self._arrays:
+            return self._arrays[key]
+        if any(stored.startswith(key + ".") for stored in self._arrays):
+            return ArrayTree(self._arrays, key + ".")
+        raise AttributeError(f"checkpoint has no {key!r}")
+
+    def __getitem__(self, index: int) -> Any:
+        return getattr(self, str(index))
+
+    def __iter__(self) -> Iterator[Any]:
+        """Numbered children (a Sequential's layers that hold arrays) in order."""
+        names = {stored[len(self._prefix):].split(".", 1)[0] for stored in self._arrays
+                 if stored.startswith(self._prefix)}
+        return iter([getattr(self, name) for name in sorted((n for n in names if n.isdigit()), key=int)])
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
+
+
+def _numpy(value: Any) -> np.ndarray:
+    """A torch tensor (parameter or buffer) or an array as a float64 numpy array."""
+    if hasattr(value, "detach"):
+        value = value.detach().cpu().numpy()
+    return np.asarray(value, dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -44,52 +85,37 @@ class _Affine:
         return x @ self.matrix + self.offset
 
 
-def _affine(matrix: np.ndarray, offset: np.ndarray) -> _Affine:
-    return _Affine(np.ascontiguousarray(matrix, dtype=np.float32), np.asarray(offset, dtype=np.float32))
+def _affine(matrix: Any, offset: Any) -> _Affine:
+    return _Affine(np.ascontiguousarray(_numpy(matrix), dtype=np.float32), _numpy(offset).astype(np.float32))
 
 
-def _fold_batch_norm(weight: np.ndarray, bias: np.ndarray, arrays: dict[str, np.ndarray], norm: str,
-                     epsilon: float) -> _Affine:
-    """Linear (torch layout: weight (out, in)) then eval-mode BatchNorm `norm`, as one affine map (float64)."""
-    scale = arrays[f"{norm}.weight"].astype(np.float64) / np.sqrt(arrays[f"{norm}.running_var"].astype(np.float64)
-                                                                   + epsilon)
-    matrix = weight.astype(np.float64).T * scale[None, :]
-    offset = (bias.astype(np.float64) - arrays[f"{norm}.running_mean"]) * scale + arrays[f"{norm}.bias"]
-    return _affine(matrix, offset)
+def _fold_batch_norm(matrix: Any, offset: Any, norm: Any, epsilon: float) -> _Affine:
+    """x @ matrix + offset, then eval-mode BatchNorm `norm`, as one affine map (computed in float64)."""
+    scale = _numpy(norm.weight) / np.sqrt(_numpy(norm.running_var) + epsilon)
+    return _affine(_numpy(matrix) * scale[None, :],
+                   (_numpy(offset) - _numpy(norm.running_mean)) * scale + _numpy(norm.bias))
 
 
 class _FrozenSpeechEncoder:
     """A float32 numpy copy of a SpeechEncoder in eval mode (dropout off, batch norm folded).
 
-    Built from the encoder's config dict and state-dict arrays (names as `SpeechEncoder` has them).
+    `encoder` is a SpeechEncoder module or its `ArrayTree`; `config` its config dict. The
+    recurrence is the flavour's cell from `gru_cells.py`, the one the torch paths run.
     """
 
-    def __init__(self, config: dict[str, Any], arrays: dict[str, np.ndarray]):
+    def __init__(self, config: dict[str, Any], encoder: Any):
         epsilon = float(config["batchnorm_epsilon"])
-        self.frame_layers = [
-            _fold_batch_norm(arrays[f"{ENCODER}frame_layers.{i}.dense.weight"],
-                             arrays[f"{ENCODER}frame_layers.{i}.dense.bias"], arrays,
-                             f"{ENCODER}frame_layers.{i}.batch_norm", epsilon)
-            for i in range(len(config["frame_widths"]))]
+        self.frame_layers = [_fold_batch_norm(_numpy(layer.dense.weight).T, layer.dense.bias, layer.batch_norm, epsilon)
+                             for layer in encoder.frame_layers]
         self.units = units = int(config["gru_units"])
-        self._ones = np.ones(2 * units, dtype=np.float32)
-        self._zeros = np.zeros(2 * units, dtype=np.float32)
-        self.keras_flavour = config["gru_flavour"] == "keras_reset_before"
-        if self.keras_flavour:
-            # hard_sigmoid(a + b) = clip(0.2 a + 0.5 + 0.2 b, 0, 1): fold 0.2 and 0.5 into the weights.
-            gate_scale = np.concatenate([np.full(2 * units, 0.2), np.ones(units)])
-            gate_shift = np.concatenate([np.full(2 * units, 0.5), np.zeros(units)])
-            self.projection = _affine(arrays[f"{ENCODER}gru.kernel"].astype(np.float64) * gate_scale,
-                                      arrays[f"{ENCODER}gru.bias"].astype(np.float64) * gate_scale + gate_shift)
-            recurrent = arrays[f"{ENCODER}gru.recurrent_kernel"].astype(np.float64)
-            self.recurrent_gates = np.ascontiguousarray(0.2 * recurrent[:, :2 * units], dtype=np.float32)
-            self.recurrent_candidate = np.ascontiguousarray(recurrent[:, 2 * units:], dtype=np.float32)
-        else:
-            self.projection = _affine(arrays[f"{ENCODER}gru.gru.weight_ih_l0"].T, arrays[f"{ENCODER}gru.gru.bias_ih_l0"])
-            self.recurrent = _affine(arrays[f"{ENCODER}gru.gru.weight_hh_l0"].T, arrays[f"{ENCODER}gru.gru.bias_hh_l0"])
-        self.post_gru = _fold_batch_norm(np.eye(units), np.zeros(units), arrays,
-                                         f"{ENCODER}post_gru_batch_norm", epsilon)
-        self.output = _affine(arrays[f"{ENCODER}output.weight"].T, arrays[f"{ENCODER}output.bias"])
+        self.cell = GRU_CELLS[config["gru_flavour"]]
+        weights = self.cell.weights(encoder.gru)
+        self.projection = _affine(weights.input, weights.input_bias)
+        self.recurrent = np.ascontiguousarray(_numpy(weights.recurrent), dtype=np.float32)
+        self.recurrent_bias = (None if weights.recurrent_bias is None
+                               else _numpy(weights.recurrent_bias).astype(np.float32))
+        self.post_gru = _fold_batch_norm(np.eye(units), np.zeros(units), encoder.post_gru_batch_norm, epsilon)
+        self.output = _affine(_numpy(encoder.output.weight).T, encoder.output.bias)
 
     def per_frame(self, frames: np.ndarray) -> np.ndarray:
         """(n, F) -> (n, 3 units): FC layers (+ folded BN, ReLU) and the GRU input projection."""
@@ -99,35 +125,11 @@ class _FrozenSpeechEncoder:
         return self.projection(hidden)
 
     def last_state(self, projected: np.ndarray) -> np.ndarray:
-        """Recurrence over one window of projected frames (T, 3 units) from a zero state -> (units,).
-
-        Written for per-call overhead: in-place clamps against preallocated bounds, no clip().
-        """
-        units = self.units
-        state = np.zeros(units, dtype=np.float32)
-        gate_inputs, candidate_inputs = projected[:, :2 * units], projected[:, 2 * units:]
-        if self.keras_flavour:
-            dot, minimum, maximum, tanh = np.dot, np.minimum, np.maximum, np.tanh
-            ones, zeros = self._ones, self._zeros
-            recurrent_gates, recurrent_candidate = self.recurrent_gates, self.recurrent_candidate
-            for gate_input, candidate_input in zip(gate_inputs, candidate_inputs):
-                gates = dot(state, recurrent_gates)
-                gates += gate_input
-                minimum(gates, ones, out=gates)
-                maximum(gates, zeros, out=gates)                # gates = [z, r] = hard_sigmoid(...)
-                candidate = dot(gates[units:] * state, recurrent_candidate)
-                candidate += candidate_input
-                tanh(candidate, out=candidate)
-                state -= candidate                              # h' = hh + z (h - hh), in place
-                state *= gates[:units]
-                state += candidate
-            return state
-        for gate_input, candidate_input in zip(gate_inputs, candidate_inputs):
-            recurrent = self.recurrent(state)
-            gates = gate_input + recurrent[:2 * units]            # torch order: reset, update
-            gates = 1.0 / (1.0 + np.exp(-gates))
-            candidate = np.tanh(candidate_input + gates[:units] * recurrent[2 * units:])
-            state = candidate + gates[units:] * (state - candidate)
+        """Recurrence over one window of projected frames (T, 3 units) from a zero state -> (units,)."""
+        step, recurrent, bias = self.cell.step, self.recurrent, self.recurrent_bias
+        state = np.zeros(self.units, dtype=np.float32)
+        for frame in projected:
+            state = step(NUMPY_OPS, frame, state, recurrent, bias)[0]
         return state
 
     def from_state(self, state: np.ndarray) -> np.ndarray:
@@ -135,20 +137,20 @@ class _FrozenSpeechEncoder:
 
 
 class _FrozenDecoder:
-    """Encoder output -> flat pose (J * 3,): MotionD + denormalisation, or the baseline's slice."""
+    """Encoder output -> flat pose (J * 3,): MotionD + denormalisation, or the baseline's slice.
 
-    def __init__(self, metadata: dict[str, Any], arrays: dict[str, np.ndarray]):
-        autoencoder = metadata["motion_autoencoder"] if metadata["kind"] != "baseline" else None
-        norm = "motion_autoencoder.normalisation" if autoencoder else "baseline_normalisation"
-        self.scale = (arrays[f"{norm}.max_val"].astype(np.float64) + SCALE_EPSILON).astype(np.float32)
-        self.mean = arrays[f"{norm}.mean"].astype(np.float32)
+    `model` is a GestureModel or its `ArrayTree`; `autoencoder` present for kind speech_e+motion_d.
+    """
+
+    def __init__(self, model: Any, has_autoencoder: bool):
+        normalisation = model.motion_autoencoder.normalisation if has_autoencoder else model.baseline_normalisation
+        self.scale = (_numpy(normalisation.max_val) + SCALE_EPSILON).astype(np.float32)
+        self.mean = _numpy(normalisation.mean).astype(np.float32)
         self.n_pose = int(self.mean.shape[0])
-        self.layers: list[_Affine] = []
-        if autoencoder:
-            n_layers = 2 if autoencoder.get("hidden_width") else 1
-            # motion_d is Sequential(Linear, Tanh[, Linear, Tanh]): Linear layers at 0, 2.
-            self.layers = [_affine(arrays[f"motion_autoencoder.motion_d.{2 * i}.weight"].T,
-                                   arrays[f"motion_autoencoder.motion_d.{2 * i}.bias"]) for i in range(n_layers)]
+        # MotionD is Sequential(Linear, Tanh[, Linear, Tanh]): its layers with weights are the Linears.
+        self.layers = ([_affine(_numpy(layer.weight).T, layer.bias)
+                        for layer in model.motion_autoencoder.motion_d if hasattr(layer, "weight")]
+                       if has_autoencoder else [])
 
     def __call__(self, encoder_output: np.ndarray) -> np.ndarray:
         hidden = encoder_output if self.layers else encoder_output[..., :self.n_pose]
@@ -161,8 +163,8 @@ def load_streamer(path: str | Path) -> "PoseStreamer":
     """A PoseStreamer straight from a checkpoint file, without importing torch (fast start)."""
     metadata, arrays = read_checkpoint(path)
     try:
-        return PoseStreamer(metadata, arrays)
-    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        return PoseStreamer(metadata, ArrayTree(arrays))
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
         raise CheckpointError(f"{path}: checkpoint content does not describe a valid model ({exc!r}); "
                               "write it again") from exc
 
@@ -177,8 +179,8 @@ class PoseStreamer:
     streamer returns exactly `model.predict_features(features)`.
     """
 
-    def __init__(self, metadata: dict[str, Any], arrays: dict[str, np.ndarray]):
-        """From a model's `metadata()` and `state_arrays()` (or a checkpoint's content)."""
+    def __init__(self, metadata: dict[str, Any], model: Any):
+        """From a model's `metadata()` and the model itself, or a checkpoint's `ArrayTree`."""
         self.metadata = metadata
         self.joint_names: tuple[str, ...] = tuple(metadata["skeleton"]["joint_names"])
         self.fps = float(metadata["fps"])
@@ -187,9 +189,9 @@ class PoseStreamer:
         self.past_frames = int(metadata["past_frames"])
         self.future_frames = int(metadata["future_frames"])
         self.window_frames = self.past_frames + 1 + self.future_frames
-        self._encoder = _FrozenSpeechEncoder(metadata["speech_encoder"], arrays)
-        self._decoder = _FrozenDecoder(metadata, arrays)
-        pad_frame = np.asarray(arrays["pad_frame_tensor"], dtype=np.float32)
+        self._encoder = _FrozenSpeechEncoder(metadata["speech_encoder"], model.speech_encoder)
+        self._decoder = _FrozenDecoder(model, has_autoencoder=metadata["kind"] != "baseline")
+        pad_frame = _numpy(model.pad_frame_tensor).astype(np.float32)
         self._pad_row = self._encoder.per_frame(pad_frame[None, :])[0]
         # Each row is stored twice (at i and i + W) so every window is one contiguous slice.
         self._cache = np.zeros((2 * self.window_frames, self._pad_row.shape[0]), dtype=np.float32)
