@@ -1,18 +1,23 @@
-"""Daemon configuration: `config/default.toml`, overridden by a user file, validated.
+"""Daemon configuration: `config/default.toml`, overridden by a user file, then by the command
+line, validated once.
 
-Errors name the file, the key and the fix (`ConfigError`).
+The defaults are written only in `config/default.toml` (every field here is required, so the
+file is always the base); ranges come from `gesture_robot.ranges`. The control rate is given in
+Hz in the file and leaves this layer only as `control.control_period_s`, the one name every
+stage below uses. Errors name the file (or the command-line flag), the key and the fix.
 """
 
 from __future__ import annotations
 
 import tomllib
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Mapping
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from gesture_robot.errors import ConfigError
 from gesture_robot.paths import config_dir
+from gesture_robot.ranges import AMPLITUDE_RANGE, CONTROL_RATE_RANGE_HZ
 
 
 class _Section(BaseModel):
@@ -20,51 +25,56 @@ class _Section(BaseModel):
 
 
 class RobotSection(_Section):
-    file: str = "nao_sim"
+    file: str
 
 
 class AudioSection(_Section):
-    source: str = "mic"
-    device: str = ""
-    block_seconds: float = Field(default=0.01, gt=0, le=0.5)
-    vad_aggressiveness: int = Field(default=2, ge=0, le=3)
-    silence_to_rest_seconds: float = Field(default=0.6, ge=0)
+    source: str
+    device: str
+    block_seconds: float = Field(gt=0, le=0.5)
+    vad_aggressiveness: int = Field(ge=0, le=3)
+    silence_to_rest_seconds: float = Field(ge=0)
 
 
 class ModelSection(_Section):
-    path: str = ""
-    torch_threads: int = Field(default=1, ge=1, le=64)
+    path: str
+    torch_threads: int = Field(ge=1, le=64)
 
 
 class ControlSection(_Section):
-    rate_hz: float = Field(default=100.0, ge=20, le=1000)
-    amplitude: float = Field(default=1.0, ge=0, le=1.5)
-    idle: Literal["rest", "breathe"] = "rest"
+    rate_hz: float = Field(ge=CONTROL_RATE_RANGE_HZ[0], le=CONTROL_RATE_RANGE_HZ[1])
+    amplitude: float = Field(ge=AMPLITUDE_RANGE[0], le=AMPLITUDE_RANGE[1])
+    idle: Literal["rest", "breathe"]
+
+    @property
+    def control_period_s(self) -> float:
+        """The control loop's period: the rate's one conversion; every stage below takes this."""
+        return 1.0 / self.rate_hz
 
 
 class WatchdogSection(_Section):
-    model_stall_seconds: float = Field(default=0.2, gt=0)
-    bus_stall_seconds: float = Field(default=0.5, gt=0)
+    model_stall_seconds: float = Field(gt=0)
+    bus_stall_seconds: float = Field(gt=0)
 
 
 class ApiSection(_Section):
-    host: str = "127.0.0.1"
-    port: int = Field(default=8765, ge=0, le=65535)
+    host: str
+    port: int = Field(ge=0, le=65535)
 
 
 class LoggingSection(_Section):
-    level: Literal["debug", "info", "warning", "error"] = "info"
-    stats_every_seconds: float = Field(default=0, ge=0)
+    level: Literal["debug", "info", "warning", "error"]
+    stats_every_seconds: float = Field(ge=0)
 
 
 class DaemonConfig(_Section):
-    robot: RobotSection = RobotSection()
-    audio: AudioSection = AudioSection()
-    model: ModelSection = ModelSection()
-    control: ControlSection = ControlSection()
-    watchdog: WatchdogSection = WatchdogSection()
-    api: ApiSection = ApiSection()
-    logging: LoggingSection = LoggingSection()
+    robot: RobotSection
+    audio: AudioSection
+    model: ModelSection
+    control: ControlSection
+    watchdog: WatchdogSection
+    api: ApiSection
+    logging: LoggingSection
 
 
 DEFAULT_CONFIG_PATH = config_dir() / "default.toml"
@@ -94,23 +104,42 @@ def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
     return merged
 
 
-def validate_config(raw: dict[str, Any], path: Path) -> DaemonConfig:
-    """Validate a parsed config dict; `path` is the file named in errors."""
+def validate_config(raw: dict[str, Any], path: Path | None, names: Mapping[str, str] | None = None) -> DaemonConfig:
+    """Validate a parsed config dict; `path` is the file named in errors, `names` maps a dotted
+    key to what the user wrote instead (a command-line flag) for errors about that key."""
     try:
         return DaemonConfig.model_validate(raw)
     except ValidationError as exc:
         first = exc.errors()[0]
         key = ".".join(str(part) for part in first["loc"])
         fix = _FIXES.get(first["type"], "fix the value (see config/default.toml)")
+        if names and key in names:
+            raise ConfigError(None, names[key], first["msg"], "give a value in the range") from exc
         raise ConfigError(path, key, first["msg"], fix) from exc
 
 
-def load_config(user_path: str | Path | None = None) -> DaemonConfig:
-    """The defaults, overridden key by key by `user_path` when given."""
-    raw = _read_toml(DEFAULT_CONFIG_PATH) if DEFAULT_CONFIG_PATH.exists() else {}
+def _nested(dotted: Mapping[str, Any]) -> dict[str, Any]:
+    """{"control.amplitude": 0.5} -> {"control": {"amplitude": 0.5}}; None values are left out."""
+    tree: dict[str, Any] = {}
+    for key, value in dotted.items():
+        if value is None:
+            continue
+        section, name = key.split(".")
+        tree.setdefault(section, {})[name] = value
+    return tree
+
+
+def load_config(user_path: str | Path | None = None, overrides: Mapping[str, Any] | None = None,
+                override_names: Mapping[str, str] | None = None) -> DaemonConfig:
+    """config/default.toml, overridden key by key by `user_path` when given, then by `overrides`
+    (dotted keys, e.g. {"control.amplitude": 0.5}; a None value keeps the file's). Errors about an
+    override name `override_names[key]` (e.g. "--amplitude") when given."""
+    raw = _read_toml(DEFAULT_CONFIG_PATH)
     cfg = validate_config(raw, DEFAULT_CONFIG_PATH)
-    if user_path is None:
-        return cfg
-    path = Path(user_path)
-    user_raw = _read_toml(path)
-    return validate_config(_merge(cfg.model_dump(), user_raw), path)
+    if user_path is not None:
+        path = Path(user_path)
+        cfg = validate_config(_merge(cfg.model_dump(), _read_toml(path)), path)
+    if overrides:
+        cfg = validate_config(_merge(cfg.model_dump(), _nested(overrides)), None,
+                              override_names or {key: key for key in overrides})
+    return cfg

@@ -3,26 +3,39 @@
 from __future__ import annotations
 
 import time
-from typing import TypeVar
+from pathlib import Path
 
 import numpy as np
 
-from gesture_robot.description import RobotDescription
+from gesture_robot.config import load_config
+from gesture_robot.description import RobotDescription, load_robot
+from gesture_robot.robot.registry import open_bus
 from gesture_robot.robot.transaction import SdkServoBus
 from gesture_robot.sim.emulator import ServoEmulator
 
+#: The control period the bus tests run at: the daemon's (config/default.toml).
+CONTROL_PERIOD_S = load_config().control.control_period_s
 #: Generous timeouts: the test machine is shared and busy; the fault tests use late replies far beyond it.
 MARGIN_MS = 25.0
 
-BusT = TypeVar("BusT", bound=SdkServoBus)
+
+def open_on_emulator(robot: RobotDescription, emulator: ServoEmulator, **options: object) -> SdkServoBus:
+    """The registry's bus for `robot` on the emulator's port with the test margin, opened."""
+    options.setdefault("control_period_s", CONTROL_PERIOD_S)
+    options.setdefault("timeout_margin_ms", MARGIN_MS)
+    return open_bus(robot, emulator.device_path, **options)
 
 
-def open_bus(bus_class: type[BusT], robot: RobotDescription, emulator: ServoEmulator,
-             **options: object) -> BusT:
-    """`bus_class` on the emulator's port with the test margin, opened."""
-    bus = bus_class(robot, emulator.device_path, timeout_margin_ms=MARGIN_MS, **options)
-    bus.open()
-    return bus
+def write_ax12_robot_file(folder: Path) -> Path:
+    """nao_dynamixel's 14 joints on AX-12A servos over protocol 1.0 (1024 ticks over 300 deg,
+    centred at 512), written to `folder`; returns the file's path."""
+    text = (Path(load_robot("nao_dynamixel").path).read_text()
+            .replace('model = "XL330-M288"', 'model = "AX-12A"')
+            .replace("zero_offset_ticks = 2048", "zero_offset_ticks = 512")
+            .replace("protocol_version = 2.0", "protocol_version = 1.0"))
+    path = folder / "nao_ax12.toml"
+    path.write_text(text)
+    return path
 
 
 def hold_goal(bus: SdkServoBus, goal_rad: np.ndarray, seconds: float) -> np.ndarray:

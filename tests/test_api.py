@@ -14,6 +14,7 @@ import pytest
 
 from test_daemon import model_path, speech_wav  # noqa: F401  (session fixtures: real model, espeak speech)
 
+from gesture_robot.config import load_config
 from gesture_robot.runtime.daemon import Daemon, DaemonOptions
 
 
@@ -47,8 +48,9 @@ def wait_for(condition, timeout_s: float) -> bool:
 def running(model_path, speech_wav, tmp_path_factory):  # noqa: F811
     port = _free_port()
     record = tmp_path_factory.mktemp("api") / "api.npz"
-    daemon = Daemon(DaemonOptions(sim=True, input_path=speech_wav[0], model_path=str(model_path), api_port=port,
-                                  viewer=False, record_path=record, duration_s=60))
+    config = load_config(overrides={"audio.source": str(speech_wav[0]), "model.path": str(model_path),
+                                    "api.port": port})
+    daemon = Daemon(DaemonOptions(config=config, sim=True, viewer=False, record_path=record, duration_s=60))
     result: dict[str, int] = {}
     thread = threading.Thread(target=lambda: result.setdefault("status", daemon.run()), daemon=True)
     thread.start()

@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+from bus_helpers import CONTROL_PERIOD_S
 
 from gesture_robot.description import load_robot
 from gesture_robot.robot.dynamixel import DynamixelBus
@@ -25,7 +26,7 @@ def test_random_bytes_for_seconds_neither_crash_the_bus_nor_pass_a_bad_goal(robo
     rng = np.random.default_rng(7)
     # 20 kB/s of garbage: a fifth of what a 1 Mbps line can carry, far more than any real fault.
     with ServoEmulator(robot, faults=FaultPlan(noise_bytes_per_s=20_000), seed=3) as emulator:
-        bus = bus_class(robot, emulator.device_path, timeout_margin_ms=10.0)
+        bus = bus_class(robot, emulator.device_path, control_period_s=CONTROL_PERIOD_S, timeout_margin_ms=10.0)
         bus.open()
         try:
             bus.enable_torque(True)

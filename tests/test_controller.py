@@ -15,6 +15,7 @@ from gesture_robot.errors import SafetyError
 
 RATE_HZ = 100.0
 DT = 1.0 / RATE_HZ
+FRAME_FPS = 20.0
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +47,7 @@ def run(controller: GestureController, start_s: float, seconds: float) -> tuple[
 
 
 def homed_controller(robot, **kwargs) -> tuple[GestureController, float]:
-    controller = GestureController(robot, RATE_HZ, present_positions=robot.rest_pose, **kwargs)
+    controller = GestureController(robot, DT, frame_fps=FRAME_FPS, present_positions=robot.rest_pose, **kwargs)
     _, now = run(controller, 0.0, 0.1)
     assert controller.homed
     return controller, now
@@ -60,7 +61,7 @@ def gesture_pose(robot) -> np.ndarray:
 
 def test_start_moves_from_the_present_pose_to_rest_within_limits(robot) -> None:
     present = robot.pos_min + 0.1 * (robot.pos_max - robot.pos_min)   # far from rest on every joint
-    controller = GestureController(robot, RATE_HZ, present_positions=present)
+    controller = GestureController(robot, DT, frame_fps=FRAME_FPS, present_positions=present)
     controller.set_speaking(True)
     controller.push_frames(np.tile(robot.pos_max, (60, 1)), 0.0)      # must be ignored while homing
     positions, _ = run(controller, 0.0, 3.0)
@@ -134,7 +135,7 @@ def test_amplitude_scales_gestures_around_rest_and_stays_inside_limits(robot, am
 
 
 def test_amplitude_outside_0_to_1_5_is_refused(robot) -> None:
-    controller = GestureController(robot, RATE_HZ)
+    controller = GestureController(robot, DT, frame_fps=FRAME_FPS)
     for bad in (-0.1, 1.6, float("nan")):
         with pytest.raises(SafetyError, match="amplitude"):
             controller.set_amplitude(bad)
@@ -145,7 +146,7 @@ def test_same_inputs_give_bitwise_identical_commands(robot) -> None:
     frames = rng.uniform(robot.pos_min, robot.pos_max, size=(40, robot.pos_min.size))
 
     def session() -> np.ndarray:
-        controller = GestureController(robot, RATE_HZ, present_positions=robot.rest_pose + 0.05)
+        controller = GestureController(robot, DT, frame_fps=FRAME_FPS, present_positions=robot.rest_pose + 0.05)
         controller.set_speaking(True)
         controller.push_frames(frames, 0.5)
         return run(controller, 0.0, 2.5)[0]
@@ -177,7 +178,7 @@ def test_smoothstep_is_flat_at_both_ends() -> None:
 def test_breathe_idle_sways_slowly_around_rest_in_silence_and_rest_idle_holds_still(robot) -> None:
     from gesture_robot.control.controller import BREATHE_HZ, BREATHE_PEAK_RAD
 
-    breathing = GestureController(robot, RATE_HZ, present_positions=robot.rest_pose, idle="breathe")
+    breathing = GestureController(robot, DT, frame_fps=FRAME_FPS, present_positions=robot.rest_pose, idle="breathe")
     positions, _ = run(breathing, 0.0, 2.0 / BREATHE_HZ)     # two breaths, from rest
     pitch = robot.index("LShoulderPitch")
     sway = positions[:, pitch] - robot.rest_pose[pitch]
@@ -187,4 +188,4 @@ def test_breathe_idle_sways_slowly_around_rest_in_silence_and_rest_idle_holds_st
     positions, _ = run(still, now, 2.0)
     assert np.abs(positions - robot.rest_pose).max() == 0.0
     with pytest.raises(SafetyError, match="idle mode"):
-        GestureController(robot, RATE_HZ, idle="dance")
+        GestureController(robot, DT, frame_fps=FRAME_FPS, idle="dance")

@@ -26,7 +26,7 @@ _value = st.one_of(st.floats(-4.0, 4.0), st.sampled_from([math.nan, math.inf, -m
 def test_commands_stay_within_every_robot_limit(amplitude: float, start_fraction: float, frames: list[list[float]],
                                                 toggles: list[tuple[int, bool]]) -> None:
     present = ROBOT.pos_min + start_fraction * (ROBOT.pos_max - ROBOT.pos_min)
-    controller = GestureController(ROBOT, 1.0 / DT, present_positions=present, amplitude=amplitude,
+    controller = GestureController(ROBOT, DT, frame_fps=20.0, present_positions=present, amplitude=amplitude,
                                    blend_seconds=0.2)
     controller.push_frames(np.array(frames), 0.3)
     speaking_at = dict(toggles)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bus_helpers import MARGIN_MS, hold_goal, open_bus
+from bus_helpers import CONTROL_PERIOD_S, MARGIN_MS, hold_goal, open_on_emulator
 
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.errors import BusError, SafetyError
@@ -31,7 +31,7 @@ def emulator(robot: RobotDescription, tmp_path: Path) -> Iterator[ServoEmulator]
 
 
 def _open(robot: RobotDescription, emulator: ServoEmulator, **options: object) -> DynamixelBus:
-    return open_bus(DynamixelBus, robot, emulator, **options)
+    return open_on_emulator(robot, emulator, **options)
 
 
 def test_scan_finds_all_14_servos_with_models_and_joints(robot: RobotDescription, emulator: ServoEmulator) -> None:
@@ -274,12 +274,13 @@ def test_a_busy_bus_defers_the_goal_instead_of_blocking_the_control_loop(robot: 
 def test_missing_port_and_wrong_model_are_clear_errors(robot: RobotDescription, emulator: ServoEmulator,
                                                        tmp_path: Path) -> None:
     with pytest.raises(BusError, match="no such serial port"):
-        DynamixelBus(robot, str(tmp_path / "nothing")).open()
+        DynamixelBus(robot, str(tmp_path / "nothing"), control_period_s=CONTROL_PERIOD_S).open()
     text = Path(robot.path).read_text().replace('id = 3, model = "XL330-M288"', 'id = 3, model = "XM430-W350"')
     wrong = tmp_path / "wrong.toml"
     wrong.write_text(text)
     with pytest.raises(BusError, match="expects a XM430-W350 at id 3 but XL330-M288 answers"):
-        DynamixelBus(load_robot(wrong), emulator.device_path, timeout_margin_ms=MARGIN_MS).open()
+        DynamixelBus(load_robot(wrong), emulator.device_path, control_period_s=CONTROL_PERIOD_S,
+                     timeout_margin_ms=MARGIN_MS).open()
 
 
 def test_ftdi_latency_timer_above_1_ms_warns_with_the_udev_rule(tmp_path: Path) -> None:

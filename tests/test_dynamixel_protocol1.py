@@ -1,31 +1,22 @@
-"""Protocol 1.0 (AX-12A): DynamixelBus hands out the 1.0 bus; real dynamixel-sdk against the emulator."""
+"""Protocol 1.0 (AX-12A): the registry opens the 1.0 bus; real dynamixel-sdk against the emulator."""
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 import pytest
-from bus_helpers import hold_goal, open_bus
+from bus_helpers import hold_goal, open_on_emulator, write_ax12_robot_file
 
 from gesture_robot.description import RobotDescription, load_robot
-from gesture_robot.robot.dynamixel import DynamixelBus
 from gesture_robot.robot.dynamixel_p1 import DynamixelProtocol1Bus
 from gesture_robot.robot.ticks import TickMap
 from gesture_robot.sim.emulator import ServoEmulator
 
 @pytest.fixture(scope="module")
 def robot(tmp_path_factory: pytest.TempPathFactory) -> RobotDescription:
-    """nao_dynamixel's 14 joints on AX-12A servos (1024 ticks over 300 deg, centred at 512)."""
-    text = (Path(load_robot("nao_dynamixel").path).read_text()
-            .replace('model = "XL330-M288"', 'model = "AX-12A"')
-            .replace("zero_offset_ticks = 2048", "zero_offset_ticks = 512")
-            .replace("protocol_version = 2.0", "protocol_version = 1.0"))
-    path = tmp_path_factory.mktemp("ax") / "nao_ax12.toml"
-    path.write_text(text)
-    return load_robot(path)
+    return load_robot(write_ax12_robot_file(tmp_path_factory.mktemp("ax")))
 
 
 @pytest.fixture
@@ -35,7 +26,7 @@ def emulator(robot: RobotDescription) -> Iterator[ServoEmulator]:
 
 
 def _open(robot: RobotDescription, emulator: ServoEmulator, **options: object) -> DynamixelProtocol1Bus:
-    bus = open_bus(DynamixelBus, robot, emulator, **options)
+    bus = open_on_emulator(robot, emulator, **options)
     assert isinstance(bus, DynamixelProtocol1Bus)
     return bus
 

@@ -22,6 +22,7 @@ from test_daemon import assert_limits_held, load_record, model_path  # noqa: F40
 
 from gesture_robot.bench.runtime import speech_with_pauses
 from gesture_robot.description import load_robot
+from gesture_robot.config import load_config
 from gesture_robot.runtime.daemon import Daemon, DaemonOptions
 from gesture_robot.sim.emulator import ServoEmulator
 
@@ -67,8 +68,9 @@ def fault_run(model_path, tmp_path_factory):  # noqa: F811
     package_logger.addHandler(logs)
     seen: dict[str, object] = {}
     with ServoEmulator(robot, link_path=folder / "ttyEMU0") as emulator:
-        daemon = Daemon(DaemonOptions(robot=ROBOT, port=emulator.device_path, input_path=wav,
-                                      model_path=str(model_path), record_path=record, api_port=0, duration_s=60))
+        config = load_config(overrides={"robot.file": ROBOT, "audio.source": str(wav), "model.path": str(model_path),
+                                        "api.port": 0})
+        daemon = Daemon(DaemonOptions(config=config, port=emulator.device_path, record_path=record, duration_s=60))
         result: dict[str, int] = {}
         thread = threading.Thread(target=lambda: result.setdefault("status", daemon.run()), daemon=True)
         thread.start()

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bus_helpers import MARGIN_MS, hold_goal, open_bus
+from bus_helpers import CONTROL_PERIOD_S, MARGIN_MS, hold_goal, open_on_emulator
 
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.errors import BusError
@@ -28,7 +28,7 @@ def emulator(robot: RobotDescription) -> Iterator[ServoEmulator]:
 
 
 def _open(robot: RobotDescription, emulator: ServoEmulator, **options: object) -> FeetechBus:
-    return open_bus(FeetechBus, robot, emulator, **options)
+    return open_on_emulator(robot, emulator, **options)
 
 
 def _scs_robot(tmp_path: Path, robot: RobotDescription) -> RobotDescription:
@@ -102,7 +102,8 @@ def test_sts_and_scs_buses_cannot_share_a_process(robot: RobotDescription, emula
     try:
         with ServoEmulator(scs) as scs_emulator:
             with pytest.raises(BusError, match="one byte order per process"):
-                FeetechBus(scs, scs_emulator.device_path, timeout_margin_ms=MARGIN_MS).open()
+                FeetechBus(scs, scs_emulator.device_path, control_period_s=CONTROL_PERIOD_S,
+                           timeout_margin_ms=MARGIN_MS).open()
     finally:
         sts_bus.close()
 
@@ -132,7 +133,7 @@ def test_mixing_sts_and_scs_in_one_robot_file_is_refused(robot: RobotDescription
     path = tmp_path / "mixed.toml"
     path.write_text(text)
     with pytest.raises(BusError, match="mixes STS and SCS"):
-        FeetechBus(load_robot(path), "/dev/null")
+        FeetechBus(load_robot(path), "/dev/null", control_period_s=CONTROL_PERIOD_S)
 
 
 def test_sign_magnitude_round_trips_for_negative_speeds() -> None:

@@ -144,7 +144,7 @@ def test_health_reports_load_within_plus_minus_one(bus: MujocoBus, robot: RobotD
 
 
 def test_closed_bus_refuses_work(robot: RobotDescription) -> None:
-    bus = MujocoBus(robot)
+    bus = MujocoBus(robot, control_period_s=CONTROL_PERIOD_S)
     with pytest.raises(BusError, match="not open"):
         bus.read_positions()
     bus.open()

@@ -7,6 +7,7 @@ import logging
 import threading
 
 import pytest
+from bus_helpers import CONTROL_PERIOD_S
 
 from gesture_robot.description import load_robot
 from gesture_robot.robot.dynamixel import DynamixelBus
@@ -18,7 +19,7 @@ from gesture_robot.sim.emulator import ServoEmulator
 def bus_and_emulator(tmp_path):
     robot = load_robot("nao_dynamixel")
     with ServoEmulator(robot, link_path=tmp_path / "ttyMON") as emulator:
-        bus = DynamixelBus(robot, emulator.device_path)
+        bus = DynamixelBus(robot, emulator.device_path, control_period_s=CONTROL_PERIOD_S)
         bus.open()
         try:
             yield robot, bus, emulator

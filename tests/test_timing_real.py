@@ -15,6 +15,7 @@ import pytest
 from test_daemon import assert_limits_held, model_path  # noqa: F401  (session fixture)
 
 from gesture_robot.bench.runtime import speech_with_pauses
+from gesture_robot.config import load_config
 from gesture_robot.runtime.daemon import Daemon, DaemonOptions
 
 RUN_SECONDS = 31.0
@@ -25,8 +26,8 @@ def live_run(model_path, tmp_path_factory):  # noqa: F811
     folder = tmp_path_factory.mktemp("timing")
     wav = speech_with_pauses(RUN_SECONDS + 5.0, folder / "speech.wav")
     record = folder / "run.npz"
-    daemon = Daemon(DaemonOptions(sim=True, input_path=wav, model_path=str(model_path), duration_s=RUN_SECONDS,
-                                  record_path=record, viewer=False, api_port=0))
+    config = load_config(overrides={"audio.source": str(wav), "model.path": str(model_path), "api.port": 0})
+    daemon = Daemon(DaemonOptions(config=config, sim=True, duration_s=RUN_SECONDS, record_path=record, viewer=False))
     status = daemon.run()
     with np.load(record) as data:
         return daemon, status, {k: data[k] for k in data.files}

@@ -26,11 +26,11 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
 from gesture_robot.errors import GestureRobotError
+from gesture_robot.ranges import AMPLITUDE_RANGE
 
 log = logging.getLogger(__name__)
 
 MAX_BODY_BYTES = 64 * 1024
-AMPLITUDE_RANGE = (0.0, 1.5)   # the controller's knob (ARCHITECTURE.md, Safety)
 
 
 class ApiError(Exception):

@@ -30,14 +30,22 @@ BENCH_MODULES: list[str] = [
 ]
 
 
+def _configured_control_period_s() -> float:
+    from gesture_robot.config import load_config
+
+    return load_config().control.control_period_s
+
+
 @dataclass
 class BenchOptions:
-    """`quick` shrinks every measurement to seconds (for tests and a first look)."""
+    """`quick` shrinks every measurement to seconds (for tests and a first look); the control
+    period is the daemon's (config/default.toml), so the figures are those of the rate it runs."""
 
     quick: bool = False
     port: str | None = None      # measure a real bus instead of the emulator
     robot: str = "nao_sim"
     only: list[str] = field(default_factory=list)
+    control_period_s: float = field(default_factory=_configured_control_period_s)
 
 
 @dataclass

@@ -17,6 +17,7 @@ from tqdm import tqdm
 
 from gesture_robot.bench import BenchOptions, BenchRow
 from gesture_robot.description import RobotDescription, load_robot
+from gesture_robot.robot.registry import open_bus
 from gesture_robot.robot.transaction import SdkServoBus
 
 log = logging.getLogger(__name__)
@@ -51,14 +52,6 @@ def wire_seconds(robot: RobotDescription, baud: int, fast_sync_read: bool) -> fl
     return total_bytes * BITS_PER_BYTE / baud + replies * robot.bus.return_delay_us * 1e-6
 
 
-def make_bus(robot: RobotDescription, port: str, **options: object) -> SdkServoBus:
-    if robot.bus.protocol == "dynamixel":
-        from gesture_robot.robot.dynamixel import DynamixelBus
-        return DynamixelBus(robot, port, **options)
-    from gesture_robot.robot.feetech import FeetechBus
-    return FeetechBus(robot, port, **options)
-
-
 def measure_cycles(bus: SdkServoBus, robot: RobotDescription, cycles: int) -> np.ndarray:
     """Seconds per write_goals + read_positions, over small strokes around the rest pose."""
     durations = np.empty(cycles)
@@ -90,14 +83,13 @@ def _cycle_rows(label: str, robot: RobotDescription, bus: SdkServoBus, durations
     ]
 
 
-def _missing_servo_row(robot: RobotDescription, reads: int) -> BenchRow:
+def _missing_servo_row(robot: RobotDescription, reads: int, control_period_s: float) -> BenchRow:
     """Cost of one read of a servo that never answers (before the bus leaves it out)."""
     from gesture_robot.sim.emulator import ServoEmulator
 
     silent_id = robot.joints[0].servo.id
     with ServoEmulator(robot) as emulator:
-        bus = make_bus(robot, emulator.device_path)
-        bus.open()
+        bus = open_bus(robot, emulator.device_path, control_period_s=control_period_s)
         try:
             emulator.faults.silent_ids.add(silent_id)
             costs = []
@@ -112,7 +104,7 @@ def _missing_servo_row(robot: RobotDescription, reads: int) -> BenchRow:
             bus.close()
     cost_ms = 1e3 * float(np.median(costs))
     return BenchRow(AREA, f"{robot.bus.protocol} read of a silent servo (timeout)", cost_ms, "ms",
-                    "<= 10 ms (one control cycle)", cost_ms <= 10.0,
+                    f"<= {1e3 * control_period_s:g} ms (one control cycle)", cost_ms <= 1e3 * control_period_s,
                     f"the SDK's own timeout would be {SDK_MISSING_SERVO_MS:.0f} ms")
 
 
@@ -120,7 +112,7 @@ def run(options: BenchOptions) -> list[BenchRow]:
     cycles = 200 if options.quick else 2000
     if options.port:
         robot = load_robot(options.robot if options.robot != "nao_sim" else "nao_dynamixel")
-        bus = make_bus(robot, options.port)
+        bus = open_bus(robot, options.port, control_period_s=options.control_period_s)
         with bus:
             bus.enable_torque(True)
             durations = measure_cycles(bus, robot, cycles)
@@ -131,9 +123,9 @@ def run(options: BenchOptions) -> list[BenchRow]:
     for name in ("nao_dynamixel", "nao_feetech"):
         robot = load_robot(name)
         with ServoEmulator(robot, wire_timing=True) as emulator:
-            with make_bus(robot, emulator.device_path) as bus:
+            with open_bus(robot, emulator.device_path, control_period_s=options.control_period_s) as bus:
                 bus.enable_torque(True)
                 durations = measure_cycles(bus, robot, cycles)
                 rows += _cycle_rows(robot.bus.protocol, robot, bus, durations, "emulator, wire timing modelled")
-        rows.append(_missing_servo_row(robot, 5 if options.quick else 30))
+        rows.append(_missing_servo_row(robot, 5 if options.quick else 30, options.control_period_s))
     return rows

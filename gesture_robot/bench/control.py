@@ -4,8 +4,8 @@ Figures (median and p99, ms): one retargeting frame (analytic IK + soft limits),
 `MotionLimiter.update` (Ruckig + guard), and both together as one control cycle (goal: median
 <= 0.2 ms, issue 5). The motion is a synthetic gesturing skeleton (NAO-like FK of slow
 sinusoids on every joint, in centimetres, on the Trinity skeleton), so no model or data file
-is needed. In the daemon a retargeting frame comes at 20 fps and the limiter runs at 100 Hz,
-so "both together" is the worst cycle, not the average one.
+is needed. In the daemon a retargeting frame comes at 20 fps and the limiter runs at the control
+rate, so "both together" is the worst cycle, not the average one.
 """
 
 from __future__ import annotations
@@ -22,9 +22,11 @@ from gesture_robot.retarget import MAPPINGS, NAO_ANGLE_NAMES, TRINITY46_JOINT_NA
 
 AREA = "control"
 GOAL_MS = 0.2
+#: The model's frame rate, at which the daemon retargets (the paper's 20 fps).
+FRAME_FPS = 20.0
 
 
-def gesturing_skeleton(kinematics, frames: int, fps: float = 20.0) -> np.ndarray:
+def gesturing_skeleton(kinematics, frames: int, fps: float = FRAME_FPS) -> np.ndarray:
     """(frames, 46, 3) Trinity-skeleton positions (cm, Y up, facing -Z) of every joint swinging."""
     low = np.array([NAO_JOINTS[n].min_rad for n in NAO_ANGLE_NAMES])
     high = np.array([NAO_JOINTS[n].max_rad for n in NAO_ANGLE_NAMES])
@@ -48,7 +50,7 @@ def run(options: BenchOptions) -> list[BenchRow]:
     cycles = 2_000 if options.quick else 30_000
     poses = gesturing_skeleton(robot.kinematics, 400)
     retargeter = Retargeter(robot, MAPPINGS["trinity46"])
-    limiter = MotionLimiter(robot, 0.01)
+    limiter = MotionLimiter(robot, options.control_period_s)
     retarget_s, limiter_s, cycle_s = [], [], []
     clock = time.perf_counter
     for k in tqdm(range(cycles), desc="bench control", unit="cycle", leave=False, disable=options.quick):
@@ -60,6 +62,8 @@ def run(options: BenchOptions) -> list[BenchRow]:
         retarget_s.append(middle - started)
         limiter_s.append(done - middle)
         cycle_s.append(done - started)
+    rate_hz = 1.0 / options.control_period_s
+    retarget_share = FRAME_FPS * options.control_period_s     # cycles that retarget a new frame
     rows = []
     for label, samples in (("retarget one frame", retarget_s), ("limiter update", limiter_s)):
         median, p99 = _percentiles_ms(samples)
@@ -69,9 +73,9 @@ def run(options: BenchOptions) -> list[BenchRow]:
     rows += [BenchRow(AREA, "retarget + limiter per cycle median", median, "ms", f"<= {GOAL_MS} ms", median <= GOAL_MS,
                       f"{cycles} cycles, {len(robot.joints)} joints, robot {options.robot}"),
              BenchRow(AREA, "retarget + limiter per cycle p99", p99, "ms"),
-             BenchRow(AREA, "typical cycle, retarget at 20 fps of 100 Hz",
-                      float(np.median(limiter_s) * 1e3 + np.median(retarget_s) * 1e3 * 20.0 / 100.0), "ms",
-                      note="limiter median + 1/5 of the retarget median: the daemon's loop"),
+             BenchRow(AREA, f"typical cycle, retarget at {FRAME_FPS:g} fps of {rate_hz:g} Hz",
+                      float(np.median(limiter_s) * 1e3 + np.median(retarget_s) * 1e3 * retarget_share), "ms",
+                      note=f"limiter median + {retarget_share:.2f} of the retarget median: the daemon's loop"),
              BenchRow(AREA, "limiter guard corrections", float(limiter.stats.guard_corrections), "joint-cycles",
                       note="0 expected: the planner keeps inside the limits")]
     return rows

@@ -60,6 +60,7 @@ def _row(figure: str, value: float, unit: str, goal: str = "", met: bool | None 
 
 
 def run(options: BenchOptions) -> list[BenchRow]:
+    from gesture_robot.config import load_config
     from gesture_robot.runtime.daemon import Daemon, DaemonOptions
 
     duration_s = 5.0 if options.quick else 60.0
@@ -68,14 +69,15 @@ def run(options: BenchOptions) -> list[BenchRow]:
         robot = "nao_sim"
         if options.port:     # a real bus: the robot file given, or the shipped Dynamixel one
             robot = options.robot if options.robot != "nao_sim" else "nao_dynamixel"
-        daemon_options = DaemonOptions(robot=robot, sim=options.port is None,
-                                       port=options.port, input_path=wav, duration_s=duration_s, api_port=0,
-                                       viewer=False, record_path=Path(tmp) / "bench.npz")
+        config = load_config(overrides={"robot.file": robot, "audio.source": str(wav), "api.port": 0,
+                                        "control.rate_hz": 1.0 / options.control_period_s})
+        daemon_options = DaemonOptions(config=config, sim=options.port is None, port=options.port,
+                                       duration_s=duration_s, viewer=False, record_path=Path(tmp) / "bench.npz")
         daemon = Daemon(daemon_options)
         status = daemon.run()
     snap = daemon.stats.snapshot()
     bus = "MuJoCo" if options.port is None else options.port
-    note = f"{duration_s:.0f} s live, 100 Hz, {bus}, model running" + ("" if status == 0 else f"; exit {status}")
+    note = f"{duration_s:.0f} s live, {1.0 / options.control_period_s:g} Hz, {bus}, model running" + ("" if status == 0 else f"; exit {status}")
     cpu_percent = 100.0 * daemon.live_cpu_fraction
     return [
         _row("control jitter p50", snap.jitter_p50_ms, "ms", note=note),

@@ -8,6 +8,7 @@ import time
 
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.errors import BusError
+from gesture_robot.robot.registry import PROTOCOLS
 from gesture_robot.sim.faults import FAULT_HELP, FaultPlan
 from gesture_robot.sim.servo_backend import ServoMotionBackend
 
@@ -36,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "goal -> present motion, wire timing at the baud rate, and injected faults. Any program "
                     "that talks to a serial servo bus (gesture-robot, the vendors' tools) can use the path.",
         epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--protocol", choices=("dynamixel", "feetech"), default="dynamixel",
+    p.add_argument("--protocol", choices=PROTOCOLS, default=PROTOCOLS[0],
                    help="wire protocol (default dynamixel)")
     p.add_argument("--robot", help="robot file whose servos to emulate (default nao_dynamixel / nao_feetech)")
     p.add_argument("--fault", action="append", default=[], metavar="KIND[:ID][:VALUE]",

@@ -39,8 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--camera", default="front", choices=("front", "three_quarter"), help="view (default: front)")
     parser.add_argument("--fps", type=float, default=25.0, help="video frames per second (20..60, default 25)")
     parser.add_argument("--size", default="640x480", metavar="WxH", help="video size in pixels (default 640x480)")
-    parser.add_argument("--amplitude", type=float, default=1.0, help="gesture amplitude 0..1.5 (default 1)")
-    parser.add_argument("--rate", type=float, default=100.0, help="control rate in Hz (default 100, as the daemon)")
+    parser.add_argument("--amplitude", type=float, help="gesture amplitude (default: config [control] amplitude)")
+    parser.add_argument("--rate", type=float, help="control rate in Hz (default: config [control] rate_hz, as the daemon)")
+    parser.add_argument("--config", type=Path, help="a TOML file overriding config/default.toml, as for `run`")
     parser.add_argument("--no-labels", dest="labels", action="store_false",
                         help="leave out the captions (speech state; with --skeleton, which figure is which)")
     parser.add_argument("--still", type=Path, metavar="OUT.png", help="also save one frame as PNG")
@@ -69,10 +70,6 @@ def _check(args: argparse.Namespace) -> None:
         raise ConfigError(None, "--output", f"{args.output} does not end in .mp4", "name the output OUT.mp4")
     if not 20.0 <= args.fps <= 60.0:
         raise ConfigError(None, "--fps", f"{args.fps} is outside 20..60", "give a video rate from 20 to 60")
-    if not 0.0 <= args.amplitude <= 1.5:
-        raise ConfigError(None, "--amplitude", f"{args.amplitude} is outside 0..1.5", "give 0 (still) to 1.5")
-    if not 20.0 <= args.rate <= 1000.0:
-        raise ConfigError(None, "--rate", f"{args.rate} Hz is outside 20..1000", "give a control rate in 20..1000 Hz")
     if args.threads < 1:
         raise ConfigError(None, "--threads", f"{args.threads} is not a thread count", "give 1 or more")
     if args.still is not None and args.still.suffix.lower() != ".png":
@@ -80,8 +77,12 @@ def _check(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gesture_robot.config import load_config
+
     _check(args)
     width, height = _parse_size(args.size)
+    control = load_config(args.config, {"control.rate_hz": args.rate, "control.amplitude": args.amplitude},
+                          {"control.rate_hz": "--rate", "control.amplitude": "--amplitude"}).control
     import torch
 
     from gesture_robot.description import load_robot
@@ -92,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     robot = load_robot(args.robot)
     model = load_model(args.model)
     options = RenderOptions(width=width, height=height, fps=args.fps, camera=args.camera, skeleton=args.skeleton,
-                            control_rate_hz=args.rate, amplitude=args.amplitude, labels=args.labels,
+                            control=control, labels=args.labels,
                             progress=logging.getLogger().getEffectiveLevel() < logging.WARNING)
     result = render_video(args.audio, args.output, model, robot, options, still_path=args.still,
                           still_at_s=args.still_at)

@@ -47,12 +47,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--plot", type=Path, metavar="OUT.png", help="also draw every joint's trace with its limits")
     parser.add_argument("--limited", action="store_true",
                         help="also run the angles through the safety layer (GestureController) and save the commands")
-    parser.add_argument("--control-rate", type=float, default=100.0, metavar="HZ",
-                        help="control rate for --limited (default 100)")
+    parser.add_argument("--control-rate", type=float, metavar="HZ",
+                        help="control rate for --limited (default: config [control] rate_hz, as the daemon)")
+    parser.add_argument("--config", type=Path, help="a TOML file overriding config/default.toml, as for `run`")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from gesture_robot.config import load_config
     from gesture_robot.description import load_robot
     from gesture_robot.errors import ConfigError
     from gesture_robot.retarget import Retargeter
@@ -60,13 +62,15 @@ def run(args: argparse.Namespace) -> int:
 
     if args.output.suffix != ".npz":
         raise ConfigError(None, "--output", f"{args.output} does not end in .npz", "name the output ANGLES.npz")
+    control_period_s = load_config(args.config, {"control.rate_hz": args.control_rate},
+                                   {"control.rate_hz": "--control-rate"}).control.control_period_s
     robot = load_robot(args.robot)
     motion = load_motion(args.motion)
     retargeter = Retargeter.for_skeleton(robot, motion.joint_names, args.mapping)
     angles, human = retargeter.sequence(motion.positions)
-    commanded = limited_commands(robot, angles, motion.fps, args.control_rate) if args.limited else None
+    commanded = limited_commands(robot, angles, motion.fps, control_period_s) if args.limited else None
     save_angles(args.output, angles, human, robot.joint_names, motion.fps, robot.pos_min, robot.pos_max,
-                robot.name, retargeter.mapping.name, commanded, args.control_rate)
+                robot.name, retargeter.mapping.name, commanded, 1.0 / control_period_s)
     margin = np.minimum(angles - robot.pos_min, robot.pos_max - angles).min(axis=0)
     print(f"wrote {args.output}: {angles.shape[0]} frames x {angles.shape[1]} joints "
           f"(mapping {retargeter.mapping.name}, robot {robot.name}); closest approach to a limit "
@@ -76,20 +80,17 @@ def run(args: argparse.Namespace) -> int:
 
         plot_joint_traces(args.plot, angles, human, robot.joint_names, motion.fps, robot.pos_min, robot.pos_max,
                           title=f"{args.motion.name} on {robot.name}", commanded=commanded,
-                          control_rate_hz=args.control_rate)
+                          control_period_s=control_period_s)
         print(f"wrote {args.plot}")
     return 0
 
 
-def limited_commands(robot, angles: np.ndarray, fps: float, control_rate_hz: float) -> np.ndarray:
+def limited_commands(robot, angles: np.ndarray, fps: float, control_period_s: float) -> np.ndarray:
     """(cycles, n) commands of a GestureController fed `angles` (T, n) at `fps`, speech on, from rest."""
     from gesture_robot.control import GestureController
-    from gesture_robot.errors import ConfigError
 
-    if not (np.isfinite(control_rate_hz) and 20.0 <= control_rate_hz <= 1000.0):
-        raise ConfigError(None, "--control-rate", f"{control_rate_hz} Hz is outside 20..1000", "use e.g. 100")
-    controller = GestureController(robot, control_rate_hz, present_positions=robot.rest_pose, frame_fps=fps)
+    controller = GestureController(robot, control_period_s, present_positions=robot.rest_pose, frame_fps=fps)
     controller.set_speaking(True)
     controller.push_frames(angles, 0.0)
-    cycles = int(np.ceil(angles.shape[0] / fps * control_rate_hz))
-    return np.array([controller.step(k / control_rate_hz) for k in range(cycles)])
+    cycles = int(np.ceil(angles.shape[0] / fps / control_period_s - 1e-9))   # 1e-9: float round-off
+    return np.array([controller.step(k * control_period_s) for k in range(cycles)])

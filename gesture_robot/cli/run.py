@@ -28,6 +28,10 @@ examples:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from gesture_robot.ranges import AMPLITUDE_RANGE
+    from gesture_robot.robot.registry import PROTOCOLS
+
+    low, high = AMPLITUDE_RANGE
     p = subparsers.add_parser("run", help="the live daemon (default when no subcommand is given)",
                               description=DESCRIPTION, epilog=EXAMPLES,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -35,7 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     where.add_argument("--sim", action="store_true", help="drive the simulated MuJoCo robot (robot nao_sim)")
     where.add_argument("--port", help="serial port of a real servo bus (e.g. /dev/ttyUSB0, or an emulator's pty)")
     where.add_argument("--robot", help="robot file name in robots/ or a path (default: config [robot] file)")
-    where.add_argument("--protocol", choices=("dynamixel", "feetech"), help="bus protocol (default: the robot file's)")
+    where.add_argument("--protocol", choices=PROTOCOLS, help="bus protocol (default: the robot file's)")
     where.add_argument("--baud", type=int, help="bus baud rate (default: the robot file's)")
     speech = p.add_argument_group("speech")
     speech.add_argument("--input", type=Path, metavar="FILE", help="speech from a file (in real time) instead of the microphone")
@@ -48,8 +52,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     speech.add_argument("--list-devices", action="store_true", help="list sound devices and exit")
     motion = p.add_argument_group("motion")
     motion.add_argument("--model", help="a shipped model's name (`gesture-robot models` lists them) or a "
-                                            "checkpoint file (default: the shipped demo model)")
-    motion.add_argument("--amplitude", type=float, help="gesture amplitude around rest, 0..1.5 (default 1)")
+                                        "checkpoint file (default: the shipped demo model)")
+    motion.add_argument("--amplitude", type=float,
+                        help=f"gesture amplitude around rest, {low:g}..{high:g} (default: config [control] amplitude)")
     motion.add_argument("--idle", choices=("rest", "breathe"), help="in silence: hold rest or a subtle sway")
     run = p.add_argument_group("run")
     run.add_argument("--config", type=Path, help="a TOML file overriding config/default.toml")
@@ -62,44 +67,48 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_command)
 
 
+#: Each config key a flag overrides, and the flag (named in errors about that key).
+_FLAG_KEYS = {"robot.file": "--robot", "audio.source": "--input", "audio.device": "--device",
+              "model.path": "--model", "control.amplitude": "--amplitude", "control.idle": "--idle",
+              "api.port": "--api-port", "logging.stats_every_seconds": "--stats"}
+
+
+def _robot_file(args: argparse.Namespace, configured: str) -> str | None:
+    """--robot, else nao_sim for --sim; with --port and the (simulated) configured robot, the
+    shipped robot file for that bus protocol; None keeps the configured one."""
+    from gesture_robot.description import load_robot
+
+    if args.robot:
+        return args.robot
+    if args.sim:
+        return "nao_sim"
+    if args.port and load_robot(configured).bus.protocol == "mujoco":
+        return f"nao_{args.protocol or 'dynamixel'}"
+    return None
+
+
 def _options(args: argparse.Namespace):
     from gesture_robot.config import load_config
-    from gesture_robot.description import load_robot
     from gesture_robot.errors import ConfigError
     from gesture_robot.runtime.daemon import DaemonOptions
 
-    cfg = load_config(args.config)
-    if args.amplitude is not None and not 0.0 <= args.amplitude <= 1.5:
-        raise ConfigError(None, "--amplitude", f"{args.amplitude} is outside 0..1.5", "give a value from 0 to 1.5")
-    if args.fast and args.input is None:
-        raise ConfigError(None, "--fast", "--fast needs --input FILE", "add --input speech.wav")
     if args.input is not None and args.speak is not None:
         raise ConfigError(None, "--speak", "--speak and --input both give the speech", "use one of them")
     if args.sim and args.port:
         raise ConfigError(None, "--port", "--sim and --port both name the robot", "use one of them")
-    input_path = args.input
-    if input_path is None and cfg.audio.source != "mic":
-        input_path = Path(cfg.audio.source)
-    robot = args.robot or ("nao_sim" if args.sim else cfg.robot.file)
-    if args.port and not args.robot and load_robot(robot).bus.protocol == "mujoco":
-        # `gesture-robot --port /dev/ttyUSB0` with the default (simulated) robot file: the
-        # shipped robot for that bus protocol.
-        robot = f"nao_{args.protocol or 'dynamixel'}"
-    return DaemonOptions(
-        robot=robot, sim=args.sim, port=args.port, protocol=args.protocol, baud=args.baud,
-        input_path=input_path, fast=args.fast, speak_path=args.speak, delay_audio=args.delay_audio,
-        device=args.device if args.device is not None else (cfg.audio.device or None),
-        output_device=args.output_device, model_path=args.model or (cfg.model.path or None),
-        amplitude=cfg.control.amplitude if args.amplitude is None else args.amplitude,
-        idle=args.idle or cfg.control.idle, rate_hz=cfg.control.rate_hz, block_seconds=cfg.audio.block_seconds,
-        vad_aggressiveness=cfg.audio.vad_aggressiveness,
-        silence_to_rest_seconds=cfg.audio.silence_to_rest_seconds,
-        model_stall_seconds=cfg.watchdog.model_stall_seconds, bus_stall_seconds=cfg.watchdog.bus_stall_seconds,
-        record_path=args.record,
-        stats_every_s=cfg.logging.stats_every_seconds if args.stats is None else args.stats,
-        duration_s=args.duration, api_host=cfg.api.host,
-        api_port=cfg.api.port if args.api_port is None else args.api_port,
-        viewer=not args.no_viewer, torch_threads=cfg.model.torch_threads)
+    configured = load_config(args.config)
+    flags = {"audio.source": str(args.input) if args.input is not None else None, "audio.device": args.device,
+             "model.path": args.model, "control.amplitude": args.amplitude, "control.idle": args.idle,
+             "api.port": args.api_port, "logging.stats_every_seconds": args.stats,
+             "robot.file": _robot_file(args, configured.robot.file)}
+    cfg = load_config(args.config, flags, _FLAG_KEYS)
+    options = DaemonOptions(config=cfg, sim=args.sim, port=args.port, protocol=args.protocol, baud=args.baud,
+                            fast=args.fast, speak_path=args.speak, delay_audio=args.delay_audio,
+                            output_device=args.output_device, record_path=args.record,
+                            duration_s=args.duration, viewer=not args.no_viewer)
+    if args.fast and options.input_path is None:
+        raise ConfigError(None, "--fast", "--fast needs --input FILE", "add --input speech.wav")
+    return options
 
 
 def run_command(args: argparse.Namespace) -> int:

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import TYPE_CHECKING
 
-from gesture_robot.description import RobotDescription, load_robot
+from gesture_robot.config import load_config
+from gesture_robot.description import load_robot
 from gesture_robot.errors import BusError
 from gesture_robot.robot.bus import ServoInfo
-
-if TYPE_CHECKING:
-    from gesture_robot.robot.transaction import SdkServoBus
+from gesture_robot.robot.registry import PROTOCOLS, open_bus
 
 EXAMPLES = """\
 examples:
@@ -30,7 +28,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "rate before running the robot.",
         epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyUSB0 (or an emulator's path)")
-    p.add_argument("--protocol", choices=("dynamixel", "feetech"), default="dynamixel",
+    p.add_argument("--protocol", choices=PROTOCOLS, default=PROTOCOLS[0],
                    help="wire protocol: dynamixel (2.0) or feetech (STS/SCS); default dynamixel")
     p.add_argument("--baud", type=int, default=1_000_000, help="baud rate (default 1000000)")
     p.add_argument("--ids", default="0-252", help="ids to ping, e.g. 1-14 or 1,2,5 (default 0-252)")
@@ -54,15 +52,6 @@ def parse_ids(text: str) -> list[int]:
     return ids
 
 
-def make_bus(robot: RobotDescription, port: str, baud: int, margin_ms: float) -> SdkServoBus:
-    """The bus class of the robot file's protocol (imported here: the SDKs load only when needed)."""
-    if robot.bus.protocol == "dynamixel":
-        from gesture_robot.robot.dynamixel import DynamixelBus
-        return DynamixelBus(robot, port, baud=baud, timeout_margin_ms=margin_ms)
-    from gesture_robot.robot.feetech import FeetechBus
-    return FeetechBus(robot, port, baud=baud, timeout_margin_ms=margin_ms)
-
-
 def format_scan(found: list[ServoInfo]) -> str:
     header = ("id", "model", "joint", "angle (rad)", "errors")
     rows = [header] + [(str(i.servo_id), i.model_name or f"#{i.model_number}", i.joint_name or "-",
@@ -80,8 +69,10 @@ def run(args: argparse.Namespace) -> int:
         raise BusError(f"--robot {args.robot} is a {robot.bus.protocol} robot but --protocol is {args.protocol}; "
                        "make them agree")
     ids = parse_ids(args.ids)
-    bus = make_bus(robot, args.port, args.baud, args.timeout_ms)
-    bus.open_port()
+    # A scan runs no control loop; the period only sizes the bus's lock waits, as the daemon's would.
+    period_s = load_config().control.control_period_s
+    bus = open_bus(robot, args.port, probe_only=True, baud=args.baud, timeout_margin_ms=args.timeout_ms,
+                   control_period_s=period_s)
     try:
         found = bus.scan(ids)
     finally:

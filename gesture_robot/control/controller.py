@@ -31,10 +31,10 @@ import numpy as np
 from gesture_robot.control.limiter import LimiterOutput, MotionLimiter
 from gesture_robot.description import RobotDescription
 from gesture_robot.errors import SafetyError
+from gesture_robot.ranges import AMPLITUDE_RANGE, amplitude_ok
 
 log = logging.getLogger(__name__)
 
-MAX_AMPLITUDE = 1.5
 IDLE_MODES = ("rest", "breathe")
 #: "breathe" idle: a slow sway at a resting breathing rate (15 per minute, inside the usual adult
 #: 12..20 per minute), small enough to read as alive rather than as a gesture (rad, peak).
@@ -55,18 +55,22 @@ def smoothstep(x: float) -> float:
 class GestureController:
     """Rest-pose homing, frame interpolation, speech blending and amplitude over a MotionLimiter."""
 
-    def __init__(self, robot: RobotDescription, control_rate_hz: float = 100.0,
+    def __init__(self, robot: RobotDescription, control_period_s: float,
                  present_positions: np.ndarray | None = None, amplitude: float = 1.0,
-                 blend_seconds: float = 0.5, frame_fps: float = 20.0, idle: str = "rest"):
-        if not (np.isfinite(control_rate_hz) and control_rate_hz > 0):
-            raise SafetyError(f"control rate {control_rate_hz} Hz must be a positive number")
+                 blend_seconds: float = 0.5, *, frame_fps: float, idle: str = "rest"):
+        """`control_period_s`: one `step` per this many seconds (the limiter checks the range);
+        `frame_fps`: the model's frame rate, the spacing of `push_frames`' frames and how long a
+        single frame stays valid."""
+        if not (np.isfinite(frame_fps) and frame_fps > 0):
+            raise SafetyError(f"frame rate {frame_fps} fps must be a positive number")
         if not (np.isfinite(blend_seconds) and blend_seconds > 0):
             raise SafetyError(f"blend time {blend_seconds} s must be above zero")
         self.robot = robot
         self.idle = "rest"
         self.set_idle(idle)
         self._breathe_peak = np.array([BREATHE_PEAK_RAD.get(name, 0.0) for name in robot.joint_names])
-        self.limiter = MotionLimiter(robot, 1.0 / control_rate_hz, present_positions)
+        self.limiter = MotionLimiter(robot, control_period_s, present_positions)
+        self.control_period_s = self.limiter.control_period_s
         self.rest = robot.rest_pose
         self.blend_seconds = float(blend_seconds)
         self.frame_period_s = 1.0 / frame_fps
@@ -86,8 +90,8 @@ class GestureController:
 
     # ------------------------------------------------------------------------------ inputs
     def set_amplitude(self, amplitude: float) -> None:
-        if not (np.isfinite(amplitude) and 0.0 <= amplitude <= MAX_AMPLITUDE):
-            raise SafetyError(f"amplitude {amplitude} is outside 0..{MAX_AMPLITUDE}; "
+        if not amplitude_ok(amplitude):
+            raise SafetyError(f"amplitude {amplitude} is outside {AMPLITUDE_RANGE[0]:g}..{AMPLITUDE_RANGE[1]:g}; "
                               "0 holds the rest pose, 1 is the model's own size")
         self.amplitude = float(amplitude)
 

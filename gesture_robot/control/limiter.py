@@ -37,6 +37,7 @@ from ruckig import InputParameter, OutputParameter, Result, Ruckig, RuckigError,
 from gesture_robot.control.limits import JointLimits
 from gesture_robot.description import RobotDescription
 from gesture_robot.errors import SafetyError
+from gesture_robot.ranges import CONTROL_RATE_RANGE_HZ, control_period_ok, control_period_range_s
 
 log = logging.getLogger(__name__)
 
@@ -82,18 +83,20 @@ class MotionLimiter:
     limits are clamped, both logged. The state starts at rest there.
     """
 
-    def __init__(self, robot: RobotDescription | JointLimits, control_period_s: float = 0.01,
+    def __init__(self, robot: RobotDescription | JointLimits, control_period_s: float,
                  initial_positions: np.ndarray | None = None):
-        if not (np.isfinite(control_period_s) and 1e-4 <= control_period_s <= 0.1):
-            raise SafetyError(f"control period {control_period_s} s is outside 0.0001..0.1 s; "
-                              "use a control rate between 10 and 10000 Hz")
+        if not control_period_ok(control_period_s):
+            shortest, longest = control_period_range_s()
+            raise SafetyError(f"control period {control_period_s} s is outside {shortest:g}..{longest:g} s; "
+                              f"use a control rate between {CONTROL_RATE_RANGE_HZ[0]:g} and "
+                              f"{CONTROL_RATE_RANGE_HZ[1]:g} Hz")
         self.limits = (JointLimits.from_robot(robot) if isinstance(robot, RobotDescription) else robot).validate()
-        self.dt = float(control_period_s)
+        self.control_period_s = float(control_period_s)
         self.n = self.limits.size
         fallback = robot.rest_pose if isinstance(robot, RobotDescription) else \
             0.5 * (self.limits.pos_min + self.limits.pos_max)
         self.stats = LimiterStats()
-        self._otg = Ruckig(self.n, self.dt)
+        self._otg = Ruckig(self.n, self.control_period_s)
         self._inp = InputParameter(self.n)
         self._out = OutputParameter(self.n)
         self._inp.synchronization = Synchronization.No
@@ -210,7 +213,7 @@ class MotionLimiter:
     # ---------------------------------------------------------------------------------- guard
     def _guard(self, candidate: np.ndarray | None) -> np.ndarray:
         """Enforce all four limits on the commanded samples; returns the position to send."""
-        dt = self.dt
+        dt = self.control_period_s
         p0, v0, a0 = self.position, self.velocity, self.acceleration
         planned = candidate is not None
         if candidate is None:
@@ -249,7 +252,7 @@ class MotionLimiter:
         intersected in priority order position, velocity, acceleration, jerk; a lower-priority
         interval that does not overlap is skipped (nearest end kept) and reported in `unmet`.
         """
-        dt, lim = self.dt, self.limits
+        dt, lim = self.control_period_s, self.limits
         intervals = (
             ((((lim.pos_min - p0) / dt - v0) / dt - a0) / dt, (((lim.pos_max - p0) / dt - v0) / dt - a0) / dt),
             (((-lim.vel_max - v0) / dt - a0) / dt, ((lim.vel_max - v0) / dt - a0) / dt),

@@ -9,14 +9,14 @@ import numpy as np
 
 def plot_joint_traces(path: str | Path, angles: np.ndarray, human_angles: np.ndarray, joint_names: tuple[str, ...],
                       fps: float, pos_min: np.ndarray, pos_max: np.ndarray, title: str = "",
-                      commanded: np.ndarray | None = None, control_rate_hz: float = 100.0) -> None:
+                      commanded: np.ndarray | None = None, control_period_s: float | None = None) -> None:
     """One panel per joint: robot angle (solid), raw human angle (dashed), limits (red), over time.
 
     Every panel spans the joint's whole range, so a reader sees at a glance how much of it the
     gestures use and how close they come to a limit.
 
-    `angles`, `human_angles` (T, n) rad; `pos_min`, `pos_max` (n,); `commanded` (cycles, n) at
-    `control_rate_hz`, when given, is drawn too (what the safety layer sends). Writes a PNG.
+    `angles`, `human_angles` (T, n) rad; `pos_min`, `pos_max` (n,); `commanded` (cycles, n),
+    one row per `control_period_s`, when given, is drawn too (what the safety layer sends). Writes a PNG.
     """
     import matplotlib
 
@@ -38,7 +38,7 @@ def plot_joint_traces(path: str | Path, angles: np.ndarray, human_angles: np.nda
         ax.plot(seconds, human_angles[:, i], "--", color="0.5", lw=0.9)
         ax.plot(seconds, angles[:, i], color="tab:blue", lw=1.3)
         if commanded is not None:
-            ax.plot(np.arange(commanded.shape[0]) / control_rate_hz, commanded[:, i], color="tab:orange", lw=0.9)
+            ax.plot(np.arange(commanded.shape[0]) * control_period_s, commanded[:, i], color="tab:orange", lw=0.9)
         ax.set_ylabel(f"{name}\n(rad)", fontsize=9)
         ax.tick_params(labelsize=8)
         ax.grid(True, axis="x", alpha=0.3)
@@ -52,7 +52,7 @@ def plot_joint_traces(path: str | Path, angles: np.ndarray, human_angles: np.nda
                Line2D([], [], color="tab:blue", lw=1.3, label="robot angle (retargeted)")]
     if commanded is not None:
         handles.append(Line2D([], [], color="tab:orange", lw=0.9,
-                              label=f"commanded by the safety layer ({control_rate_hz:g} Hz, from rest)"))
+                              label=f"commanded by the safety layer ({1.0 / control_period_s:g} Hz, from rest)"))
     handles += [Line2D([], [], color="tab:red", lw=0.8, label="position limit"),
                 Patch(color=_RANGE_COLOUR, label="allowed range")]
     fig.legend(handles=handles, loc="upper center", ncol=3, fontsize=9, frameon=False,

@@ -1,16 +1,18 @@
 """Servo buses: one `ServoBus` interface, thin vendor implementations (the last stage of the flow).
 
 - `bus`: the `ServoBus` contract (radians in robot joint order outside, ticks inside).
-- `dynamixel.DynamixelBus`: protocol 2.0 X-series (and, for protocol 1.0 robot files, the
-  `dynamixel_p1.DynamixelProtocol1Bus` for AX/MX) on dynamixel-sdk.
+- `registry.open_bus(robot, port, **options)`: the bus class for the robot file's protocol,
+  opened; `registry.PROTOCOLS` the protocols a serial port may speak.
+- `dynamixel.DynamixelBus`: protocol 2.0 X-series on dynamixel-sdk;
+  `dynamixel_p1.DynamixelProtocol1Bus`: protocol 1.0 AX/MX.
 - `feetech.FeetechBus`: STS / SCS on scservo_sdk (one byte order per process).
 - `transaction.SdkServoBus`: what all of them share (lock, retries, silent servos, alerts,
   reconnect, the SDK wire calls); `transaction.Protocol1LayoutBus`: what 1.0 and Feetech share.
 - `control_tables`, `ticks`, `serial_port`, `latency`: register maps, rad <-> ticks, our
   packet timeouts, the FTDI latency-timer check.
 
-The vendor buses are imported from their modules (`from gesture_robot.robot.dynamixel import
-DynamixelBus`) so that importing this package does not load the SDKs.
+The registry imports a vendor's module (and its SDK) only when that vendor's bus is opened, so
+importing this package, or opening one vendor's bus, does not load the other SDK.
 """
 
 from gesture_robot.robot.bus import ServoBus, ServoHealth, ServoInfo

@@ -19,10 +19,14 @@ from gesture_robot.description import RobotDescription
 from gesture_robot.errors import BusError
 from gesture_robot.robot import control_tables as ct
 from gesture_robot.robot.bus import ServoHealth
-from gesture_robot.robot.serial_port import DynamixelPort
+from gesture_robot.robot.serial_port import TimedPortMixin
 from gesture_robot.robot.transaction import PROTOCOL_2_STATUS, Reply, SdkServoBus
 
 log = logging.getLogger(__name__)
+
+
+class DynamixelPort(TimedPortMixin, sdk.PortHandler):
+    """dynamixel_sdk.PortHandler with our timing (protocol 1.0 and 2.0 share it)."""
 
 
 class DynamixelBus(SdkServoBus):
@@ -35,18 +39,11 @@ class DynamixelBus(SdkServoBus):
     port_class = DynamixelPort
     status_layout = PROTOCOL_2_STATUS
 
-    def __new__(cls, robot: RobotDescription, port: str, **options: object) -> "SdkServoBus":
-        """A protocol 1.0 robot file (AX/MX) gets `DynamixelProtocol1Bus`; callers need not know."""
-        if cls is DynamixelBus and robot.bus.protocol_version == 1.0:
-            from gesture_robot.robot.dynamixel_p1 import DynamixelProtocol1Bus
-
-            return DynamixelProtocol1Bus(robot, port, **options)
-        return super().__new__(cls)
-
     def __init__(self, robot: RobotDescription, port: str, *, fast_sync_read: bool = True, **options: object):
         if robot.bus.protocol == "dynamixel" and robot.bus.protocol_version != 2.0:
-            raise BusError(f"{robot.path}: bus.protocol_version {robot.bus.protocol_version}: Dynamixel speaks "
-                           "protocol 1.0 or 2.0; set protocol_version to one of them")
+            raise BusError(f"{robot.path}: bus.protocol_version {robot.bus.protocol_version:g} is not protocol 2.0; "
+                           "open the bus with gesture_robot.robot.registry.open_bus, which picks the class "
+                           "for the robot file's protocol version")
         super().__init__(robot, port, **options)  # type: ignore[arg-type]
         unknown = [j.servo.model for j in robot.joints if j.servo.model not in ct.DYNAMIXEL_MODEL_INFO]
         if unknown:

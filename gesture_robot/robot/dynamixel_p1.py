@@ -5,7 +5,7 @@ present positions are read servo by servo: 14 round trips instead of one, i.e. a
 adapter latency per cycle on USB (use a 1 ms latency timer; see `latency`). There is no
 Hardware Error register and no Reboot: the fault bits (overload, overheating, voltage) come in
 every status packet, and turning torque off and on again clears an overload shutdown.
-`DynamixelBus(robot, port)` hands out this class by itself when the robot file says
+The bus registry (`registry.open_bus`) picks this class when the robot file says
 `protocol_version = 1.0`.
 """
 
@@ -17,7 +17,7 @@ import dynamixel_sdk as sdk
 
 from gesture_robot.description import RobotDescription
 from gesture_robot.robot import control_tables as ct
-from gesture_robot.robot.serial_port import DynamixelPort
+from gesture_robot.robot.dynamixel import DynamixelPort
 from gesture_robot.robot.transaction import Protocol1LayoutBus, Reply
 
 log = logging.getLogger(__name__)

@@ -18,10 +18,14 @@ import scservo_sdk as sdk
 from gesture_robot.description import RobotDescription
 from gesture_robot.errors import BusError
 from gesture_robot.robot import control_tables as ct
-from gesture_robot.robot.serial_port import FeetechPort
+from gesture_robot.robot.serial_port import TimedPortMixin
 from gesture_robot.robot.transaction import Protocol1LayoutBus, Reply
 
 log = logging.getLogger(__name__)
+
+
+class FeetechPort(TimedPortMixin, sdk.PortHandler):
+    """scservo_sdk.PortHandler with our timing."""
 
 _FAMILY = {0: "STS (little-endian)", 1: "SCS (big-endian)"}
 

@@ -1,10 +1,11 @@
-"""The vendors' `PortHandler`s with our timeouts, waits and input flushing.
+"""Our timeouts, waits and input flushing for the vendors' `PortHandler`s (`TimedPortMixin`).
 
 Both SDKs time a reply out after `bytes * 10 / baud + 2 * LATENCY_TIMER + 2` ms with
 LATENCY_TIMER fixed at 16 ms, so one missing servo costs ~34 ms, three control cycles. Here the
 latency term is the adapter's real latency timer (1 ms when set up right), and reading waits on
 the file descriptor (select) instead of spinning, which keeps a core free for the model.
 `clearPort` discards stale input before every transaction (Feetech's SDK only flushes output).
+Each vendor module mixes this into its own SDK's PortHandler, so this module imports no SDK.
 """
 
 from __future__ import annotations
@@ -12,8 +13,6 @@ from __future__ import annotations
 import select
 import time
 
-import dynamixel_sdk
-import scservo_sdk
 import serial
 
 #: Slack on top of wire time and adapter latency, ms. Covers the servo's own processing
@@ -85,10 +84,3 @@ class TimedPortMixin:
                 select.select([self.ser.fileno()], [], [], remaining_ms / 1000.0)
         return self.ser.read(length)
 
-
-class DynamixelPort(TimedPortMixin, dynamixel_sdk.PortHandler):
-    """dynamixel_sdk.PortHandler with our timing."""
-
-
-class FeetechPort(TimedPortMixin, scservo_sdk.PortHandler):
-    """scservo_sdk.PortHandler with our timing."""

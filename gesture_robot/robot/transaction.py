@@ -10,8 +10,9 @@ ids; radians are converted at the edge by `TickMap`.
 
 Threads: the control thread calls `write_goals` / `read_positions`, a monitor thread may call
 `read_health`; one lock covers every transaction (the SDKs are not thread-safe), and
-`write_goals` waits for it at most `write_budget_s` (half a control cycle), then gives up with
-False rather than stall the loop. A cable pull (`SerialException` / `OSError`) makes the bus
+`write_goals` waits for it at most `write_budget_s` (`WRITE_BUDGET_SHARE` of the control
+period, in seconds), then gives up with False rather than stall the loop; `read_positions`
+waits at most `read_wait_s` (one period: the next cycle reads again). A cable pull (`SerialException` / `OSError`) makes the bus
 hold (no writes, NaN reads) while a background thread reconnects with exponential backoff.
 """
 
@@ -43,6 +44,10 @@ from gesture_robot.robot.ticks import TickMap
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
+#: A goal write waits for a bus held by another transaction (the monitor's health read) at most
+#: this share of the control period; the rest of the period is the cycle's own work and the
+#: write itself, so a slow read can never push the control loop past its next deadline.
+WRITE_BUDGET_SHARE = 0.5
 
 #: Exceptions an SDK raises when the port itself is gone (cable pulled, adapter reset).
 PORT_LOST = (serial.SerialException, OSError, termios.error)
@@ -146,7 +151,7 @@ class SdkServoBus(ServoBus):
     byte_order: str = "little"
 
     def __init__(self, robot: RobotDescription, port: str, *, baud: int | None = None,
-                 control_period_s: float = 0.01, read_retries: int = 1, reboot_on_error: bool = False,
+                 control_period_s: float, read_retries: int = 1, reboot_on_error: bool = False,
                  timeout_margin_ms: float = DEFAULT_MARGIN_MS, reconnect: bool = True):
         super().__init__(robot)
         if robot.bus.protocol != self.protocol:
@@ -157,7 +162,8 @@ class SdkServoBus(ServoBus):
         self.tick_map = TickMap.from_robot(robot)
         self.servo_ids = self.tick_map.servo_ids
         self.control_period_s = control_period_s
-        self.write_budget_s = control_period_s / 2
+        self.write_budget_s = WRITE_BUDGET_SHARE * control_period_s
+        self.read_wait_s = control_period_s
         self.read_retries = read_retries
         self.reboot_on_error = reboot_on_error
         self.timeout_margin_ms = timeout_margin_ms
@@ -506,7 +512,7 @@ class SdkServoBus(ServoBus):
     def read_positions(self) -> np.ndarray:
         ticks = np.full(len(self.servo_ids), np.nan)
         self.stats.reads += 1
-        if not self._connected or not self._lock.acquire(timeout=self.control_period_s):
+        if not self._connected or not self._lock.acquire(timeout=self.read_wait_s):
             self.stats.failed_reads += 1
             return ticks
         try:

@@ -80,14 +80,15 @@ class ControlLoop:
     """One control cycle per `run_cycle(now_s)`; `run(stop)` loops on a `DeadlineScheduler`.
 
     `rest_reasons()` (optional) returns why the robot must rest right now besides silence (e.g.
-    "microphone lost"); `present_every` reads present positions every N cycles (1 for the
-    simulated bus, more for a serial bus where a read costs wire time).
+    "microphone lost"); present positions are read at most every `present_read_every_s`
+    seconds (0: every cycle, for the simulated bus; longer for a serial bus, where a read costs
+    wire time), counted in cycles of the controller's period so the interval holds at any rate.
     """
 
     def __init__(self, robot: RobotDescription, bus: ServoBus, controller, retargeter,
-                 poses: "queue.Queue[PoseFrame]", clock: Clock, period_s: float, fps: float, watchdog: Watchdog,
+                 poses: "queue.Queue[PoseFrame]", clock: Clock, fps: float, watchdog: Watchdog,
                  stats: RuntimeStats, recorder: CommandRecorder | None = None,
-                 rest_reasons: Callable[[], list[str]] | None = None, present_every: int = 1,
+                 rest_reasons: Callable[[], list[str]] | None = None, present_read_every_s: float = 0.0,
                  bus_stall_s: float = 0.5):
         self.robot = robot
         self.bus = bus
@@ -96,12 +97,11 @@ class ControlLoop:
         self.poses = poses
         self.playout = PosePlayout(fps)
         self.clock = clock
-        self.period_s = period_s
         self.watchdog = watchdog
         self.stats = stats
         self.recorder = recorder
         self.rest_reasons = rest_reasons or (lambda: [])
-        self.present_every = max(1, present_every)
+        self.present_every = max(1, int(round(present_read_every_s / controller.control_period_s)))
         self.gestures_enabled = True
         self._idle_mode = getattr(controller, "idle", "rest")   # the configured silence behaviour
         #: Optional `feeder(now_s) -> bool` run first each cycle (speak mode); True: it owns the targets.

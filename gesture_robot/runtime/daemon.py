@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gesture_robot.config import ControlSection, DaemonConfig, load_config
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.errors import ConfigError
 from gesture_robot.runtime.clocks import Clock, MonotonicClock, VirtualClock
@@ -43,70 +44,67 @@ log = logging.getLogger(__name__)
 POSE_QUEUE_FRAMES = 80
 #: Speak mode hands frames to the controller this long before they are heard.
 SPEAK_FEED_AHEAD_S = 0.2
+#: A serial bus's present positions are read this often (a read costs wire time that the
+#: cycle's goal write needs more); the simulated bus is read every cycle (a read is free).
+SERIAL_PRESENT_READ_EVERY_S = 0.05
 #: Silence appended to an --input file so the lookahead flushes and the robot ends at rest.
 FILE_TRAILING_SILENCE_S = 2.5
 
 
 @dataclass
 class DaemonOptions:
-    """Everything the `run` command decides; defaults are config/default.toml's."""
+    """One run: the validated config (every tunable value; defaults from config/default.toml,
+    overridden by --config and the command line) plus what only the command line says."""
 
-    robot: str = "nao_sim"
+    config: DaemonConfig = field(default_factory=load_config)
     sim: bool = False
     port: str | None = None
     protocol: str | None = None          # default: the robot file's bus protocol
     baud: int | None = None              # default: the robot file's baud
-    input_path: Path | None = None       # speech from a file instead of the microphone
-    fast: bool = False                   # with input_path: as fast as possible
+    fast: bool = False                   # with a file source: as fast as possible
     speak_path: Path | None = None       # speak mode: play this file and gesture to it
     delay_audio: bool = False            # play the microphone to the speakers, delayed by the lookahead
-    device: str | None = None            # microphone (name or index)
     output_device: str | None = None     # speakers for --speak / --delay-audio
-    model_path: str | None = None
-    amplitude: float = 1.0
-    idle: str = "rest"
-    rate_hz: float = 100.0
-    block_seconds: float = 0.01
-    vad_aggressiveness: int = 2
-    silence_to_rest_seconds: float = 0.6
-    model_stall_seconds: float = 0.2
-    bus_stall_seconds: float = 0.5
     record_path: Path | None = None
-    stats_every_s: float = 0.0
     duration_s: float | None = None
-    api_host: str = "127.0.0.1"
-    api_port: int = 0                    # 0: no API
     viewer: bool = True                  # with --sim: open the passive viewer when a display exists
-    torch_threads: int = 1
     log_level: int = logging.INFO
 
+    @property
+    def input_path(self) -> Path | None:
+        """Speech from this file instead of the microphone (config [audio] source)."""
+        source = self.config.audio.source
+        return None if source == "mic" else Path(source)
 
-def make_bus(options: DaemonOptions, robot: RobotDescription, period_s: float):
-    """The bus the options name: MuJoCo for --sim, else Dynamixel or Feetech on --port."""
+
+def open_daemon_bus(options: DaemonOptions, robot: RobotDescription, control_period_s: float):
+    """The bus the options name, opened: MuJoCo for --sim, else the registry's bus for the robot
+    file's protocol on --port."""
     if options.sim or (options.port is None and robot.bus.protocol == "mujoco"):
         from gesture_robot.sim.mujoco_bus import MujocoBus
 
-        return MujocoBus(robot, control_period_s=period_s)
+        bus = MujocoBus(robot, control_period_s=control_period_s)
+        bus.open()
+        return bus
     if options.port is None:
         raise ConfigError(robot.path, "bus.protocol", f"robot '{robot.name}' needs a serial port",
                           "give --port /dev/ttyUSB0 (or --sim for the simulated robot)")
-    protocol = options.protocol or robot.bus.protocol
-    if protocol == "dynamixel":
-        from gesture_robot.robot.dynamixel import DynamixelBus as bus_type
-    elif protocol == "feetech":
-        from gesture_robot.robot.feetech import FeetechBus as bus_type
-    else:
-        raise ConfigError(robot.path, "bus.protocol", f"protocol '{protocol}' cannot drive --port",
-                          "use --protocol dynamixel or --protocol feetech, or a robot file for a servo bus")
-    kwargs = {"baud": options.baud} if options.baud else {}
-    return bus_type(robot, options.port, control_period_s=period_s, **kwargs)
+    from gesture_robot.robot.registry import open_bus
+
+    if options.protocol is not None and options.protocol != robot.bus.protocol:
+        raise ConfigError(robot.path, "bus.protocol", f"the robot file's bus is {robot.bus.protocol}, "
+                          f"not --protocol {options.protocol}", "give a robot file for that protocol (--robot)")
+    extra = {"baud": options.baud} if options.baud else {}
+    return open_bus(robot, options.port, control_period_s=control_period_s, **extra)
 
 
-def make_controller(robot: RobotDescription, period_s: float, initial_rad: np.ndarray, options: DaemonOptions):
+def make_controller(robot: RobotDescription, control: ControlSection, initial_rad: np.ndarray, frame_fps: float):
+    """The controller for the model's frame rate; idle "breathe" sways gently around rest in
+    silence (it rests on faults)."""
     from gesture_robot.control import GestureController
 
-    # idle "breathe": the controller sways gently around rest in silence (it rests on faults).
-    return GestureController(robot, 1.0 / period_s, initial_rad, amplitude=options.amplitude, idle=options.idle)
+    return GestureController(robot, control.control_period_s, initial_rad, amplitude=control.amplitude,
+                             frame_fps=frame_fps, idle=control.idle)
 
 
 def make_retargeter(robot: RobotDescription, joint_names: tuple[str, ...]):
@@ -133,11 +131,12 @@ class Daemon:
 
     def __init__(self, options: DaemonOptions):
         self.options = options
-        self.period_s = 1.0 / options.rate_hz
-        self.robot = load_robot(options.robot or "nao_sim")
+        self.config = options.config
+        self.control_period_s = options.config.control.control_period_s
+        self.robot = load_robot(options.config.robot.file)
         self.shutdown = ShutdownRequest()
         self.poses: "queue.Queue[PoseFrame]" = queue.Queue(maxsize=POSE_QUEUE_FRAMES)
-        self.amplitude = options.amplitude
+        self.amplitude = options.config.control.amplitude
         self.live_cpu_fraction = float("nan")   # process CPU time / wall time while live (all processes)
         self.model_process: ModelProcess | None = None
         self.bus = None
@@ -159,8 +158,7 @@ class Daemon:
     # -- building --
     def _open_bus(self) -> np.ndarray:
         """Open the bus and return where the robot is (rest pose where a joint did not report)."""
-        bus = make_bus(self.options, self.robot, self.period_s)
-        bus.open()
+        bus = open_daemon_bus(self.options, self.robot, self.control_period_s)
         self.bus = bus                      # only an opened bus is closed (torque off) at teardown
         present = self.bus.read_positions()
         self.bus.enable_torque(True)
@@ -173,23 +171,25 @@ class Daemon:
         self.fps = fps
         self.retargeter = make_retargeter(self.robot, joint_names)
         self.joint_names = joint_names
-        self.controller = make_controller(self.robot, self.period_s, initial, o)
-        self.recorder = CommandRecorder(self.robot, self.period_s) if o.record_path else None
-        present_every = 1 if self.robot.bus.protocol == "mujoco" or o.sim else 5
+        self.controller = make_controller(self.robot, self.config.control, initial, fps)
+        self.recorder = CommandRecorder(self.robot, self.control_period_s) if o.record_path else None
+        simulated = self.robot.bus.protocol == "mujoco" or o.sim
         self.control = ControlLoop(self.robot, self.bus, self.controller, self.retargeter, self.poses, clock,
-                                   self.period_s, fps, self.watchdog, self.stats, self.recorder,
-                                   rest_reasons=self._rest_reasons, present_every=present_every,
-                                   bus_stall_s=o.bus_stall_seconds)
+                                   fps, self.watchdog, self.stats, self.recorder,
+                                   rest_reasons=self._rest_reasons,
+                                   present_read_every_s=0.0 if simulated else SERIAL_PRESENT_READ_EVERY_S,
+                                   bus_stall_s=self.config.watchdog.bus_stall_seconds)
         self.control.feeder = self._feed_speech
 
     def _start_model_process(self, clock: Clock) -> ModelProcess:
-        o = self.options
+        o, audio, model = self.options, self.config.audio, self.config.model
         live = o.speak_path is None
-        source = SourceSpec(input_path=str(o.input_path) if o.input_path else None, device=o.device,
-                            block_seconds=o.block_seconds, output_device=o.output_device,
+        source = SourceSpec(input_path=str(o.input_path) if o.input_path else None, device=audio.device or None,
+                            block_seconds=audio.block_seconds, output_device=o.output_device,
                             trailing_silence_s=FILE_TRAILING_SILENCE_S, live=live,
                             delay_output_s=-1.0 if o.delay_audio else None)
-        spec = ModelSpec(o.model_path, o.vad_aggressiveness, o.silence_to_rest_seconds, o.torch_threads, o.log_level)
+        spec = ModelSpec(model.path or None, audio.vad_aggressiveness, audio.silence_to_rest_seconds,
+                         model.torch_threads, o.log_level)
         process = ModelProcess(spec, source, self.poses, self.watchdog)
         process.start()
         return process
@@ -255,11 +255,11 @@ class Daemon:
 
     # -- running live --
     def _start_api(self) -> None:
-        if not self.options.api_port:
+        if not self.config.api.port:
             return
         from gesture_robot.api.server import ControlApiServer
 
-        self.api_server = ControlApiServer(self, self.options.api_host, self.options.api_port)
+        self.api_server = ControlApiServer(self, self.config.api.host, self.config.api.port)
         self.api_server.start()
 
     def _start_viewer(self):
@@ -296,7 +296,7 @@ class Daemon:
     def _main_wait(self, control_thread: threading.Thread, viewer) -> None:
         """Main thread: until a signal, --duration, the end of the input, or the API says stop."""
         started = time.monotonic()
-        every = self.options.stats_every_s
+        every = self.config.logging.stats_every_seconds
         next_stats = started + every if every else float("inf")
         while not self.shutdown.event.wait(0.05):
             if time.monotonic() >= next_stats:
@@ -313,7 +313,7 @@ class Daemon:
     def _control_thread(self, clock: Clock) -> threading.Thread:
         def loop() -> None:
             try:
-                self.control.run(self.shutdown.event, DeadlineScheduler(clock, self.period_s))
+                self.control.run(self.shutdown.event, DeadlineScheduler(clock, self.control_period_s))
             except Exception:
                 log.exception("control loop failed")
                 self.control_failed = True
@@ -324,8 +324,8 @@ class Daemon:
         if self.options.fast:
             return self.run_fast()
         clock = MonotonicClock()
-        self.watchdog = Watchdog(clock, {"model": self.options.model_stall_seconds,
-                                         "bus": self.options.bus_stall_seconds})
+        self.watchdog = Watchdog(clock, {"model": self.config.watchdog.model_stall_seconds,
+                                         "bus": self.config.watchdog.bus_stall_seconds})
         self.shutdown.install()
         try:
             initial = self._open_bus()      # first: a wrong or busy port fails before the model loads
@@ -351,8 +351,8 @@ class Daemon:
             control_thread = self._control_thread(clock)
             control_thread.start()
             log.info("running: %s -> %s at %.0f Hz (lookahead %.0f ms)%s", self._source_name(),
-                     type(self.bus).__name__, self.options.rate_hz, p.lookahead_s * 1e3,
-                     f"; API on http://{self.options.api_host}:{self.api_server.port}" if self.api_server else "")
+                     type(self.bus).__name__, 1.0 / self.control_period_s, p.lookahead_s * 1e3,
+                     f"; API on http://{self.config.api.host}:{self.api_server.port}" if self.api_server else "")
             viewer = self._start_viewer()
             cpu0, wall0 = _cpu_seconds(self.model_process), time.monotonic()
             self._main_wait(control_thread, viewer)
@@ -360,7 +360,7 @@ class Daemon:
             control_thread.join(timeout=10.0)
             if viewer is not None:
                 viewer.close()
-            if self.options.stats_every_s:
+            if self.config.logging.stats_every_seconds:
                 self.print_stats()
             return 1 if self.control_failed else 0
         finally:
@@ -405,22 +405,23 @@ class Daemon:
             raise ConfigError(None, "--fast", "--fast needs --input FILE", "add --input speech.wav")
         import torch
 
-        torch.set_num_threads(o.torch_threads)
+        torch.set_num_threads(self.config.model.torch_threads)
         clock = VirtualClock()
-        self.watchdog = Watchdog(clock, {"bus": o.bus_stall_seconds})
+        self.watchdog = Watchdog(clock, {"bus": self.config.watchdog.bus_stall_seconds})
         self.shutdown.install()
         try:
             initial = self._open_bus()
-            model = load_model(o.model_path)
+            model = load_model(self.config.model.path or None)
             self._build_control(clock, float(model.fps), model.future_frames / model.fps, tuple(model.joint_names),
                                 initial)
             samples, rate = load_speech_file(o.input_path)
             samples = np.concatenate([samples, np.zeros(int(FILE_TRAILING_SILENCE_S * rate), np.float32)])
-            pipeline = GesturePipeline(model, rate, o.vad_aggressiveness, o.silence_to_rest_seconds)
-            per_cycle = rate * self.period_s
+            audio = self.config.audio
+            pipeline = GesturePipeline(model, rate, audio.vad_aggressiveness, audio.silence_to_rest_seconds)
+            per_cycle = rate * self.control_period_s
             cycles = int(np.ceil(samples.size / per_cycle))
             if o.duration_s is not None:
-                cycles = min(cycles, int(o.duration_s / self.period_s))
+                cycles = min(cycles, int(o.duration_s / self.control_period_s))
             self.watchdog.arm("bus")
             fed = 0
             for k in tqdm(range(cycles), desc="gesturing (fast)", unit="cycle", disable=None):
@@ -431,7 +432,7 @@ class Daemon:
                     self.poses.put(pose)
                 fed = upto
                 self.control.run_cycle(clock.now())
-                clock.advance(self.period_s)
+                clock.advance(self.control_period_s)
             self._blend_to_rest_fast(clock)
             return 0
         finally:
@@ -441,9 +442,9 @@ class Daemon:
         from gesture_robot.runtime.control_loop import SHUTDOWN_BLEND_MAX_S
 
         self.control.force_rest = True
-        for _ in range(int(SHUTDOWN_BLEND_MAX_S / self.period_s)):
+        for _ in range(int(SHUTDOWN_BLEND_MAX_S / self.control_period_s)):
             self.control.run_cycle(clock.now())
-            clock.advance(self.period_s)
+            clock.advance(self.control_period_s)
             if self.control.at_rest():
                 break
 

@@ -21,8 +21,6 @@ from gesture_robot.sim.world import SimWorld
 
 log = logging.getLogger(__name__)
 
-#: Default control period (s): the daemon's 100 Hz control rate (config/default.toml).
-DEFAULT_CONTROL_PERIOD_S = 0.01
 #: What a scan reports as the model of a simulated joint (no real servo model number).
 SIM_MODEL_NUMBER = 0
 
@@ -36,8 +34,8 @@ class MujocoBus(ServoBus):
     ranges, as a real bus clamps to the servo's limit registers.
     """
 
-    def __init__(self, robot: RobotDescription, world: SimWorld | None = None,
-                 control_period_s: float = DEFAULT_CONTROL_PERIOD_S, model_path: str | Path | None = None):
+    def __init__(self, robot: RobotDescription, world: SimWorld | None = None, *,
+                 control_period_s: float, model_path: str | Path | None = None):
         super().__init__(robot)
         if not control_period_s > 0:
             raise ValueError(f"control_period_s must be > 0, got {control_period_s}")

@@ -21,7 +21,7 @@ from __future__ import annotations
 import logging
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Generator
 
@@ -30,6 +30,7 @@ import numpy as np
 from gesture_robot.sim.world import SimError, SimWorld, mujoco
 
 if TYPE_CHECKING:
+    from gesture_robot.config import ControlSection
     from gesture_robot.description import RobotDescription
     from gesture_robot.model import GestureModel
 
@@ -63,17 +64,23 @@ _JOINT_RGBA = np.array([0.10, 0.22, 0.45, 1.0], dtype=np.float32)
 _STAND_RGBA = np.array([0.45, 0.47, 0.50, 1.0], dtype=np.float32)
 
 
+def _configured_control() -> "ControlSection":
+    from gesture_robot.config import load_config
+
+    return load_config().control
+
+
 @dataclass(frozen=True)
 class RenderOptions:
-    """Video size and rate, camera, and the control loop's rate (Hz) and gesture amplitude."""
+    """Video size and rate, camera, and the control settings (period, amplitude) the daemon's
+    config gives, so a video shows what the daemon would do."""
 
     width: int = 640
     height: int = 480
     fps: float = 25.0
     camera: str = "front"
     skeleton: bool = False
-    control_rate_hz: float = 100.0
-    amplitude: float = 1.0
+    control: "ControlSection" = field(default_factory=_configured_control)
     progress: bool = True
     #: Captions drawn into the video: the speech state the controller is given (top left) and,
     #: with the skeleton, which figure is the model's output and which the robot.
@@ -415,7 +422,7 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
     log.info("render: %s (%.1f s) -> %s", audio_path, duration_s, out_path)
     positions = model.generate(samples, sample_rate)
     angles, _ = Retargeter.for_skeleton(robot, model.joint_names).sequence(positions)
-    period_s = 1.0 / options.control_rate_hz
+    period_s = options.control.control_period_s
     cycles = int(math.ceil(duration_s / period_s))
     speaking = speech_per_cycle(speech_per_frame(samples, sample_rate, angles.shape[0], model.fps),
                                 model.fps, cycles, period_s)
@@ -434,7 +441,7 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
         raise SimError(f"cannot create the folder of {out_path} ({exc}); choose a writable place for -o") from exc
     bus = MujocoBus(robot, world, control_period_s=period_s)
     bus.open()
-    controller = GestureController(robot, options.control_rate_hz, bus.read_positions(), options.amplitude,
+    controller = GestureController(robot, period_s, bus.read_positions(), options.control.amplitude,
                                    frame_fps=model.fps)
     controller.push_frames(angles, 0.0)
     commanded = np.zeros((cycles, len(robot.joints)))

@@ -1,0 +1,32 @@
+"""Valid ranges of the settings a user gives, one home each.
+
+`config.py` validates config files and command-line overrides against them; the layers that
+take the values (`MotionLimiter`, `GestureController`, the control API) check the same numbers
+again, so a value that passes here can never be refused lower down and the reverse.
+"""
+
+from __future__ import annotations
+
+import math
+
+#: Control loop rate (Hz). Below 20 Hz the loop would run slower than the model's 20 fps frames
+#: and skip some; above 1000 Hz a cycle is shorter than a USB-serial adapter's latency timer at
+#: its lowest (1 ms, robot/latency.py), so no write to a real bus could finish inside it.
+CONTROL_RATE_RANGE_HZ = (20.0, 1000.0)
+#: Gesture amplitude around the rest pose: 0 holds rest, 1 is the model's own size, 1.5 exaggerates.
+AMPLITUDE_RANGE = (0.0, 1.5)
+
+
+def control_period_range_s() -> tuple[float, float]:
+    """(shortest, longest) control period in seconds: `CONTROL_RATE_RANGE_HZ` inverted."""
+    return 1.0 / CONTROL_RATE_RANGE_HZ[1], 1.0 / CONTROL_RATE_RANGE_HZ[0]
+
+
+def control_period_ok(period_s: float) -> bool:
+    """True when `period_s` is a control period the project supports (finite, inside the range)."""
+    shortest, longest = control_period_range_s()
+    return math.isfinite(period_s) and shortest * (1 - 1e-9) <= period_s <= longest * (1 + 1e-9)
+
+
+def amplitude_ok(amplitude: float) -> bool:
+    return math.isfinite(amplitude) and AMPLITUDE_RANGE[0] <= amplitude <= AMPLITUDE_RANGE[1]

@@ -1,0 +1,82 @@
+"""The serial bus registry: which class drives a robot file's bus, in one table.
+
+`open_bus(robot, port, **options)` is the one way the daemon, `scan`, `bench` and the tests
+get a servo bus on a serial port: the robot file's `bus.protocol` (and, where a vendor speaks
+several, `bus.protocol_version`) picks the entry, the entry names the module that holds the
+class, and that module (with its vendor SDK) is imported only then, so opening a Feetech bus
+never loads dynamixel_sdk and the reverse. `PROTOCOLS` gives the command lines their
+`--protocol` choices.
+
+To add a vendor: a module with its `SdkServoBus` subclass, one `BusEntry` below, a robot file
+in robots/ (and, to test without hardware, its wire module for the emulator).
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from gesture_robot.description import RobotDescription
+from gesture_robot.errors import ConfigError
+
+if TYPE_CHECKING:
+    from gesture_robot.robot.transaction import SdkServoBus
+
+
+@dataclass(frozen=True)
+class BusEntry:
+    """One kind of serial bus: robot files with `protocol` (and `protocol_version`, where not
+    None) are driven by `module.class_name`."""
+
+    protocol: str
+    protocol_version: float | None
+    module: str
+    class_name: str
+    summary: str
+
+
+BUS_ENTRIES: tuple[BusEntry, ...] = (
+    BusEntry("dynamixel", 2.0, "gesture_robot.robot.dynamixel", "DynamixelBus",
+             "Dynamixel protocol 2.0 (X series) on dynamixel-sdk"),
+    BusEntry("dynamixel", 1.0, "gesture_robot.robot.dynamixel_p1", "DynamixelProtocol1Bus",
+             "Dynamixel protocol 1.0 (AX / MX) on dynamixel-sdk"),
+    BusEntry("feetech", None, "gesture_robot.robot.feetech", "FeetechBus",
+             "Feetech STS / SCS on feetech-servo-sdk"),
+)
+
+#: The bus protocols a robot file may name for a serial port, in the order the CLI lists them.
+PROTOCOLS: tuple[str, ...] = tuple(dict.fromkeys(entry.protocol for entry in BUS_ENTRIES))
+
+
+def bus_entry(robot: RobotDescription) -> BusEntry:
+    """The registry entry for `robot`'s bus; a `ConfigError` naming the key and the choices."""
+    protocol, version = robot.bus.protocol, robot.bus.protocol_version
+    same_protocol = [entry for entry in BUS_ENTRIES if entry.protocol == protocol]
+    if not same_protocol:
+        raise ConfigError(robot.path, "bus.protocol", f"'{protocol}' is not a serial servo bus",
+                          f"use one of {', '.join(PROTOCOLS)} with --port (or --sim for the simulated robot)")
+    for entry in same_protocol:
+        if entry.protocol_version is None or entry.protocol_version == version:
+            return entry
+    versions = ", ".join(f"{entry.protocol_version:g}" for entry in same_protocol)
+    raise ConfigError(robot.path, "bus.protocol_version", f"{protocol} has no protocol {version:g}",
+                      f"set it to one of {versions}")
+
+
+def bus_class(robot: RobotDescription) -> "type[SdkServoBus]":
+    """The class that drives `robot`'s bus, its module (and vendor SDK) imported now."""
+    entry = bus_entry(robot)
+    return getattr(importlib.import_module(entry.module), entry.class_name)
+
+
+def open_bus(robot: RobotDescription, port: str, *, probe_only: bool = False, **options: object) -> "SdkServoBus":
+    """The bus for `robot` on serial `port`, opened: every servo pinged and checked, limits
+    written (`open()`); with `probe_only` the port alone (`open_port()`, for `scan`).
+    `options` go to the class (`control_period_s`, `baud`, `timeout_margin_ms`, ...)."""
+    bus = bus_class(robot)(robot, port, **options)
+    if probe_only:
+        bus.open_port()
+    else:
+        bus.open()
+    return bus
