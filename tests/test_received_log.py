@@ -8,23 +8,18 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from bus_helpers import open_bus
+from bus_helpers import open_on_emulator
 from fault_helpers import assert_received_within_limits, received_limit_check
 
 from gesture_robot.description import RobotDescription, load_robot
-from gesture_robot.robot.dynamixel import DynamixelBus
-from gesture_robot.robot.feetech import FeetechBus
 from gesture_robot.robot.ticks import TickMap
 from gesture_robot.sim.emulator import ServoEmulator
 
-BUSES = {"nao_dynamixel": DynamixelBus, "nao_feetech": FeetechBus}
-
-
-@pytest.fixture(params=sorted(BUSES))
+@pytest.fixture(params=["nao_dynamixel", "nao_feetech"])
 def setup(request) -> Iterator[tuple[RobotDescription, ServoEmulator, object]]:
     robot = load_robot(request.param)
     with ServoEmulator(robot) as emulator:
-        bus = open_bus(BUSES[request.param], robot, emulator)
+        bus = open_on_emulator(robot, emulator)
         try:
             yield robot, emulator, bus
         finally:
