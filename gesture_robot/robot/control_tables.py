@@ -44,34 +44,110 @@ DYNAMIXEL_X_TABLE: dict[str, Register] = {
     "return_delay_time": _ee(9, 1),
     "drive_mode": _ee(10, 1),
     "operating_mode": _ee(11, 1),
+    "secondary_id": _ee(12, 1),
     "protocol_type": _ee(13, 1),
     "homing_offset": _ee(20, 4),
+    "moving_threshold": _ee(24, 4),
     "temperature_limit": _ee(31, 1),
     "max_voltage_limit": _ee(32, 2),
     "min_voltage_limit": _ee(34, 2),
+    "pwm_limit": _ee(36, 2),
+    "current_limit": _ee(38, 2),
     "velocity_limit": _ee(44, 4),
     "max_position_limit": _ee(48, 4),
     "min_position_limit": _ee(52, 4),
+    "startup_configuration": _ee(60, 1),
+    "pwm_slope": _ee(62, 1),
     "shutdown": _ee(63, 1),
     "torque_enable": Register(64, 1),
     "led": Register(65, 1),
     "status_return_level": Register(68, 1),
+    "registered_instruction": _ro(69, 1),
     "hardware_error_status": _ro(70, 1),
+    "velocity_i_gain": Register(76, 2),
+    "velocity_p_gain": Register(78, 2),
+    "position_d_gain": Register(80, 2),
+    "position_i_gain": Register(82, 2),
+    "position_p_gain": Register(84, 2),
+    "feedforward_2nd_gain": Register(88, 2),
+    "feedforward_1st_gain": Register(90, 2),
+    "bus_watchdog": Register(98, 1),
+    "goal_pwm": Register(100, 2),
+    "goal_current": Register(102, 2),
     "goal_velocity": Register(104, 4),
     "profile_acceleration": Register(108, 4),
     "profile_velocity": Register(112, 4),
     "goal_position": Register(116, 4),
+    "realtime_tick": _ro(120, 2),
     "moving": _ro(122, 1),
     "moving_status": _ro(123, 1),
+    "present_pwm": _ro(124, 2),
     "present_current": _ro(126, 2),
     "present_velocity": _ro(128, 4),
     "present_position": _ro(132, 4),
+    "velocity_trajectory": _ro(136, 4),
+    "position_trajectory": _ro(140, 4),
     "present_input_voltage": _ro(144, 2),
     "present_temperature": _ro(146, 1),
+    "backup_ready": _ro(147, 1),
 }
 DYNAMIXEL_X_TABLE_SIZE = 148
 DYNAMIXEL_X_EEPROM_END = 64          # addresses below this are EEPROM
 DYNAMIXEL_POSITION_MODE = 3          # Operating Mode(11): 3 = position control
+#: Operating Mode(11) values (e-Manual "Operating Mode(11)"): 0 current, 1 velocity, 3 position,
+#: 4 extended position (multi-turn), 5 current-based position, 16 PWM.
+DYNAMIXEL_VELOCITY_MODE = 1
+DYNAMIXEL_EXTENDED_POSITION_MODE = 4
+DYNAMIXEL_CURRENT_BASED_POSITION_MODE = 5
+#: Extended position mode's goal range, pulses (e-Manual Goal Position(116): -1,048,575 ~ 1,048,575).
+DYNAMIXEL_EXTENDED_POSITION_RANGE = 1_048_575
+#: Baud Rate(8) value -> bit/s (e-Manual X-series "Baud Rate(8)"; 7 = 4.5 Mbps only on the 430s).
+DYNAMIXEL_X_BAUD_RATES: dict[int, int] = {0: 9_600, 1: 57_600, 2: 115_200, 3: 1_000_000, 4: 2_000_000,
+                                          5: 3_000_000, 6: 4_000_000, 7: 4_500_000}
+
+
+@dataclass(frozen=True)
+class IndirectLayout:
+    """Where a model's Indirect Address n / Indirect Data n sit: blocks of (first address register,
+    first data byte, count). e-Manual: XL330/XC330 168..206 -> 208..227 (20 entries); XL430 / XM430
+    168..222 -> 224..251 and 578..632 -> 634..661 (28 + 28 entries)."""
+
+    blocks: tuple[tuple[int, int, int], ...]
+
+    @property
+    def table_size(self) -> int:
+        return max(data + count for _, data, count in self.blocks)
+
+    def registers(self) -> dict[str, Register]:
+        table: dict[str, Register] = {}
+        number = 0
+        for address_start, data_start, count in self.blocks:
+            for k in range(count):
+                number += 1
+                table[f"indirect_address_{number}"] = Register(address_start + 2 * k, 2)
+                table[f"indirect_data_{number}"] = Register(data_start + k, 1)
+        return table
+
+    def target_address_register(self, data_address: int) -> int | None:
+        """The Indirect Address register (its address) that points Indirect Data at `data_address`."""
+        for address_start, data_start, count in self.blocks:
+            if data_start <= data_address < data_start + count:
+                return address_start + 2 * (data_address - data_start)
+        return None
+
+
+DYNAMIXEL_X330_INDIRECT = IndirectLayout(((168, 208, 20),))
+DYNAMIXEL_X430_INDIRECT = IndirectLayout(((168, 224, 28), (578, 634, 28)))
+
+
+def dynamixel_x_indirect_layout(model_name: str) -> IndirectLayout:
+    return DYNAMIXEL_X330_INDIRECT if "330" in model_name else DYNAMIXEL_X430_INDIRECT
+
+
+def dynamixel_x_table(model_name: str) -> tuple[dict[str, Register], int]:
+    """The whole X-series table of `model_name` (the shared part plus its indirect block) and its size."""
+    layout = dynamixel_x_indirect_layout(model_name)
+    return _in_address_order(DYNAMIXEL_X_TABLE, layout.registers()), layout.table_size
 
 #: Hardware Error Status(70) bits (ROBOTIS e-Manual, X-series).
 DYNAMIXEL_HARDWARE_ERRORS: dict[int, str] = {
@@ -153,24 +229,77 @@ _FEETECH_SHARED: dict[str, Register] = {
     "moving": _ro(66, 1),
 }
 
-#: Feetech STS series (STS3215), little-endian.
+#: Feetech STS series (STS3215), little-endian, up to its last documented address (Feetech
+#: SMS/STS memory table, as LeRobot's `feetech/tables.py` transcribes it: 18..39 tuning EEPROM,
+#: 71 a second goal position, 80..86 factory parameters).
 FEETECH_STS_TABLE: dict[str, Register] = _in_address_order(_FEETECH_SHARED, {
+    "phase": _ee(18, 1),
+    "unloading_condition": _ee(19, 1),
+    "led_alarm_condition": _ee(20, 1),
+    "p_coefficient": _ee(21, 1),
+    "d_coefficient": _ee(22, 1),
+    "i_coefficient": _ee(23, 1),
+    "minimum_startup_force": _ee(24, 2),
+    "cw_dead_zone": _ee(26, 1),
+    "ccw_dead_zone": _ee(27, 1),
+    "protection_current": _ee(28, 2),
+    "angular_resolution": _ee(30, 1),
     "offset": _ee(31, 2),
     "operating_mode": _ee(33, 1),
+    "protective_torque": _ee(34, 1),
+    "protection_time": _ee(35, 1),
+    "overload_torque": _ee(36, 1),
+    "velocity_p_coefficient": _ee(37, 1),
+    "over_current_protection_time": _ee(38, 1),
+    "velocity_i_coefficient": _ee(39, 1),
     "acceleration": Register(41, 1),
     "torque_limit": Register(48, 2),
     "lock": Register(55, 1),
+    "async_write_flag": _ro(64, 1),          # 1 while a Reg Write waits for Action
     "status": _ro(65, 1),
     "present_current": _ro(69, 2),
+    "goal_position_2": _ro(71, 2),
+    "moving_velocity_threshold": Register(80, 1),
+    "dts_ms": Register(81, 1),
+    "velocity_unit_factor": Register(82, 1),
+    "hts_ns": Register(83, 1),
+    "maximum_velocity_limit": Register(84, 1),
+    "maximum_acceleration": Register(85, 1),
+    "acceleration_multiplier": Register(86, 1),
 })
-FEETECH_STS_TABLE_SIZE = 71
+FEETECH_STS_TABLE_SIZE = 87
+#: Operating_Mode(33): 0 position (servo), 1 wheel (constant speed), 2 PWM, 3 step.
+FEETECH_POSITION_MODE = 0
+FEETECH_WHEEL_MODE = 1
+#: Torque_Enable(40) = 128: the present position becomes 2048 (the Offset register is set so).
+FEETECH_RECENTRE_TORQUE_VALUE = 128
+FEETECH_CENTRE_STEPS = 2048
+FEETECH_OFFSET_SIGN_BIT = 11
+#: Baud_Rate(6) value -> bit/s, as Feetech's own SMS_STS.h names them (SMS_STS_1M .. SMS_STS_38400:
+#: 1M, 500k, 250k, 128k, 115200, 76800, 57600, 38400). Every readable byte of the table up to 86
+#: is memory; the bytes between named registers (e.g. 67) read as 0.
+FEETECH_BAUD_RATES: dict[int, int] = {0: 1_000_000, 1: 500_000, 2: 250_000, 3: 128_000, 4: 115_200,
+                                      5: 76_800, 6: 57_600, 7: 38_400}
 
 #: Feetech SCS series (SCS0009), big-endian, 1024 steps, no acceleration register; Lock sits
 #: where STS has Torque Limit.
 FEETECH_SCS_TABLE: dict[str, Register] = _in_address_order(_FEETECH_SHARED, {
+    "phase": _ee(18, 1),
+    "unloading_condition": _ee(19, 1),
+    "led_alarm_condition": _ee(20, 1),
+    "p_coefficient": _ee(21, 1),
+    "d_coefficient": _ee(22, 1),
+    "i_coefficient": _ee(23, 1),
+    "minimum_startup_force": _ee(24, 2),
+    "cw_dead_zone": _ee(26, 1),
+    "ccw_dead_zone": _ee(27, 1),
+    "protective_torque": _ee(37, 1),
+    "protection_time": _ee(38, 1),
     "lock": Register(48, 1),
+    "async_write_flag": _ro(64, 1),
+    "status": _ro(65, 1),
 })
-FEETECH_SCS_TABLE_SIZE = 70
+FEETECH_SCS_TABLE_SIZE = 84         # factory area 78..83 (LeRobot's SCS table)
 FEETECH_EEPROM_END = 40
 
 #: Status packet error bits (Feetech SDK `protocol_packet_handler` ERRBIT_*).
@@ -248,6 +377,41 @@ DYNAMIXEL_P1_TABLE: dict[str, Register] = {
 }
 DYNAMIXEL_P1_TABLE_SIZE = 50
 DYNAMIXEL_P1_EEPROM_END = 24
+
+#: AX-12A's own registers (e-Manual AX-12A control table): compliance margins and slopes, punch.
+_AX12_ONLY: dict[str, Register] = {
+    "cw_compliance_margin": Register(26, 1),
+    "ccw_compliance_margin": Register(27, 1),
+    "cw_compliance_slope": Register(28, 1),
+    "ccw_compliance_slope": Register(29, 1),
+    "registered": _ro(44, 1),
+    "punch": Register(48, 2),
+}
+#: MX-28 on protocol 1.0 (e-Manual "MX-28 (Protocol 1.0)"): multi-turn offset and resolution
+#: divider in EEPROM, PID gains where the AX has compliance, Goal Acceleration at 73.
+_MX28_ONLY: dict[str, Register] = {
+    "multi_turn_offset": _ee(20, 2),
+    "resolution_divider": _ee(22, 1),
+    "d_gain": Register(26, 1),
+    "i_gain": Register(27, 1),
+    "p_gain": Register(28, 1),
+    "registered": _ro(44, 1),
+    "punch": Register(48, 2),
+    "goal_acceleration": Register(73, 1),
+}
+
+
+def dynamixel_p1_table(model_name: str) -> tuple[dict[str, Register], int]:
+    """The whole protocol 1.0 table of `model_name` and its size (MX-28 has its own, not the AX's)."""
+    if model_name.startswith("MX"):
+        return _in_address_order(DYNAMIXEL_P1_TABLE, _MX28_ONLY), 74
+    return _in_address_order(DYNAMIXEL_P1_TABLE, _AX12_ONLY), DYNAMIXEL_P1_TABLE_SIZE
+
+
+def dynamixel_p1_baud_bps(value: int) -> int:
+    """Baud Rate(4) -> bit/s on protocol 1.0: 2,000,000 / (value + 1) (e-Manual AX-12A / MX-28;
+    the MX's 250..252 are 2.25, 2.5 and 3 Mbps)."""
+    return {250: 2_250_000, 251: 2_500_000, 252: 3_000_000}.get(value, 2_000_000 // (value + 1))
 #: Status packet error bits, protocol 1.0 (e-Manual "Protocol 1.0", Status Packet).
 DYNAMIXEL_P1_STATUS_ERRORS: dict[int, str] = {
     0: "input voltage out of range", 1: "angle limit error", 2: "overheating", 3: "range error",

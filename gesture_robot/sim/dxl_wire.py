@@ -98,15 +98,19 @@ class PacketParser(PacketStream):
         if length < 3 or length > MAX_PACKET_BYTES:
             return NOT_A_PACKET
         total = 7 + length
-        if self.buffer.find(HEADER, 1, min(len(self.buffer), total - 2)) > 0:
-            # Stuffing keeps FF FF FD 00 out of every real body, so a header inside this one
-            # means it is noise that happened to look like a header.
-            return NOT_A_PACKET
         if len(self.buffer) < total:
+            if self.buffer.find(HEADER, 1) > 0:
+                # Stuffing keeps FF FF FD 00 out of every stuffed body, so a header inside an
+                # unfinished one means it is most likely noise that looked like a header.
+                return NOT_A_PACKET
             return NEED_MORE
         raw = bytes(self.buffer[:total])
         if crc16(raw[:-2]) != (raw[-2] | (raw[-1] << 8)):
             self.crc_errors += 1
             return NOT_A_PACKET
+        # A servo frames by LEN and checks the CRC over the bytes as sent, then drops the FD after
+        # each FF FF FD FD (e-Manual "Protocol 2.0", Byte Stuffing). So an unstuffed FF FF FD x
+        # (x != FD) in a complete, CRC-valid body is taken literally, and an unstuffed FF FF FD FD
+        # loses its last FD, as on the servo.
         body = unstuff(raw[7:-2], raw[5:7])
         return Packet(raw[4], body[0], body[1:], total)

@@ -12,16 +12,26 @@ replies when a real bus would deliver them. Faults (`FaultPlan`) can be changed 
 The slave side behaves like /dev/ttyUSB0 to pyserial and to the vendors' SDKs. `link_path`
 gives the device a stable name (a symlink) so that `close_port()` / `reopen_port()` can play a
 USB cable being pulled and plugged back.
+
+Ids and baud rates are the servos' own registers: a servo answers to its ID register and hears
+only a client whose pty speed (the termios speed the client set, e.g. pyserial's `baudrate`)
+is within 3 % of its Baud Rate register (a UART's tolerance); at any other speed it hears framing
+garbage and stays silent, as on a real bus. The protocols' instructions live in
+`dxl2_responder` (2.0) and `one_zero_responder` (1.0, Feetech); a packet they cannot answer,
+or any error while answering, is logged once per kind and dropped: the serving thread never dies.
 """
 
 from __future__ import annotations
 
+import array
+import fcntl
 import heapq
 import logging
 import math
 import os
 import random
 import select
+import termios
 import threading
 import time
 import tty
@@ -31,14 +41,17 @@ from pathlib import Path
 
 from gesture_robot.description import RobotDescription
 from gesture_robot.errors import BusError
+from gesture_robot.robot import control_tables as ct
 from gesture_robot.robot.ticks import TickMap
 from gesture_robot.sim import dxl_wire, feetech_wire
+from gesture_robot.sim.dxl2_responder import Protocol2Responder
 from gesture_robot.sim.faults import FaultPlan
+from gesture_robot.sim.one_zero_responder import OneZeroResponder
 from gesture_robot.sim.packet_stream import Packet
+from gesture_robot.sim.responder import Responder
 from gesture_robot.sim.received import ReceivedGoals, ReceivedTorque, ReceiveLog, RecordingBackend
 from gesture_robot.sim.servo_backend import KinematicServoBackend, ServoMotionBackend
-from gesture_robot.sim.servo_table import (AccessError, DynamixelP1Servo, DynamixelServo, FeetechServo,
-                                           VirtualServo)
+from gesture_robot.sim.servo_table import DynamixelP1Servo, DynamixelServo, FeetechServo, VirtualServo
 
 log = logging.getLogger(__name__)
 
@@ -49,9 +62,35 @@ PARTIAL_PACKET_TIMEOUT_S = 0.02
 #: long stretch of simulation to be caught up first.
 IDLE_ADVANCE_S = 0.01
 
-# Instructions (ROBOTIS e-Manual "Protocol 2.0"; Feetech keeps the 1.0 numbers).
-PING, READ, WRITE, REBOOT = 0x01, 0x02, 0x03, 0x08
-SYNC_READ, SYNC_WRITE, FAST_SYNC_READ = 0x82, 0x83, 0x8A
+#: A UART still reads bytes sent at a rate this close to its own (the e-Manual's "< 3 %" baud error).
+BAUD_TOLERANCE = 0.03
+#: Termios speed constants -> bit/s (pyserial uses these where they exist, BOTHER + termios2 else).
+_TERMIOS_SPEEDS: dict[int, int] = {
+    getattr(termios, f"B{rate}"): rate for rate in (
+        9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600, 1000000, 1152000,
+        1500000, 2000000, 2500000, 3000000, 3500000, 4000000) if hasattr(termios, f"B{rate}")}
+_BOTHER = 0o010000
+_TCGETS2 = 0x802C542A            # Linux ioctl: struct termios2, with c_ispeed / c_ospeed
+
+
+def pty_speed_bps(fd: int) -> int | None:
+    """The output speed a client configured on a tty (None when it cannot be read)."""
+    try:
+        speed = termios.tcgetattr(fd)[5]
+    except termios.error:
+        return None
+    if speed != _BOTHER:
+        return _TERMIOS_SPEEDS.get(speed)
+    buffer = array.array("I", [0] * 11)           # 4 flags, c_line + c_cc[19] (5 words), ispeed, ospeed
+    try:
+        fcntl.ioctl(fd, _TCGETS2, buffer)
+    except OSError:
+        return None
+    return int(buffer[10])
+
+
+def rates_match(servo_bps: int, client_bps: int | None) -> bool:
+    return client_bps is not None and abs(servo_bps / client_bps - 1.0) <= BAUD_TOLERANCE
 
 
 @dataclass
@@ -68,7 +107,12 @@ class ServoEmulator:
 
     def __init__(self, robot: RobotDescription, *, backend: ServoMotionBackend | None = None,
                  faults: FaultPlan | None = None, wire_timing: bool = True, baud: int | None = None,
-                 link_path: str | Path | None = None, seed: int = 0):
+                 link_path: str | Path | None = None, seed: int = 0, factory_settings: bool = False,
+                 plugged_ids: set[int] | None = None):
+        """`baud`: the rate the servos were set up at (default the robot file's). `factory_settings`:
+        servos straight from the box instead (ID 1, the model's factory baud rate), as a set-up
+        tool meets them. `plugged_ids`: the robot-file ids of the servos on the cable (default all;
+        `plug_in` adds one), as when servos are connected one at a time to give each its id."""
         if robot.bus.protocol not in ("dynamixel", "feetech"):
             raise BusError(f"{robot.path}: bus protocol '{robot.bus.protocol}' has no servos to emulate; "
                            "use nao_dynamixel or nao_feetech")
@@ -93,11 +137,19 @@ class ServoEmulator:
         recording = RecordingBackend(self.backend, self.received)
         servo_class = FeetechServo if self.protocol == "feetech" else (
             DynamixelP1Servo if self.one_zero_layout else DynamixelServo)
-        self.servos: dict[int, VirtualServo] = {
-            j.servo.id: servo_class(j.servo.id, j.servo_model, recording, robot.bus.return_delay_us)
-            for j in sorted(robot.joints, key=lambda j: j.servo.id)
-        }
+        self.servos: dict[int, VirtualServo] = {}
+        for joint in sorted(robot.joints, key=lambda j: j.servo.id):
+            servo = servo_class(joint.servo.id, joint.servo_model, recording, robot.bus.return_delay_us,
+                                baud_value=_baud_register_value(servo_class, self.baud))
+            if factory_settings:
+                servo.factory_reset(keep_id=False, keep_baud=False)
+            self.servos[joint.servo.id] = servo
+        self.plugged_ids = set(self.servos) if plugged_ids is None else set(plugged_ids)
         self._parser = feetech_wire.PacketParser() if self.one_zero_layout else dxl_wire.PacketParser()
+        self._responder: Responder = (OneZeroResponder(self, feetech=self.protocol == "feetech")
+                                      if self.one_zero_layout else Protocol2Responder(self))
+        self._client_bps: int | None = None
+        self._unanswerable_logged: set[tuple[int, str]] = set()
         self._master: int | None = None
         self._slave: int | None = None
         self._slave_name = ""
@@ -152,7 +204,23 @@ class ServoEmulator:
 
     # --- test helpers ------------------------------------------------------------------------
     def servo(self, servo_id: int) -> VirtualServo:
+        """The servo the robot file calls `servo_id` (whatever its ID register says now)."""
         return self.servos[servo_id]
+
+    def plug_in(self, servo_id: int) -> None:
+        with self._lock:
+            self.plugged_ids.add(servo_id)
+
+    def client_baud_bps(self) -> int | None:
+        """The speed the client set on the pty (what the servos are listening against)."""
+        return pty_speed_bps(self._slave) if self._slave is not None else None
+
+    def reboot(self, servo: VirtualServo) -> None:
+        """A servo restarts (Reboot, Factory Reset): RAM to power-on values; the overload fault's
+        cause is taken as gone once the arm is freed."""
+        self.faults.overload_ids.discard(servo.servo_id)
+        self._overloaded.discard(servo.servo_id)
+        servo.reset_ram()
 
     def present_ticks(self) -> dict[int, int]:
         with self._lock:
@@ -180,7 +248,8 @@ class ServoEmulator:
                 servo.reset_ram()
 
     def wire_seconds(self, n_bytes: int) -> float:
-        return n_bytes * BITS_PER_BYTE / self.baud
+        """Time `n_bytes` take on the wire at the client's speed (the set-up rate until it sets one)."""
+        return n_bytes * BITS_PER_BYTE / (self._client_bps or self.baud)
 
     # --- pty ---------------------------------------------------------------------------------
     def _open_pty(self) -> None:
@@ -191,6 +260,7 @@ class ServoEmulator:
         self._slave_name = os.ttyname(slave)
         self._parser.buffer.clear()
         self._outgoing.clear()
+        self._client_bps = None
         if self.link_path:
             tmp = self.link_path.with_name(self.link_path.name + ".new")
             tmp.unlink(missing_ok=True)
@@ -229,18 +299,36 @@ class ServoEmulator:
             with self._lock:
                 if self._master != master:
                     continue
-                now = time.monotonic()
-                if readable:
-                    try:
-                        data = os.read(master, 4096)
-                    except OSError:
-                        data = b""
-                    self._parser.feed(data)
-                self._handle_input(now)
-                self._emit_noise(now)
-                self._flush_due(time.monotonic())
-                if now - self._last_advance >= IDLE_ADVANCE_S:
-                    self._advance(now)      # motion (and physics) keep real time between packets
+                try:
+                    self._serve_once(master, bool(readable))
+                except Exception as error:      # noqa: BLE001 - the serving thread must not die
+                    self._log_once(-1, error, "serving")
+                    self._parser.buffer.clear()
+
+    def _serve_once(self, master: int, readable: bool) -> None:
+        now = time.monotonic()
+        if readable:
+            try:
+                data = os.read(master, 4096)
+            except OSError:
+                data = b""
+            if data:
+                self._client_bps = self.client_baud_bps()
+            self._parser.feed(data)
+        self._handle_input(now)
+        self._emit_noise(now)
+        self._flush_due(time.monotonic())
+        if now - self._last_advance >= IDLE_ADVANCE_S:
+            self._advance(now)      # motion (and physics) keep real time between packets
+
+    def _log_once(self, instruction: int, error: Exception, what: str) -> None:
+        """One warning per (instruction, kind of failure): a client repeating it does not flood the log."""
+        key = (instruction, type(error).__name__)
+        if key in self._unanswerable_logged:
+            return
+        self._unanswerable_logged.add(key)
+        log.warning("emulator: cannot answer %s (instruction 0x%02x): %s: %s; dropped, serving on "
+                    "(logged once per kind)", what, instruction & 0xFF, type(error).__name__, error)
 
     def _wait_s(self, now: float) -> float:
         wait = IDLE_ADVANCE_S
@@ -271,23 +359,31 @@ class ServoEmulator:
         self._packet_received_at = received_at
         self._advance(received_at)
         self._apply_overload_faults()
-        replies = self._answer_one_zero(packet) if self.one_zero_layout else self._answer_dynamixel(packet)
+        try:
+            replies = self._responder.answer(packet, self._hearing())
+        except Exception as error:      # noqa: BLE001 - whatever a client sends, serving goes on
+            self._log_once(packet.instruction, error, "a packet")
+            return
         start = received_at
         if self.wire_timing:
             start = max(received_at, self._wire_free_at) + self.wire_seconds(packet.wire_bytes)
         t = start
-        for servo_id, reply in replies:
-            if reply is None:
-                continue
-            if servo_id in self.faults.corrupt_ids and packet.instruction != FAST_SYNC_READ:
-                reply = reply[:-1] + bytes([reply[-1] ^ 0x5A])
+        for reply in replies:
+            data = reply.data
+            if not reply.chained and self.faults.corrupt_ids.intersection(reply.servo_ids):
+                data = data[:-1] + bytes([data[-1] ^ 0x5A])
             if self.wire_timing:
-                t += self._return_delay_s(servo_id) + self.wire_seconds(len(reply))
-            # A late servo in a Fast Sync Read chain holds up the whole packet.
-            late_ids = packet.params[4:] if packet.instruction == FAST_SYNC_READ else [servo_id]
-            extra = max((self.faults.late_ids.get(sid, 0.0) for sid in late_ids), default=0.0)
-            self._queue(t + extra, reply)
+                t += self._return_delay_s(reply.servo_ids[0]) + self.wire_seconds(len(data))
+            # A late servo in a Fast Sync / Bulk Read chain holds up the whole packet.
+            extra = max((self.faults.late_ids.get(sid, 0.0) for sid in reply.servo_ids), default=0.0)
+            self._queue(t + extra, data)
         self._wire_free_at = t
+
+    def _hearing(self) -> list[VirtualServo]:
+        """The servos that hear the client: on the cable, listening at the client's speed."""
+        client = self._client_bps if self._client_bps is not None else self.client_baud_bps()
+        return [servo for sid, servo in self.servos.items()
+                if sid in self.plugged_ids and rates_match(servo.baud_bps(), client)]
 
     def _return_delay_s(self, servo_id: int) -> float:
         servo = self.servos.get(servo_id)
@@ -333,147 +429,16 @@ class ServoEmulator:
                 self.servos[servo_id].inject_overload()
                 self._overloaded.add(servo_id)
 
-    def _replying(self, servo_id: int) -> bool:
-        return servo_id in self.servos and servo_id not in self.faults.silent_ids
-
-    def _write_register(self, servo: VirtualServo, address: int, data: bytes) -> int:
-        """Write into one servo; the status error code (0 = done)."""
-        try:
-            servo.write(address, data)
-        except AccessError as error:
-            return error.code
-        return 0
-
-    def _sync_write(self, address: int, length: int, blocks: bytes) -> None:
-        """Sync Write's blocks (ID, then `length` data bytes): every servo listed takes its data."""
-        for offset in range(0, len(blocks) - length, length + 1):
-            sid = blocks[offset]
-            if sid in self.servos:
-                self._write_register(self.servos[sid], address, blocks[offset + 1: offset + 1 + length])
-
-    def _write_all(self, address: int, data: bytes) -> None:
-        """A broadcast Write: every servo takes it, none replies."""
-        for servo in self.servos.values():
-            self._write_register(servo, address, data)
-
-    # --- Dynamixel 2.0 -------------------------------------------------------------------------
-    def _answer_dynamixel(self, packet: Packet) -> list[tuple[int, bytes | None]]:
-        sid, inst, params = packet.servo_id, packet.instruction, packet.params
-        if sid == dxl_wire.BROADCAST_ID:
-            return self._dxl_broadcast(inst, params)
-        if not self._replying(sid):
-            return []
-        servo = self.servos[sid]
-        level = servo.get("status_return_level")
-        if inst == PING:
-            return [(sid, dxl_wire.build_status(sid, servo.status_error(), bytes(
-                [servo.get("model_number") & 0xFF, servo.get("model_number") >> 8, servo.get("firmware_version")])))]
-        if inst == READ and len(params) == 4:
-            address, length = _u16(params, 0), _u16(params, 2)
-            try:
-                data = servo.read(address, length)
-            except AccessError as error:
-                return [(sid, dxl_wire.build_status(sid, error.code | servo.status_error()))] if level >= 1 else []
-            return [(sid, dxl_wire.build_status(sid, servo.status_error(), data))] if level >= 1 else []
-        if inst == WRITE and len(params) > 2:
-            code = self._write_register(servo, _u16(params, 0), params[2:])
-            return [(sid, dxl_wire.build_status(sid, code | servo.status_error()))] if level >= 2 else []
-        if inst == REBOOT:
-            reply = dxl_wire.build_status(sid, servo.status_error())
-            self._reboot(sid)
-            return [(sid, reply)]
-        return [(sid, dxl_wire.build_status(sid, 2 | servo.status_error()))]   # instruction error
-
-    def _dxl_broadcast(self, inst: int, params: bytes) -> list[tuple[int, bytes | None]]:
-        if inst == PING:
-            return [(sid, self._answer_dynamixel(Packet(sid, PING, b"", 10))[0][1])
-                    for sid in self.servos if self._replying(sid)]
-        if inst == SYNC_WRITE and len(params) >= 4:
-            self._sync_write(_u16(params, 0), _u16(params, 2), params[4:])
-            return []
-        if inst == WRITE and len(params) > 2:
-            self._write_all(_u16(params, 0), params[2:])
-            return []
-        if inst in (SYNC_READ, FAST_SYNC_READ) and len(params) >= 5:
-            address, length = _u16(params, 0), _u16(params, 2)
-            ids = list(params[4:])
-            if inst == FAST_SYNC_READ:
-                return [(ids[0], self._dxl_fast_sync_read(address, length, ids))]
-            replies = []
-            for sid in ids:
-                if self._replying(sid):
-                    replies.append((sid, self._answer_dynamixel(Packet(sid, READ, params[:4], 14))[0][1]))
-            return replies
-        return []
-
-    def _dxl_fast_sync_read(self, address: int, length: int, ids: list[int]) -> bytes | None:
-        """One status packet carrying every servo's block: ERR ID DATA CRC ... (CRC = running CRC)."""
-        n_length = 1 + len(ids) * (length + 4)
-        packet = bytearray(dxl_wire.HEADER + bytes([dxl_wire.BROADCAST_ID, n_length & 0xFF, n_length >> 8,
-                                                     dxl_wire.STATUS_INSTRUCTION]))
-        flipped: list[int] = []
-        for sid in ids:
-            if not self._replying(sid):
-                # The chain stops at a silent servo: the host gets a truncated packet.
-                return bytes(packet) if len(packet) > 8 else None
-            servo = self.servos[sid]
-            try:
-                data = servo.read(address, length)
-                error = servo.status_error()
-            except AccessError as exc:
-                data, error = bytes(length), exc.code
-            packet += bytes([error, sid]) + data
-            if sid in self.faults.corrupt_ids:
-                flipped.append(len(packet) - 1)
-            crc = dxl_wire.crc16(packet)
-            packet += bytes([crc & 0xFF, crc >> 8])
-        for index in flipped:
-            packet[index] ^= 0x5A           # bits flipped on the wire after the CRC was made
-        return bytes(packet)
-
-    def _reboot(self, servo_id: int) -> None:
-        self.faults.overload_ids.discard(servo_id)     # the cause is gone once the arm is freed
-        self._overloaded.discard(servo_id)
-        self.servos[servo_id].reset_ram()
-
-    # --- Feetech and Dynamixel 1.0 (one packet layout) ---------------------------------------
-    def _answer_one_zero(self, packet: Packet) -> list[tuple[int, bytes | None]]:
-        sid, inst, params = packet.servo_id, packet.instruction, packet.params
-        if sid == feetech_wire.BROADCAST_ID:
-            return self._one_zero_broadcast(inst, params)
-        if not self._replying(sid):
-            return []
-        servo = self.servos[sid]
-        # Status Return Level: Feetech 1 = reply to all; Dynamixel 1.0 2 = reply to all.
-        replies_to_all = servo.get("status_return_level") >= (1 if self.protocol == "feetech" else 2)
-        if inst == PING:
-            return [(sid, feetech_wire.build_status(sid, servo.status_error()))]
-        if inst == READ and len(params) == 2:
-            try:
-                data = servo.read(params[0], params[1])
-            except AccessError as error:
-                return [(sid, feetech_wire.build_status(sid, error.code | servo.status_error()))]
-            return [(sid, feetech_wire.build_status(sid, servo.status_error(), data))]
-        if inst == WRITE and len(params) > 1:
-            code = self._write_register(servo, params[0], params[1:])
-            return [(sid, feetech_wire.build_status(sid, code | servo.status_error()))] if replies_to_all else []
-        return []
-
-    def _one_zero_broadcast(self, inst: int, params: bytes) -> list[tuple[int, bytes | None]]:
-        if inst == SYNC_WRITE and len(params) >= 2:
-            self._sync_write(params[0], params[1], params[2:])
-            return []
-        if inst == WRITE and len(params) > 1:
-            self._write_all(params[0], params[1:])
-            return []
-        if inst == SYNC_READ and len(params) >= 3:
-            replies = []
-            for sid in params[2:]:
-                if self._replying(sid):
-                    replies.append((sid, self._answer_one_zero(Packet(sid, READ, params[:2], 8))[0][1]))
-            return replies
-        return []
-
-
-def _u16(data: bytes, offset: int) -> int:
-    return data[offset] | (data[offset + 1] << 8)
+def _baud_register_value(servo_class: type[VirtualServo], baud_bps: int) -> int:
+    """The Baud Rate register value that makes a servo of `servo_class` listen at `baud_bps`."""
+    if servo_class is DynamixelP1Servo:
+        candidates = {value: ct.dynamixel_p1_baud_bps(value) for value in range(0, 253)}
+    elif servo_class is FeetechServo:
+        candidates = ct.FEETECH_BAUD_RATES
+    else:
+        candidates = ct.DYNAMIXEL_X_BAUD_RATES
+    value, rate = min(candidates.items(), key=lambda item: abs(item[1] - baud_bps))
+    if not rates_match(rate, baud_bps):
+        raise BusError(f"no {servo_class.__name__} baud rate register value gives {baud_bps} bit/s; "
+                       f"use one of {sorted(set(candidates.values()))[:12]}")
+    return value

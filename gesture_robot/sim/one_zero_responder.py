@@ -1,0 +1,101 @@
+"""Dynamixel protocol 1.0 and Feetech instructions (one packet layout, two rule books).
+
+Both: Ping, Read, Write, Reg Write, Action, Reset (0x06: every register to its factory value,
+ID and baud rate included), Sync Write; Sync Read (Feetech's 0x82, also answered on 1.0).
+Dynamixel 1.0 (e-Manual "Protocol 1.0"): Status Return Level(16) 0 = only Ping is answered,
+1 = Ping and Read, 2 = all; an instruction it does not know, or an Action with nothing
+registered, gets a status with the Instruction Error bit (6); a broadcast Ping gets no answer.
+Feetech (memory table "Response_Status_Level": 0 = only Read and Ping answered, 1 = all): a
+broadcast Ping is answered by every servo in id order (LeRobot's set-up search relies on it);
+its status byte has no instruction bit, so an unknown instruction gets no answer.
+"""
+
+from __future__ import annotations
+
+from gesture_robot.sim import feetech_wire
+from gesture_robot.sim.packet_stream import Packet
+from gesture_robot.sim.responder import Reply, Responder, ResponderHost, attempt
+from gesture_robot.sim.servo_table import AccessError, DynamixelP1Servo, VirtualServo
+
+PING, READ, WRITE, REG_WRITE, ACTION, RESET = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+SYNC_READ, SYNC_WRITE = 0x82, 0x83
+
+
+class OneZeroResponder(Responder):
+    """Answers packets in the 1.0 layout; `feetech` picks the rule book."""
+
+    def __init__(self, host: ResponderHost, feetech: bool):
+        super().__init__(host)
+        self.feetech = feetech
+
+    def answer(self, packet: Packet, hearing: list[VirtualServo]) -> list[Reply]:
+        if packet.servo_id == feetech_wire.BROADCAST_ID:
+            return self._broadcast(packet.instruction, packet.params, hearing)
+        targets = self.with_id(hearing, packet.servo_id)
+        return self.collide([(servo, self._unicast(servo, packet.instruction, packet.params)) for servo in targets])
+
+    def _answers(self, servo: VirtualServo, inst: int) -> bool:
+        if self.silent(servo):
+            return False
+        level = servo.get("status_return_level")
+        if self.feetech:
+            return inst in (PING, READ) or level >= 1
+        return level >= {PING: 0, READ: 1}.get(inst, 2)
+
+    def _unicast(self, servo: VirtualServo, inst: int, params: bytes) -> bytes | None:
+        reply: bytes | None
+        error = 0
+        reset = False
+        if inst == PING:
+            reply = _status(servo, 0)
+        elif inst == READ and len(params) == 2:
+            try:
+                reply = _status(servo, 0, servo.read(params[0], params[1]))
+            except AccessError as exc:
+                reply = _status(servo, exc.code)
+        elif inst in (WRITE, REG_WRITE) and len(params) > 1:
+            store = servo.write if inst == WRITE else servo.reg_write
+            error = attempt(lambda: store(params[0], params[1:]))
+            reply = _status(servo, error)
+        elif inst == ACTION:
+            done = servo.action() if not params else False
+            reply = _status(servo, 0 if done or self.feetech else DynamixelP1Servo.instruction_error)
+        elif inst == RESET and not params:
+            reply, reset = _status(servo, 0), True
+        elif self.feetech:
+            reply = None
+        else:
+            reply = _status(servo, DynamixelP1Servo.instruction_error)
+        answers = self._answers(servo, inst)
+        if reset:
+            servo.factory_reset(keep_id=False, keep_baud=False)
+            self.host.reboot(servo)
+        return reply if answers else None
+
+    def _broadcast(self, inst: int, params: bytes, hearing: list[VirtualServo]) -> list[Reply]:
+        if inst == PING:
+            if not self.feetech:
+                return []
+            return self.collide([(servo, self._unicast(servo, PING, b"")) for servo in self.by_bus_id(hearing)])
+        if inst == SYNC_READ and len(params) >= 3:
+            replies: list[Reply] = []
+            for sid in params[2:]:
+                readers = [s for s in self.with_id(hearing, sid) if self._answers(s, READ)]
+                replies += self.collide([(s, self._unicast(s, READ, params[:2])) for s in readers])
+            return replies
+        for servo in hearing:
+            if inst in (WRITE, REG_WRITE) and len(params) > 1:
+                store = servo.write if inst == WRITE else servo.reg_write
+                attempt(lambda: store(params[0], params[1:]))
+            elif inst == SYNC_WRITE and len(params) >= 2:
+                address, length = params[0], params[1]
+                for offset in range(2, len(params) - length, length + 1):
+                    if params[offset] == servo.bus_id:
+                        attempt(lambda: servo.write(address, params[offset + 1: offset + 1 + length]))
+            elif inst == ACTION:
+                attempt(servo.action)
+        return []
+
+
+def _status(servo: VirtualServo, error: int, params: bytes = b"") -> bytes:
+    return feetech_wire.build_status(servo.bus_id, error | servo.status_error(), params)
