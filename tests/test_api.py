@@ -82,10 +82,11 @@ def test_stop_gestures_blends_to_rest_and_start_resumes(running):
     rest = daemon.robot.rest_pose
     assert wait_for(lambda: np.abs(daemon.control.last_commanded - rest).max() > 0.05, 15.0), "never gestured"
     assert call(port, "POST", "/gestures/stop")[0] == 200
-    stopped_at = time.monotonic()
+    cycles_before = daemon.stats.snapshot().cycles
     assert wait_for(lambda: np.abs(daemon.control.last_commanded - rest).max() < 0.01, 5.0)
-    blend_s = time.monotonic() - stopped_at
-    assert blend_s < 2.0, f"took {blend_s:.2f} s to reach rest"     # 0.5 s blend + the limiter's ramp
+    # Counted in control time (cycles run x period), which a loaded machine does not stretch.
+    blend_s = (daemon.stats.snapshot().cycles - cycles_before) * daemon.control_period_s
+    assert blend_s < 2.0, f"took {blend_s:.2f} s of control time to reach rest"   # 0.5 s blend + the ramp
     assert wait_for(lambda: call(port, "GET", "/status")[1]["resting_reason"] == "gestures stopped (API)", 1.0)
     assert call(port, "GET", "/status")[1]["gestures_enabled"] is False
     assert call(port, "POST", "/gestures/start")[1] == {"gestures_enabled": True}

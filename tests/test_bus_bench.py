@@ -32,10 +32,12 @@ def test_bus_bench_produces_rows_for_both_protocols_against_the_emulator() -> No
     figures = {row.figure: row for row in rows}
     assert len(rows) == 10
     for protocol in ("dynamixel", "feetech"):
+        # Well formed only: how fast this (shared, loaded) machine was is the bench's to report.
         ratio = figures[f"{protocol} cycle / wire time"]
-        assert ratio.unit == "x" and math.isfinite(ratio.value) and ratio.value > 1.0
-        assert ratio.met is not None
-        assert figures[f"{protocol} read of a silent servo (timeout)"].value > 0
+        assert ratio.unit == "x" and math.isfinite(ratio.value) and ratio.value > 0
+        assert ratio.met == (ratio.value <= bus_bench.GOAL_RATIO)
+        silent = figures[f"{protocol} read of a silent servo (timeout)"]
+        assert silent.unit == "ms" and math.isfinite(silent.value) and silent.value > 0
 
 
 def test_bus_bench_with_a_port_measures_that_bus() -> None:

@@ -254,17 +254,16 @@ def test_a_busy_bus_defers_the_goal_instead_of_blocking_the_control_loop(robot: 
         hold = threading.Thread(target=lambda: (bus._lock.acquire(), time.sleep(0.2), bus._lock.release()))
         hold.start()
         time.sleep(0.02)
-        start = time.monotonic()
         ok = bus.write_goals(goal)
-        waited = time.monotonic() - start
+        returned_while_held = hold.is_alive()
         sent_while_held = emulator.servo(1).goals.count
         hold.join()
         time.sleep(0.05)
     finally:
         bus.close()
     assert ok is False
-    # It gave up after its 5 ms budget instead of waiting out the 200 ms hold (slack for a busy machine).
-    assert waited < 0.1
+    # It gave up after its budget (half a period) instead of waiting out the 200 ms hold.
+    assert returned_while_held
     # ...and the goal was not lost: the lock holder sent it as it let go.
     assert sent_while_held == 0
     assert emulator.servo(1).goals.last_ticks == TickMap.from_robot(robot).angles_to_ticks(goal)[0]
