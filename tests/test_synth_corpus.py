@@ -16,7 +16,7 @@ from gesture_robot.motion.bvh import parse_bvh
 from gesture_robot.motion.dataset import discover_pairs, load_motion, load_takes
 from gesture_robot.motion.speech_events import SpeechEvents, speech_events
 from gesture_robot.motion.synth_corpus import read_corpus_info, write_corpus
-from gesture_robot.motion.synth_gestures import gesture_frames
+from gesture_robot.motion.synth_gestures import GestureStyle, gesture_frames
 from gesture_robot.motion.synth_voice import espeak_available, synth_speech
 from gesture_robot.motion.trinity_skeleton import TRINITY_JOINT_NAMES, channel_columns, trinity_joints
 
@@ -45,6 +45,17 @@ def _joint(name: str) -> int:
 def _distance_to_speech(intervals: list[list[float]], times_s: np.ndarray) -> np.ndarray:
     gaps = [np.maximum(np.maximum(start - times_s, times_s - end), 0.0) for start, end in intervals]
     return np.min(gaps, axis=0)
+
+
+def _rest_frames(take, times_s: np.ndarray) -> np.ndarray:
+    """Frames of pauses longer than the speaker's gesture-unit gap, after the longest retraction
+    (0.15 + 0.6 x tempo s) and before the earliest preparation (0.35 x tempo s; synth_phases)."""
+    style = take.gesture_style
+    rest = np.zeros(len(times_s), dtype=bool)
+    for (_, end), (start, _) in zip(take.speech_intervals_s, take.speech_intervals_s[1:]):
+        if start - end > style["unit_gap_s"]:
+            rest |= (times_s > end + 0.15 + 0.6 * style["tempo"]) & (times_s < start - 0.35 * style["tempo"])
+    return rest
 
 
 def _wrist_speed_cm_s(positions: np.ndarray) -> np.ndarray:
@@ -76,16 +87,18 @@ def test_same_seed_gives_identical_files_independent_of_take_count(corpus: Path,
 
 def test_hands_move_during_speech_and_rest_in_pauses(corpus: Path, motions: dict[str, np.ndarray]) -> None:
     info = read_corpus_info(corpus)
+    speaking_speeds, resting_speeds = [], []
     for take in info.takes:
         positions = motions[take.name]
         times_s = np.arange(len(positions) - 1) / FPS + 0.5 / FPS
         speed = _wrist_speed_cm_s(positions)
-        speaking = info.speech_mask(take.name, times_s)
-        deep_pause = _distance_to_speech(take.speech_intervals_s, times_s) > 0.5
-        assert deep_pause.sum() >= 10, "the corpus must hold pauses long enough to rest in"
-        assert speed[speaking].mean() > 8.0                 # cm/s while speaking
-        assert speed[deep_pause].mean() < 0.5               # at rest in pauses
-        assert speed[speaking].mean() > 30 * speed[deep_pause].mean()
+        speaking_speeds.append(speed[info.speech_mask(take.name, times_s)])
+        resting_speeds.append(speed[_rest_frames(take, times_s)])
+    speaking, resting = np.concatenate(speaking_speeds), np.concatenate(resting_speeds)
+    assert len(resting) >= 10, "the corpus must hold pauses long enough to rest in"
+    assert speaking.mean() > 8.0                 # cm/s while speaking
+    assert resting.mean() < 0.5                  # at rest in pauses
+    assert speaking.mean() > 30 * resting.mean()
 
 
 def test_rest_pose_has_arms_down_by_the_sides(motions: dict[str, np.ndarray]) -> None:
@@ -144,7 +157,7 @@ def test_beat_amplitude_follows_syllable_energy() -> None:
     def elbow_track(strength: float) -> np.ndarray:
         events = SpeechEvents(speech_intervals_s=np.array([[1.0, 3.0]]), beat_times_s=np.array([2.0]),
                               beat_strengths=np.array([strength]), envelope_db=np.full(400, -20.0), duration_s=4.0)
-        return gesture_frames(joints, events, 240, 60.0, np.random.default_rng(4))[:, elbow]
+        return gesture_frames(joints, events, 240, 60.0, np.random.default_rng(4), GestureStyle(structure="beats"))[:, elbow]
 
     no_beat = elbow_track(0.0)
     strong, weak = np.abs(elbow_track(1.0) - no_beat).max(), np.abs(elbow_track(0.5) - no_beat).max()
@@ -154,7 +167,7 @@ def test_beat_amplitude_follows_syllable_energy() -> None:
 
 def test_speech_events_find_the_phrases_of_the_synthetic_voice() -> None:
     audio = synth_speech(SECONDS, np.random.default_rng(9), voice="synthetic")
-    events = speech_events(audio.samples, audio.sample_rate)
+    events = speech_events(audio.clean, audio.sample_rate)      # the gestures follow the clean speech
     assert len(events.speech_intervals_s) == len(audio.phrase_intervals_s) >= 3
     for (start, end), (found_start, found_end) in zip(audio.phrase_intervals_s, events.speech_intervals_s):
         assert abs(found_start - start) < 0.05 and abs(found_end - end) < 0.1

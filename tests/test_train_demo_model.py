@@ -27,7 +27,9 @@ def test_demo_model_is_small_and_looks_half_a_second_ahead() -> None:
 
 
 def test_demo_model_gestures_with_unseen_speech_and_rests_in_pauses(tmp_path: Path) -> None:
-    write_corpus(tmp_path, takes=2, seconds=16, seed=12345, progress=False)   # the demo saw seed 0
+    # the demo saw seed 0 of the first corpus: clean espeak-ng speech, beats on both arms
+    write_corpus(tmp_path, takes=2, seconds=16, seed=12345, progress=False, voice="espeak-ng", gestures="beats",
+                 augmentation=False)
     model = load_default_model()
     info = read_corpus_info(tmp_path)
     hands = joint_group(model.joint_names, "hands")

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs everything gesture-robot needs on a fresh Debian (12 or newer) machine:
-# the Debian packages (PortAudio, espeak-ng, offscreen GL, PulseAudio for CI audio, ffmpeg),
+# the Debian packages (PortAudio, espeak-ng, flite, festival and its English voices, offscreen GL, PulseAudio for CI audio, ffmpeg),
 # then PyTorch 2.13.0 (CPU build) and the package itself, editable, with its test extras.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,6 +12,7 @@ DEBIAN_PACKAGES=(
     libportaudio2          # sounddevice (microphone, speakers)
     libsndfile1            # soundfile (WAV/FLAC/OGG/MP3)
     espeak-ng              # speech for tests and the synthetic corpus
+    flite festival festvox-kallpc16k festvox-kdlpc16k festvox-us-slt-hts   # the corpus' other TTS voices
     libegl1 libgl1-mesa-dri libosmesa6   # MuJoCo offscreen rendering (MUJOCO_GL=egl or osmesa)
     pulseaudio pulseaudio-utils          # a null-sink audio server for capture tests
     ffmpeg sox             # video muxing and audio checks

@@ -7,24 +7,36 @@ from pathlib import Path
 
 from gesture_robot.errors import ConfigError
 from gesture_robot.motion.synth_corpus import write_corpus
+from gesture_robot.motion.synth_gestures import STRUCTURES
 from gesture_robot.motion.synth_voice import VOICES
 
 DESCRIPTION = """\
-Write a small corpus of real files (WAV + BVH) where the motion follows the speech: beat gestures
-on stressed syllables, amplitude from the speech energy, arms at rest during pauses. Speech comes
-from espeak-ng when it is installed (random English phrases with pauses), else from a synthetic
-voice (a harmonic source shaped into syllables). The BVH files use the 46-joint Trinity skeleton
+Write a small corpus of real files (WAV + BVH) where the motion follows the speech with the
+structure of human gesture (--gestures units, the default): gesture units spanning phrases, each
+gesture with preparation, stroke, hold and retraction; strokes ending on stressed syllables;
+right, left or both hands; centre or periphery of gesture space, low to high; beats, open-palm
+presentations, sweeps and points; amplitude following loudness; rest in pauses; one speaker
+style per take (handedness, shapes, size, tempo). --gestures beats gives the first corpus (beats
+on both arms). Rules and sources: gesture_robot/motion/synth_phases.py.
+
+Speech: random English phrases with pauses, each take spoken by one speaker drawn from every
+installed text-to-speech engine (espeak-ng's accents and variants, flite's and festival's
+voices; --speakers narrows the pool), else a synthetic voice (a harmonic source shaped into
+syllables); with room noise, reverberation and level augmentation (--no-augment: clean speech).
+The BVH files use the 46-joint Trinity skeleton
 of the published IVA'19 model (cm, Y up, facing -Z), so models trained on the corpus retarget like
 the published one. The same seed always gives the same corpus.
 
 DIR receives synth_NNN.wav + synth_NNN.bvh per take, manifest.csv (name,audio,bvh) and corpus.json
-(speech intervals and beat times per take)."""
+(speaker, augmentation, speech intervals and beat times per take)."""
 
 EPILOG = """\
 examples:
   gesture-robot synth-corpus corpus/                    12 takes of 30 s (6 min of data)
   gesture-robot synth-corpus corpus/ --takes 2 --seconds 8   a tiny corpus for a quick test
-  gesture-robot synth-corpus corpus/ --voice synthetic --seed 3   no espeak-ng, another draw
+  gesture-robot synth-corpus corpus/ --voice synthetic --seed 3   no TTS engine, another draw
+  gesture-robot synth-corpus train/ --speakers '!flite:slt,!festival:*'   hold voices out for testing
+  gesture-robot synth-corpus test/ --speakers 'flite:slt,festival:*' --seed 7   only those voices
   gesture-robot train corpus/ ...                       then train on it
 """
 
@@ -38,7 +50,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seconds", type=float, default=30.0, metavar="S", help="length of each take, >= 4 (default 30)")
     p.add_argument("--seed", type=int, default=0, metavar="K", help="random seed (default 0)")
     p.add_argument("--voice", choices=("auto",) + VOICES, default="auto",
-                   help="speech source (default auto: espeak-ng when installed)")
+                   help="speech source (default auto: every installed TTS engine; synthetic without one)")
+    p.add_argument("--speakers", type=lambda text: [t.strip() for t in text.split(",") if t.strip()], default=None,
+                   metavar="PATTERNS", help="comma-separated engine:voice patterns to draw speakers from, '!' to "
+                   "exclude (e.g. 'espeak-ng:en-us+*,flite:*' or '!festival:*'; default: all)")
+    p.add_argument("--gestures", choices=STRUCTURES, default="units",
+                   help="motion structure: units (phases, handedness, space, shapes; default) or beats")
+    p.add_argument("--no-augment", action="store_true", help="clean speech: no room noise, reverberation or level")
     p.add_argument("--fps", type=float, default=60.0, help="BVH frame rate (default 60, as Trinity's mocap)")
     p.set_defaults(func=run)
 
@@ -51,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.fps > 0:
         raise ConfigError(None, "--fps", f"must be positive, got {args.fps}")
     info = write_corpus(args.dir, takes=args.takes, seconds=args.seconds, seed=args.seed, voice=args.voice,
-                        fps=args.fps, progress=not args.quiet)
+                        fps=args.fps, progress=not args.quiet, gestures=args.gestures, speakers=args.speakers,
+                        augmentation=not args.no_augment)
     total_s = sum(t.seconds for t in info.takes)
     beats = sum(len(t.beat_times_s) for t in info.takes)
     print(f"wrote {len(info.takes)} takes ({total_s:.0f} s, {beats} beats, voice {info.voice}) to {args.dir}")

@@ -2,10 +2,17 @@
 
 `write_corpus(folder, takes=12, seconds=30, seed=0)` writes, for k = 0 .. takes - 1:
 
-    synth_000.wav   mono 16-bit PCM at 22,050 Hz: phrases with pauses (espeak-ng or synthetic)
+    synth_000.wav   mono 16-bit PCM at 22,050 Hz: phrases with pauses spoken by one speaker drawn
+                    from the installed TTS engines (espeak-ng, flite, festival; or synthetic),
+                    with room noise, reverberation and level augmentation (synth_voice.py)
     synth_000.bvh   the Trinity 46-joint skeleton (cm, Y up, facing -Z) at `fps` (60, as Trinity)
     manifest.csv    name,audio,bvh (a dataset manifest for `discover_pairs`)
-    corpus.json     seed, voice, rates, and per take the speech intervals and beat times (s)
+    corpus.json     seed, voice, rates, and per take the speaker, the augmentation, the speech
+                    intervals and beat times (s), found on the clean speech
+
+The motion is gesture units with phases, handedness, gesture space and stroke shapes for a
+speaker style drawn per take (`--gestures units`, synth_phases.py), or the first corpus' beats
+on both arms (`--gestures beats`).
 
 Each take draws from its own generator seeded with (seed, k), so a take depends only on the seed
 and its index: `--takes 4` writes the first four takes of `--takes 12` exactly. The same seed, voice
@@ -27,9 +34,10 @@ from tqdm import tqdm
 
 from gesture_robot.motion.bvh_write import write_bvh
 from gesture_robot.motion.speech_events import speech_events
-from gesture_robot.motion.synth_gestures import gesture_bvh
+from gesture_robot.motion.synth_gestures import STRUCTURES, GestureStyle, gesture_bvh
+from gesture_robot.motion.synth_phases import SpeakerStyle
 from gesture_robot.errors import ConfigError
-from gesture_robot.motion.synth_voice import resolve_voice, synth_speech
+from gesture_robot.motion.synth_voice import choose_speakers, resolve_voice, synth_speech
 from gesture_robot.motion.trinity_skeleton import DEFAULT_HEIGHT_CM, trinity_joints
 
 log = logging.getLogger(__name__)
@@ -46,6 +54,8 @@ class TakeInfo:
     texts: list[str]
     speech_intervals_s: list[list[float]]
     beat_times_s: list[float]
+    augmentation: dict = field(default_factory=dict)
+    gesture_style: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -60,6 +70,9 @@ class CorpusInfo:
     units: str = "cm"
     up_axis: str = "Y"
     facing: str = "-Z"
+    gestures: str = "units"
+    speakers: list[str] = field(default_factory=list)
+    augmentation: bool = True
     takes: list[TakeInfo] = field(default_factory=list)
 
     def speech_mask(self, take_name: str, times_s: np.ndarray) -> np.ndarray:
@@ -78,28 +91,37 @@ def _write_wav(path: Path, samples: np.ndarray, sample_rate: int) -> None:
 
 
 def write_take(folder: Path, name: str, seconds: float, rng: np.random.Generator, voice: str, fps: float,
-               height_cm: float) -> tuple[TakeInfo, int]:
-    """One WAV + BVH pair; returns its info and the audio sample rate."""
-    audio = synth_speech(seconds, rng, voice)
-    events = speech_events(audio.samples, audio.sample_rate)
-    bvh = gesture_bvh(trinity_joints(height_cm), events, fps, rng)
+               height_cm: float, gestures: str = "units", speakers: list[str] | None = None,
+               augmentation: bool = True) -> tuple[TakeInfo, int]:
+    """One WAV + BVH pair; returns its info and the audio sample rate. The motion follows the
+    clean speech (before noise and reverberation), as a speaker's gestures follow their speech."""
+    audio = synth_speech(seconds, rng, voice, speakers, augmentation)
+    events = speech_events(audio.clean if audio.clean is not None else audio.samples, audio.sample_rate)
+    speaker_style = SpeakerStyle.draw(rng) if gestures == "units" else None
+    bvh = gesture_bvh(trinity_joints(height_cm), events, fps, rng, GestureStyle(structure=gestures, speaker=speaker_style))
     _write_wav(folder / f"{name}.wav", audio.samples, audio.sample_rate)
     write_bvh(folder / f"{name}.bvh", bvh)
     info = TakeInfo(name=name, seconds=seconds, speaker=audio.speaker, texts=audio.texts,
                     speech_intervals_s=[[round(float(a), 3), round(float(b), 3)] for a, b in events.speech_intervals_s],
-                    beat_times_s=[round(float(t), 3) for t in events.beat_times_s])
+                    beat_times_s=[round(float(t), 3) for t in events.beat_times_s], augmentation=audio.augmentation,
+                    gesture_style=asdict(speaker_style) if speaker_style else {})
     return info, audio.sample_rate
 
 
 def write_corpus(folder: str | Path, takes: int = 12, seconds: float = 30.0, seed: int = 0, voice: str = "auto",
-                 fps: float = 60.0, height_cm: float = DEFAULT_HEIGHT_CM, progress: bool = True) -> CorpusInfo:
-    """Write the corpus into `folder` (created; same-named takes are replaced). See module doc."""
+                 fps: float = 60.0, height_cm: float = DEFAULT_HEIGHT_CM, progress: bool = True,
+                 gestures: str = "units", speakers: list[str] | None = None, augmentation: bool = True) -> CorpusInfo:
+    """Write the corpus into `folder` (created; same-named takes are replaced). See module doc.
+
+    speakers: fnmatch patterns on "engine:voice" ('!' excludes)."""
     if takes < 1:
         raise ValueError(f"takes must be at least 1, got {takes}")
     if not (seconds >= 4.0):
         raise ValueError(f"seconds must be at least 4 (one phrase and its pauses), got {seconds}")
     if not (fps > 0):
         raise ValueError(f"fps must be positive, got {fps}")
+    if gestures not in STRUCTURES:
+        raise ValueError(f"gestures must be one of {', '.join(STRUCTURES)}, got {gestures!r}")
     folder = Path(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -107,10 +129,14 @@ def write_corpus(folder: str | Path, takes: int = 12, seconds: float = 30.0, see
         raise ConfigError(folder, None, f"cannot create the corpus folder ({exc.strerror or exc})",
                           "give a folder path you may write to") from None
     resolved_voice = resolve_voice(voice)
-    info = CorpusInfo(seed=seed, voice=resolved_voice, fps=fps, sample_rate=0)
+    if resolved_voice != "synthetic":
+        choose_speakers(resolved_voice, speakers)          # a pattern that matches nothing fails before any work
+    info = CorpusInfo(seed=seed, voice=resolved_voice, fps=fps, sample_rate=0, gestures=gestures,
+                      speakers=list(speakers or []), augmentation=augmentation)
     for index in tqdm(range(takes), desc="synth-corpus", unit="take", disable=not progress):
         take, info.sample_rate = write_take(folder, f"synth_{index:03d}", seconds,
-                                            np.random.default_rng([seed, index]), resolved_voice, fps, height_cm)
+                                            np.random.default_rng([seed, index]), resolved_voice, fps, height_cm,
+                                            gestures, speakers, augmentation)
         info.takes.append(take)
     with (folder / MANIFEST_FILE).open("w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)

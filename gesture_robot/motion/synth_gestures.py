@@ -1,6 +1,12 @@
 """Gestures that follow speech, as BVH channel values on the Trinity skeleton.
 
-The motion is built from the `SpeechEvents` of the audio, so it follows whatever was spoken:
+Two structures (`GestureStyle.structure`):
+- "units" (the default): gesture units, phrases and phases with varying handedness, space and
+  stroke shape for a drawn speaker style, planned by `synth_phases.plan_arms` (its docstring
+  gives the rules and their sources); head, neck, torso and fingers as below;
+- "beats": the first corpus, one gesture for every phrase, described here.
+
+The "beats" motion is built from the `SpeechEvents` of the audio, so it follows whatever was spoken:
 - rest pose in pauses: arms down by the sides (6 deg out, 4 deg forward), elbows 12 deg bent,
   fingers lightly curled, head level; only a 0.25 Hz breath moves the chest by 0.4 deg;
 - each phrase lifts the hands into gesture space in front of the body (gestures begin about
@@ -29,6 +35,7 @@ from scipy.spatial.transform import Rotation
 from gesture_robot.motion.bvh import BvhFile, BvhJoint
 from gesture_robot.motion.rotations import axis_rotation_matrices
 from gesture_robot.motion.speech_events import ENVELOPE_HOP_S, SpeechEvents
+from gesture_robot.motion.synth_phases import SIDES, SpeakerStyle, plan_arms
 from gesture_robot.motion.trinity_skeleton import FINGERS, ROTATION_AXES, channel_columns
 
 
@@ -48,6 +55,11 @@ class GestureStyle:
     beat_flexion_deg: float = 6.0
     nod_deg: float = 5.0
     one_handed_scale: float = 0.35
+    structure: str = "units"         # "units" (synth_phases) or "beats"
+    speaker: SpeakerStyle | None = None   # for "units": None draws one per take
+
+
+STRUCTURES = ("units", "beats")
 
 
 def _smooth_box(times_s: np.ndarray, start_s: float, end_s: float, ramp_s: float) -> np.ndarray:
@@ -82,6 +94,7 @@ class _ArmTrack:
     elbow_deg: np.ndarray
     wrist_deg: np.ndarray
     shrug_deg: np.ndarray
+    rotation_deg: np.ndarray | None = None    # internal rotation of the upper arm ("units" only)
 
 
 def _phrase_levels(events: SpeechEvents) -> np.ndarray:
@@ -130,12 +143,39 @@ def _arm_tracks(events: SpeechEvents, times_s: np.ndarray, rng: np.random.Genera
     return tracks, speaking
 
 
+def _unit_tracks(events: SpeechEvents, times_s: np.ndarray, rng: np.random.Generator,
+                 style: GestureStyle) -> tuple[dict[str, _ArmTrack], np.ndarray]:
+    """"units" structure: per-side tracks from the planned keys plus beats on accents, and the speaking level."""
+    speaker = style.speaker or SpeakerStyle.draw(rng)
+    plans, _ = plan_arms(events, speaker, rng)
+    tracks: dict[str, _ArmTrack] = {}
+    for side in SIDES:
+        keyed = plans[side].track(times_s)
+        track = _ArmTrack(keyed[:, 0].copy(), keyed[:, 1].copy(), keyed[:, 2].copy(), keyed[:, 4].copy(),
+                          np.zeros(len(times_s)), keyed[:, 3].copy())
+        for beat_s, amplitude in plans[side].beats:
+            tau = times_s - beat_s
+            stroke = _biphasic(tau, style.beat_sigma_s)
+            track.elbow_deg += amplitude * style.beat_elbow_deg * stroke
+            track.flexion_deg += amplitude * style.beat_flexion_deg * stroke
+            track.wrist_deg += amplitude * 8.0 * _biphasic(tau - 0.04, style.beat_sigma_s)
+        tracks[side] = track
+    speaking = np.zeros(len(times_s))
+    for start, end in events.speech_intervals_s:
+        speaking = np.maximum(speaking, _smooth_box(times_s, start - style.lead_s, end + style.hold_s, style.ramp_s))
+    return tracks, speaking
+
+
 def _shoulder_euler(track: _ArmTrack, side: str) -> np.ndarray:
-    """(N, 3) ZXY degrees for the upper arm: lower from the T-pose about Z, then lift forward about X."""
+    """(N, 3) ZXY degrees for the upper arm: turn it about its own axis (internal rotation), lower
+    it from the T-pose about Z, then lift it forward about X."""
     sign = -1.0 if side == "Right" else 1.0
     lower = axis_rotation_matrices("Z", np.radians(sign * (90.0 - track.abduction_deg)))
     lift = axis_rotation_matrices("X", np.radians(track.flexion_deg))
-    return Rotation.from_matrix(lift @ lower).as_euler(ROTATION_AXES, degrees=True)
+    matrices = lift @ lower
+    if track.rotation_deg is not None:
+        matrices = matrices @ axis_rotation_matrices("X", np.radians(-sign * track.rotation_deg))
+    return Rotation.from_matrix(matrices).as_euler(ROTATION_AXES, degrees=True)
 
 
 def gesture_frames(joints: tuple[BvhJoint, ...], events: SpeechEvents, n_frames: int, fps: float,
@@ -144,7 +184,10 @@ def gesture_frames(joints: tuple[BvhJoint, ...], events: SpeechEvents, n_frames:
     times_s = np.arange(n_frames) / fps
     columns = channel_columns(joints)
     frames = np.zeros((n_frames, sum(len(j.channels) for j in joints)))
-    tracks, speaking = _arm_tracks(events, times_s, rng, style)
+    if style.structure not in STRUCTURES:
+        raise ValueError(f"unknown gesture structure {style.structure!r}; choose one of {', '.join(STRUCTURES)}")
+    arm_tracks = _unit_tracks if style.structure == "units" else _arm_tracks
+    tracks, speaking = arm_tracks(events, times_s, rng, style)
     z, x, y = 0, 1, 2  # ZXY channel offsets
     for side, sign in (("Right", 1.0), ("Left", -1.0)):
         track = tracks[side]

@@ -1,36 +1,58 @@
 """Speech-like audio for the synthetic corpus: phrases of random English words with pauses.
 
-Two voices, both deterministic for a seed:
-- "espeak-ng" (when the program is installed): each phrase is spoken by espeak-ng with a voice,
-  rate and pitch drawn per take, one word in four wrapped in SSML <emphasis>;
+Speakers come from every text-to-speech engine Debian's main archive offers that is installed
+(tools/setup.sh installs them), each deterministic for a seed:
+- "espeak-ng": seven English accents x sixteen voice variants (m1-m7, f1-f5, klatt 1-4), SSML
+  <emphasis> on one word in four, rate and pitch drawn per take; 22,050 Hz;
+- "flite": its built-in voices (kal at 8 kHz; kal16, awb, rms, slt at 16 kHz), duration stretch
+  and mean pitch drawn per take;
+- "festival": the installed festvox voices (kal_diphone, ked_diphone at 16 kHz;
+  cmu_us_slt_arctic_hts at 32 kHz), duration stretch drawn per take;
 - "synthetic" (always available): a harmonic source (harmonics 1/k up to 4 kHz) on a falling
   intonation contour, shaped into syllables by raised-cosine envelopes and two vowel formant
   resonators, with a short noise burst for each syllable's consonant; stressed syllables are
   6 dB louder, 20 % higher and 30 % longer (the cues of lexical stress in English).
-Phrases are separated by pauses of 0.8-1.6 s, long enough that a speaker's hands return to rest.
+A speaker is "engine:voice" (`Speaker.id`); `speakers=` patterns (fnmatch, e.g. "flite:*")
+choose among them, so a model can be tested on voices it never heard.
+Phrases are separated by pauses of 0.6-2.4 s: the shorter ones inside a gesture unit (hands
+held up), the longer ones long enough for the hands to return to rest.
 Each phrase gets a loudness of its own (0.45-1.0 of full level) so gesture amplitude has
-something to follow. A -70 dB noise floor keeps pauses from being digital silence.
+something to follow. Every engine's output is brought to one rate (`SAMPLE_RATE`), so the
+engines differ in bandwidth (4, 8, 11 kHz) as microphones do. Augmentation (on by default):
+room noise (pink noise at 18-45 dB below the speech), a small room's reverberation in half the
+takes, and an overall level of -12..0 dB; `SpeechAudio.clean` keeps the speech without it, which
+is what the gestures follow. A -70 dB noise floor keeps pauses from being digital silence.
 """
 
 from __future__ import annotations
 
+import fnmatch
 import io
 import logging
 import shutil
 import subprocess
+import tempfile
 from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import soundfile as sf
-from scipy.signal import lfilter, resample_poly
+from scipy.signal import fftconvolve, lfilter, resample_poly
 
 from gesture_robot.errors import AudioError
 
 log = logging.getLogger(__name__)
 
-SAMPLE_RATE = 22050  # espeak-ng's native output rate
-VOICES: tuple[str, ...] = ("espeak-ng", "synthetic")
-_ESPEAK_VOICES = ("en-us+m3", "en-gb+m1", "en-us+f3", "en-gb-x-rp+m5", "en-us+f2", "en-gb+m7")
+SAMPLE_RATE = 22050  # espeak-ng's native output rate; every engine's output is resampled to it
+ENGINES: tuple[str, ...] = ("espeak-ng", "flite", "festival")
+VOICES: tuple[str, ...] = ENGINES + ("synthetic",)
+_ESPEAK_ACCENTS = ("en-us", "en-gb", "en-gb-scotland", "en-gb-x-rp", "en-029", "en-gb-x-gbclan", "en-gb-x-gbcwmd")
+_ESPEAK_VARIANTS = ("m1", "m2", "m3", "m4", "m5", "m6", "m7", "f1", "f2", "f3", "f4", "f5",
+                    "klatt", "klatt2", "klatt3", "klatt4")
+_FLITE_VOICES = ("kal", "kal16", "awb", "rms", "slt")
+_FESTIVAL_VOICE_DIRS = Path("/usr/share/festival/voices")
+_ENGINE_PROGRAMS = {"espeak-ng": "espeak-ng", "flite": "flite", "festival": "text2wave"}
 _WORDS = tuple("""
 about after again always answer because before better bring build call change children city
 clear close come could country course different does during early easy enough every example
@@ -57,30 +79,92 @@ class SpeechAudio:
     phrase_intervals_s: list[tuple[float, float]] = field(default_factory=list)
     texts: list[str] = field(default_factory=list)
     speaker: str = ""
+    clean: np.ndarray | None = None         # the speech before augmentation (what gestures follow)
+    augmentation: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Speaker:
+    """One voice of one engine."""
+
+    engine: str
+    voice: str
+
+    @property
+    def id(self) -> str:
+        return f"{self.engine}:{self.voice}"
 
 
 def espeak_available() -> bool:
     return shutil.which("espeak-ng") is not None
 
 
+def engine_available(engine: str) -> bool:
+    return engine == "synthetic" or shutil.which(_ENGINE_PROGRAMS[engine]) is not None
+
+
+def _festival_voices() -> tuple[str, ...]:
+    if not _FESTIVAL_VOICE_DIRS.is_dir():
+        return ()
+    return tuple(sorted(p.name for p in _FESTIVAL_VOICE_DIRS.glob("*/*") if p.is_dir()))
+
+
+def engine_speakers(engine: str) -> list[Speaker]:
+    """Every speaker an installed engine offers (empty when it is not installed)."""
+    if not engine_available(engine):
+        return []
+    if engine == "espeak-ng":
+        return [Speaker(engine, f"{a}+{v}") for a in _ESPEAK_ACCENTS for v in _ESPEAK_VARIANTS]
+    if engine == "flite":
+        return [Speaker(engine, v) for v in _FLITE_VOICES]
+    if engine == "festival":
+        return [Speaker(engine, v) for v in _festival_voices()]
+    return [Speaker("synthetic", "harmonic")]
+
+
+@lru_cache(maxsize=None)
+def _engine_speaks(engine: str) -> bool:
+    """Whether an installed engine really speaks (one short phrase with its first voice)."""
+    speakers = engine_speakers(engine)
+    if not speakers:
+        return False
+    try:
+        speak_phrase(speakers[0], "hello", 1.0, 50)
+        return True
+    except AudioError as exc:
+        log.warning("%s is installed but failed (%s); not using it", engine, exc)
+        return False
+
+
 def resolve_voice(voice: str) -> str:
-    """The voice to use: "auto" gives "espeak-ng" when it is installed and speaks, else
-    "synthetic" (logged); other names are checked. AudioError for an unknown voice or an explicitly asked, missing espeak-ng."""
+    """The engines to use, '+'-joined: "auto" gives every installed TTS engine that speaks
+    (espeak-ng, flite, festival), else "synthetic" (logged); a single engine name is checked.
+    AudioError for an unknown voice or an explicitly asked engine that is missing."""
     if voice == "auto":
-        if espeak_available():
-            try:
-                espeak_phrase("hello", _ESPEAK_VOICES[0], 160, 50)
-                return "espeak-ng"
-            except AudioError as exc:
-                log.warning("espeak-ng is installed but failed (%s); using the synthetic voice", exc)
-        else:
-            log.info("espeak-ng not found: using the synthetic voice")
-        return "synthetic"
+        engines = [e for e in ENGINES if _engine_speaks(e)]
+        if not engines:
+            log.info("no TTS engine (espeak-ng, flite, festival) found: using the synthetic voice")
+        return "+".join(engines) or "synthetic"
     if voice not in VOICES:
         raise AudioError(f"unknown voice '{voice}'; choose one of {', '.join(VOICES)} or auto")
-    if voice == "espeak-ng" and not espeak_available():
-        raise AudioError("espeak-ng is not installed (apt-get install espeak-ng); use --voice synthetic")
+    if not engine_available(voice):
+        raise AudioError(f"{voice} is not installed (tools/setup.sh installs it); use --voice synthetic")
     return voice
+
+
+def choose_speakers(voice: str, patterns: list[str] | None = None) -> list[Speaker]:
+    """The speaker pool for a resolved voice, narrowed by fnmatch patterns on `Speaker.id` (a
+    leading '!' excludes). AudioError when nothing is left."""
+    pool = [s for engine in voice.split("+") for s in engine_speakers(engine)]
+    if patterns:
+        include = [p for p in patterns if not p.startswith("!")]
+        exclude = [p[1:] for p in patterns if p.startswith("!")]
+        pool = [s for s in pool if (not include or any(fnmatch.fnmatch(s.id, p) for p in include))
+                and not any(fnmatch.fnmatch(s.id, p) for p in exclude)]
+    if not pool:
+        raise AudioError(f"no speaker of {voice} matches {', '.join(patterns or [])}; "
+                         "speakers are engine:voice, e.g. 'espeak-ng:en-us+*', 'flite:slt', '!festival:*'")
+    return pool
 
 
 def random_phrase(rng: np.random.Generator) -> str:
@@ -89,21 +173,45 @@ def random_phrase(rng: np.random.Generator) -> str:
     return " ".join(f"<emphasis>{w}</emphasis>" if rng.random() < 0.25 else w for w in words)
 
 
-def espeak_phrase(text: str, voice: str, words_per_minute: int, pitch: int) -> np.ndarray:
-    """(n,) float32 at SAMPLE_RATE: espeak-ng speaking SSML `text`. AudioError if it fails."""
-    command = ["espeak-ng", "-m", "-v", voice, "-s", str(words_per_minute), "-p", str(pitch), "--stdout",
-               f"<speak>{text}</speak>"]
+def _run_tts(command: list[str], engine: str, stdin: str | None = None, output: Path | None = None) -> np.ndarray:
+    """Run a TTS command; (n,) float32 at SAMPLE_RATE, leading and trailing silence trimmed."""
     try:
-        result = subprocess.run(command, capture_output=True, check=True, timeout=30)
-        samples, rate = sf.read(io.BytesIO(result.stdout), dtype="float32")
+        result = subprocess.run(command, capture_output=True, check=True, timeout=60, input=stdin, text=stdin is not None)
+        samples, rate = sf.read(output if output is not None else io.BytesIO(result.stdout), dtype="float32")
     except (OSError, subprocess.SubprocessError, RuntimeError) as exc:
-        raise AudioError(f"espeak-ng could not speak a phrase ({exc}); use --voice synthetic") from None
+        raise AudioError(f"{engine} could not speak a phrase ({exc}); use --voice synthetic") from None
     if samples.ndim > 1:
         samples = samples.mean(axis=1)
     if rate != SAMPLE_RATE:
         samples = resample_poly(samples, SAMPLE_RATE, rate).astype(np.float32)
     nonzero = np.flatnonzero(np.abs(samples) > 1e-4)
     return samples[nonzero[0]:nonzero[-1] + 1] if len(nonzero) else samples
+
+
+def speak_phrase(speaker: Speaker, text: str, stretch: float, pitch: int) -> np.ndarray:
+    """(n,) float32 at SAMPLE_RATE: `speaker` saying `text` (SSML <emphasis> honoured by espeak-ng,
+    dropped for the others). stretch: duration factor (>1 slower); pitch: espeak-ng's 0-99 scale
+    (flite: mean F0 80 + pitch Hz for male voices)."""
+    plain = text.replace("<emphasis>", "").replace("</emphasis>", "")
+    if speaker.engine == "espeak-ng":
+        return espeak_phrase(text, speaker.voice, int(round(160 / stretch)), pitch)
+    with tempfile.TemporaryDirectory(prefix="gesture-robot-tts-") as folder:
+        wav = Path(folder) / "phrase.wav"
+        if speaker.engine == "flite":
+            female = speaker.voice == "slt"
+            f0 = (150 if female else 80) + pitch
+            return _run_tts(["flite", "-voice", speaker.voice, "--setf", f"duration_stretch={stretch:.3f}",
+                             "--setf", f"int_f0_target_mean={f0}", "-t", plain, "-o", str(wav)], "flite", output=wav)
+        if speaker.engine == "festival":
+            scheme = f"(voice_{speaker.voice}) (Parameter.set 'Duration_Stretch {stretch:.3f})"
+            return _run_tts(["text2wave", "-eval", scheme, "-o", str(wav)], "festival", stdin=plain, output=wav)
+    raise AudioError(f"unknown TTS engine {speaker.engine!r}")
+
+
+def espeak_phrase(text: str, voice: str, words_per_minute: int, pitch: int) -> np.ndarray:
+    """(n,) float32 at SAMPLE_RATE: espeak-ng speaking SSML `text`. AudioError if it fails."""
+    return _run_tts(["espeak-ng", "-m", "-v", voice, "-s", str(words_per_minute), "-p", str(pitch), "--stdout",
+                     f"<speak>{text}</speak>"], "espeak-ng")
 
 
 def _syllable(rng: np.random.Generator, f0_hz: np.ndarray, stressed: bool) -> np.ndarray:
@@ -143,26 +251,67 @@ def synthetic_phrase(rng: np.random.Generator, f0_start_hz: float) -> tuple[np.n
     return np.concatenate(pieces).astype(np.float32), n_syllables
 
 
-def synth_speech(seconds: float, rng: np.random.Generator, voice: str = "auto") -> SpeechAudio:
+def _pink_noise(rng: np.random.Generator, n: int) -> np.ndarray:
+    """(n,) unit-RMS noise with a 1/f power spectrum (room and ventilation noise is mostly low-frequency)."""
+    spectrum = np.fft.rfft(rng.standard_normal(n))
+    spectrum[1:] /= np.sqrt(np.arange(1, len(spectrum)))
+    spectrum[0] = 0.0
+    noise = np.fft.irfft(spectrum, n)
+    return noise / (np.sqrt(np.mean(noise ** 2)) + 1e-12)
+
+
+def augment(clean: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, dict]:
+    """Room noise, reverberation (half the takes) and level; returns the samples and what was done."""
+    speech_rms = float(np.sqrt(np.mean(clean[np.abs(clean) > 1e-3] ** 2))) if np.any(np.abs(clean) > 1e-3) else 0.1
+    out = clean.astype(np.float64)
+    applied: dict = {}
+    if rng.random() < 0.5:
+        rt60_s = float(rng.uniform(0.2, 0.5))            # small rooms (chosen)
+        n = int(rt60_s * SAMPLE_RATE)
+        response = rng.standard_normal(n) * np.exp(-6.9 * np.arange(n) / n)   # -60 dB at rt60
+        response[0] = 0.0
+        wet = fftconvolve(out, response)[:len(out)]
+        wet *= 0.3 * np.sqrt(np.mean(out ** 2)) / (np.sqrt(np.mean(wet ** 2)) + 1e-12)
+        out = out + wet
+        applied["rt60_s"] = round(rt60_s, 3)
+    snr_db = float(rng.uniform(18, 45))
+    out += speech_rms * 10 ** (-snr_db / 20) * _pink_noise(rng, len(out))
+    gain_db = float(rng.uniform(-12, 0))
+    out *= 10 ** (gain_db / 20)
+    applied.update(snr_db=round(snr_db, 1), gain_db=round(gain_db, 1))
+    return out, applied
+
+
+def synth_speech(seconds: float, rng: np.random.Generator, voice: str = "auto", speakers: list[str] | None = None,
+                 augmentation: bool = True) -> SpeechAudio:
     """`seconds` of phrases and pauses, starting and ending in silence.
 
-    voice: "espeak-ng", "synthetic" or "auto" (espeak-ng when installed). Deterministic for the
-    state of `rng`.
+    voice: an engine of `VOICES`, several '+'-joined, or "auto" (every installed engine); one
+    speaker is drawn per call from those matching `speakers` (see `choose_speakers`).
+    augmentation: room noise, reverberation and level (module docstring); `clean` keeps the speech
+    without them. Deterministic for the state of `rng`.
     """
-    voice = resolve_voice(voice)
+    voice = resolve_voice(voice) if voice == "auto" or "+" not in voice else voice
     total = int(round(seconds * SAMPLE_RATE))
     out = rng.normal(0.0, 10 ** (-70 / 20), total)
-    speaker = (str(rng.choice(_ESPEAK_VOICES)) if voice == "espeak-ng" else f"f0 {rng.uniform(95, 210):.0f} Hz")
-    words_per_minute, pitch = int(rng.integers(140, 176)), int(rng.integers(35, 66))
-    f0_hz = float(speaker.split()[1]) if voice == "synthetic" else 0.0
+    pool = choose_speakers(voice, speakers) if voice != "synthetic" else []
+    chosen = None
+    if pool:     # an engine first, then one of its voices: espeak-ng's 112 voices would drown flite's 5
+        engines = sorted({s.engine for s in pool}, key=ENGINES.index)
+        engine = engines[int(rng.integers(len(engines)))]
+        voices = [s for s in pool if s.engine == engine]
+        chosen = voices[int(rng.integers(len(voices)))]
+    speaker = chosen.id if chosen else f"f0 {rng.uniform(95, 210):.0f} Hz"
+    stretch, pitch = float(rng.uniform(0.9, 1.15)), int(rng.integers(35, 66))
+    f0_hz = float(speaker.split()[1]) if chosen is None else 0.0
     audio = SpeechAudio(samples=np.zeros(0, np.float32), sample_rate=SAMPLE_RATE, voice=voice, speaker=speaker)
     cursor = int(rng.uniform(0.4, 0.9) * SAMPLE_RATE)
     end_margin = int(0.3 * SAMPLE_RATE)
     misses = 0
     while misses < 6 and cursor + int(0.8 * SAMPLE_RATE) < total - end_margin:
-        if voice == "espeak-ng":
+        if chosen is not None:
             text = random_phrase(rng)
-            phrase = espeak_phrase(text, speaker, words_per_minute, pitch)
+            phrase = speak_phrase(chosen, text, stretch, pitch)
         else:
             phrase, n_syllables = synthetic_phrase(rng, f0_hz * rng.uniform(0.95, 1.1))
             text = f"{n_syllables} syllables"
@@ -173,8 +322,13 @@ def synth_speech(seconds: float, rng: np.random.Generator, voice: str = "auto") 
         out[cursor:cursor + len(phrase)] += 0.8 * level * phrase / (np.abs(phrase).max() + 1e-9)
         audio.phrase_intervals_s.append((cursor / SAMPLE_RATE, (cursor + len(phrase)) / SAMPLE_RATE))
         audio.texts.append(text.replace("<emphasis>", "*").replace("</emphasis>", "*"))
-        cursor += len(phrase) + int(rng.uniform(0.8, 1.6) * SAMPLE_RATE)
+        cursor += len(phrase) + int(rng.uniform(0.6, 2.4) * SAMPLE_RATE)
     if not audio.phrase_intervals_s:
         raise AudioError(f"{seconds:.1f} s is too short for one phrase; give at least 4 seconds")
-    audio.samples = np.clip(out, -1.0, 1.0).astype(np.float32)
+    audio.clean = np.clip(out, -1.0, 1.0).astype(np.float32)
+    if augmentation:
+        augmented, audio.augmentation = augment(audio.clean, rng)
+        audio.samples = np.clip(augmented, -1.0, 1.0).astype(np.float32)
+    else:
+        audio.samples = audio.clean
     return audio
