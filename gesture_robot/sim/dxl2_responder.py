@@ -47,75 +47,66 @@ class Protocol2Responder(Responder):
 
     # --- one servo -------------------------------------------------------------------------
     def _unicast(self, servo: VirtualServo, inst: int, params: bytes) -> bytes | None:
-        handlers: dict[int, Callable[[VirtualServo, bytes], tuple[bytes, Callable[[], None] | None]]] = {
+        handlers: dict[int, Callable[[VirtualServo, bytes], _Outcome]] = {
             PING: self._ping, READ: self._read, WRITE: self._write, REG_WRITE: self._reg_write,
             ACTION: self._action, FACTORY_RESET: self._factory_reset, REBOOT: self._reboot, CLEAR: self._clear,
         }
         handler = handlers.get(inst)
-        if handler is None:
-            reply, after = _status(servo, INSTRUCTION_ERROR), None
-        else:
-            reply, after = handler(servo, params)
+        bus_id = servo.bus_id             # the status goes out under the id the packet was sent to
+        error, data, after = (INSTRUCTION_ERROR, b"", None) if handler is None else handler(servo, params)
+        reply = dxl_wire.build_status(bus_id, error | servo.status_error(), data)
         answers = not self.silent(servo) and servo.get("status_return_level") >= _LEVEL_NEEDED.get(inst, 2)
         if after is not None:
             after()                     # reset / reboot: the status left before the servo restarted
         return reply if answers else None
 
-    def _ping(self, servo: VirtualServo, params: bytes) -> tuple[bytes, None]:
+    def _ping(self, servo: VirtualServo, params: bytes) -> _Outcome:
         model = servo.get("model_number")
-        return _status(servo, 0, bytes([model & 0xFF, model >> 8, servo.get("firmware_version")])), None
+        return 0, bytes([model & 0xFF, model >> 8, servo.get("firmware_version")]), None
 
-    def _read(self, servo: VirtualServo, params: bytes) -> tuple[bytes, None]:
+    def _read(self, servo: VirtualServo, params: bytes) -> _Outcome:
         if len(params) != 4:
-            return _status(servo, DynamixelServo.data_length_error), None
-        return self._read_status(servo, _u16(params, 0), _u16(params, 2)), None
+            return DynamixelServo.data_length_error, b"", None
+        return *_read_outcome(servo, _u16(params, 0), _u16(params, 2)), None
 
-    @staticmethod
-    def _read_status(servo: VirtualServo, address: int, length: int) -> bytes:
-        try:
-            return _status(servo, 0, servo.read(address, length))
-        except AccessError as error:
-            return _status(servo, error.code)
-
-    def _write(self, servo: VirtualServo, params: bytes) -> tuple[bytes, None]:
+    def _write(self, servo: VirtualServo, params: bytes) -> _Outcome:
         if len(params) < 3:
-            return _status(servo, DynamixelServo.data_length_error), None
-        return _status(servo, attempt(lambda: servo.write(_u16(params, 0), params[2:]))), None
+            return DynamixelServo.data_length_error, b"", None
+        return attempt(lambda: servo.write(_u16(params, 0), params[2:])), b"", None
 
-    def _reg_write(self, servo: VirtualServo, params: bytes) -> tuple[bytes, None]:
+    def _reg_write(self, servo: VirtualServo, params: bytes) -> _Outcome:
         if len(params) < 3:
-            return _status(servo, DynamixelServo.data_length_error), None
-        return _status(servo, attempt(lambda: servo.reg_write(_u16(params, 0), params[2:]))), None
+            return DynamixelServo.data_length_error, b"", None
+        return attempt(lambda: servo.reg_write(_u16(params, 0), params[2:])), b"", None
 
-    def _action(self, servo: VirtualServo, params: bytes) -> tuple[bytes, None]:
-        code = attempt(servo.action)
-        return _status(servo, code), None
+    def _action(self, servo: VirtualServo, params: bytes) -> _Outcome:
+        return attempt(servo.action), b"", None
 
-    def _factory_reset(self, servo: VirtualServo, params: bytes) -> tuple[bytes, Callable[[], None] | None]:
+    def _factory_reset(self, servo: VirtualServo, params: bytes) -> _Outcome:
         if len(params) != 1 or params[0] not in (RESET_ALL, RESET_KEEP_ID, RESET_KEEP_ID_AND_BAUD):
-            return _status(servo, DynamixelServo.data_range_error), None
+            return DynamixelServo.data_range_error, b"", None
         option = params[0]
-        return _status(servo, 0), lambda: self._do_reset(servo, option)
+        return 0, b"", lambda: self._do_reset(servo, option)
 
     def _do_reset(self, servo: VirtualServo, option: int) -> None:
         servo.factory_reset(keep_id=option != RESET_ALL, keep_baud=option == RESET_KEEP_ID_AND_BAUD)
         self.host.reboot(servo)
 
-    def _reboot(self, servo: VirtualServo, params: bytes) -> tuple[bytes, Callable[[], None]]:
-        return _status(servo, 0), lambda: self.host.reboot(servo)
+    def _reboot(self, servo: VirtualServo, params: bytes) -> _Outcome:
+        return 0, b"", lambda: self.host.reboot(servo)
 
-    def _clear(self, servo: VirtualServo, params: bytes) -> tuple[bytes, None]:
+    def _clear(self, servo: VirtualServo, params: bytes) -> _Outcome:
         if params != CLEAR_MULTI_TURN or not isinstance(servo, DynamixelServo):
-            return _status(servo, DynamixelServo.data_range_error), None
+            return DynamixelServo.data_range_error, b"", None
         if servo.backend.present_velocity_ticks(servo.servo_id) != 0:
-            return _status(servo, DynamixelServo.result_fail), None     # only while standing still
+            return DynamixelServo.result_fail, b"", None     # only while standing still
         servo.clear_multi_turn()
-        return _status(servo, 0), None
+        return 0, b"", None
 
     # --- broadcast -------------------------------------------------------------------------
     def _broadcast(self, inst: int, params: bytes, hearing: list[VirtualServo]) -> list[Reply]:
         if inst == PING:
-            return self.collide([(servo, self._unicast(servo, PING, b"")) for servo in self.by_bus_id(hearing)])
+            return self.everyone(hearing, lambda servo: self._unicast(servo, PING, b""))
         if inst in (SYNC_READ, FAST_SYNC_READ):
             if len(params) < 5:
                 return []
@@ -165,7 +156,7 @@ class Protocol2Responder(Responder):
         replies: list[Reply] = []
         for sid, address, length in requests:
             readers = self._readers(hearing, sid)
-            replies += self.collide([(servo, self._read_status(servo, address, length)) for servo in readers])
+            replies += self.collide([(servo, _read_status(servo, address, length)) for servo in readers])
         return replies
 
     def _chain(self, requests: list[tuple[int, int, int]], hearing: list[VirtualServo]) -> list[Reply]:
@@ -199,8 +190,20 @@ class Protocol2Responder(Responder):
         return [Reply(tuple(ids), bytes(packet), chained=True)] if ids else []
 
 
-def _status(servo: VirtualServo, error: int, params: bytes = b"") -> bytes:
-    return dxl_wire.build_status(servo.bus_id, error | servo.status_error(), params)
+#: What an instruction earns: the status error, the status parameters, what to do once it is sent.
+_Outcome = tuple[int, bytes, "Callable[[], None] | None"]
+
+
+def _read_outcome(servo: VirtualServo, address: int, length: int) -> tuple[int, bytes]:
+    try:
+        return 0, servo.read(address, length)
+    except AccessError as error:
+        return error.code, b""
+
+
+def _read_status(servo: VirtualServo, address: int, length: int) -> bytes:
+    error, data = _read_outcome(servo, address, length)
+    return dxl_wire.build_status(servo.bus_id, error | servo.status_error(), data)
 
 
 def _u16(data: bytes, offset: int) -> int:

@@ -43,29 +43,28 @@ class OneZeroResponder(Responder):
         return level >= {PING: 0, READ: 1}.get(inst, 2)
 
     def _unicast(self, servo: VirtualServo, inst: int, params: bytes) -> bytes | None:
-        reply: bytes | None
-        error = 0
-        reset = False
+        bus_id = servo.bus_id             # the status goes out under the id the packet was sent to
+        error, data, reset = 0, b"", False
         if inst == PING:
-            reply = _status(servo, 0)
+            pass
         elif inst == READ and len(params) == 2:
             try:
-                reply = _status(servo, 0, servo.read(params[0], params[1]))
+                data = servo.read(params[0], params[1])
             except AccessError as exc:
-                reply = _status(servo, exc.code)
+                error = exc.code
         elif inst in (WRITE, REG_WRITE) and len(params) > 1:
             store = servo.write if inst == WRITE else servo.reg_write
             error = attempt(lambda: store(params[0], params[1:]))
-            reply = _status(servo, error)
         elif inst == ACTION:
             done = servo.action() if not params else False
-            reply = _status(servo, 0 if done or self.feetech else DynamixelP1Servo.instruction_error)
+            error = 0 if done or self.feetech else DynamixelP1Servo.instruction_error
         elif inst == RESET and not params:
-            reply, reset = _status(servo, 0), True
+            reset = True
         elif self.feetech:
-            reply = None
+            return None
         else:
-            reply = _status(servo, DynamixelP1Servo.instruction_error)
+            error = DynamixelP1Servo.instruction_error
+        reply = feetech_wire.build_status(bus_id, error | servo.status_error(), data)
         answers = self._answers(servo, inst)
         if reset:
             servo.factory_reset(keep_id=False, keep_baud=False)
@@ -76,7 +75,7 @@ class OneZeroResponder(Responder):
         if inst == PING:
             if not self.feetech:
                 return []
-            return self.collide([(servo, self._unicast(servo, PING, b"")) for servo in self.by_bus_id(hearing)])
+            return self.everyone(hearing, lambda servo: self._unicast(servo, PING, b""))
         if inst == SYNC_READ and len(params) >= 3:
             replies: list[Reply] = []
             for sid in params[2:]:
@@ -95,7 +94,3 @@ class OneZeroResponder(Responder):
             elif inst == ACTION:
                 attempt(servo.action)
         return []
-
-
-def _status(servo: VirtualServo, error: int, params: bytes = b"") -> bytes:
-    return feetech_wire.build_status(servo.bus_id, error | servo.status_error(), params)

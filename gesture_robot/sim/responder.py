@@ -56,9 +56,12 @@ class Responder:
     def with_id(hearing: list[VirtualServo], bus_id: int) -> list[VirtualServo]:
         return [servo for servo in hearing if servo.bus_id == bus_id]
 
-    @staticmethod
-    def by_bus_id(hearing: list[VirtualServo]) -> list[VirtualServo]:
-        return sorted(hearing, key=lambda servo: (servo.bus_id, servo.servo_id))
+    def everyone(self, hearing: list[VirtualServo], answer: Callable[[VirtualServo], bytes | None]) -> list[Reply]:
+        """Each servo's answer in id order (a broadcast Ping): servos sharing an id collide."""
+        replies: list[Reply] = []
+        for bus_id in sorted({servo.bus_id for servo in hearing}):
+            replies += self.collide([(servo, answer(servo)) for servo in self.with_id(hearing, bus_id)])
+        return replies
 
     @staticmethod
     def collide(answers: list[tuple[VirtualServo, bytes | None]]) -> list[Reply]:
