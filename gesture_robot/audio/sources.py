@@ -80,9 +80,11 @@ class FileSource(SpeechSource):
     """A file played in real time: a thread writes `block_seconds` blocks on absolute deadlines,
     each stamped with the time it was "captured", exactly as a microphone would deliver them."""
 
-    def __init__(self, path: str | Path, block_seconds: float = 0.01, trailing_silence_s: float = 0.0):
+    def __init__(self, path: str | Path, block_seconds: float = 0.01, trailing_silence_s: float = 0.0,
+                 skip_seconds: float = 0.0):
         self.path = Path(path)
         samples, self.sample_rate = load_speech_file(self.path)
+        samples = samples[int(skip_seconds * self.sample_rate):]     # a restarted stage resumes mid-file
         # Trailing silence lets the model's lookahead flush and the robot blend to rest at the end.
         pad = np.zeros(int(trailing_silence_s * self.sample_rate), dtype=np.float32)
         self.samples = np.concatenate([samples, pad])

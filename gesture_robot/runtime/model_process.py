@@ -20,12 +20,15 @@ Times are `time.monotonic()` seconds: CLOCK_MONOTONIC, the same in both processe
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import multiprocessing
+import os
 import queue
+import signal
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +41,11 @@ log = logging.getLogger(__name__)
 
 BEAT_EVERY_S = 0.05
 READY_TIMEOUT_S = 120.0
+#: Wait before restarting a failed stage, doubled after each failed restart up to the second value:
+#: a stage that fails at once (a deleted model file) does not spin the CPU the control loop needs.
+RESTART_BACKOFF_S = (0.5, 30.0)
+#: Linux prctl option: the signal a child gets when the thread that started it ends.
+_PR_SET_PDEATHSIG = 1
 _ERRORS = {"AudioError": AudioError, "CheckpointError": CheckpointError}
 
 
@@ -52,6 +60,7 @@ class SourceSpec:
     output_device: str | None = None
     trailing_silence_s: float = 2.0
     live: bool = True
+    skip_seconds: float = 0.0      # a restarted stage resumes a file where real time has reached
 
 
 @dataclass(frozen=True)
@@ -75,7 +84,8 @@ def _open_source(spec: SourceSpec, model):
     if not spec.live:
         return None
     if spec.input_path is not None:
-        return FileSource(spec.input_path, spec.block_seconds, trailing_silence_s=spec.trailing_silence_s)
+        return FileSource(spec.input_path, spec.block_seconds, trailing_silence_s=spec.trailing_silence_s,
+                          skip_seconds=spec.skip_seconds)
     # A negative delay asks for the model's lookahead (`--delay-audio`).
     delay = model.future_frames / model.fps if spec.delay_output_s is not None and spec.delay_output_s < 0 \
         else spec.delay_output_s
@@ -96,6 +106,30 @@ def _prepare_speech(model, spec: ModelSpec, path: str):
     return positions, speaking, samples, rate
 
 
+def _speech_reply(model, spec: ModelSpec, request: int, path: str) -> tuple:
+    """The answer to one speak request; whatever goes wrong is an answer, never the stage's end."""
+    try:
+        return ("speech", request, *_prepare_speech(model, spec, path))
+    except GestureRobotError as exc:
+        return ("speech_error", request, str(exc))
+    except MemoryError:
+        return ("speech_error", request, f"{path!r}: too large to prepare in memory; give a shorter file")
+    except Exception as exc:  # bad input must not end the stage; the log keeps the details
+        log.exception("preparing %r failed", path)
+        return ("speech_error", request, f"{path!r}: cannot be prepared ({type(exc).__name__}: {exc})")
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Linux: the kernel sends SIGTERM when the parent ends, even by SIGKILL, so no model
+    process outlives the daemon; then exit at once if the parent is already gone."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass                    # not Linux: the parent's EOF on the pipe still ends the child
+    if os.getppid() != parent_pid:
+        os._exit(0)
+
+
 def _serve(conn, model, source, pipeline, spec: ModelSpec) -> None:
     last_beat = 0.0
     finished_sent = False
@@ -105,10 +139,7 @@ def _serve(conn, model, source, pipeline, spec: ModelSpec) -> None:
             if message[0] == "stop":
                 return
             if message[0] == "speak":
-                try:
-                    conn.send(("speech", message[1], *_prepare_speech(model, spec, message[2])))
-                except GestureRobotError as exc:
-                    conn.send(("speech_error", message[1], str(exc)))
+                conn.send(_speech_reply(model, spec, message[1], message[2]))
         now = time.monotonic()
         if now - last_beat >= BEAT_EVERY_S:
             conn.send(("beat", bool(source is not None and source.lost)))
@@ -127,13 +158,14 @@ def _serve(conn, model, source, pipeline, spec: ModelSpec) -> None:
             finished_sent = True
 
 
-def child_main(conn, model_spec: ModelSpec, source_spec: SourceSpec) -> None:
+def child_main(conn, model_spec: ModelSpec, source_spec: SourceSpec, parent_pid: int) -> None:
     """Entry point of the child process."""
+    from gesture_robot.runtime.signals import ignore_stop_signals
+
+    _die_with_parent(parent_pid)
+    ignore_stop_signals()                          # the parent decides when to stop
     logging.basicConfig(level=model_spec.log_level, format="%(asctime)s %(levelname)-7s %(name)s: %(message)s",
                         datefmt="%H:%M:%S")
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent decides when to stop
     source = None
     try:
         import torch
@@ -178,37 +210,59 @@ def child_main(conn, model_spec: ModelSpec, source_spec: SourceSpec) -> None:
 
 
 class ModelProcess:
-    """Parent side: starts the child, turns its messages into `PoseFrame`s on `poses`."""
+    """Parent side: starts the child, turns its messages into `PoseFrame`s on `poses`, and starts
+    a new child when one fails (`supervise`): no request or bad input takes the stage down for good.
+    """
 
     def __init__(self, model_spec: ModelSpec, source_spec: SourceSpec, poses: "queue.Queue[PoseFrame]",
                  watchdog: Watchdog):
-        context = multiprocessing.get_context("spawn")
-        self._conn, child_conn = context.Pipe()
-        self._process = context.Process(target=child_main, args=(child_conn, model_spec, source_spec),
-                                        name="gesture-robot-model", daemon=True)
+        self._context = multiprocessing.get_context("spawn")
+        self._model_spec = model_spec
+        self._source_spec = source_spec
         self.poses = poses
         self.watchdog = watchdog
         self.lost = False
         self.finished = False
         self.error: str | None = None
+        self.restarts = 0
         self.dropped_poses = 0
         self.source_name = ""
         self.sample_rate = 0
+        self.fps = 0.0
+        self.lookahead_s = 0.0
+        self.joint_names: tuple[str, ...] = ()
         self._speech: dict[int, tuple] = {}
+        self._pending_speech: set[int] = set()
         self._speech_ready = threading.Condition()
         self._next_request = 0
-        self._reader = threading.Thread(target=self._read_loop, name="model-reader", daemon=True)
         self._send_lock = threading.Lock()
+        self._conn = None
+        self._process = None
+        self._went_s: float | None = None       # when the source started ("go"), monotonic s
+        self._failed = threading.Event()
+        self._stopping = threading.Event()
 
     def start(self) -> None:
         """Start the child and wait until its model is loaded and its source open."""
-        self._process.start()
-        if not self._conn.poll(READY_TIMEOUT_S):
-            self.stop()
+        self._spawn(self._source_spec)
+
+    def _spawn(self, source_spec: SourceSpec) -> None:
+        parent_conn, child_conn = self._context.Pipe()
+        process = self._context.Process(target=child_main, args=(child_conn, self._model_spec, source_spec,
+                                                                   os.getpid()),
+                                        name="gesture-robot-model", daemon=True)
+        process.start()
+        child_conn.close()          # the parent keeps only its end, so the child's death reads as EOF
+        if not parent_conn.poll(READY_TIMEOUT_S):
+            _end(process)
             raise GestureRobotError(f"the features/model process did not start within {READY_TIMEOUT_S:.0f} s")
-        message = self._conn.recv()
+        try:
+            message = parent_conn.recv()
+        except EOFError:
+            _end(process)
+            raise GestureRobotError("the features/model process ended while starting (see the log above)") from None
         if message[0] == "error":
-            self._process.join(timeout=5)
+            _end(process)
             raise _ERRORS.get(message[1], GestureRobotError)(message[2])
         info = message[1]
         self.source_name = info["source"]
@@ -216,8 +270,10 @@ class ModelProcess:
         self.fps = info["fps"]
         self.lookahead_s = info["future_frames"] / info["fps"]
         self.joint_names = info["joint_names"]
+        with self._send_lock:
+            self._conn, self._process = parent_conn, process
         self.watchdog.arm("model")
-        self._reader.start()
+        threading.Thread(target=self._read_loop, args=(parent_conn,), name="model-reader", daemon=True).start()
 
     def _offer(self, pose: PoseFrame) -> None:
         while True:
@@ -243,15 +299,29 @@ class ModelProcess:
         elif kind in ("speech", "speech_error"):
             with self._speech_ready:
                 self._speech[message[1]] = message
+                self._pending_speech.discard(message[1])
                 self._speech_ready.notify_all()
         elif kind == "finished":
             self.finished = True
             self.watchdog.disarm("model")
         elif kind == "error":
-            self.error = message[2]
-            log.error("%s: the robot rests", message[2])
+            self._fail(message[2])
 
-    def _read_loop(self) -> None:
+    def _fail(self, reason: str) -> None:
+        """The child failed: the robot rests (`error` is set) until `supervise` has a new one."""
+        if self._stopping.is_set() or self.error is not None:
+            return
+        self.error = reason
+        log.error("%s: the robot rests while the features/model stage restarts", reason)
+        with self._speech_ready:
+            for request in self._pending_speech:
+                self._speech[request] = ("speech_error", request, "the features/model stage failed while "
+                                         "preparing this file; it restarts, try again in a moment")
+            self._pending_speech.clear()
+            self._speech_ready.notify_all()
+        self._failed.set()
+
+    def _read_loop(self, conn) -> None:
         from gesture_robot.runtime.control_loop import HELPER_PRIORITY, raise_thread_priority
 
         # This thread takes the GIL 20+ times a second; time-shared, it could be preempted while
@@ -260,22 +330,73 @@ class ModelProcess:
         raise_thread_priority(HELPER_PRIORITY)
         try:
             while True:
-                message = self._conn.recv()
+                message = conn.recv()
                 if not self.finished:
                     self.watchdog.beat("model")
                 self._handle(message)
         except (EOFError, OSError):
-            if self.error is None and not self.finished:
-                self.error = "the features/model process ended"
+            if conn is self._conn:
+                self._fail("the features/model process ended")
+
+    def start_supervisor(self) -> None:
+        """Restart failed children from now on, until `stop()`."""
+        threading.Thread(target=self._supervise, name="model-supervisor", daemon=True).start()
+
+    def _supervise(self) -> None:
+        """After each failure, end the old child and start a new one (a live source resumes; a
+        file resumes where real time has reached), waiting longer after each failed restart.
+        This thread lives until `stop()`: on Linux a child ends with the thread that started it."""
+        backoff_s = RESTART_BACKOFF_S[0]
+        stop = self._stopping
+        while not stop.is_set():
+            if not self._failed.wait(0.1):
+                continue
+            if stop.wait(backoff_s):
+                return
+            with self._send_lock:
+                old = self._process
+            if old is not None:
+                _end(old)
+            self.restarts += 1
+            try:
+                self._spawn(self._restart_source())
+                if self._went_s is not None:
+                    self._send(("go",))
+            except (GestureRobotError, OSError) as exc:
+                log.error("features/model stage restart %d failed (%s); trying again in %.0f s",
+                          self.restarts, str(exc).splitlines()[0], backoff_s)
+                backoff_s = min(backoff_s * 2.0, RESTART_BACKOFF_S[1])
+                continue
+            backoff_s = RESTART_BACKOFF_S[0]
+            self.error = None
+            self._failed.clear()
+            log.warning("features/model stage restarted (restart %d): gestures resume", self.restarts)
+
+    def _restart_source(self) -> SourceSpec:
+        spec = self._source_spec
+        if self.finished or spec.input_path is None or self._went_s is None:
+            return replace(spec, live=spec.live and not self.finished)
+        return replace(spec, skip_seconds=spec.skip_seconds + time.monotonic() - self._went_s)
+
+    def _send(self, message: tuple) -> None:
+        with self._send_lock:
+            self._conn.send(message)
 
     def prepare_speech(self, path: str | Path, timeout_s: float = 120.0):
         """(positions (T, J, 3), speaking (T,), samples, sample_rate) for a file, computed by the child."""
-        with self._send_lock:
+        if self.error is not None:
+            raise GestureRobotError("the features/model stage is restarting; try again in a moment")
+        with self._speech_ready:
             request = self._next_request
             self._next_request += 1
-            self._conn.send(("speak", request, str(path)))
+            self._pending_speech.add(request)
+        try:
+            self._send(("speak", request, str(path)))
+        except (OSError, ValueError) as exc:
+            raise GestureRobotError("the features/model stage is restarting; try again in a moment") from exc
         with self._speech_ready:
             if not self._speech_ready.wait_for(lambda: request in self._speech, timeout_s):
+                self._pending_speech.discard(request)
                 raise GestureRobotError(f"preparing {path} took longer than {timeout_s:.0f} s")
             message = self._speech.pop(request)
         if message[0] == "speech_error":
@@ -284,20 +405,29 @@ class ModelProcess:
 
     def go(self) -> None:
         """Start the speech source (the child waits for this after "ready")."""
-        with self._send_lock:
-            self._conn.send(("go",))
+        self._went_s = time.monotonic()
+        self._send(("go",))
 
     @property
     def pid(self) -> int | None:
-        return self._process.pid
+        return None if self._process is None else self._process.pid
 
     def stop(self) -> None:
+        self._stopping.set()
         try:
-            with self._send_lock:
-                self._conn.send(("stop",))
-        except (OSError, ValueError):
+            self._send(("stop",))
+        except (OSError, ValueError, AttributeError):
             pass
-        self._process.join(timeout=5.0)
-        if self._process.is_alive():
-            self._process.terminate()
-            self._process.join(timeout=2.0)
+        if self._process is not None:
+            _end(self._process)
+
+
+def _end(process, grace_s: float = 5.0) -> None:
+    """Wait for a child to exit, then terminate it, then kill it: it never outlives its parent."""
+    process.join(timeout=grace_s)
+    if process.is_alive():
+        process.terminate()
+        process.join(timeout=2.0)
+    if process.is_alive():
+        process.kill()
+        process.join(timeout=2.0)
