@@ -60,6 +60,8 @@ class WatchdogSection(_Section):
 class ApiSection(_Section):
     host: str
     port: int = Field(ge=0, le=65535)
+    token: str
+    speak_dirs: list[str]
 
 
 class LoggingSection(_Section):

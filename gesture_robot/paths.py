@@ -88,3 +88,9 @@ def resolve_model(name_or_path: str | Path | None = None) -> Path:
     raise CheckpointError(f"{name_or_path}: no such model file and no shipped model of that name; give a "
                           f"checkpoint written by `gesture-robot import-iva19` or `gesture-robot train`, or a "
                           f"shipped model's name ({known}; `gesture-robot models` describes them)")
+
+
+def shown(path: str | os.PathLike) -> str:
+    """A path as a message shows it: bytes that are not UTF-8 (kept by Python as lone
+    surrogates) as \\xNN escapes, so printing the message never fails and the name is recognisable."""
+    return os.fsencode(path).decode("utf-8", errors="backslashreplace")

@@ -3,14 +3,19 @@
 from __future__ import annotations
 
 import json
+import logging
+import os
+import signal
 import socket
 import threading
 import time
 import urllib.error
 import urllib.request
+from pathlib import Path
 
 import numpy as np
 import pytest
+import soundfile
 
 from test_daemon import model_path, speech_wav  # noqa: F401  (session fixtures: real model, espeak speech)
 
@@ -47,9 +52,12 @@ def wait_for(condition, timeout_s: float) -> bool:
 @pytest.fixture(scope="module")
 def running(model_path, speech_wav, tmp_path_factory):  # noqa: F811
     port = _free_port()
-    record = tmp_path_factory.mktemp("api") / "api.npz"
+    folder = tmp_path_factory.mktemp("api")
+    record = folder / "api.npz"
+    speak_dir = folder / "utterances"
+    speak_dir.mkdir()
     config = load_config(overrides={"audio.source": str(speech_wav[0]), "model.path": str(model_path),
-                                    "api.port": port})
+                                    "api.port": port, "api.speak_dirs": [str(speak_dir)]})
     daemon = Daemon(DaemonOptions(config=config, sim=True, viewer=False, record_path=record, duration_s=60))
     result: dict[str, int] = {}
     thread = threading.Thread(target=lambda: result.setdefault("status", daemon.run()), daemon=True)
@@ -104,7 +112,7 @@ def test_amplitude_is_set_and_out_of_range_is_refused(running):
 
 
 def test_bad_requests_get_clear_errors(running):
-    _, port, *_ = running
+    daemon, port, *_ = running
     status, body = call(port, "POST", "/amplitude", raw=b"{not json")
     assert status == 400 and "not JSON" in body["error"]
     status, body = call(port, "GET", "/nothing")
@@ -112,7 +120,47 @@ def test_bad_requests_get_clear_errors(running):
     status, body = call(port, "GET", "/amplitude")
     assert status == 405 and "POST /amplitude" in body["error"]
     status, body = call(port, "POST", "/speak", {"path": "/no/such/file.wav"})
+    assert status == 403 and "speak_dirs" in body["error"]
+    speak_dir = Path(daemon.config.api.speak_dirs[0])
+    status, body = call(port, "POST", "/speak", {"path": str(speak_dir / "file.wav")})
     assert status == 409 and "file.wav" in body["error"]
+
+
+def _stage_is_up(daemon) -> bool:
+    process = daemon.model_process
+    return process.error is None and "model" not in daemon.stats.resting_reason
+
+
+def test_no_speak_request_takes_the_model_stage_down(running):
+    daemon, port, *_ = running
+    speak_dir = Path(daemon.config.api.speak_dirs[0])
+    soundfile.write(speak_dir / "one_hz.wav", np.zeros(30, np.float32), 1)
+    (speak_dir / "garbage.wav").write_bytes(b"RIFF\x00\x01not audio at all" * 10)
+    soundfile.write(speak_dir / "short.wav", np.zeros(100, np.float32), 16000)
+    undecodable_name = speak_dir / os.fsdecode(b"voice_\xff\xfe.wav")
+    soundfile.write(speak_dir / "voice.wav", 0.1 * np.sin(np.arange(16000) / 5.0).astype(np.float32), 16000)
+    os.rename(speak_dir / "voice.wav", undecodable_name)
+    restarts = daemon.model_process.restarts
+    for name in ("one_hz.wav", "garbage.wav", "short.wav", undecodable_name.name, "missing.wav"):
+        status, body = call(port, "POST", "/speak", {"path": str(speak_dir / name)})
+        assert status in (200, 409), (name, status, body)
+        assert "Traceback" not in body.get("error", "")
+        assert _stage_is_up(daemon), name
+    assert daemon.model_process.restarts == restarts
+    assert "sample rate 1 Hz" in call(port, "POST", "/speak", {"path": str(speak_dir / "one_hz.wav")})[1]["error"]
+
+
+def test_a_killed_model_process_restarts_itself_with_a_log_line(running, caplog):
+    daemon, port, *_ = running
+    caplog.set_level(logging.INFO, logger="gesture_robot")
+    old_pid = daemon.model_process.pid
+    os.kill(old_pid, signal.SIGKILL)
+    assert wait_for(lambda: daemon.model_process.error is not None, 5.0), "the failure went unnoticed"
+    assert wait_for(lambda: daemon.model_process.restarts >= 1 and _stage_is_up(daemon), 60.0), "never restarted"
+    assert daemon.model_process.pid != old_pid
+    assert any("features/model stage restarted" in r.getMessage() for r in caplog.records)
+    assert any("the features/model process ended" in r.getMessage() for r in caplog.records)
+    assert call(port, "GET", "/status")[0] == 200
 
 
 def test_shutdown_ends_at_rest_with_exit_status_zero(running):

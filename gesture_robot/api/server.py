@@ -12,25 +12,90 @@ Endpoints:
 - `POST /amplitude`         body `{"amplitude": 0.8}` (0 still .. 1.5 exaggerated).
 - `POST /speak`             body `{"path": "/abs/path/utterance.wav"}`: say it through the
                             speakers and gesture to it (gestures computed with full lookahead).
+                            Only files under `[api] speak_dirs` are read.
 - `POST /shutdown`          blend to rest, torque off, exit 0 (as SIGTERM).
-Errors come back as `{"error": "..."}` with status 400 (bad request), 404 or 409.
+Errors come back as `{"error": "..."}` with status 400 (bad request), 401 (token), 403 (Host,
+Origin or a path outside speak_dirs), 404, 405, 408 (too slow), 409, 413 or 415.
+
+Why the checks: any web page open in a browser on the robot's computer can send requests to
+127.0.0.1. A browser always names the page's site in `Origin` on a cross-site POST, cannot send
+`Content-Type: application/json` cross-site without the server's consent (a CORS preflight this
+server never grants), and a DNS-rebinding page reaches us with its own name in `Host`. So a
+request must name the bound address in `Host`, carry no foreign `Origin`, and POST JSON; beyond
+loopback it must also carry `Authorization: Bearer <[api] token>`.
+
+Resources: at most `max_connections` requests are served at once (others are closed at once,
+holding no thread); each must arrive whole within `request_timeout_s`; bodies are at most
+`MAX_BODY_BYTES` and JSON at most `MAX_JSON_DEPTH` deep.
 """
 
 from __future__ import annotations
 
+import hmac
+import io
+import ipaddress
 import json
 import logging
+import os
+import socket
 import threading
+import time
+from dataclasses import dataclass
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
-from typing import Any
+from pathlib import Path
+from typing import Any, Protocol
 
-from gesture_robot.errors import GestureRobotError
+from gesture_robot.errors import ConfigError, GestureRobotError
 from gesture_robot.ranges import AMPLITUDE_RANGE
 
 log = logging.getLogger(__name__)
 
 MAX_BODY_BYTES = 64 * 1024
+#: Digits a Content-Length may have (MAX_BODY_BYTES has 5): longer is refused before parsing.
+MAX_CONTENT_LENGTH_DIGITS = 9
+#: Nesting a request body may have; every endpoint takes a flat object.
+MAX_JSON_DEPTH = 8
+
+
+@dataclass(frozen=True)
+class SpeakStarted:
+    """What `/speak` answers: the file being said and how long its gestures last."""
+
+    path: str
+    duration_s: float
+
+
+class RobotControl(Protocol):
+    """What the API may do to the robot; the daemon implements it (`runtime.daemon.DaemonControl`)."""
+
+    def status(self) -> dict[str, Any]: ...
+
+    def stats(self) -> dict[str, Any]: ...
+
+    def set_gestures_enabled(self, enabled: bool) -> None: ...
+
+    def set_amplitude(self, amplitude: float) -> float: ...
+
+    def speak(self, path: Path) -> SpeakStarted: ...
+
+    def request_shutdown(self, reason: str) -> None: ...
+
+
+@dataclass(frozen=True)
+class ApiSettings:
+    """`[api]` in the config: where to listen, the token, what /speak may read, resource bounds."""
+
+    host: str = "127.0.0.1"
+    port: int = 8765
+    token: str = ""
+    speak_dirs: tuple[Path, ...] = ()
+    max_connections: int = 16
+    request_timeout_s: float = 5.0
+
+    @property
+    def loopback(self) -> bool:
+        return _is_loopback(self.host)
 
 
 class ApiError(Exception):
@@ -39,82 +104,188 @@ class ApiError(Exception):
         self.status = status
 
 
-def _status(daemon) -> dict[str, Any]:
-    control = daemon.control
-    snap = daemon.stats.snapshot()
-    speak = daemon.speak
-    return {"gestures_enabled": control.gestures_enabled, "speaking": snap.speaking,
-            "gesturing": snap.resting_reason == "" and snap.speaking,
-            "resting_reason": snap.resting_reason or ("silence" if not snap.speaking else ""),
-            "amplitude": daemon.amplitude, "speaking_file": str(speak.path) if speak else None,
-            "robot": daemon.robot.name, "bus": type(daemon.bus).__name__}
+def _is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
-def _amplitude(daemon, body: dict[str, Any]) -> dict[str, Any]:
+def _host_names(settings: ApiSettings) -> set[str]:
+    """The names a request may give in `Host` (lower case, without the port)."""
+    host = settings.host.lower()
+    if settings.loopback:
+        return {"127.0.0.1", "localhost", "[::1]"}
+    if host in ("0.0.0.0", "::", ""):
+        names = {"localhost", "127.0.0.1", "[::1]", socket.gethostname().lower(), socket.getfqdn().lower()}
+        try:
+            names |= {info[4][0] for info in socket.getaddrinfo(socket.gethostname(), None)}
+        except OSError:
+            pass
+        return {f"[{n}]" if ":" in n and not n.startswith("[") else n for n in names}
+    return {f"[{host}]" if ":" in host else host}
+
+
+def resolve_speak_path(raw: str, speak_dirs: tuple[Path, ...]) -> Path:
+    """The file `/speak` may read, or an ApiError that says the same whether or not `raw` exists
+    (symbolic links are followed before the check, so a link cannot lead outside)."""
+    if not speak_dirs:
+        raise ApiError(HTTPStatus.FORBIDDEN, "/speak is off: list the directories it may read in "
+                                             "[api] speak_dirs in the config")
+    if not os.path.isabs(raw) or "\x00" in raw:
+        raise ApiError(HTTPStatus.BAD_REQUEST, 'give an absolute path: {"path": "/dir/utterance.wav"}')
+    real = os.path.realpath(raw)
+    for folder in speak_dirs:
+        root = os.path.realpath(folder)
+        if os.path.commonpath([root, real]) == root and real != root:
+            return Path(real)
+    raise ApiError(HTTPStatus.FORBIDDEN, "the path is not under a directory listed in [api] speak_dirs")
+
+
+def _json_depth_ok(text: str, limit: int) -> bool:
+    """Whether brackets nest at most `limit` deep (counted outside strings), before parsing."""
+    depth, in_string, escaped = 0, False, False
+    for ch in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif ch == "\\":
+                escaped = True
+            elif ch == '"':
+                in_string = False
+        elif ch == '"':
+            in_string = True
+        elif ch in "[{":
+            depth += 1
+            if depth > limit:
+                return False
+        elif ch in "]}":
+            depth -= 1
+    return True
+
+
+def _amplitude(control: RobotControl, body: dict[str, Any]) -> dict[str, Any]:
     value = body.get("amplitude")
     if not isinstance(value, (int, float)) or isinstance(value, bool):
         raise ApiError(HTTPStatus.BAD_REQUEST, 'give {"amplitude": NUMBER}')
     lo, hi = AMPLITUDE_RANGE
     if not lo <= float(value) <= hi:
         raise ApiError(HTTPStatus.BAD_REQUEST, f"amplitude {value} is outside {lo}..{hi}")
-    daemon.set_amplitude(float(value))
-    return {"amplitude": daemon.amplitude}
+    return {"amplitude": control.set_amplitude(float(value))}
 
 
-def _speak(daemon, body: dict[str, Any]) -> dict[str, Any]:
-    path = body.get("path")
-    if not isinstance(path, str) or not path:
+def _speak(control: RobotControl, settings: ApiSettings, body: dict[str, Any]) -> dict[str, Any]:
+    raw = body.get("path")
+    if not isinstance(raw, str) or not raw:
         raise ApiError(HTTPStatus.BAD_REQUEST, 'give {"path": "/path/to/utterance.wav"}')
+    path = resolve_speak_path(raw, settings.speak_dirs)
     try:
-        request = daemon.start_speaking(path)
+        started = control.speak(path)
     except GestureRobotError as exc:
         raise ApiError(HTTPStatus.CONFLICT, str(exc).splitlines()[0]) from exc
-    return {"speaking": str(request.path), "duration_s": request.angles_rad.shape[0] / request.fps}
+    return {"speaking": started.path, "duration_s": started.duration_s}
 
 
-def _routes(daemon) -> dict[tuple[str, str], Any]:
+def _routes(control: RobotControl, settings: ApiSettings) -> dict[tuple[str, str], Any]:
     def set_gestures(on: bool):
         def handler(body: dict[str, Any]) -> dict[str, Any]:
-            daemon.control.gestures_enabled = on
+            control.set_gestures_enabled(on)
             log.info("API: gestures %s", "on" if on else "off")
             return {"gestures_enabled": on}
         return handler
 
     def shutdown(body: dict[str, Any]) -> dict[str, Any]:
-        daemon.shutdown.request("API shutdown")
+        control.request_shutdown("API shutdown")
         return {"stopping": True}
 
     return {
-        ("GET", "/status"): lambda body: _status(daemon),
-        ("GET", "/stats"): lambda body: daemon.stats.snapshot().to_dict(),
+        ("GET", "/status"): lambda body: control.status(),
+        ("GET", "/stats"): lambda body: control.stats(),
         ("POST", "/gestures/start"): set_gestures(True),
         ("POST", "/gestures/stop"): set_gestures(False),
-        ("POST", "/amplitude"): lambda body: _amplitude(daemon, body),
-        ("POST", "/speak"): lambda body: _speak(daemon, body),
+        ("POST", "/amplitude"): lambda body: _amplitude(control, body),
+        ("POST", "/speak"): lambda body: _speak(control, settings, body),
         ("POST", "/shutdown"): shutdown,
     }
 
 
-def _handler_class(routes: dict[tuple[str, str], Any]) -> type[BaseHTTPRequestHandler]:
+class _DeadlineReader(io.RawIOBase):
+    """Socket reads that share one deadline, so a client trickling a byte at a time cannot hold
+    a connection longer than the request time-out."""
+
+    def __init__(self, sock: socket.socket, deadline_s: float):
+        self._sock = sock
+        self._deadline_s = deadline_s
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer) -> int:
+        remaining = self._deadline_s - time.monotonic()
+        if remaining <= 0:
+            raise TimeoutError("request time-out")
+        self._sock.settimeout(remaining)
+        return self._sock.recv_into(buffer)
+
+
+def _handler_class(routes: dict[tuple[str, str], Any], settings: ApiSettings) -> type[BaseHTTPRequestHandler]:
+    hosts = _host_names(settings)
+    token = settings.token.encode("utf-8")
+
     class Handler(BaseHTTPRequestHandler):
         server_version = "gesture-robot"
+
+        def setup(self) -> None:
+            super().setup()
+            deadline = time.monotonic() + settings.request_timeout_s
+            self.rfile = io.BufferedReader(_DeadlineReader(self.connection, deadline))
 
         def _reply(self, status: HTTPStatus, payload: dict[str, Any]) -> None:
             data = json.dumps(payload).encode("utf-8")
             self.send_response(status)
             self.send_header("Content-Type", "application/json")
             self.send_header("Content-Length", str(len(data)))
+            self.send_header("Connection", "close")
             self.end_headers()
             self.wfile.write(data)
 
+        def _check_origin(self) -> None:
+            host = (self.headers.get("Host") or "").strip().lower()
+            name, _, given_port = host.rpartition(":") if not host.endswith("]") else (host, "", "")
+            if ":" not in host or (host.endswith("]") and host.startswith("[")):
+                name, given_port = host, "80"          # no port given: the scheme's default
+            if name not in hosts or given_port != str(self.server.server_address[1]):
+                raise ApiError(HTTPStatus.FORBIDDEN, "Host must name the address the API listens on")
+            origin = self.headers.get("Origin")
+            if origin is not None and origin.strip().lower() != f"http://{host}":
+                raise ApiError(HTTPStatus.FORBIDDEN, "requests from web pages of other sites are refused")
+            if token:
+                given = (self.headers.get("Authorization") or "").removeprefix("Bearer ").strip().encode("utf-8")
+                if not hmac.compare_digest(given, token):
+                    raise ApiError(HTTPStatus.UNAUTHORIZED, "give the [api] token: Authorization: Bearer TOKEN")
+
         def _body(self) -> dict[str, Any]:
-            length = int(self.headers.get("Content-Length") or 0)
-            if length > MAX_BODY_BYTES:
-                raise ApiError(HTTPStatus.REQUEST_ENTITY_TOO_LARGE, "body too large")
+            kind = (self.headers.get("Content-Type") or "").split(";", 1)[0].strip().lower()
+            if kind != "application/json":
+                raise ApiError(HTTPStatus.UNSUPPORTED_MEDIA_TYPE, "POST needs Content-Type: application/json")
+            text = (self.headers.get("Content-Length") or "0").strip()
+            if not (text.isascii() and text.isdigit()):
+                raise ApiError(HTTPStatus.BAD_REQUEST, "Content-Length must be a number of bytes")
+            if len(text) > MAX_CONTENT_LENGTH_DIGITS or int(text) > MAX_BODY_BYTES:
+                raise ApiError(HTTPStatus.REQUEST_ENTITY_TOO_LARGE, f"body larger than {MAX_BODY_BYTES} bytes")
+            length = int(text)
             if length == 0:
                 return {}
+            data = self.rfile.read(length)
+            if len(data) < length:
+                raise ApiError(HTTPStatus.BAD_REQUEST, "body shorter than its Content-Length")
             try:
-                body = json.loads(self.rfile.read(length))
+                decoded = data.decode("utf-8")
+                if not _json_depth_ok(decoded, MAX_JSON_DEPTH):
+                    raise ApiError(HTTPStatus.BAD_REQUEST, f"body nests deeper than {MAX_JSON_DEPTH} levels")
+                body = json.loads(decoded)
             except (json.JSONDecodeError, UnicodeDecodeError) as exc:
                 raise ApiError(HTTPStatus.BAD_REQUEST, f"body is not JSON ({exc})") from exc
             if not isinstance(body, dict):
@@ -125,6 +296,7 @@ def _handler_class(routes: dict[tuple[str, str], Any]) -> type[BaseHTTPRequestHa
             path = self.path.split("?", 1)[0].rstrip("/") or "/"
             route = routes.get((method, path))
             try:
+                self._check_origin()
                 if route is None:
                     known = ", ".join(f"{m} {p}" for m, p in routes)
                     allowed = [m for m, p in routes if p == path]
@@ -134,9 +306,11 @@ def _handler_class(routes: dict[tuple[str, str], Any]) -> type[BaseHTTPRequestHa
                 self._reply(HTTPStatus.OK, route(self._body() if method == "POST" else {}))
             except ApiError as exc:
                 self._reply(exc.status, {"error": str(exc)})
+            except TimeoutError:
+                self._reply(HTTPStatus.REQUEST_TIMEOUT, {"error": "the request did not arrive in time"})
             except Exception as exc:  # the API must never take the daemon down
                 log.exception("API %s %s failed", method, path)
-                self._reply(HTTPStatus.INTERNAL_SERVER_ERROR, {"error": str(exc)})
+                self._reply(HTTPStatus.INTERNAL_SERVER_ERROR, {"error": f"internal error ({type(exc).__name__})"})
 
         def do_GET(self) -> None:
             self._dispatch("GET")
@@ -150,23 +324,68 @@ def _handler_class(routes: dict[tuple[str, str], Any]) -> type[BaseHTTPRequestHa
     return Handler
 
 
-class ControlApiServer:
-    """Serves the routes for `daemon` on (host, port) in a background thread; port 0 picks one."""
+class _BoundedServer(ThreadingHTTPServer):
+    """At most `limit` connections at once; one past it is closed on accept (no thread, no fd kept)."""
 
-    def __init__(self, daemon, host: str = "127.0.0.1", port: int = 8765):
+    daemon_threads = True
+    #: Kernel accept queue: a burst is accepted (and past the bound, closed) at once, instead of
+    #: waiting in the queue while clients retry their connect for seconds.
+    request_queue_size = 128
+
+    def __init__(self, address: tuple[str, int], handler: type[BaseHTTPRequestHandler], limit: int):
+        if ":" in address[0]:
+            self.address_family = socket.AF_INET6
+        super().__init__(address, handler)
+        self._slots = threading.BoundedSemaphore(limit)
+        self.limit = limit
+        self.refused = 0
+        self._warned_s = float("-inf")
+
+    def process_request(self, request, client_address) -> None:
+        if not self._slots.acquire(blocking=False):
+            self.refused += 1
+            now = time.monotonic()
+            if now - self._warned_s > 10.0:
+                log.warning("control API: more than %d connections at once; refusing new ones (%d so far)",
+                            self.limit, self.refused)
+                self._warned_s = now
+            self.shutdown_request(request)
+            return
+        super().process_request(request, client_address)
+
+    def process_request_thread(self, request, client_address) -> None:
         try:
-            self._server = ThreadingHTTPServer((host, port), _handler_class(_routes(daemon)))
+            super().process_request_thread(request, client_address)
+        finally:
+            self._slots.release()
+
+
+class ControlApiServer:
+    """Serves the routes for `control` as `settings` say, in a background thread; port 0 picks one."""
+
+    def __init__(self, control: RobotControl, settings: ApiSettings):
+        if not settings.loopback and not settings.token:
+            raise ConfigError(None, "api.token", f"the control API on {settings.host} is reachable from the network "
+                              "but has no token", "set [api] token to a long random string, or host = \"127.0.0.1\"")
+        self.settings = settings
+        try:
+            self._server = _BoundedServer((settings.host, settings.port),
+                                          _handler_class(_routes(control, settings), settings),
+                                          settings.max_connections)
         except OSError as exc:
-            raise GestureRobotError(f"control API cannot listen on {host}:{port} ({exc.strerror}); "
+            raise GestureRobotError(f"control API cannot listen on {settings.host}:{settings.port} ({exc.strerror}); "
                                     "choose another with [api] port in the config, or 0 to disable it") from exc
-        self._server.daemon_threads = True
         self._thread = threading.Thread(target=self._server.serve_forever, name="api", daemon=True)
-        if host not in ("127.0.0.1", "localhost", "::1"):
-            log.warning("control API listening on %s: reachable from the network, it has no authentication", host)
+        if not settings.loopback:
+            log.warning("control API listening on %s: reachable from the network (token required)", settings.host)
 
     @property
     def port(self) -> int:
         return self._server.server_address[1]
+
+    @property
+    def refused_connections(self) -> int:
+        return self._server.refused
 
     def start(self) -> None:
         self._thread.start()

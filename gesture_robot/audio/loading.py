@@ -18,10 +18,17 @@ import soundfile
 
 from gesture_robot.audio.resample import resample
 from gesture_robot.errors import AudioError
+from gesture_robot.paths import shown
 
 log = logging.getLogger(__name__)
 
 SUPPORTED = "WAV, FLAC, OGG or MP3"
+#: Lowest sample rate accepted: 8 kHz, telephone speech (ITU-T G.711), the least a speech file is
+#: stored at. Lower rates hold no speech band, and resampling 1 Hz to 16 kHz would allocate
+#: 16000 samples per input sample (23.8 GiB for a 10-minute file).
+MIN_SAMPLE_RATE = 8000
+#: Highest sample rate accepted: 384 kHz, the highest rate audio interfaces record at.
+MAX_SAMPLE_RATE = 384_000
 
 
 def load_audio(path: str | Path, target_sample_rate: int | None = None) -> tuple[np.ndarray, int]:
@@ -30,19 +37,23 @@ def load_audio(path: str | Path, target_sample_rate: int | None = None) -> tuple
     Raises `AudioError` naming the file when it is missing, unreadable, empty or holds NaN/inf.
     """
     path = Path(path)
+    where = shown(path)
     if not path.exists():
-        raise AudioError(f"{path}: no such audio file; check the path")
+        raise AudioError(f"{where}: no such audio file; check the path")
     if not path.is_file():
-        raise AudioError(f"{path}: is not a file; give a {SUPPORTED} file")
+        raise AudioError(f"{where}: is not a file; give a {SUPPORTED} file")
     samples, sample_rate = _decode(path)
+    if not MIN_SAMPLE_RATE <= sample_rate <= MAX_SAMPLE_RATE:
+        raise AudioError(f"{where}: sample rate {sample_rate} Hz is outside {MIN_SAMPLE_RATE}..{MAX_SAMPLE_RATE} Hz; "
+                         "re-export it at 16000 Hz or 44100 Hz")
     samples = _to_mono(samples)
-    check_samples(samples, str(path))
+    check_samples(samples, where)
     peak = float(np.max(np.abs(samples)))
     if peak > 1.0:
-        log.warning("%s: float samples reach %.3f, clipped to [-1, 1]", path, peak)
+        log.warning("%s: float samples reach %.3f, clipped to [-1, 1]", where, peak)
         samples = np.clip(samples, -1.0, 1.0)
     if target_sample_rate is not None and int(target_sample_rate) != sample_rate:
-        log.debug("%s: resampling %d Hz -> %d Hz", path, sample_rate, target_sample_rate)
+        log.debug("%s: resampling %d Hz -> %d Hz", where, sample_rate, target_sample_rate)
         samples = resample(samples, sample_rate, int(target_sample_rate))
         sample_rate = int(target_sample_rate)
     return np.asarray(samples, dtype=np.float32), sample_rate
@@ -59,16 +70,27 @@ def check_samples(samples: np.ndarray, where: str) -> None:
 
 
 def _decode(path: Path) -> tuple[np.ndarray, int]:
+    where = shown(path)
+    # Opened by Python, not by libsndfile: a name that is not UTF-8 still opens (soundfile
+    # would encode it strictly and fail), and a permission problem says so.
     try:
-        samples, sample_rate = soundfile.read(str(path), dtype="float32", always_2d=True)
+        stream = open(path, "rb")
+    except PermissionError:
+        raise AudioError(f"{where}: permission denied; make it readable (chmod a+r) or run as a user "
+                         "who may read it") from None
+    except OSError as exc:
+        raise AudioError(f"{where}: cannot be opened ({exc.strerror})") from None
+    try:
+        with stream:
+            samples, sample_rate = soundfile.read(stream, dtype="float32", always_2d=True)
         return samples, int(sample_rate)
     except (soundfile.LibsndfileError, RuntimeError, TypeError) as exc:
         sndfile_problem = str(exc)
-    log.info("%s: libsndfile cannot decode it (%s); trying ffmpeg", path, sndfile_problem)
+    log.info("%s: libsndfile cannot decode it (%s); trying ffmpeg", where, sndfile_problem)
     try:
         return _decode_with_ffmpeg(path)
     except AudioError as exc:
-        raise AudioError(f"{path}: cannot read audio ({sndfile_problem}; {exc}); give a {SUPPORTED} file") from None
+        raise AudioError(f"{where}: cannot read audio ({sndfile_problem}; {exc}); give a {SUPPORTED} file") from None
 
 
 def _decode_with_ffmpeg(path: Path) -> tuple[np.ndarray, int]:

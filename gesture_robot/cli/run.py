@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import logging
 from pathlib import Path
 
 DESCRIPTION = """\
 Run the live daemon: speech in (microphone, a file, or an utterance the robot says), gestures
 out on a servo bus or the simulated robot, in real time. Gestures while speech is heard, blends
-to rest in silence, rests when a stage stalls or the microphone is lost, and on Ctrl-C / SIGTERM
-blends to rest, switches torque off and exits 0.
+to rest in silence, rests when a stage stalls or the microphone is lost, and on Ctrl-C, SIGTERM,
+SIGHUP (a clean stop, never a config reload) or any other signal that would end it, blends to
+rest, switches torque off, writes --record and exits 0.
 
 `gesture-robot OPTIONS` is the same as `gesture-robot run OPTIONS`.
 Defaults come from config/default.toml; --config FILE overrides them key by key."""
@@ -105,7 +107,8 @@ def _options(args: argparse.Namespace):
     options = DaemonOptions(config=cfg, sim=args.sim, port=args.port, protocol=args.protocol, baud=args.baud,
                             fast=args.fast, speak_path=args.speak, delay_audio=args.delay_audio,
                             output_device=args.output_device, record_path=args.record,
-                            duration_s=args.duration, viewer=not args.no_viewer)
+                            duration_s=args.duration, viewer=not args.no_viewer,
+                            log_level=logging.getLogger().getEffectiveLevel())   # -q / -v reach the model process
     if args.fast and options.input_path is None:
         raise ConfigError(None, "--fast", "--fast needs --input FILE", "add --input speech.wav")
     return options

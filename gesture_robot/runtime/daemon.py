@@ -7,9 +7,11 @@ control rate: playout, retarget, safety, bus), `monitor` (servo health, 1 Hz), t
 and the main thread (signals, --stats, --duration, end of input, viewer). `--fast` runs the
 same stage objects in one thread on a virtual clock, as fast as the CPU allows.
 
-Stopping (SIGINT/SIGTERM, the API, --duration, the end of the input file): the control loop
-blends to rest through the safety layer (bounded time), then the bus switches torque off and
-closes; --record is written last. Exit status 0.
+Stopping (SIGINT, SIGTERM, SIGHUP and every other catchable signal that would end the process,
+see `runtime.signals`; the API, --duration, the end of the input file): the control loop blends
+to rest through the safety layer (bounded time), then the bus switches torque off and closes;
+--record is written last. Exit status 0. A failed features/model process is restarted
+(`ModelProcess.start_supervisor`) while the robot rests; it never outlives the daemon.
 """
 
 from __future__ import annotations
@@ -257,9 +259,12 @@ class Daemon:
     def _start_api(self) -> None:
         if not self.config.api.port:
             return
-        from gesture_robot.api.server import ControlApiServer
+        from gesture_robot.api.server import ApiSettings, ControlApiServer
 
-        self.api_server = ControlApiServer(self, self.config.api.host, self.config.api.port)
+        api = self.config.api
+        settings = ApiSettings(host=api.host, port=api.port, token=api.token,
+                               speak_dirs=tuple(Path(d).expanduser() for d in api.speak_dirs))
+        self.api_server = ControlApiServer(DaemonControl(self), settings)
         self.api_server.start()
 
     def _start_viewer(self):
@@ -337,6 +342,7 @@ class Daemon:
             p = self.model_process
             self._build_control(clock, p.fps, p.lookahead_s, p.joint_names, initial)
             p.go()
+            p.start_supervisor()
             if self.options.speak_path is not None:
                 self.start_speaking(self.options.speak_path)
             from gesture_robot.runtime.monitor import HealthMonitor
@@ -447,6 +453,42 @@ class Daemon:
             clock.advance(self.control_period_s)
             if self.control.at_rest():
                 break
+
+
+class DaemonControl:
+    """What the control API may do to a running daemon (`api.server.RobotControl`), and nothing more."""
+
+    def __init__(self, daemon: Daemon):
+        self._daemon = daemon
+
+    def status(self) -> dict:
+        d = self._daemon
+        snap = d.stats.snapshot()
+        speak = d.speak
+        return {"gestures_enabled": d.control.gestures_enabled, "speaking": snap.speaking,
+                "gesturing": snap.resting_reason == "" and snap.speaking,
+                "resting_reason": snap.resting_reason or ("silence" if not snap.speaking else ""),
+                "amplitude": d.amplitude, "speaking_file": str(speak.path) if speak else None,
+                "robot": d.robot.name, "bus": type(d.bus).__name__}
+
+    def stats(self) -> dict:
+        return self._daemon.stats.snapshot().to_dict()
+
+    def set_gestures_enabled(self, enabled: bool) -> None:
+        self._daemon.control.gestures_enabled = enabled
+
+    def set_amplitude(self, amplitude: float) -> float:
+        self._daemon.set_amplitude(amplitude)
+        return self._daemon.amplitude
+
+    def speak(self, path: Path):
+        from gesture_robot.api.server import SpeakStarted
+
+        request = self._daemon.start_speaking(path)
+        return SpeakStarted(str(request.path), request.angles_rad.shape[0] / request.fps)
+
+    def request_shutdown(self, reason: str) -> None:
+        self._daemon.shutdown.request(reason)
 
 
 def _cpu_seconds(process: ModelProcess | None) -> float:
