@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fault_helpers import received_limit_check
 from test_daemon import assert_limits_held, load_record, model_path  # noqa: F401  (session fixture)
 
 from gesture_robot.bench.runtime import speech_with_pauses
@@ -81,6 +82,7 @@ def test_a_signal_mid_gesture_rests_turns_torque_off_writes_the_record_and_exits
         process = _start_daemon(emulator, wav, model_path, record)
         try:
             _wait_until_gesturing(emulator, process)
+            sent_s = time.monotonic()
             process.send_signal(signum)
             _, stderr = process.communicate(timeout=30)
         finally:
@@ -88,6 +90,7 @@ def test_a_signal_mid_gesture_rests_turns_torque_off_writes_the_record_and_exits
                 process.kill()
         torque = {sid: servo.get("torque_enable") for sid, servo in emulator.servos.items()}
         last_goal_ticks = _goal_ticks(emulator)
+        received = received_limit_check(emulator, robot, since_s=sent_s)
     assert process.returncode == 0, stderr[-2000:]
     name = signal.Signals(signum).name
     assert f"{name}: blending to rest" in stderr and "torque off" in stderr, stderr[-2000:]
@@ -96,6 +99,11 @@ def test_a_signal_mid_gesture_rests_turns_torque_off_writes_the_record_and_exits
     last_goal_rad = tick_map.ticks_to_angles(np.array([last_goal_ticks[j.servo.id] for j in robot.joints]))
     assert np.all(last_goal_rad >= robot.pos_min - 1e-3) and np.all(last_goal_rad <= robot.pos_max + 1e-3)
     assert np.abs(last_goal_rad - robot.rest_pose).max() < 0.01        # one tick is ~1.5 mrad
+    # Every goal the servos applied from the signal on, at its arrival time: inside the joint
+    # range and the velocity limit. (Acceleration and jerk over jittery arrival times are the
+    # limiter's real-send-time bound, issue 10 item 2, checked in the fault-injection suite.)
+    assert received.goals_checked > 0
+    assert received.worst["position"] <= 1.0 and received.worst["velocity"] <= 1.0, received.summary()
     data = load_record(record)
     assert np.abs(data["commanded"][-1] - robot.rest_pose).max() < 0.01
     assert_limits_held(data)
