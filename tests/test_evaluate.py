@@ -70,7 +70,7 @@ def test_static_mean_pose_row_is_the_training_mean_held_still(corpus: Path, mode
     test_name = model.provenance["split"]["test"][0]
     assert evaluation.test_files == [test_name]                  # the split the model was trained with
     take = load_take(next(p for p in discover_pairs(corpus) if p.name == test_name), model.recipe)
-    mean_pose = model.normalisation.mean.numpy().reshape(-1, 3)
+    mean_pose = model.mean_pose
     expected = average_position_error(np.broadcast_to(mean_pose, take.positions.shape), take.positions)
     static = next(s for s in evaluation.summaries if s.name == STATIC_MEAN_POSE)
     assert static.ape_mean == pytest.approx(expected, rel=1e-6)

@@ -34,7 +34,7 @@ def test_demo_model_gestures_with_unseen_speech_and_rests_in_pauses(tmp_path: Pa
     info = read_corpus_info(tmp_path)
     hands = joint_group(model.joint_names, "hands")
     rest = model.predict_features(np.repeat(model.pad_frame[None], 40, axis=0))[-1]
-    mean_pose = model.normalisation.mean.numpy().reshape(-1, 3)
+    mean_pose = model.mean_pose
     for pair in discover_pairs(tmp_path):
         take = load_take(pair, model.recipe)
         positions = model.predict_features(take.features)

@@ -23,9 +23,10 @@ from gesture_robot.motion.synth_corpus import read_corpus_info, write_corpus
 
 pytestmark = pytest.mark.slow
 
-#: A model small enough to train in seconds on 2 busy cores, but the paper's structure.
+#: A model small enough to train in seconds on 2 busy cores, but the paper's structure. The DAE
+#: learns at 1e-3, not the paper's 1e-4: 20 epochs of this corpus are ~540 steps, the paper's ~32,000.
 TINY = ["--recipe", "mfcc", "--past-frames", "6", "--future-frames", "4", "--bottleneck", "24",
-        "--frame-widths", "48,48", "--gru-units", "32", "--dae-batch", "64", "--speech-batch", "128",
+        "--dae-learning-rate", "1e-3", "--frame-widths", "48,48", "--gru-units", "32", "--dae-batch", "64", "--speech-batch", "128",
         "--split", "6,1,1", "--threads", "1", "--no-progress"]
 
 

@@ -80,6 +80,19 @@ class ContextWindower:
         return windows
 
 
+def _pad_from_recording(recipe: FeatureRecipe, samples: np.ndarray, sample_rate: int, reduce) -> np.ndarray:
+    """(F,) float32: `reduce(frames)` of each non-prosody component's features; prosody 0."""
+    pad = np.zeros(recipe.n_features, dtype=np.float32)
+    slices = recipe.column_slices()
+    for name in recipe.components:
+        if name == "prosody":
+            continue
+        single = FeatureRecipe(name=f"{recipe.name}:{name}", sample_rate=recipe.sample_rate,
+                               components=(name,), fps=recipe.fps, **{name: getattr(recipe, name)})
+        pad[slices[name]] = reduce(extract_features(samples, sample_rate, single))
+    return pad
+
+
 def silence_pad_frame(recipe: FeatureRecipe, silence: np.ndarray | None = None,
                       sample_rate: int | None = None) -> np.ndarray:
     """(F,) float32: the first feature frame of a silence recording, prosody columns set to 0.
@@ -92,15 +105,29 @@ def silence_pad_frame(recipe: FeatureRecipe, silence: np.ndarray | None = None,
         silence = np.zeros(recipe.sample_rate // 2, dtype=np.float32)
     if sample_rate is None:
         raise ValueError("give the sample rate of the silence recording")
-    pad = np.zeros(recipe.n_features, dtype=np.float32)
-    slices = recipe.column_slices()
-    for name in recipe.components:
-        if name == "prosody":
-            continue
-        single = FeatureRecipe(name=f"{recipe.name}:{name}", sample_rate=recipe.sample_rate,
-                               components=(name,), fps=recipe.fps, **{name: getattr(recipe, name)})
-        pad[slices[name]] = extract_features(silence, sample_rate, single)[0]
-    return pad
+    return _pad_from_recording(recipe, silence, sample_rate, lambda frames: frames[0])
+
+
+#: Level of the background noise a live microphone hears in a quiet room, dBFS RMS. Rooms
+#: measure -90..-50 dBFS (MFCC c0 of -15..-6 for white noise at 16 kHz); -60 sits inside that
+#: range and 9 dB below the training augmentation noise (about -51 dBFS, see `model/train.py`).
+ROOM_NOISE_DBFS = -60.0
+ROOM_NOISE_SECONDS = 1.0
+ROOM_NOISE_SEED = 20190702
+
+
+def room_noise_pad_frame(recipe: FeatureRecipe) -> np.ndarray:
+    """(F,) float32: the mean feature frame of 1 s of seeded white noise at `ROOM_NOISE_DBFS`.
+
+    What training pads context windows with. The authors pad with the first frame of their
+    silence.wav, which is digital zeros (MFCC c0 = -36 at 16 kHz): a frame no microphone ever
+    delivers, so a live model would see beyond its window edges something it never hears
+    before speech starts. Room noise is what it does hear. Prosody stays 0, as the authors'.
+    """
+    rng = np.random.default_rng(ROOM_NOISE_SEED)
+    n_samples = int(ROOM_NOISE_SECONDS * recipe.sample_rate)
+    noise = (rng.standard_normal(n_samples) * 10.0 ** (ROOM_NOISE_DBFS / 20.0)).astype(np.float32)
+    return _pad_from_recording(recipe, noise, recipe.sample_rate, lambda frames: frames.mean(axis=0))
 
 
 def iva19_pad_frame(silence_wav_path: str | Path) -> np.ndarray:

@@ -23,7 +23,7 @@ from gesture_robot.model.ddp import setup_distributed
 from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
 from gesture_robot.model.train_loop import StageSettings, TensorSource, train_one_epoch
 from gesture_robot.model.chunked import ChunkedSpeechEncoder
-from gesture_robot.model.training_data import ChunkSource, WindowSource
+from gesture_robot.model.train import ChunkSource, WindowSource
 
 log = logging.getLogger(__name__)
 

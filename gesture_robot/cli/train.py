@@ -12,15 +12,24 @@ Train a gesture model on a dataset: a folder of audio files and BVH files paired
 (or a CSV manifest with 'audio' and 'bvh' columns). The files are split by name into train /
 validation / test (--split), aligned from t = 0 and cut to the shorter stream.
 
-Stages (Kucherenko et al., IVA 2019):
-  dae       the denoising motion autoencoder (MotionE + MotionD): Gaussian input noise of
-            0.05 x each dimension's std, Adam 1e-3, batch 128, 20 epochs
+Stages (Kucherenko et al., IVA 2019; settings from the authors' code):
+  dae       the denoising motion autoencoder (MotionE + MotionD) on frames scaled by max |Y|
+            (uncentred); Gaussian input noise of 0.05 x the data's global std, dropout keep 0.9,
+            loss in skeleton units; Adam 1e-4, batch 128, 20 epochs, stop at 50 % above the best
   speech    SpeechE onto the frozen DAE representation: Adam 1e-3, batch 2048, up to 120 epochs
   all       dae, then speech (the default); writes SpeechE + MotionD to -o
-  baseline  speech straight to pose + velocity (the paper's baseline)
+  baseline  speech straight to raw (unnormalised) pose + velocity (the paper's baseline)
 
-Each stage stops early when the validation loss has not improved for --patience epochs and
-keeps its best epoch. After every epoch a resumable state is saved atomically beside the model
+Presets (--preset): paper (default; the authors' train.py: 3 x FC 256, GRU 256, DAE on
+positions + velocities) and published (the published Trinity model's shape: 2 x FC 256,
+GRU 128, DAE on positions, bottleneck 112). Explicit options override the preset. Without
+--bottleneck the DAE keeps the paper's ratio (325 of 384 inputs); a bottleneck as wide as the
+DAE input is an error. Every training take also gets a copy with white noise mixed in (the
+authors' `sox ... synth whitenoise vol 0.01`; --no-augment to skip); context windows are padded
+with a room-noise frame (-60 dBFS), the background a live microphone hears.
+
+SpeechE stops early when the validation loss has not improved for --patience epochs; every
+stage keeps its best epoch. After every epoch a resumable state is saved atomically beside the model
 (MODEL.dae.state, MODEL.speech.state, ...); if training is killed, run the same command with
 --resume to lose at most the epoch in progress. A loss-curve PNG (MODEL_STEM.losses.png) is
 written at the end. A GPU is used when there is one (--device to choose). Several GPUs or
@@ -33,6 +42,7 @@ examples:
   gesture-robot train trinity/ -o live.pt --future-frames 10 --recipe mfcc   0.5 s lookahead for live use
   gesture-robot train corpus/ -o model.pt --resume                          continue a killed run
   gesture-robot train corpus/ -o model.pt --stage dae --bottleneck 40       only the autoencoder
+  gesture-robot train trinity/ -o pub.pt --preset published                 the published model's shape
   gesture-robot train corpus/ -o model.pt --stage speech                    then SpeechE on it
   gesture-robot train corpus/ -o base.pt --stage baseline                   the paper's baseline
   torchrun --nproc_per_node 2 -m gesture_robot train corpus/ -o model.pt    2 processes (DDP)
@@ -70,27 +80,48 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--recipe", default="mfcc+prosody",
                    help="speech feature recipe: mfcc, spectrogram, prosody, mfcc+prosody, spectrogram+prosody, "
                         "iva19_trinity (default: mfcc+prosody)")
+    p.add_argument("--preset", choices=("paper", "published"), default="paper",
+                   help="network shapes: paper (3 x FC 256, GRU 256, DAE on positions + velocities; default) or "
+                        "published (2 x FC 256, GRU 128, DAE on positions, bottleneck 112)")
     p.add_argument("--past-frames", type=int, default=30, metavar="N", help="past context frames (default 30 = 1.5 s)")
     p.add_argument("--future-frames", type=int, default=30, metavar="N",
                    help="future context frames = lookahead (default 30 = 1.5 s, as the paper; 10 suits live use)")
-    p.add_argument("--bottleneck", type=int, default=325, metavar="N",
-                   help="width of the motion representation (default 325, the paper's)")
+    p.add_argument("--bottleneck", type=int, default=None, metavar="N",
+                   help="width of the motion representation; must be below the DAE input width (default: the "
+                        "preset's, or 325/384 of the DAE input as the paper)")
     p.add_argument("--dae-hidden", type=int, default=None, metavar="N",
                    help="one hidden tanh layer of N units each side of the bottleneck (default: none)")
+    velocities = p.add_mutually_exclusive_group()
+    velocities.add_argument("--dae-velocities", dest="dae_velocities", action="store_true", default=None,
+                            help="DAE on positions + velocities, interleaved per joint (the paper's input)")
+    velocities.add_argument("--dae-positions", dest="dae_velocities", action="store_false",
+                            help="DAE on positions only (the published model's input)")
     p.add_argument("--epochs", type=int, default=None, metavar="N", help="maximum epochs of every stage")
     p.add_argument("--dae-epochs", type=int, default=20, metavar="N", help="DAE epochs (default 20)")
     p.add_argument("--speech-epochs", type=int, default=120, metavar="N",
                    help="maximum SpeechE / baseline epochs (default 120)")
     p.add_argument("--dae-batch", type=int, default=128, metavar="N", help="DAE batch size (default 128)")
     p.add_argument("--speech-batch", type=int, default=2048, metavar="N", help="SpeechE batch size (default 2048)")
-    p.add_argument("--learning-rate", type=float, default=1e-3, metavar="LR", help="Adam learning rate (default 1e-3)")
+    p.add_argument("--learning-rate", type=float, default=1e-3, metavar="LR",
+                   help="Adam learning rate of SpeechE and the baseline (default 1e-3)")
+    p.add_argument("--dae-learning-rate", type=float, default=1e-4, metavar="LR",
+                   help="Adam learning rate of the DAE (default 1e-4)")
     p.add_argument("--patience", type=int, default=10, metavar="N",
-                   help="stop after N epochs without a better validation loss (default 10)")
+                   help="stop SpeechE / the baseline after N epochs without a better validation loss (default 10)")
+    p.add_argument("--dae-stop-above-best", type=float, default=0.5, metavar="F",
+                   help="stop the DAE once its validation loss is F above the best (default 0.5 = 50 %%)")
     p.add_argument("--noise", type=float, default=0.05, metavar="F",
-                   help="DAE input noise std as a fraction of each dimension's std (default 0.05)")
-    p.add_argument("--frame-widths", type=_int_list, default=(256, 256), metavar="W,W",
-                   help="widths of SpeechE's per-frame layers (default 256,256)")
-    p.add_argument("--gru-units", type=int, default=128, metavar="N", help="SpeechE GRU units (default 128)")
+                   help="DAE input noise std as a fraction of the normalised data's global std (default 0.05)")
+    p.add_argument("--dae-keep-probability", type=float, default=0.9, metavar="P",
+                   help="DAE dropout: probability of keeping each layer input (default 0.9; 1 = no dropout)")
+    p.add_argument("--dae-weight-decay", type=float, default=0.0, metavar="W",
+                   help="L2 weight decay of the DAE's matrices, W x sum(w^2) / 2 (default 0, as the authors)")
+    p.add_argument("--no-augment", action="store_true",
+                   help="no white-noise copy of the training takes (default: one copy each, as the authors)")
+    p.add_argument("--frame-widths", type=_int_list, default=None, metavar="W,W",
+                   help="widths of SpeechE's per-frame layers (default: the preset's, 256,256,256 for paper)")
+    p.add_argument("--gru-units", type=int, default=None, metavar="N",
+                   help="SpeechE GRU units (default: the preset's, 256 for paper)")
     p.add_argument("--dropout", type=float, default=0.1, help="SpeechE dropout (default 0.1)")
     p.add_argument("--chunk-frames", type=int, default=32, metavar="N",
                    help="SpeechE batches made of runs of N consecutive frames, whose per-frame layers run once "
@@ -115,11 +146,13 @@ def run(args: argparse.Namespace) -> int:
     if args.output.suffix == "":
         raise GestureRobotError(f"-o {args.output}: give the model file a name with an extension, e.g. model.pt")
     options = TrainOptions(
-        dataset=args.dataset, output=args.output, stage=args.stage, recipe=args.recipe,
+        dataset=args.dataset, output=args.output, stage=args.stage, preset=args.preset, recipe=args.recipe,
         past_frames=args.past_frames, future_frames=args.future_frames, bottleneck=args.bottleneck,
-        dae_hidden=args.dae_hidden, dae_epochs=args.epochs or args.dae_epochs,
+        dae_hidden=args.dae_hidden, dae_velocities=args.dae_velocities, dae_epochs=args.epochs or args.dae_epochs,
         speech_epochs=args.epochs or args.speech_epochs, dae_batch=args.dae_batch, speech_batch=args.speech_batch,
-        learning_rate=args.learning_rate, patience=args.patience, noise_fraction=args.noise,
+        learning_rate=args.learning_rate, dae_learning_rate=args.dae_learning_rate, patience=args.patience,
+        dae_stop_above_best=args.dae_stop_above_best, dae_keep_probability=args.dae_keep_probability,
+        dae_weight_decay=args.dae_weight_decay, augment=not args.no_augment, noise_fraction=args.noise,
         frame_widths=args.frame_widths, gru_units=args.gru_units, dropout=args.dropout,
         chunk_frames=args.chunk_frames, threads=args.threads, split=args.split,
         seed=args.seed, resume=args.resume, device=args.device, progress=not args.no_progress,

@@ -114,7 +114,7 @@ def evaluate_models(dataset: str | Path, models: dict[str, GestureModel], split:
         accelerations[name] = np.concatenate([acceleration_magnitudes(p) for p in predictions])
         reference_takes = reference_takes or takes
     first = next(iter(models.values()))
-    mean_pose = first.normalisation.mean.detach().cpu().numpy().reshape(-1, 3)
+    mean_pose = first.mean_pose
     per_file[STATIC_MEAN_POSE] = [file_metrics(np.broadcast_to(mean_pose, t.positions.shape), t.positions)
                                   for t in reference_takes]
     per_file[GROUND_TRUTH] = [file_metrics(t.positions, t.positions) for t in reference_takes]

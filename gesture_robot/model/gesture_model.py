@@ -21,6 +21,7 @@ from torch import nn
 from gesture_robot.errors import CheckpointError, ConfigError
 from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
 from gesture_robot.model.checkpoint import read_checkpoint, write_checkpoint
+from gesture_robot.model.pose_layout import position_columns
 from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
 from gesture_robot.paths import DEFAULT_MODEL_NAME, resolve_model, shipped_model_path
 
@@ -118,6 +119,21 @@ class GestureModel(nn.Module):
         return self.baseline_normalisation
 
     @property
+    def mean_pose(self) -> np.ndarray:
+        """(J, 3) float32: the training data's mean pose (the paper's "static mean pose" row).
+
+        A DAE model holds it in its normalisation (position columns); a baseline trained on raw
+        values records it in its provenance (`mean_pose`), an older normalised one in its
+        normalisation.
+        """
+        if self.motion_autoencoder is None and "mean_pose" in self.provenance:
+            return np.asarray(self.provenance["mean_pose"], dtype=np.float32).reshape(self.n_joints, 3)
+        mean = self.normalisation.mean.detach().cpu().numpy()
+        if self.motion_autoencoder is not None and self.motion_autoencoder.config.with_velocities:
+            mean = mean[position_columns(self.n_joints, True)]
+        return mean[:3 * self.n_joints].reshape(self.n_joints, 3).astype(np.float32)
+
+    @property
     def joint_names(self) -> tuple[str, ...]:
         return self.skeleton.joint_names
 
@@ -155,7 +171,10 @@ class GestureModel(nn.Module):
                              f"{encoder.n_features} features")
         if int(getattr(self.recipe, "n_features", encoder.n_features)) != encoder.n_features:
             raise ValueError(f"recipe makes {self.recipe.n_features} features, the encoder reads {encoder.n_features}")
-        if self.normalisation.n_values != n_pose:
+        if self.motion_autoencoder is not None and self.motion_autoencoder.config.n_pose_values != n_pose:
+            raise ValueError(f"the autoencoder decodes {self.motion_autoencoder.config.n_pose_values} pose values "
+                             f"for {self.n_joints} joints")
+        if self.motion_autoencoder is None and self.normalisation.n_values != n_pose:
             raise ValueError(f"normalisation has {self.normalisation.n_values} values for {self.n_joints} joints")
         if self.motion_autoencoder is not None:
             if encoder.output_size != self.motion_autoencoder.config.representation_size:
@@ -297,11 +316,11 @@ class GestureModel(nn.Module):
 
         n_pose = 3 * len(metadata["skeleton"]["joint_names"])
         # Buffers of the right shape; load_state_dict below fills them with the stored statistics.
-        initial_normalisation = PoseNormalisation(np.zeros(n_pose), np.ones(n_pose))
+        initial_normalisation = PoseNormalisation.identity(n_pose)
         autoencoder = None
         if metadata["kind"] == KIND_SPEECH_E_MOTION_D:
-            autoencoder = MotionAutoencoder(MotionAutoencoderConfig.from_dict(metadata["motion_autoencoder"]),
-                                            initial_normalisation)
+            config = MotionAutoencoderConfig.from_dict(metadata["motion_autoencoder"])
+            autoencoder = MotionAutoencoder(config, PoseNormalisation.identity(config.n_values))
         elif metadata["kind"] != KIND_BASELINE:
             raise ValueError(f"unknown model kind {metadata['kind']!r}")
         model = cls(SpeechEncoder(SpeechEncoderConfig.from_dict(metadata["speech_encoder"])),

@@ -28,6 +28,7 @@ import numpy as np
 from gesture_robot.errors import CheckpointError
 from gesture_robot.model.checkpoint import read_checkpoint
 from gesture_robot.model.gru_cells import GRU_CELLS, NUMPY_OPS
+from gesture_robot.model.pose_layout import position_columns
 
 #: The authors' decoder scales by max_val + 1e-15 (same constant as autoencoder.SCALE_EPSILON;
 #: repeated here so that this module does not import torch).
@@ -142,7 +143,7 @@ class _FrozenDecoder:
     `model` is a GestureModel or its `ArrayTree`; `autoencoder` present for kind speech_e+motion_d.
     """
 
-    def __init__(self, model: Any, has_autoencoder: bool):
+    def __init__(self, model: Any, has_autoencoder: bool, positions: np.ndarray | None = None):
         normalisation = model.motion_autoencoder.normalisation if has_autoencoder else model.baseline_normalisation
         self.scale = (_numpy(normalisation.max_val) + SCALE_EPSILON).astype(np.float32)
         self.mean = _numpy(normalisation.mean).astype(np.float32)
@@ -151,12 +152,15 @@ class _FrozenDecoder:
         self.layers = ([_affine(_numpy(layer.weight).T, layer.bias)
                         for layer in model.motion_autoencoder.motion_d if hasattr(layer, "weight")]
                        if has_autoencoder else [])
+        # A DAE on positions + velocities (MotionAutoencoderConfig.with_velocities) decodes both; keep positions.
+        self.positions = positions
 
     def __call__(self, encoder_output: np.ndarray) -> np.ndarray:
         hidden = encoder_output if self.layers else encoder_output[..., :self.n_pose]
         for layer in self.layers:
             hidden = np.tanh(layer(hidden))
-        return hidden * self.scale + self.mean
+        values = hidden * self.scale + self.mean
+        return values if self.positions is None else values[..., self.positions]
 
 
 def load_streamer(path: str | Path) -> "PoseStreamer":
@@ -190,7 +194,9 @@ class PoseStreamer:
         self.future_frames = int(metadata["future_frames"])
         self.window_frames = self.past_frames + 1 + self.future_frames
         self._encoder = _FrozenSpeechEncoder(metadata["speech_encoder"], model.speech_encoder)
-        self._decoder = _FrozenDecoder(model, has_autoencoder=metadata["kind"] != "baseline")
+        with_velocities = bool((metadata.get("motion_autoencoder") or {}).get("with_velocities"))
+        self._decoder = _FrozenDecoder(model, has_autoencoder=metadata["kind"] != "baseline",
+                                       positions=position_columns(len(self.joint_names), True) if with_velocities else None)
         pad_frame = _numpy(model.pad_frame_tensor).astype(np.float32)
         self._pad_row = self._encoder.per_frame(pad_frame[None, :])[0]
         # Each row is stored twice (at i and i + W) so every window is one contiguous slice.

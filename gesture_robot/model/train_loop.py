@@ -61,20 +61,30 @@ LossFunction = Callable[[nn.Module, tuple[torch.Tensor, ...], bool], torch.Tenso
 
 @dataclass(frozen=True)
 class StageSettings:
-    """Optimisation settings of a stage (the paper's: Adam 1e-3; batch 128 DAE / 2048 SpeechE)."""
+    """Optimisation settings of a stage and its two early-stopping rules (either may be off).
+
+    `patience`: stop after that many epochs without a better validation loss (None: off).
+    `stop_above_best`: stop once the validation loss exceeds the best by this fraction (the
+    authors' DAE: 0.5, i.e. `(new - best) / best > 0.5`; None: off). The best epoch's weights
+    are kept either way.
+    """
 
     name: str
     epochs: int
     batch_size: int
     learning_rate: float = 1e-3
-    patience: int = 10          # epochs without a better validation loss before stopping
+    patience: int | None = 10
     seed: int = 0
     min_delta: float = 0.0      # an improvement must beat the best by more than this
     eval_batch_size: int = 0    # items per validation batch; 0 = batch_size (memory stays the same)
+    stop_above_best: float | None = None
 
     def options(self) -> dict[str, Any]:
-        return {"stage": self.name, "batch_size": self.batch_size, "learning_rate": self.learning_rate,
-                "patience": self.patience, "seed": self.seed, "min_delta": self.min_delta}
+        options = {"stage": self.name, "batch_size": self.batch_size, "learning_rate": self.learning_rate,
+                   "patience": self.patience, "seed": self.seed, "min_delta": self.min_delta}
+        if self.stop_above_best is not None:
+            options["stop_above_best"] = self.stop_above_best
+        return options
 
 
 def _epoch_seed(seed: int, epoch: int, rank: int = 0) -> int:
@@ -176,8 +186,8 @@ def fit(network: nn.Module, loss_fn: LossFunction, train_source: BatchSource, va
                     f"{record.seconds:.1f} s")
             tqdm.write(line) if progress else log.info(line)
             if state.finished:
-                log.info("%s: stopping early, no better validation loss for %d epochs (best %.6g at epoch %d)",
-                         settings.name, settings.patience, state.best_val_loss, state.best_epoch)
+                log.info("%s: stopping early after epoch %d, validation loss %.6g (best %.6g at epoch %d)",
+                         settings.name, epoch, val_loss, state.best_val_loss, state.best_epoch)
             if state_path is not None:
                 save_state(state, state_path)
         context.barrier()
@@ -197,14 +207,18 @@ def _update_state(state: TrainingState, network: nn.Module, optimizer: torch.opt
     state.history.append(record)
     state.model_state = _cpu_copy(network.state_dict())
     state.optimizer_state = copy.deepcopy(optimizer.state_dict())
-    if math.isfinite(record.val_loss) and record.val_loss < state.best_val_loss - settings.min_delta:
+    if (settings.stop_above_best is not None and math.isfinite(state.best_val_loss)
+            and record.val_loss > state.best_val_loss * (1.0 + settings.stop_above_best)):
+        state.epochs_without_improvement += 1
+        state.finished = True
+    elif math.isfinite(record.val_loss) and record.val_loss < state.best_val_loss - settings.min_delta:
         state.best_val_loss = record.val_loss
         state.best_epoch = record.epoch
         state.best_state = _cpu_copy(network.state_dict())
         state.epochs_without_improvement = 0
     else:
         state.epochs_without_improvement += 1
-        state.finished = state.epochs_without_improvement >= settings.patience
+        state.finished = settings.patience is not None and state.epochs_without_improvement >= settings.patience
 
 
 def _cpu_copy(tensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:

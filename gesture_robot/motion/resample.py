@@ -1,9 +1,13 @@
-"""Resampling motion to the model rate (20 fps) by interpolation, never by dropping frames.
+"""Resampling motion to the model rate (20 fps): by decimation where the ratio is whole, else by interpolation.
 
 Mocap comes at 24, 25, 30, 60, 100, 120 fps or any other rate; the paper's models run at 20 fps.
-Frame k of the output is the motion at time k / target_fps, interpolated from the source frames
-(source frame i is at time i / source_fps). The output covers the source's time span: it ends at
-the last output time not after the last source frame, so nothing is extrapolated.
+Frame k of the output is the motion at time k / target_fps (source frame i is at time
+i / source_fps). Where the source rate is a whole multiple of the target (60 -> 20, 120 -> 20,
+100 -> 20) that time falls on a source frame, and the output is every n-th source frame, as the
+authors' data processing does (data_processing/bvh2features.py: pymo `DownSampler(tgt_fps=20)`);
+no interpolated value enters training. Otherwise (24, 25, 30 fps, where pymo's whole-number step
+would give the wrong rate) the motion is interpolated. The output covers the source's time span: it ends at the last output time not
+after the last source frame, so nothing is extrapolated.
 
 "cubic" (the default) is a C2 cubic spline through the source frames ("not-a-knot" ends): for
 smooth motion its error is orders of magnitude below linear interpolation's. "linear" never
@@ -27,9 +31,16 @@ def resampled_frame_count(n_source_frames: int, source_fps: float, target_fps: f
     return int(math.floor(last_time_s * target_fps + 1e-9)) + 1
 
 
+def decimation_step(source_fps: float, target_fps: float) -> int | None:
+    """n where source_fps = n x target_fps for a whole n >= 1 (every n-th frame), else None."""
+    ratio = source_fps / target_fps
+    step = round(ratio)
+    return step if step >= 1 and abs(ratio - step) <= 1e-9 * ratio else None
+
+
 def resample_positions(positions: np.ndarray, source_fps: float, target_fps: float = 20.0,
                        method: str = "cubic") -> np.ndarray:
-    """Resample a motion along its first axis.
+    """Resample a motion along its first axis (decimate where `decimation_step` allows, else interpolate).
 
     positions: (N, ...) array, e.g. (N, J, 3) joint positions, at source_fps frames per second.
     Returns (M, ...) float64 at target_fps, M = `resampled_frame_count(N, source_fps, target_fps)`.
@@ -44,8 +55,9 @@ def resample_positions(positions: np.ndarray, source_fps: float, target_fps: flo
     if n_source == 0:
         raise ValueError("cannot resample zero frames")
     n_target = resampled_frame_count(n_source, source_fps, target_fps)
-    if n_source == 1 or source_fps == target_fps:
-        return source[:n_target].copy()
+    step = decimation_step(source_fps, target_fps)
+    if n_source == 1 or step is not None:
+        return source[::step or 1][:n_target].copy()
     source_times_s = np.arange(n_source) / source_fps
     target_times_s = np.minimum(np.arange(n_target) / target_fps, source_times_s[-1])
     if method == "cubic" and n_source >= 4:
