@@ -76,6 +76,10 @@ class ServoBus(ABC):
     def open(self) -> None:
         """Open the port (or world). Raises `BusError` with the fix when it cannot."""
 
+    #: Set by `close()`: whether every servo confirmed torque off (False when the port was gone,
+    #: so the caller does not claim a torque-off that never reached the servos).
+    torque_off_confirmed: bool = False
+
     @abstractmethod
     def close(self) -> None:
         """Disable torque (with retries) and release the port. Safe to call twice."""

@@ -354,7 +354,7 @@ class SdkServoBus(ServoBus):
             self._reconnect_thread.join(timeout=3.0)
             self._reconnect_thread = None
         if self._connected and not self._probe_only:
-            self._torque_off_with_retries()
+            self.torque_off_confirmed = self._torque_off_with_retries()
         with self._lock:
             self._close_port_locked()
         self._connected = False
@@ -399,8 +399,10 @@ class SdkServoBus(ServoBus):
                                f"{joint.servo.id} but {actual} answers; fix joints.{joint.name}.servo.model "
                                "or the servo's id")
 
-    def _torque_off_with_retries(self) -> None:
+    def _torque_off_with_retries(self) -> bool:
+        """Torque off on every servo; True when every one confirmed it."""
         address, size = self._torque_register()
+        confirmed = True
         for sid in self.servo_ids:
             for attempt in range(CLOSE_RETRIES):
                 with self._lock:
@@ -408,8 +410,10 @@ class SdkServoBus(ServoBus):
                 if error is not None:
                     break
             else:
+                confirmed = False
                 log.warning("could not disable torque of %s (id %d) after %d tries; it may still hold",
                             self._joint_of[sid], sid, CLOSE_RETRIES)
+        return confirmed
 
     # ---------------------------------------------------------------------------- scanning --
     def scan(self, ids: Iterable[int] | None = None) -> list[ServoInfo]:
@@ -677,28 +681,40 @@ class SdkServoBus(ServoBus):
 
     def _reconnect_loop(self) -> None:
         attempt = 0
+        last_reason = ""
         while not self._stop.is_set():
             delay = RECONNECT_BACKOFF_S[min(attempt, len(RECONNECT_BACKOFF_S) - 1)]
             if self._stop.wait(delay):
                 return
             attempt += 1
-            if not os.path.exists(self.port_name):
-                continue
-            with self._lock:
-                try:
-                    self._open_port_locked()
-                except BusError:
-                    continue
-                answering = [sid for sid in self.servo_ids if self._ping_locked(sid) is not None]
-                if not answering or self._port is None:
-                    self._close_port_locked()
-                    continue
-                self._connected = True
-                self.stats.reconnects += 1
-                for sid in answering:
-                    self._restore_torque_locked(sid)
-            log.info("%s: reconnected after %d tries", self.port_name, attempt)
+            reason = self._reconnect_once()
+            if reason is None:
+                break
+            if reason != last_reason:        # each new reason once, not every try
+                log.warning("%s: reconnect try %d failed: %s; retrying", self.port_name, attempt, reason)
+                last_reason = reason
+        else:
             return
+        log.info("%s: reconnected after %d tries", self.port_name, attempt)
+
+    def _reconnect_once(self) -> str | None:
+        """One reconnect try: None when the bus is back, else why not (for the log)."""
+        if not os.path.exists(self.port_name):
+            return "the device is gone (cable unplugged?)"
+        with self._lock:
+            try:
+                self._open_port_locked()
+            except BusError as exc:
+                return str(exc).removeprefix(f"{self.port_name}: ")
+            answering = [sid for sid in self.servo_ids if self._ping_locked(sid) is not None]
+            if not answering or self._port is None:
+                self._close_port_locked()
+                return "the port opens but no servo answers (power off?)"
+            self._connected = True
+            self.stats.reconnects += 1
+            for sid in answering:
+                self._restore_torque_locked(sid)
+        return None
 
     def _require_open(self) -> None:
         if self._closed:
@@ -759,6 +775,9 @@ def _port_error_text(port: str, exc: BaseException) -> str:
     if "Permission denied" in text or "Errno 13" in text:
         return (f"{port}: permission denied; add yourself to the dialout group "
                 "(sudo usermod -aG dialout $USER, then log in again)")
+    if "Too many open files" in text or "Errno 24" in text:
+        return (f"{port}: this process has too many open files ({text}); it holds more than its limit "
+                "(`ulimit -n`): raise it (LimitNOFILE= in a systemd unit) or find what leaks them")
     if "Resource temporarily unavailable" in text or "lock" in text.lower() or "busy" in text.lower():
         return f"{port}: the port is in use by another program; close it (another gesture-robot, a serial monitor)"
     return f"{port}: cannot open the serial port ({text})"

@@ -389,7 +389,11 @@ class Daemon:
         if self.bus is not None:
             try:
                 self.bus.close()    # torque off, with retries
-                log.info("torque off, bus closed")
+                if self.bus.torque_off_confirmed:
+                    log.info("torque off, bus closed")
+                else:
+                    log.error("bus closed, but not every servo confirmed torque off (the port was gone or "
+                              "a servo did not answer): they may still hold their last goal")
             except Exception as exc:
                 log.error("closing the bus failed: %s", exc)
         if self.recorder is not None and self.options.record_path is not None:

@@ -70,6 +70,7 @@ class MujocoBus(ServoBus):
         with self._lock:
             self.world.set_torque(False)
             self._open = False
+            self.torque_off_confirmed = True
 
     def _require_open(self) -> SimWorld:
         if not self._open:
