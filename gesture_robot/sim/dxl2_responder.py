@@ -52,10 +52,12 @@ class Protocol2Responder(Responder):
             ACTION: self._action, FACTORY_RESET: self._factory_reset, REBOOT: self._reboot, CLEAR: self._clear,
         }
         handler = handlers.get(inst)
-        bus_id = servo.bus_id             # the status goes out under the id the packet was sent to
+        # The status answers the packet as received: under the id it was sent to and the Status
+        # Return Level in force then (a Write changing either is still answered).
+        bus_id = servo.bus_id
+        answers = not self.silent(servo) and servo.get("status_return_level") >= _LEVEL_NEEDED.get(inst, 2)
         error, data, after = (INSTRUCTION_ERROR, b"", None) if handler is None else handler(servo, params)
         reply = dxl_wire.build_status(bus_id, error | servo.status_error(), data)
-        answers = not self.silent(servo) and servo.get("status_return_level") >= _LEVEL_NEEDED.get(inst, 2)
         if after is not None:
             after()                     # reset / reboot: the status left before the servo restarted
         return reply if answers else None

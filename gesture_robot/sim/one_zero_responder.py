@@ -43,7 +43,10 @@ class OneZeroResponder(Responder):
         return level >= {PING: 0, READ: 1}.get(inst, 2)
 
     def _unicast(self, servo: VirtualServo, inst: int, params: bytes) -> bytes | None:
-        bus_id = servo.bus_id             # the status goes out under the id the packet was sent to
+        # The status answers the packet as received: under the id it was sent to and the Status
+        # Return Level in force then (a Write changing either is still answered).
+        bus_id = servo.bus_id
+        answers = self._answers(servo, inst)
         error, data, reset = 0, b"", False
         if inst == PING:
             pass
@@ -65,7 +68,6 @@ class OneZeroResponder(Responder):
         else:
             error = DynamixelP1Servo.instruction_error
         reply = feetech_wire.build_status(bus_id, error | servo.status_error(), data)
-        answers = self._answers(servo, inst)
         if reset:
             servo.factory_reset(keep_id=False, keep_baud=False)
             self.host.reboot(servo)

@@ -1,0 +1,132 @@
+"""Registers that act, as the manuals state, through the SDKs on a real pty: Homing Offset and
+Drive Mode (reverse) change what Present Position says and where a goal takes the shaft;
+Operating Mode picks position / extended position / velocity (STS: wheel); X-series indirect
+addresses make Indirect Data a window onto other registers."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import dynamixel_sdk as dxl
+import pytest
+import scservo_sdk as scs
+from emulator_helpers import dynamixel_port, feetech_port
+
+from gesture_robot.description import load_robot
+from gesture_robot.robot import control_tables as ct
+from gesture_robot.sim.emulator import ServoEmulator
+
+DRIVE_MODE, OPERATING_MODE, HOMING_OFFSET, TORQUE_ENABLE = 10, 11, 20, 64
+GOAL_VELOCITY, GOAL_POSITION, PRESENT_VELOCITY, PRESENT_POSITION = 104, 116, 128, 132
+INDIRECT_ADDRESS_1, INDIRECT_DATA_1 = 168, 208          # XL330-M288 (e-Manual control table)
+DATA_LIMIT_ERROR = 6
+
+
+@pytest.fixture
+def xl330() -> Iterator[tuple[ServoEmulator, dxl.PortHandler, object]]:
+    with ServoEmulator(load_robot("nao_dynamixel"), wire_timing=False) as emulator, \
+            dynamixel_port(emulator) as (port, handler):
+        yield emulator, port, handler
+
+
+def _signed(value: int) -> int:
+    return value - (1 << 32) if value & (1 << 31) else value
+
+
+def _wait_until_still(port, handler, sid: int, read_address: int = PRESENT_POSITION) -> int:  # type: ignore[no-untyped-def]
+    """Present Position once the servo has stopped (Moving(122) reads 0), within 3 s."""
+    deadline = time.monotonic() + 3.0
+    while handler.read1ByteTxRx(port, sid, 122)[0] and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return _signed(handler.read4ByteTxRx(port, sid, read_address)[0])
+
+
+def test_homing_offset_adds_to_present_position_and_shifts_where_a_goal_takes_the_shaft(xl330) -> None:  # type: ignore[no-untyped-def]
+    emulator, port, handler = xl330
+    shaft = emulator.backend.present_ticks(1)
+    assert handler.write4ByteTxRx(port, 1, HOMING_OFFSET, 500) == (dxl.COMM_SUCCESS, 0)
+    assert _signed(handler.read4ByteTxRx(port, 1, PRESENT_POSITION)[0]) == shaft + 500
+    handler.write1ByteTxRx(port, 1, TORQUE_ENABLE, 1)
+    assert handler.write4ByteTxRx(port, 1, GOAL_POSITION, 3000) == (dxl.COMM_SUCCESS, 0)
+    assert _wait_until_still(port, handler, 1) == 3000
+    assert emulator.backend.present_ticks(1) == 2500
+
+
+def test_reverse_drive_mode_mirrors_present_position_and_goals(xl330) -> None:  # type: ignore[no-untyped-def]
+    emulator, port, handler = xl330
+    shaft = emulator.backend.present_ticks(2)
+    assert handler.write1ByteTxRx(port, 2, DRIVE_MODE, 1) == (dxl.COMM_SUCCESS, 0)
+    assert _signed(handler.read4ByteTxRx(port, 2, PRESENT_POSITION)[0]) == 4096 - shaft
+    handler.write1ByteTxRx(port, 2, TORQUE_ENABLE, 1)
+    handler.write4ByteTxRx(port, 2, GOAL_POSITION, 1500)
+    assert _wait_until_still(port, handler, 2) == 1500
+    assert emulator.backend.present_ticks(2) == 4096 - 1500
+
+
+def test_extended_position_mode_takes_goals_past_one_turn_that_position_mode_refuses(xl330) -> None:  # type: ignore[no-untyped-def]
+    emulator, port, handler = xl330
+    handler.write1ByteTxRx(port, 3, TORQUE_ENABLE, 1)
+    assert handler.write4ByteTxRx(port, 3, GOAL_POSITION, 6000) == (dxl.COMM_SUCCESS, DATA_LIMIT_ERROR)
+    handler.write1ByteTxRx(port, 3, TORQUE_ENABLE, 0)
+    assert handler.write1ByteTxRx(port, 3, OPERATING_MODE, ct.DYNAMIXEL_EXTENDED_POSITION_MODE) == (dxl.COMM_SUCCESS, 0)
+    handler.write1ByteTxRx(port, 3, TORQUE_ENABLE, 1)
+    assert handler.write4ByteTxRx(port, 3, GOAL_POSITION, 6000) == (dxl.COMM_SUCCESS, 0)
+    assert _wait_until_still(port, handler, 3) == 6000
+
+
+def test_velocity_mode_turns_at_the_goal_velocity_and_ignores_goal_position(xl330) -> None:  # type: ignore[no-untyped-def]
+    emulator, port, handler = xl330
+    assert handler.write1ByteTxRx(port, 4, OPERATING_MODE, ct.DYNAMIXEL_VELOCITY_MODE) == (dxl.COMM_SUCCESS, 0)
+    handler.write1ByteTxRx(port, 4, TORQUE_ENABLE, 1)
+    assert handler.write4ByteTxRx(port, 4, GOAL_VELOCITY, (-50) & 0xFFFF_FFFF) == (dxl.COMM_SUCCESS, 0)
+    first = _signed(handler.read4ByteTxRx(port, 4, PRESENT_POSITION)[0])
+    time.sleep(0.1)
+    assert _signed(handler.read4ByteTxRx(port, 4, PRESENT_VELOCITY)[0]) == -50
+    assert _signed(handler.read4ByteTxRx(port, 4, PRESENT_POSITION)[0]) < first
+    handler.write4ByteTxRx(port, 4, GOAL_VELOCITY, 0)
+    assert _wait_until_still(port, handler, 4) == _signed(handler.read4ByteTxRx(port, 4, PRESENT_POSITION)[0])
+
+
+def test_indirect_data_reads_and_writes_the_registers_its_addresses_point_at(xl330) -> None:  # type: ignore[no-untyped-def]
+    emulator, port, handler = xl330
+    for k in range(4):    # Indirect Address 1..4 -> Present Position, 5..8 -> Goal Position
+        assert handler.write2ByteTxRx(port, 5, INDIRECT_ADDRESS_1 + 2 * k, PRESENT_POSITION + k) == (dxl.COMM_SUCCESS, 0)
+        assert handler.write2ByteTxRx(port, 5, INDIRECT_ADDRESS_1 + 8 + 2 * k, GOAL_POSITION + k) == (dxl.COMM_SUCCESS, 0)
+    assert handler.read4ByteTxRx(port, 5, INDIRECT_DATA_1)[0] == handler.read4ByteTxRx(port, 5, PRESENT_POSITION)[0]
+    handler.write1ByteTxRx(port, 5, TORQUE_ENABLE, 1)
+    assert handler.write4ByteTxRx(port, 5, INDIRECT_DATA_1 + 4, 2100) == (dxl.COMM_SUCCESS, 0)
+    assert handler.read4ByteTxRx(port, 5, GOAL_POSITION)[0] == 2100
+    assert _wait_until_still(port, handler, 5, read_address=INDIRECT_DATA_1) == 2100
+
+
+# --- Feetech STS -----------------------------------------------------------------------------
+@pytest.fixture
+def sts() -> Iterator[tuple[ServoEmulator, scs.PortHandler, object]]:
+    with ServoEmulator(load_robot("nao_feetech"), wire_timing=False) as emulator, \
+            feetech_port(emulator) as (port, handler):
+        yield emulator, port, handler
+
+
+def test_sts_offset_is_subtracted_from_present_position_and_added_to_goals(sts) -> None:  # type: ignore[no-untyped-def]
+    emulator, port, handler = sts
+    shaft = emulator.backend.present_ticks(1)
+    assert handler.write2ByteTxRx(port, 1, 31, 100) == (scs.COMM_SUCCESS, 0)
+    assert handler.read2ByteTxRx(port, 1, 56)[0] == shaft - 100
+    handler.write1ByteTxRx(port, 1, 40, 1)
+    handler.write2ByteTxRx(port, 1, 42, 1900)
+    deadline = time.monotonic() + 3.0
+    while handler.read2ByteTxRx(port, 1, 56)[0] != 1900 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert emulator.backend.present_ticks(1) == 2000
+
+
+def test_sts_wheel_mode_turns_at_goal_speed(sts) -> None:  # type: ignore[no-untyped-def]
+    emulator, port, handler = sts
+    assert handler.write1ByteTxRx(port, 2, 33, ct.FEETECH_WHEEL_MODE) == (scs.COMM_SUCCESS, 0)
+    handler.write1ByteTxRx(port, 2, 40, 1)
+    first = handler.read2ByteTxRx(port, 2, 56)[0]
+    assert handler.write2ByteTxRx(port, 2, 46, 400) == (scs.COMM_SUCCESS, 0)
+    time.sleep(0.1)
+    assert handler.read2ByteTxRx(port, 2, 58)[0] == 400            # Present Speed, steps/s
+    assert handler.read2ByteTxRx(port, 2, 56)[0] > first
