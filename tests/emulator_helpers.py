@@ -10,7 +10,13 @@ import dynamixel_sdk
 import scservo_sdk
 
 from gesture_robot.description import RobotDescription, load_robot
+from gesture_robot.robot.dynamixel import DynamixelPort
+from gesture_robot.robot.feetech import FeetechPort
 from gesture_robot.sim.emulator import ServoEmulator
+
+#: Reply wait beyond wire time (ms): the SDKs' own 16 ms latency allowance is too tight for a
+#: machine shared by many test runs; an expected silence costs this much.
+REPLY_MARGIN_MS = 120.0
 
 
 def protocol1_robot(folder: Path, model: str = "AX-12A") -> RobotDescription:
@@ -27,9 +33,10 @@ def protocol1_robot(folder: Path, model: str = "AX-12A") -> RobotDescription:
 
 @contextmanager
 def dynamixel_port(emulator: ServoEmulator, baud: int = 1_000_000,
-                   protocol: float = 2.0) -> Iterator[tuple[dynamixel_sdk.PortHandler, object]]:
-    """The ROBOTIS SDK's own PortHandler and packet handler, opened on the emulator at `baud`."""
-    port = dynamixel_sdk.PortHandler(emulator.device_path)
+                   protocol: float = 2.0) -> Iterator[tuple[DynamixelPort, object]]:
+    """The ROBOTIS SDK's PortHandler (with the bus's reply timing) and packet handler, at `baud`."""
+    port = DynamixelPort(emulator.device_path)
+    port.configure_timing(latency_ms=1.0, margin_ms=REPLY_MARGIN_MS)
     assert port.openPort() and port.setBaudRate(baud)
     try:
         yield port, dynamixel_sdk.PacketHandler(protocol)
@@ -39,9 +46,10 @@ def dynamixel_port(emulator: ServoEmulator, baud: int = 1_000_000,
 
 @contextmanager
 def feetech_port(emulator: ServoEmulator, baud: int = 1_000_000,
-                 end: int = 0) -> Iterator[tuple[scservo_sdk.PortHandler, object]]:
-    """Feetech's SDK PortHandler and PacketHandler (end 0 = STS byte order), opened at `baud`."""
-    port = scservo_sdk.PortHandler(emulator.device_path)
+                 end: int = 0) -> Iterator[tuple[FeetechPort, object]]:
+    """Feetech's SDK PortHandler (with the bus's reply timing) and PacketHandler (end 0 = STS), at `baud`."""
+    port = FeetechPort(emulator.device_path)
+    port.configure_timing(latency_ms=1.0, margin_ms=REPLY_MARGIN_MS)
     assert port.openPort() and port.setBaudRate(baud)
     try:
         yield port, scservo_sdk.PacketHandler(end)

@@ -34,12 +34,14 @@ def _signed(value: int) -> int:
     return value - (1 << 32) if value & (1 << 31) else value
 
 
-def _wait_until_still(port, handler, sid: int, read_address: int = PRESENT_POSITION) -> int:  # type: ignore[no-untyped-def]
-    """Present Position once the servo has stopped (Moving(122) reads 0), within 3 s."""
+def _wait_for(port, handler, sid: int, expected: int, read_address: int = PRESENT_POSITION) -> int:  # type: ignore[no-untyped-def]
+    """The 4-byte register at `read_address` once it reads `expected`, or after 3 s."""
     deadline = time.monotonic() + 3.0
-    while handler.read1ByteTxRx(port, sid, 122)[0] and time.monotonic() < deadline:
+    value = _signed(handler.read4ByteTxRx(port, sid, read_address)[0])
+    while value != expected and time.monotonic() < deadline:
         time.sleep(0.02)
-    return _signed(handler.read4ByteTxRx(port, sid, read_address)[0])
+        value = _signed(handler.read4ByteTxRx(port, sid, read_address)[0])
+    return value
 
 
 def test_homing_offset_adds_to_present_position_and_shifts_where_a_goal_takes_the_shaft(xl330) -> None:  # type: ignore[no-untyped-def]
@@ -49,7 +51,7 @@ def test_homing_offset_adds_to_present_position_and_shifts_where_a_goal_takes_th
     assert _signed(handler.read4ByteTxRx(port, 1, PRESENT_POSITION)[0]) == shaft + 500
     handler.write1ByteTxRx(port, 1, TORQUE_ENABLE, 1)
     assert handler.write4ByteTxRx(port, 1, GOAL_POSITION, 3000) == (dxl.COMM_SUCCESS, 0)
-    assert _wait_until_still(port, handler, 1) == 3000
+    assert _wait_for(port, handler, 1, 3000) == 3000
     assert emulator.backend.present_ticks(1) == 2500
 
 
@@ -60,7 +62,7 @@ def test_reverse_drive_mode_mirrors_present_position_and_goals(xl330) -> None:  
     assert _signed(handler.read4ByteTxRx(port, 2, PRESENT_POSITION)[0]) == 4096 - shaft
     handler.write1ByteTxRx(port, 2, TORQUE_ENABLE, 1)
     handler.write4ByteTxRx(port, 2, GOAL_POSITION, 1500)
-    assert _wait_until_still(port, handler, 2) == 1500
+    assert _wait_for(port, handler, 2, 1500) == 1500
     assert emulator.backend.present_ticks(2) == 4096 - 1500
 
 
@@ -72,7 +74,7 @@ def test_extended_position_mode_takes_goals_past_one_turn_that_position_mode_ref
     assert handler.write1ByteTxRx(port, 3, OPERATING_MODE, ct.DYNAMIXEL_EXTENDED_POSITION_MODE) == (dxl.COMM_SUCCESS, 0)
     handler.write1ByteTxRx(port, 3, TORQUE_ENABLE, 1)
     assert handler.write4ByteTxRx(port, 3, GOAL_POSITION, 6000) == (dxl.COMM_SUCCESS, 0)
-    assert _wait_until_still(port, handler, 3) == 6000
+    assert _wait_for(port, handler, 3, 6000) == 6000
 
 
 def test_velocity_mode_turns_at_the_goal_velocity_and_ignores_goal_position(xl330) -> None:  # type: ignore[no-untyped-def]
@@ -85,7 +87,7 @@ def test_velocity_mode_turns_at_the_goal_velocity_and_ignores_goal_position(xl33
     assert _signed(handler.read4ByteTxRx(port, 4, PRESENT_VELOCITY)[0]) == -50
     assert _signed(handler.read4ByteTxRx(port, 4, PRESENT_POSITION)[0]) < first
     handler.write4ByteTxRx(port, 4, GOAL_VELOCITY, 0)
-    assert _wait_until_still(port, handler, 4) == _signed(handler.read4ByteTxRx(port, 4, PRESENT_POSITION)[0])
+    assert _wait_for(port, handler, 4, 0, read_address=PRESENT_VELOCITY) == 0
 
 
 def test_indirect_data_reads_and_writes_the_registers_its_addresses_point_at(xl330) -> None:  # type: ignore[no-untyped-def]
@@ -97,7 +99,7 @@ def test_indirect_data_reads_and_writes_the_registers_its_addresses_point_at(xl3
     handler.write1ByteTxRx(port, 5, TORQUE_ENABLE, 1)
     assert handler.write4ByteTxRx(port, 5, INDIRECT_DATA_1 + 4, 2100) == (dxl.COMM_SUCCESS, 0)
     assert handler.read4ByteTxRx(port, 5, GOAL_POSITION)[0] == 2100
-    assert _wait_until_still(port, handler, 5, read_address=INDIRECT_DATA_1) == 2100
+    assert _wait_for(port, handler, 5, 2100, read_address=INDIRECT_DATA_1) == 2100
 
 
 # --- Feetech STS -----------------------------------------------------------------------------
