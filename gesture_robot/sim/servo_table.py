@@ -141,14 +141,19 @@ class VirtualServo(ABC):
         """Raise AccessError where the family refuses this write (the default: protocol 1.0 rules)."""
         if not data or address < 0 or address + len(data) > len(self.memory):
             raise AccessError(self.access_error)
-        for _, reg in self.registers_in(address, len(data)):
+        for _, reg in self.registers_touched(address, len(data)):
             if not reg.writable:
                 raise AccessError(self.access_error)
             if reg.eeprom and self.eeprom_locked():
                 raise AccessError(self.access_error)
 
+    def registers_touched(self, address: int, length: int) -> list[tuple[str, ct.Register]]:
+        """Every register at least one byte of [address, address + length) belongs to."""
+        owners = sorted({self._owner[a] for a in range(address, address + length) if self._owner[a] >= 0})
+        return [self._by_address[owner] for owner in owners]
+
     def _store(self, address: int, data: bytes) -> None:
-        touched = self.registers_in(address, len(data))
+        touched = self.registers_touched(address, len(data))
         previous = bytes(self.memory)
         self.memory[address: address + len(data)] = data
         try:
