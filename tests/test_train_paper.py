@@ -260,3 +260,81 @@ def test_paper_dae_with_velocities_trains_saves_and_streams_positions(tmp_path: 
     streamer = load_streamer(result.model_path)
     streamed = np.concatenate([streamer.push(features), streamer.finish()])
     np.testing.assert_allclose(streamed, offline, atol=1e-4)
+
+
+# 12 --------------------------------------------------------------------------- Table 1's joints
+def _paper_skeleton_bvh(n_frames: int, seed: int) -> str:
+    """A BVH with the paper's (Takeuchi) hierarchy: 51 joints + 13 End Sites = 64 nodes, 20 fps."""
+    rng = np.random.default_rng(seed)
+    lines: list[str] = ["HIERARCHY"]
+    channels: list[int] = []
+
+    def joint(name: str, children: list, depth: int, root: bool = False) -> None:
+        pad = "  " * depth
+        lines.append(f"{pad}{'ROOT' if root else 'JOINT'} {name}")
+        lines.append(f"{pad}{{")
+        lines.append(f"{pad}  OFFSET 0 {0 if root else 5} 1")
+        count = 6 if root else 3
+        pos = "Xposition Yposition Zposition " if root else ""
+        lines.append(f"{pad}  CHANNELS {count} {pos}Zrotation Xrotation Yrotation")
+        channels.append(count)
+        if not children:
+            lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET 0 3 0", f"{pad}  }}"])
+        for child_name, grandchildren in children:
+            joint(child_name, grandchildren, depth + 1)
+        lines.append(f"{pad}}}")
+
+    def chain(names: list[str]) -> list:
+        return [(names[0], chain(names[1:]))] if names else []
+
+    def arm(side: str) -> tuple:
+        fingers = [chain([f"{side}Hand{f}{k}" for k in (1, 2, 3)])[0]
+                   for f in ("Thumb", "Index", "Middle", "Ring", "Pinky")]
+        return (f"{side}Shoulder", [(f"{side}Arm", [(f"{side}ForeArm", [(f"{side}Hand", fingers)])])])
+
+    spine1 = [("Neck", [("Head", [])]), arm("Left"), arm("Right")]
+    legs = [chain([f"{s}UpLeg", f"{s}Leg", f"{s}Foot", f"{s}ToeBase"])[0] for s in ("Left", "Right")]
+    joint("Hips", [("Spine", [("Spine1", spine1)]), *legs], 0, root=True)
+    lines += ["MOTION", f"Frames: {n_frames}", "Frame Time: 0.05"]
+    for _ in range(n_frames):
+        lines.append(" ".join(f"{v:.4f}" for v in rng.normal(0.0, 10.0, sum(channels))))
+    return "\n".join(lines) + "\n"
+
+
+def test_paper64_is_the_authors_64_nodes_with_end_sites(tmp_path: Path) -> None:
+    from gesture_robot.model.evaluate import PAPER64_JOINTS, select_joints
+    from gesture_robot.motion.bvh import parse_bvh
+
+    (tmp_path / "a.bvh").write_text(_paper_skeleton_bvh(5, 0))
+    names = parse_bvh(tmp_path / "a.bvh").names(include_end_sites=True)
+    assert len(PAPER64_JOINTS) == 64 and sum(n.endswith("_End") for n in PAPER64_JOINTS) == 13
+    assert sorted(names) == sorted(PAPER64_JOINTS)
+    selection = select_joints(names, "paper64")
+    assert [names[i] for i in selection.indices] == list(PAPER64_JOINTS)
+    assert "64 nodes incl. 13 End Sites" in selection.description
+    hands = select_joints(names, "paper64", ["RightHand", "LeftHand"])
+    assert sorted(names[i] for i in hands.indices) == ["LeftHand", "RightHand"]
+    with pytest.raises(GestureRobotError, match="paper64 needs the paper's 64 nodes"):
+        select_joints(JOINTS, "paper64")
+    assert select_joints(JOINTS).description == "all 4 joints of the model (0 End Sites)"
+
+
+@pytest.mark.slow
+def test_evaluate_says_which_joints_it_averaged_over(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from gesture_robot.cli import main
+
+    corpus = tmp_path / "corpus"
+    corpus.mkdir()
+    rng = np.random.default_rng(0)
+    for i in range(4):
+        (corpus / f"take{i}.bvh").write_text(_paper_skeleton_bvh(60, i))
+        scipy.io.wavfile.write(corpus / f"take{i}.wav", 16000, (0.1 * rng.normal(size=48000)).astype(np.float32))
+    model = tmp_path / "m.pt"
+    assert main(["-q", "train", str(corpus), "-o", str(model), "--end-sites", "--recipe", "mfcc", "--past-frames",
+                 "2", "--future-frames", "2", "--frame-widths", "8", "--gru-units", "6", "--bottleneck", "20",
+                 "--epochs", "1", "--split", "2,1,1", "--threads", "1", "--no-progress", "--no-augment"]) == 0
+    assert len(GestureModel.load(model).joint_names) == 64
+    assert main(["-q", "evaluate", str(corpus), "--model", str(model), "--no-gestures", "--joints", "paper64"]) == 0
+    assert "joints: the paper's 64 nodes incl. 13 End Sites (Table 1)" in capsys.readouterr().out
+    assert main(["-q", "evaluate", str(corpus), "--model", str(model), "--no-gestures", "-s", "RightHand"]) == 0
+    assert "joints: 1 selected joints (RightHand)" in capsys.readouterr().out

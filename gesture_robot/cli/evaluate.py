@@ -12,7 +12,10 @@ Evaluate one or more models on the test split of a dataset as in Kucherenko et a
 Table 1: APE (average position error against the motion capture), average acceleration and
 average jerk (per-frame differences at 20 fps, joint norms averaged over joints and frames;
 also in units per second), each as mean ± std over the test files. Two reference rows follow:
-the static mean pose (the training mean pose held still) and the ground truth.
+the static mean pose (the training mean pose held still) and the ground truth. The measures
+average over every joint the model predicts (--joints model) or over the paper's 64 nodes
+including End Sites (--joints paper64, as Table 1); -s narrows either to named joints. The
+table's first line says which joints were used: compare with Table 1 only under paper64.
 
 The test split is the one each model was trained with (recorded in the model file) unless
 --split / --seed are given. --histograms draws the paper's Figure 5: the distribution of
@@ -31,6 +34,7 @@ examples:
   gesture-robot evaluate corpus/ --model model.pt
   gesture-robot evaluate corpus/ --model model.pt --model base.pt -o table.csv --histograms fig5.png
   gesture-robot evaluate corpus/                     the shipped demo model
+  gesture-robot evaluate takeuchi/ --model m.pt --joints paper64 -s RightHand LeftHand   as Table 1
   gesture-robot evaluate my_recordings/ --model a.pt --model b.pt --per-file   audio only: gesture statistics
 """
 
@@ -48,6 +52,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--split", type=_split, default=None, metavar="TR,VA,TE",
                    help="split to take the test files from (default: the models' own)")
     p.add_argument("--seed", type=int, default=0, help="split seed, with --split (default 0)")
+    p.add_argument("--joints", choices=("model", "paper64"), default="model",
+                   help="joints Table 1's measures average over: model (every joint the model predicts; default) "
+                        "or paper64 (the paper's 64 nodes incl. End Sites: models trained with --end-sites on the "
+                        "paper's skeleton); the table says which")
+    p.add_argument("-s", "--select", nargs="+", metavar="JOINT", default=None,
+                   help="only these joints of the set, as the authors' calc_errors.py -s (e.g. -s RightHand LeftHand)")
     p.add_argument("--no-gestures", action="store_true", help="skip the gesture statistics (they run each model "
                    "twice more per file: full band and band-limited)")
     p.add_argument("--per-file", action="store_true", help="also print the gesture statistics of every file")
@@ -76,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
         _print_gestures(table, args)
         return 0
     evaluation = evaluate_models(args.dataset, models, split=args.split, seed=args.seed,
-                                 gesture_statistics=not args.no_gestures)
+                                 gesture_statistics=not args.no_gestures, joint_set=args.joints, subset=args.select)
     print(f"test split: {len(evaluation.test_files)} files of {args.dataset}")
     print(format_table(evaluation))
     if args.output:

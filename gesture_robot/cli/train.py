@@ -118,6 +118,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="L2 weight decay of the DAE's matrices, W x sum(w^2) / 2 (default 0, as the authors)")
     p.add_argument("--no-augment", action="store_true",
                    help="no white-noise copy of the training takes (default: one copy each, as the authors)")
+    p.add_argument("--end-sites", action="store_true",
+                   help="BVH End Sites become joints of the model (the paper's Table 1 averages over 64 nodes "
+                        "including them; `evaluate --joints paper64` needs them)")
     p.add_argument("--frame-widths", type=_int_list, default=None, metavar="W,W",
                    help="widths of SpeechE's per-frame layers (default: the preset's, 256,256,256 for paper)")
     p.add_argument("--gru-units", type=int, default=None, metavar="N",
@@ -152,7 +155,8 @@ def run(args: argparse.Namespace) -> int:
         speech_epochs=args.epochs or args.speech_epochs, dae_batch=args.dae_batch, speech_batch=args.speech_batch,
         learning_rate=args.learning_rate, dae_learning_rate=args.dae_learning_rate, patience=args.patience,
         dae_stop_above_best=args.dae_stop_above_best, dae_keep_probability=args.dae_keep_probability,
-        dae_weight_decay=args.dae_weight_decay, augment=not args.no_augment, noise_fraction=args.noise,
+        dae_weight_decay=args.dae_weight_decay, augment=not args.no_augment, end_sites=args.end_sites,
+        noise_fraction=args.noise,
         frame_widths=args.frame_widths, gru_units=args.gru_units, dropout=args.dropout,
         chunk_frames=args.chunk_frames, threads=args.threads, split=args.split,
         seed=args.seed, resume=args.resume, device=args.device, progress=not args.no_progress,

@@ -32,6 +32,61 @@ STATIC_MEAN_POSE = "static mean pose"
 _FINGER_WORDS = ("thumb", "index", "middle", "ring", "pinky", "finger", "end")
 
 
+#: The 64 nodes Table 1 averages over: the paper's skeleton (Takeuchi et al. 2017) with its 13 End
+#: Sites, in the order of the authors' evaluation/joints.txt, whose `Site1..Site13` are named here as
+#: this project names End Sites (`<parent>_End`, motion/bvh.py).
+PAPER64_JOINTS: tuple[str, ...] = (
+    "Hips", "Spine", "Spine1", "Neck", "Head", "Head_End",
+    *(f"Left{part}" for part in ("Shoulder", "Arm", "ForeArm", "Hand")),
+    *(f"LeftHand{finger}{k}" for finger in ("Thumb", "Index", "Middle", "Ring", "Pinky")
+      for k in ("1", "2", "3", "3_End")),
+    *(f"Right{part}" for part in ("Shoulder", "Arm", "ForeArm", "Hand")),
+    *(f"RightHand{finger}{k}" for finger in ("Thumb", "Index", "Middle", "Ring", "Pinky")
+      for k in ("1", "2", "3", "3_End")),
+    "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase", "LeftToeBase_End",
+    "RightUpLeg", "RightLeg", "RightFoot", "RightToeBase", "RightToeBase_End",
+)
+JOINT_SETS = ("model", "paper64")
+
+
+@dataclass(frozen=True)
+class JointSelection:
+    """Which joints Table 1's measures average over, and a line that says so."""
+
+    indices: tuple[int, ...]
+    description: str
+
+
+def select_joints(joint_names: Sequence[str], joint_set: str = "model",
+                  subset: Sequence[str] | None = None) -> JointSelection:
+    """The joints of `joint_set` ("model": every joint the model predicts; "paper64": Table 1's
+    64 nodes incl. End Sites), narrowed to `subset` (the authors' `calc_errors.py -s JOINT ...`)."""
+    names = list(joint_names)
+    end_sites = sum(n.endswith("_End") for n in names)
+    if joint_set == "model":
+        chosen = names
+        description = f"all {len(names)} joints of the model ({end_sites} End Sites)"
+    elif joint_set == "paper64":
+        missing = [n for n in PAPER64_JOINTS if n not in names]
+        if missing:
+            raise GestureRobotError(
+                f"--joints paper64 needs the paper's 64 nodes, but the model's skeleton lacks {len(missing)} "
+                f"({', '.join(missing[:4])}, ...); it applies to models trained with --end-sites on data with "
+                "the paper's (Takeuchi) skeleton; use --joints model")
+        chosen = list(PAPER64_JOINTS)
+        description = "the paper's 64 nodes incl. 13 End Sites (Table 1)"
+    else:
+        raise GestureRobotError(f"--joints must be one of {', '.join(JOINT_SETS)}, not {joint_set!r}")
+    if subset:
+        unknown = [n for n in subset if n not in chosen]
+        if unknown:
+            raise GestureRobotError(f"-s {' '.join(unknown)}: not among {description}; pick from "
+                                    f"{', '.join(chosen[:6])}, ...")
+        chosen = [n for n in chosen if n in set(subset)]
+        description = f"{len(chosen)} selected joints ({', '.join(chosen[:4])}{', ...' if len(chosen) > 4 else ''})"
+    return JointSelection(indices=tuple(names.index(n) for n in chosen), description=description)
+
+
 @dataclass
 class Evaluation:
     """Table rows in order (models, then the two references) and per-frame accelerations.
@@ -45,6 +100,7 @@ class Evaluation:
     units: str
     test_files: list[str]
     per_file: dict[str, list[FileMetrics]] = field(default_factory=dict)
+    joints: str = ""            # which joints the table's measures average over (JointSelection)
     gestures: GestureStatsTable | None = None
 
 
@@ -82,18 +138,21 @@ def _check_skeleton(model: GestureModel, name: str, joint_names: tuple[str, ...]
                                 " evaluate a model on data with its own skeleton")
 
 
-def _load_for(recipe, pairs: Sequence[Pair], cache: dict[str, list[Take]]) -> list[Take]:
-    if recipe.name not in cache:
-        takes = load_takes(pairs, recipe, fps=float(recipe.fps)).takes
-        cache[recipe.name] = [t for t in takes if t.n_frames >= 4]
-    return cache[recipe.name]
+def _load_for(recipe, pairs: Sequence[Pair], cache: dict[str, list[Take]], end_sites: bool = False) -> list[Take]:
+    key = f"{recipe.name}|{end_sites}"
+    if key not in cache:
+        takes = load_takes(pairs, recipe, fps=float(recipe.fps), include_end_sites=end_sites).takes
+        cache[key] = [t for t in takes if t.n_frames >= 4]
+    return cache[key]
 
 
 def evaluate_models(dataset: str | Path, models: dict[str, GestureModel], split: Sequence[float] | None = None,
-                    seed: int = 0, gesture_statistics: bool = True) -> Evaluation:
+                    seed: int = 0, gesture_statistics: bool = True, joint_set: str = "model",
+                    subset: Sequence[str] | None = None) -> Evaluation:
     """Evaluate each named model on the test split (see module docstring); with
     `gesture_statistics`, also issue 15's gesture figures (`gesture_stats.py`) of each model on the
-    test files' audio and of the ground truth."""
+    test files' audio and of the ground truth. `joint_set` / `subset`: the joints the table's
+    measures average over (`select_joints`); the histograms always use every joint."""
     if not models:
         raise GestureRobotError("no model to evaluate; give --model")
     pairs = choose_test_pairs(dataset, list(models.values()), split, seed)
@@ -103,21 +162,23 @@ def evaluate_models(dataset: str | Path, models: dict[str, GestureModel], split:
     per_file: dict[str, list[FileMetrics]] = {}
     reference_takes: list[Take] = []
     for name, model in models.items():
-        takes = _load_for(model.recipe, pairs, cache)
+        takes = _load_for(model.recipe, pairs, cache, any(n.endswith("_End") for n in model.joint_names))
         if not takes:
             raise GestureRobotError(f"{dataset}: no usable test file (of {len(pairs)}) for model {name}")
         _check_skeleton(model, name, takes[0].joint_names)
+        selection = select_joints(model.joint_names, joint_set, subset)
+        joints = list(selection.indices)
         predictions = [model.predict_features(t.features)
                        for t in tqdm(takes, desc=f"evaluating {name}", unit="file", disable=len(takes) < 2)]
-        per_file[name] = [file_metrics(p, t.positions) for p, t in zip(predictions, takes)]
+        per_file[name] = [file_metrics(p[:, joints], t.positions[:, joints]) for p, t in zip(predictions, takes)]
         summaries.append(summarise(name, per_file[name], model.fps))
         accelerations[name] = np.concatenate([acceleration_magnitudes(p) for p in predictions])
         reference_takes = reference_takes or takes
     first = next(iter(models.values()))
     mean_pose = first.mean_pose
-    per_file[STATIC_MEAN_POSE] = [file_metrics(np.broadcast_to(mean_pose, t.positions.shape), t.positions)
-                                  for t in reference_takes]
-    per_file[GROUND_TRUTH] = [file_metrics(t.positions, t.positions) for t in reference_takes]
+    per_file[STATIC_MEAN_POSE] = [file_metrics(np.broadcast_to(mean_pose, t.positions.shape)[:, joints],
+                                               t.positions[:, joints]) for t in reference_takes]
+    per_file[GROUND_TRUTH] = [file_metrics(t.positions[:, joints], t.positions[:, joints]) for t in reference_takes]
     summaries.append(summarise(STATIC_MEAN_POSE, per_file[STATIC_MEAN_POSE], first.fps))
     summaries.append(summarise(GROUND_TRUTH, per_file[GROUND_TRUTH], first.fps))
     accelerations[GROUND_TRUTH] = np.concatenate([acceleration_magnitudes(t.positions) for t in reference_takes])
@@ -129,13 +190,13 @@ def evaluate_models(dataset: str | Path, models: dict[str, GestureModel], split:
         gestures.units = first.skeleton.units
     return Evaluation(summaries=summaries, accelerations=accelerations, joint_names=reference_takes[0].joint_names,
                       units=first.skeleton.units, test_files=[t.name for t in reference_takes], per_file=per_file,
-                      gestures=gestures)
+                      gestures=gestures, joints=selection.description)
 
 
 # ------------------------------------------------------------------------------------ table
 CSV_COLUMNS = ("model", "files", "ape_mean", "ape_std", "acceleration_mean", "acceleration_std",
                "acceleration_per_s2_mean", "acceleration_per_s2_std", "jerk_mean", "jerk_std",
-               "jerk_per_s3_mean", "jerk_per_s3_std", "units")
+               "jerk_per_s3_mean", "jerk_per_s3_std", "units", "joints")
 
 
 def format_table(evaluation: Evaluation) -> str:
@@ -153,6 +214,8 @@ def format_table(evaluation: Evaluation) -> str:
     widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
+    if evaluation.joints:
+        lines.insert(0, f"joints: {evaluation.joints}")
     return "\n".join(lines)
 
 
@@ -166,7 +229,7 @@ def save_csv(evaluation: Evaluation, path: str | Path) -> Path:
         for s in evaluation.summaries:
             writer.writerow([s.name, s.n_files, s.ape_mean, s.ape_std, s.acceleration_mean, s.acceleration_std,
                              *s.acceleration_per_second2, s.jerk_mean, s.jerk_std, *s.jerk_per_second3,
-                             evaluation.units])
+                             evaluation.units, evaluation.joints])
     return path
 
 

@@ -122,6 +122,7 @@ class TrainOptions:
     dae_weight_decay: float = DAE_WEIGHT_DECAY
     noise_fraction: float = DAE_NOISE_FRACTION
     augment: bool = True                  # a white-noise copy of every training take
+    end_sites: bool = False               # BVH End Sites are joints too (the paper's 64 nodes count them)
     frame_widths: tuple[int, ...] | None = None
     gru_units: int | None = None
     dropout: float = 0.1
@@ -234,8 +235,12 @@ class PreparedDataset:
 
 def prepare_dataset(source: str | Path, recipe: "FeatureRecipe",
                     split: Sequence[float] = (0.9, 0.05, 0.05), seed: int = 0, progress: bool = True,
-                    parts: Sequence[str] = ("train", "validation", "test")) -> PreparedDataset:
-    """Find the pairs, split them by file and load the parts asked for (others stay empty)."""
+                    parts: Sequence[str] = ("train", "validation", "test"),
+                    include_end_sites: bool = False) -> PreparedDataset:
+    """Find the pairs, split them by file and load the parts asked for (others stay empty).
+
+    include_end_sites: the BVH End Sites are joints of the skeleton (`<parent>_End`).
+    """
     pairs = discover_pairs(source)
     try:
         chosen = split_pairs(pairs, split, seed=seed)
@@ -247,7 +252,8 @@ def prepare_dataset(source: str | Path, recipe: "FeatureRecipe",
         if part not in parts or not getattr(chosen, part):
             loaded[part] = []
             continue
-        result = load_takes(getattr(chosen, part), recipe, fps=float(recipe.fps), progress=progress)
+        result = load_takes(getattr(chosen, part), recipe, fps=float(recipe.fps), progress=progress,
+                            include_end_sites=include_end_sites)
         loaded[part] = result.takes
         rejected += [f"{r.name}: {r.reason}" for r in result.rejected]
     names = {t.joint_names for takes in loaded.values() for t in takes}
@@ -567,7 +573,7 @@ def _base_extra(options: TrainOptions, data: PreparedDataset) -> dict[str, Any]:
     return {"dataset": data.fingerprint(), "recipe": options.recipe, "past_frames": options.past_frames,
             "future_frames": options.future_frames, "frame_widths": list(options.frame_widths or ()),
             "gru_units": options.gru_units, "dropout": options.dropout, "chunk_frames": options.chunk_frames,
-            "augment": options.augment, "pad": "room_noise"}
+            "augment": options.augment, "pad": "room_noise", "end_sites": options.end_sites}
 
 
 def _skeleton(options: TrainOptions, data: PreparedDataset) -> Skeleton:
@@ -612,7 +618,8 @@ def train(options: TrainOptions, data: PreparedDataset | None = None) -> TrainRe
     try:
         if data is None:
             data = prepare_dataset(options.dataset, recipe, options.split, seed=options.seed,
-                                   progress=options.progress and context.is_main, parts=("train", "validation"))
+                                   progress=options.progress and context.is_main, parts=("train", "validation"),
+                                   include_end_sites=options.end_sites)
         if options.augment and options.stage != "dae" and not data.augmented:
             data.augmented = noisy_copies(data.train, data.split.train, recipe, options.seed,
                                           progress=options.progress and context.is_main)

@@ -270,23 +270,25 @@ def split_pairs(pairs: Sequence[Pair], counts_or_fractions: Sequence[float] = (0
 # Loading
 
 
-def load_motion(bvh_path: str | Path, fps: float = 20.0,
-                root_relative: bool = True) -> tuple[np.ndarray, tuple[str, ...], float]:
+def load_motion(bvh_path: str | Path, fps: float = 20.0, root_relative: bool = True,
+                include_end_sites: bool = False) -> tuple[np.ndarray, tuple[str, ...], float]:
     """A BVH file's joint positions at `fps`: ((T, J, 3) float64, joint names, duration in s).
 
     root_relative: subtract the root joint's position in every frame (translation only; the
     body keeps its orientation), so the root sits at the origin as in the published model's
-    data. False keeps the global positions of the file.
+    data. False keeps the global positions of the file. include_end_sites: End Sites too, named
+    `<parent>_End` (the paper's 64 nodes of Table 1 count them).
     """
     bvh = parse_bvh(bvh_path)
-    positions = bvh.global_positions()
+    positions = bvh.global_positions(include_end_sites)
     if root_relative:
         positions -= positions[:, :1]
-    return resample_positions(positions, bvh.fps, fps), bvh.joint_names, bvh.duration_s
+    return resample_positions(positions, bvh.fps, fps), bvh.names(include_end_sites), bvh.duration_s
 
 
 def load_take(pair: Pair, recipe: "FeatureRecipe", fps: float = 20.0,
-              tolerance_s: float = DEFAULT_TOLERANCE_S, root_relative: bool = True) -> Take:
+              tolerance_s: float = DEFAULT_TOLERANCE_S, root_relative: bool = True,
+              include_end_sites: bool = False) -> Take:
     """Load, align from t = 0 and cut one pair to its shorter stream.
 
     Audio is read at `recipe.sample_rate` and turned into (T, recipe.n_features) features;
@@ -298,7 +300,7 @@ def load_take(pair: Pair, recipe: "FeatureRecipe", fps: float = 20.0,
 
     if abs(float(recipe.fps) - fps) > 1e-9:
         raise ValueError(f"feature recipe '{recipe.name}' runs at {recipe.fps} fps but motion is asked at {fps} fps")
-    positions, joint_names, motion_seconds = load_motion(pair.bvh_path, fps, root_relative)
+    positions, joint_names, motion_seconds = load_motion(pair.bvh_path, fps, root_relative, include_end_sites)
     samples, sample_rate = load_audio(pair.audio_path, recipe.sample_rate)
     audio_seconds = len(samples) / sample_rate
     if abs(audio_seconds - motion_seconds) > tolerance_s:
@@ -313,13 +315,13 @@ def load_take(pair: Pair, recipe: "FeatureRecipe", fps: float = 20.0,
 
 def load_takes(pairs: Sequence[Pair], recipe: "FeatureRecipe", fps: float = 20.0,
                tolerance_s: float = DEFAULT_TOLERANCE_S, progress: bool = True,
-               root_relative: bool = True) -> LoadedTakes:
+               root_relative: bool = True, include_end_sites: bool = False) -> LoadedTakes:
     """Load many pairs with a progress bar. Length mismatches are logged and listed in `rejected`;
     a malformed file stops with its error. All takes must share one skeleton (DatasetError)."""
     loaded = LoadedTakes(takes=[])
     for pair in tqdm(pairs, desc="loading takes", unit="take", disable=not progress or len(pairs) < 2):
         try:
-            take = load_take(pair, recipe, fps, tolerance_s, root_relative)
+            take = load_take(pair, recipe, fps, tolerance_s, root_relative, include_end_sites)
         except LengthMismatchError as exc:
             log.warning("not used: %s", exc)
             loaded.rejected.append(Rejected(pair.name, str(exc)))
