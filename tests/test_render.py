@@ -13,15 +13,14 @@ import soundfile
 
 from gesture_robot.cli import main
 from gesture_robot.description import load_robot
-from gesture_robot.sim.render import (
+from gesture_robot.video.captions import Captions
+from gesture_robot.video.render import RenderOptions, render_video
+from gesture_robot.video.skeleton import (
     SKELETON_HEIGHT_M,
-    RenderOptions,
     SkeletonDrawer,
     interpolate_frames,
-    render_video,
     skeleton_bones,
     skeleton_to_world,
-    speech_per_cycle,
     widen_camera_for_skeleton,
 )
 from gesture_robot.sim.world import SimWorld
@@ -63,12 +62,6 @@ def test_interpolation_is_linear_between_model_frames_and_held_past_the_ends() -
     values = np.array([[0.0], [1.0], [3.0]])
     out = interpolate_frames(values, fps=20.0, times_s=np.array([0.0, 0.025, 0.075, 0.5]))
     assert out[:, 0] == pytest.approx([0.0, 0.5, 2.0, 3.0])
-
-
-def test_speech_state_is_held_over_the_control_cycles_of_each_model_frame() -> None:
-    speech = np.array([True, False, True])
-    per_cycle = speech_per_cycle(speech, fps=20.0, cycles=16, control_period_s=0.01)
-    assert per_cycle.tolist() == [True] * 5 + [False] * 5 + [True] * 6
 
 
 def test_skeleton_faces_the_camera_upright_beside_the_robot() -> None:
@@ -182,7 +175,11 @@ def test_render_command_writes_an_mp4_with_video_and_audio(model_path: Path, spe
     assert video.std() > 20
     motion = np.abs(np.diff(video, axis=0)).mean(axis=(1, 2, 3))
     assert motion.max() > 0.3  # robot and skeleton move during speech
-    assert still.exists() and still.stat().st_size > 10_000
+    import matplotlib.pyplot as plt
+
+    picture = (plt.imread(still)[..., :3] * 255.0).astype(np.int16)
+    nearest = int(np.argmin([np.abs(picture - frame).mean() for frame in video]))
+    assert abs(nearest - round(0.75 * 25)) <= 1          # the still is the video's frame at 0.75 s
 
 
 @pytest.mark.slow
@@ -231,19 +228,30 @@ def test_a_still_past_the_end_of_the_speech_is_a_clear_error(tmp_path: Path, cap
 
 
 def test_a_still_at_the_very_end_saves_the_last_frame(tmp_path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    from gesture_robot.bench.features import voice_like
     from gesture_robot.model import load_default_model
 
     audio = tmp_path / "short.wav"
-    soundfile.write(audio, np.zeros(9472, np.int16), 16000)  # 0.592 s: the last 25 fps frame is at 0.56 s
-    still = tmp_path / "s.png"
-    render_video(audio, tmp_path / "r.mp4", load_default_model(), load_robot("nao_sim"),
-                 RenderOptions(width=160, height=120, progress=False), still_path=still, still_at_s=0.592)
-    assert still.exists() and still.stat().st_size > 1_000
+    # 0.592 s of a voice-like signal: the captions say "speech" once the VAD hears it, so the
+    # frames differ; the last 25 fps frame is at 0.56 s.
+    soundfile.write(audio, voice_like(0.592, 16000), 16000)
+    still, video = tmp_path / "s.png", tmp_path / "r.mp4"
+    result = render_video(audio, video, load_default_model(), load_robot("nao_sim"),
+                          RenderOptions(width=160, height=120, progress=False), still_path=still, still_at_s=0.592)
+    picture = (plt.imread(still)[..., :3] * 255.0).astype(np.int16)
+    decoded = [np.frombuffer(f, np.uint8).reshape(120, 160, 3).astype(np.int16)
+               for f in list(imageio_ffmpeg.read_frames(str(video)))[1:]]   # first item: metadata
+    # 15 frames drawn; ffmpeg's -shortest may end the video at the audio's last AAC packet, a
+    # frame earlier.
+    assert result.frames == 15 and len(decoded) in (14, 15)
+    distance = [float(np.abs(picture - frame).mean()) for frame in decoded]
+    # Nearest to the video's last frame (H.264 is lossy, so not equal), clearly apart from the first.
+    assert int(np.argmin(distance)) == len(decoded) - 1 and distance[-1] < 0.8 * distance[0]
 
 
 def test_the_speech_caption_is_orange_while_speech_is_heard_and_grey_in_silence(world: SimWorld) -> None:
-    from gesture_robot.sim.render import Captions
-
     world.reset()
     blank = np.full((480, 640, 3), 255, np.uint8)
     captions = Captions(world, RenderOptions(), skeleton_world=None)

@@ -81,19 +81,19 @@ def run(args: argparse.Namespace) -> int:
 
     _check(args)
     width, height = _parse_size(args.size)
-    control = load_config(args.config, {"control.rate_hz": args.rate, "control.amplitude": args.amplitude},
-                          {"control.rate_hz": "--rate", "control.amplitude": "--amplitude"}).control
+    config = load_config(args.config, {"control.rate_hz": args.rate, "control.amplitude": args.amplitude},
+                         {"control.rate_hz": "--rate", "control.amplitude": "--amplitude"})
     import torch
 
     from gesture_robot.description import load_robot
     from gesture_robot.model import load_model
-    from gesture_robot.sim.render import RenderOptions, render_video
+    from gesture_robot.video.render import RenderOptions, render_video
 
     torch.set_num_threads(args.threads)
     robot = load_robot(args.robot)
     model = load_model(args.model)
     options = RenderOptions(width=width, height=height, fps=args.fps, camera=args.camera, skeleton=args.skeleton,
-                            control=control, labels=args.labels,
+                            config=config, labels=args.labels,
                             progress=logging.getLogger().getEffectiveLevel() < logging.WARNING)
     result = render_video(args.audio, args.output, model, robot, options, still_path=args.still,
                           still_at_s=args.still_at)

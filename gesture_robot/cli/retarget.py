@@ -62,13 +62,13 @@ def run(args: argparse.Namespace) -> int:
 
     if args.output.suffix != ".npz":
         raise ConfigError(None, "--output", f"{args.output} does not end in .npz", "name the output ANGLES.npz")
-    control_period_s = load_config(args.config, {"control.rate_hz": args.control_rate},
-                                   {"control.rate_hz": "--control-rate"}).control.control_period_s
+    config = load_config(args.config, {"control.rate_hz": args.control_rate}, {"control.rate_hz": "--control-rate"})
+    control_period_s = config.control.control_period_s
     robot = load_robot(args.robot)
     motion = load_motion(args.motion)
     retargeter = Retargeter.for_skeleton(robot, motion.joint_names, args.mapping)
     angles, human = retargeter.sequence(motion.positions)
-    commanded = limited_commands(robot, angles, motion.fps, control_period_s) if args.limited else None
+    commanded = limited_commands(robot, config, angles, motion.fps, motion.joint_names) if args.limited else None
     save_angles(args.output, angles, human, robot.joint_names, motion.fps, robot.pos_min, robot.pos_max,
                 robot.name, retargeter.mapping.name, commanded, 1.0 / control_period_s)
     margin = np.minimum(angles - robot.pos_min, robot.pos_max - angles).min(axis=0)
@@ -85,12 +85,13 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def limited_commands(robot, angles: np.ndarray, fps: float, control_period_s: float) -> np.ndarray:
-    """(cycles, n) commands of a GestureController fed `angles` (T, n) at `fps`, speech on, from rest."""
-    from gesture_robot.control import GestureController
+def limited_commands(robot, config, angles: np.ndarray, fps: float, joint_names: tuple[str, ...]) -> np.ndarray:
+    """(cycles, n) commands the daemon's control loop sends for `angles` (T, n) at `fps`, speech
+    on throughout, from rest: the runtime's ControlLoop on a virtual clock, on the simulated bus."""
+    from gesture_robot.runtime.offline import OfflinePlayer, Utterance
+    from gesture_robot.sim.mujoco_bus import MujocoBus
 
-    controller = GestureController(robot, control_period_s, present_positions=robot.rest_pose, frame_fps=fps)
-    controller.set_speaking(True)
-    controller.push_frames(angles, 0.0)
-    cycles = int(np.ceil(angles.shape[0] / fps / control_period_s - 1e-9))   # 1e-9: float round-off
-    return np.array([controller.step(k * control_period_s) for k in range(cycles)])
+    utterance = Utterance(angles, np.ones(angles.shape[0], dtype=bool), fps, tuple(joint_names))
+    with MujocoBus(robot, control_period_s=config.control.control_period_s) as bus:
+        player = OfflinePlayer(robot, bus, config, utterance, robot.rest_pose, simulated=True)
+        return player.commands(angles.shape[0] / fps)

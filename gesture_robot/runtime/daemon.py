@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gesture_robot.config import ControlSection, DaemonConfig, load_config
+from gesture_robot.config import DaemonConfig, load_config
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.errors import ConfigError
 from gesture_robot.runtime.clocks import Clock, MonotonicClock, VirtualClock
@@ -39,6 +39,7 @@ from gesture_robot.runtime.recorder import CommandRecorder
 from gesture_robot.runtime.scheduler import DeadlineScheduler
 from gesture_robot.runtime.signals import ShutdownRequest
 from gesture_robot.runtime.watchdog import Watchdog
+from gesture_robot.runtime.wiring import make_control_loop, make_controller, make_retargeter
 
 log = logging.getLogger(__name__)
 
@@ -46,9 +47,6 @@ log = logging.getLogger(__name__)
 POSE_QUEUE_FRAMES = 80
 #: Speak mode hands frames to the controller this long before they are heard.
 SPEAK_FEED_AHEAD_S = 0.2
-#: A serial bus's present positions are read this often (a read costs wire time that the
-#: cycle's goal write needs more); the simulated bus is read every cycle (a read is free).
-SERIAL_PRESENT_READ_EVERY_S = 0.05
 #: Silence appended to an --input file so the lookahead flushes and the robot ends at rest.
 FILE_TRAILING_SILENCE_S = 2.5
 
@@ -98,21 +96,6 @@ def open_daemon_bus(options: DaemonOptions, robot: RobotDescription, control_per
                           f"not --protocol {options.protocol}", "give a robot file for that protocol (--robot)")
     extra = {"baud": options.baud} if options.baud else {}
     return open_bus(robot, options.port, control_period_s=control_period_s, **extra)
-
-
-def make_controller(robot: RobotDescription, control: ControlSection, initial_rad: np.ndarray, frame_fps: float):
-    """The controller for the model's frame rate; idle "breathe" sways gently around rest in
-    silence (it rests on faults)."""
-    from gesture_robot.control import GestureController
-
-    return GestureController(robot, control.control_period_s, initial_rad, amplitude=control.amplitude,
-                             frame_fps=frame_fps, idle=control.idle)
-
-
-def make_retargeter(robot: RobotDescription, joint_names: tuple[str, ...]):
-    from gesture_robot.retarget import Retargeter
-
-    return Retargeter.for_skeleton(robot, joint_names)
 
 
 @dataclass
@@ -173,14 +156,12 @@ class Daemon:
         self.fps = fps
         self.retargeter = make_retargeter(self.robot, joint_names)
         self.joint_names = joint_names
-        self.controller = make_controller(self.robot, self.config.control, initial, fps)
+        self.controller = make_controller(self.robot, self.config, initial, fps)
         self.recorder = CommandRecorder(self.robot, self.control_period_s) if o.record_path else None
         simulated = self.robot.bus.protocol == "mujoco" or o.sim
-        self.control = ControlLoop(self.robot, self.bus, self.controller, self.retargeter, self.poses, clock,
-                                   fps, self.watchdog, self.stats, self.recorder,
-                                   rest_reasons=self._rest_reasons,
-                                   present_read_every_s=0.0 if simulated else SERIAL_PRESENT_READ_EVERY_S,
-                                   bus_stall_s=self.config.watchdog.bus_stall_seconds)
+        self.control = make_control_loop(self.robot, self.bus, self.config, self.controller, self.retargeter,
+                                         self.poses, clock, fps, self.watchdog, self.stats, self.recorder,
+                                         simulated, rest_reasons=self._rest_reasons)
         self.control.feeder = self._feed_speech
 
     def _start_model_process(self, clock: Clock) -> ModelProcess:
