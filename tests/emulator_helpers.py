@@ -55,3 +55,16 @@ def feetech_port(emulator: ServoEmulator, baud: int = 1_000_000,
         yield port, scservo_sdk.PacketHandler(end)
     finally:
         port.closePort()
+
+
+def feetech_broadcast_ping(port: FeetechPort, handler: object) -> list[int]:
+    """Feetech's SDK has no broadcast ping: send one and read each status it brings back."""
+    assert handler.txPacket(port, [0xFF, 0xFF, 0xFE, 2, 0x01, 0]) == scservo_sdk.COMM_SUCCESS
+    port.setPacketTimeout(6 * 20)
+    found = []
+    while True:
+        status, result = handler.rxPacket(port)
+        if result != scservo_sdk.COMM_SUCCESS:
+            return found
+        found.append(status[2])
+        port.is_using = True

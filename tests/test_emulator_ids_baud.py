@@ -12,7 +12,7 @@ from __future__ import annotations
 import dynamixel_sdk as dxl
 import pytest
 import scservo_sdk as scs
-from emulator_helpers import dynamixel_port, feetech_port
+from emulator_helpers import dynamixel_port, feetech_broadcast_ping, feetech_port
 
 from gesture_robot.description import load_robot
 from gesture_robot.sim.emulator import ServoEmulator
@@ -66,19 +66,6 @@ def test_dynamixel_setup_round_trip_scan_at_factory_baud_change_id_change_baud_r
     assert left_at_factory == {}
 
 
-def _feetech_broadcast_ping(port: scs.PortHandler, handler: object) -> list[int]:
-    """Feetech's SDK has no broadcast ping: send one and read each status it brings back."""
-    assert handler.txPacket(port, [0xFF, 0xFF, 0xFE, 2, 0x01, 0]) == scs.COMM_SUCCESS
-    port.setPacketTimeout(6 * 20)
-    found = []
-    while True:
-        status, result = handler.rxPacket(port)
-        if result != scs.COMM_SUCCESS:
-            return found
-        found.append(status[2])
-        port.is_using = True
-
-
 def test_feetech_setup_round_trip_unlock_write_id_and_baud_lock_rescan() -> None:
     robot = load_robot("nao_feetech")
     targets = (1, 2, 3)
@@ -86,14 +73,14 @@ def test_feetech_setup_round_trip_unlock_write_id_and_baud_lock_rescan() -> None
         for target in targets:
             emulator.plug_in(target)
             with feetech_port(emulator, 1_000_000) as (port, handler):
-                assert _feetech_broadcast_ping(port, handler) == [1]
+                assert feetech_broadcast_ping(port, handler) == [1]
                 assert handler.write1ByteTxRx(port, 1, STS_LOCK, 0) == (scs.COMM_SUCCESS, 0)
                 assert handler.write1ByteTxRx(port, 1, STS_ID, target) == (scs.COMM_SUCCESS, 0)
                 assert handler.write1ByteTxRx(port, target, STS_BAUD_RATE, 1) == (scs.COMM_SUCCESS, 0)
             with feetech_port(emulator, 500_000) as (port, handler):
                 assert handler.write1ByteTxRx(port, target, STS_LOCK, 1) == (scs.COMM_SUCCESS, 0)
         for target in targets:
-            emulator.servo(target).power_cycle()      # what was saved to flash survives
+            emulator.power_cycle(target)      # what was saved to flash survives
         with feetech_port(emulator, 500_000) as (port, handler):
-            found = _feetech_broadcast_ping(port, handler)
+            found = feetech_broadcast_ping(port, handler)
     assert found == list(targets)

@@ -10,7 +10,7 @@ from pathlib import Path
 import dynamixel_sdk as dxl
 import pytest
 import scservo_sdk as scs
-from emulator_helpers import dynamixel_port, feetech_port, protocol1_robot
+from emulator_helpers import dynamixel_port, feetech_broadcast_ping, feetech_port, protocol1_robot
 
 from gesture_robot.description import load_robot
 from gesture_robot.sim import feetech_wire
@@ -105,6 +105,11 @@ def test_feetech_reg_write_waits_for_action(sts) -> None:  # type: ignore[no-unt
     assert handler.read2ByteTxRx(port, 4, STS_SPEED)[0] == 200
 
 
+def test_feetech_broadcast_ping_is_answered_by_every_servo_in_id_order(sts) -> None:  # type: ignore[no-untyped-def]
+    emulator, port, handler = sts
+    assert feetech_broadcast_ping(port, handler) == sorted(emulator.servos)
+
+
 def test_feetech_reset_restores_the_factory_table(sts) -> None:  # type: ignore[no-untyped-def]
     emulator, port, handler = sts
     status, result = _raw_status(port, feetech_wire.build_packet(7, 0x06), lambda p: handler.rxPacket(p))
@@ -129,11 +134,11 @@ def test_feetech_lock_1_lets_eeprom_be_written_but_not_saved(sts) -> None:  # ty
     assert handler.write2ByteTxRx(port, 8, STS_OFFSET, 10) == (scs.COMM_SUCCESS, 0)
     assert handler.read2ByteTxRx(port, 8, STS_OFFSET)[0] == 10          # written: in effect now
     servo = emulator.servo(8)
-    servo.power_cycle()
+    emulator.power_cycle(8)
     assert servo.get("offset") == 0                                     # but never saved to flash
     assert handler.write1ByteTxRx(port, 8, STS_LOCK, 0) == (scs.COMM_SUCCESS, 0)
     assert handler.write2ByteTxRx(port, 8, STS_OFFSET, 10) == (scs.COMM_SUCCESS, 0)
-    servo.power_cycle()
+    emulator.power_cycle(8)
     assert servo.get("offset") == 10
 
 
@@ -165,5 +170,5 @@ def test_sts_torque_enable_128_recentres_the_present_position_to_2048(sts) -> No
     assert handler.read2ByteTxRx(port, 5, STS_PRESENT)[0] != 2048
     assert handler.write1ByteTxRx(port, 5, STS_TORQUE, 128) == (scs.COMM_SUCCESS, 0)
     assert handler.read2ByteTxRx(port, 5, STS_PRESENT)[0] == 2048
-    emulator.servo(5).power_cycle()
+    emulator.power_cycle(5)
     assert handler.read2ByteTxRx(port, 5, STS_PRESENT)[0] == 2048       # calibration is kept

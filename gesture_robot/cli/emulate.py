@@ -33,9 +33,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "emulate", help="serve virtual Dynamixel or Feetech servos on a pseudo-terminal (no hardware needed)",
         description="Open a pseudo-terminal pair, print the device path, and answer on it as the robot file's "
-                    "servos would: real packets (CRC / checksum checked), control tables, sync read/write, "
-                    "goal -> present motion, wire timing at the baud rate, and injected faults. Any program "
-                    "that talks to a serial servo bus (gesture-robot, the vendors' tools) can use the path.",
+                    "servos would: real packets (CRC / checksum checked), every instruction of the protocol, "
+                    "whole control tables, ids and baud rates from the servos' own registers (a client at "
+                    "another baud rate gets no answer), goal -> present motion, wire timing at the baud rate, "
+                    "and injected faults. Any program that talks to a serial servo bus (gesture-robot, the "
+                    "vendors' SDKs and tools, LeRobot) can use the path.",
         epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--protocol", choices=PROTOCOLS, default=PROTOCOLS[0],
                    help="wire protocol (default dynamixel)")

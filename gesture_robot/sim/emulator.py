@@ -211,6 +211,16 @@ class ServoEmulator:
         with self._lock:
             self.plugged_ids.add(servo_id)
 
+    def power_cycle(self, servo_id: int) -> None:
+        """Servo `servo_id` loses power and gets it back: EEPROM as saved (Feetech: flash), RAM at
+        its power-on values."""
+        with self._lock:
+            servo = self.servos[servo_id]
+            if isinstance(servo, FeetechServo):
+                servo.power_cycle()
+            else:
+                self.reboot(servo)
+
     def client_baud_bps(self) -> int | None:
         """The speed the client set on the pty (what the servos are listening against)."""
         return pty_speed_bps(self._slave) if self._slave is not None else None
