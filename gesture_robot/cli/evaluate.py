@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from gesture_robot.cli.sampling_args import add_sampling_arguments, sampling_options
 from gesture_robot.cli.train import _split
 
 DESCRIPTION = """\
@@ -26,7 +27,8 @@ pose, left/right mirror correlation of the wrists, hand speed in speech / in pau
 daemon's speech activity detector), jerk, and how much the gestures change when the audio's top
 band (above 8 kHz) is removed; per model and for the ground truth, with the goals. DATASET may
 also be a folder of audio alone (no BVH): then only the gesture statistics are computed, so
-anyone can compare models on their own speech.
+anyone can compare models on their own speech. A model with a sampler (train --stage sampler)
+gives two rows: its draws (--sampling-seed, --temperature) and its regression output.
 """
 
 EPILOG = """\
@@ -58,6 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "paper's skeleton); the table says which")
     p.add_argument("-s", "--select", nargs="+", metavar="JOINT", default=None,
                    help="only these joints of the set, as the authors' calc_errors.py -s (e.g. -s RightHand LeftHand)")
+    add_sampling_arguments(p, seed_flag="--sampling-seed")
     p.add_argument("--no-gestures", action="store_true", help="skip the gesture statistics (they run each model "
                    "twice more per file: full band and band-limited)")
     p.add_argument("--per-file", action="store_true", help="also print the gesture statistics of every file")
@@ -67,7 +70,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gesture_robot.model.evaluate import evaluate_models, format_table, save_csv, save_histograms
+    from gesture_robot.model.evaluate import (evaluate_models, format_table, sampled_and_regression, save_csv,
+                                              save_histograms)
     from gesture_robot.model.gesture_model import load_model
     from gesture_robot.paths import DEFAULT_MODEL_NAME
 
@@ -75,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
     for name_or_path in args.model or [DEFAULT_MODEL_NAME]:
         name = Path(name_or_path).stem
         models[name if name not in models else str(name_or_path)] = load_model(name_or_path)
+    models = sampled_and_regression(models, sampling_options(args))
     if _audio_only(args.dataset):
         from gesture_robot.model.gesture_stats import arm_joints, audio_folder_stats, lateral_axis_of
 

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gesture_robot.cli.sampling_args import add_sampling_arguments, apply_sampling
+
 log = logging.getLogger(__name__)
 
 DESCRIPTION = """\
@@ -41,6 +43,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--plot", type=Path, metavar="OUT.png", help="also draw hand and head trajectories")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch threads for inference (default 1, as the daemon uses)")
+    add_sampling_arguments(parser)
     parser.set_defaults(func=run)
 
 
@@ -57,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     if args.output.suffix != ".npz":
         raise ConfigError(None, "--output", f"{args.output} does not end in .npz", "name the output OUT.npz")
     torch.set_num_threads(args.threads)
-    model = load_model(args.model)
+    model = apply_sampling(load_model(args.model), args)
     samples, sample_rate = load_audio(args.audio)
     started = time.perf_counter()
     positions = model.generate(samples, sample_rate)

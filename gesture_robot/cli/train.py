@@ -19,6 +19,10 @@ Stages (Kucherenko et al., IVA 2019; settings from the authors' code):
   speech    SpeechE onto the frozen DAE representation: Adam 1e-3, batch 2048, up to 120 epochs
   all       dae, then speech (the default); writes SpeechE + MotionD to -o
   baseline  speech straight to raw (unnormalised) pose + velocity (the paper's baseline)
+  sampler   the paper's future work (issue 15): a mixture density model over MotionE's
+            representation, conditioned on SpeechE's encoding and on its own recent draws,
+            fitted onto the trained model at -o (or --base-model) and written to -o; the
+            model then draws varied gestures (--seed, --temperature where it is used)
 
 Presets (--preset): paper (default; the authors' train.py: 3 x FC 256, GRU 256, DAE on
 positions + velocities) and published (the published Trinity model's shape: 2 x FC 256,
@@ -45,6 +49,7 @@ examples:
   gesture-robot train trinity/ -o pub.pt --preset published                 the published model's shape
   gesture-robot train corpus/ -o model.pt --stage speech                    then SpeechE on it
   gesture-robot train corpus/ -o base.pt --stage baseline                   the paper's baseline
+  gesture-robot train corpus/ -o model.pt --stage sampler --mixtures 4      then sample varied gestures
   torchrun --nproc_per_node 2 -m gesture_robot train corpus/ -o model.pt    2 processes (DDP)
 """
 
@@ -75,8 +80,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("dataset", type=Path, metavar="DATASET", help="folder of audio + .bvh pairs, or a CSV manifest")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="MODEL", help="model file to write (.pt)")
-    p.add_argument("--stage", choices=("all", "dae", "speech", "baseline"), default="all",
+    p.add_argument("--stage", choices=("all", "dae", "speech", "baseline", "sampler"), default="all",
                    help="what to train (default: all = dae then speech)")
+    p.add_argument("--base-model", type=Path, default=None, metavar="MODEL",
+                   help="with --stage sampler: the trained model to fit the sampler onto (default: -o)")
+    p.add_argument("--mixtures", type=int, default=4, metavar="K",
+                   help="with --stage sampler: mixture components per frame (default 4)")
+    p.add_argument("--history-noise", type=float, default=0.02, metavar="S",
+                   help="with --stage sampler: noise std on the history while training (default 0.02)")
     p.add_argument("--recipe", default="mfcc+prosody",
                    help="speech feature recipe: mfcc, spectrogram, prosody, mfcc+prosody, spectrogram+prosody, "
                         "iva19_trinity (default: mfcc+prosody)")
@@ -148,6 +159,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.output.suffix == "":
         raise GestureRobotError(f"-o {args.output}: give the model file a name with an extension, e.g. model.pt")
+    if args.stage == "sampler":
+        return _run_sampler(args)
     options = TrainOptions(
         dataset=args.dataset, output=args.output, stage=args.stage, preset=args.preset, recipe=args.recipe,
         past_frames=args.past_frames, future_frames=args.future_frames, bottleneck=args.bottleneck,
@@ -172,4 +185,18 @@ def run(args: argparse.Namespace) -> int:
         print(f"DAE trained; now run: gesture-robot train {args.dataset} -o {args.output} --stage speech")
     if result.loss_plot is not None and result.loss_plot.exists():
         print(f"loss curves: {result.loss_plot}")
+    return 0
+
+
+def _run_sampler(args: argparse.Namespace) -> int:
+    from gesture_robot.model.train_sampler import SamplerTrainOptions, train_sampler
+
+    result = train_sampler(SamplerTrainOptions(
+        dataset=args.dataset, output=args.output, base_model=args.base_model, components=args.mixtures,
+        epochs=args.epochs or 60, learning_rate=args.learning_rate, patience=args.patience,
+        history_noise=args.history_noise, split=args.split, seed=args.seed, threads=args.threads,
+        resume=args.resume, device=args.device, progress=not args.no_progress))
+    print(f"sampler: {len(result.history)} epochs, best validation NLL {result.best_validation_nll:.3f} nats/frame "
+          f"(the regression as a Gaussian: {result.regression_validation_nll:.3f})")
+    print(f"saved {result.model_path}")
     return 0

@@ -21,6 +21,7 @@ from tqdm import tqdm
 
 from gesture_robot.errors import GestureRobotError
 from gesture_robot.model.gesture_model import GestureModel
+from gesture_robot.model.sampling import SamplingOptions
 from gesture_robot.model.gesture_stats import GestureStatsTable, arm_joints, dataset_stats, lateral_axis_of
 from gesture_robot.model.metrics import FileMetrics, MetricSummary, acceleration_magnitudes, file_metrics, summarise
 from gesture_robot.motion import Pair, Take, discover_pairs, load_takes, split_pairs
@@ -102,6 +103,19 @@ class Evaluation:
     per_file: dict[str, list[FileMetrics]] = field(default_factory=dict)
     joints: str = ""            # which joints the table's measures average over (JointSelection)
     gestures: GestureStatsTable | None = None
+
+
+def sampled_and_regression(models: dict[str, GestureModel], sampling: SamplingOptions) -> dict[str, GestureModel]:
+    """The rows to compare: a model with a sampler gives two, its draws (with `sampling`) and its
+    regression output (the same SpeechE + MotionD without the sampler); others one."""
+    rows: dict[str, GestureModel] = {}
+    for name, model in models.items():
+        if model.sampler is None:
+            rows[name] = model
+        else:
+            rows[f"{name} sampled (T={sampling.temperature:g}, seed {sampling.seed})"] = model.with_sampling(sampling)
+            rows[f"{name} regression"] = model.with_sampling(None)
+    return rows
 
 
 def _test_names_from_models(models: Sequence[GestureModel]) -> list[str] | None:

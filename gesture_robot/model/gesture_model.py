@@ -9,6 +9,7 @@ it saves all of that in one checkpoint file (see `checkpoint.py`).
 
 from __future__ import annotations
 
+import copy
 import logging
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -22,10 +23,12 @@ from gesture_robot.errors import CheckpointError, ConfigError
 from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
 from gesture_robot.model.checkpoint import read_checkpoint, write_checkpoint
 from gesture_robot.model.pose_layout import position_columns
+from gesture_robot.model.sampling import SamplerConfig, SamplingOptions
 from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
 from gesture_robot.paths import DEFAULT_MODEL_NAME, resolve_model, shipped_model_path
 
 if TYPE_CHECKING:
+    from gesture_robot.model.sampler import GestureSampler
     from gesture_robot.audio import FeatureRecipe
     from gesture_robot.model.streaming import PoseStreamer
 
@@ -87,10 +90,14 @@ class GestureModel(nn.Module):
                  motion_autoencoder: MotionAutoencoder | None = None,
                  normalisation: PoseNormalisation | None = None,
                  fps: float | None = None, provenance: dict[str, Any] | None = None,
-                 audio_band_hz: float | None = None):
+                 audio_band_hz: float | None = None, sampler: "GestureSampler | None" = None):
         super().__init__()
         self.speech_encoder = speech_encoder
         self.motion_autoencoder = motion_autoencoder
+        #: The probabilistic model over MotionE's representation (`sampling.py`), or None (regression).
+        self.sampler = sampler
+        #: How a model with a sampler draws (seed, temperature); None: its regression output instead.
+        self.sampling: SamplingOptions | None = SamplingOptions() if sampler is not None else None
         if motion_autoencoder is None:
             if normalisation is None:
                 raise ValueError("a baseline model needs the pose normalisation it was trained with")
@@ -111,6 +118,19 @@ class GestureModel(nn.Module):
     @property
     def kind(self) -> str:
         return KIND_BASELINE if self.motion_autoencoder is None else KIND_SPEECH_E_MOTION_D
+
+    @property
+    def samples(self) -> bool:
+        """Whether predictions are drawn by the sampler (it has one and `sampling` is set)."""
+        return self.sampler is not None and self.sampling is not None
+
+    def with_sampling(self, sampling: SamplingOptions | None) -> "GestureModel":
+        """The same model (shared weights) drawing with `sampling`, or giving its regression output (None)."""
+        if sampling is not None and self.sampler is None:
+            raise ValueError("this model has no sampler; train one with `gesture-robot train --stage sampler`")
+        other = copy.copy(self)
+        other.sampling = sampling
+        return other
 
     @property
     def normalisation(self) -> PoseNormalisation:
@@ -183,6 +203,14 @@ class GestureModel(nn.Module):
         elif encoder.output_size not in (n_pose, 2 * n_pose):
             raise ValueError(f"a baseline outputs the pose ({n_pose}) or pose + velocities ({2 * n_pose}), "
                              f"not {encoder.output_size}")
+        if self.sampler is not None:
+            sampler = self.sampler.config
+            if self.motion_autoencoder is None:
+                raise ValueError("a sampler draws MotionE's representation; a baseline has none")
+            if (sampler.encoding_size, sampler.representation_size) != (encoder.gru_units, encoder.output_size):
+                raise ValueError(f"the sampler reads encodings of {sampler.encoding_size} and representations of "
+                                 f"{sampler.representation_size}; SpeechE gives {encoder.gru_units} and "
+                                 f"{encoder.output_size}")
 
     # ----------------------------------------------------------------- inference
     def decode(self, encoder_output: torch.Tensor) -> torch.Tensor:
@@ -211,26 +239,34 @@ class GestureModel(nn.Module):
                                np.repeat(pad, self.future_frames, 0)], axis=0)
 
     @torch.inference_mode()
-    def predict_encoder_outputs(self, features: np.ndarray) -> np.ndarray:
-        """Offline: features (T, F) -> encoder outputs (T, output_size) float32.
+    def predict_speech_encodings(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Offline: features (T, F) -> (speech encodings h (T, gru_units), encoder outputs (T, output_size)).
 
-        For SpeechE that is the motion representation z, one per feature frame. Frame-wise
+        For SpeechE the output is the motion representation z, one per feature frame. Frame-wise
         layers run once per frame of the padded sequence; only the recurrence and the output
         layers run per window.
         """
         padded_array = self.padded_features(features)
+        config = self.speech_encoder.config
         if padded_array.shape[0] < self.window_frames:                            # no feature frames
-            return np.zeros((0, self.speech_encoder.config.output_size), dtype=np.float32)
+            return (np.zeros((0, config.gru_units), dtype=np.float32),
+                    np.zeros((0, config.output_size), dtype=np.float32))
         was_training = self.training
         self.eval()
         try:
             per_frame = self.speech_encoder.per_frame(torch.from_numpy(padded_array))   # (T + W - 1, P)
             span = OFFLINE_BATCH_WINDOWS + self.window_frames - 1
-            outputs = [self.speech_encoder.from_per_frame(per_frame[None, first:first + span], self.window_frames)[0]
-                       for first in range(0, per_frame.shape[0] - self.window_frames + 1, OFFLINE_BATCH_WINDOWS)]
+            states = [self.speech_encoder.gru.recur(per_frame[None, first:first + span], self.window_frames)[0]
+                      for first in range(0, per_frame.shape[0] - self.window_frames + 1, OFFLINE_BATCH_WINDOWS)]
+            encodings = self.speech_encoder.encoding(torch.cat(states))
+            outputs = self.speech_encoder.output(encodings)
         finally:
             self.train(was_training)
-        return torch.cat(outputs).numpy()
+        return encodings.numpy(), outputs.numpy()
+
+    def predict_encoder_outputs(self, features: np.ndarray) -> np.ndarray:
+        """Offline: features (T, F) -> encoder outputs (T, output_size) float32 (see `predict_speech_encodings`)."""
+        return self.predict_speech_encodings(features)[1]
 
     @torch.inference_mode()
     def decode_encoder_outputs(self, encoder_outputs: np.ndarray) -> np.ndarray:
@@ -239,7 +275,14 @@ class GestureModel(nn.Module):
         return flat.reshape(-1, self.n_joints, 3).numpy()
 
     def predict_features(self, features: np.ndarray) -> np.ndarray:
-        """Offline: features (T, F) -> positions (T, J, 3) float32, one pose per feature frame."""
+        """Offline: features (T, F) -> positions (T, J, 3) float32, one pose per feature frame.
+
+        A model that `samples` draws them frame by frame through its streamer (the same numpy
+        code as live use, so offline and live give the same gestures for a seed)."""
+        if self.samples:
+            features = self._checked_features(features)
+            streamer = self.streamer()
+            return np.concatenate([streamer.push(features), streamer.finish()])
         return self.decode_encoder_outputs(self.predict_encoder_outputs(features))
 
     @torch.inference_mode()
@@ -269,7 +312,7 @@ class GestureModel(nn.Module):
         """
         from gesture_robot.model.streaming import PoseStreamer
 
-        return PoseStreamer(self.metadata(), self)
+        return PoseStreamer(self.metadata(), self, self.sampling, use_sampler=self.samples)
 
     # ----------------------------------------------------------------- files
     def metadata(self) -> dict[str, Any]:
@@ -285,6 +328,7 @@ class GestureModel(nn.Module):
                                    if self.motion_autoencoder is not None else None),
             "provenance": self.provenance,
             "audio_band_hz": self.recorded_audio_band_hz,
+            "sampler": self.sampler.config.to_dict() if self.sampler is not None else None,
         }
 
     def save(self, path: str | Path) -> Path:
@@ -323,6 +367,11 @@ class GestureModel(nn.Module):
             autoencoder = MotionAutoencoder(config, PoseNormalisation.identity(config.n_values))
         elif metadata["kind"] != KIND_BASELINE:
             raise ValueError(f"unknown model kind {metadata['kind']!r}")
+        sampler = None
+        if metadata.get("sampler"):
+            from gesture_robot.model.sampler import GestureSampler
+
+            sampler = GestureSampler(SamplerConfig.from_dict(metadata["sampler"]))
         model = cls(SpeechEncoder(SpeechEncoderConfig.from_dict(metadata["speech_encoder"])),
                     recipe=FeatureRecipe.from_dict(metadata["recipe"]),
                     skeleton=Skeleton.from_dict(metadata["skeleton"]),
@@ -330,7 +379,7 @@ class GestureModel(nn.Module):
                     pad_frame=tensors["pad_frame_tensor"].numpy(), motion_autoencoder=autoencoder,
                     normalisation=None if autoencoder is not None else initial_normalisation,
                     fps=metadata["fps"], provenance=metadata.get("provenance"),
-                    audio_band_hz=metadata.get("audio_band_hz"))
+                    audio_band_hz=metadata.get("audio_band_hz"), sampler=sampler)
         model.load_state_dict(tensors, strict=True)
         return model
 

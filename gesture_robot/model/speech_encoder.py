@@ -247,9 +247,14 @@ class SpeechEncoder(nn.Module):
         """(..., F) -> (..., 3 * gru_units): FC layers and GRU input projection of each frame."""
         return self.gru.project(self.frame_layers(frames))
 
+    def encoding(self, state: torch.Tensor) -> torch.Tensor:
+        """Last GRU state (B, gru_units) -> the speech encoding h (batch norm, ReLU): what the
+        output layer reads, and what a sampler (`sampling.py`) is conditioned on."""
+        return torch.relu(self.post_gru_batch_norm(state))
+
     def from_state(self, state: torch.Tensor) -> torch.Tensor:
         """Last GRU state (B, gru_units) -> output (B, output_size)."""
-        return self.output(self.post_gru_dropout(torch.relu(self.post_gru_batch_norm(state))))
+        return self.output(self.post_gru_dropout(self.encoding(state)))
 
     def from_per_frame(self, projected_frames: torch.Tensor, window_frames: int | None = None) -> torch.Tensor:
         """(B, S, 3 * gru_units) runs of `per_frame` output -> (B, S - W + 1, output_size).

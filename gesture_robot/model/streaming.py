@@ -9,7 +9,8 @@ eager mode. The streamer therefore takes a frozen float32 snapshot of the model'
   buffer of the last `window_frames` frames (the cache);
 - per completed window: the GRU recurrence over the cached frames (it starts from a zero state
   at each window's first frame, so it must rerun: that is the model), then the output layers
-  and MotionD.
+  and MotionD; a model with a sampler (`sampling.py`) draws the representation from SpeechE's
+  encoding and its own previous draws before MotionD.
 
 It is built by walking the model's modules (`GestureModel.streamer()`) or the same names in a
 checkpoint (`ArrayTree`, for `load_streamer(path)`, which needs neither torch nor a loaded
@@ -29,6 +30,7 @@ from gesture_robot.errors import CheckpointError
 from gesture_robot.model.checkpoint import read_checkpoint
 from gesture_robot.model.gru_cells import GRU_CELLS, NUMPY_OPS
 from gesture_robot.model.pose_layout import position_columns
+from gesture_robot.model.sampling import FrozenSampler, SamplingOptions
 
 #: The authors' decoder scales by max_val + 1e-15 (same constant as autoencoder.SCALE_EPSILON;
 #: repeated here so that this module does not import torch).
@@ -133,8 +135,12 @@ class _FrozenSpeechEncoder:
             state = step(NUMPY_OPS, frame, state, recurrent, bias)[0]
         return state
 
+    def encoding(self, state: np.ndarray) -> np.ndarray:
+        """GRU state -> the speech encoding h (post-GRU batch norm + ReLU), the output layer's input."""
+        return np.maximum(self.post_gru(state), 0.0)
+
     def from_state(self, state: np.ndarray) -> np.ndarray:
-        return self.output(np.maximum(self.post_gru(state), 0.0))
+        return self.output(self.encoding(state))
 
 
 class _FrozenDecoder:
@@ -163,11 +169,15 @@ class _FrozenDecoder:
         return values if self.positions is None else values[..., self.positions]
 
 
-def load_streamer(path: str | Path) -> "PoseStreamer":
-    """A PoseStreamer straight from a checkpoint file, without importing torch (fast start)."""
+def load_streamer(path: str | Path, sampling: SamplingOptions | None = None,
+                  use_sampler: bool = True) -> "PoseStreamer":
+    """A PoseStreamer straight from a checkpoint file, without importing torch (fast start).
+
+    A model with a sampler draws its gestures (`sampling`; default seed and temperature) unless
+    `use_sampler` is False (then its regression output)."""
     metadata, arrays = read_checkpoint(path)
     try:
-        return PoseStreamer(metadata, ArrayTree(arrays))
+        return PoseStreamer(metadata, ArrayTree(arrays), sampling, use_sampler)
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
         raise CheckpointError(f"{path}: checkpoint content does not describe a valid model ({exc!r}); "
                               "write it again") from exc
@@ -183,8 +193,11 @@ class PoseStreamer:
     streamer returns exactly `model.predict_features(features)`.
     """
 
-    def __init__(self, metadata: dict[str, Any], model: Any):
-        """From a model's `metadata()` and the model itself, or a checkpoint's `ArrayTree`."""
+    def __init__(self, metadata: dict[str, Any], model: Any, sampling: SamplingOptions | None = None,
+                 use_sampler: bool = True):
+        """From a model's `metadata()` and the model itself, or a checkpoint's `ArrayTree`. A model
+        with a sampler (`sampling.py`) draws each window's representation with `sampling` (default
+        options) unless `use_sampler` is False."""
         self.metadata = metadata
         self.joint_names: tuple[str, ...] = tuple(metadata["skeleton"]["joint_names"])
         self.fps = float(metadata["fps"])
@@ -197,6 +210,8 @@ class PoseStreamer:
         with_velocities = bool((metadata.get("motion_autoencoder") or {}).get("with_velocities"))
         self._decoder = _FrozenDecoder(model, has_autoencoder=metadata["kind"] != "baseline",
                                        positions=position_columns(len(self.joint_names), True) if with_velocities else None)
+        self._sampler = (FrozenSampler(metadata["sampler"], model.sampler, sampling)
+                         if metadata.get("sampler") and use_sampler else None)
         pad_frame = _numpy(model.pad_frame_tensor).astype(np.float32)
         self._pad_row = self._encoder.per_frame(pad_frame[None, :])[0]
         # Each row is stored twice (at i and i + W) so every window is one contiguous slice.
@@ -208,6 +223,8 @@ class PoseStreamer:
         self._frames_cached = 0
         self.frames_in = 0
         self.poses_out = 0
+        if self._sampler is not None:
+            self._sampler.reset()
         for _ in range(self.past_frames):
             self._append(self._pad_row)
 
@@ -233,7 +250,10 @@ class PoseStreamer:
             return None
         start = self._frames_cached % self.window_frames
         window = self._cache[start:start + self.window_frames]
-        return self._decoder(self._encoder.from_state(self._encoder.last_state(window)))
+        if self._sampler is None:
+            return self._decoder(self._encoder.from_state(self._encoder.last_state(window)))
+        encoding = self._encoder.encoding(self._encoder.last_state(window))
+        return self._decoder(self._sampler.step(encoding, self._encoder.output(encoding)))
 
     def _poses(self, rows: np.ndarray) -> np.ndarray:
         poses = [pose for pose in (self._append(row) for row in rows) if pose is not None]

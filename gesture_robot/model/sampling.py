@@ -1,0 +1,157 @@
+"""Sampling varied gestures: an autoregressive mixture density model over the DAE's representation.
+
+The paper's SpeechE is a regression: trained with MSE, it predicts the mean of whatever motion
+the audio allows, and so holds one averaged pose where people make different gestures (its
+Sec. 6 names a probabilistic model of the representation as the cure). This model draws the
+representation instead:
+
+    p(z_t | speech, z_{<t}) = sum_k pi_k N(z_t; z_{t-1} + delta_k, diag(sigma_k²))
+
+with (pi, delta, sigma) = MLP(h_t, z~_t, z_{t-1}, z_{t-1} - z_{t-2}), where h_t is SpeechE's
+speech encoding (its post-GRU features, the input of its output layer) and z~_t its regression
+output, both for the same context window (same lookahead), and z_{t-1}, z_{t-2} are the model's
+own previous draws, so consecutive frames stay coherent. Why a mixture density network (Bishop
+1994) and not a conditional VAE: the choices a speaker makes (which hand, which shape, when to
+start a stroke) are discrete modes of the next step, which a K-component mixture represents
+exactly and samples in one step with no latent inference; training is exact maximum likelihood.
+The numbers that chose K are in the default model's card.
+
+Drawing: component k ~ pi, then z_t = z_{t-1} + delta_k + T sigma_k eps (T the temperature);
+T = 0 gives the mixture mean sum_k pi_k (z_{t-1} + delta_k), deterministic. z_t is clipped to
+[-1, 1], the range of MotionE's tanh, so MotionD only ever decodes representations of the kind
+it was trained on. A fixed seed makes every run reproducible (`SamplingOptions`); the
+generator restarts at each utterance (`reset`).
+
+This module is numpy only (the streaming path imports no torch); the torch network that is
+trained is `sampler.GestureSampler`, with the same parameter names.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+#: The seed every command uses unless told otherwise, so each run is reproducible.
+DEFAULT_SEED = 0
+DEFAULT_TEMPERATURE = 1.0
+#: The range of MotionE's tanh output.
+REPRESENTATION_LIMIT = 1.0
+#: log sigma is kept in [LOG_SIGMA_MIN, LOG_SIGMA_MAX] (numerical floor; a step never spreads over
+#: more than the whole representation range).
+LOG_SIGMA_MIN, LOG_SIGMA_MAX = -7.0, 0.0
+
+
+@dataclass(frozen=True)
+class SamplingOptions:
+    """seed: of the generator, restarted at each utterance; temperature: scales every sigma
+    (0 = the mixture mean, deterministic; 1 = the learned spread)."""
+
+    seed: int = DEFAULT_SEED
+    temperature: float = DEFAULT_TEMPERATURE
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.temperature <= 3.0):
+            raise ValueError(f"temperature must be in 0..3, got {self.temperature}")
+
+
+@dataclass(frozen=True)
+class SamplerConfig:
+    """Widths: speech encoding (SpeechE's GRU units), representation (the DAE bottleneck), the MLP's
+    hidden layers, and the number of mixture components."""
+
+    encoding_size: int
+    representation_size: int
+    hidden_widths: tuple[int, ...] = (128, 128)
+    components: int = 4
+
+    @property
+    def input_size(self) -> int:
+        return self.encoding_size + 3 * self.representation_size
+
+    @property
+    def output_size(self) -> int:
+        return self.components * (1 + 2 * self.representation_size)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"encoding_size": self.encoding_size, "representation_size": self.representation_size,
+                "hidden_widths": list(self.hidden_widths), "components": self.components}
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "SamplerConfig":
+        return cls(int(values["encoding_size"]), int(values["representation_size"]),
+                   tuple(int(w) for w in values["hidden_widths"]), int(values["components"]))
+
+
+def split_outputs(outputs: np.ndarray, config: SamplerConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(..., output_size) -> logits (..., K), deltas (..., K, D), log sigmas (..., K, D) (clipped)."""
+    k, d = config.components, config.representation_size
+    logits = outputs[..., :k]
+    deltas = outputs[..., k:k + k * d].reshape(*outputs.shape[:-1], k, d)
+    log_sigmas = np.clip(outputs[..., k + k * d:].reshape(*outputs.shape[:-1], k, d), LOG_SIGMA_MIN, LOG_SIGMA_MAX)
+    return logits, deltas, log_sigmas
+
+
+def sampler_inputs(encoding: np.ndarray, regression: np.ndarray, previous: np.ndarray,
+                   before_previous: np.ndarray) -> np.ndarray:
+    """The network's input: [h_t, z~_t, z_{t-1}, z_{t-1} - z_{t-2}] (last axis)."""
+    return np.concatenate([encoding, regression, previous, previous - before_previous], axis=-1)
+
+
+def _float32(value: Any) -> np.ndarray:
+    """A torch tensor or an array as float32 numpy (this module never imports torch)."""
+    if hasattr(value, "detach"):
+        value = value.detach().cpu().numpy()
+    return np.asarray(value, dtype=np.float32)
+
+
+class FrozenSampler:
+    """Inference of a trained sampler in numpy, one frame at a time (offline and streaming alike)."""
+
+    def __init__(self, config: dict[str, Any], sampler: Any, options: SamplingOptions | None = None):
+        """config: `SamplerConfig.to_dict()`; sampler: the `GestureSampler` module or a checkpoint's
+        `ArrayTree` of it (the same attribute names)."""
+        self.config = SamplerConfig.from_dict(config)
+        self.options = options or SamplingOptions()
+        # GestureSampler.mlp is Sequential(Linear, ReLU, ..., Linear): the layers with weights are the Linears.
+        self._layers = [(np.ascontiguousarray(_float32(layer.weight).T), _float32(layer.bias))
+                        for layer in sampler.mlp if hasattr(layer, "weight")]
+        if self._layers[0][0].shape[0] != self.config.input_size or self._layers[-1][0].shape[1] != self.config.output_size:
+            raise ValueError(f"sampler weights {self._layers[0][0].shape} ... {self._layers[-1][0].shape} do not fit "
+                             f"its config ({self.config.input_size} in, {self.config.output_size} out)")
+        self.reset()
+
+    def reset(self) -> None:
+        """A new utterance: the generator restarts from the seed and the history is empty."""
+        self._rng = np.random.default_rng(self.options.seed)
+        self._previous: np.ndarray | None = None
+        self._before_previous: np.ndarray | None = None
+
+    def _outputs(self, x: np.ndarray) -> np.ndarray:
+        for i, (matrix, offset) in enumerate(self._layers):
+            x = x @ matrix + offset
+            if i < len(self._layers) - 1:
+                x = np.maximum(x, 0.0)
+        return x
+
+    def step(self, encoding: np.ndarray, regression: np.ndarray) -> np.ndarray:
+        """One frame: SpeechE's encoding h_t (H,) and regression z~_t (D,) -> drawn z_t (D,) float32.
+
+        The first frame of an utterance starts its history at the regression output."""
+        if self._previous is None:
+            self._previous = self._before_previous = np.clip(regression, -REPRESENTATION_LIMIT, REPRESENTATION_LIMIT)
+        x = sampler_inputs(encoding, regression, self._previous, self._before_previous)
+        logits, deltas, log_sigmas = split_outputs(self._outputs(x.astype(np.float32)), self.config)
+        weights = np.exp(logits - logits.max())
+        weights /= weights.sum()
+        temperature = self.options.temperature
+        if temperature == 0.0:
+            z = self._previous + weights @ deltas
+        else:
+            k = int(self._rng.choice(len(weights), p=weights))
+            noise = self._rng.standard_normal(deltas.shape[1]).astype(np.float32)
+            z = self._previous + deltas[k] + temperature * np.exp(log_sigmas[k]) * noise
+        z = np.clip(z, -REPRESENTATION_LIMIT, REPRESENTATION_LIMIT).astype(np.float32)
+        self._before_previous, self._previous = self._previous, z
+        return z

@@ -1,0 +1,197 @@
+"""The sampling model (issue 15 item 2): a mixture density model over MotionE's representation."""
+
+from __future__ import annotations
+
+import json
+import math
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from gesture_robot.audio import RECIPES
+from gesture_robot.cli import main
+from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
+from gesture_robot.model.checkpoint import FORMAT_VERSION, HEADER_MEMBER, read_checkpoint
+from gesture_robot.model.evaluate import sampled_and_regression
+from gesture_robot.model.gesture_model import GestureModel, Skeleton, load_default_model
+from gesture_robot.model.sampler import GestureSampler, negative_log_likelihood
+from gesture_robot.model.sampling import FrozenSampler, SamplerConfig, SamplingOptions
+from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
+from gesture_robot.model.streaming import load_streamer
+from gesture_robot.paths import resolve_model
+
+RECIPE = RECIPES["mfcc"]
+JOINTS = ("Hips", "LeftForeArm", "LeftHand", "RightForeArm", "RightHand")
+SKELETON = Skeleton(name="tiny5", joint_names=JOINTS, units="cm", up_axis="+y", facing="-z")
+BOTTLENECK, UNITS = 6, 8
+
+
+def randomised(module: torch.nn.Module, seed: int, scale: float = 0.3) -> torch.nn.Module:
+    generator = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for tensor in module.parameters():
+            tensor.copy_(torch.randn(tensor.shape, generator=generator) * scale)
+        for submodule in module.modules():
+            if isinstance(submodule, torch.nn.BatchNorm1d):
+                submodule.running_var.uniform_(0.5, 2.0, generator=generator)
+    return module
+
+
+def sampler_model(components: int = 3, seed: int = 0) -> GestureModel:
+    n_pose = 3 * len(JOINTS)
+    normalisation = PoseNormalisation(np.linspace(-5, 5, n_pose), np.linspace(1, 20, n_pose))
+    encoder = SpeechEncoder(SpeechEncoderConfig(n_features=RECIPE.n_features, frame_widths=(12,), gru_units=UNITS,
+                                                output_size=BOTTLENECK))
+    autoencoder = MotionAutoencoder(MotionAutoencoderConfig(n_pose, BOTTLENECK), normalisation)
+    sampler = GestureSampler(SamplerConfig(UNITS, BOTTLENECK, (16,), components))
+    model = GestureModel(encoder, recipe=RECIPE, skeleton=SKELETON, past_frames=3, future_frames=2,
+                         pad_frame=np.linspace(-1, 1, RECIPE.n_features), motion_autoencoder=autoencoder,
+                         sampler=sampler)
+    randomised(model, seed)
+    randomised(model.sampler, seed + 1, scale=0.15)
+    return model.eval()
+
+
+def features(frames: int, seed: int = 1) -> np.ndarray:
+    return np.random.default_rng(seed).standard_normal((frames, RECIPE.n_features)).astype(np.float32)
+
+
+def test_numpy_sampler_computes_the_torch_networks_mixture() -> None:
+    config = SamplerConfig(encoding_size=5, representation_size=4, hidden_widths=(7, 6), components=3)
+    network = randomised(GestureSampler(config), 3)
+    frozen = FrozenSampler(config.to_dict(), network)
+    inputs = np.random.default_rng(0).standard_normal((9, config.input_size)).astype(np.float32)
+    with torch.no_grad():
+        expected = network(torch.from_numpy(inputs)).numpy()
+    np.testing.assert_allclose(frozen._outputs(inputs), expected, rtol=1e-5, atol=1e-5)
+
+
+def test_one_component_nll_is_the_gaussian_closed_form() -> None:
+    config = SamplerConfig(encoding_size=1, representation_size=2, hidden_widths=(3,), components=1)
+    # outputs = [logit, delta (2), log sigma (2)]
+    outputs = torch.tensor([[0.3, 0.1, -0.2, math.log(0.5), math.log(0.8)]])
+    previous, target = torch.tensor([[1.0, 0.0]]), torch.tensor([[1.6, -1.2]])
+    z = np.array([(1.6 - 1.1) / 0.5, (-1.2 + 0.2) / 0.8])
+    expected = 0.5 * (z ** 2).sum() + math.log(0.5) + math.log(0.8) + math.log(2 * math.pi)
+    assert float(negative_log_likelihood(outputs, previous, target, config)) == pytest.approx(expected, rel=1e-6)
+
+
+def test_a_second_component_lowers_the_nll_of_two_modes() -> None:
+    config = SamplerConfig(encoding_size=1, representation_size=1, hidden_widths=(3,), components=2)
+    previous = torch.zeros(2, 1)
+    target = torch.tensor([[0.5], [-0.5]])                      # half the frames go up, half down
+    one_mode = torch.tensor([[0.0, -1e9, 0.0, 0.0, math.log(0.5), 0.0]] * 2)   # one N(0, 0.5²) used
+    two_modes = torch.tensor([[0.0, 0.0, 0.5, -0.5, math.log(0.05), math.log(0.05)]] * 2)
+    assert negative_log_likelihood(two_modes, previous, target, config) < \
+        negative_log_likelihood(one_mode, previous, target, config) - 1.0
+
+
+def test_the_same_seed_gives_the_same_gestures_and_another_seed_others() -> None:
+    model = sampler_model()
+    feats = features(60)
+    first = model.predict_features(feats)
+    assert np.array_equal(first, model.predict_features(feats))                        # reproducible
+    other = model.with_sampling(SamplingOptions(seed=1)).predict_features(feats)
+    assert np.abs(other - first).max() > 1e-3
+    assert first.shape == (60, len(JOINTS), 3) and np.isfinite(first).all()
+
+
+def test_temperature_zero_is_the_deterministic_mixture_mean_whatever_the_seed() -> None:
+    model = sampler_model()
+    feats = features(40)
+    mean_a = model.with_sampling(SamplingOptions(seed=0, temperature=0.0)).predict_features(feats)
+    mean_b = model.with_sampling(SamplingOptions(seed=9, temperature=0.0)).predict_features(feats)
+    assert np.array_equal(mean_a, mean_b)
+    spread = [np.std(model.with_sampling(SamplingOptions(seed=s, temperature=t)).predict_features(feats)[:, 4], axis=0)
+              for s, t in ((0, 0.0), (0, 2.0))]
+    assert spread[1].sum() > spread[0].sum()
+
+
+def test_draws_stay_in_motion_e_range_at_any_temperature() -> None:
+    model = sampler_model()
+    streamer = model.with_sampling(SamplingOptions(seed=3, temperature=3.0)).streamer()
+    sampler = streamer._sampler
+    for _ in range(50):
+        z = sampler.step(np.full(UNITS, 5.0, np.float32), np.full(BOTTLENECK, 3.0, np.float32))
+        assert np.abs(z).max() <= 1.0
+
+
+def test_streaming_in_any_chunks_equals_offline_and_restarts_each_utterance() -> None:
+    model = sampler_model()
+    feats = features(45)
+    offline = model.predict_features(feats)
+    streamer = model.streamer()
+    for _ in range(2):                                       # finish() resets: the second utterance repeats
+        chunks = [streamer.push(feats[a:b]) for a, b in ((0, 1), (1, 8), (8, 20), (20, 45))]
+        np.testing.assert_array_equal(np.concatenate([*chunks, streamer.finish()]), offline)
+
+
+def test_checkpoint_round_trip_keeps_the_sampler_and_load_streamer_samples_without_torch_model(tmp_path: Path) -> None:
+    model = sampler_model()
+    path = model.save(tmp_path / "sampler.pt")
+    metadata, arrays = read_checkpoint(path)
+    assert metadata["sampler"]["components"] == 3 and any(name.startswith("sampler.") for name in arrays)
+    loaded = GestureModel.load(path)
+    feats = features(30)
+    np.testing.assert_array_equal(loaded.predict_features(feats), model.predict_features(feats))
+    streamer = load_streamer(path, SamplingOptions(seed=0, temperature=1.0))
+    streamed = np.concatenate([streamer.push(feats), streamer.finish()])
+    np.testing.assert_allclose(streamed, model.predict_features(feats), atol=1e-4)
+    regression = load_streamer(path, use_sampler=False)
+    np.testing.assert_allclose(np.concatenate([regression.push(feats), regression.finish()]),
+                               model.with_sampling(None).predict_features(feats), atol=1e-4)
+
+
+def test_format_version_two_is_written_and_version_one_files_still_load() -> None:
+    assert FORMAT_VERSION == 2
+    shipped = resolve_model("iva19_trinity")                     # written as format version 1
+    with zipfile.ZipFile(shipped) as archive:
+        assert json.loads(archive.read(HEADER_MEMBER))["format_version"] == 1
+    model = GestureModel.load(shipped)
+    assert model.sampler is None and not model.samples
+
+
+def test_evaluate_rows_compare_a_samplers_draws_with_its_regression() -> None:
+    model, plain = sampler_model(), load_default_model()
+    rows = sampled_and_regression({"s": model, "demo": plain}, SamplingOptions(seed=2, temperature=0.5))
+    assert list(rows) == ["s sampled (T=0.5, seed 2)", "s regression", "demo"]
+    assert rows["s sampled (T=0.5, seed 2)"].samples and not rows["s regression"].samples
+    assert rows["demo"] is plain
+
+
+def test_sampler_stage_without_a_trained_model_is_a_clear_error(tmp_path: Path,
+                                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["train", str(tmp_path), "-o", str(tmp_path / "none.pt"), "--stage", "sampler"]) == 2
+    error = capsys.readouterr().err
+    assert "needs a trained SpeechE + MotionD model" in error and "Traceback" not in error
+
+
+def test_generate_refuses_a_temperature_outside_its_range(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["generate", str(tmp_path / "a.wav"), "-o", str(tmp_path / "a.npz"), "--temperature", "5"]) == 2
+    assert "--temperature" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_sampler_stage_trains_on_a_corpus_and_evaluate_compares_it(tmp_path: Path,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    from gesture_robot.model.train import TrainOptions, train
+    from gesture_robot.motion.synth_corpus import write_corpus
+
+    corpus = tmp_path / "corpus"
+    write_corpus(corpus, takes=4, seconds=8, seed=3, voice="synthetic", progress=False)
+    output = tmp_path / "model.pt"
+    train(TrainOptions(dataset=corpus, output=output, recipe="mfcc", past_frames=3, future_frames=2, bottleneck=8,
+                       frame_widths=(16,), gru_units=8, dae_epochs=2, speech_epochs=2, speech_batch=128,
+                       split=(2, 1, 1), threads=1, progress=False))
+    assert main(["-q", "train", str(corpus), "-o", str(output), "--stage", "sampler", "--mixtures", "2",
+                 "--epochs", "3", "--split", "2,1,1", "--threads", "1", "--no-progress"]) == 0
+    assert "best validation NLL" in capsys.readouterr().out
+    model = GestureModel.load(output)
+    assert model.samples and model.sampler.config.components == 2
+    assert model.provenance["sampler"]["epochs"] == 3 and model.provenance["sampler"]["train_frames"] > 100
+    assert main(["-q", "evaluate", str(corpus), "--model", str(output), "--temperature", "0.5"]) == 0
+    printed = capsys.readouterr().out
+    assert "model sampled (T=0.5, seed 0)" in printed and "model regression" in printed and "ground truth" in printed
