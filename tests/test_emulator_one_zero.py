@@ -88,6 +88,24 @@ def test_mx28_has_its_own_control_table_not_the_ax12a_one(tmp_path: Path) -> Non
         assert handler.read1ByteTxRx(port, 1, 73)[2] != 0                         # past the AX table
 
 
+def test_mx28_answers_a_protocol1_bulk_read_and_the_ax12a_does_not(tmp_path: Path) -> None:
+    # (dynamixel_sdk 4.1's GroupBulkRead passes protocol 1.0 an argument it does not take: call
+    # the packet handler's bulkReadTx / readRx directly.)
+    for model, answered in (("MX-28", True), ("AX-12A", False)):
+        with ServoEmulator(protocol1_robot(tmp_path, model), wire_timing=False) as emulator, \
+                dynamixel_port(emulator, protocol=1.0) as (port, handler):
+            params = [2, 1, 36, 1, 2, 3]                 # LEN ID ADDR: Present Position of 1, ID of 2
+            assert handler.bulkReadTx(port, params, len(params)) == dxl.COMM_SUCCESS
+            first, result_1, _ = handler.readRx(port, 1, 2)
+            second, result_2, _ = handler.readRx(port, 2, 1)
+            if answered:
+                assert (result_1, result_2) == (dxl.COMM_SUCCESS, dxl.COMM_SUCCESS)
+                assert first[0] | first[1] << 8 == emulator.servo(1).get("present_position")
+                assert second == [2]
+            else:
+                assert result_1 == result_2 == dxl.COMM_RX_TIMEOUT
+
+
 # --- Feetech --------------------------------------------------------------------------------
 @pytest.fixture
 def sts() -> Iterator[tuple[ServoEmulator, scs.PortHandler, object]]:
@@ -125,7 +143,8 @@ def test_sts_table_reaches_its_last_documented_address_86(sts) -> None:  # type:
     assert handler.read1ByteTxRx(port, 1, 67)[1] == scs.COMM_SUCCESS
     assert handler.write1ByteTxRx(port, 1, 85, 100) == (scs.COMM_SUCCESS, 0)   # Maximum Acceleration
     assert handler.read1ByteTxRx(port, 1, 85)[0] == 100
-    assert handler.readTxRx(port, 1, 86, 2)[1] == scs.COMM_SUCCESS and emulator.servo(1).memory[86:87]
+    data, result, _ = handler.readTxRx(port, 1, 86, 2)                 # one byte past the table reads 0
+    assert result == scs.COMM_SUCCESS and data == [emulator.servo(1).get("acceleration_multiplier"), 0]
 
 
 def test_feetech_lock_1_lets_eeprom_be_written_but_not_saved(sts) -> None:  # type: ignore[no-untyped-def]

@@ -56,6 +56,17 @@ def test_fast_bulk_read_returns_every_block_in_one_packet(bus) -> None:  # type:
     assert emulator.stats.instructions[0x9A] == 1
 
 
+def test_an_xl430_takes_no_part_in_fast_sync_read(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    robot_file = tmp_path / "nao_xl430.toml"
+    robot_file.write_text(open(load_robot("nao_dynamixel").path).read().replace('"XL330-M288"', '"XL430-W250"'))
+    with ServoEmulator(load_robot(robot_file), wire_timing=False) as emulator, \
+            dynamixel_port(emulator) as (port, handler):
+        group = dxl.GroupSyncRead(port, handler, PRESENT_POSITION, 4)
+        group.addParam(1)
+        assert group.txRxPacket() == dxl.COMM_SUCCESS                 # plain Sync Read: answered
+        assert group.fastSyncRead() == dxl.COMM_RX_TIMEOUT              # Fast Sync Read: silence
+
+
 def test_bulk_write_writes_each_servo_its_own_register(bus) -> None:  # type: ignore[no-untyped-def]
     emulator, port, handler = bus
     group = dxl.GroupBulkWrite(port, handler)

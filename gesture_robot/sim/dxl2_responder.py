@@ -5,7 +5,7 @@ a status with Instruction Error (2). A parameter block of the wrong size gets Da
 (5). Status Return Level(68): 0 = only Ping is answered, 1 = Ping and Read, 2 = all.
 Broadcast (ID 0xFE, no status except where the instruction is a read): Ping (every servo, in id
 order), Write, Reg Write, Action, Sync Write, Bulk Write, Sync Read, Fast Sync Read, Bulk Read,
-Fast Bulk Read, Reboot, Factory Reset (0x01 / 0x02; 0xFF is ignored on broadcast from firmware 42
+Fast Bulk Read (models that have it), Reboot, Factory Reset (0x01 / 0x02; 0xFF is ignored on broadcast from firmware 42
 on), Clear. In a Sync / Bulk Read a servo that is silent or at Status Return Level 0 simply does
 not answer and the others still do; in a Fast Sync / Bulk Read (one packet built along the chain)
 the packet ends where the silent servo's block would start.
@@ -172,7 +172,7 @@ class Protocol2Responder(Responder):
         flipped: list[int] = []
         ids: list[int] = []
         for sid, address, length in requests:
-            readers = self._readers(hearing, sid)
+            readers = [s for s in self._readers(hearing, sid) if _fast_reads(s)]
             if len(readers) != 1:
                 # The chain stops at a silent servo (and is garbage where two share an id).
                 return [Reply(tuple(ids), bytes(packet), chained=True)] if ids else []
@@ -194,6 +194,12 @@ class Protocol2Responder(Responder):
 
 #: What an instruction earns: the status error, the status parameters, what to do once it is sent.
 _Outcome = tuple[int, bytes, "Callable[[], None] | None"]
+
+
+def _fast_reads(servo: VirtualServo) -> bool:
+    """Whether the model takes part in Fast Sync / Bulk Read (ROBOTIS: not the XL430-W250)."""
+    info = getattr(servo, "info", None)
+    return info is None or info.fast_sync_read
 
 
 def _read_outcome(servo: VirtualServo, address: int, length: int) -> tuple[int, bytes]:

@@ -4,7 +4,8 @@ Both: Ping, Read, Write, Reg Write, Action, Reset (0x06: every register to its f
 ID and baud rate included), Sync Write; Sync Read (Feetech's 0x82, also answered on 1.0).
 Dynamixel 1.0 (e-Manual "Protocol 1.0"): Status Return Level(16) 0 = only Ping is answered,
 1 = Ping and Read, 2 = all; an instruction it does not know, or an Action with nothing
-registered, gets a status with the Instruction Error bit (6); a broadcast Ping gets no answer.
+registered, gets a status with the Instruction Error bit (6); a broadcast Ping gets no answer;
+the MX series answers Bulk Read (0x92: 0x00, then LEN ID ADDR per servo), the AX does not.
 Feetech (memory table "Response_Status_Level": 0 = only Read and Ping answered, 1 = all): a
 broadcast Ping is answered by every servo in id order (LeRobot's set-up search relies on it);
 its status byte has no instruction bit, so an unknown instruction gets no answer.
@@ -18,7 +19,7 @@ from gesture_robot.sim.responder import Reply, Responder, ResponderHost, attempt
 from gesture_robot.sim.servo_table import AccessError, DynamixelP1Servo, VirtualServo
 
 PING, READ, WRITE, REG_WRITE, ACTION, RESET = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
-SYNC_READ, SYNC_WRITE = 0x82, 0x83
+SYNC_READ, SYNC_WRITE, BULK_READ = 0x82, 0x83, 0x92
 
 
 class OneZeroResponder(Responder):
@@ -78,6 +79,14 @@ class OneZeroResponder(Responder):
             if not self.feetech:
                 return []
             return self.everyone(hearing, lambda servo: self._unicast(servo, PING, b""))
+        if inst == BULK_READ and not self.feetech and params[:1] == b"\x00":
+            replies = []
+            for offset in range(1, len(params) - 2, 3):
+                length, sid, address = params[offset], params[offset + 1], params[offset + 2]
+                readers = [s for s in self.with_id(hearing, sid)
+                           if isinstance(s, DynamixelP1Servo) and s.mx and self._answers(s, READ)]
+                replies += self.collide([(s, self._unicast(s, READ, bytes([address, length]))) for s in readers])
+            return replies
         if inst == SYNC_READ and len(params) >= 3:
             replies: list[Reply] = []
             for sid in params[2:]:

@@ -360,7 +360,6 @@ class DynamixelServo(VirtualServo):
     profile_registers = ("profile_velocity", "profile_acceleration")
     speed_registers = ("goal_velocity",)
     position_map_registers = ("homing_offset", "drive_mode")
-    #: Indirect data sits in RAM; its address registers are ordinary RW registers.
     firmware_version = 46
 
     def __init__(self, servo_id: int, model: ServoModel, backend: ServoMotionBackend, return_delay_us: int,
@@ -640,6 +639,15 @@ class FeetechServo(StatusFaultServo):
 
     def baud_bps(self) -> int:
         return ct.FEETECH_BAUD_RATES.get(self.get("baud_rate"), 1_000_000)
+
+    def read(self, address: int, length: int) -> bytes:
+        """Bytes past the documented table read as 0: a Feetech status has no error bit to refuse a
+        read with, and an empty reply would break the SDKs' byte unpacking."""
+        if length <= 0 or address < 0:
+            raise AccessError(self.access_error)
+        inside = max(0, min(length, len(self.memory) - address))
+        data = super().read(address, inside) if inside else b""
+        return data + bytes(length - inside)
 
     def eeprom_locked(self) -> bool:
         return False                  # Lock only stops saving to flash (see the class docstring)
