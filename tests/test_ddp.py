@@ -17,8 +17,7 @@ WORKER = textwrap.dedent("""
     from pathlib import Path
     import torch
     from torch import nn
-    from gesture_robot.model.ddp import setup_distributed, shutdown_distributed
-    from gesture_robot.model.train_loop import StageSettings, TensorSource, fit
+    from gesture_robot.model.train_loop import StageSettings, TensorSource, fit, setup_distributed, shutdown_distributed
 
     out = Path(sys.argv[1])
     context = setup_distributed("cpu")
@@ -66,7 +65,7 @@ def test_two_gloo_processes_train_and_agree(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_gesture_robot_train_runs_under_torchrun_with_two_processes(tmp_path: Path) -> None:
     from gesture_robot.model.gesture_model import GestureModel
-    from gesture_robot.model.training_state import load_state, state_path_for
+    from gesture_robot.model.train_loop import load_state, state_path_for
     from gesture_robot.motion.synth_corpus import write_corpus
 
     corpus = tmp_path / "corpus"

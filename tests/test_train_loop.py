@@ -9,9 +9,8 @@ import torch
 from torch import nn
 
 from gesture_robot.errors import CheckpointError
-from gesture_robot.model.ddp import setup_distributed
-from gesture_robot.model.train_loop import StageSettings, TensorSource, fit
-from gesture_robot.model.training_state import load_state, save_state, state_path_for
+from gesture_robot.model.train_loop import (StageSettings, TensorSource, fit, load_state, save_state,
+                                            setup_distributed, state_path_for)
 
 
 def _regression_data(n: int, seed: int) -> TensorSource:

@@ -26,9 +26,8 @@ from gesture_robot.model.streaming import load_streamer
 from gesture_robot.model.train import (PRESETS, DenoisingNetwork, PreparedDataset, TrainOptions, dae_loss,
                                        dae_noise_std, dae_values, mix_white_noise, noisy_copies, raw_motion,
                                        train, _stage_settings)
-from gesture_robot.model.train_loop import StageSettings
+from gesture_robot.model.train_loop import EpochRecord, StageSettings, TrainingState
 from gesture_robot.model.train_loop import _update_state as update_state
-from gesture_robot.model.training_state import EpochRecord, TrainingState
 from gesture_robot.motion import Pair, Split, Take
 from gesture_robot.motion.features import motion_features
 from gesture_robot.motion.resample import resample_positions

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from gesture_robot.cli import main
-from gesture_robot.model.training_state import load_state, state_path_for
+from gesture_robot.model.train_loop import load_state, state_path_for
 from gesture_robot.motion.synth_corpus import write_corpus
 
 pytestmark = pytest.mark.slow

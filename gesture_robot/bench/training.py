@@ -19,9 +19,8 @@ from torch import nn
 
 from gesture_robot.bench import BenchOptions, BenchRow
 from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
-from gesture_robot.model.ddp import setup_distributed
 from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
-from gesture_robot.model.train_loop import StageSettings, TensorSource, train_one_epoch
+from gesture_robot.model.train_loop import StageSettings, TensorSource, setup_distributed, train_one_epoch
 from gesture_robot.model.chunked import ChunkedSpeechEncoder
 from gesture_robot.model.train import ChunkSource, WindowSource
 

@@ -23,7 +23,7 @@ authors' train.py: 3 x FC 256, GRU 256; DAE on positions + velocities) and `publ
 shape of the published Trinity model: 2 x FC 256, GRU 128, DAE 138 -> 112 on positions).
 
 Every stage keeps its best weights and saves a resumable state after each epoch
-(`training_state.py`). The model file is written at the end (atomically) with a loss-curve PNG.
+(`train_loop.py`). The model file is written at the end (atomically) with a loss-curve PNG.
 """
 
 from __future__ import annotations
@@ -45,12 +45,12 @@ from gesture_robot.errors import CheckpointError, GestureRobotError
 from gesture_robot.model.autoencoder import (MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation,
                                              default_bottleneck)
 from gesture_robot.model.chunked import ChunkedSpeechEncoder
-from gesture_robot.model.ddp import DistributedContext, setup_distributed, shutdown_distributed
 from gesture_robot.model.gesture_model import GestureModel, Skeleton
 from gesture_robot.model.pose_layout import interleave_velocities
 from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
-from gesture_robot.model.train_loop import LossFunction, StageSettings, TensorSource, fit
-from gesture_robot.model.training_state import EpochRecord, TrainingState, load_state, state_path_for
+from gesture_robot.model.train_loop import (DistributedContext, EpochRecord, LossFunction, StageSettings,
+                                            TensorSource, TrainingState, fit, load_state, setup_distributed,
+                                            shutdown_distributed, state_path_for)
 from gesture_robot.motion import Split, Take, discover_pairs, load_takes, split_pairs
 from gesture_robot.motion.features import motion_features, motion_velocities
 

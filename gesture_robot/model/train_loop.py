@@ -1,37 +1,245 @@
-"""One training stage: seeded epochs, early stopping on validation loss, atomic resumable state.
+"""One training stage: seeded epochs, early stopping, resumable state, several processes (DDP).
 
 The loop knows nothing about speech or motion. A stage gives it a network, a loss and two
 `BatchSource`s; it returns the `TrainingState` whose `best_state` holds the weights with the
-lowest validation loss (already loaded into the network when `fit` returns).
+lowest validation loss (already loaded into the network when `fit` returns). Sections:
+
+Resumable state. One file per stage (`MODEL.dae.state`, `MODEL.speech.state`,
+`MODEL.baseline.state`) holds the network and optimiser after the last finished epoch, the best
+weights so far, the loss history and the early-stopping counter. It is written to a temporary
+file in the same folder, flushed to disk, then renamed over the old one, so a kill at any moment
+leaves either the previous epoch's state or the new one, never half a file. Shuffling and noise
+are seeded from (seed, epoch), so a resumed run repeats exactly what the killed one would have done.
+
+Several processes, GPUs or machines through `torchrun` (PyTorch DistributedDataParallel).
+`gesture-robot train` runs as one process by default. Started by `torchrun` (which sets RANK,
+WORLD_SIZE, LOCAL_RANK, MASTER_ADDR and MASTER_PORT) it joins a process group instead: gloo on
+CPUs, NCCL on GPUs. Every rank holds the same network (DDP averages the gradients), takes its
+share of each global batch, computes the same validation loss and so takes the same
+early-stopping decisions; only rank 0 writes files.
 """
 
 from __future__ import annotations
 
 import copy
+import io
 import logging
 import math
+import os
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Protocol
 
 import torch
+import torch.distributed as dist
 from torch import nn
 from tqdm import tqdm
 
-from gesture_robot.errors import GestureRobotError
-from gesture_robot.model.ddp import DistributedContext, rank_share, wrap_for_training
-from gesture_robot.model.training_state import (
-    EpochRecord,
-    TrainingState,
-    check_same_options,
-    load_state,
-    save_state,
-)
+from gesture_robot.atomic_file import atomic_output
+from gesture_robot.errors import CheckpointError, GestureRobotError
 
 log = logging.getLogger(__name__)
 
 
+# ------------------------------------------------------------------------------------- processes (DDP)
+@dataclass(frozen=True)
+class DistributedContext:
+    """Who this process is among the training processes, and the device it computes on."""
+
+    rank: int
+    world_size: int
+    local_rank: int
+    device: torch.device
+
+    @property
+    def is_main(self) -> bool:
+        """Rank 0 writes checkpoints, plots and progress bars."""
+        return self.rank == 0
+
+    @property
+    def distributed(self) -> bool:
+        return self.world_size > 1
+
+    def mean_over_ranks(self, total: float, count: float) -> float:
+        """sum(total) / sum(count) over all ranks (one value on every rank)."""
+        if not self.distributed:
+            return total / max(count, 1.0)
+        both = torch.tensor([total, count], dtype=torch.float64, device=self._reduce_device())
+        dist.all_reduce(both, op=dist.ReduceOp.SUM)
+        return float(both[0] / both[1].clamp(min=1.0))
+
+    def sync_buffers(self, module: nn.Module) -> None:
+        """Copy rank 0's buffers (BatchNorm running statistics) to every rank.
+
+        DDP broadcasts buffers at the start of each training forward, so after the last batch of
+        an epoch each rank holds statistics updated by its own share; validation and checkpoints
+        need the same values everywhere.
+        """
+        if not self.distributed:
+            return
+        for buffer in module.buffers():
+            dist.broadcast(buffer.data, src=0)
+
+    def barrier(self) -> None:
+        if self.distributed:
+            dist.barrier()
+
+    def _reduce_device(self) -> torch.device:
+        # NCCL only reduces CUDA tensors; gloo takes CPU tensors.
+        return self.device if dist.get_backend() == "nccl" else torch.device("cpu")
+
+
+def pick_device(request: str = "auto", local_rank: int = 0) -> torch.device:
+    """`auto`: this process's GPU when CUDA is available, else the CPU. Or `cpu`, `cuda`, `cuda:N`."""
+    if request == "auto":
+        return torch.device(f"cuda:{local_rank}") if torch.cuda.is_available() else torch.device("cpu")
+    device = torch.device(request)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise GestureRobotError(f"device {request!r} asked for, but CUDA is not available here; use --device cpu")
+    if device.type == "cuda" and device.index is None:
+        device = torch.device(f"cuda:{local_rank}")
+    return device
+
+
+def setup_distributed(device_request: str = "auto") -> DistributedContext:
+    """Join the torchrun process group if there is one; a single-process context otherwise."""
+    world_size = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+    device = pick_device(device_request, local_rank)
+    if world_size > 1 and not dist.is_initialized():
+        backend = "nccl" if device.type == "cuda" else "gloo"
+        if device.type == "cuda":
+            torch.cuda.set_device(device)
+        dist.init_process_group(backend=backend)
+        log.info("rank %d of %d joined the %s process group on %s", rank, world_size, backend, device)
+    return DistributedContext(rank=rank, world_size=world_size, local_rank=local_rank, device=device)
+
+
+def shutdown_distributed(context: DistributedContext) -> None:
+    if context.distributed and dist.is_initialized():
+        dist.destroy_process_group()
+
+
+def wrap_for_training(module: nn.Module, context: DistributedContext) -> nn.Module:
+    """The module DDP-wrapped when several ranks train (it broadcasts rank 0's weights now)."""
+    if not context.distributed:
+        return module
+    device_ids = [context.device.index] if context.device.type == "cuda" else None
+    return nn.parallel.DistributedDataParallel(module, device_ids=device_ids)
+
+
+def rank_share(global_batch: torch.Tensor, context: DistributedContext) -> torch.Tensor:
+    """This rank's items of one global batch of indices: every world_size-th, from `rank`."""
+    return global_batch[context.rank::context.world_size]
+
+
+# ------------------------------------------------------------------------------------- resumable state
+#: Bumped when the layout of a state file changes; older readers refuse newer files.
+STATE_FORMAT_VERSION = 1
+_MAGIC = "gesture-robot-training-state"
+
+
+@dataclass
+class EpochRecord:
+    """Losses of one finished epoch (mean per item, the stage's loss units)."""
+
+    epoch: int
+    train_loss: float
+    val_loss: float
+    seconds: float
+
+
+@dataclass
+class TrainingState:
+    """The state of one stage after `epochs_done` finished epochs.
+
+    `options` is a plain dict of the settings that must not change across a resume (stage,
+    sizes, seed, learning rate, dataset fingerprint); `resume` refuses a state whose options differ.
+    """
+
+    stage: str
+    options: dict[str, Any]
+    epochs_done: int = 0
+    model_state: dict[str, torch.Tensor] = field(default_factory=dict)
+    optimizer_state: dict[str, Any] = field(default_factory=dict)
+    best_state: dict[str, torch.Tensor] = field(default_factory=dict)
+    best_val_loss: float = float("inf")
+    best_epoch: int = 0
+    epochs_without_improvement: int = 0
+    history: list[EpochRecord] = field(default_factory=list)
+    finished: bool = False
+
+    def to_payload(self) -> dict[str, Any]:
+        payload = asdict(self)
+        payload["history"] = [asdict(r) for r in self.history]
+        payload["magic"] = _MAGIC
+        payload["format_version"] = STATE_FORMAT_VERSION
+        return payload
+
+
+def state_path_for(model_path: str | Path, stage: str) -> Path:
+    """Where the resumable state of `stage` lives for a model written to `model_path`."""
+    model_path = Path(model_path)
+    return model_path.with_name(f"{model_path.name}.{stage}.state")
+
+
+def atomic_torch_save(obj: Any, path: str | Path) -> None:
+    """`torch.save` to a temporary file beside `path`, fsync, then rename over `path`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    with atomic_output(path) as handle:
+        handle.write(buffer.getbuffer())
+
+
+def save_state(state: TrainingState, path: str | Path) -> None:
+    """Write `state` atomically (see module docstring)."""
+    atomic_torch_save(state.to_payload(), path)
+
+
+def load_state(path: str | Path) -> TrainingState:
+    """Read a state file; a truncated, corrupt, foreign or newer file is a `CheckpointError`."""
+    path = Path(path)
+    fix = f"delete {path} and train again without --resume"
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: no training state to resume from; train without --resume") from None
+    except Exception as exc:  # torch raises many types for a damaged zip / pickle
+        raise CheckpointError(f"{path}: not a readable training state (truncated or corrupt: "
+                              f"{type(exc).__name__}); {fix}") from None
+    if not isinstance(payload, dict) or payload.get("magic") != _MAGIC:
+        raise CheckpointError(f"{path}: not a gesture-robot training state; {fix}")
+    version = payload.get("format_version")
+    if not isinstance(version, int) or version > STATE_FORMAT_VERSION:
+        raise CheckpointError(f"{path}: training state format {version} is newer than this gesture-robot "
+                              f"understands ({STATE_FORMAT_VERSION}); upgrade gesture-robot or {fix}")
+    try:
+        history = [EpochRecord(**record) for record in payload["history"]]
+        return TrainingState(
+            stage=str(payload["stage"]), options=dict(payload["options"]),
+            epochs_done=int(payload["epochs_done"]), model_state=payload["model_state"],
+            optimizer_state=payload["optimizer_state"], best_state=payload["best_state"],
+            best_val_loss=float(payload["best_val_loss"]), best_epoch=int(payload["best_epoch"]),
+            epochs_without_improvement=int(payload["epochs_without_improvement"]),
+            history=history, finished=bool(payload["finished"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: training state is missing or has a bad field ({exc}); {fix}") from None
+
+
+def check_same_options(state: TrainingState, options: dict[str, Any], path: str | Path) -> None:
+    """Refuse to resume a state written with different settings (it would mix two trainings)."""
+    differing = sorted(k for k in set(state.options) | set(options) if state.options.get(k) != options.get(k))
+    if differing:
+        detail = ", ".join(f"{k}: saved {state.options.get(k)!r}, now {options.get(k)!r}" for k in differing)
+        raise CheckpointError(f"{path}: cannot resume, the training state was written with other settings "
+                              f"({detail}); rerun with the same settings, or without --resume to start over")
+
+
+# ------------------------------------------------------------------------------------- the epoch loop
 class BatchSource(Protocol):
     """Items (frames or context windows) addressed by index; `batch` builds tensors on `device`."""
 
