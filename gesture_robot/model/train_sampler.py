@@ -24,13 +24,12 @@ import torch
 from torch import nn
 
 from gesture_robot.errors import GestureRobotError
-from gesture_robot.model.ddp import setup_distributed, shutdown_distributed
 from gesture_robot.model.gesture_model import GestureModel
 from gesture_robot.model.sampler import GestureSampler, negative_log_likelihood
 from gesture_robot.model.sampling import REPRESENTATION_LIMIT, SamplerConfig
 from gesture_robot.model.train import dae_values, prepare_dataset
-from gesture_robot.model.train_loop import StageSettings, TensorSource, fit
-from gesture_robot.model.training_state import EpochRecord, state_path_for
+from gesture_robot.model.train_loop import (EpochRecord, StageSettings, TensorSource, fit, setup_distributed,
+                                            shutdown_distributed, state_path_for)
 from gesture_robot.motion import Take
 
 log = logging.getLogger(__name__)
