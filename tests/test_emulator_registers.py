@@ -1,6 +1,7 @@
 """Registers that act, as the manuals state, through the SDKs on a real pty: Homing Offset and
 Drive Mode (reverse) change what Present Position says and where a goal takes the shaft;
-Operating Mode picks position / extended position / velocity (STS: wheel); X-series indirect
+Operating Mode picks position / extended position / velocity (STS: wheel; AX: both angle
+limits 0 make a wheel); X-series indirect
 addresses make Indirect Data a window onto other registers."""
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from collections.abc import Iterator
 import dynamixel_sdk as dxl
 import pytest
 import scservo_sdk as scs
-from emulator_helpers import dynamixel_port, feetech_port
+from emulator_helpers import dynamixel_port, feetech_port, protocol1_robot
 
 from gesture_robot.description import load_robot
 from gesture_robot.robot import control_tables as ct
@@ -100,6 +101,18 @@ def test_indirect_data_reads_and_writes_the_registers_its_addresses_point_at(xl3
     assert handler.write4ByteTxRx(port, 5, INDIRECT_DATA_1 + 4, 2100) == (dxl.COMM_SUCCESS, 0)
     assert handler.read4ByteTxRx(port, 5, GOAL_POSITION)[0] == 2100
     assert _wait_for(port, handler, 5, 2100, read_address=INDIRECT_DATA_1) == 2100
+
+
+def test_ax12a_with_both_angle_limits_0_turns_as_a_wheel_at_moving_speed(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    with ServoEmulator(protocol1_robot(tmp_path), wire_timing=False) as emulator, \
+            dynamixel_port(emulator, protocol=1.0) as (port, handler):
+        assert handler.write4ByteTxRx(port, 1, 6, 0) == (dxl.COMM_SUCCESS, 0)     # CW and CCW Angle Limit 0
+        handler.write1ByteTxRx(port, 1, 24, 1)                                    # Torque Enable
+        first = handler.read2ByteTxRx(port, 1, 36)[0]
+        assert handler.write2ByteTxRx(port, 1, 32, 1024 + 200) == (dxl.COMM_SUCCESS, 0)   # bit 10: clockwise
+        time.sleep(0.1)
+        assert handler.read2ByteTxRx(port, 1, 38)[0] == 1024 + 200                # Present Speed, same code
+        assert handler.read2ByteTxRx(port, 1, 36)[0] < first
 
 
 # --- Feetech STS -----------------------------------------------------------------------------

@@ -741,6 +741,7 @@ class DynamixelP1Servo(StatusFaultServo):
     access_error = 1 << 3                              # range error
     instruction_error = 1 << 6
     profile_registers = ("moving_speed",)
+    speed_registers = ("moving_speed",)
 
     def __init__(self, servo_id: int, model: ServoModel, backend: ServoMotionBackend, return_delay_us: int,
                  baud_value: int | None = None):
@@ -779,9 +780,26 @@ class DynamixelP1Servo(StatusFaultServo):
     def baud_bps(self) -> int:
         return ct.dynamixel_p1_baud_bps(self.get("baud_rate"))
 
+    def motion_mode(self) -> str:
+        """Wheel mode when both angle limits are 0 (e-Manual AX-12A / MX-28 "CW/CCW Angle Limit")."""
+        wheel = self.get("min_position_limit") == 0 and self.get("max_position_limit") == 0
+        return "velocity" if wheel else "position"
+
+    def on_write(self, name: str) -> None:
+        super().on_write(name)
+        if name in ("min_position_limit", "max_position_limit"):
+            self.command_motion()
+
+    def _speed_unit_rpm(self) -> float:
+        return 0.114 if self.mx else ct.DYNAMIXEL_P1_SPEED_UNIT_RPM    # Moving Speed(32) unit
+
+    def commanded_speed_ticks_s(self) -> float:
+        """Wheel mode: Moving Speed(32) 0..1023 one way, 1024..2047 (bit 10 set) the other."""
+        speed = ct.from_sign_magnitude(self.get("moving_speed") & 0x7FF, ct.DYNAMIXEL_P1_LOAD_SIGN_BIT)
+        return _rev_per_min_to_ticks_s(speed * self._speed_unit_rpm(), self.model.ticks_per_rev)
+
     def apply_profile(self) -> None:
-        unit = 0.114 if self.mx else ct.DYNAMIXEL_P1_SPEED_UNIT_RPM    # MX-28: 0.114 rev/min per unit
-        rpm = self.get("moving_speed") * unit
+        rpm = self.get("moving_speed") * self._speed_unit_rpm()
         self.backend.set_profile(self.servo_id, _rev_per_min_to_ticks_s(rpm, self.model.ticks_per_rev) or None,
                                  None)
 
