@@ -142,9 +142,9 @@ def test_live_capture_holds_every_limit(live_record):
 def test_live_run_reports_its_latency_in_the_stats_line(live_record):
     # The figure itself is measured by `gesture-robot bench` (area runtime), not asserted here.
     _, _, lines, _ = live_record
-    stats = [line for line in lines if line.startswith("stats:") and "latency beyond lookahead p50" in line]
+    stats = [line for line in lines if line.startswith("stats:") and "pose latency p50" in line]
     assert stats, "no --stats line printed"
-    after = stats[-1].split("latency beyond lookahead p50")[1]
+    after = stats[-1].split("pose latency p50")[1]
     p50_ms, p99_ms = float(after.split()[0]), float(after.split("p99")[1].split()[0])
     assert 0.0 <= p50_ms <= p99_ms, stats[-1]
 

@@ -10,7 +10,7 @@ import pytest
 from gesture_robot.bench import BenchOptions, run_bench
 
 FIGURES = ("control jitter p50", "control jitter p99", "control jitter max", "deadline misses",
-           "latency beyond lookahead p50", "latency beyond lookahead p99", "CPU while live")
+           "pose latency p50", "pose latency p99", "write staleness p50", "write staleness p99", "CPU while live")
 
 
 @pytest.mark.slow
@@ -21,8 +21,10 @@ def test_quick_runtime_bench_gives_every_figure_with_units_and_goals():
     for row in rows:
         assert row.area == "runtime" and row.unit and math.isfinite(row.value) and row.value >= 0
     for figure, goal in (("control jitter p99", "<= 2 ms"), ("deadline misses", "< 0.1 %"),
-                         ("latency beyond lookahead p99", "<= 30 ms"), ("CPU while live", "<= 25 %")):
+                         ("pose latency p99", "<= 15 ms"), ("CPU while live", "<= 25 %")):
         assert by_figure[figure].goal == goal and isinstance(by_figure[figure].met, bool)
     assert by_figure["control jitter p50"].value <= by_figure["control jitter p99"].value \
         <= by_figure["control jitter max"].value
+    assert by_figure["pose latency p50"].value <= by_figure["pose latency p99"].value
+    assert by_figure["write staleness p50"].value <= by_figure["write staleness p99"].value
     assert 0 < by_figure["CPU while live"].value < 200      # two processes: at most two cores

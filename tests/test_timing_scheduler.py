@@ -105,8 +105,11 @@ def test_latency_percentiles_come_from_the_recorded_samples():
     stats = RuntimeStats(lookahead_s=0.3, capacity=1000)
     for v in np.linspace(0.001, 0.1, 100):
         stats.record_write(True, float(v))
+        stats.record_pose_latency(float(v) / 10)
     stats.record_write(False, None)
     snap = stats.snapshot()
-    assert snap.latency_p50_ms == pytest.approx(50.5, abs=0.01)
-    assert snap.latency_max_ms == pytest.approx(100.0)
+    assert snap.write_staleness_p50_ms == pytest.approx(50.5, abs=0.01)
+    assert snap.write_staleness_max_ms == pytest.approx(100.0)
+    assert snap.pose_latency_p50_ms == pytest.approx(5.05, abs=0.001)
+    assert snap.pose_latency_max_ms == pytest.approx(10.0)
     assert snap.failed_writes == 1 and snap.lookahead_ms == pytest.approx(300.0)

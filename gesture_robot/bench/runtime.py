@@ -1,11 +1,14 @@
 """Bench area `runtime`: the live daemon on the simulated robot, in real time, while the model runs.
 
-Figures: control-loop jitter p50/p99/max and deadline misses at 100 Hz (goal p99 <= 2 ms, misses
-< 0.1 %), processing latency beyond the lookahead p50/p99 (goal p99 <= 30 ms; per bus write, so it
-includes 10 to 50 ms of waiting for the next 20 fps pose to move the robot: see `gesture_robot.runtime.latency`), CPU use of the
-whole daemon process while live (goal <= 25 % of one core). 60 s (quick: 5 s) of speech with
-pauses from a file played in real time, exactly as a microphone would deliver it; with
-`options.port`, the bus on that port instead of MuJoCo.
+Figures: control-loop jitter p50/p99/max and deadline misses at the configured control rate
+(goal p99 <= 2 ms, misses < 0.1 %); pose latency p50/p99, from the capture of the newest audio a
+pose depends on to the first bus write it moves, beyond the model's lookahead (goal p99 <= 5 ms of
+features + model + pipe, plus one control period: 15 ms at 100 Hz); write staleness p50/p99, the
+age of the newest audio behind each write, which adds up to one model frame period on top and is
+kept as a secondary figure (see `gesture_robot.runtime.latency`); CPU use of the whole daemon
+process while live (goal <= 25 % of one core). 60 s (quick: 5 s) of speech with pauses from a
+file played in real time, exactly as a microphone would deliver it; with `options.port`, the bus
+on that port instead of MuJoCo.
 """
 
 from __future__ import annotations
@@ -25,6 +28,9 @@ from gesture_robot.bench import BenchOptions, BenchRow
 log = logging.getLogger(__name__)
 
 AREA = "runtime"
+#: Pose latency goal beyond one control period (ms): features + model + pipe, measured at 2-3 ms
+#: with the MFCC demo model, with room for the playout and a loaded machine.
+POSE_LATENCY_GOAL_BEYOND_PERIOD_MS = 5.0
 SENTENCES = (
     "When I talk about the robot, I move my hands to show the size of things.",
     "This one was big, and that one was very small.",
@@ -79,14 +85,20 @@ def run(options: BenchOptions) -> list[BenchRow]:
     bus = "MuJoCo" if options.port is None else options.port
     note = f"{duration_s:.0f} s live, {1.0 / options.control_period_s:g} Hz, {bus}, model running" + ("" if status == 0 else f"; exit {status}")
     cpu_percent = 100.0 * daemon.live_cpu_fraction
+    pose_goal_ms = POSE_LATENCY_GOAL_BEYOND_PERIOD_MS + 1e3 * options.control_period_s
     return [
         _row("control jitter p50", snap.jitter_p50_ms, "ms", note=note),
         _row("control jitter p99", snap.jitter_p99_ms, "ms", "<= 2 ms", snap.jitter_p99_ms <= 2.0),
         _row("control jitter max", snap.jitter_max_ms, "ms"),
         _row("deadline misses", 100.0 * snap.miss_fraction, "%", "< 0.1 %", snap.miss_fraction < 0.001,
              note=f"{snap.missed_deadlines} of {snap.cycles + snap.missed_deadlines}"),
-        _row("latency beyond lookahead p50", snap.latency_p50_ms, "ms", note=f"lookahead {snap.lookahead_ms:.0f} ms"),
-        _row("latency beyond lookahead p99", snap.latency_p99_ms, "ms", "<= 30 ms", snap.latency_p99_ms <= 30.0),
+        _row("pose latency p50", snap.pose_latency_p50_ms, "ms",
+             note=f"newest audio captured -> first write it moves; beyond the lookahead ({snap.lookahead_ms:.0f} ms)"),
+        _row("pose latency p99", snap.pose_latency_p99_ms, "ms", f"<= {pose_goal_ms:g} ms",
+             snap.pose_latency_p99_ms <= pose_goal_ms),
+        _row("write staleness p50", snap.write_staleness_p50_ms, "ms",
+             note="age of the newest audio behind each write: pose latency + up to one frame period"),
+        _row("write staleness p99", snap.write_staleness_p99_ms, "ms"),
         _row("CPU while live", cpu_percent, "% of one core", "<= 25 %", cpu_percent <= 25.0,
              note="whole daemon process, all threads, from start of live running to stop"),
     ]

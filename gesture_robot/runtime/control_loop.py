@@ -112,6 +112,7 @@ class ControlLoop:
         self.newest_audio_s = float("nan")      # of the newest frame that has moved a command
         #: (time after which a frame moves commands, capture time of its newest audio), oldest first.
         self._audio_in_effect: deque[tuple[float, float]] = deque()
+        self._starting_audio_s: list[float] = []
         self._last_show_at_s: float | None = None
         self.speaking = False
         self._speaking_at: deque[tuple[float, bool]] = deque()
@@ -140,8 +141,12 @@ class ControlLoop:
         self._last_show_at_s = show_at_s
 
     def _update_newest_audio(self, now_s: float) -> None:
+        """Poses whose commands start this cycle: their audio capture times go to
+        `_starting_audio_s` (this cycle's write is the first each of them moves)."""
+        self._starting_audio_s.clear()
         while self._audio_in_effect and self._audio_in_effect[0][0] < now_s:
             self.newest_audio_s = self._audio_in_effect.popleft()[1]
+            self._starting_audio_s.append(self.newest_audio_s)
 
     def _update_speaking(self, now_s: float) -> None:
         while self._speaking_at and self._speaking_at[0][0] <= now_s:
@@ -161,10 +166,14 @@ class ControlLoop:
             self.playout.clear()
             return
         # A pose handed over at its due time is the frame the controller reaches one frame
-        # later, so it always interpolates between two known frames.
+        # period later, so it always interpolates between two known frames. That period starts
+        # one control period before the handover, where the previous frame was reached: so this
+        # very cycle's command already moves towards the new pose (pose latency: pipeline + the
+        # wait for this cycle, not one cycle more), and the motion is the same, one cycle sooner.
+        lead_s = self.playout.frame_s - self.controller.control_period_s
         for pose in self.playout.due(now_s):
             self.offer_target(self.retargeter.frame(pose.positions), pose.speaking, pose.newest_audio_s,
-                              self.playout.due_s(pose.frame_index) + self.playout.frame_s)
+                              self.playout.due_s(pose.frame_index) + lead_s)
 
     def _resting_reason_now(self) -> str:
         if self.force_rest:
@@ -199,8 +208,13 @@ class ControlLoop:
         written_s = self.clock.now()
         if ok:
             self.watchdog.beat("bus")
-        latency = written_s - self.newest_audio_s if ok and reason == "" else None
-        self.stats.record_write(ok, latency if latency is not None and np.isfinite(latency) else None)
+        gesturing = ok and reason == ""
+        staleness = written_s - self.newest_audio_s if gesturing else None
+        self.stats.record_write(ok, staleness if staleness is not None and np.isfinite(staleness) else None)
+        if gesturing:
+            for audio_s in self._starting_audio_s:
+                if np.isfinite(audio_s):
+                    self.stats.record_pose_latency(written_s - audio_s)
         present = None
         if self._cycle % self.present_every == 0:
             present = self.bus.read_positions()

@@ -6,15 +6,17 @@ printer or the API, never inside the control loop.
 
 Figures (all seconds inside, milliseconds when reported):
 - jitter: how late each control cycle started after its absolute deadline;
-- processing latency: for each bus write, the time since the newest audio sample that
-  influenced the command was captured (this is latency *beyond* the model's lookahead). A pose
-  moves commands from the cycle after it is handed over (the controller interpolates from the
-  previous frame towards it), and poses come at the model's 20 fps while writes come at the
-  control rate, so the writes between two poses carry the same newest audio and age by a
-  control period each: at 100 Hz the figure spans the pipeline's own delay plus 10 to 50 ms,
-  and its p99 cannot be below ~50 ms however fast the features, the model and the playout are
-  (measured with the MFCC demo model: features + model + pipe 2-3 ms, then waiting for the
-  next control cycle 0-10 ms);
+- pose latency (the headline): for each pose, from the capture time of the newest audio sample
+  it depends on to the first bus write that it moves. A pose moves commands from the cycle after
+  it is handed over (the controller interpolates from the previous frame towards it), so this is
+  the features + model + pipe + playout delay plus the wait for that cycle (at most one control
+  period). It is latency *beyond* the model's lookahead, which is the model's own and counted
+  apart (`lookahead_ms`);
+- write staleness (secondary): for each bus write, the age of the newest audio behind it. Poses
+  come at the model's frame rate and writes at the control rate, so the writes between two
+  poses carry the same newest audio and grow older by a period each: the figure spans pose
+  latency plus up to one frame period (50 ms at 20 fps), however fast the pipeline is. It says
+  how old the audio behind the robot's posture is at any moment, not how fast a pose gets out;
 - deadline misses: cycles skipped because an earlier one overran a whole period.
 """
 
@@ -66,9 +68,12 @@ class StatsSnapshot:
     jitter_p50_ms: float
     jitter_p99_ms: float
     jitter_max_ms: float
-    latency_p50_ms: float
-    latency_p99_ms: float
-    latency_max_ms: float
+    pose_latency_p50_ms: float
+    pose_latency_p99_ms: float
+    pose_latency_max_ms: float
+    write_staleness_p50_ms: float
+    write_staleness_p99_ms: float
+    write_staleness_max_ms: float
     lookahead_ms: float
     failed_writes: int
     speaking: bool
@@ -80,8 +85,9 @@ class StatsSnapshot:
     def line(self) -> str:
         return (f"cycles {self.cycles}  missed {self.missed_deadlines} ({self.miss_fraction:.3%})  "
                 f"jitter p50 {self.jitter_p50_ms:.3f} p99 {self.jitter_p99_ms:.3f} max {self.jitter_max_ms:.3f} ms  "
-                f"latency beyond lookahead p50 {self.latency_p50_ms:.1f} p99 {self.latency_p99_ms:.1f} ms "
-                f"(lookahead {self.lookahead_ms:.0f} ms)  failed writes {self.failed_writes}  "
+                f"pose latency p50 {self.pose_latency_p50_ms:.1f} p99 {self.pose_latency_p99_ms:.1f} ms  "
+                f"write staleness p50 {self.write_staleness_p50_ms:.1f} p99 {self.write_staleness_p99_ms:.1f} ms "
+                f"(beyond lookahead {self.lookahead_ms:.0f} ms)  failed writes {self.failed_writes}  "
                 f"{'speech' if self.speaking else 'silence'}"
                 f"{'' if not self.resting_reason else '  resting: ' + self.resting_reason}")
 
@@ -92,7 +98,8 @@ class RuntimeStats:
     def __init__(self, lookahead_s: float, capacity: int = 60_000):
         self.lookahead_s = lookahead_s
         self.jitter = RollingSamples(capacity)
-        self.latency = RollingSamples(capacity)
+        self.pose_latency = RollingSamples(capacity)
+        self.write_staleness = RollingSamples(capacity)
         self.cycles = 0
         self.missed = 0
         self.failed_writes = 0
@@ -106,12 +113,18 @@ class RuntimeStats:
             self.missed += skipped
             self.jitter.add(max(0.0, lateness_s))
 
-    def record_write(self, ok: bool, latency_s: float | None) -> None:
+    def record_write(self, ok: bool, staleness_s: float | None) -> None:
+        """One bus write: whether it went out, and the age of the newest audio behind it."""
         with self._lock:
             if not ok:
                 self.failed_writes += 1
-            elif latency_s is not None:
-                self.latency.add(latency_s)
+            elif staleness_s is not None:
+                self.write_staleness.add(staleness_s)
+
+    def record_pose_latency(self, latency_s: float) -> None:
+        """A pose's first write: seconds from its newest audio's capture to that write."""
+        with self._lock:
+            self.pose_latency.add(latency_s)
 
     def snapshot(self) -> StatsSnapshot:
         with self._lock:
@@ -121,6 +134,10 @@ class RuntimeStats:
                 miss_fraction=self.missed / total if total else 0.0,
                 jitter_p50_ms=self.jitter.percentile_ms(50), jitter_p99_ms=self.jitter.percentile_ms(99),
                 jitter_max_ms=self.jitter.max_ms(),
-                latency_p50_ms=self.latency.percentile_ms(50), latency_p99_ms=self.latency.percentile_ms(99),
-                latency_max_ms=self.latency.max_ms(), lookahead_ms=self.lookahead_s * 1e3,
+                pose_latency_p50_ms=self.pose_latency.percentile_ms(50),
+                pose_latency_p99_ms=self.pose_latency.percentile_ms(99),
+                pose_latency_max_ms=self.pose_latency.max_ms(),
+                write_staleness_p50_ms=self.write_staleness.percentile_ms(50),
+                write_staleness_p99_ms=self.write_staleness.percentile_ms(99),
+                write_staleness_max_ms=self.write_staleness.max_ms(), lookahead_ms=self.lookahead_s * 1e3,
                 failed_writes=self.failed_writes, speaking=self.speaking, resting_reason=self.resting_reason)
