@@ -9,7 +9,6 @@ stage below uses. Errors name the file (or the command-line flag), the key and t
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Any, Literal, Mapping
 
@@ -18,10 +17,12 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from gesture_robot.errors import ConfigError
 from gesture_robot.paths import config_dir
 from gesture_robot.ranges import AMPLITUDE_RANGE, CONTROL_RATE_RANGE_HZ
+from gesture_robot.toml_file import read_toml
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # No key takes infinity or NaN: `silence_to_rest_seconds = inf` would never rest.
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class RobotSection(_Section):
@@ -88,12 +89,7 @@ _FIXES = {
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
-    if not path.exists():
-        raise ConfigError(path, None, "config file not found", "check the path given to --config")
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(path, None, f"not valid TOML ({exc})", "fix the syntax at that line") from exc
+    return read_toml(path, "config file", "check the path given to --config")
 
 
 def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:

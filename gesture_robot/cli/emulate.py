@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
+import threading
 import time
 
 from gesture_robot.description import RobotDescription, load_robot
@@ -71,6 +73,10 @@ def run(args: argparse.Namespace) -> int:
     backend = _physics_backend(robot) if args.sim else None
     emulator = ServoEmulator(robot, backend=backend, faults=faults, wire_timing=not args.no_wire_timing,
                              link_path=args.link)
+    # SIGTERM / SIGHUP end the emulator as Ctrl-C does, so the `with` block removes --link's symlink.
+    if threading.current_thread() is threading.main_thread():      # signals reach the main thread only
+        for signum in (signal.SIGTERM, signal.SIGHUP):
+            signal.signal(signum, signal.default_int_handler)
     with emulator:
         print(emulator.device_path, flush=True)
         print(f"{len(emulator.servos)} {args.protocol} servos (ids {min(emulator.servos)}..{max(emulator.servos)}) "

@@ -54,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
     from gesture_robot.audio.vad import speech_per_frame
     from gesture_robot.errors import ConfigError
     from gesture_robot.model import load_model
+    from gesture_robot.paths import shown
 
     if args.threads < 1:
         raise ConfigError(None, "--threads", f"{args.threads} is not a thread count", "give 1 or more")
@@ -63,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     model = apply_sampling(load_model(args.model), args)
     samples, sample_rate = load_audio(args.audio)
     started = time.perf_counter()
-    positions = model.generate(samples, sample_rate)
+    positions = model.generate(samples, sample_rate, shown(args.audio))
     log.info("generated %d frames in %.3f s", positions.shape[0], time.perf_counter() - started)
     np.savez(args.output, positions=positions.astype(np.float32), joint_names=np.array(model.joint_names),
              fps=np.float64(model.fps), units=model.skeleton.units, up_axis=model.skeleton.up_axis,

@@ -8,7 +8,6 @@ settings and, for real buses, the servo behind each joint. Every problem is repo
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -20,10 +19,21 @@ from gesture_robot.description.nao import NAO_JOINTS, NAO_KINEMATICS
 from gesture_robot.description.servo_models import SERVO_MODELS, ServoModel
 from gesture_robot.errors import ConfigError
 from gesture_robot.paths import resolve_robot
+from gesture_robot.toml_file import read_toml
+
+
+#: Highest joint acceleration a robot file may give: the most a Dynamixel X servo's own profile
+#: can be set to (Profile Acceleration 32767 x 214.577 rev/min^2, XL330 e-Manual = 1.2e4 rad/s^2).
+#: A limit above what any servo does is no limit (1e300 would let the limiter pass anything).
+ACC_MAX_BOUND_RAD_S2 = 1.2e4
+#: Highest joint jerk: reaching that acceleration within the shortest control period (1 ms,
+#: `ranges.CONTROL_RATE_RANGE_HZ`).
+JERK_MAX_BOUND_RAD_S3 = ACC_MAX_BOUND_RAD_S2 / 1e-3
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # No field takes infinity or NaN (a limit of inf is no limit).
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class ServoSpec(_Strict):
@@ -40,8 +50,8 @@ class JointFileEntry(_Strict):
     min_rad: float | None = None
     max_rad: float | None = None
     vel_max_rad_s: float | None = Field(default=None, gt=0)
-    acc_max_rad_s2: float = Field(gt=0)
-    jerk_max_rad_s3: float = Field(gt=0)
+    acc_max_rad_s2: float = Field(gt=0, le=ACC_MAX_BOUND_RAD_S2)
+    jerk_max_rad_s3: float = Field(gt=0, le=JERK_MAX_BOUND_RAD_S3)
     rest_rad: float = 0.0
     # Retargeting (gesture_robot/retarget/soft_limits.py):
     # angle_robot = soft_limit(rest + offset + gain * (angle_human - rest)), soft knee within soft_margin_rad.
@@ -254,10 +264,7 @@ def _check_servos(path: Path, parsed: RobotFile) -> None:
 def load_robot(name_or_path: str | Path) -> RobotDescription:
     """Read and validate a robot file given as a path or a shipped name (e.g. `nao_sim`)."""
     path = resolve_robot(name_or_path)
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(path, None, f"not valid TOML ({exc})", "fix the syntax at that line") from exc
+    raw = read_toml(path, "robot file", "give a path to a .toml file or a shipped robot's name")
     try:
         parsed = RobotFile.model_validate(raw)
     except ValidationError as exc:

@@ -36,6 +36,16 @@ FORMAT_NAME = "gesture-robot-model"
 FORMAT_VERSION = 2
 HEADER_MEMBER = "gesture_robot_model.json"
 ARRAY_PREFIX = "arrays/"
+#: Most bytes a checkpoint may unpack to, and most it may unpack to per byte on disk. Our writer
+#: stores members uncompressed (ratio 1); a zip bomb (3.4 MB of deflated zeros declaring 6.6 GB)
+#: is refused from the sizes its directory declares, before anything is decompressed.
+MAX_UNPACKED_BYTES = 2 * 1024 ** 3
+MAX_UNPACK_RATIO = 20.0
+#: Frame rates and context lengths a model may declare. Every recipe runs at 20 fps (Kucherenko
+#: et al. 2019, Sec. 3.1); the paper's context is 30 past and 30 future frames. The bounds leave
+#: room for other models while refusing values that would allocate without end (1e9 frames).
+FPS_RANGE = (1.0, 200.0)
+MAX_CONTEXT_FRAMES = 1000
 
 
 def _digest(metadata_json: str, arrays: dict[str, np.ndarray]) -> str:
@@ -83,6 +93,29 @@ def _read_header(archive: zipfile.ZipFile, path: Path) -> dict[str, Any]:
     return header
 
 
+def _check_sizes(archive: zipfile.ZipFile, path: Path) -> None:
+    """Refuse a file whose members declare more than the bounds above (a zip bomb)."""
+    declared = sum(info.file_size for info in archive.infolist())
+    on_disk = max(1, path.stat().st_size)
+    if declared > MAX_UNPACKED_BYTES or declared > MAX_UNPACK_RATIO * on_disk:
+        raise CheckpointError(f"{path}: unpacks to {declared / 1e6:.0f} MB from {on_disk / 1e6:.1f} MB on disk, "
+                              f"more than a model checkpoint holds; it is not one written by gesture-robot")
+
+
+def _check_timing(metadata: dict[str, Any], path: Path) -> None:
+    """Frame rate and context lengths inside the bounds above (a checksum proves integrity, not sense)."""
+    fps = metadata.get("fps")
+    low, high = FPS_RANGE
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not low <= fps <= high:
+        raise CheckpointError(f"{path}: metadata 'fps' = {fps!r} is outside {low:g}..{high:g}; "
+                              "the file was not written by gesture-robot train or import-iva19, write it again")
+    for key in ("past_frames", "future_frames"):
+        value = metadata.get(key)
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_CONTEXT_FRAMES:
+            raise CheckpointError(f"{path}: metadata '{key}' = {value!r} is not a frame count in "
+                                  f"0..{MAX_CONTEXT_FRAMES}; write the checkpoint again")
+
+
 def read_checkpoint(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """(metadata, arrays) of a checkpoint; `CheckpointError` for missing, corrupt or newer files."""
     path = Path(path)
@@ -91,6 +124,7 @@ def read_checkpoint(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndar
                               "`gesture-robot import-iva19` or `gesture-robot train`")
     try:
         with zipfile.ZipFile(path, "r") as archive:
+            _check_sizes(archive, path)
             header = _read_header(archive, path)
             arrays = {name: np.lib.format.read_array(io.BytesIO(archive.read(f"{ARRAY_PREFIX}{name}.npy")),
                                                      allow_pickle=False)
@@ -105,4 +139,5 @@ def read_checkpoint(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndar
         raise CheckpointError(f"{path}: checkpoint has no metadata (corrupt); write it again")
     if header.get("sha256") != _digest(json.dumps(metadata, sort_keys=True), arrays):
         raise CheckpointError(f"{path}: checksum mismatch, the file is corrupt; write it again")
+    _check_timing(metadata, path)
     return metadata, arrays

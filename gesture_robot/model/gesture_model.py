@@ -299,11 +299,17 @@ class GestureModel(nn.Module):
             self.train(was_training)
         return flat.reshape(-1, self.n_joints, 3).numpy()
 
-    def generate(self, samples: np.ndarray, sample_rate: int) -> np.ndarray:
-        """Audio (mono float32 in [-1, 1]) -> positions (T, J, 3): the model's recipe, then the model."""
+    def generate(self, samples: np.ndarray, sample_rate: int, where: str = "the audio") -> np.ndarray:
+        """Audio (mono float32 in [-1, 1]) -> positions (T, J, 3): the model's recipe, then the model.
+        `where` names the audio in errors (its file)."""
         from gesture_robot.audio import extract_features
+        from gesture_robot.errors import AudioError
 
-        return self.predict_features(extract_features(samples, sample_rate, self.recipe))
+        features = extract_features(samples, sample_rate, self.recipe)
+        if features.shape[0] == 0:     # nothing to gesture to: an error, not an empty result
+            raise AudioError(f"{where}: {samples.size / sample_rate * 1e3:.1f} ms long, shorter than one "
+                             f"gesture frame ({1e3 / self.fps:.0f} ms); give a longer speech file")
+        return self.predict_features(features)
 
     def streamer(self) -> "PoseStreamer":
         """Streaming inference: push feature frames, get one pose per completed window.

@@ -577,8 +577,8 @@ class SdkServoBus(ServoBus):
         self.hardware_errors[servo_id] = bits
         log.warning("%s (id %d) reports a hardware error: %s%s", self._joint_of[servo_id], servo_id,
                     ", ".join(self._error_words(bits)) or f"status 0x{status_error:02x}",
-                    "; rebooting it" if self.reboot_on_error else "; its torque is off until it is rebooted "
-                    "(gesture-robot --reboot-on-error, or power-cycle)")
+                    "; rebooting it" if self.reboot_on_error else "; its torque is off until it is "
+                    "power-cycled (switch the servo power off and on)")
 
     def _service_pending(self) -> None:
         """Between cycles: reboot servos in error (if asked) and re-probe silent ones, one at a time."""

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from gesture_robot.errors import AudioError, CheckpointError, GestureRobotError
+from gesture_robot.paths import shown
 from gesture_robot.runtime.pipeline import GesturePipeline, PoseFrame
 from gesture_robot.runtime.watchdog import Watchdog
 
@@ -99,7 +100,7 @@ def _prepare_speech(model, spec: ModelSpec, path: str):
     from gesture_robot.audio.vad import SpeechActivity
 
     samples, rate = load_speech_file(path)
-    positions = model.generate(samples, rate)
+    positions = model.generate(samples, rate, shown(path))
     activity = SpeechActivity(rate, spec.vad_aggressiveness, silence_to_rest_seconds=spec.silence_to_rest_seconds)
     hop = int(round(rate / model.fps))
     speaking = np.array([activity.push(samples[i * hop:(i + 1) * hop]) for i in range(positions.shape[0])], bool)

@@ -92,6 +92,7 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
     from gesture_robot.errors import ConfigError
     from gesture_robot.retarget import Retargeter
     from gesture_robot.runtime.offline import OfflinePlayer, Utterance
+    from gesture_robot.paths import shown
     from gesture_robot.sim.mujoco_bus import MujocoBus
 
     options = options if options is not None else RenderOptions()
@@ -108,7 +109,7 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
     last_frame = max(int(math.ceil(duration_s * options.fps)) - 1, 0)
     still_frame = min(int(round(still_at_s * options.fps)), last_frame) if still_path is not None else -1
     log.info("render: %s (%.1f s) -> %s", audio_path, duration_s, out_path)
-    positions = model.generate(samples, sample_rate)
+    positions = model.generate(samples, sample_rate, shown(audio_path))
     angles, _ = Retargeter.for_skeleton(robot, model.joint_names).sequence(positions)
     period_s = options.config.control.control_period_s
     utterance = Utterance(angles, speech_per_frame(samples, sample_rate, angles.shape[0], model.fps), model.fps,

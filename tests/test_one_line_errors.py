@@ -1,0 +1,202 @@
+"""Bad input gets one line naming the file or key and the fix (exit 2), never a traceback or a
+silent empty result: each case of issue 10's list, reproduced with a small real file."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import soundfile
+
+from gesture_robot.config import load_config
+from gesture_robot.description import load_robot
+from gesture_robot.errors import AudioError, CheckpointError, ConfigError
+from gesture_robot.model.checkpoint import read_checkpoint, write_checkpoint
+from gesture_robot.paths import resolve_model, robots_dir
+
+NON_UTF8_NAME = os.fsdecode(b"voice_\xff\xfe.wav")
+
+
+def gesture_robot(*args: str, cwd: Path, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "gesture_robot", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=cwd, env={**os.environ, "MUJOCO_GL": "egl"})
+
+
+def assert_one_line_error(done: subprocess.CompletedProcess, *words: str) -> str:
+    assert done.returncode == 2, done.stderr[-2000:]
+    assert "Traceback" not in done.stderr, done.stderr[-2000:]
+    line = done.stderr.strip().splitlines()[-1]
+    assert line.startswith("gesture-robot: error: "), line
+    for word in words:
+        assert word in line, line
+    return line
+
+
+def voice(seconds: float, rate: int = 16000) -> np.ndarray:
+    t = np.arange(int(seconds * rate)) / rate
+    return (0.3 * np.sin(2 * np.pi * 160 * t) * (0.6 + 0.4 * np.sin(2 * np.pi * 3 * t))).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("bad_input")
+    soundfile.write(folder / "voice.wav", voice(1.0), 16000)
+    os.rename(folder / "voice.wav", folder / NON_UTF8_NAME)
+    soundfile.write(folder / "short.wav", voice(0.006), 16000)       # 6 ms: under one 50 ms frame
+    soundfile.write(folder / "one_hz.wav", np.zeros(30, np.float32), 1)
+    (folder / "a_folder.toml").mkdir()
+    (folder / "latin1.toml").write_bytes(b"[audio]\nsource = \"caf\xe9.wav\"\n")
+    (folder / "inf.toml").write_text("[audio]\nsilence_to_rest_seconds = inf\n")
+    robot_text = (robots_dir() / "nao_dynamixel.toml").read_text()
+    (folder / "acc.toml").write_text(robot_text.replace("acc_max_rad_s2 = 20.0", "acc_max_rad_s2 = 1e300", 1))
+    (folder / "jerk.toml").write_text(robot_text.replace("jerk_max_rad_s3 = 400.0", "jerk_max_rad_s3 = 1e300", 1))
+    (folder / "v3.toml").write_text(robot_text.replace("protocol_version = 2.0", "protocol_version = 3.0"))
+    (folder / "robot_latin1.toml").write_bytes(robot_text.encode() + b"# \xff\n")
+    return folder
+
+
+# --------------------------------------------------------------------------- audio --
+def test_generate_reads_a_file_whose_name_is_not_utf8(files):
+    done = gesture_robot("generate", NON_UTF8_NAME, "-o", "out.npz", cwd=files)
+    assert done.returncode == 0, done.stderr[-2000:]
+    with np.load(files / "out.npz") as data:
+        assert data["positions"].shape[0] >= 19           # 1 s at 20 fps, less the framing edge
+
+
+@pytest.mark.slow
+def test_render_reads_a_file_whose_name_is_not_utf8(files):
+    done = gesture_robot("render", NON_UTF8_NAME, "-o", "out.mp4", "--size", "160x120", cwd=files)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (files / "out.mp4").stat().st_size > 0
+
+
+def test_the_daemon_reads_an_input_file_whose_name_is_not_utf8(files):
+    done = gesture_robot("--sim", "--input", NON_UTF8_NAME, "--fast", "--record", "run.npz", "--api-port", "0",
+                         "--no-viewer", cwd=files)
+    assert done.returncode == 0, done.stderr[-2000:]
+    with np.load(files / "run.npz") as data:
+        assert data["commanded"].shape[0] >= 100          # 1 s of speech at 100 Hz, and more
+
+
+@pytest.mark.parametrize("command", [("generate", "short.wav", "-o", "short.npz"),
+                                     ("render", "short.wav", "-o", "short.mp4")])
+def test_audio_shorter_than_one_frame_is_an_error_naming_the_file(files, command):
+    assert_one_line_error(gesture_robot(*command, cwd=files), "short.wav", "shorter than one gesture frame")
+    assert not (files / command[-1]).exists()
+
+
+@pytest.mark.parametrize("command", [("generate", "one_hz.wav", "-o", "x.npz"),
+                                     ("--sim", "--input", "one_hz.wav", "--api-port", "0", "--no-viewer")])
+def test_a_1_hz_sample_rate_is_refused_before_any_allocation(files, command):
+    assert_one_line_error(gesture_robot(*command, cwd=files), "one_hz.wav", "sample rate 1 Hz")
+
+
+def test_a_file_whose_name_is_not_utf8_is_named_readably_when_missing(tmp_path):
+    from gesture_robot.audio import load_audio
+
+    with pytest.raises(AudioError, match=r"voice_\\xff\\xfe\.wav: no such audio file"):
+        load_audio(tmp_path / NON_UTF8_NAME)
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root reads every file: no permission error to provoke")
+def test_a_file_without_read_permission_says_permission_denied(files, tmp_path):
+    from gesture_robot.audio import load_audio
+
+    locked = tmp_path / "locked.wav"
+    soundfile.write(locked, voice(0.5), 16000)
+    locked.chmod(0)
+    with pytest.raises(AudioError, match="permission denied"):
+        load_audio(locked)
+
+
+# -------------------------------------------------------------------- config / robot --
+@pytest.mark.parametrize("name, words", [("a_folder.toml", ("is a folder",)), ("latin1.toml", ("not UTF-8",)),
+                                         ("inf.toml", ("silence_to_rest_seconds", "finite"))])
+def test_a_bad_config_file_is_a_config_error_naming_it(files, name, words):
+    with pytest.raises(ConfigError) as caught:
+        load_config(files / name)
+    assert name in str(caught.value) and all(w in str(caught.value) for w in words), caught.value
+
+
+@pytest.mark.parametrize("name, words", [("a_folder.toml", ("is a folder",)), ("robot_latin1.toml", ("not UTF-8",)),
+                                         ("acc.toml", ("acc_max_rad_s2", "12000")),
+                                         ("jerk.toml", ("jerk_max_rad_s3",))])
+def test_a_bad_robot_file_is_a_config_error_naming_it(files, name, words):
+    with pytest.raises(ConfigError) as caught:
+        load_robot(files / name)
+    assert name in str(caught.value) and all(w in str(caught.value) for w in words), caught.value
+
+
+@pytest.mark.parametrize("args, words", [
+    (("--config", "a_folder.toml"), ("a_folder.toml", "is a folder")),
+    (("--config", "inf.toml"), ("silence_to_rest_seconds",)),
+    (("--api-port", "70000"), ("--api-port", "65535")),
+    (("--record", "."), ("--record", "is a folder")),
+    (("--record", "/proc/no_such_dir/run.npz"), ("--record", "cannot be written")),
+    (("--robot", "v3.toml", "--port", "/dev/null"), ("v3.toml", "protocol_version")),
+])
+def test_the_daemon_refuses_bad_settings_at_start_with_one_line(files, args, words):
+    robot = [] if "--port" in args else ["--sim"]
+    done = gesture_robot(*robot, "--input", NON_UTF8_NAME, "--duration", "0.1", "--no-viewer", *args,
+                         cwd=files, timeout=60)
+    assert_one_line_error(done, *words)
+
+
+# ------------------------------------------------------------------------- models --
+def _rewritten_model(folder: Path, **changes: object) -> Path:
+    metadata, arrays = read_checkpoint(resolve_model(None))
+    metadata.update(changes)
+    return write_checkpoint(folder / "changed.pt", metadata, arrays)
+
+
+@pytest.mark.parametrize("changes, key", [({"fps": 0}, "fps"), ({"fps": 1e9}, "fps"),
+                                          ({"past_frames": 10 ** 9}, "past_frames"),
+                                          ({"future_frames": -1}, "future_frames")])
+def test_model_metadata_outside_sense_is_refused_even_with_a_valid_checksum(tmp_path, changes, key):
+    from gesture_robot.model import GestureModel
+    from gesture_robot.model.streaming import load_streamer
+
+    path = _rewritten_model(tmp_path, **changes)
+    for load in (GestureModel.load, load_streamer):
+        with pytest.raises(CheckpointError, match=key):
+            load(path)
+
+
+def test_a_zip_bomb_is_refused_from_its_declared_sizes_before_unpacking(tmp_path):
+    bomb = tmp_path / "bomb.pt"
+    with zipfile.ZipFile(bomb, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=9) as archive:
+        archive.writestr("gesture_robot_model.json", json.dumps({"format": "gesture-robot-model"}))
+        with archive.open("arrays/x.npy", "w", force_zip64=True) as member:
+            block = bytes(1 << 20)
+            for _ in range(200):                      # 200 MiB (210 MB) of zeros, about 200 kB deflated
+                member.write(block)
+    assert bomb.stat().st_size < 1_000_000
+    with pytest.raises(CheckpointError, match="unpacks to 210 MB"):
+        read_checkpoint(bomb)
+
+
+# ------------------------------------------------------------------ lying messages --
+def test_emulate_removes_its_link_on_sigterm(tmp_path):
+    link = tmp_path / "ttyEMU"
+    process = subprocess.Popen([sys.executable, "-m", "gesture_robot", "emulate", "--link", str(link)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not link.is_symlink() and time.monotonic() < deadline and process.poll() is None:
+            time.sleep(0.05)
+        assert link.is_symlink(), process.stderr.read() if process.poll() is not None else "no link"
+        process.send_signal(signal.SIGTERM)
+        process.wait(timeout=20)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 0
+    assert not link.is_symlink() and not link.exists()
