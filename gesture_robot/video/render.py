@@ -90,9 +90,9 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
     from gesture_robot.audio import load_audio
     from gesture_robot.audio.vad import speech_per_frame
     from gesture_robot.errors import ConfigError
+    from gesture_robot.paths import shown
     from gesture_robot.retarget import Retargeter
     from gesture_robot.runtime.offline import OfflinePlayer, Utterance
-    from gesture_robot.paths import shown
     from gesture_robot.sim.mujoco_bus import MujocoBus
 
     options = options if options is not None else RenderOptions()
