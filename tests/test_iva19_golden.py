@@ -122,7 +122,7 @@ def test_end_to_end_from_the_wav_matches_golden(model: GestureModel, iva19_dir: 
 
     features = extract_features(samples, sample_rate, model.recipe)
     z = model.predict_encoder_outputs(features)
-    positions = model.generate(samples, sample_rate)
+    positions = model.generate(samples, sample_rate, analysis_phases=1)      # --exact: the authors' pipeline
     assert features.shape == golden["features"].shape
     feature_range = golden["features"].max(axis=0) - golden["features"].min(axis=0)
     assert (np.abs(features - golden["features"]).max(axis=0) <= 1e-4 * np.maximum(feature_range, 1e-6)).all()
@@ -134,7 +134,7 @@ def test_generate_command_on_the_golden_wav_writes_golden_positions(imported_pat
                                                                     golden: dict[str, np.ndarray], tmp_path: Path):
     out = tmp_path / "golden.npz"
     assert main(["generate", str(iva19_dir / "golden" / "synthetic_voice_44k.wav"), "--model", str(imported_path),
-                 "-o", str(out)]) == 0
+                 "--exact", "-o", str(out)]) == 0
     data = np.load(out)
     assert data["positions"].shape == (159, 46, 3) and float(data["fps"]) == 20.0
     assert tuple(data["joint_names"]) == TRINITY46_JOINT_NAMES

@@ -20,6 +20,8 @@ from gesture_robot.errors import ConfigError
 
 COMPONENT_NAMES = ("mfcc", "spectrogram", "prosody")
 PAD_KINDS = ("silence", "iva19_silence")
+#: More shifts than this are closer together than 1 ms at 20 fps: no steadier, only slower.
+MAX_ANALYSIS_PHASES = 32
 
 
 @dataclass(frozen=True)
@@ -90,6 +92,10 @@ class FeatureRecipe:
     `pad` says what lies beyond the edges of a context window: "silence" (the features of
     digital silence, prosody 0: `silence_pad_frame`) or "iva19_silence" (the first MFCC frame of
     the authors' silence.wav, then four zeros: `iva19_pad_frame`); `pad_frame_for` picks it.
+
+    `analysis_phases` (K): how many sub-frame shifts of the feature analysis steadied inference
+    averages the model's output over (`gesture_robot.model.steadied`); 1 is the plain single
+    analysis. Recipes whose frames see all of their 1 / fps of audio need no more than 1.
     """
 
     name: str
@@ -100,6 +106,7 @@ class FeatureRecipe:
     prosody: ProsodyParams | None = None
     fps: float = 20.0
     pad: str = "silence"
+    analysis_phases: int = 1
     description: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -173,6 +180,9 @@ def _check_rate(key: str, hop_seconds: float, factor: int, fps: float) -> None:
 
 def validate_recipe(recipe: FeatureRecipe) -> None:
     """Reject recipes that could not produce consistent frames, naming the key and the fix."""
+    if not isinstance(recipe.analysis_phases, int) or not 1 <= recipe.analysis_phases <= MAX_ANALYSIS_PHASES:
+        _fail("analysis_phases", f"{recipe.analysis_phases!r} is not a phase count",
+              f"give an integer from 1 (single analysis) to {MAX_ANALYSIS_PHASES}")
     if recipe.pad not in PAD_KINDS:
         _fail("pad", f"unknown pad '{recipe.pad}'", f"use one of {PAD_KINDS}")
     if not recipe.components:
@@ -284,6 +294,14 @@ IVA19_MFCC = MfccParams(window_seconds=0.06666666666, hop_seconds=0.0166666666, 
 IVA19_PROSODY = ProsodyParams(step_seconds=5.555555555 / 1000, average_frames=9, scope="whole",
                               segment_seconds=0.5, margin_seconds=1.0)
 
+#: Steadied inference for the published model: its MFCC reads 11.6 ms of each 50 ms frame, so its
+#: output is averaged over 4 shifted analyses. Chosen from `gesture-robot bench --only steadied`
+#: (2026-12-15, 2-core machine, 12 s voice-like signal): K = 1 / 2 / 4 / 8 gave self-agreement
+#: under a 2.3 ms delay of 0.70 / 0.78 / 0.86 / 0.92, acceleration 2.97 / 2.38 / 1.63 / 1.35
+#: cm/frame², streaming cost per pose 8 / 8 / 22 / 28 ms (median); K = 4 gets most of K = 8's
+#: steadiness with half the 50 ms frame period to spare. Card: gesture_robot/data/iva19_trinity.md.
+IVA19_ANALYSIS_PHASES = 4
+
 
 def _recipe(name: str, components: tuple[str, ...], description: str) -> FeatureRecipe:
     return FeatureRecipe(name=name, sample_rate=PAPER_SAMPLE_RATE, components=components,
@@ -302,7 +320,7 @@ RECIPES: dict[str, FeatureRecipe] = {
                                    "spectrogram then prosody (paper)"),
     "iva19_trinity": FeatureRecipe(
         name="iva19_trinity", sample_rate=44100, components=("mfcc", "prosody"), mfcc=IVA19_MFCC,
-        prosody=IVA19_PROSODY, pad="iva19_silence",
+        prosody=IVA19_PROSODY, pad="iva19_silence", analysis_phases=IVA19_ANALYSIS_PHASES,
         description="the authors' published English model: python_speech_features MFCC on int16 "
                     "values [0::3] + whole-file Praat prosody, 44.1 kHz"),
 }

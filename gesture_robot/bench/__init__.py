@@ -21,6 +21,7 @@ log = logging.getLogger(__name__)
 BENCH_MODULES: list[str] = [
     "features",
     "model",
+    "steadied",
     "training",
     "runtime",
     "motion",

@@ -40,6 +40,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="a shipped model's name (`gesture-robot models` lists them) or a checkpoint from "
                              "`import-iva19` or `train` (default: the shipped demo model)")
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="OUT.npz", help="where to write")
+    parser.add_argument("--exact", action="store_true",
+                        help="one analysis per frame, as the authors' pipeline computes it (default: the "
+                             "recipe's steadied average over shifted analyses, where it asks for one)")
     parser.add_argument("--plot", type=Path, metavar="OUT.png", help="also draw hand and head trajectories")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch threads for inference (default 1, as the daemon uses)")
@@ -55,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from gesture_robot.errors import ConfigError
     from gesture_robot.model import load_model
     from gesture_robot.paths import shown
+    from gesture_robot.model.steadied import phases_for
 
     if args.threads < 1:
         raise ConfigError(None, "--threads", f"{args.threads} is not a thread count", "give 1 or more")
@@ -64,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     model = apply_sampling(load_model(args.model), args)
     samples, sample_rate = load_audio(args.audio)
     started = time.perf_counter()
-    positions = model.generate(samples, sample_rate, shown(args.audio))
+    positions = model.generate(samples, sample_rate, phases_for(args.exact), where=shown(args.audio))
     log.info("generated %d frames in %.3f s", positions.shape[0], time.perf_counter() - started)
     np.savez(args.output, positions=positions.astype(np.float32), joint_names=np.array(model.joint_names),
              fps=np.float64(model.fps), units=model.skeleton.units, up_axis=model.skeleton.up_axis,

@@ -47,6 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--still", type=Path, metavar="OUT.png", help="also save one frame as PNG")
     parser.add_argument("--still-at", type=float, metavar="SECONDS", help="time of that frame (default: the middle)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads for inference (default 1)")
+    parser.add_argument("--exact", action="store_true",
+                        help="one analysis per frame, as the authors' pipeline (default: the recipe's steadied average)")
     parser.set_defaults(func=run)
 
 
@@ -87,13 +89,14 @@ def run(args: argparse.Namespace) -> int:
 
     from gesture_robot.description import load_robot
     from gesture_robot.model import load_model
+    from gesture_robot.model.steadied import phases_for
     from gesture_robot.video.render import RenderOptions, render_video
 
     torch.set_num_threads(args.threads)
     robot = load_robot(args.robot)
     model = load_model(args.model)
     options = RenderOptions(width=width, height=height, fps=args.fps, camera=args.camera, skeleton=args.skeleton,
-                            config=config, labels=args.labels,
+                            config=config, labels=args.labels, analysis_phases=phases_for(args.exact),
                             progress=logging.getLogger().getEffectiveLevel() < logging.WARNING)
     result = render_video(args.audio, args.output, model, robot, options, still_path=args.still,
                           still_at_s=args.still_at)

@@ -55,6 +55,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     motion = p.add_argument_group("motion")
     motion.add_argument("--model", help="a shipped model's name (`gesture-robot models` lists them) or a "
                                         "checkpoint file (default: the shipped demo model)")
+    motion.add_argument("--exact", action="store_true",
+                        help="one feature analysis per frame, as the model's authors computed it (default: the "
+                             "recipe's steadied average over shifted analyses, where it asks for one)")
     motion.add_argument("--amplitude", type=float,
                         help=f"gesture amplitude around rest, {low:g}..{high:g} (default: config [control] amplitude)")
     motion.add_argument("--idle", choices=("rest", "breathe"), help="in silence: hold rest or a subtle sway")
@@ -107,7 +110,7 @@ def _options(args: argparse.Namespace):
     options = DaemonOptions(config=cfg, sim=args.sim, port=args.port, protocol=args.protocol, baud=args.baud,
                             fast=args.fast, speak_path=args.speak, delay_audio=args.delay_audio,
                             output_device=args.output_device, record_path=args.record,
-                            duration_s=args.duration, viewer=not args.no_viewer,
+                            duration_s=args.duration, viewer=not args.no_viewer, exact=args.exact,
                             log_level=logging.getLogger().getEffectiveLevel())   # -q / -v reach the model process
     if args.record is not None:
         from gesture_robot.atomic_file import check_writable

@@ -299,17 +299,22 @@ class GestureModel(nn.Module):
             self.train(was_training)
         return flat.reshape(-1, self.n_joints, 3).numpy()
 
-    def generate(self, samples: np.ndarray, sample_rate: int, where: str = "the audio") -> np.ndarray:
+    def generate(self, samples: np.ndarray, sample_rate: int, analysis_phases: int | None = None,
+                 where: str = "the audio") -> np.ndarray:
         """Audio (mono float32 in [-1, 1]) -> positions (T, J, 3): the model's recipe, then the model.
-        `where` names the audio in errors (its file)."""
-        from gesture_robot.audio import extract_features
-        from gesture_robot.errors import AudioError
 
-        features = extract_features(samples, sample_rate, self.recipe)
-        if features.shape[0] == 0:     # nothing to gesture to: an error, not an empty result
+        Averaged over the recipe's `analysis_phases` shifted analyses (`steadied.py`) unless
+        `analysis_phases` says otherwise; 1 is the single analysis (the authors' pipeline, `--exact`).
+        `where` names the audio in errors (its file).
+        """
+        from gesture_robot.errors import AudioError
+        from gesture_robot.model.steadied import steadied_positions
+
+        positions = steadied_positions(self, samples, sample_rate, analysis_phases)
+        if positions.shape[0] == 0:     # nothing to gesture to: an error, not an empty result
             raise AudioError(f"{where}: {samples.size / sample_rate * 1e3:.1f} ms long, shorter than one "
                              f"gesture frame ({1e3 / self.fps:.0f} ms); give a longer speech file")
-        return self.predict_features(features)
+        return positions
 
     def streamer(self) -> "PoseStreamer":
         """Streaming inference: push feature frames, get one pose per completed window.

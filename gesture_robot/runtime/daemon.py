@@ -29,6 +29,7 @@ import numpy as np
 from gesture_robot.config import DaemonConfig, load_config
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.errors import ConfigError
+from gesture_robot.model.steadied import phases_for
 from gesture_robot.runtime.clocks import Clock, MonotonicClock, VirtualClock
 from gesture_robot.runtime.control_loop import (HELPER_PRIORITY, ControlLoop, current_thread_policy,
                                                 raise_thread_priority, restore_thread_policy)
@@ -69,6 +70,7 @@ class DaemonOptions:
     duration_s: float | None = None
     viewer: bool = True                  # with --sim: open the passive viewer when a display exists
     log_level: int = logging.INFO
+    exact: bool = False                  # one feature analysis per frame (no steadied average)
 
     @property
     def input_path(self) -> Path | None:
@@ -172,7 +174,7 @@ class Daemon:
                             trailing_silence_s=FILE_TRAILING_SILENCE_S, live=live,
                             delay_output_s=-1.0 if o.delay_audio else None)
         spec = ModelSpec(model.path or None, audio.vad_aggressiveness, audio.silence_to_rest_seconds,
-                         model.torch_threads, o.log_level)
+                         model.torch_threads, o.log_level, analysis_phases=phases_for(o.exact))
         process = ModelProcess(spec, source, self.poses, self.watchdog)
         process.start()
         return process
@@ -408,7 +410,8 @@ class Daemon:
             samples, rate = load_speech_file(o.input_path)
             samples = np.concatenate([samples, np.zeros(int(FILE_TRAILING_SILENCE_S * rate), np.float32)])
             audio = self.config.audio
-            pipeline = GesturePipeline(model, rate, audio.vad_aggressiveness, audio.silence_to_rest_seconds)
+            pipeline = GesturePipeline(model, rate, audio.vad_aggressiveness, audio.silence_to_rest_seconds,
+                                       analysis_phases=phases_for(o.exact))
             per_cycle = rate * self.control_period_s
             cycles = int(np.ceil(samples.size / per_cycle))
             if o.duration_s is not None:

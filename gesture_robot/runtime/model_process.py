@@ -71,6 +71,8 @@ class ModelSpec:
     silence_to_rest_seconds: float = 0.6
     torch_threads: int = 1
     log_level: int = logging.INFO
+    #: Shifted feature analyses averaged (`model.steadied`): None the recipe's, 1 the single one.
+    analysis_phases: int | None = None
 
 
 def _load_model(path: str | None):
@@ -100,7 +102,7 @@ def _prepare_speech(model, spec: ModelSpec, path: str):
     from gesture_robot.audio.vad import SpeechActivity
 
     samples, rate = load_speech_file(path)
-    positions = model.generate(samples, rate, shown(path))
+    positions = model.generate(samples, rate, spec.analysis_phases, where=shown(path))
     activity = SpeechActivity(rate, spec.vad_aggressiveness, silence_to_rest_seconds=spec.silence_to_rest_seconds)
     hop = int(round(rate / model.fps))
     speaking = np.array([activity.push(samples[i * hop:(i + 1) * hop]) for i in range(positions.shape[0])], bool)
@@ -182,7 +184,7 @@ def child_main(conn, model_spec: ModelSpec, source_spec: SourceSpec, parent_pid:
             source.start()        # a microphone opens now, so "no device" errors reach the parent at once
         if source is not None:
             pipeline = GesturePipeline(model, source.sample_rate, model_spec.vad_aggressiveness,
-                                       model_spec.silence_to_rest_seconds)
+                                       model_spec.silence_to_rest_seconds, model_spec.analysis_phases)
         name = "none" if source is None else getattr(getattr(source, "device", None), "name", source_spec.input_path)
         conn.send(("ready", {"sample_rate": 0 if source is None else source.sample_rate, "source": name,
                              "fps": float(model.fps), "future_frames": int(model.future_frames),

@@ -47,16 +47,19 @@ class PoseFrame:
 
 
 class GesturePipeline:
-    """StreamingExtractor -> PoseStreamer, plus speech activity per model frame."""
+    """StreamingExtractor -> PoseStreamer (per analysis phase, averaged: `SteadiedPoseStream`),
+    plus speech activity per model frame.
+
+    `analysis_phases`: None takes the recipe's (steadied where the recipe asks for it); 1 is the
+    plain single analysis (`--exact`)."""
 
     def __init__(self, model, input_sample_rate: int, vad_aggressiveness: int = 2,
-                 silence_to_rest_seconds: float = 0.6):
-        from gesture_robot.audio import StreamingExtractor
+                 silence_to_rest_seconds: float = 0.6, analysis_phases: int | None = None):
+        from gesture_robot.model.steadied import SteadiedPoseStream
 
         self.model = model
         self.input_sample_rate = int(input_sample_rate)
-        self.extractor = StreamingExtractor(model.recipe, self.input_sample_rate)
-        self.streamer = model.streamer()
+        self.poses = SteadiedPoseStream(model, self.input_sample_rate, analysis_phases)
         self.activity = SpeechActivity(self.input_sample_rate, vad_aggressiveness,
                                        silence_to_rest_seconds=silence_to_rest_seconds)
         self.lookahead_s = model.future_frames / model.fps
@@ -79,12 +82,9 @@ class GesturePipeline:
         if samples.size == 0:
             return []
         speaking = self.activity.push(samples)
-        features = self.extractor.push(samples)
-        if features.shape[0] == 0:
-            return []
-        self._speaking_by_frame.extend([speaking] * features.shape[0])
-        self._frames_in += features.shape[0]
-        positions = self.streamer.push(features)
+        new_frames, positions = self.poses.push(samples)
+        self._speaking_by_frame.extend([speaking] * new_frames)
+        self._frames_in += new_frames
         out = []
         for pose in positions:
             frame_speaking = self._speaking_by_frame.popleft() if self._speaking_by_frame else speaking

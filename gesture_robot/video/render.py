@@ -52,6 +52,8 @@ class RenderOptions:
     #: Captions drawn into the video: the speech state the controller is given (top left) and,
     #: with the skeleton, which figure is the model's output and which the robot.
     labels: bool = True
+    #: Shifted analyses averaged (`model.steadied`); None: the recipe's, 1: the single analysis.
+    analysis_phases: int | None = None
 
 
 @dataclass(frozen=True)
@@ -109,7 +111,7 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
     last_frame = max(int(math.ceil(duration_s * options.fps)) - 1, 0)
     still_frame = min(int(round(still_at_s * options.fps)), last_frame) if still_path is not None else -1
     log.info("render: %s (%.1f s) -> %s", audio_path, duration_s, out_path)
-    positions = model.generate(samples, sample_rate, shown(audio_path))
+    positions = model.generate(samples, sample_rate, options.analysis_phases, where=shown(audio_path))
     angles, _ = Retargeter.for_skeleton(robot, model.joint_names).sequence(positions)
     period_s = options.config.control.control_period_s
     utterance = Utterance(angles, speech_per_frame(samples, sample_rate, angles.shape[0], model.fps), model.fps,

@@ -1,0 +1,117 @@
+"""Steadied inference: the output averaged over K sub-frame shifts of the feature analysis."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gesture_robot.audio import RECIPES, FeatureRecipe, extract_features, load_audio
+from gesture_robot.bench.features import voice_like
+from gesture_robot.bench.steadied import median_correlation
+from gesture_robot.errors import ConfigError
+from gesture_robot.model.gesture_model import load_model
+from gesture_robot.model.steadied import (SteadiedPoseStream, StreamingShift, analysis_shifts_samples, shifted,
+                                          steadied_positions)
+
+RATE = 16000
+
+
+def test_shifts_are_centred_within_one_frame_and_one_phase_is_no_shift():
+    assert analysis_shifts_samples(1, 20.0, 44100) == [0]
+    shifts = analysis_shifts_samples(4, 20.0, 44100)
+    assert shifts == [-827, -276, 276, 827]                  # (k + 0.5) / 4 - 0.5 of 2205 samples
+    assert sum(shifts) == 0 and max(shifts) - min(shifts) < 44100 / 20
+
+
+@pytest.mark.parametrize("shift", [-37, 0, 29, 500])
+def test_streaming_shift_equals_the_offline_shift_for_any_blocks_and_keeps_the_length(shift: int):
+    rng = np.random.default_rng(1)
+    samples = rng.standard_normal(1000)
+    stream = StreamingShift(shift)
+    cuts = np.sort(rng.choice(np.arange(1, 1000), 12, replace=False))
+    pieces = [stream.push(block) for block in np.split(samples, cuts)] + [stream.flush()]
+    streamed = np.concatenate(pieces)
+    expected = shifted(samples, shift)
+    assert streamed.size == samples.size and np.array_equal(streamed, expected)
+    if shift > 0:
+        assert np.array_equal(expected[:-shift], samples[shift:]) and not expected[-shift:].any()
+    elif shift < 0:
+        assert np.array_equal(expected[-shift:], samples[:shift]) and not expected[:-shift].any()
+
+
+def _demo_with_phases(phases: int):
+    model = load_model("demo_model")
+    model.recipe = dataclasses.replace(model.recipe, analysis_phases=phases)
+    return model
+
+
+def test_one_phase_is_exactly_the_plain_analysis():
+    model = _demo_with_phases(1)
+    samples = voice_like(2.0, RATE)
+    plain = model.predict_features(extract_features(samples, RATE, model.recipe))
+    assert np.array_equal(model.generate(samples, RATE), plain)
+    assert np.array_equal(steadied_positions(_demo_with_phases(3), samples, RATE, phases=1), plain)
+
+
+def test_streaming_steadied_output_is_the_offline_one_for_the_same_k():
+    """Per phase, the stream's features equal offline extraction of the shifted signal bit for bit
+    (an exactly streaming recipe); the averaged poses do not depend on block sizes and match the
+    offline (torch) average, both to float32 rounding."""
+    model = _demo_with_phases(3)
+    samples = voice_like(3.0, RATE, seed=2)
+    cuts = np.cumsum(np.random.default_rng(3).integers(1, 700, 200))
+    blocks = np.split(samples, cuts[cuts < samples.size])
+    stream = SteadiedPoseStream(model, RATE)
+    streamed_features = [[] for _ in range(3)]
+    originals = [extractor.push for extractor in stream.extractors]
+    for k, extractor in enumerate(stream.extractors):
+        def recording_push(block, k=k, push=originals[k]):
+            rows = push(block)
+            streamed_features[k].append(rows)
+            return rows
+        extractor.push = recording_push
+    pushed = [stream.push(block) for block in blocks]
+    poses = np.concatenate([p for _, p in pushed] + [stream.finish()])
+    for k, shift in enumerate(stream.shifts_samples):
+        offline = extract_features(shifted(samples.astype(np.float64), shift), RATE, model.recipe)
+        assert np.array_equal(np.concatenate(streamed_features[k]), offline), f"phase {k}"
+    one_push = SteadiedPoseStream(model, RATE)
+    whole = np.concatenate([one_push.push(samples)[1], one_push.finish()])
+    # The pose streamer's per-frame layers run as one matrix product per push: BLAS rounds a batch
+    # of frames differently from single frames, by float32 rounding only.
+    assert np.abs(poses - whole).max() <= 1e-6 * np.abs(whole).max()
+    offline_poses = steadied_positions(model, samples, RATE)
+    assert poses.shape == offline_poses.shape
+    assert np.abs(poses - offline_poses).max() < 1e-4 * np.abs(offline_poses).max()
+    frames_reported = sum(n for n, _ in pushed)            # all but the frames only the end completes
+    assert offline_poses.shape[0] - 3 <= frames_reported <= offline_poses.shape[0]
+
+
+def test_recipe_phase_count_round_trips_and_is_validated():
+    recipe = RECIPES["iva19_trinity"]
+    assert recipe.analysis_phases == 4
+    assert FeatureRecipe.from_dict(recipe.to_dict()) == recipe
+    older = {k: v for k, v in recipe.to_dict().items() if k != "analysis_phases"}
+    assert FeatureRecipe.from_dict(older).analysis_phases == 1        # checkpoints from before: one phase
+    with pytest.raises(ConfigError, match="recipe.analysis_phases"):
+        dataclasses.replace(recipe, analysis_phases=0)
+
+
+@pytest.mark.slow
+def test_steadied_output_on_the_golden_case_agrees_better_with_its_time_shifted_versions(iva19_dir: Path):
+    """Delaying the audio by a few ms (less than a frame) should not change the motion."""
+    model = load_model("iva19_trinity")
+    samples, rate = load_audio(iva19_dir / "golden" / "synthetic_voice_44k.wav")
+
+    def agreement(phases: int) -> float:
+        reference = steadied_positions(model, samples, rate, phases)
+        delays = (44, 101)                                         # 1 and 2.3 ms at 44.1 kHz
+        return float(np.mean([median_correlation(reference, steadied_positions(
+            model, np.concatenate([np.zeros(d, np.float32), samples])[:samples.size], rate, phases))
+            for d in delays]))
+
+    single, steadied = agreement(1), agreement(model.recipe.analysis_phases)
+    assert steadied > single + 0.02
