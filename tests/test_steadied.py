@@ -56,11 +56,32 @@ def test_one_phase_is_exactly_the_plain_analysis():
     assert np.array_equal(steadied_positions(_demo_with_phases(3), samples, RATE, phases=1), plain)
 
 
-def test_streaming_steadied_output_is_the_offline_one_for_the_same_k():
-    """Per phase, the stream's features equal offline extraction of the shifted signal bit for bit
-    (an exactly streaming recipe); the averaged poses do not depend on block sizes and match the
-    offline (torch) average, both to float32 rounding."""
-    model = _demo_with_phases(3)
+def _mfcc_prosody_model(phases: int):
+    """A small real model (random weights) on the paper's `mfcc+prosody` recipe, which streams exactly."""
+    import torch
+
+    from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
+    from gesture_robot.model.gesture_model import GestureModel, Skeleton
+    from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
+
+    torch.manual_seed(0)
+    recipe = dataclasses.replace(RECIPES["mfcc+prosody"], analysis_phases=phases)
+    joints = ("Hips", "Spine", "RightHand")
+    encoder = SpeechEncoder(SpeechEncoderConfig(n_features=recipe.n_features, frame_widths=(16,), gru_units=8,
+                                                gru_flavour="keras_reset_before", output_size=5))
+    autoencoder = MotionAutoencoder(MotionAutoencoderConfig(9, 5, None), PoseNormalisation(np.zeros(9), np.ones(9)))
+    return GestureModel(encoder, recipe=recipe, skeleton=Skeleton("three", joints), past_frames=3, future_frames=2,
+                        pad_frame=np.zeros(recipe.n_features), motion_autoencoder=autoencoder).eval()
+
+
+@pytest.mark.parametrize("recipe_name", ["mfcc", "mfcc+prosody"])
+def test_streaming_steadied_output_is_the_offline_one_for_the_same_k(recipe_name: str):
+    """Per phase, the stream's features equal offline extraction of the shifted signal (the shared
+    prosody: of the signal itself) bit for bit (exactly streaming recipes); the averaged poses do
+    not depend on block sizes and match the offline (torch) average, both to float32 rounding."""
+    from gesture_robot.model.steadied import join_columns, split_recipe
+
+    model = _demo_with_phases(3) if recipe_name == "mfcc" else _mfcc_prosody_model(3)
     samples = voice_like(3.0, RATE, seed=2)
     cuts = np.cumsum(np.random.default_rng(3).integers(1, 700, 200))
     blocks = np.split(samples, cuts[cuts < samples.size])
@@ -75,9 +96,17 @@ def test_streaming_steadied_output_is_the_offline_one_for_the_same_k():
         extractor.push = recording_push
     pushed = [stream.push(block) for block in blocks]
     poses = np.concatenate([p for _, p in pushed] + [stream.finish()])
+    shifted_recipe, shared_recipe = split_recipe(model.recipe)
+    assert (shared_recipe is None) == (recipe_name == "mfcc")
     for k, shift in enumerate(stream.shifts_samples):
-        offline = extract_features(shifted(samples.astype(np.float64), shift), RATE, model.recipe)
+        offline = extract_features(shifted(samples.astype(np.float64), shift), RATE, shifted_recipe)
         assert np.array_equal(np.concatenate(streamed_features[k]), offline), f"phase {k}"
+    if shared_recipe is not None:
+        whole = extract_features(samples, RATE, model.recipe)
+        shared = extract_features(samples, RATE, shared_recipe)
+        n = min(whole.shape[0], shared.shape[0])
+        unshifted = extract_features(samples, RATE, shifted_recipe)[:n]
+        assert np.array_equal(join_columns(model.recipe, unshifted, shared[:n]), whole[:n])
     one_push = SteadiedPoseStream(model, RATE)
     whole = np.concatenate([one_push.push(samples)[1], one_push.finish()])
     # The pose streamer's per-frame layers run as one matrix product per push: BLAS rounds a batch
@@ -86,8 +115,12 @@ def test_streaming_steadied_output_is_the_offline_one_for_the_same_k():
     offline_poses = steadied_positions(model, samples, RATE)
     assert poses.shape == offline_poses.shape
     assert np.abs(poses - offline_poses).max() < 1e-4 * np.abs(offline_poses).max()
-    frames_reported = sum(n for n, _ in pushed)            # all but the frames only the end completes
-    assert offline_poses.shape[0] - 3 <= frames_reported <= offline_poses.shape[0]
+    # All frames but those the extractors' latency (and the latest phase's shift) holds until the end.
+    extractors = stream.extractors + ([stream.shared_extractor] if stream.shared_extractor else [])
+    held_frames = int(np.ceil((max(e.latency_bound_seconds for e in extractors) + stream.extra_latency_seconds)
+                              * model.fps))
+    frames_reported = sum(n for n, _ in pushed)
+    assert offline_poses.shape[0] - held_frames <= frames_reported <= offline_poses.shape[0]
 
 
 def test_recipe_phase_count_round_trips_and_is_validated():
@@ -115,3 +148,19 @@ def test_steadied_output_on_the_golden_case_agrees_better_with_its_time_shifted_
 
     single, steadied = agreement(1), agreement(model.recipe.analysis_phases)
     assert steadied > single + 0.02
+
+
+@pytest.mark.slow
+def test_bench_gives_cost_and_steadiness_rows_for_each_phase_count():
+    from gesture_robot.bench import BENCH_MODULES, BenchOptions
+    from gesture_robot.bench import steadied as steadied_bench
+
+    assert "steadied" in BENCH_MODULES
+    rows = steadied_bench.run(BenchOptions(quick=True))
+    figures = {row.figure: row for row in rows}
+    for phases in steadied_bench.QUICK_PHASE_COUNTS:
+        assert figures[f"K={phases}: streaming cost per pose, mean CPU"].unit == "ms"
+        assert 0.0 < figures[f"K={phases}: streaming cost per pose, mean CPU"].value
+        assert -1.0 <= figures[f"K={phases}: self-agreement under a 2.3 ms delay"].value <= 1.0
+        assert figures[f"K={phases}: jerk"].value > 0
+    assert len(rows) == 5 * len(steadied_bench.QUICK_PHASE_COUNTS)

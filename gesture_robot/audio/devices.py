@@ -96,11 +96,19 @@ def resolve_device(spec: str | int | None, kind: str) -> DeviceInfo:
 
 
 def negotiate_sample_rate(device: DeviceInfo, preferred_rate: int, kind: str) -> int:
-    """The preferred rate if the device takes it, else its default, else a common rate."""
+    """The preferred rate if the device takes it, else the lowest rate above it, else the highest below.
+
+    A model's recipe names the rate its features need (44.1 kHz for the published model, whose
+    features read the whole band): capturing higher and resampling down keeps that band, capturing
+    lower (a 16 kHz default, say) loses it for good, so the device default comes only in that order.
+    """
     sd = _sounddevice()
     check = sd.check_input_settings if kind == "input" else sd.check_output_settings
     tried = []
-    for rate in (preferred_rate, int(device.default_sample_rate), *_COMMON_RATES):
+    candidates = {int(device.default_sample_rate), *_COMMON_RATES}
+    ordered = [preferred_rate, *sorted(r for r in candidates if r > preferred_rate),
+               *sorted((r for r in candidates if r < preferred_rate), reverse=True)]
+    for rate in ordered:
         if rate in tried or rate <= 0:
             continue
         tried.append(rate)

@@ -297,9 +297,9 @@ IVA19_PROSODY = ProsodyParams(step_seconds=5.555555555 / 1000, average_frames=9,
 #: Steadied inference for the published model: its MFCC reads 11.6 ms of each 50 ms frame, so its
 #: output is averaged over 4 shifted analyses. Chosen from `gesture-robot bench --only steadied`
 #: (2026-12-15, 2-core machine, 12 s voice-like signal): K = 1 / 2 / 4 / 8 gave self-agreement
-#: under a 2.3 ms delay of 0.70 / 0.78 / 0.86 / 0.92, acceleration 2.97 / 2.38 / 1.63 / 1.35
-#: cm/frame², streaming cost per pose 8 / 8 / 22 / 28 ms (median); K = 4 gets most of K = 8's
-#: steadiness with half the 50 ms frame period to spare. Card: gesture_robot/data/iva19_trinity.md.
+#: under a 2.3 ms delay of 0.70 / 0.77 / 0.87 / 0.92, acceleration 2.97 / 2.38 / 1.63 / 1.35
+#: cm/frame², streaming CPU per pose 3.1 / 3.8 / 4.5 / 6.9 ms: K = 4 takes most of K = 8's gain
+#: for 1.5 x the single analysis' cost (K = 8: 2.3 x). Card: gesture_robot/data/iva19_trinity.md.
 IVA19_ANALYSIS_PHASES = 4
 
 

@@ -1,9 +1,9 @@
 """Steadied inference (`gesture_robot.model.steadied`): cost and steadiness for each phase count K.
 
 On the shipped `iva19_trinity` model (the recipe that needs it), for K in `PHASE_COUNTS`:
-- cost: the streaming path (K shifted feature extractors + K pose streamers) per 50 ms block of
-  44.1 kHz audio that completes a pose: median and 95th percentile (one block in every Praat
-  segment pays a Praat call per phase);
+- cost: the streaming path (K shifted MFCC extractors + K pose streamers + one shared Praat
+  prosody stream) per pose, on 50 ms blocks of 44.1 kHz audio: mean CPU time over the stream
+  (Praat's segments included) and the 95th percentile of the wall time per block;
 - self-agreement: median over joint coordinates of the correlation between the motion for a
   signal and for the same signal delayed by 2.3 ms (100 samples; issue 14's figure); 1 would be
   a model that does not care where within a frame the audio starts;
@@ -47,19 +47,25 @@ def delayed(samples: np.ndarray, delay_seconds: float, sample_rate: int) -> np.n
     return np.concatenate([np.zeros(delay, samples.dtype), samples])[:samples.size]
 
 
-def stream_costs_ms(model, samples: np.ndarray, phases: int) -> np.ndarray:
-    """Wall time of each 50 ms block push that completed a pose (features + model, all phases)."""
+def stream_costs_ms(model, samples: np.ndarray, phases: int) -> tuple[float, np.ndarray]:
+    """(mean CPU ms per pose over the whole stream, wall ms of each 50 ms block push that completed poses).
+
+    The mean counts every block (Praat runs in one block per segment); CPU time, so that other
+    jobs on a shared machine do not inflate it.
+    """
     from gesture_robot.model.steadied import SteadiedPoseStream
 
     stream = SteadiedPoseStream(model, SAMPLE_RATE, phases)
     block = int(BLOCK_SECONDS * SAMPLE_RATE)
-    costs = []
+    costs, n_poses = [], 0
+    cpu_started = time.process_time()
     for begin in range(0, samples.size, block):
         started = time.perf_counter()
         _, poses = stream.push(samples[begin:begin + block])
+        n_poses += poses.shape[0]
         if poses.shape[0]:
             costs.append((time.perf_counter() - started) * 1000.0 / poses.shape[0])
-    return np.array(costs)
+    return (time.process_time() - cpu_started) * 1000.0 / max(n_poses, 1), np.array(costs)
 
 
 def run(options: BenchOptions) -> list[BenchRow]:
@@ -73,16 +79,16 @@ def run(options: BenchOptions) -> list[BenchRow]:
     late = delayed(samples, DELAY_SECONDS, SAMPLE_RATE)
     rows: list[BenchRow] = []
     for phases in QUICK_PHASE_COUNTS if options.quick else PHASE_COUNTS:
-        costs = stream_costs_ms(model, samples, phases)
+        mean_cpu_ms, costs = stream_costs_ms(model, samples, phases)
         positions = steadied_positions(model, samples, SAMPLE_RATE, phases)
         agreement = median_correlation(positions, steadied_positions(model, late, SAMPLE_RATE, phases))
         label = f"K={phases}"
         note = f"{MODEL_NAME}, {seconds:g} s voice-like signal at 44.1 kHz"
         rows += [
-            BenchRow(AREA, f"{label}: streaming cost per pose, median", float(np.median(costs)), "ms",
-                     note=f"{phases} x (features + model), 50 ms blocks; {note}"),
-            BenchRow(AREA, f"{label}: streaming cost per pose, 95th percentile", float(np.percentile(costs, 95)),
-                     "ms", note="blocks that run Praat for every phase"),
+            BenchRow(AREA, f"{label}: streaming cost per pose, mean CPU", mean_cpu_ms, "ms",
+                     note=f"{phases} x (MFCC + model) + one Praat prosody, 50 ms blocks; {note}"),
+            BenchRow(AREA, f"{label}: streaming cost per pose, 95th percentile wall", float(np.percentile(costs, 95)),
+                     "ms", note="per 50 ms block that completed a pose"),
             BenchRow(AREA, f"{label}: self-agreement under a 2.3 ms delay", agreement, "r",
                      note="median correlation of the motion with that for the audio delayed by 100 samples"),
             BenchRow(AREA, f"{label}: acceleration", average_acceleration(positions), "cm/frame²", note=note),

@@ -67,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     model = apply_sampling(load_model(args.model), args)
     samples, sample_rate = load_audio(args.audio)
+    model.bandwidth_guard().check(samples, sample_rate, shown(args.audio))
     started = time.perf_counter()
     positions = model.generate(samples, sample_rate, phases_for(args.exact), where=shown(args.audio))
     log.info("generated %d frames in %.3f s", positions.shape[0], time.perf_counter() - started)

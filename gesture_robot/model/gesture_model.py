@@ -30,6 +30,7 @@ from gesture_robot.paths import DEFAULT_MODEL_NAME, resolve_model, shipped_model
 if TYPE_CHECKING:
     from gesture_robot.model.sampler import GestureSampler
     from gesture_robot.audio import FeatureRecipe
+    from gesture_robot.audio.bandwidth import BandwidthGuard
     from gesture_robot.model.streaming import PoseStreamer
 
 log = logging.getLogger(__name__)
@@ -110,6 +111,8 @@ class GestureModel(nn.Module):
         self.provenance = dict(provenance or {})
         #: Top of the audio band the training speech held (Hz); None: unrecorded (the recipe's Nyquist).
         self.recorded_audio_band_hz = None if audio_band_hz is None else float(audio_band_hz)
+        #: What messages call the model: its checkpoint's stem once loaded.
+        self.name = "model"
         self.register_buffer("pad_frame_tensor", torch.as_tensor(np.asarray(pad_frame, dtype=np.float32)))
         self._check_shapes()
         self.eval()
@@ -171,6 +174,22 @@ class GestureModel(nn.Module):
         if self.recorded_audio_band_hz is not None:
             return self.recorded_audio_band_hz
         return self.recipe.sample_rate / 2.0
+
+    @property
+    def needed_audio_band_hz(self) -> float:
+        """The effective input bandwidth below which the bandwidth guard warns (`audio.bandwidth`)."""
+        from gesture_robot.audio.bandwidth import needed_band_hz
+
+        return needed_band_hz(self.trained_audio_band_hz)
+
+    def bandwidth_guard(self, stream_rate: int | None = None) -> "BandwidthGuard":
+        """A guard that warns once when input lacks the band this model learned from.
+
+        `stream_rate`: for a live stream at that rate (push blocks); None: for whole signals (check).
+        """
+        from gesture_robot.audio.bandwidth import BandwidthGuard
+
+        return BandwidthGuard(self.needed_audio_band_hz, self.trained_audio_band_hz, self.name, stream_rate)
 
     @property
     def window_frames(self) -> int:
@@ -361,6 +380,7 @@ class GestureModel(nn.Module):
         except (KeyError, TypeError, ValueError, RuntimeError) as exc:
             raise CheckpointError(f"{path}: checkpoint content does not describe a valid model ({exc}); "
                                   "write it again") from exc
+        model.name = Path(path).stem
         log.info("loaded %s model %s (%d joints, %d+1+%d frames)", model.kind, path, model.n_joints,
                  model.past_frames, model.future_frames)
         return model

@@ -14,17 +14,23 @@ yields the same number of frames as the plain analysis, offline and streaming al
 
 This is a layer above the feature extractor and the pose streamer: each phase is an ordinary
 `StreamingExtractor` + `PoseStreamer` (offline: `extract_features` + `predict_features`) fed a
-shifted copy of the audio, and only their poses meet here.
+shifted copy of the audio, and only their poses meet here. Praat prosody, which averages all of
+its frame anyway and is the costly part, runs once and is shared (`split_recipe`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 if TYPE_CHECKING:
+    from gesture_robot.audio import FeatureRecipe
     from gesture_robot.model.gesture_model import GestureModel
+
+#: Components every phase shares rather than shifts (see `split_recipe`).
+SHARED_COMPONENTS = ("prosody",)
 
 
 #: `--exact`: one analysis, no shift: the authors' own pipeline, frame for frame.
@@ -95,6 +101,34 @@ class StreamingShift:
         return tail
 
 
+def split_recipe(recipe: "FeatureRecipe") -> tuple["FeatureRecipe", "FeatureRecipe | None"]:
+    """(the components each phase shifts, the components all phases share) as two recipes.
+
+    Praat prosody is shared: its frames average every 5.6 ms step of their 50 ms, so where the
+    audio starts within a frame hardly moves them, and it is three quarters of the published
+    recipe's streaming cost (bench). The spectral components (MFCC, spectrogram) are shifted.
+    """
+    shifted_components = tuple(name for name in recipe.components if name not in SHARED_COMPONENTS)
+    shared_components = tuple(name for name in recipe.components if name in SHARED_COMPONENTS)
+    if not shifted_components or not shared_components:
+        return recipe, None
+    return (dataclasses.replace(recipe, components=shifted_components),
+            dataclasses.replace(recipe, components=shared_components))
+
+
+def join_columns(recipe: "FeatureRecipe", shifted_rows: np.ndarray, shared_rows: np.ndarray | None) -> np.ndarray:
+    """The recipe's (n, F) frames from a phase's rows and the shared rows, in the recipe's column order."""
+    if shared_rows is None:
+        return shifted_rows
+    shifted_recipe, shared_recipe = split_recipe(recipe)
+    out = np.empty((shifted_rows.shape[0], recipe.n_features), dtype=np.float32)
+    slices = recipe.column_slices()
+    for part_recipe, rows in ((shifted_recipe, shifted_rows), (shared_recipe, shared_rows)):
+        for name, part_slice in part_recipe.column_slices().items():
+            out[:, slices[name]] = rows[:, part_slice]
+    return out
+
+
 def steadied_positions(model: "GestureModel", samples: np.ndarray, sample_rate: int,
                        phases: int | None = None) -> np.ndarray:
     """Offline: positions (T, J, 3) averaged over `phases` shifted analyses (default: the recipe's).
@@ -105,57 +139,108 @@ def steadied_positions(model: "GestureModel", samples: np.ndarray, sample_rate: 
     from gesture_robot.audio.extract import as_mono_samples
 
     phases = model.recipe.analysis_phases if phases is None else int(phases)
+    if phases == EXACT_PHASES:
+        return model.predict_features(extract_features(samples, sample_rate, model.recipe))
     mono = as_mono_samples(samples)
-    return mean_over_phases([
-        model.predict_features(extract_features(shifted(mono, shift), sample_rate, model.recipe))
-        for shift in analysis_shifts_samples(phases, model.fps, int(sample_rate))])
+    shifted_recipe, shared_recipe = split_recipe(model.recipe)
+    shared = None if shared_recipe is None else extract_features(mono, sample_rate, shared_recipe)
+    per_phase = []
+    for shift in analysis_shifts_samples(phases, model.fps, int(sample_rate)):
+        rows = extract_features(shifted(mono, shift), sample_rate, shifted_recipe)
+        frames = rows.shape[0] if shared is None else min(rows.shape[0], shared.shape[0])   # `shorten`, as one pipeline
+        features = join_columns(model.recipe, rows[:frames], None if shared is None else shared[:frames])
+        per_phase.append(model.predict_features(features))
+    return mean_over_phases(per_phase)
 
 
 class SteadiedPoseStream:
-    """Streaming: audio blocks in, averaged poses out; one extractor + pose streamer per phase.
+    """Streaming: audio blocks in, averaged poses out; per phase a shifted extractor + a pose streamer.
 
-    `push(block) -> (new_feature_frames, poses (m, J, 3))`: a pose leaves once every phase has
-    produced it; `new_feature_frames` counts frames every phase has reached (what a caller
-    aligns speech activity with). `finish()` ends the signal and returns the remaining poses.
-    For any block sizes the poses equal those of one push of the whole signal, and each phase's
-    features equal `extract_features` of its shifted signal (for recipes that stream exactly).
+    The shared components (prosody) run once, unshifted, and every phase joins their rows to its
+    own. `push(block) -> (new_feature_frames, poses (m, J, 3))`: a pose leaves once every phase has
+    produced it; `new_feature_frames` counts frames every phase has reached (what a caller aligns
+    speech activity with). `finish()` ends the signal and returns the remaining poses. For any
+    block sizes each phase's features equal the offline ones (for recipes that stream exactly),
+    and the averaged poses equal the offline average to float32 rounding.
     """
 
     def __init__(self, model: "GestureModel", input_sample_rate: int, phases: int | None = None):
         from gesture_robot.audio import StreamingExtractor
 
+        self.recipe = model.recipe
         self.phases = model.recipe.analysis_phases if phases is None else int(phases)
-        self.shifts_samples = analysis_shifts_samples(self.phases, model.fps, int(input_sample_rate))
+        self.input_sample_rate = int(input_sample_rate)
+        self.shifts_samples = analysis_shifts_samples(self.phases, model.fps, self.input_sample_rate)
+        shifted_recipe, shared_recipe = split_recipe(model.recipe)
         self._shifts = [StreamingShift(shift) for shift in self.shifts_samples]
-        self.extractors = [StreamingExtractor(model.recipe, int(input_sample_rate)) for _ in self._shifts]
+        self.extractors = [StreamingExtractor(shifted_recipe, self.input_sample_rate) for _ in self._shifts]
+        self.shared_extractor = (None if shared_recipe is None
+                                 else StreamingExtractor(shared_recipe, self.input_sample_rate))
         self._streamers = [model.streamer() for _ in self._shifts]
-        self._pending = [np.zeros((0, model.n_joints, 3), np.float32) for _ in self._shifts]
+        self._n_joints = model.n_joints
+        self.reset()
+
+    def reset(self) -> None:
+        """A new, independent signal."""
+        empty_rows = np.zeros((0, self.extractors[0].n_features), np.float32)
+        self._rows = [empty_rows for _ in self._shifts]
+        self._shared = None if self.shared_extractor is None else np.zeros((0, self.shared_extractor.n_features),
+                                                                           np.float32)
+        self._pending = [np.zeros((0, self._n_joints, 3), np.float32) for _ in self._shifts]
         self._frames = [0] * self.phases
         self._frames_reported = 0
+        self._shared_dropped = 0         # shared rows every phase has used and that were let go
 
     @property
     def extra_latency_seconds(self) -> float:
         """Audio the latest-reading phase needs beyond the plain analysis (about half a frame)."""
-        rate = self.extractors[0].input_sample_rate
-        return max(0, max(self.shifts_samples)) / rate
+        return max(0, max(self.shifts_samples)) / self.input_sample_rate
 
     def push(self, block: np.ndarray) -> tuple[int, np.ndarray]:
-        for k, (shift, extractor, streamer) in enumerate(zip(self._shifts, self.extractors, self._streamers)):
-            features = extractor.push(shift.push(block))
-            self._frames[k] += features.shape[0]
-            self._queue(k, streamer.push(features))
+        if self.shared_extractor is not None:
+            self._shared = np.concatenate([self._shared, self.shared_extractor.push(block)])
+        for k, (shift, extractor) in enumerate(zip(self._shifts, self.extractors)):
+            self._rows[k] = np.concatenate([self._rows[k], extractor.push(shift.push(block))])
+        self._feed_streamers()
         return self._take_frames(), self._take_poses()
 
     def finish(self) -> np.ndarray:
         """End of the signal: every phase's last poses, averaged; then ready for a new signal."""
-        for k, (shift, extractor, streamer) in enumerate(zip(self._shifts, self.extractors, self._streamers)):
-            features = np.concatenate([extractor.push(shift.flush()), extractor.flush()])
-            self._queue(k, streamer.push(features))
+        if self.shared_extractor is not None:
+            self._shared = np.concatenate([self._shared, self.shared_extractor.flush()])
+        for k, (shift, extractor) in enumerate(zip(self._shifts, self.extractors)):
+            self._rows[k] = np.concatenate([self._rows[k], extractor.push(shift.flush()), extractor.flush()])
+        self._feed_streamers()                      # what is left beyond the shortest part is cut
+        for k, streamer in enumerate(self._streamers):
             self._queue(k, streamer.finish())
         poses = self._take_poses()
-        self._frames = [0] * self.phases
-        self._frames_reported = 0
+        self.reset()
         return poses
+
+    def _feed_streamers(self) -> None:
+        """Each phase takes the frames both its own rows and the shared rows have reached."""
+        for k, streamer in enumerate(self._streamers):
+            done = self._frames[k]
+            shared_left = None if self._shared is None else self._shared[done - self._shared_dropped:]
+            ready = self._rows[k].shape[0] if shared_left is None else min(self._rows[k].shape[0],
+                                                                           shared_left.shape[0])
+            if not ready:
+                continue
+            features = join_columns(self.recipe, self._rows[k][:ready],
+                                    None if shared_left is None else shared_left[:ready])
+            self._rows[k] = self._rows[k][ready:]
+            self._frames[k] += ready
+            self._queue(k, streamer.push(features))
+        self._trim_shared()
+
+    def _trim_shared(self) -> None:
+        """Drop shared rows every phase has used."""
+        if self._shared is None:
+            return
+        used = min(self._frames) - self._shared_dropped
+        if used > 0:
+            self._shared = self._shared[used:]
+            self._shared_dropped += used
 
     def _queue(self, phase: int, poses: np.ndarray) -> None:
         if poses.shape[0]:

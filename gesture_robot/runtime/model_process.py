@@ -96,12 +96,22 @@ def _open_source(spec: SourceSpec, model):
                             delay_output_s=delay, output_device=spec.output_device)
 
 
+def live_lag_message(lookahead_s: float, delay_output_s: float | None) -> str:
+    """What a live listener should know: gestures come `lookahead_s` after the speech they belong to."""
+    lag = f"live microphone: gestures trail the speech by {lookahead_s:.2f} s (the model's lookahead)"
+    if delay_output_s is not None:
+        return f"{lag}; the voice is replayed delayed to match (--delay-audio)"
+    return (f"{lag}; --delay-audio replays the voice to the speakers {lookahead_s:.2f} s late so that "
+            "listeners hear it in sync with the gestures")
+
+
 def _prepare_speech(model, spec: ModelSpec, path: str):
     """Positions for a whole utterance (full lookahead) and speech activity per model frame."""
     from gesture_robot.audio.sources import load_speech_file
     from gesture_robot.audio.vad import SpeechActivity
 
     samples, rate = load_speech_file(path)
+    model.bandwidth_guard().check(samples, rate, shown(path))
     positions = model.generate(samples, rate, spec.analysis_phases, where=shown(path))
     activity = SpeechActivity(rate, spec.vad_aggressiveness, silence_to_rest_seconds=spec.silence_to_rest_seconds)
     hop = int(round(rate / model.fps))
@@ -182,6 +192,7 @@ def child_main(conn, model_spec: ModelSpec, source_spec: SourceSpec, parent_pid:
         starts_at_go = isinstance(source, FileSource)
         if source is not None and not starts_at_go:
             source.start()        # a microphone opens now, so "no device" errors reach the parent at once
+            log.info("%s", live_lag_message(model.future_frames / model.fps, source_spec.delay_output_s))
         if source is not None:
             pipeline = GesturePipeline(model, source.sample_rate, model_spec.vad_aggressiveness,
                                        model_spec.silence_to_rest_seconds, model_spec.analysis_phases)

@@ -60,6 +60,7 @@ class GesturePipeline:
         self.model = model
         self.input_sample_rate = int(input_sample_rate)
         self.poses = SteadiedPoseStream(model, self.input_sample_rate, analysis_phases)
+        self.bandwidth = model.bandwidth_guard(stream_rate=self.input_sample_rate)
         self.activity = SpeechActivity(self.input_sample_rate, vad_aggressiveness,
                                        silence_to_rest_seconds=silence_to_rest_seconds)
         self.lookahead_s = model.future_frames / model.fps
@@ -82,6 +83,7 @@ class GesturePipeline:
         if samples.size == 0:
             return []
         speaking = self.activity.push(samples)
+        self.bandwidth.push(samples)
         new_frames, positions = self.poses.push(samples)
         self._speaking_by_frame.extend([speaking] * new_frames)
         self._frames_in += new_frames

@@ -111,6 +111,7 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
     last_frame = max(int(math.ceil(duration_s * options.fps)) - 1, 0)
     still_frame = min(int(round(still_at_s * options.fps)), last_frame) if still_path is not None else -1
     log.info("render: %s (%.1f s) -> %s", audio_path, duration_s, out_path)
+    model.bandwidth_guard().check(samples, sample_rate, shown(audio_path))
     positions = model.generate(samples, sample_rate, options.analysis_phases, where=shown(audio_path))
     angles, _ = Retargeter.for_skeleton(robot, model.joint_names).sequence(positions)
     period_s = options.config.control.control_period_s
