@@ -26,6 +26,7 @@ import numpy as np
 from tqdm import tqdm
 
 from gesture_robot.bench import BenchOptions, BenchRow
+from gesture_robot.model.steadied import EXACT_PHASES
 
 if TYPE_CHECKING:
     from gesture_robot.model.gesture_model import GestureModel
@@ -37,8 +38,8 @@ WINDOW_GOAL_MS = 1.0
 OFFLINE_GOAL_S = 0.15
 START_GOAL_S = 2.0
 OFFLINE_SECONDS = 20.0
-REFERENCE_DIR = Path(os.environ.get("GESTURE_ROBOT_REFERENCE",
-                                    Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "iva19_trinity"))
+#: The shipped published model (gesture_robot/data/), the model these figures are about.
+PUBLISHED_MODEL_NAME = "iva19_trinity"
 
 #: A fresh interpreter: streaming path (no torch), features for the first window, first pose.
 FIRST_POSE_SCRIPT = """
@@ -69,13 +70,12 @@ FIRST_POSE_TORCH_SCRIPT = FIRST_POSE_SCRIPT.replace(
 
 
 def _bench_model() -> tuple["GestureModel", str]:
-    """(GestureModel, what it is)."""
+    """(GestureModel, what it is): the shipped published model where it is installed."""
     from gesture_robot.model.gesture_model import DEFAULT_MODEL_PATH, GestureModel
+    from gesture_robot.paths import shipped_models
 
-    if (REFERENCE_DIR / "Model_MFCC_Pros_Best.hdf5").exists():
-        from gesture_robot.model.iva19 import import_iva19
-
-        return import_iva19(REFERENCE_DIR), "published IVA'19 model"
+    if PUBLISHED_MODEL_NAME in shipped_models():
+        return GestureModel.load(shipped_models()[PUBLISHED_MODEL_NAME]), "published IVA'19 model"
     if DEFAULT_MODEL_PATH.exists():
         return GestureModel.load(DEFAULT_MODEL_PATH), "shipped demo model"
     return _random_published_architecture(), "published architecture, random weights"
@@ -112,12 +112,14 @@ def _offline_seconds(model: "GestureModel", samples: np.ndarray, sample_rate: in
     """(features + model, model alone) for the whole signal, best of `repeats` warm runs."""
     from gesture_robot.audio import extract_features
 
-    model.generate(samples[: sample_rate], sample_rate)      # warm-up
+    # The single analysis (`--exact`): the authors' pipeline, whose timing the goal compares with;
+    # steadied inference costs per phase (`bench --only steadied`).
+    model.generate(samples[: sample_rate], sample_rate, EXACT_PHASES)      # warm-up
     features = extract_features(samples, sample_rate, model.recipe)
     best_total = best_model = float("inf")
     for _ in range(repeats):
         began = time.perf_counter()
-        model.generate(samples, sample_rate)
+        model.generate(samples, sample_rate, EXACT_PHASES)
         best_total = min(best_total, time.perf_counter() - began)
         began = time.perf_counter()
         model.predict_features(features)
