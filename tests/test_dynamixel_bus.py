@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bus_helpers import CONTROL_PERIOD_S, MARGIN_MS, hold_goal, open_on_emulator
+from bus_helpers import CONTROL_PERIOD_S, MARGIN_MS, open_on_emulator
 
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.errors import BusError, SafetyError
@@ -32,34 +32,6 @@ def emulator(robot: RobotDescription, tmp_path: Path) -> Iterator[ServoEmulator]
 
 def _open(robot: RobotDescription, emulator: ServoEmulator, **options: object) -> DynamixelBus:
     return open_on_emulator(robot, emulator, **options)
-
-
-def test_scan_finds_all_14_servos_with_models_and_joints(robot: RobotDescription, emulator: ServoEmulator) -> None:
-    bus = _open(robot, emulator)
-    try:
-        found = bus.scan(range(0, 20))
-    finally:
-        bus.close()
-    assert [info.servo_id for info in found] == list(range(1, 15))
-    assert {info.model_name for info in found} == {"XL330-M288"}
-    assert [info.joint_name for info in found] == list(robot.joint_names)
-    rest = dict(zip(robot.joint_names, robot.rest_pose))
-    for info in found:
-        assert info.position_rad == pytest.approx(rest[info.joint_name], abs=2e-3)
-
-
-def test_sync_write_then_read_of_14_servos_reaches_the_goals(robot: RobotDescription,
-                                                             emulator: ServoEmulator) -> None:
-    bus = _open(robot, emulator)
-    try:
-        bus.enable_torque(True)
-        goal = np.clip(robot.rest_pose + 0.25, robot.pos_min, robot.pos_max)
-        present = hold_goal(bus, goal, seconds=0.6)
-    finally:
-        bus.close()
-    # One tick of a 4096-tick servo is 1.5 mrad.
-    assert np.abs(present - goal).max() < 2e-3
-    assert bus.stats.failed_reads == 0 and bus.stats.failed_writes == 0
 
 
 def test_open_writes_joint_limits_into_the_servos_position_limits(robot: RobotDescription,
@@ -155,19 +127,6 @@ def test_a_servo_that_answers_again_is_taken_back(robot: RobotDescription, emula
     assert np.isfinite(positions).all()
 
 
-def test_a_corrupted_reply_costs_only_that_joint(robot: RobotDescription, emulator: ServoEmulator) -> None:
-    bus = _open(robot, emulator, read_retries=0)
-    try:
-        emulator.faults.corrupt_ids.add(9)
-        positions = bus.read_positions()
-    finally:
-        emulator.faults.corrupt_ids.clear()
-        bus.close()
-    index = robot.index("RShoulderRoll")
-    assert np.isnan(positions[index])
-    assert np.isfinite(np.delete(positions, index)).all()
-
-
 def test_late_replies_never_show_up_as_another_reads_data(robot: RobotDescription,
                                                           emulator: ServoEmulator) -> None:
     bus = _open(robot, emulator, read_retries=0)
@@ -207,8 +166,9 @@ def test_overload_alert_is_read_out_in_words_and_reboot_clears_it(
     assert servo.goals.count >= 2                # last goal written again before torque went back on
 
 
-def test_overload_without_reboot_is_reported_by_read_health(robot: RobotDescription,
-                                                            emulator: ServoEmulator) -> None:
+def test_an_overload_without_reboot_leaves_that_servos_torque_off(robot: RobotDescription,
+                                                                   emulator: ServoEmulator) -> None:
+    # (The health report itself is tested for both vendors in test_vendor_buses.py.)
     bus = _open(robot, emulator)
     try:
         bus.enable_torque(True)
@@ -216,9 +176,7 @@ def test_overload_without_reboot_is_reported_by_read_health(robot: RobotDescript
         health = bus.read_health()
     finally:
         bus.close()
-    item = health[robot.index("RElbowYaw")]
-    assert item.errors == ("overload",)
-    assert item.load_fraction == pytest.approx(1.0)
+    assert health[robot.index("RElbowYaw")].errors == ("overload",)
     assert emulator.servo(10).get("torque_enable") == 0
 
 

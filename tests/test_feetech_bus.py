@@ -42,59 +42,6 @@ def _scs_robot(tmp_path: Path, robot: RobotDescription) -> RobotDescription:
     return load_robot(path)
 
 
-def test_scan_finds_14_sts3215_servos(robot: RobotDescription, emulator: ServoEmulator) -> None:
-    bus = _open(robot, emulator)
-    try:
-        found = bus.scan(range(0, 16))
-    finally:
-        bus.close()
-    assert [info.servo_id for info in found] == list(range(1, 15))
-    assert {(info.model_number, info.model_name) for info in found} == {(777, "STS3215")}
-
-
-def test_sync_write_then_read_of_14_servos_reaches_the_goals(robot: RobotDescription,
-                                                             emulator: ServoEmulator) -> None:
-    bus = _open(robot, emulator)
-    try:
-        bus.enable_torque(True)
-        goal = np.clip(robot.rest_pose - 0.2, robot.pos_min, robot.pos_max)
-        present = hold_goal(bus, goal, seconds=0.8)          # STS3215: 4.7 rad/s no-load
-    finally:
-        bus.close()
-    assert np.abs(present - goal).max() < 2e-3
-    assert all(emulator.servo(j.servo.id).get("torque_enable") == 0 for j in robot.joints)
-
-
-def test_a_failed_read_gives_nan_never_the_previous_value(robot: RobotDescription,
-                                                          emulator: ServoEmulator) -> None:
-    bus = _open(robot, emulator, read_retries=0)
-    try:
-        first = bus.read_positions()
-        emulator.faults.corrupt_ids.add(3)
-        second = bus.read_positions()
-    finally:
-        emulator.faults.corrupt_ids.clear()
-        bus.close()
-    index = robot.index("LShoulderPitch")
-    assert np.isfinite(first[index])
-    assert np.isnan(second[index])
-    assert np.isfinite(np.delete(second, index)).all()
-
-
-def test_overload_shows_in_health_in_words(robot: RobotDescription, emulator: ServoEmulator) -> None:
-    bus = _open(robot, emulator)
-    try:
-        bus.enable_torque(True)
-        emulator.faults.overload_ids.add(8)
-        health = bus.read_health()
-    finally:
-        bus.close()
-    item = health[robot.index("RShoulderPitch")]
-    assert item.errors == ("overload",)
-    assert item.voltage_v == pytest.approx(7.4)
-    assert item.load_fraction == pytest.approx(1.0)
-
-
 def test_sts_and_scs_buses_cannot_share_a_process(robot: RobotDescription, emulator: ServoEmulator,
                                                    tmp_path: Path) -> None:
     scs = _scs_robot(tmp_path, robot)

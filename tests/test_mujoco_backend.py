@@ -21,6 +21,9 @@ TORQUE_ENABLE, GOAL_POSITION, PRESENT_VELOCITY, PRESENT_POSITION = 64, 116, 128,
 #: Settled error allowed between commanded and present angle, through ticks and physics (rad).
 SETTLED_ERROR_RAD = 0.03
 
+#: Present Velocity unit of the XL330 (ROBOTIS e-Manual, XL330-M288: 0.229 rev/min).
+XL330_VELOCITY_UNIT_RAD_S = 0.229 * 2.0 * math.pi / 60.0
+
 
 @pytest.fixture()
 def servo_robot() -> RobotDescription:
@@ -110,16 +113,24 @@ def test_present_velocity_is_read_from_the_physics(rig, servo_robot: RobotDescri
     for _ in range(5):
         if packet.write1ByteTxRx(port, joint.servo.id, TORQUE_ENABLE, 1)[0] == COMM_SUCCESS:
             break
+    row = servo_robot.index("LShoulderPitch")
     goal = servo_robot.rest_pose.copy()
-    goal[servo_robot.index("LShoulderPitch")] = -0.5
-    peak_ticks_s = 0
+    goal[row] = -0.5
+    direction = TickMap.from_robot(servo_robot).direction[row]
+    world_row = world.joint_names.index("LShoulderPitch")
+    samples = []    # (what the wire said, what the physics says right after), ticks
     for _ in range(40):
         _write_goals(port, packet, servo_robot, goal)
         value = _read4(port, packet, joint.servo.id, PRESENT_VELOCITY)
-        signed = value - 2 ** 32 if value >= 2 ** 31 else value
-        peak_ticks_s = max(peak_ticks_s, abs(signed))
+        physics = world.joint_velocities()[world_row] * direction / XL330_VELOCITY_UNIT_RAD_S
+        samples.append((value - 2 ** 32 if value >= 2 ** 31 else value, physics))
         time.sleep(0.01)
-    assert peak_ticks_s > 0  # XL330 units are 0.229 rev/min per count: a moving arm reads non-zero
+    wire, physics = np.array(samples).T
+    peak = int(np.argmax(np.abs(wire)))
+    # A moving arm reads non-zero, and what the wire says is the physics' own joint velocity in
+    # Present Velocity units (within the step the world may take between the reply and this read).
+    assert abs(wire[peak]) > 5
+    assert wire[peak] == pytest.approx(physics[peak], rel=0.25, abs=3)
 
 
 @pytest.mark.slow

@@ -125,13 +125,17 @@ class SpeechActivity:
         return self.speaking
 
 
-def speech_per_frame(samples: np.ndarray, sample_rate: int, n_frames: int, fps: float) -> np.ndarray:
+def speech_per_frame(samples: np.ndarray, sample_rate: int, n_frames: int, fps: float,
+                     **activity_options: float) -> np.ndarray:
     """(n_frames,) bool: the daemon's speech state (webrtcvad + hang-over) at each model frame.
 
-    Offline tools (plots, rendering) use it to show or replay exactly when the live robot would
+    Speak mode, plots and rendering use it to know or replay exactly when the live robot would
     gesture: outside these spans the controller blends to rest whatever the model outputs.
+    `activity_options` go to `SpeechActivity` (the config's `aggressiveness`,
+    `silence_to_rest_seconds`). Frame i covers samples [round(i * hop), round((i + 1) * hop)), so
+    the frames never drift from the audio at rates that are no multiple of `fps`.
     """
-    activity = SpeechActivity(sample_rate)
+    activity = SpeechActivity(sample_rate, **activity_options)
     hop = sample_rate / fps
     states = np.zeros(n_frames, dtype=bool)
     for i in range(n_frames):

@@ -1,6 +1,6 @@
 """Servo bus speed: one control cycle (sync write of 14 goals + sync read of 14 positions).
 
-Goal from issue 4 ("Speed"): against the emulator with the wire's timing modelled (10 bits per
+Goal: against the emulator with the wire's timing modelled (10 bits per
 byte at 1 Mbps, plus each servo's return delay) a cycle takes at most 1.5x the wire time, i.e.
 the host side (SDK, our bus layer, the pty) adds at most half again. With `--port` the same
 cycle is measured on a real bus. Also measured: what one servo that does not answer costs in a
@@ -23,7 +23,7 @@ from gesture_robot.robot.transaction import SdkServoBus
 log = logging.getLogger(__name__)
 
 AREA = "bus"
-GOAL_RATIO = 1.5              # issue 4: cycle within 1.5x of the wire time
+GOAL_RATIO = 1.5              # cycle within 1.5x of the wire time
 SDK_MISSING_SERVO_MS = 34.0   # both SDKs: 2 * LATENCY_TIMER(16 ms) + 2 ms per timed-out reply
 BITS_PER_BYTE = 10
 

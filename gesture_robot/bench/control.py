@@ -2,7 +2,7 @@
 
 Figures (median and p99, ms): one retargeting frame (analytic IK + soft limits), one
 `MotionLimiter.update` (Ruckig + guard), and both together as one control cycle (goal: median
-<= 0.2 ms, issue 5). The motion is a synthetic gesturing skeleton (NAO-like FK of slow
+<= 0.2 ms). The motion is a synthetic gesturing skeleton (NAO-like FK of slow
 sinusoids on every joint, in centimetres, on the Trinity skeleton), so no model or data file
 is needed. In the daemon a retargeting frame comes at 20 fps and the limiter runs at the control
 rate, so "both together" is the worst cycle, not the average one.

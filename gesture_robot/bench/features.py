@@ -1,9 +1,9 @@
 """Speech-feature speed: offline extraction of 20 s of audio per recipe, and the cost of one 10 ms
 block in the live stream (median and p99), on a voice-like synthetic signal.
 
-The offline goal comes from issue 2 ("20 s of audio offline <= 0.15 s warm" for the whole
+The offline goal is the model bench's ("20 s of audio offline <= 0.15 s warm" for the whole
 pipeline, so the features of the published model's recipe must fit in it on their own). The live
-stream has no issue goal beyond real time; its rows show that a 10 ms block costs a small part of
+stream has no goal beyond real time; its rows show that a 10 ms block costs a small part of
 10 ms, and how large the occasional Praat segment analysis (prosody recipes) makes the p99.
 """
 
@@ -23,7 +23,7 @@ log = logging.getLogger(__name__)
 AREA = "features"
 MIC_SAMPLE_RATE = 48000          # a typical sound-card rate: the stream resamples it to the recipe's
 BLOCK_SECONDS = 0.01
-OFFLINE_GOAL_S = 0.15            # issue 2, Speed: 20 s offline <= 0.15 s warm (whole pipeline)
+OFFLINE_GOAL_S = 0.15            # the project's goal: 20 s offline <= 0.15 s warm (whole pipeline)
 
 
 def voice_like(seconds: float, sample_rate: int, seed: int = 0) -> np.ndarray:

@@ -1,6 +1,7 @@
-"""Model speed (issue 2, Speed): streaming cost per window, 20 s offline, start to first pose.
+"""Model speed: streaming cost per window, 20 s offline, start to first pose.
 
-Goals and the authors' own stack on this machine class (TensorFlow, from the issue): per single
+Goals and the authors' own stack on this machine class (TensorFlow, as measured when the goals
+were set): per single
 window 9.3 ms (goal <= 1 ms median), 20 s of audio offline ~1.0 s (goal <= 0.15 s warm, features +
 model), start to first pose 5.9 s (goal <= 2 s, a fresh process: import + load + first pose).
 

@@ -1,6 +1,6 @@
 """Motion data speed: BVH parsing, forward kinematics, resampling and the synthetic corpus.
 
-Goal (issue 3): loading the paper's 200,000-frame corpus must not be the bottleneck of training,
+Goal: loading the paper's 200,000-frame corpus must not be the bottleneck of training,
 i.e. take well under the minute one SpeechE epoch may take. The figures are measured on a
 Trinity-skeleton BVH (46 joints, 141 channels, 60 fps) written for the bench, and the
 200,000-frame load time is extrapolated from the measured rates.

@@ -1,6 +1,6 @@
 """Simulation speed: MuJoCo physics vs real time without rendering, and ms per 640x480 frame.
 
-Goals from issue 6 ("Speed"): the simulation runs >= 20x faster than real time without
+Goals: the simulation runs >= 20x faster than real time without
 rendering; rendering takes <= 20 ms per 640x480 frame on this CPU (software GL here: Mesa
 llvmpipe through EGL). The physics is driven the way the daemon drives it: a jerk-limited
 gesture trajectory through `MujocoBus.write_goals` at the daemon's control rate (one control
@@ -25,8 +25,8 @@ AREA = "sim"
 STROKE_EVERY_S = 0.5
 #: Simulated time between two rendered frames (s): a 25 fps video's.
 FRAME_EVERY_S = 0.04
-REAL_TIME_GOAL = 20.0   # issue 6: simulation >= 20x real time without rendering
-FRAME_GOAL_MS = 20.0    # issue 6: <= 20 ms per 640x480 frame
+REAL_TIME_GOAL = 20.0   # simulation >= 20x real time without rendering
+FRAME_GOAL_MS = 20.0    # <= 20 ms per 640x480 frame
 
 
 def gesture_goals(robot: RobotDescription, seconds: float, control_period_s: float, seed: int = 0) -> np.ndarray:

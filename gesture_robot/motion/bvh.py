@@ -114,13 +114,6 @@ class BvhFile:
         """Joint names in file order, End Sites (`<parent>_End`) included when asked."""
         return tuple(j.name for j in self.joints if include_end_sites or not j.is_end_site)
 
-    def channel_labels(self) -> tuple[str, ...]:
-        """One label per frame column, e.g. "Hips.Xposition"."""
-        labels: list[str] = []
-        for joint in self.joints:
-            labels.extend(f"{joint.name}.{c}" for c in joint.channels)
-        return tuple(labels)
-
     def global_positions(self, include_end_sites: bool = False) -> np.ndarray:
         """Forward kinematics: (N, J, 3) float64 global joint positions in the file's units and axes.
 

@@ -1,8 +1,8 @@
 """USB-serial latency: read the Linux FTDI `latency_timer` and warn when it is above 1 ms.
 
 FTDI adapters (and the U2D2, which is one) hold received bytes for `latency_timer` ms (16 by
-default) before sending them over USB, so every status packet arrives up to 16 ms late and a
-100 Hz control loop cannot keep up. The kernel exposes the timer in
+default) before sending them over USB, so every status packet arrives up to 16 ms late, more
+than a whole control period at the rates the daemon runs. The kernel exposes the timer in
 /sys/bus/usb-serial/devices/<tty>/latency_timer; a udev rule sets it to 1 at plug-in.
 """
 

@@ -2,8 +2,8 @@
 
 Why a process and not a thread: feature extraction (Praat through parselmouth, MFCC in numpy)
 and the model hold Python's global interpreter lock for tens of milliseconds at a time; in the
-same process the 100 Hz control loop then misses deadlines (measured here: 7 % misses, 80 ms
-worst case with the features in a thread). The child owns the speech source too (microphone
+same process the control loop then misses deadlines (measured here at the default rate: 7 %
+misses, 80 ms worst case with the features in a thread). The child owns the speech source too (microphone
 or file), so capture, features and model share nothing with the control loop but a pipe.
 
 Messages child -> parent (tuples, pickled by `multiprocessing`):
@@ -108,14 +108,13 @@ def live_lag_message(lookahead_s: float, delay_output_s: float | None) -> str:
 def _prepare_speech(model, spec: ModelSpec, path: str):
     """Positions for a whole utterance (full lookahead) and speech activity per model frame."""
     from gesture_robot.audio.sources import load_speech_file
-    from gesture_robot.audio.vad import SpeechActivity
+    from gesture_robot.audio.vad import speech_per_frame
 
     samples, rate = load_speech_file(path)
     model.bandwidth_guard().check(samples, rate, shown(path))
     positions = model.generate(samples, rate, spec.analysis_phases, where=shown(path))
-    activity = SpeechActivity(rate, spec.vad_aggressiveness, silence_to_rest_seconds=spec.silence_to_rest_seconds)
-    hop = int(round(rate / model.fps))
-    speaking = np.array([activity.push(samples[i * hop:(i + 1) * hop]) for i in range(positions.shape[0])], bool)
+    speaking = speech_per_frame(samples, rate, positions.shape[0], model.fps, aggressiveness=spec.vad_aggressiveness,
+                                silence_to_rest_seconds=spec.silence_to_rest_seconds)
     return positions, speaking, samples, rate
 
 

@@ -26,7 +26,8 @@ from gesture_robot.audio.vad import SpeechActivity
 
 log = logging.getLogger(__name__)
 
-#: Granularity of the audio capture times that poses carry: a microphone block (10 ms).
+#: Granularity of the audio capture times that poses carry: a microphone block at the shipped
+#: config's [audio] block_seconds.
 STAMP_SECONDS = 0.01
 
 

@@ -12,7 +12,7 @@ Poses arrive, and are handed on, only at control cycles, so every slack is a who
 control periods give or take the cycles' start jitter. `tolerance_s` (well under a period,
 well over that jitter) absorbs the jitter: a pose due within it counts as due now and one late by
 less than it as on time. Without it, a pose whose due time fell a few microseconds after its
-arrival cycle would wait a whole period (10 ms) for the next one, on every pose.
+arrival cycle would wait a whole period for the next one, on every pose.
 """
 
 from __future__ import annotations

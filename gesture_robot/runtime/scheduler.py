@@ -4,7 +4,7 @@ Why absolute deadlines: deadline k is `start + k * period`, so errors never accu
 relative `sleep(period)` drifts by every cycle's work time). Why sleep-then-spin: the OS wakes a
 sleeping thread up to a few hundred microseconds late; sleeping until `spin_s` before the
 deadline and busy-waiting the rest lands within microseconds, at the cost of `spin_s / period`
-of one core (0.5 ms of 10 ms = 5 %).
+of one core (5 % for the default 0.5 ms at the default period).
 
 A deadline is *missed* when a cycle starts after the next cycle's deadline had already passed
 (the previous cycle overran a whole period). Missed cycles are skipped, not run in a burst: a

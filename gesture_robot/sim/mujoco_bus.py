@@ -113,10 +113,6 @@ class MujocoBus(ServoBus):
         self.stats.reads += 1
         return world.joint_positions()
 
-    def read_velocities(self) -> np.ndarray:
-        """(n,) rad/s in robot order, straight from the physics (real buses may not offer this)."""
-        return self._require_open().joint_velocities()
-
     def read_health(self) -> list[ServoHealth]:
         world = self._require_open()
         load = world.actuator_forces() / world.force_limits()

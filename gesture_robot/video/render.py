@@ -115,8 +115,11 @@ def render_video(audio_path: str | Path, out_path: str | Path, model: "GestureMo
     positions = model.generate(samples, sample_rate, options.analysis_phases, where=shown(audio_path))
     angles, _ = Retargeter.for_skeleton(robot, model.joint_names).sequence(positions)
     period_s = options.config.control.control_period_s
-    utterance = Utterance(angles, speech_per_frame(samples, sample_rate, angles.shape[0], model.fps), model.fps,
-                          tuple(model.joint_names))
+    audio = options.config.audio
+    speaking = speech_per_frame(samples, sample_rate, angles.shape[0], model.fps,
+                                aggressiveness=audio.vad_aggressiveness,
+                                silence_to_rest_seconds=audio.silence_to_rest_seconds)
+    utterance = Utterance(angles, speaking, model.fps, tuple(model.joint_names))
     drawer = None
     world = SimWorld(robot)
     skeleton_world = None
