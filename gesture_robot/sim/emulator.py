@@ -7,7 +7,7 @@ wire's timing (10 bits per byte at the baud rate plus each servo's return delay)
 replies when a real bus would deliver them. Faults (`FaultPlan`) can be changed while it runs.
 
     with ServoEmulator(load_robot("nao_dynamixel")) as emulator:
-        bus = DynamixelBus(robot, emulator.device_path)
+        bus = open_bus(robot, emulator.device_path, control_period_s=0.01)   # robot.registry
 
 The slave side behaves like /dev/ttyUSB0 to pyserial and to the vendors' SDKs. `link_path`
 gives the device a stable name (a symlink) so that `close_port()` / `reopen_port()` can play a
