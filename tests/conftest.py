@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -17,3 +18,13 @@ def iva19_dir() -> Path:
     if not (REFERENCE_DIR / "Model_MFCC_Pros_Best.hdf5").exists():
         pytest.skip(f"reference data not found at {REFERENCE_DIR} (set GESTURE_ROBOT_REFERENCE to its folder)")
     return REFERENCE_DIR
+
+
+@pytest.fixture
+def short_gil_slices():
+    """For tests that run an emulator in the same process as a bus: hand the GIL over every
+    0.1 ms instead of 5 ms, so the emulator stamps a packet's arrival when it arrives."""
+    saved = sys.getswitchinterval()
+    sys.setswitchinterval(1e-4)
+    yield
+    sys.setswitchinterval(saved)

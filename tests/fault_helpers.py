@@ -20,6 +20,11 @@ the `time.monotonic()` at which its packet reached the emulator (`ServoEmulator.
 - Each torque-on starts a new segment: the servo holds where it is (the emulator logs a goal at
   the present position), at rest, so the first goals after (re)connecting or power loss are
   measured from where the shaft really was. A torque-off ends a segment (the shaft is free).
+- Holds: a servo executes a goal at its own speed, not spread over the time since the previous
+  one, so after a gap longer than `hold_gap_s` (3 control periods, `MotionLimiter`'s
+  HOLD_GAP_PERIODS) the servo stood at its last goal, and the next step counts as a step from
+  rest one control period long (`gesture_robot.control.limits.held_segments`, the limiter's model).
+  A goal 5 s after the previous one (a cable pulled and plugged back) must still be a small step.
 
 Tolerances, and why (the allowed value is the limit plus what these two errors can explain):
 - Tick resolution: a goal is the commanded angle rounded to a tick, so each position carries up
@@ -42,16 +47,21 @@ Tolerances, and why (the allowed value is the limit plus what these two errors c
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from gesture_robot.control.limiter import HOLD_GAP_PERIODS
+from gesture_robot.control.limits import held_segments
 from gesture_robot.description import RobotDescription
 from gesture_robot.robot.ticks import TickMap
 from gesture_robot.sim.emulator import ServoEmulator
 
 #: See the module docstring: how late the emulator may stamp a packet after the host wrote it.
 DEFAULT_ARRIVAL_JITTER_S = 1e-3
+#: The daemon's control period (100 Hz): the hold samples' spacing.
+DEFAULT_CONTROL_PERIOD_S = 0.01
 QUANTITIES = ("position", "velocity", "acceleration", "jerk")
 
 
@@ -121,7 +131,8 @@ def torque_on_segments(emulator: ServoEmulator, servo_id: int, since_s: float = 
 
 def received_limit_check(emulator: ServoEmulator, robot: RobotDescription,
                          arrival_jitter_s: float = DEFAULT_ARRIVAL_JITTER_S,
-                         since_s: float = -math.inf) -> LimitCheck:
+                         since_s: float = -math.inf,
+                         control_period_s: float = DEFAULT_CONTROL_PERIOD_S) -> LimitCheck:
     """Check every applied goal (arrived at or after `since_s`) against `robot`'s limits."""
     tick_map = TickMap.from_robot(robot)
     check = LimitCheck()
@@ -132,24 +143,21 @@ def received_limit_check(emulator: ServoEmulator, robot: RobotDescription,
             angles = (ticks - tick_map.zero_offset_ticks[index]) * tick_map.direction[index] * tick_rad
             check.segments += 1
             check.goals_checked += int(times.size)
-            _check_segment(check, joint.name, times, angles, tick_rad, arrival_jitter_s,
-                           (robot.pos_min[index], robot.pos_max[index], robot.vel_max[index],
-                            robot.acc_max[index], robot.jerk_max[index]))
+            limits = (robot.pos_min[index], robot.pos_max[index], robot.vel_max[index], robot.acc_max[index],
+                      robot.jerk_max[index])
+            for t, p, _ in held_segments(times, angles, control_period_s, HOLD_GAP_PERIODS * control_period_s):
+                _check_segment(check, joint.name, t, p, tick_rad, arrival_jitter_s, limits)
     return check
 
 
-def _check_segment(check: LimitCheck, joint: str, times: np.ndarray, angles: np.ndarray, q: float,
+def _check_segment(check: LimitCheck, joint: str, t: np.ndarray, p: np.ndarray, q: float,
                    jitter: float, limits: tuple[float, float, float, float, float]) -> None:
+    """One stretch of motion (three hold samples first): every sample against every limit."""
     pos_min, pos_max, vel_max, acc_max, jerk_max = limits
-    outside = np.maximum(pos_min - angles, angles - pos_max)
+    outside = np.maximum(pos_min - p, p - pos_max)
     # Position: ratio = distance past the limit / half a tick (the rounding a goal may carry).
     past = np.maximum(0.0, outside) / (q / 2)
-    check._note("position", joint, times, past, past)
-    # The servo held still at its first goal (torque-on at the present position) before it:
-    # two hold samples one first interval apart give it zero velocity and acceleration.
-    first_gap = times[1] - times[0] if times.size > 1 else 1.0
-    t = np.concatenate(([times[0] - 2 * first_gap, times[0] - first_gap], times))
-    p = np.concatenate(([angles[0], angles[0]], angles))
+    check._note("position", joint, t, past, past)
     dt = np.diff(t)
     if dt.size == 0 or np.any(dt <= 0):
         dt = np.maximum(dt, 1e-9)
@@ -178,3 +186,13 @@ def assert_received_within_limits(emulator: ServoEmulator, robot: RobotDescripti
     assert check.goals_checked > 0, "the servos received no goal"
     assert not check.violations, check.summary()
     return check
+
+
+def as_hardware(emulator: ServoEmulator) -> None:
+    """Servos are hardware: nothing preempts them. Gives the emulator's serving thread a real-time
+    priority above the control loop's where allowed (root or an rtprio limit), so a packet's
+    arrival is stamped when it arrives even on a loaded machine; elsewhere it does nothing."""
+    try:
+        os.sched_setscheduler(emulator._thread.native_id, os.SCHED_FIFO, os.sched_param(30))
+    except (AttributeError, PermissionError, OSError):
+        pass

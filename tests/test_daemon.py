@@ -17,6 +17,7 @@ import pytest
 import soundfile
 
 from gesture_robot.audio import load_audio
+from gesture_robot.runtime.recorder import limit_ratios, load_record  # noqa: F401  (load_record: used by other tests too)
 
 SPEECH_RATE = 16000
 SENTENCE = "When I talk about the robot, I move my hands to show how big it is."
@@ -70,20 +71,13 @@ def run_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
 
 
 def assert_limits_held(record: dict, tolerance: float = 1e-6) -> None:
-    """Position, velocity, acceleration and jerk of every command within the recorded limits."""
-    q = record["commanded"]
-    dt = float(record["control_period_s"])
-    assert np.all(np.isfinite(q))
-    assert np.all(q >= record["pos_min"] - tolerance) and np.all(q <= record["pos_max"] + tolerance)
-    for order, key in ((1, "vel_max"), (2, "acc_max"), (3, "jerk_max")):
-        derivative = np.diff(q, n=order, axis=0) / dt ** order
-        worst = np.max(np.abs(derivative) / record[key])
-        assert worst <= 1 + 1e-3, f"{key}: reached {worst:.4f} of the limit"
-
-
-def load_record(path: Path) -> dict:
-    with np.load(path) as data:
-        return {k: data[k] for k in data.files}
+    """Position, velocity, acceleration and jerk of every command that left within the recorded
+    limits, at the times the limiter bounded them for (`recorder.limit_ratios`)."""
+    assert np.all(np.isfinite(record["commanded"]))
+    ratios = limit_ratios(record)
+    assert ratios["position"] <= tolerance, ratios
+    for key in ("velocity", "acceleration", "jerk"):
+        assert ratios[key] <= 1 + 1e-3, f"{key}: reached {ratios[key]:.4f} of the limit"
 
 
 @pytest.fixture(scope="module")
@@ -98,8 +92,10 @@ def fast_record(tmp_path_factory, model_path, speech_wav) -> tuple[dict, list[tu
 
 def test_fast_run_records_every_key_the_issue_names(fast_record):
     record, spans, _ = fast_record
-    for key in ("t", "joint_names", "commanded", "present", "pos_min", "pos_max", "vel_max", "acc_max", "jerk_max"):
+    for key in ("t", "joint_names", "commanded", "sent", "sent_t", "limited_t", "present", "present_t", "pos_min",
+                "pos_max", "vel_max", "acc_max", "jerk_max", "reseed"):
         assert key in record, key
+    assert record["sent"].all() and np.isfinite(record["sent_t"]).all()
     n = record["commanded"].shape[1]
     assert record["joint_names"].shape == (n,) and record["present"].shape == record["commanded"].shape
     # 100 Hz for the whole file (speech + 2 s flush) plus the final blend to rest.

@@ -203,8 +203,8 @@ def test_pulled_cable_holds_then_reconnects_and_restores_torque(robot: RobotDesc
     assert emulator.stats.closes == 1
 
 
-def test_a_busy_bus_defers_the_goal_instead_of_blocking_the_control_loop(robot: RobotDescription,
-                                                                       emulator: ServoEmulator) -> None:
+def test_a_busy_bus_gives_up_within_its_budget_and_sends_nothing_behind_the_callers_back(
+        robot: RobotDescription, emulator: ServoEmulator) -> None:
     bus = _open(robot, emulator, control_period_s=0.01)
     try:
         bus.enable_torque(True)
@@ -212,20 +212,18 @@ def test_a_busy_bus_defers_the_goal_instead_of_blocking_the_control_loop(robot: 
         hold = threading.Thread(target=lambda: (bus._lock.acquire(), time.sleep(0.2), bus._lock.release()))
         hold.start()
         time.sleep(0.02)
+        before = emulator.servo(1).goals.count
         ok = bus.write_goals(goal)
         returned_while_held = hold.is_alive()
-        sent_while_held = emulator.servo(1).goals.count
         hold.join()
-        time.sleep(0.05)
+        bus.read_positions()                 # answered after anything queued: the emulator has seen it all
     finally:
         bus.close()
     assert ok is False
-    # It gave up after its budget (half a period) instead of waiting out the 200 ms hold.
+    # It gave up after its budget instead of waiting out the 200 ms hold...
     assert returned_while_held
-    # ...and the goal was not lost: the lock holder sent it as it let go.
-    assert sent_while_held == 0
-    assert emulator.servo(1).goals.last_ticks == TickMap.from_robot(robot).angles_to_ticks(goal)[0]
-    assert bus.stats.deferred_writes == 1
+    # ...and the goal was not sent later either: the caller's limiter plans the next one from what left.
+    assert emulator.servo(1).goals.count == before
 
 
 def test_missing_port_and_wrong_model_are_clear_errors(robot: RobotDescription, emulator: ServoEmulator,

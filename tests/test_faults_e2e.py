@@ -18,6 +18,7 @@ import time
 import numpy as np
 import pytest
 
+from fault_helpers import as_hardware
 from test_daemon import assert_limits_held, load_record, model_path  # noqa: F401  (session fixture)
 
 from gesture_robot.bench.runtime import speech_with_pauses
@@ -67,7 +68,10 @@ def fault_run(model_path, tmp_path_factory):  # noqa: F811
     package_logger.setLevel(logging.INFO)
     package_logger.addHandler(logs)
     seen: dict[str, object] = {}
+    saved_switch = sys.getswitchinterval()
+    sys.setswitchinterval(1e-4)          # the emulator shares the daemon's GIL here (conftest.short_gil_slices)
     with ServoEmulator(robot, link_path=folder / "ttyEMU0") as emulator:
+        as_hardware(emulator)
         config = load_config(overrides={"robot.file": ROBOT, "audio.source": str(wav), "model.path": str(model_path),
                                         "api.port": 0})
         daemon = Daemon(DaemonOptions(config=config, port=emulator.device_path, record_path=record, duration_s=60))
@@ -100,6 +104,7 @@ def fault_run(model_path, tmp_path_factory):  # noqa: F811
         seen["torque"] = {sid: servo.get("torque_enable") for sid, servo in emulator.servos.items()}
         seen["present_rad"] = daemon.bus.tick_map.ticks_to_angles(
             np.array([emulator.present_ticks()[sid] for sid in daemon.bus.servo_ids]))
+    sys.setswitchinterval(saved_switch)
     package_logger.removeHandler(logs)
     package_logger.setLevel(saved_level)
     return result.get("status"), seen, logs, load_record(record), robot

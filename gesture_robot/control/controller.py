@@ -153,13 +153,22 @@ class GestureController:
             target = np.clip(idle_pose + blend * (gesture_target - idle_pose),
                              self.limiter.limits.pos_min, self.limiter.limits.pos_max)
         self.last_target = target
-        self.last_output = self.limiter.update(target)
+        self.last_output = self.limiter.update(target, now_s)
         if not self.homed:
             self.homed = bool((np.abs(self.last_output.position - self.rest) < HOMED_TOLERANCE_RAD).all()
                               and (np.abs(self.last_output.velocity) < HOMED_SPEED_RAD_S).all())
             if self.homed:
                 log.info("controller: rest pose reached at %.2f s", now_s)
         return self.last_output.position
+
+    def reseed(self, present_rad: np.ndarray, now_s: float) -> None:
+        """The servos are somewhere else than commanded (a reconnect, a servo back from a power
+        loss): joints with a finite `present_rad` (n,) restart at rest there, and the gesture
+        weight starts again from rest, so the robot moves from where it really is, within limits.
+        NaN entries keep their state."""
+        self.limiter.reseed(present_rad, now_s)
+        self.weight = 0.0
+        self.last_output = None
 
     def _idle_pose(self, now_s: float) -> np.ndarray:
         """The pose of silence: the rest pose, or for idle "breathe" the rest pose with a slow sway."""

@@ -12,15 +12,27 @@ Per `update(target_rad)`:
    position extrema are checked; a joint whose new plan would leave its range keeps its previous
    target, whose plan was checked when it was made (the previous plan continues, which is
    inside the range by induction; a plan from rest never overshoots).
-4. A final guard works on what actually goes out: the positions sent at this control period and
-   the finite differences of them (velocity = dp/dt, acceleration = dv/dt, jerk = da/dt). It
-   picks, per joint, the jerk nearest to the planned one that keeps position, velocity,
-   acceleration and jerk inside the true limits this cycle. Why it is needed: Ruckig's guarantee
-   holds for its continuous trajectory from a state inside the limits; it cannot hold when the
-   state is already outside (a limit lowered at run time, numerical round-off at the bound,
-   a plan Ruckig refuses), and the bus sees samples, not the continuous curve. If no jerk
-   satisfies all four (only from a state the planner would never leave behind), position wins
-   over velocity over acceleration over jerk, and `stats.guard_unmet` counts it.
+4. A final guard works on what actually goes out: the positions sent and the real times they
+   were sent at. Its velocity, acceleration and jerk are the divided differences over those times
+   (v = dp/h over the last interval h, a = 2 (v - v_prev) / (h + h_prev),
+   j = 3 (a - a_prev) / (h + h_prev + h_prev2)); at a uniform period they are the plain finite
+   differences dp/dt, dv/dt, da/dt, and by the mean value theorem any trajectory whose
+   derivatives stay inside the limits gives samples whose divided differences do too, at
+   whatever times it is sampled. Each is affine in the new position, so every limit is an
+   interval of positions; the guard intersects them and picks, per joint, the position nearest
+   to the planner's. Why it is needed: Ruckig's guarantee holds for its continuous trajectory
+   from a state inside the limits; it cannot hold when the state is already outside (a limit
+   lowered at run time, round-off at the bound, a plan Ruckig refuses, a write that left late),
+   and the bus sees samples, not the continuous curve. If the intervals do not all overlap
+   (only from a state the planner would never leave behind), position wins over velocity over
+   acceleration over jerk, and `stats.guard_unmet` counts it.
+
+Time: `update(target, now_s)` plans the command that leaves at `now_s` (the caller's clock), so a
+step after a late cycle is bounded by the real time since the previous command was sent, not by
+the nominal period. Ruckig samples its trajectory that far ahead. When the command left at
+another time than planned, `sent_at(sent_s)` says so; when it never left (the bus refused it),
+`not_sent()` takes it back, so the next step is measured from what the servos really have.
+Without `now_s` every command is taken to leave one nominal period after the previous one.
 
 The planner uses limits narrowed by `PLANNER_MARGIN` so that the guard has room and, in normal
 operation, changes nothing.
@@ -43,19 +55,30 @@ log = logging.getLogger(__name__)
 
 #: Ruckig plans with limits scaled by this: the guard's slack for round-off and replanning.
 PLANNER_MARGIN = 0.995
-#: Relative tolerance within which the guard accepts the planner's sample unchanged.
+#: Round-off (rad, relative to the position) within which the guard accepts the planner's sample
+#: unchanged: 1e-9 rad is 1e-3 rad/s^3 of jerk at 10 ms, far below any limit.
 _ACCEPT_REL_TOL = 1e-9
 _PLAN_OK = (Result.Working, Result.Finished)
 #: Plans may touch a limit by this much (rad) of numerical dust; see `_leaving_range`.
 _EXTREMA_SLACK_RAD = 1e-9
+#: Two commands closer than this (s) cannot be told apart by any servo bus (one byte at 1 Mbps
+#: is 10 us); a caller that tries has a clock or scheduling fault, reported as a SafetyError.
+MIN_INTERVAL_S = 1e-5
+#: A servo tracks each goal within about a period; after this many periods without a command it
+#: has reached the last one and stopped, and the next step is bounded as a step from rest (one
+#: period long), not as part of a motion spread over the gap. Three periods leave room for one
+#: late cycle followed by a skipped one (the control loop never writes sooner than half a
+#: period after a write).
+HOLD_GAP_PERIODS = 3.0
 
 
 @dataclass(frozen=True)
 class LimiterOutput:
     """What may go to a bus this cycle, (n,) float64 each: rad, rad/s, rad/s^2.
 
-    Velocity and acceleration are the finite differences of the commanded positions at the
-    control period, the quantities the limits are enforced on.
+    Velocity and acceleration are the divided differences of the commanded positions over their
+    send times (at a uniform period: the finite differences), the quantities the limits are
+    enforced on.
     """
 
     position: np.ndarray
@@ -75,7 +98,8 @@ class LimiterStats:
 
 
 class MotionLimiter:
-    """Jerk-limited, limit-enforcing command filter for n joints at a fixed control period.
+    """Jerk-limited, limit-enforcing command filter for n joints, nominally one command per
+    `control_period_s`, bounded at the times commands really leave (module docstring).
 
     `robot` is a `RobotDescription` (limits from its file) or a `JointLimits`.
     `initial_positions` (n,) is where the joints are now (e.g. read from the bus); non-finite
@@ -92,6 +116,8 @@ class MotionLimiter:
                               f"{CONTROL_RATE_RANGE_HZ[1]:g} Hz")
         self.limits = (JointLimits.from_robot(robot) if isinstance(robot, RobotDescription) else robot).validate()
         self.control_period_s = float(control_period_s)
+        #: After this long without a command the servos are taken to stand at the last one.
+        self.hold_gap_s = HOLD_GAP_PERIODS * self.control_period_s
         self.n = self.limits.size
         fallback = robot.rest_pose if isinstance(robot, RobotDescription) else \
             0.5 * (self.limits.pos_min + self.limits.pos_max)
@@ -103,15 +129,15 @@ class MotionLimiter:
         self._inp.max_velocity = (self.limits.vel_max * PLANNER_MARGIN).tolist()
         self._inp.max_acceleration = (self.limits.acc_max * PLANNER_MARGIN).tolist()
         self._inp.max_jerk = (self.limits.jerk_max * PLANNER_MARGIN).tolist()
-        # (3, n) bounds on |velocity|, |acceleration|, |jerk| of the samples, with round-off slack.
-        self._rate_bounds = np.stack((self.limits.vel_max, self.limits.acc_max, self.limits.jerk_max)) \
-            * (1.0 + _ACCEPT_REL_TOL)
         self._in_burst = False
         self.reset(fallback if initial_positions is None else initial_positions, fallback)
 
     # ----------------------------------------------------------------------------------- state
-    def reset(self, positions: np.ndarray, fallback: np.ndarray | None = None) -> None:
-        """Restart at rest at `positions` (n,) (clamped into limits; non-finite -> fallback)."""
+    def reset(self, positions: np.ndarray, fallback: np.ndarray | None = None, at_s: float | None = None) -> None:
+        """Restart at rest at `positions` (n,) (clamped into limits; non-finite -> fallback), as if
+        held there since before `at_s` (the caller's clock; None: one period before the next
+        update). Use it wherever the servos may not be where the last command was: at start,
+        after a reconnect, after a power loss."""
         positions = self._as_vector(positions, "initial positions")
         fallback = 0.5 * (self.limits.pos_min + self.limits.pos_max) if fallback is None else fallback
         bad = ~np.isfinite(positions)
@@ -127,9 +153,39 @@ class MotionLimiter:
         self.position = clamped.astype(np.float64)
         self.velocity = np.zeros(self.n)
         self.acceleration = np.zeros(self.n)
+        #: When the state's command left (caller's clock; None until known) and the two intervals
+        #: before it (s): a joint at rest has "held" its position for nominal periods.
+        self.last_sent_s: float | None = None if at_s is None else float(at_s)
+        self._intervals_s = (self.control_period_s, self.control_period_s)
+        self._undo: tuple | None = None
         self._last_target = self.position.copy()
         self._planned_target = self.position.copy()
         self._sync_planner(self.position, self.velocity, self.acceleration)
+
+    def reseed(self, positions: np.ndarray, at_s: float | None = None) -> None:
+        """Joints with a finite entry in `positions` (n,) restart at rest there (clamped into their
+        limits), as if held since before `at_s`; NaN entries keep their state. For servos found
+        elsewhere than commanded: after a reconnect, a servo that lost power."""
+        positions = self._as_vector(positions, "present positions")
+        known = np.isfinite(positions)
+        if not known.any():
+            return
+        seed = np.clip(np.where(known, positions, self.position), self.limits.pos_min, self.limits.pos_max)
+        self.position = np.where(known, seed, self.position)
+        self.velocity = np.where(known, 0.0, self.velocity)
+        self.acceleration = np.where(known, 0.0, self.acceleration)
+        self._last_target = np.where(known, seed, self._last_target)
+        self._planned_target = np.where(known, seed, self._planned_target)
+        self._inp.current_position = np.where(known, seed, self._inp.current_position).tolist()
+        self._inp.current_velocity = np.where(known, 0.0, self._inp.current_velocity).tolist()
+        self._inp.current_acceleration = np.where(known, 0.0, self._inp.current_acceleration).tolist()
+        self._inp.target_position = self._planned_target.tolist()
+        if known.all():
+            self._intervals_s = (self.control_period_s, self.control_period_s)
+            self.last_sent_s = None if at_s is None else float(at_s) - self.control_period_s
+        self._undo = None
+        log.debug("limiter: re-seeded %s", "every joint" if known.all() else
+                  [self.limits.name(i) for i in np.flatnonzero(known)])
 
     def _sync_planner(self, position: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray) -> None:
         self._inp.current_position = position.tolist()
@@ -144,14 +200,70 @@ class MotionLimiter:
         return array
 
     # ------------------------------------------------------------------------------ one cycle
-    def update(self, target_rad: np.ndarray) -> LimiterOutput:
-        """One control cycle: target (n,) rad, anything -> the command that may go to the bus."""
+    def update(self, target_rad: np.ndarray, now_s: float | None = None) -> LimiterOutput:
+        """One control cycle: target (n,) rad, anything -> the command that may leave at `now_s`.
+
+        `now_s` (seconds, the caller's clock) is when the command will be sent; the step is
+        bounded by the time since the previous command was sent. None: one nominal period later.
+        """
         target = self._clean_target(self._as_vector(target_rad, "targets"))
+        elapsed_s = self._elapsed_s(now_s)
+        if elapsed_s > self.hold_gap_s:
+            # No command for a while: the servos reached the last one and stand still there. A
+            # servo executes a goal at its own speed, not over the gap, so the next step is
+            # bounded as a step from rest one period long.
+            self.reseed(self.position.copy(), None)
+            self.last_sent_s = float(now_s) - self.control_period_s
+            elapsed_s = self.control_period_s
+        self._undo = (self.position, self.velocity, self.acceleration, self.last_sent_s, self._intervals_s,
+                      self._planned_target, list(self._inp.current_position), list(self._inp.current_velocity),
+                      list(self._inp.current_acceleration))
+        self._otg.delta_time = elapsed_s
         candidate = self._plan(target)
-        position = self._guard(candidate)
+        position = self._guard(candidate, elapsed_s)
+        self.last_sent_s = (self.last_sent_s + elapsed_s) if now_s is None else float(now_s)
         self.stats.cycles += 1
         # Copies: a caller changing its command in place must not change the limiter's state.
         return LimiterOutput(position.copy(), self.velocity.copy(), self.acceleration.copy())
+
+    def _elapsed_s(self, now_s: float | None) -> float:
+        """Seconds since the previous command left (the nominal period when unknown)."""
+        if self.last_sent_s is None:
+            self.last_sent_s = (0.0 if now_s is None else float(now_s)) - self.control_period_s
+        if now_s is None:
+            return self.control_period_s
+        elapsed = float(now_s) - self.last_sent_s
+        if not np.isfinite(elapsed) or elapsed < MIN_INTERVAL_S:
+            raise SafetyError(f"limiter: a command at {now_s} s is {elapsed * 1e3:.3f} ms after the previous one "
+                              f"(at {self.last_sent_s} s); the caller must not send faster than every "
+                              f"{MIN_INTERVAL_S * 1e3:g} ms")
+        return elapsed
+
+    def sent_at(self, sent_s: float) -> None:
+        """The last command left at `sent_s` rather than the `now_s` it was planned for: the next
+        step is bounded from there (its own velocity and acceleration as they really were)."""
+        if self._undo is None or self.last_sent_s is None or sent_s == self.last_sent_s:
+            return
+        previous_s = self._undo[3]
+        interval = float(sent_s) - previous_s
+        if not np.isfinite(interval) or interval < MIN_INTERVAL_S:
+            return
+        p_prev, v_prev, a_prev, h1 = self._undo[0], self._undo[1], self._undo[2], self._undo[4][0]
+        self.velocity = (self.position - p_prev) / interval
+        self.acceleration = 2.0 * (self.velocity - v_prev) / (interval + h1)
+        self._intervals_s = (interval, h1)
+        self.last_sent_s = float(sent_s)
+
+    def not_sent(self) -> None:
+        """The last command never reached the bus: return to the state before it, so the next step
+        is measured from what was last really sent."""
+        if self._undo is None:
+            return
+        (self.position, self.velocity, self.acceleration, self.last_sent_s, self._intervals_s,
+         self._planned_target, position, velocity, acceleration) = self._undo
+        self._inp.current_position, self._inp.current_velocity = position, velocity
+        self._inp.current_acceleration = acceleration
+        self._undo = None
 
     def _clean_target(self, target: np.ndarray) -> np.ndarray:
         finite = np.isfinite(target)
@@ -211,53 +323,62 @@ class MotionLimiter:
         return (low < self.limits.pos_min - slack) | (high > self.limits.pos_max + slack)
 
     # ---------------------------------------------------------------------------------- guard
-    def _guard(self, candidate: np.ndarray | None) -> np.ndarray:
-        """Enforce all four limits on the commanded samples; returns the position to send."""
-        dt = self.control_period_s
+    def _guard(self, candidate: np.ndarray | None, h: float) -> np.ndarray:
+        """Enforce all four limits on the command leaving `h` s after the previous one."""
         p0, v0, a0 = self.position, self.velocity, self.acceleration
+        h1, h2 = self._intervals_s
         planned = candidate is not None
         if candidate is None:
             candidate = p0  # no plan this cycle: ask to stop here; the guard turns that into limited braking
-        velocity = (candidate - p0) / dt
-        acceleration = (velocity - v0) / dt
-        jerk = (acceleration - a0) / dt
-        # Fast path (every cycle in normal operation): the planner's sample is inside every limit.
-        accepted = ((np.abs(np.stack((velocity, acceleration, jerk))) <= self._rate_bounds).all(axis=0)
-                    & (candidate >= self.limits.pos_min) & (candidate <= self.limits.pos_max))
+        low, high, unmet = self._allowed_positions(p0, v0, a0, h, h1, h2)
+        # Fast path (every cycle in normal operation): the planner's sample is inside every interval.
+        slack = _ACCEPT_REL_TOL * (np.abs(p0) + 1.0)
+        accepted = (candidate >= low - slack) & (candidate <= high + slack) \
+            & (candidate >= self.limits.pos_min) & (candidate <= self.limits.pos_max)
         position = candidate
         if not accepted.all():
-            low, high, unmet = self._allowed_jerk(p0, v0, a0)
-            rebuilt = p0 + (v0 + (a0 + np.clip(jerk, low, high) * dt) * dt) * dt
-            position = np.clip(np.where(accepted, candidate, rebuilt), self.limits.pos_min, self.limits.pos_max)
+            position = np.where(accepted, candidate, np.clip(candidate, low, high))
+            position = np.clip(position, self.limits.pos_min, self.limits.pos_max)
             self.stats.guard_corrections += int((~accepted).sum())
             self.stats.guard_unmet += int((unmet & ~accepted).sum())
-            velocity = (position - p0) / dt
-            acceleration = (velocity - v0) / dt
+        velocity = (position - p0) / h
+        acceleration = 2.0 * (velocity - v0) / (h + h1)
         self.position, self.velocity, self.acceleration = position, velocity, acceleration
+        self._intervals_s = (h, h1)
         if planned:
             self._out.pass_to_input(self._inp)
         else:
             self._sync_planner(position, velocity, acceleration)
         if planned and not accepted.all():
-            # Corrected joints continue from what was actually sent (their finite-difference state).
+            # Corrected joints continue from what was actually sent (their divided-difference state).
             self._inp.current_position = np.where(accepted, self._inp.current_position, position).tolist()
             self._inp.current_velocity = np.where(accepted, self._inp.current_velocity, velocity).tolist()
             self._inp.current_acceleration = np.where(accepted, self._inp.current_acceleration, acceleration).tolist()
         return position
 
-    def _allowed_jerk(self, p0: np.ndarray, v0: np.ndarray, a0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per joint, the jerk interval [low, high] keeping this cycle's sample inside every limit.
+    def _allowed_positions(self, p0: np.ndarray, v0: np.ndarray, a0: np.ndarray, h: float, h1: float,
+                           h2: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per joint, the interval [low, high] of next positions inside every limit.
 
-        Each limit gives an interval on the jerk j (p = p0 + (v0 + (a0 + j dt) dt) dt). They are
-        intersected in priority order position, velocity, acceleration, jerk; a lower-priority
-        interval that does not overlap is skipped (nearest end kept) and reported in `unmet`.
+        With v = (p - p0) / h, a = 2 (v - v0) / (h + h1), j = 3 (a - a0) / (h + h1 + h2), each
+        limit bounds p to an interval. They are intersected in priority order position,
+        velocity, acceleration, jerk; a lower-priority interval that does not overlap is skipped
+        (nearest end kept) and reported in `unmet`.
         """
-        dt, lim = self.control_period_s, self.limits
+        lim = self.limits
+        half_span, third_span = 0.5 * (h + h1), (h + h1 + h2) / 3.0
+
+        def from_velocity(v_low: np.ndarray, v_high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return p0 + v_low * h, p0 + v_high * h
+
+        def from_acceleration(a_low: np.ndarray, a_high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return from_velocity(v0 + a_low * half_span, v0 + a_high * half_span)
+
         intervals = (
-            ((((lim.pos_min - p0) / dt - v0) / dt - a0) / dt, (((lim.pos_max - p0) / dt - v0) / dt - a0) / dt),
-            (((-lim.vel_max - v0) / dt - a0) / dt, ((lim.vel_max - v0) / dt - a0) / dt),
-            ((-lim.acc_max - a0) / dt, (lim.acc_max - a0) / dt),
-            (-lim.jerk_max, lim.jerk_max),
+            (lim.pos_min, lim.pos_max),
+            from_velocity(-lim.vel_max, lim.vel_max),
+            from_acceleration(-lim.acc_max, lim.acc_max),
+            from_acceleration(a0 - lim.jerk_max * third_span, a0 + lim.jerk_max * third_span),
         )
         low, high = intervals[0]
         unmet = np.zeros(self.n, dtype=bool)

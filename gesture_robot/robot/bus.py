@@ -42,6 +42,14 @@ class ServoHealth:
     responding: bool = True
 
 
+#: A goal write waits for a bus held by another transaction (the monitor's health read) at most
+#: this share of the control period: a goal that would leave later than that is not sent at
+#: all, and the caller's limiter plans the next one from what really left (a goal that leaves
+#: late breaks its own acceleration and jerk at the servo). The control loop counts a write that
+#: left this much after its planned time as late (`MotionLimiter.sent_at`).
+WRITE_BUDGET_SHARE = 0.1
+
+
 @dataclass
 class BusStats:
     """Counters a bus keeps so the runtime and `bench` can report them."""
@@ -52,7 +60,8 @@ class BusStats:
     failed_reads: int = 0
     retries: int = 0
     reconnects: int = 0
-    deferred_writes: int = 0     # goals sent right after another transaction instead of at once
+    refused_writes: int = 0      # goals refused because the servos must be re-seeded first
+    reseeds: int = 0             # (re)connects and torque-ons that found the servos elsewhere
     not_responding: set[str] = field(default_factory=set)
 
 
@@ -99,6 +108,14 @@ class ServoBus(ABC):
     @abstractmethod
     def read_positions(self) -> np.ndarray:
         """Present angles (rad, robot joint order); NaN for every joint whose read failed."""
+
+    def take_reseed(self) -> np.ndarray | None:
+        """Where the servos are after a (re)connect or torque-on (rad, robot order, NaN for the
+        joints it does not concern), once; None when nothing happened. Until it is taken the bus
+        refuses goals, so no goal planned from before the event reaches a servo: the caller
+        re-seeds its limiter from it and plans the next goal from there. (Buses that cannot lose
+        their servos never have one.)"""
+        return None
 
     @abstractmethod
     def read_health(self) -> list[ServoHealth]:

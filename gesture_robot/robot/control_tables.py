@@ -13,6 +13,7 @@ memory to present). Sources:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 
@@ -422,3 +423,40 @@ DYNAMIXEL_P1_HARDWARE_BITS = 0b0010_0101
 DYNAMIXEL_P1_SPEED_UNIT_RPM = 0.111            # Moving Speed(32), AX-12A; 0 = no limit
 DYNAMIXEL_P1_LOAD_SIGN_BIT = 10
 DYNAMIXEL_P1_LOAD_FULL_SCALE = 1023
+
+
+def _register_value(rate: float, unit: float, largest: int) -> int:
+    """A rate in a register's unit, rounded up (never slower than asked), 1..largest: 0 means
+    "no limit" on every family, so it is never written for a profile."""
+    return int(min(largest, max(1, math.ceil(rate / unit - 1e-9))))
+
+
+def dynamixel_x_profile(velocity_rad_s: float, acceleration_rad_s2: float) -> dict[str, int]:
+    """Profile Velocity(112) / Profile Acceleration(108) of an X-series servo (velocity-based
+    profile) for output-shaft limits. ROBOTIS e-Manual, X-series control table: both 4 bytes,
+    range 0..32767, units 0.229 rev/min and 214.577 rev/min^2; 0 is an infinite profile."""
+    rev_per_min = velocity_rad_s * 60.0 / (2.0 * math.pi)
+    rev_per_min2 = acceleration_rad_s2 * 3600.0 / (2.0 * math.pi)
+    return {"profile_velocity": _register_value(rev_per_min, DYNAMIXEL_VELOCITY_UNIT_RPM, 32767),
+            "profile_acceleration": _register_value(rev_per_min2, DYNAMIXEL_ACCELERATION_UNIT_RPM2, 32767)}
+
+
+def feetech_profile(velocity_rad_s: float, acceleration_rad_s2: float, ticks_per_rev: float,
+                    has_acceleration: bool) -> dict[str, int]:
+    """Goal Speed(46) (2 bytes, steps/s, sign bit 15) and, on STS, Acceleration(41) (1 byte,
+    100 steps/s^2 per unit, 0..254) for output-shaft limits; 0 means the servo's maximum
+    (Feetech STS3215 memory table; the same addresses in LeRobot's and the SDK's tables)."""
+    steps_per_rad = ticks_per_rev / (2.0 * math.pi)
+    values = {"goal_speed": _register_value(velocity_rad_s * steps_per_rad, FEETECH_STS_SPEED_UNIT_STEPS_S,
+                                            (1 << FEETECH_POSITION_SIGN_BIT) - 1)}
+    if has_acceleration:
+        values["acceleration"] = _register_value(acceleration_rad_s2 * steps_per_rad,
+                                                 FEETECH_STS_ACCELERATION_UNIT_STEPS_S2, 254)
+    return values
+
+
+def dynamixel_p1_profile(velocity_rad_s: float) -> dict[str, int]:
+    """Moving Speed(32) of an AX/MX servo in joint mode: 0.111 rev/min per unit, 1..1023
+    (ROBOTIS e-Manual, AX-12A control table; 0 = the motor's maximum). No acceleration register."""
+    return {"moving_speed": _register_value(velocity_rad_s * 60.0 / (2.0 * math.pi), DYNAMIXEL_P1_SPEED_UNIT_RPM,
+                                            1023)}

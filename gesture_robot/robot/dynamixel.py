@@ -121,15 +121,19 @@ class DynamixelBus(SdkServoBus):
         return reply.data[0] if reply is not None else None
 
     def _configure(self) -> None:
-        """Torque off, position mode, joint limits as position limits, no profile (the safety layer shapes motion)."""
+        """Torque off, position mode, joint limits as position limits, the profile from the joint's
+        velocity and acceleration limits (`SdkServoBus.profile_limits`)."""
         low, high = self.tick_map.joint_limits_ticks()
         for index, servo_id in enumerate(self.servo_ids):
             if servo_id in self._silent:
                 continue
             for name, value in (("torque_enable", 0), ("operating_mode", ct.DYNAMIXEL_POSITION_MODE),
                                 ("min_position_limit", int(low[index])), ("max_position_limit", int(high[index])),
-                                ("profile_velocity", 0), ("profile_acceleration", 0)):
+                                *self._profile_registers(index)):
                 self._ensure(servo_id, name, value)
+
+    def _profile_registers(self, index: int) -> list[tuple[str, int]]:
+        return list(ct.dynamixel_x_profile(*self.profile_limits(index)).items())
 
     def _ensure(self, servo_id: int, name: str, value: int) -> None:
         """Write a register only when it differs (EEPROM has a limited number of writes)."""

@@ -67,14 +67,18 @@ class DynamixelProtocol1Bus(Protocol1LayoutBus):
     def _hardware_error_of(self, servo_id: int, status_error: int) -> int | None:
         return status_error & ct.DYNAMIXEL_P1_HARDWARE_BITS
 
+    def _profile_registers(self, index: int) -> list[tuple[str, int]]:
+        return list(ct.dynamixel_p1_profile(self.profile_limits(index)[0]).items())
+
     def _configure(self) -> None:
-        """Torque off, joint limits as CW/CCW angle limits, no speed limit (the safety layer shapes motion)."""
+        """Torque off, joint limits as CW/CCW angle limits, Moving Speed from the joint's velocity
+        limit (`SdkServoBus.profile_limits`)."""
         low, high = self.tick_map.joint_limits_ticks()
         for index, servo_id in enumerate(self.servo_ids):
             if servo_id in self._silent:
                 continue
             for name, value in (("torque_enable", 0), ("min_position_limit", int(low[index])),
-                                ("max_position_limit", int(high[index])), ("moving_speed", 0)):
+                                ("max_position_limit", int(high[index])), *self._profile_registers(index)):
                 reg = self.table[name]
                 with self._lock:
                     error = self._transaction(lambda: self._wire_write(servo_id, reg.address, reg.size, value))

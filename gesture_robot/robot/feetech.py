@@ -123,16 +123,23 @@ class FeetechBus(Protocol1LayoutBus):
         return status_error       # Feetech reports the fault bits in every status packet
 
     def _configure(self) -> None:
-        """Torque off; no speed/acceleration profile (the safety layer shapes motion); the robot
-        file's joint limits as the servo's angle limits, so it refuses any goal past them."""
+        """Torque off; speed (and on STS acceleration) profile from the joint's limits
+        (`SdkServoBus.profile_limits`); the robot file's joint limits as the servo's angle
+        limits, so it refuses any goal past them."""
         low, high = self.tick_map.joint_limits_ticks()
         for index, servo_id in enumerate(self.servo_ids):
             if servo_id in self._silent:
                 continue
-            names = ["torque_enable", "goal_speed"] + (["acceleration"] if self.end == 0 else [])
-            for name in names:
-                self._set(servo_id, name, 0)
+            for name, value in [("torque_enable", 0), *self._profile_registers(index)]:
+                self._set(servo_id, name, value)
             self._ensure_limits(servo_id, int(low[index]), int(high[index]))
+
+    def _profile_registers(self, index: int) -> list[tuple[str, int]]:
+        joint = self.robot.joints[index]
+        return list(ct.feetech_profile(*self.profile_limits(index), joint.ticks_per_rev, self.end == 0).items())
+
+    def _encode_position(self, ticks: int) -> int:
+        return ct.to_sign_magnitude(int(ticks), ct.FEETECH_POSITION_SIGN_BIT)
 
     def _set(self, servo_id: int, name: str, value: int) -> bool:
         reg = self.table[name]

@@ -11,9 +11,22 @@ ids; radians are converted at the edge by `TickMap`.
 Threads: the control thread calls `write_goals` / `read_positions`, a monitor thread may call
 `read_health`; one lock covers every transaction (the SDKs are not thread-safe), and
 `write_goals` waits for it at most `write_budget_s` (`WRITE_BUDGET_SHARE` of the control
-period, in seconds), then gives up with False rather than stall the loop; `read_positions`
-waits at most `read_wait_s` (one period: the next cycle reads again). A cable pull (`SerialException` / `OSError`) makes the bus
-hold (no writes, NaN reads) while a background thread reconnects with exponential backoff.
+period, in seconds), then gives up with False rather than stall the loop (nothing is sent later
+behind the caller's back: the caller's limiter bounds the next step from what really left);
+`read_positions` waits at most `read_wait_s` (one period: the next cycle reads again). A cable
+pull (`SerialException` / `OSError`) makes the bus hold (no writes, NaN reads) while a
+background thread reconnects with exponential backoff.
+
+No jump on (re)connect: torque goes on only servo by servo, each after its own profile is written
+and its goal set to where it is (`_torque_on_at_present_locked`); a servo that comes back
+(reconnect, silent servo answering again, reboot, torque found off after a power loss) is
+treated as new that way, and `take_reseed()` hands the caller where the servos are; until it is
+taken every goal is refused, so nothing planned from before reaches a servo.
+
+The servos' own motion profile (Profile Velocity / Acceleration on Dynamixel X, Goal Speed /
+Acceleration on Feetech STS, Moving Speed on Dynamixel 1.0) is set from the joint limits
+(`profile_limits`), so a step that slipped through anyway is executed at about the joint's
+limits by the servo itself.
 """
 
 from __future__ import annotations
@@ -37,17 +50,13 @@ from tqdm import tqdm
 from gesture_robot.description import SERVO_MODELS, RobotDescription
 from gesture_robot.errors import BusError, SafetyError
 from gesture_robot.robot import control_tables as ct
-from gesture_robot.robot.bus import ServoBus, ServoHealth, ServoInfo
+from gesture_robot.robot.bus import WRITE_BUDGET_SHARE, ServoBus, ServoHealth, ServoInfo
 from gesture_robot.robot.latency import warn_if_slow
 from gesture_robot.robot.serial_port import DEFAULT_MARGIN_MS, TimedPortMixin
 from gesture_robot.robot.ticks import TickMap
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
-#: A goal write waits for a bus held by another transaction (the monitor's health read) at most
-#: this share of the control period; the rest of the period is the cycle's own work and the
-#: write itself, so a slow read can never push the control loop past its next deadline.
-WRITE_BUDGET_SHARE = 0.5
 
 #: Exceptions an SDK raises when the port itself is gone (cable pulled, adapter reset).
 PORT_LOST = (serial.SerialException, OSError, termios.error)
@@ -62,35 +71,13 @@ REPROBE_EVERY_S = 1.0
 ALERT_CHECK_EVERY_S = 1.0
 RECONNECT_BACKOFF_S = (0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
 CLOSE_RETRIES = 3
-
-
-class TransactionLock:
-    """A lock whose releaser first runs `before_release` (while still holding it).
-
-    The bus uses it to send a goal that `write_goals` could not send within its budget: the
-    thread that held the bus sends the newest such goal right after its own transaction, so a
-    busy bus delays a goal by at most one transaction and never drops it."""
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self.before_release: Callable[[], None] | None = None
-
-    def acquire(self, timeout: float = -1) -> bool:
-        return self._lock.acquire(timeout=timeout)
-
-    def release(self) -> None:
-        try:
-            if self.before_release is not None:
-                self.before_release()
-        finally:
-            self._lock.release()
-
-    def __enter__(self) -> "TransactionLock":
-        self._lock.acquire()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.release()
+#: The servo's own profile runs at this multiple of the joint's velocity and acceleration limits:
+#: above them, so it never slows a command the limiter allowed, close enough that a step that
+#: slipped through moves at about the joint's limits.
+PROFILE_HEADROOM = 1.1
+#: While torque is wanted, one servo's Torque Enable is read this often (servos in turn), to
+#: find one that lost power (its RAM, torque included, came back at power-on values).
+TORQUE_CHECK_EVERY_S = 0.1
 
 
 @dataclass
@@ -169,9 +156,10 @@ class SdkServoBus(ServoBus):
         self.timeout_margin_ms = timeout_margin_ms
         self.reconnect = reconnect
         self.hardware_errors: dict[int, int] = {}
-        self._lock = TransactionLock()
-        self._lock.before_release = self._send_deferred_goal
-        self._deferred_ticks: np.ndarray | None = None
+        self._lock = threading.Lock()
+        self._pending_reseed: np.ndarray | None = None    # rad per joint, NaN: not concerned
+        self._last_torque_check = 0.0
+        self._torque_check_turn = 0
         self._latency_ms = 1.0
         self._probe_only = False
         self._port: TimedPortMixin | None = None
@@ -444,9 +432,10 @@ class SdkServoBus(ServoBus):
 
     # ------------------------------------------------------------------------------ torque --
     def enable_torque(self, enabled: bool) -> None:
+        """Torque on: per servo, profile written, goal set to where it is, then torque (see the
+        module docstring); `read_positions()` gives where they are. Torque off: at once."""
         self._require_open()
         self._torque_wanted = enabled
-        address, size = self._torque_register()
         failed = []
         for sid in self.servo_ids:
             if sid in self._silent:
@@ -454,16 +443,79 @@ class SdkServoBus(ServoBus):
                 continue
             for _ in range(1 + self.read_retries):
                 with self._lock:
-                    error = self._transaction(lambda: self._wire_write(sid, address, size, int(enabled)))
-                    if error and self._alert(error):
-                        self._note_alert(sid, error)
-                if error is not None:
+                    done = self._torque_on_at_present_locked(sid, reseed=False) if enabled \
+                        else self._torque_off_locked(sid)
+                if done:
                     break
             else:
                 failed.append(sid)
         if failed:
             log.warning("torque %s failed for %s", "on" if enabled else "off",
                         ", ".join(f"{self._joint_of[s]} (id {s})" for s in failed))
+
+    def _torque_off_locked(self, servo_id: int) -> bool:
+        address, size = self._torque_register()
+        error = self._transaction(lambda: self._wire_write(servo_id, address, size, 0))
+        return error is not None
+
+    def _torque_on_at_present_locked(self, servo_id: int, reseed: bool = True) -> bool:
+        """Profile from the joint limits, goal = present position, then torque on; with `reseed`
+        (the caller did not ask for it: a servo came back) the present position becomes a
+        pending re-seed. False (torque left as it is) when a step failed."""
+        index = self.servo_ids.index(servo_id)
+        for name, value in self._profile_registers(index):
+            reg = self.table[name]
+            if self._transaction(lambda: self._wire_write(servo_id, reg.address, reg.size, value)) is None:
+                return False
+        address, length = self._position_register()
+        reply = self._transaction(lambda: self._wire_read(servo_id, address, length))
+        if reply is None:
+            return False
+        present = self._decode_position(reply.data)
+        goal = self.table["goal_position"]
+        if self._transaction(lambda: self._wire_write(servo_id, goal.address, goal.size,
+                                                      self._encode_position(present))) is None:
+            return False
+        torque_address, torque_size = self._torque_register()
+        error = self._transaction(lambda: self._wire_write(servo_id, torque_address, torque_size, 1))
+        if error is None:
+            return False
+        if error and self._alert(error):
+            self._note_alert(servo_id, error)
+        if reseed:
+            self._note_reseed(index, present)
+        elif self._last_goal_ticks is not None:
+            self._last_goal_ticks[index] = present
+        return True
+
+    def _note_reseed(self, index: int, present_ticks: int) -> None:
+        ticks = np.full(len(self.servo_ids), np.nan)
+        ticks[index] = present_ticks
+        angle = float(self.tick_map.ticks_to_angles(ticks)[index])
+        if self._pending_reseed is None:
+            self._pending_reseed = np.full(len(self.servo_ids), np.nan)
+        self._pending_reseed[index] = angle
+        if self._last_goal_ticks is not None:
+            self._last_goal_ticks[index] = present_ticks
+        self.stats.reseeds += 1
+
+    def take_reseed(self) -> np.ndarray | None:
+        with self._lock:
+            seed, self._pending_reseed = self._pending_reseed, None
+        return seed
+
+    def profile_limits(self, index: int) -> tuple[float, float]:
+        """(velocity rad/s, acceleration rad/s^2) for joint `index`'s servo profile."""
+        return (float(self.robot.vel_max[index]) * PROFILE_HEADROOM,
+                float(self.robot.acc_max[index]) * PROFILE_HEADROOM)
+
+    def _profile_registers(self, index: int) -> list[tuple[str, int]]:
+        """(register, value) pairs setting joint `index`'s servo profile (vendor units)."""
+        return []
+
+    def _encode_position(self, ticks: int) -> int:
+        """Ticks -> the Goal Position register's value (two's complement; Feetech overrides)."""
+        return ticks
 
     # ------------------------------------------------------------------------------ goals --
     def write_goals(self, goal_rad: np.ndarray) -> bool:
@@ -483,14 +535,15 @@ class SdkServoBus(ServoBus):
             self.stats.failed_writes += 1
             return False
         if not self._lock.acquire(timeout=self.write_budget_s):
-            # Not within the budget: whoever holds the bus sends it when its transaction ends.
-            self._deferred_ticks = ticks
-            self.stats.failed_writes += 1
-            self.stats.deferred_writes += 1
+            self.stats.failed_writes += 1        # not within the budget: not sent at all
             return False
         try:
-            self._deferred_ticks = None          # this goal supersedes any deferred one
-            ok = self._send_goal_locked(ticks)
+            if self._pending_reseed is not None:
+                # The servos are not where the caller believes: it must re-seed first.
+                self.stats.refused_writes += 1
+                ok = False
+            else:
+                ok = self._send_goal_locked(ticks)
         finally:
             self._lock.release()
         self.stats.writes += 1
@@ -505,12 +558,6 @@ class SdkServoBus(ServoBus):
         if ok:
             self._last_goal_ticks = ticks
         return ok
-
-    def _send_deferred_goal(self) -> None:
-        """Run by the lock's releaser: send the newest goal write_goals had to leave behind."""
-        ticks, self._deferred_ticks = self._deferred_ticks, None
-        if ticks is not None and self._connected:
-            self._send_goal_locked(ticks)
 
     # -------------------------------------------------------------------------- positions --
     def read_positions(self) -> np.ndarray:
@@ -590,6 +637,14 @@ class SdkServoBus(ServoBus):
                 self._lock.release()
             return
         now = time.monotonic()
+        if self._torque_wanted and now - self._last_torque_check >= TORQUE_CHECK_EVERY_S \
+                and self._lock.acquire(timeout=0):
+            self._last_torque_check = now
+            try:
+                self._check_torque_locked()
+            finally:
+                self._lock.release()
+            return
         interval_s = max(0.05, REPROBE_EVERY_S / max(1, len(self._silent)))
         if self._silent and now - self._last_probe >= interval_s and self._lock.acquire(timeout=0):
             # One ping per call (each may cost a timeout); silent servos take turns, each about once a second.
@@ -621,14 +676,28 @@ class SdkServoBus(ServoBus):
         log.info("%s (id %d) rebooted", self._joint_of[servo_id], servo_id)
 
     def _restore_torque_locked(self, servo_id: int) -> None:
-        """After a reboot or reconnect: goal = last commanded goal, then torque as wanted."""
+        """After a reboot, reconnect or power loss: the servo is treated as new (torque on where
+        it is, and re-seeded from there), never sent back to the last goal."""
         if not self._torque_wanted:
             return
-        if self._last_goal_ticks is not None:
-            index = self.servo_ids.index(servo_id)
-            self._transaction(lambda: self._wire_sync_write_goals({servo_id: int(self._last_goal_ticks[index])}))
+        if not self._torque_on_at_present_locked(servo_id):
+            log.warning("%s (id %d): torque not restored (no reply while setting it up); retrying later",
+                        self._joint_of[servo_id], servo_id)
+
+    def _check_torque_locked(self) -> None:
+        """One servo in turn: torque found off while wanted means it lost power or was reset;
+        it is treated as new (`_restore_torque_locked`)."""
+        candidates = [sid for sid in self.servo_ids if sid not in self._silent and sid not in self.hardware_errors]
+        if not candidates:
+            return
+        sid = candidates[self._torque_check_turn % len(candidates)]
+        self._torque_check_turn += 1
         address, size = self._torque_register()
-        self._transaction(lambda: self._wire_write(servo_id, address, size, 1))
+        reply = self._transaction(lambda: self._wire_read(sid, address, size))
+        if reply is not None and reply.data[0] == 0 and self._torque_wanted:
+            log.warning("%s (id %d) has torque off though it should hold (power loss or reset?); "
+                        "treating it as new: torque on where it is", self._joint_of[sid], sid)
+            self._restore_torque_locked(sid)
 
     # ------------------------------------------------------------------------------ health --
     def read_health(self) -> list[ServoHealth]:
@@ -710,10 +779,13 @@ class SdkServoBus(ServoBus):
             if not answering or self._port is None:
                 self._close_port_locked()
                 return "the port opens but no servo answers (power off?)"
-            self._connected = True
-            self.stats.reconnects += 1
+            # Each servo is treated as new (torque on where it is, re-seeded) before any goal goes.
+            self._silent |= set(self.servo_ids) - set(answering)
             for sid in answering:
                 self._restore_torque_locked(sid)
+            self._connected = True
+            self.stats.reconnects += 1
+        log.info("%s: %d servos back, torque on where each one is", self.port_name, len(answering))
         return None
 
     def _require_open(self) -> None:

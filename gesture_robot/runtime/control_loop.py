@@ -20,7 +20,7 @@ from typing import Callable
 import numpy as np
 
 from gesture_robot.description import RobotDescription
-from gesture_robot.robot.bus import ServoBus
+from gesture_robot.robot.bus import WRITE_BUDGET_SHARE, ServoBus
 from gesture_robot.runtime.clocks import Clock
 from gesture_robot.runtime.latency import RuntimeStats
 from gesture_robot.runtime.pipeline import PoseFrame
@@ -43,6 +43,12 @@ REST_TOLERANCE_RAD = 0.01
 REST_SPEED_RAD_S = 0.01
 #: ... or after this long, whichever is first (the limiter keeps every limit either way).
 SHUTDOWN_BLEND_MAX_S = 4.0
+#: No write leaves sooner than this fraction of the control period after the previous one: a
+#: cycle whose turn comes too soon after a late write is skipped (the limiter bounds any step by
+#: the real elapsed time, but a servo and its encoder cannot resolve steps that close).
+MIN_WRITE_GAP_SHARE = 0.5
+#: What became of a cycle's command (`ControlLoop._send`).
+SENT, REFUSED, TOO_SOON = "sent", "refused", "too soon"
 
 
 def current_thread_policy() -> tuple[int, int] | None:
@@ -117,6 +123,15 @@ class ControlLoop:
         self.speaking = False
         self._speaking_at: deque[tuple[float, bool]] = deque()
         self.last_commanded = robot.rest_pose.copy()
+        self.min_write_gap_s = MIN_WRITE_GAP_SHARE * controller.control_period_s
+        #: A command planned longer ago than this is planned again before it is written (the thread
+        #: was preempted while planning); one that left this late is reported to the limiter.
+        self.send_slip_s = WRITE_BUDGET_SHARE * controller.control_period_s
+        self.last_sent_s: float | None = None   # when the last command left (clock base)
+        self.writes_skipped_too_soon = 0
+        self.replanned_writes = 0
+        self.late_writes = 0                    # left more than send_slip_s after their plan
+        self._seed_to_record: np.ndarray | None = None
         self._present = np.full(len(robot.joints), np.nan)
         self._cycle = 0
         self._resting_reason = ""
@@ -189,6 +204,7 @@ class ControlLoop:
         """One cycle at time `now_s` (seconds, the clock's base); returns the command written."""
         if self.t0_s is None:
             self.t0_s = now_s
+            self._seed_to_record = self.controller.limiter.position.copy()     # where it starts
         self._take_poses(now_s)
         self._update_speaking(now_s)
         self._update_newest_audio(now_s)
@@ -203,28 +219,75 @@ class ControlLoop:
         if self.controller.idle != idle:
             self.controller.set_idle(idle)
         self.controller.set_speaking(reason == "")
-        commanded = self.controller.step(now_s)
-        ok = self.bus.write_goals(commanded)
-        written_s = self.clock.now()
+        outcome, commanded, written_s, late = self._send(now_s)
+        ok = outcome == SENT
         if ok:
             self.watchdog.beat("bus")
-        gesturing = ok and reason == ""
-        staleness = written_s - self.newest_audio_s if gesturing else None
-        self.stats.record_write(ok, staleness if staleness is not None and np.isfinite(staleness) else None)
-        if gesturing:
-            for audio_s in self._starting_audio_s:
-                if np.isfinite(audio_s):
-                    self.stats.record_pose_latency(written_s - audio_s)
+        if outcome != TOO_SOON:
+            gesturing = ok and reason == ""
+            staleness = written_s - self.newest_audio_s if gesturing else None
+            self.stats.record_write(ok, staleness if staleness is not None and np.isfinite(staleness) else None)
+            if gesturing:
+                for audio_s in self._starting_audio_s:
+                    if np.isfinite(audio_s):
+                        self.stats.record_pose_latency(written_s - audio_s)
         present = None
         if self._cycle % self.present_every == 0:
             present = self.bus.read_positions()
         if self.recorder is not None:
-            self.recorder.append(now_s - self.t0_s, commanded, present, reason == "")
-        self.last_commanded = commanded
+            t0 = self.t0_s
+            limited_s = self.controller.limiter.last_sent_s
+            self.recorder.append(now_s - t0, commanded, present, reason == "",
+                                 sent_t_s=written_s - t0 if ok else None,
+                                 limited_t_s=limited_s - t0 if ok and limited_s is not None else None,
+                                 present_t_s=self.clock.now() - t0 if present is not None else None,
+                                 reseed_rad=self._seed_to_record, late=late)
+            self._seed_to_record = None
+        if ok:
+            self.last_commanded = commanded
         self.stats.speaking = self.speaking
         self.stats.resting_reason = reason if reason != "silence" else ""
         self._cycle += 1
         return commanded
+
+    def _send(self, now_s: float) -> tuple[str, np.ndarray, float, bool]:
+        """Plan the command for the moment it leaves, send it, tell the limiter what happened.
+
+        Returns (SENT | REFUSED | TOO_SOON, command, time the write returned, whether it left
+        late: more than `send_slip_s` after the time it was planned for). TOO_SOON: the cycle
+        came less than `min_write_gap_s` after the previous write (a late cycle's successor);
+        REFUSED: the bus did not send it (re-seed pending, port lost, lock busy), and the limiter
+        forgets it, so the next step is bounded from what the servos really got."""
+        plan_s = max(now_s, self.clock.now())
+        seed = self.bus.take_reseed()
+        if seed is not None:
+            self.controller.reseed(seed, plan_s)
+            known = np.isfinite(seed)
+            self._seed_to_record = np.where(known, self.controller.limiter.position, np.nan)
+            log.info("motion re-seeded from where the servos are (%s)",
+                     "all joints" if known.all() else ", ".join(np.array(self.robot.joint_names)[known]))
+        if self.last_sent_s is not None and plan_s - self.last_sent_s < self.min_write_gap_s:
+            self.writes_skipped_too_soon += 1
+            return TOO_SOON, self.last_commanded, plan_s, False
+        commanded = self.controller.step(plan_s)
+        if self.clock.now() - plan_s > self.send_slip_s:
+            # Preempted while planning: the command would leave late for the time it was planned
+            # for; plan it again for now (once: the write follows at once).
+            self.controller.limiter.not_sent()
+            plan_s = self.clock.now()
+            commanded = self.controller.step(plan_s)
+            self.replanned_writes += 1
+        ok = self.bus.write_goals(commanded)
+        written_s = self.clock.now()
+        if not ok:
+            self.controller.limiter.not_sent()
+            return REFUSED, commanded, written_s, False
+        late = written_s - plan_s > self.send_slip_s
+        if late:
+            self.controller.limiter.sent_at(written_s)
+            self.late_writes += 1
+        self.last_sent_s = written_s if late else plan_s
+        return SENT, commanded, written_s, late
 
     def at_rest(self) -> bool:
         output = self.controller.last_output

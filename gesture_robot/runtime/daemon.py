@@ -36,7 +36,7 @@ from gesture_robot.runtime.control_loop import (HELPER_PRIORITY, ControlLoop, cu
 from gesture_robot.runtime.latency import RuntimeStats
 from gesture_robot.runtime.model_process import ModelProcess, ModelSpec, SourceSpec
 from gesture_robot.runtime.pipeline import GesturePipeline, PoseFrame
-from gesture_robot.runtime.recorder import CommandRecorder
+from gesture_robot.runtime.recorder import CommandRecorder, check_record_path
 from gesture_robot.runtime.scheduler import DeadlineScheduler
 from gesture_robot.runtime.signals import ShutdownRequest
 from gesture_robot.runtime.watchdog import Watchdog
@@ -159,7 +159,7 @@ class Daemon:
         self.retargeter = make_retargeter(self.robot, joint_names)
         self.joint_names = joint_names
         self.controller = make_controller(self.robot, self.config, initial, fps)
-        self.recorder = CommandRecorder(self.robot, self.control_period_s) if o.record_path else None
+        self.recorder = CommandRecorder(self.robot, self.control_period_s, o.record_path) if o.record_path else None
         simulated = self.robot.bus.protocol == "mujoco" or o.sim
         self.control = make_control_loop(self.robot, self.bus, self.config, self.controller, self.retargeter,
                                          self.poses, clock, fps, self.watchdog, self.stats, self.recorder,
@@ -309,6 +309,8 @@ class Daemon:
 
     def run(self) -> int:
         """Run until stopped; 0 on a clean stop (rest, torque off), else non-zero."""
+        if self.options.record_path is not None:
+            check_record_path(self.options.record_path)      # a bad --record fails now, not at exit
         if self.options.fast:
             return self.run_fast()
         clock = MonotonicClock()

@@ -1,76 +1,283 @@
-"""`--record OUT.npz`: every command sent to the bus, at the control rate, with the limits in force.
+"""`--record OUT.npz`: what really went to the bus and when, with the servos' reported positions.
 
-Why: a lab logs its sessions, and a test checks every limit from the file alone. Arrays grow in
-chunks of `chunk_frames` so appending in the control loop copies into preallocated memory.
+Why: a lab logs its sessions, and a test checks every limit from the file alone, at the times
+the commands really left (a record of the limiter's intentions would pass a run in which the
+bus sent something else, or sent it late).
 
-File keys: `t` (frames,) s since start; `joint_names` (joints,) str; `commanded` (frames, joints)
-rad; `present` (frames, joints) rad, NaN where the bus did not report; `pos_min`, `pos_max`
-(joints,) rad; `vel_max` rad/s; `acc_max` rad/s²; `jerk_max` rad/s³; `control_period_s` ();
-`speaking` (frames,) bool: speech activity at that command; `utterance_start_t` (utterances,) s:
-when each file of speak mode started to be heard (on the same time axis as `t`).
+One row per control cycle. File keys: `t` (frames,) s since start: the cycle's time;
+`commanded` (frames, joints) rad: the command of that cycle; `sent` (frames,) bool: whether it
+reached the bus (False: the bus refused it, the port was gone, or the cycle came too soon after
+a late write); `sent_t` (frames,) s: when the write returned, NaN when not sent; `limited_t`
+(frames,) s: the send time the limiter bounded it for (its divided differences over these times
+are inside every limit, exactly); `late` (frames,) bool: the write left more than the bus's
+write budget after that time (the thread was preempted mid-write); the limiter bounded the
+next commands from when it really left, but this command's own acceleration and jerk at its
+real time (and the next one's jerk) are outside that guarantee; `present` (frames, joints) rad, NaN where the bus did not
+report; `present_t` (frames,) s: when they were read (NaN: no read that cycle); `speaking`
+(frames,) bool; `joint_names` (joints,) str; `pos_min`, `pos_max` rad, `vel_max` rad/s,
+`acc_max` rad/s², `jerk_max` rad/s³ (joints,); `control_period_s` (); `hold_gap_s` (): after a
+gap this long the servos stood at their last goal (`gesture_robot.control.limits.held_segments`);
+`utterance_start_t` (utterances,) s: when each file of speak mode started to be heard;
+`reseed` (frames, joints) rad: NaN, except where the limiter restarted at rest from the servos'
+positions before that cycle's command (the first cycle: where it started; then reconnects and
+servos back from a power loss). `limit_ratios(record)` checks a record against its limits.
+
+Crash safety: with a path, rows are written every `flush_every_s` (1 s) by a background thread
+to `OUT.npz.chunks/`, one small file per chunk, each written atomically and fsynced; a SIGKILL or
+an out-of-memory kill loses at most the last second, and `load_record(OUT.npz)` reads the chunks
+when the final file is missing. A clean end writes OUT.npz (atomically) and removes the chunks.
+The path is checked when the recorder is made: a directory or an unwritable place is a one-line
+`ConfigError` at start, not a lost record at exit.
 """
 
 from __future__ import annotations
 
 import logging
+import os
+import shutil
+import threading
 from pathlib import Path
 
 import numpy as np
 
 from gesture_robot.atomic_file import atomic_output
+from gesture_robot.control.limiter import HOLD_GAP_PERIODS
 from gesture_robot.description import RobotDescription
+from gesture_robot.errors import ConfigError
 
 log = logging.getLogger(__name__)
 
+#: How often rows reach the disk: what a crash may lose at most.
+FLUSH_EVERY_S = 1.0
+_ROW_KEYS = ("t", "commanded", "sent", "sent_t", "limited_t", "late", "present", "present_t", "speaking", "reseed")
+
+
+def chunk_folder(path: Path) -> Path:
+    """Where the crash-safe chunks of a record at `path` live while it is being written."""
+    return path.with_name(path.name + ".chunks")
+
+
+def check_record_path(path: str | Path) -> Path:
+    """`path` can take a record: not a directory, its folder exists (or can be made) and is
+    writable. A one-line ConfigError naming the path and the fix otherwise."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(path, "--record", "is a directory", "give a file name, e.g. --record run.npz")
+    folder = path.parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(path, "--record", f"cannot create its folder ({exc.strerror})",
+                          "choose a folder you can write to") from None
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        raise ConfigError(path, "--record", f"folder {folder} is not writable", "choose a folder you can write to")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise ConfigError(path, "--record", "the file exists and is not writable", "remove it or choose another name")
+    return path
+
 
 class CommandRecorder:
-    def __init__(self, robot: RobotDescription, control_period_s: float, chunk_frames: int = 6000):
+    """Rows appended by the control thread (no allocation but a new block every `block_frames`);
+    with `path`, flushed to crash-safe chunks by a background thread (module docstring)."""
+
+    def __init__(self, robot: RobotDescription, control_period_s: float, path: str | Path | None = None,
+                 block_frames: int = 6000, flush_every_s: float = FLUSH_EVERY_S):
         self.robot = robot
         self.control_period_s = control_period_s
-        self._chunk = chunk_frames
-        n = len(robot.joints)
-        self._t = np.zeros(chunk_frames)
-        self._commanded = np.zeros((chunk_frames, n))
-        self._present = np.full((chunk_frames, n), np.nan)
-        self._speaking = np.zeros(chunk_frames, dtype=bool)
+        self.path = check_record_path(path) if path is not None else None
+        self._block_frames = block_frames
+        self._n = len(robot.joints)
+        self._blocks: list[dict[str, np.ndarray]] = []
+        self._lock = threading.Lock()
         self.frames = 0
+        self._flushed = 0
+        self._chunks = 0
         self.utterance_start_t: list[float] = []
+        self._stop = threading.Event()
+        self._writer: threading.Thread | None = None
+        if self.path is not None:
+            folder = chunk_folder(self.path)
+            shutil.rmtree(folder, ignore_errors=True)      # a previous run's leftovers
+            try:
+                folder.mkdir()
+                self._write_chunk("meta", self._meta())
+            except OSError as exc:
+                raise ConfigError(self.path, "--record", f"cannot write beside it ({exc.strerror})",
+                                  "choose a folder you can write to") from None
+            self._writer = threading.Thread(target=self._flush_loop, args=(flush_every_s,), name="record-writer",
+                                            daemon=True)
+            self._writer.start()
 
-    def _grow(self) -> None:
-        extra = self._chunk
-        self._t = np.concatenate([self._t, np.zeros(extra)])
-        self._commanded = np.concatenate([self._commanded, np.zeros((extra, self._commanded.shape[1]))])
-        self._present = np.concatenate([self._present, np.full((extra, self._present.shape[1]), np.nan)])
-        self._speaking = np.concatenate([self._speaking, np.zeros(extra, dtype=bool)])
+    # -- rows --
+    def _new_block(self) -> dict[str, np.ndarray]:
+        k, n = self._block_frames, self._n
+        return {"t": np.zeros(k), "commanded": np.zeros((k, n)), "sent": np.zeros(k, dtype=bool),
+                "late": np.zeros(k, dtype=bool),
+                "sent_t": np.full(k, np.nan), "limited_t": np.full(k, np.nan), "present": np.full((k, n), np.nan),
+                "present_t": np.full(k, np.nan), "speaking": np.zeros(k, dtype=bool),
+                "reseed": np.full((k, n), np.nan)}
 
-    def append(self, t_s: float, commanded_rad: np.ndarray, present_rad: np.ndarray | None,
-               speaking: bool) -> None:
-        if self.frames == self._t.size:
-            self._grow()
-        i = self.frames
-        self._t[i] = t_s
-        self._commanded[i] = commanded_rad
-        if present_rad is not None:
-            self._present[i] = present_rad
-        self._speaking[i] = speaking
-        self.frames += 1
+    def append(self, t_s: float, commanded_rad: np.ndarray, present_rad: np.ndarray | None, speaking: bool,
+               sent_t_s: float | None = None, limited_t_s: float | None = None,
+               present_t_s: float | None = None, reseed_rad: np.ndarray | None = None,
+               late: bool = False) -> None:
+        """One cycle: its time, its command, the present positions read (or None), speech, when
+        the command left (None: it did not), for which time the limiter bounded it, and where
+        the limiter was re-seeded before it (NaN / None: not)."""
+        with self._lock:
+            block_index, row = divmod(self.frames, self._block_frames)
+            if block_index == len(self._blocks):
+                self._blocks.append(self._new_block())
+            block = self._blocks[block_index]
+            block["t"][row] = t_s
+            block["commanded"][row] = commanded_rad
+            block["sent"][row] = sent_t_s is not None
+            block["sent_t"][row] = np.nan if sent_t_s is None else sent_t_s
+            block["limited_t"][row] = np.nan if limited_t_s is None else limited_t_s
+            if present_rad is not None:
+                block["present"][row] = present_rad
+                block["present_t"][row] = t_s if present_t_s is None else present_t_s
+            block["speaking"][row] = speaking
+            block["late"][row] = late
+            if reseed_rad is not None:
+                block["reseed"][row] = reseed_rad
+            self.frames += 1
+
+    def rows(self, start: int = 0, stop: int | None = None) -> dict[str, np.ndarray]:
+        """Rows [start, stop) of every per-cycle key, concatenated."""
+        with self._lock:
+            stop = self.frames if stop is None else stop
+            parts: dict[str, list[np.ndarray]] = {key: [] for key in _ROW_KEYS}
+            for index in range(start // self._block_frames, (stop - 1) // self._block_frames + 1 if stop > start else 0):
+                lo = max(start, index * self._block_frames) - index * self._block_frames
+                hi = min(stop, (index + 1) * self._block_frames) - index * self._block_frames
+                for key in _ROW_KEYS:
+                    parts[key].append(self._blocks[index][key][lo:hi].copy())
+        return {key: np.concatenate(values) if values else self._new_block()[key][:0]
+                for key, values in parts.items()}
 
     @property
     def commanded(self) -> np.ndarray:
-        return self._commanded[:self.frames]
+        return self.rows()["commanded"]
 
-    def save(self, path: str | Path) -> Path:
-        """Write atomically (temp file + rename) so a crash never leaves half a file."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
+    def _meta(self) -> dict[str, np.ndarray]:
         r = self.robot
+        return {"joint_names": np.array(r.joint_names), "pos_min": r.pos_min, "pos_max": r.pos_max,
+                "vel_max": r.vel_max, "acc_max": r.acc_max, "jerk_max": r.jerk_max,
+                "control_period_s": np.float64(self.control_period_s),
+                "hold_gap_s": np.float64(HOLD_GAP_PERIODS * self.control_period_s)}
+
+    # -- disk --
+    def _write_chunk(self, name: str, arrays: dict[str, np.ndarray]) -> None:
+        with atomic_output(chunk_folder(self.path) / f"{name}.npz") as stream:
+            np.savez(stream, **arrays)
+
+    def _flush_loop(self, every_s: float) -> None:
+        while not self._stop.wait(every_s):
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the rows not yet on disk as one chunk (the writer thread calls it every second)."""
+        if self.path is None:
+            return
+        stop = self.frames
+        if stop == self._flushed:
+            return
+        try:
+            self._write_chunk(f"rows_{self._chunks:06d}", self.rows(self._flushed, stop))
+        except OSError as exc:
+            log.error("record: cannot write %s (%s); the rows stay in memory for the final file",
+                      chunk_folder(self.path), exc.strerror)
+            return
+        self._chunks += 1
+        self._flushed = stop
+
+    def save(self, path: str | Path | None = None) -> Path:
+        """Write the whole record atomically (temp file + rename) and remove the chunks."""
+        self._stop.set()
+        if self._writer is not None:
+            self._writer.join(timeout=5.0)
+        path = Path(path) if path is not None else self.path
+        if path is None:
+            raise ValueError("CommandRecorder.save needs a path (none was given at construction)")
+        path.parent.mkdir(parents=True, exist_ok=True)
         with atomic_output(path) as stream:
-            np.savez(stream, t=self._t[:self.frames], joint_names=np.array(r.joint_names),
-                     commanded=self.commanded, present=self._present[:self.frames],
-                     speaking=self._speaking[:self.frames], pos_min=r.pos_min, pos_max=r.pos_max,
-                     vel_max=r.vel_max, acc_max=r.acc_max, jerk_max=r.jerk_max,
-                     control_period_s=np.float64(self.control_period_s),
+            np.savez(stream, **self.rows(), **self._meta(),
                      utterance_start_t=np.array(self.utterance_start_t, dtype=np.float64))
-        log.info("recorded %d commands (%.1f s) to %s", self.frames,
-                 self.frames * self.control_period_s, path)
+        if self.path is not None:
+            shutil.rmtree(chunk_folder(self.path), ignore_errors=True)
+        log.info("recorded %d commands (%.1f s) to %s", self.frames, self.frames * self.control_period_s, path)
         return path
+
+
+def load_record(path: str | Path) -> dict[str, np.ndarray]:
+    """A record as a dict of arrays: OUT.npz, or, after a crash, what its chunks hold."""
+    path = Path(path)
+    if path.exists():
+        with np.load(path) as data:
+            return {key: data[key] for key in data.files}
+    folder = chunk_folder(path)
+    if not (folder / "meta.npz").exists():
+        raise FileNotFoundError(f"{path}: no record and no chunks of one ({folder})")
+    with np.load(folder / "meta.npz") as data:
+        record = {key: data[key] for key in data.files}
+    chunks = sorted(folder.glob("rows_*.npz"))
+    parts: dict[str, list[np.ndarray]] = {key: [] for key in _ROW_KEYS}
+    for chunk in chunks:
+        with np.load(chunk) as data:
+            for key in _ROW_KEYS:
+                parts[key].append(data[key])
+    for key, values in parts.items():
+        record[key] = np.concatenate(values) if values else np.zeros(0)
+    record["utterance_start_t"] = np.zeros(0)
+    return record
+
+
+def limit_ratios(record: dict[str, np.ndarray]) -> dict[str, float]:
+    """Worst |value| / limit of position excess, velocity, acceleration and jerk of the commands
+    that left, over the times the limiter bounded them for (`limited_t`), per joint, from rest
+    at each re-seed and with the servos' holds after gaps (`held_segments`): <= 1 everywhere is a
+    run that kept every limit. Position: distance past a limit in rad (0 inside). A `late`
+    write's own acceleration and jerk, and the next one's jerk, are left out (see the keys)."""
+    from gesture_robot.control.limits import divided_differences, held_segments
+
+    sent = record["sent"].astype(bool)
+    times, commanded, reseed = record["limited_t"][sent], record["commanded"][sent], record["reseed"]
+    late = record["late"][sent].astype(bool)
+    # Per sent sample: whether its acceleration / jerk is inside the limiter's guarantee.
+    exact = {"velocity": np.ones(times.size, dtype=bool), "acceleration": ~late,
+             "jerk": ~(late | np.concatenate(([False], late[:-1])))}
+    reseed_rows = np.flatnonzero(sent)
+    period, hold_gap = float(record["control_period_s"]), float(record["hold_gap_s"])
+    worst = {"position": 0.0, "velocity": 0.0, "acceleration": 0.0, "jerk": 0.0}
+    worst["position"] = float(max(0.0, np.max(record["pos_min"] - commanded, initial=0.0),
+                                  np.max(commanded - record["pos_max"], initial=0.0)))
+    limits = (record["vel_max"], record["acc_max"], record["jerk_max"])
+    for joint in range(commanded.shape[1]):
+        # Seeds between sent commands apply to the next sent one.
+        seeds = np.full(times.size, np.nan)
+        last_seed, k = np.nan, 0
+        for row in range(reseed.shape[0]):
+            if np.isfinite(reseed[row, joint]):
+                last_seed = reseed[row, joint]
+            if k < reseed_rows.size and row == reseed_rows[k]:
+                seeds[k], last_seed, k = last_seed, np.nan, k + 1
+        starts = list(np.flatnonzero(np.isfinite(seeds)))
+        if not starts or starts[0] != 0:
+            starts = [0] + starts
+        for begin, end in zip(starts, starts[1:] + [times.size]):
+            seed = seeds[begin] if np.isfinite(seeds[begin]) else commanded[begin, joint]
+            # The seed sits one period before the segment's first command (index begin - 1).
+            for t, p, first in held_segments(np.concatenate(([times[begin] - period], times[begin:end])),
+                                             np.concatenate(([seed], commanded[begin:end, joint])), period,
+                                             hold_gap):
+                real = t.size - 3
+                sample = begin - 1 + first + np.arange(real)          # index into the sent samples
+                for name, rate, limit in zip(("velocity", "acceleration", "jerk"), divided_differences(t, p), limits):
+                    keep = np.ones(real, dtype=bool)
+                    inside = sample >= 0
+                    keep[inside] = exact[name][sample[inside]]
+                    values = np.abs(rate[-real:])[keep] if rate.size >= real else np.zeros(0)
+                    if values.size:
+                        worst[name] = max(worst[name], float(np.max(values)) / limit[joint])
+    return worst

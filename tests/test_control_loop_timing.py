@@ -1,0 +1,141 @@
+"""The control loop keeps the limits at the times commands really leave: a late cycle's step is
+bounded by the real elapsed time, and no write is squeezed in right after a late one. Checked
+on a virtual clock from the record (exact) and end to end from the emulator's side."""
+
+from __future__ import annotations
+
+import queue
+import threading
+
+import numpy as np
+import pytest
+from bus_helpers import open_on_emulator
+from fault_helpers import as_hardware, received_limit_check
+
+from gesture_robot.control import GestureController
+from gesture_robot.control.limiter import HOLD_GAP_PERIODS
+from gesture_robot.control.limits import divided_differences, held_segments
+from gesture_robot.description import RobotDescription, load_robot
+from gesture_robot.retarget import TRINITY46_JOINT_NAMES, Retargeter
+from gesture_robot.robot.ticks import TickMap
+from gesture_robot.runtime.clocks import MonotonicClock, VirtualClock
+from gesture_robot.runtime.control_loop import ControlLoop, raise_thread_priority
+from gesture_robot.runtime.latency import RuntimeStats
+from gesture_robot.runtime.recorder import CommandRecorder
+from gesture_robot.runtime.scheduler import DeadlineScheduler
+from gesture_robot.runtime.watchdog import Watchdog
+from gesture_robot.sim.emulator import ServoEmulator
+
+PERIOD_S = 0.01
+#: The issue's late cycle: a wake-up 9.3 ms late, so the next deadline comes 0.7 ms after it,
+#: at cycle 15, when the homing move from 0.8 rad away is near its top speed. (Measured with this
+#: test's set-up on the code before the fix: 2.9x the velocity, 54x the acceleration, 460x the
+#: jerk limit at the servos; after it 0.86x / 1.7x / 9x raw, i.e. within the tick-resolution
+#: tolerance of tests/fault_helpers.py.)
+LATE_BY_S = 0.0093
+LATE_AT_CYCLE = 15
+
+
+class LateOnce:
+    """A sleep that wakes `late_by_s` late once, at its `at_call`-th call (an OS wake-up hiccup)."""
+
+    def __init__(self, at_call: int, late_by_s: float):
+        self.at_call, self.late_by_s, self.calls = at_call, late_by_s, 0
+
+    def __call__(self, requested_s: float) -> float:
+        self.calls += 1
+        return self.late_by_s if self.calls == self.at_call else 0.0
+
+
+class LateOnceMonotonicClock(MonotonicClock):
+    """The real clock; one sleep wakes late (then the scheduler's spin stops at the deadline)."""
+
+    def __init__(self, late: LateOnce):
+        self.late = late
+
+    def sleep(self, seconds: float) -> None:
+        super().sleep(seconds + self.late(seconds))
+
+
+def _loop(robot: RobotDescription, bus, clock, start_rad: np.ndarray) -> ControlLoop:
+    controller = GestureController(robot, PERIOD_S, start_rad, frame_fps=20.0)
+    watchdog = Watchdog(clock, {})
+    return ControlLoop(robot, bus, controller, Retargeter.for_skeleton(robot, TRINITY46_JOINT_NAMES),
+                       queue.Queue(), clock, 20.0, watchdog, RuntimeStats(0.0), CommandRecorder(robot, PERIOD_S))
+
+
+def _away_from_rest(robot: RobotDescription) -> np.ndarray:
+    """A start 0.8 rad from rest (inside the limits): the homing move is still fast at cycle 30."""
+    return np.clip(robot.rest_pose + 0.8, robot.pos_min + 0.05, robot.pos_max - 0.05)
+
+
+def _run(loop: ControlLoop, scheduler: DeadlineScheduler, cycles: int) -> None:
+    for _ in range(cycles):
+        tick = scheduler.wait_next()
+        loop.run_cycle(tick.started_s)
+
+
+def test_a_late_cycle_keeps_every_limit_at_the_recorded_send_times_and_its_successor_is_skipped() -> None:
+    from gesture_robot.sim.mujoco_bus import MujocoBus
+
+    robot = load_robot("nao_sim")
+    clock = VirtualClock(sleep_overshoot_s=LateOnce(LATE_AT_CYCLE, LATE_BY_S))
+    bus = MujocoBus(robot, control_period_s=PERIOD_S)
+    bus.open()
+    try:
+        loop = _loop(robot, bus, clock, _away_from_rest(robot))
+        _run(loop, DeadlineScheduler(clock, PERIOD_S), 120)
+    finally:
+        bus.close()
+    rows = loop.recorder.rows()
+    sent = rows["sent"]
+    times = rows["limited_t"][sent]
+    gaps = np.diff(rows["sent_t"][sent])
+    assert loop.writes_skipped_too_soon == 1 and (~sent).sum() == 1
+    assert gaps.min() >= loop.min_write_gap_s and gaps.max() > PERIOD_S + LATE_BY_S / 2
+    # The limiter started at rest at the start pose, one period before its first command.
+    segments = held_segments(np.concatenate(([times[0] - PERIOD_S], times)),
+                             np.vstack([_away_from_rest(robot), rows["commanded"][sent]]), PERIOD_S,
+                             HOLD_GAP_PERIODS * PERIOD_S)
+    assert len(segments) == 1
+    t, p, _ = segments[0]
+    for rate, key in zip(divided_differences(t, p), ("vel_max", "acc_max", "jerk_max")):
+        ratio = np.abs(rate) / getattr(robot, key)
+        assert 0.5 < ratio.max() <= 1 + 1e-6, (key, ratio.max(), np.unravel_index(ratio.argmax(), ratio.shape))
+
+
+def _run_realtime(loop: ControlLoop, scheduler: DeadlineScheduler, cycles: int) -> None:
+    """What `ControlLoop.run` does about priority (SCHED_FIFO where allowed), for `cycles` cycles."""
+    raise_thread_priority()
+    _run(loop, scheduler, cycles)
+
+
+@pytest.fixture
+def dynamixel(short_gil_slices):
+    robot = load_robot("nao_dynamixel")
+    with ServoEmulator(robot) as emulator:
+        as_hardware(emulator)
+        tick_map = TickMap.from_robot(robot)
+        start = tick_map.angles_to_ticks(_away_from_rest(robot))
+        emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in start))))   # servos start there
+        bus = open_on_emulator(robot, emulator)
+        try:
+            yield robot, emulator, bus
+        finally:
+            bus.close()
+
+
+def test_a_late_cycle_end_to_end_keeps_every_limit_where_the_servos_are(dynamixel) -> None:
+    robot, emulator, bus = dynamixel
+    present = bus.read_positions()
+    bus.enable_torque(True)
+    clock = LateOnceMonotonicClock(LateOnce(LATE_AT_CYCLE, LATE_BY_S))
+    loop = _loop(robot, bus, clock, present)
+    thread = threading.Thread(target=_run_realtime, args=(loop, DeadlineScheduler(clock, PERIOD_S), 100))
+    thread.start()
+    thread.join(timeout=30)
+    bus.read_positions()                 # every goal handled by the emulator
+    assert loop.writes_skipped_too_soon >= 1
+    check = received_limit_check(emulator, robot)
+    assert check.goals_checked > 80 * len(robot.joints)
+    assert check.ok, check.summary()
