@@ -33,6 +33,10 @@ PERIOD_S = 0.01
 #: jerk limit at the servos; after it 0.86x / 1.7x / 9x raw, i.e. within the tick-resolution
 #: tolerance of tests/fault_helpers.py.)
 LATE_BY_S = 0.0093
+#: The emulator shares this process with the loop, on a shared 2-core machine: a command planned
+#: for t leaves up to a write budget (1 ms) later unreported, and its arrival is stamped a thread
+#: wake-up after that (see tests/fault_helpers.py); 1.5 ms covers both.
+IN_PROCESS_JITTER_S = 0.0015
 LATE_AT_CYCLE = 15
 
 
@@ -136,6 +140,6 @@ def test_a_late_cycle_end_to_end_keeps_every_limit_where_the_servos_are(dynamixe
     thread.join(timeout=30)
     bus.read_positions()                 # every goal handled by the emulator
     assert loop.writes_skipped_too_soon >= 1
-    check = received_limit_check(emulator, robot)
+    check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S)
     assert check.goals_checked > 80 * len(robot.joints)
-    assert check.ok, check.summary()
+    assert check.ok, (check.summary(), loop.late_writes, loop.replanned_writes, loop.writes_skipped_too_soon)
