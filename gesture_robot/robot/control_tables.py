@@ -6,9 +6,15 @@ memory to present). Sources:
   addresses, sizes, EEPROM area 0..63 writable only with torque off, units
   (velocity 0.229 rev/min, profile acceleration 214.577 rev/min^2, voltage 0.1 V,
   return delay 2 us), hardware error status bits.
+- ROBOTIS e-Manual XL330-M288 control table (ROBOTIS-GIT/emanual docs/en/dxl/x/xl330-m288.md):
+  the whole table with initial values, Indirect Address 1..20 at 168..206 -> Indirect Data at
+  208..227 (the 430s: 168..222 -> 224..251 and 578..632 -> 634..661); AX-12A and MX-28
+  (Protocol 1.0) pages for the 1.0 tables and Baud Rate(4) = 2,000,000 / (value + 1).
 - Feetech STS3215 memory table (SMS/STS series manual) and SCS series table (SCSCL): EEPROM
-  area 0..39 writable only with Lock (55 on STS, 48 on SCS) at 0; sign-magnitude values with
-  bit 15 as sign for position/speed and bit 10 for load.
+  area 0..39, saved to flash only with Lock (55 on STS, 48 on SCS) at 0; sign-magnitude values
+  with bit 15 as sign for position/speed, bit 11 for Offset and bit 10 for load; addresses
+  18..39 and the factory area 80..86 as LeRobot's motors/feetech/tables.py transcribes the
+  manual; baud codes as Feetech's SMS_STS.h names them.
 """
 
 from __future__ import annotations
