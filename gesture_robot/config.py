@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from gesture_robot.errors import ConfigError
 from gesture_robot.paths import config_dir
-from gesture_robot.ranges import AMPLITUDE_RANGE, CONTROL_RATE_RANGE_HZ
+from gesture_robot.ranges import AMPLITUDE_RANGE, CONTROL_RATE_RANGE_HZ, IDLE_MODES
 from gesture_robot.toml_file import read_toml
 
 
@@ -45,7 +45,7 @@ class ModelSection(_Section):
 class ControlSection(_Section):
     rate_hz: float = Field(ge=CONTROL_RATE_RANGE_HZ[0], le=CONTROL_RATE_RANGE_HZ[1])
     amplitude: float = Field(ge=AMPLITUDE_RANGE[0], le=AMPLITUDE_RANGE[1])
-    idle: Literal["rest", "breathe"]
+    idle: Literal[IDLE_MODES]  # type: ignore[valid-type]   (the tuple's values)
 
     @property
     def control_period_s(self) -> float:
@@ -112,7 +112,7 @@ def validate_config(raw: dict[str, Any], path: Path | None, names: Mapping[str, 
         key = ".".join(str(part) for part in first["loc"])
         fix = _FIXES.get(first["type"], "fix the value (see config/default.toml)")
         if names and key in names:
-            raise ConfigError(None, names[key], first["msg"], "give a value in the range") from exc
+            raise ConfigError(None, names[key], first["msg"], f"see {names[key]} in --help") from exc
         raise ConfigError(path, key, first["msg"], fix) from exc
 
 

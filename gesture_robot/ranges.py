@@ -15,6 +15,8 @@ import math
 CONTROL_RATE_RANGE_HZ = (20.0, 1000.0)
 #: Gesture amplitude around the rest pose: 0 holds rest, 1 is the model's own size, 1.5 exaggerates.
 AMPLITUDE_RANGE = (0.0, 1.5)
+#: The pose of silence: hold the rest pose, or a slow breathing sway around it.
+IDLE_MODES = ("rest", "breathe")
 
 
 def control_period_range_s() -> tuple[float, float]:

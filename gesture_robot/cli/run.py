@@ -30,7 +30,7 @@ examples:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from gesture_robot.ranges import AMPLITUDE_RANGE
+    from gesture_robot.ranges import AMPLITUDE_RANGE, IDLE_MODES
     from gesture_robot.robot.registry import PROTOCOLS
 
     low, high = AMPLITUDE_RANGE
@@ -60,7 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "recipe's steadied average over shifted analyses, where it asks for one)")
     motion.add_argument("--amplitude", type=float,
                         help=f"gesture amplitude around rest, {low:g}..{high:g} (default: config [control] amplitude)")
-    motion.add_argument("--idle", choices=("rest", "breathe"), help="in silence: hold rest or a subtle sway")
+    motion.add_argument("--idle", choices=IDLE_MODES, help="in silence: hold rest or a subtle sway")
     run = p.add_argument_group("run")
     run.add_argument("--config", type=Path, help="a TOML file overriding config/default.toml")
     run.add_argument("--record", type=Path, metavar="OUT.npz",

@@ -31,11 +31,10 @@ import numpy as np
 from gesture_robot.control.limiter import LimiterOutput, MotionLimiter
 from gesture_robot.description import RobotDescription
 from gesture_robot.errors import SafetyError
-from gesture_robot.ranges import AMPLITUDE_RANGE, amplitude_ok
+from gesture_robot.ranges import AMPLITUDE_RANGE, IDLE_MODES, amplitude_ok
 
 log = logging.getLogger(__name__)
 
-IDLE_MODES = ("rest", "breathe")
 #: "breathe" idle: a slow sway at a resting breathing rate (15 per minute, inside the usual adult
 #: 12..20 per minute), small enough to read as alive rather than as a gesture (rad, peak).
 BREATHE_HZ = 0.25

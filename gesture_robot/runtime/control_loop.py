@@ -93,9 +93,8 @@ class ControlLoop:
 
     def __init__(self, robot: RobotDescription, bus: ServoBus, controller, retargeter,
                  poses: "queue.Queue[PoseFrame]", clock: Clock, fps: float, watchdog: Watchdog,
-                 stats: RuntimeStats, recorder: CommandRecorder | None = None,
-                 rest_reasons: Callable[[], list[str]] | None = None, present_read_every_s: float = 0.0,
-                 bus_stall_s: float = 0.5):
+                 stats: RuntimeStats, recorder: CommandRecorder | None, *, bus_stall_s: float,
+                 rest_reasons: Callable[[], list[str]] | None = None, present_read_every_s: float = 0.0):
         self.robot = robot
         self.bus = bus
         self.controller = controller

@@ -16,6 +16,7 @@ import numpy as np
 
 from gesture_robot.description import RobotDescription
 from gesture_robot.errors import BusError
+from gesture_robot.ranges import control_period_ok, control_period_range_s
 from gesture_robot.robot.bus import ServoBus, ServoHealth, ServoInfo
 from gesture_robot.sim.world import SimWorld
 
@@ -37,8 +38,10 @@ class MujocoBus(ServoBus):
     def __init__(self, robot: RobotDescription, world: SimWorld | None = None, *,
                  control_period_s: float, model_path: str | Path | None = None):
         super().__init__(robot)
-        if not control_period_s > 0:
-            raise ValueError(f"control_period_s must be > 0, got {control_period_s}")
+        if not control_period_ok(control_period_s):
+            shortest, longest = control_period_range_s()
+            raise BusError(f"control period {control_period_s} s is outside {shortest:g}..{longest:g} s; "
+                           "set [control] rate_hz inside the range config/default.toml gives")
         self.control_period_s = float(control_period_s)
         self._model_path = model_path
         self._world = world
