@@ -200,3 +200,23 @@ def test_emulate_removes_its_link_on_sigterm(tmp_path):
             process.kill()
     assert process.returncode == 0
     assert not link.is_symlink() and not link.exists()
+
+
+# ---------------------------------------------------------------------- long audio --
+def test_offline_features_of_a_long_file_take_memory_of_the_order_of_the_audio_itself():
+    import tracemalloc
+
+    from gesture_robot.audio import RECIPES, extract_features
+
+    samples = voice(120.0)
+    tracemalloc.start()
+    try:
+        features = extract_features(samples, 16000, RECIPES["mfcc"])
+        peak_bytes = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert features.shape[0] >= 2399                      # 120 s at 20 fps
+    # The float64 copy of the audio plus one block's work (~40 MB for 30 s); one push of the
+    # whole signal took 11 times the audio's size (840 MB for 10 minutes, 15 GB for 3 hours).
+    audio_bytes = samples.size * 8
+    assert peak_bytes < audio_bytes + 64e6, f"{peak_bytes / 1e6:.0f} MB for {audio_bytes / 1e6:.0f} MB of audio"

@@ -2,7 +2,7 @@
 
 Every recipe is computed by a `FeaturePipeline`: one incremental stream per component (MFCC,
 spectrogram, prosody) whose rows are joined column-wise and cut to the shortest component (the
-authors' `shorten`). Offline extraction is one push of the whole signal followed by `flush()`;
+authors' `shorten`). Offline extraction pushes the whole signal (in blocks) followed by `flush()`;
 the live `StreamingExtractor` pushes blocks through the same pipeline, which is why both agree.
 """
 
@@ -21,6 +21,10 @@ from gesture_robot.audio.spectrogram import make_mel_kernel
 from gesture_robot.errors import AudioError
 
 log = logging.getLogger(__name__)
+
+#: Offline extraction pushes the signal in blocks this long: intermediate arrays (frames, FFTs)
+#: then take a few hundred MB at most, whatever the file's length.
+OFFLINE_BLOCK_SECONDS = 30.0
 
 
 def mfcc_stream(params: MfccParams, sample_rate: int) -> FrameStream:
@@ -119,6 +123,9 @@ def extract_features(samples: np.ndarray, sample_rate: int, recipe: FeatureRecip
     if int(sample_rate) != recipe.sample_rate:
         samples = resample(samples, int(sample_rate), recipe.sample_rate)
     pipeline = FeaturePipeline(recipe)
-    head = pipeline.push(samples)
-    tail = pipeline.flush()
-    return np.concatenate([head, tail]).astype(np.float32)
+    # Pushed in blocks, as the live extractor does (same output): one push of a whole 3-hour file
+    # made every component's intermediate arrays at once (15 GB); blocks bound them.
+    block = int(OFFLINE_BLOCK_SECONDS * recipe.sample_rate)
+    rows = [pipeline.push(samples[first:first + block]) for first in range(0, samples.size, block)]
+    rows.append(pipeline.flush())
+    return np.concatenate(rows).astype(np.float32)
