@@ -1,0 +1,151 @@
+"""No jump after a reconnect or a power loss (Dynamixel and Feetech), checked where the servos
+are: the control loop drives real buses (the vendors' SDKs on a pty) into the emulator while the
+cable is pulled and plugged back, or the servos lose power and slump; every goal the servos
+applied must be inside the joint, velocity, acceleration and jerk limits for the time since
+the one before (tests/fault_helpers.py), and torque comes back on where each servo is."""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+from bus_helpers import open_on_emulator
+from fault_helpers import as_hardware, received_limit_check
+
+from gesture_robot.control import GestureController
+from gesture_robot.description import RobotDescription, load_robot
+from gesture_robot.retarget import TRINITY46_JOINT_NAMES, Retargeter
+from gesture_robot.robot.ticks import TickMap
+from gesture_robot.runtime.clocks import MonotonicClock
+from gesture_robot.runtime.control_loop import ControlLoop, raise_thread_priority
+from gesture_robot.runtime.latency import RuntimeStats
+from gesture_robot.runtime.recorder import CommandRecorder
+from gesture_robot.runtime.scheduler import DeadlineScheduler
+from gesture_robot.runtime.watchdog import Watchdog
+from gesture_robot.sim.emulator import ServoEmulator
+
+PERIOD_S = 0.01
+#: In-process emulator on a shared machine (see test_control_loop_timing.IN_PROCESS_JITTER_S).
+IN_PROCESS_JITTER_S = 0.0015
+#: The fault starts this long into the homing move (still fast) and lasts this long; the issue's
+#: cable pull is 5 s (tests/test_fault_injection.py runs that through the daemon), 1 s shows
+#: the same here, since after 3 periods without a command the servos count as standing still.
+FAULT_AT_S = 0.15
+OUTAGE_S = 1.0
+
+
+class LoopThread:
+    """The control loop on the real clock in its own (real-time where allowed) thread."""
+
+    def __init__(self, robot: RobotDescription, bus, start_rad: np.ndarray):
+        clock = MonotonicClock()
+        self.controller = GestureController(robot, PERIOD_S, start_rad, frame_fps=20.0)
+        self.loop = ControlLoop(robot, bus, self.controller, Retargeter.for_skeleton(robot, TRINITY46_JOINT_NAMES),
+                                queue.Queue(), clock, 20.0, Watchdog(clock, {}), RuntimeStats(0.0),
+                                CommandRecorder(robot, PERIOD_S))
+        self.stop = threading.Event()
+        self.scheduler = DeadlineScheduler(clock, PERIOD_S)
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        raise_thread_priority()
+        while not self.stop.is_set():
+            self.loop.run_cycle(self.scheduler.wait_next().started_s)
+
+    def __enter__(self) -> "LoopThread":
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop.set()
+        self.thread.join(timeout=5)
+
+
+@pytest.fixture(params=["nao_dynamixel", "nao_feetech"])
+def rig(request, short_gil_slices, tmp_path) -> Iterator[tuple[RobotDescription, ServoEmulator, object]]:
+    """Servos 0.8 rad from rest (the homing move is under way when the fault strikes), a bus on
+    them with torque on where they are."""
+    robot = load_robot(request.param)
+    with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
+        as_hardware(emulator)
+        tick_map = TickMap.from_robot(robot)
+        away = np.clip(robot.rest_pose + 0.8, robot.pos_min + 0.05, robot.pos_max - 0.05)
+        emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in tick_map.angles_to_ticks(away)))))
+        bus = open_on_emulator(robot, emulator)
+        try:
+            bus.enable_torque(True)
+            yield robot, emulator, bus
+        finally:
+            bus.close()
+
+
+def _present_rad(robot: RobotDescription, emulator: ServoEmulator) -> np.ndarray:
+    tick_map = TickMap.from_robot(robot)
+    ticks = emulator.present_ticks()
+    return tick_map.ticks_to_angles(np.array([ticks[sid] for sid in tick_map.servo_ids]))
+
+
+def _wait_for(condition, timeout_s: float) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def _torque(emulator: ServoEmulator) -> list[int]:
+    return [servo.get("torque_enable") for servo in emulator.servos.values()]
+
+
+def test_a_pulled_and_replugged_cable_moves_on_from_where_the_servos_are(rig) -> None:
+    robot, emulator, bus = rig
+    with LoopThread(robot, bus, bus.read_positions()) as run:
+        time.sleep(FAULT_AT_S)
+        emulator.close_port()
+        time.sleep(OUTAGE_S)
+        emulator.reopen_port()
+        assert _wait_for(lambda: bus.stats.reconnects >= 1 and bus.connected, 10.0), "never reconnected"
+        assert _wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 10.0)
+    bus.read_positions()
+    check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S)
+    assert check.ok, check.summary()
+    assert all(_torque(emulator)) and run.loop.recorder.rows()["reseed"].shape[0] > 0
+    assert bus.stats.reseeds >= len(robot.joints)
+
+
+def test_servos_back_from_a_power_loss_are_treated_as_new_and_move_within_limits(rig) -> None:
+    robot, emulator, bus = rig
+    tick_map = TickMap.from_robot(robot)
+    slumped = tick_map.angles_to_ticks(robot.pos_min)          # the issue's slump: each to its minimum
+    with LoopThread(robot, bus, bus.read_positions()):
+        time.sleep(FAULT_AT_S)
+        emulator.faults.silent_ids.update(emulator.servos)      # no power: nobody answers
+        emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in slumped))))
+        time.sleep(OUTAGE_S)
+        emulator.faults.silent_ids.clear()                      # power is back: RAM at power-on values
+        assert _wait_for(lambda: all(_torque(emulator)), 10.0), _torque(emulator)
+        assert _wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 15.0)
+    bus.read_positions()
+    check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S)
+    assert check.ok, check.summary()
+    # A segment per servo before the loss and one after it: each started where the servo was.
+    assert check.segments >= 2 * len(robot.joints)
+
+
+def test_a_short_power_dip_is_found_by_the_torque_check_and_the_servo_treated_as_new(rig) -> None:
+    robot, emulator, bus = rig
+    tick_map = TickMap.from_robot(robot)
+    with LoopThread(robot, bus, bus.read_positions()):
+        assert _wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 10.0)
+        # The servos kept answering (a dip shorter than the bus notices): torque off, slumped.
+        emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in tick_map.angles_to_ticks(robot.pos_min)))))
+        assert _wait_for(lambda: all(_torque(emulator)), 10.0), _torque(emulator)
+        assert _wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 15.0)
+    bus.read_positions()
+    check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S)
+    assert check.ok, check.summary()
