@@ -30,6 +30,18 @@ def test_writing_the_id_register_moves_the_servo_to_its_new_id() -> None:
         assert emulator.servo(7).bus_id == 42
 
 
+def test_two_servos_given_one_id_both_answer_and_the_host_reads_garbage() -> None:
+    with ServoEmulator(load_robot("nao_dynamixel"), wire_timing=False) as emulator, \
+            dynamixel_port(emulator) as (port, handler):
+        assert handler.write1ByteTxRx(port, 2, 65, 1) == (dxl.COMM_SUCCESS, 0)       # LED on: 2 differs from 1
+        assert handler.write1ByteTxRx(port, 2, X_ID, 1) == (dxl.COMM_SUCCESS, 0)
+        # Two different replies at once: the bytes AND together on the line and the CRC fails.
+        assert handler.read1ByteTxRx(port, 1, 65)[1] in (dxl.COMM_RX_CORRUPT, dxl.COMM_RX_TIMEOUT)
+        handler.write1ByteTxRx(port, 1, X_ID, 30)               # both take the new id (reply garbled)
+        assert handler.ping(port, 30)[1] == dxl.COMM_SUCCESS     # identical pings superimpose cleanly
+        assert {emulator.servo(1).bus_id, emulator.servo(2).bus_id} == {30}
+
+
 def test_a_servo_listens_at_its_baud_rate_register_and_a_client_elsewhere_gets_no_answer() -> None:
     with ServoEmulator(load_robot("nao_dynamixel"), wire_timing=False) as emulator:
         with dynamixel_port(emulator, 1_000_000) as (port, handler):

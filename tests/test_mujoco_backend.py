@@ -141,7 +141,8 @@ def test_emulate_sim_command_serves_physics_to_the_feetech_sdk() -> None:
     import sys
 
     from scservo_sdk import PacketHandler as FeetechPacketHandler
-    from scservo_sdk import PortHandler as FeetechPortHandler
+
+    from gesture_robot.robot.feetech import FeetechPort
 
     robot = load_robot("nao_feetech")
     joint = robot.joint("LShoulderPitch")
@@ -154,7 +155,10 @@ def test_emulate_sim_command_serves_physics_to_the_feetech_sdk() -> None:
     try:
         device = emulator.stdout.readline().strip()
         assert device.startswith("/dev/"), device
-        port, packet = FeetechPortHandler(device), FeetechPacketHandler(0)
+        # The bus's reply timing, not the SDK's 16 ms: a status arriving after the SDK gave up
+        # would be taken for the next read's reply (and the SDK unpacks its missing data).
+        port, packet = FeetechPort(device), FeetechPacketHandler(0)
+        port.configure_timing(latency_ms=1.0, margin_ms=120.0)
         assert port.openPort() and port.setBaudRate(robot.bus.baud)
         for _ in range(5):
             if packet.write1ByteTxRx(port, joint.servo.id, torque_enable, 1)[0] == COMM_SUCCESS:
