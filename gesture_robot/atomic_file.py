@@ -41,27 +41,3 @@ def atomic_output(path: str | Path) -> Iterator[BinaryIO]:
     except BaseException:
         Path(temporary_name).unlink(missing_ok=True)
         raise
-
-
-def check_writable(path: str | Path, flag: str) -> Path:
-    """Fail now, not at the end of a run, when `path` cannot be written: a folder, a parent that
-    cannot be made, or a folder this user may not write to. `flag` names the option in the error.
-
-    Checked by really creating (and removing) a temporary file beside it, as `atomic_output`
-    will: `os.access` answers for the real user id and says yes to root on read-only mounts.
-    """
-    from gesture_robot.errors import ConfigError
-    from gesture_robot.paths import shown
-
-    path = Path(path)
-    if path.is_dir():
-        raise ConfigError(None, flag, f"{shown(path)} is a folder", "give a file name inside it, e.g. run.npz")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe", dir=path.parent)
-    except OSError as exc:
-        raise ConfigError(None, flag, f"{shown(path)} cannot be written ({exc.strerror})",
-                          "give a path in a folder you may write to") from None
-    os.close(fd)
-    os.unlink(probe)
-    return path

@@ -139,8 +139,8 @@ def test_a_bad_robot_file_is_a_config_error_naming_it(files, name, words):
     (("--config", "a_folder.toml"), ("a_folder.toml", "is a folder")),
     (("--config", "inf.toml"), ("silence_to_rest_seconds",)),
     (("--api-port", "70000"), ("--api-port", "65535")),
-    (("--record", "."), ("--record", "is a folder")),
-    (("--record", "/proc/no_such_dir/run.npz"), ("--record", "cannot be written")),
+    (("--record", "."), ("--record", "is a directory")),
+    (("--record", "/proc/no_such_dir/run.npz"), ("--record", "cannot create its folder")),
     (("--robot", "v3.toml", "--port", "/dev/null"), ("v3.toml", "protocol_version")),
 ])
 def test_the_daemon_refuses_bad_settings_at_start_with_one_line(files, args, words):

@@ -112,10 +112,6 @@ def _options(args: argparse.Namespace):
                             output_device=args.output_device, record_path=args.record,
                             duration_s=args.duration, viewer=not args.no_viewer, exact=args.exact,
                             log_level=logging.getLogger().getEffectiveLevel())   # -q / -v reach the model process
-    if args.record is not None:
-        from gesture_robot.atomic_file import check_writable
-
-        check_writable(args.record, "--record")      # now, not after the whole run
     if args.fast and options.input_path is None:
         raise ConfigError(None, "--fast", "--fast needs --input FILE", "add --input speech.wav")
     return options
