@@ -226,6 +226,32 @@ def _check_retarget_keys(path: Path, key: str, entry: JointFileEntry, lo: float,
                           f"joint's range ({half_range:.4f})", f"lower it to {half_range:.4f} or less")
 
 
+#: A robot file's ticks_per_rev may differ from its servo model's by this share at most (an
+#: encoder calibrated a few ticks off); anything else scales every joint angle and its limits.
+TICKS_PER_REV_TOLERANCE = 0.005
+
+
+def _checked_ticks_per_rev(path: Path, key: str, servo: ServoSpec, model: ServoModel) -> float:
+    """The ticks per turn radians map through: the model's, or the file's if it is plausible.
+
+    Radians become ticks as zero_offset + direction * angle * ticks_per_rev / 2 pi
+    (`gesture_robot.robot.ticks`), so a sign or scale error here mirrors or scales the joint
+    and the limit registers written to the servo with it: direction is the only sign."""
+    if servo.ticks_per_rev is None:
+        return model.ticks_per_rev
+    given = servo.ticks_per_rev
+    if given <= 0:
+        raise ConfigError(path, f"{key}.ticks_per_rev", f"{given} is not above 0 (direction is the only sign)",
+                          f"remove it ({servo.model} has {model.ticks_per_rev:g}) and set direction = -1 "
+                          "if the joint turns the other way")
+    if abs(given - model.ticks_per_rev) > TICKS_PER_REV_TOLERANCE * model.ticks_per_rev:
+        raise ConfigError(path, f"{key}.ticks_per_rev", f"{given} is not the {servo.model}'s "
+                          f"{model.ticks_per_rev:g} ticks per turn (every angle would be scaled by "
+                          f"{given / model.ticks_per_rev:.3g})",
+                          f"remove it or set {model.ticks_per_rev:g}; a gear between servo and joint is not supported")
+    return float(given)
+
+
 def _check_servos(path: Path, parsed: RobotFile) -> None:
     if parsed.bus.protocol == "mujoco":
         return
@@ -247,7 +273,7 @@ def _check_servos(path: Path, parsed: RobotFile) -> None:
             raise ConfigError(path, f"{key}.id", f"servo id {servo.id} is also used by {seen[servo.id]}",
                               "give every servo its own id")
         seen[servo.id] = name
-        ticks = servo.ticks_per_rev or model.ticks_per_rev
+        ticks = _checked_ticks_per_rev(path, key, servo, model)
         if not model.min_ticks <= servo.zero_offset_ticks <= model.max_ticks:
             raise ConfigError(path, f"{key}.zero_offset_ticks", f"{servo.zero_offset_ticks} is outside the servo's "
                               f"range {model.min_ticks}..{model.max_ticks}", "set the tick count the servo reads at angle 0")
