@@ -6,6 +6,14 @@ Adam) on random data of the paper's shapes: 46 joints (the Trinity skeleton, 138
 30 speech features (MFCC + prosody), 61-frame windows (30 past + 30 future), batch 128 for the
 DAE and 2048 for SpeechE. The paper's corpus has about 206,000 training frames at 20 fps
 (Kucherenko et al. 2019, Sec. 4.1: 171 minutes); the goal is one SpeechE epoch under a minute.
+
+The recurrence rows compare SpeechE's GRU, forward and backward over a training batch, with
+the matrix products it is made of run alone: per step the recurrent product (rows x units) @
+(units x 3 units), its input gradient and its weight gradient, at the same shapes. Their
+ratio (= achieved FLOP/s in the recurrence / torch's GEMM FLOP/s, the FLOPs being equal) says
+how much of the recurrence's time is arithmetic rather than element-wise work and overhead;
+the issue's goal is >= 0.5 for both `--preset`s. Both are timed alternately, best of
+`repeats`, because this machine is shared.
 """
 
 from __future__ import annotations
@@ -19,10 +27,11 @@ from torch import nn
 
 from gesture_robot.bench import BenchOptions, BenchRow
 from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
-from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
+from gesture_robot.model.gru_cells import GRU_CELLS
+from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig, WindowRecurrence
 from gesture_robot.model.train_loop import StageSettings, TensorSource, setup_distributed, train_one_epoch
 from gesture_robot.model.chunked import ChunkedSpeechEncoder
-from gesture_robot.model.train import ChunkSource, WindowSource
+from gesture_robot.model.train import PRESETS, ChunkSource, WindowSource
 
 log = logging.getLogger(__name__)
 
@@ -75,7 +84,63 @@ def speech_throughput(n_frames: int, past_frames: int, future_frames: int, repea
     return _frames_per_second(encoder, source, batch_frames, repeats)
 
 
-def measure(dae_frames: int, speech_frames: int, repeats: int, speech_batch: int = 2048) -> list[BenchRow]:
+def recurrence_gemm_ratio(units: int, flavour: str, windows: int, window_frames: int, chunk_frames: int,
+                          repeats: int) -> float:
+    """GEMM-only time / recurrence time (forward + backward), one training batch of `windows` windows.
+
+    The batch is laid out as `--chunk-frames` trains it: windows // chunk_frames chunks of
+    `chunk_frames` overlapping windows each.
+    """
+    generator = torch.Generator().manual_seed(0)
+    cell = GRU_CELLS[flavour]
+    chunks = max(1, windows // chunk_frames)
+    rows = chunks * chunk_frames
+    projected = torch.randn(chunks, chunk_frames + window_frames - 1, 3 * units, generator=generator,
+                            requires_grad=True)
+    recurrent = (torch.randn(units, 3 * units, generator=generator) / units ** 0.5).requires_grad_()
+    bias = torch.zeros(3 * units, requires_grad=True) if flavour == "torch" else None
+    weights = torch.randn(chunks, chunk_frames, units, generator=generator)
+    state, grad_gates = torch.randn(rows, units, generator=generator), torch.randn(rows, 3 * units, generator=generator)
+    matrix = recurrent.detach().clone()
+
+    def gemms_alone() -> None:
+        for _ in range(window_frames):
+            state @ matrix                    # forward
+            grad_gates @ matrix.T             # gradient of the state
+            state.T @ grad_gates              # gradient of the weights
+
+    def recurrence() -> None:
+        last = WindowRecurrence.apply(projected, recurrent, bias, cell, window_frames)
+        (last * weights).sum().backward()
+
+    best_gemm = best_recurrence = float("inf")
+    for _ in range(max(1, repeats) + 1):          # the first round warms up and counts too
+        started = time.perf_counter()
+        gemms_alone()
+        best_gemm = min(best_gemm, time.perf_counter() - started)
+        started = time.perf_counter()
+        recurrence()
+        best_recurrence = min(best_recurrence, time.perf_counter() - started)
+    return best_gemm / best_recurrence
+
+
+def recurrence_rows(windows: int, repeats: int, note: str) -> list[BenchRow]:
+    """One row per `--preset` (its GRU, the torch cell `train` uses) and the published model's Keras cell."""
+    cases = [(f"--preset {name}: GRU {preset.gru_units}, torch cell", preset.gru_units, "torch")
+             for name, preset in PRESETS.items()]
+    cases.append((f"published model's Keras cell, GRU {PRESETS['published'].gru_units}",
+                  PRESETS["published"].gru_units, "keras_reset_before"))
+    rows = []
+    for label, units, flavour in cases:
+        ratio = recurrence_gemm_ratio(units, flavour, windows, 61, 32, repeats)
+        rows.append(BenchRow(AREA, f"SpeechE recurrence FLOP/s / GEMM FLOP/s ({label})", ratio, "ratio",
+                             goal=">= 0.5", met=ratio >= 0.5,
+                             note=f"{note}; {windows} windows of 61 frames, 32-frame chunks, forward + backward"))
+    return rows
+
+
+def measure(dae_frames: int, speech_frames: int, repeats: int, speech_batch: int = 2048,
+            recurrence_windows: int = 2048) -> list[BenchRow]:
     """The rows, from epochs over `dae_frames` poses and `speech_frames` windows (best of `repeats`)."""
     threads = torch.get_num_threads()
     note = f"CPU, {threads} torch threads"
@@ -95,10 +160,10 @@ def measure(dae_frames: int, speech_frames: int, repeats: int, speech_batch: int
                              goal="< 60 s", met=epoch_s < 60.0, note=f"extrapolated from {speech_frames} frames"))
     rows.append(BenchRow(AREA, "DAE epoch of a 206,000-frame corpus", PAPER_CORPUS_FRAMES / dae, "s",
                          note=f"extrapolated from {dae_frames} frames"))
-    return rows
+    return rows + recurrence_rows(recurrence_windows, repeats, note)
 
 
 def run(options: BenchOptions) -> list[BenchRow]:
     if options.quick:
-        return measure(dae_frames=2_560, speech_frames=2_048, repeats=1)
+        return measure(dae_frames=2_560, speech_frames=2_048, repeats=1, recurrence_windows=512)
     return measure(dae_frames=25_600, speech_frames=8_192, repeats=2)

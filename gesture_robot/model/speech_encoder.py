@@ -75,6 +75,12 @@ TORCH_OPS = ArrayOps(sigmoid=torch.sigmoid, tanh=torch.tanh, clip_unit=lambda x:
                      concatenate=lambda a, b: torch.cat([a, b], dim=-1))
 
 
+#: Windows per block of the CPU recurrence: a block's state and gates (~256 x 3 units floats)
+#: stay in the core's cache through all its steps instead of sweeping all rows each step
+#: (`gesture-robot bench`, area training, row "SpeechE recurrence FLOP/s / GEMM FLOP/s").
+CPU_BLOCK_WINDOWS = 256
+
+
 class WindowRecurrence(torch.autograd.Function):
     """A GRU cell run over every window of `window_frames` consecutive projected frames.
 
@@ -85,7 +91,8 @@ class WindowRecurrence(torch.autograd.Function):
 
     The backward pass is the cell's own `step_backward`, not autograd's tape of a dozen small
     operations per step: it keeps one cache per step and accumulates the recurrent weights'
-    gradient with one in-place matmul per step.
+    gradient with one in-place matmul per step. On the CPU the rows run in blocks of about
+    `CPU_BLOCK_WINDOWS` windows, each block through all its steps before the next.
     """
 
     @staticmethod
@@ -93,42 +100,50 @@ class WindowRecurrence(torch.autograd.Function):
                 cell: type, window_frames: int) -> torch.Tensor:
         batch, span, _ = projected.shape
         n_windows = span - window_frames + 1
-        state = projected.new_zeros(batch, n_windows, recurrent.shape[0])
+        block = batch if projected.is_cuda else max(1, CPU_BLOCK_WINDOWS // n_windows)
         keep = any(ctx.needs_input_grad[:3])
-        states, caches = [], []
-        for step in range(window_frames):
-            if keep:
-                states.append(state)
-            state, cache = cell.step(TORCH_OPS, projected[:, step:step + n_windows], state, recurrent, recurrent_bias)
-            if keep:
-                caches.append(cache)
+        last_states, saved = [], []
+        for first in range(0, batch, block):
+            rows = projected[first:first + block]
+            state = rows.new_zeros(rows.shape[0], n_windows, recurrent.shape[0])
+            states, caches = [], []
+            for step in range(window_frames):
+                if keep:
+                    states.append(state)
+                state, cache = cell.step(TORCH_OPS, rows[:, step:step + n_windows], state, recurrent, recurrent_bias)
+                if keep:
+                    caches.append(cache)
+            last_states.append(state)
+            saved.append((first, states, caches))
         ctx.cell, ctx.window_frames, ctx.has_bias = cell, window_frames, recurrent_bias is not None
-        ctx.states, ctx.caches = states, caches
+        ctx.blocks = saved if keep else None
         ctx.save_for_backward(recurrent)
         ctx.projected_shape = projected.shape
-        return state
+        return last_states[0] if len(last_states) == 1 else torch.cat(last_states)
 
     @staticmethod
-    def backward(ctx: Any, grad_state: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+    def backward(ctx: Any, grad_last_state: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
         (recurrent,) = ctx.saved_tensors
         cell, units = ctx.cell, recurrent.shape[0]
-        n_windows = grad_state.shape[1]
-        grad_projected = grad_state.new_zeros(ctx.projected_shape)
+        n_windows = grad_last_state.shape[1]
+        grad_projected = grad_last_state.new_zeros(ctx.projected_shape)
         grad_recurrent = torch.zeros_like(recurrent)
-        grad_bias = grad_state.new_zeros(3 * units) if ctx.has_bias else None
-        grad = grad_state.contiguous()
-        for step in reversed(range(ctx.window_frames)):
-            state, cache = ctx.states[step], ctx.caches[step]
-            grads = cell.step_backward(TORCH_OPS, grad, state, cache, recurrent)
-            grad_projected[:, step:step + n_windows] += grads.projected
-            output = grads.recurrent_output.reshape(-1, 3 * units)
-            grad_recurrent[:, :2 * units].addmm_(state.reshape(-1, units).T, output[:, :2 * units])
-            operand = cell.candidate_operand(state, cache).reshape(-1, units)
-            grad_recurrent[:, 2 * units:].addmm_(operand.T, output[:, 2 * units:])
-            if grad_bias is not None:
-                grad_bias += output.sum(0)
-            grad = grads.state
-        ctx.states = ctx.caches = None
+        grad_bias = grad_last_state.new_zeros(3 * units) if ctx.has_bias else None
+        for first, states, caches in ctx.blocks:
+            grad = grad_last_state[first:first + states[0].shape[0]].contiguous()
+            grad_rows = grad_projected[first:first + grad.shape[0]]
+            for step in reversed(range(ctx.window_frames)):
+                state, cache = states[step], caches[step]
+                grads = cell.step_backward(TORCH_OPS, grad, state, cache, recurrent)
+                grad_rows[:, step:step + n_windows] += grads.projected
+                output = grads.recurrent_output.reshape(-1, 3 * units)
+                grad_recurrent[:, :2 * units].addmm_(state.reshape(-1, units).T, output[:, :2 * units])
+                operand = cell.candidate_operand(state, cache).reshape(-1, units)
+                grad_recurrent[:, 2 * units:].addmm_(operand.T, output[:, 2 * units:])
+                if grad_bias is not None:
+                    grad_bias += output.sum(0)
+                grad = grads.state
+        ctx.blocks = None
         return grad_projected, grad_recurrent, grad_bias, None, None
 
 

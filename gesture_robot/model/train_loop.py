@@ -339,9 +339,12 @@ def train_one_epoch(wrapped: nn.Module, optimizer: torch.optim.Optimizer, loss_f
     n_batches = math.ceil(len(source) / settings.batch_size)
     wrapped.train()
     total, count = 0.0, 0
-    bar = tqdm(range(n_batches), desc=f"{settings.name} epoch {epoch}", unit="batch", leave=False,
-               disable=not (progress and context.is_main))
-    for step in bar:
+    # Counted in frames (a chunk item is `chunk_frames` of them), so the bar shows frames/s and
+    # the time left in the epoch whatever the batch layout.
+    frames_per_item = int(getattr(source, "chunk_frames", 1))
+    bar = tqdm(total=len(source) * frames_per_item, desc=f"{settings.name} epoch {epoch}", unit="frame",
+               unit_scale=True, leave=False, disable=not (progress and context.is_main))
+    for step in range(n_batches):
         global_batch = order[step * settings.batch_size:(step + 1) * settings.batch_size]
         if len(global_batch) < context.world_size:
             continue  # a rank with no items would stall the others in DDP's gradient all-reduce
@@ -352,6 +355,7 @@ def train_one_epoch(wrapped: nn.Module, optimizer: torch.optim.Optimizer, loss_f
         optimizer.step()
         total += float(loss.detach()) * len(indices)
         count += len(indices)
+        bar.update(len(global_batch) * frames_per_item)
         bar.set_postfix(loss=f"{total / max(count, 1):.5f}")
     bar.close()
     return context.mean_over_ranks(total, count)
