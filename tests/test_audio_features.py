@@ -171,3 +171,14 @@ def test_features_are_finite_for_digital_silence_and_speech(name):
     features = extract_features(samples, 16000, recipe)
     assert features.shape[1] == recipe.n_features and abs(features.shape[0] - 30) <= 1   # 1.5 s at 20 fps
     assert np.isfinite(features).all()
+
+
+def test_every_feature_component_has_one_stream_builder_and_its_own_column_count():
+    from gesture_robot.audio.extract import STREAM_BUILDERS
+    from gesture_robot.audio.recipes import COMPONENTS
+
+    assert set(STREAM_BUILDERS) == set(COMPONENTS.values())
+    for name, recipe in RECIPES.items():
+        widths = {component: getattr(recipe, component).n_columns for component in recipe.components}
+        assert sum(widths.values()) == recipe.n_features == extract_features(
+            synthetic_voice(0.5, recipe.sample_rate), recipe.sample_rate, recipe).shape[1], name

@@ -57,6 +57,10 @@ def prosody_stream(params: ProsodyParams, sample_rate: int) -> ProsodyStream:
                          params.margin_seconds, params.energy_offset, params.pitch_offset)
 
 
+#: How each component's parameters become its stream (one entry per `recipes.COMPONENTS` entry).
+STREAM_BUILDERS = {MfccParams: mfcc_stream, SpectrogramParams: spectrogram_stream, ProsodyParams: prosody_stream}
+
+
 class FeaturePipeline:
     """All components of a recipe, fed the same samples at the recipe's rate.
 
@@ -66,10 +70,8 @@ class FeaturePipeline:
 
     def __init__(self, recipe: FeatureRecipe):
         self.recipe = recipe
-        builders = {"mfcc": lambda: mfcc_stream(recipe.mfcc, recipe.sample_rate),
-                    "spectrogram": lambda: spectrogram_stream(recipe.spectrogram, recipe.sample_rate),
-                    "prosody": lambda: prosody_stream(recipe.prosody, recipe.sample_rate)}
-        self.streams = [builders[name]() for name in recipe.components]
+        params = [getattr(recipe, name) for name in recipe.components]
+        self.streams = [STREAM_BUILDERS[type(p)](p, recipe.sample_rate) for p in params]
         self._queues = [np.zeros((0, s.n_features)) for s in self.streams]
 
     def push(self, samples: np.ndarray) -> np.ndarray:

@@ -14,14 +14,23 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 from gesture_robot.errors import ConfigError
 
-COMPONENT_NAMES = ("mfcc", "spectrogram", "prosody")
 PAD_KINDS = ("silence", "iva19_silence")
 #: More shifts than this are closer together than 1 ms at 20 fps: no steadier, only slower.
 MAX_ANALYSIS_PHASES = 32
+
+
+def _fail(key: str, problem: str, fix: str) -> None:
+    raise ConfigError(None, f"recipe.{key}", problem, fix)
+
+
+def _check_rate(key: str, hop_seconds: float, factor: int, fps: float) -> None:
+    if abs(hop_seconds * factor * fps - 1.0) > 1e-6:
+        _fail(key, f"hop {hop_seconds} s x {factor} frames gives {1 / (hop_seconds * factor):.3f} fps, "
+                   f"not the recipe's {fps}", "make hop_seconds x factor equal 1 / fps")
 
 
 @dataclass(frozen=True)
@@ -48,6 +57,32 @@ class MfccParams:
     decimation_factor: int = 3
     sample_scale: float = 1.0
 
+    #: Silence's features stand beyond a context window's edge (`audio.windows`).
+    pads_from_recording: ClassVar[bool] = True
+    #: Steadied inference shifts this analysis per phase (`model.steadied`).
+    shared_across_phases: ClassVar[bool] = False
+
+    @property
+    def n_columns(self) -> int:
+        return self.n_ceps
+
+    @property
+    def lookahead_seconds(self) -> float:
+        """Audio past a frame's start the stream needs before emitting it: one analysis window."""
+        return self.window_seconds
+
+    def validate(self, fps: float, sample_rate: int) -> None:
+        if self.framing not in ("pad_end", "valid"):
+            _fail("mfcc.framing", f"unknown framing '{self.framing}'", "use 'pad_end' or 'valid'")
+        if self.decimation not in ("pick", "mean"):
+            _fail("mfcc.decimation", f"unknown decimation '{self.decimation}'", "use 'pick' or 'mean'")
+        if self.window not in ("rectangular", "hamming"):
+            _fail("mfcc.window", f"unknown window '{self.window}'", "use 'rectangular' or 'hamming'")
+        if self.n_ceps > self.n_filters:
+            _fail("mfcc.n_ceps", f"{self.n_ceps} coefficients from {self.n_filters} filters",
+                  "keep n_ceps <= n_filters")
+        _check_rate("mfcc.hop_seconds", self.hop_seconds, self.decimation_factor, fps)
+
 
 @dataclass(frozen=True)
 class SpectrogramParams:
@@ -62,6 +97,23 @@ class SpectrogramParams:
     fmax_hz: float = 8000.0
     average_frames: int = 10
     log_floor: float = 1e-10
+
+    pads_from_recording: ClassVar[bool] = True
+    shared_across_phases: ClassVar[bool] = False
+
+    @property
+    def n_columns(self) -> int:
+        return self.n_mels
+
+    @property
+    def lookahead_seconds(self) -> float:
+        return self.window_seconds
+
+    def validate(self, fps: float, sample_rate: int) -> None:
+        if self.fmax_hz > sample_rate / 2:
+            _fail("spectrogram.fmax_hz", f"{self.fmax_hz} Hz is above Nyquist ({sample_rate / 2} Hz)",
+                  "lower fmax_hz or raise sample_rate")
+        _check_rate("spectrogram.hop_seconds", self.hop_seconds, self.average_frames, fps)
 
 
 @dataclass(frozen=True)
@@ -83,6 +135,29 @@ class ProsodyParams:
     intensity_min_pitch_hz: float = 100.0
     energy_offset: float = 3.0
     pitch_offset: float = 4.0
+
+    #: Prosody is 0 beyond a context window's edge (the authors' pad), not silence's Praat output.
+    pads_from_recording: ClassVar[bool] = False
+    #: Shared by every phase of steadied inference: its frames average every 5.6 ms step of their
+    #: 50 ms, so where the audio starts within a frame hardly moves them (`model.steadied`).
+    shared_across_phases: ClassVar[bool] = True
+
+    @property
+    def n_columns(self) -> int:
+        return 4      # [E, dE, P, dP]
+
+    @property
+    def lookahead_seconds(self) -> float:
+        """A whole segment and its margin must be heard before Praat analyses it."""
+        return self.segment_seconds + self.margin_seconds
+
+    def validate(self, fps: float, sample_rate: int) -> None:
+        if self.scope not in ("whole", "segments"):
+            _fail("prosody.scope", f"unknown scope '{self.scope}'", "use 'whole' or 'segments'")
+        if self.margin_seconds < self.step_seconds or self.segment_seconds < self.step_seconds:
+            _fail("prosody.margin_seconds", "segments and margins must be at least one step long",
+                  f"use at least {self.step_seconds} s")
+        _check_rate("prosody.step_seconds", self.step_seconds, self.average_frames, fps)
 
 
 @dataclass(frozen=True)
@@ -160,22 +235,17 @@ class FeatureRecipe:
         return recipe_from_dict(data, source)
 
 
+#: The feature components, one entry each: the name a recipe lists and its parameter class,
+#: which knows its column count, look-ahead, checks and how it pads and steadies. To add one:
+#: its module in audio/, its parameter class here, an entry below, and its stream builder in
+#: `audio.extract.STREAM_BUILDERS` (tests/test_audio_features.py checks the two agree).
+COMPONENTS: dict[str, type] = {"mfcc": MfccParams, "spectrogram": SpectrogramParams, "prosody": ProsodyParams}
+COMPONENT_NAMES = tuple(COMPONENTS)
+
+
 def component_width(recipe: FeatureRecipe, name: str) -> int:
-    if name == "mfcc":
-        return recipe.mfcc.n_ceps if recipe.mfcc else 0
-    if name == "spectrogram":
-        return recipe.spectrogram.n_mels if recipe.spectrogram else 0
-    return 4
-
-
-def _fail(key: str, problem: str, fix: str) -> None:
-    raise ConfigError(None, f"recipe.{key}", problem, fix)
-
-
-def _check_rate(key: str, hop_seconds: float, factor: int, fps: float) -> None:
-    if abs(hop_seconds * factor * fps - 1.0) > 1e-6:
-        _fail(key, f"hop {hop_seconds} s x {factor} frames gives {1 / (hop_seconds * factor):.3f} fps, "
-                   f"not the recipe's {fps}", "make hop_seconds x factor equal 1 / fps")
+    params = getattr(recipe, name)
+    return params.n_columns if params is not None else 0
 
 
 def validate_recipe(recipe: FeatureRecipe) -> None:
@@ -194,40 +264,14 @@ def validate_recipe(recipe: FeatureRecipe) -> None:
             _fail(name, f"component '{name}' is listed but has no parameters", f"give recipe.{name}")
     if recipe.sample_rate < 8000:
         _fail("sample_rate", f"{recipe.sample_rate} Hz is too low for speech features", "use 8000 Hz or more")
-    if recipe.mfcc and "mfcc" in recipe.components:
-        m = recipe.mfcc
-        if m.framing not in ("pad_end", "valid"):
-            _fail("mfcc.framing", f"unknown framing '{m.framing}'", "use 'pad_end' or 'valid'")
-        if m.decimation not in ("pick", "mean"):
-            _fail("mfcc.decimation", f"unknown decimation '{m.decimation}'", "use 'pick' or 'mean'")
-        if m.window not in ("rectangular", "hamming"):
-            _fail("mfcc.window", f"unknown window '{m.window}'", "use 'rectangular' or 'hamming'")
-        if m.n_ceps > m.n_filters:
-            _fail("mfcc.n_ceps", f"{m.n_ceps} coefficients from {m.n_filters} filters", "keep n_ceps <= n_filters")
-        _check_rate("mfcc.hop_seconds", m.hop_seconds, m.decimation_factor, recipe.fps)
-    if recipe.spectrogram and "spectrogram" in recipe.components:
-        s = recipe.spectrogram
-        if s.fmax_hz > recipe.sample_rate / 2:
-            _fail("spectrogram.fmax_hz", f"{s.fmax_hz} Hz is above Nyquist ({recipe.sample_rate / 2} Hz)",
-                  "lower fmax_hz or raise sample_rate")
-        _check_rate("spectrogram.hop_seconds", s.hop_seconds, s.average_frames, recipe.fps)
-    if recipe.prosody and "prosody" in recipe.components:
-        p = recipe.prosody
-        if p.scope not in ("whole", "segments"):
-            _fail("prosody.scope", f"unknown scope '{p.scope}'", "use 'whole' or 'segments'")
-        if p.margin_seconds < p.step_seconds or p.segment_seconds < p.step_seconds:
-            _fail("prosody.margin_seconds", "segments and margins must be at least one step long",
-                  f"use at least {p.step_seconds} s")
-        _check_rate("prosody.step_seconds", p.step_seconds, p.average_frames, recipe.fps)
-
-
-_PARAM_TYPES = {"mfcc": MfccParams, "spectrogram": SpectrogramParams, "prosody": ProsodyParams}
+    for name in recipe.components:
+        getattr(recipe, name).validate(recipe.fps, recipe.sample_rate)
 
 
 def _params_from_dict(key: str, data: Any, source: str | None) -> Any:
     if data is None:
         return None
-    kind = _PARAM_TYPES[key]
+    kind = COMPONENTS[key]
     names = {f.name for f in dataclasses.fields(kind)}
     if not isinstance(data, dict):
         raise ConfigError(source, f"recipe.{key}", "must be a table of parameters", "store it as a dict")
@@ -251,7 +295,7 @@ def recipe_from_dict(data: dict[str, Any], source: str | None = None) -> Feature
         if required not in data:
             raise ConfigError(source, f"recipe.{required}", "missing", "store the full recipe (FeatureRecipe.to_dict())")
     kwargs = {k: v for k, v in data.items() if k in names}
-    for key in _PARAM_TYPES:
+    for key in COMPONENTS:
         kwargs[key] = _params_from_dict(key, data.get(key), source)
     kwargs["components"] = tuple(kwargs["components"])
     try:

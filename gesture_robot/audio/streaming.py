@@ -70,13 +70,7 @@ class StreamingExtractor:
         resampling filter's half length.
         """
         recipe = self.computed_recipe
-        lookahead = []
-        if "mfcc" in recipe.components:
-            lookahead.append(recipe.mfcc.window_seconds)
-        if "spectrogram" in recipe.components:
-            lookahead.append(recipe.spectrogram.window_seconds)
-        if "prosody" in recipe.components:
-            lookahead.append(recipe.prosody.segment_seconds + recipe.prosody.margin_seconds)
+        lookahead = [getattr(recipe, name).lookahead_seconds for name in recipe.components]
         bank = self._resampler.bank
         resampler_delay = 0.0 if bank.identity else bank.half_length / bank.up / self.input_sample_rate
         return 1.0 / recipe.fps + max(lookahead) + resampler_delay

@@ -81,11 +81,12 @@ class ContextWindower:
 
 
 def _pad_from_recording(recipe: FeatureRecipe, samples: np.ndarray, sample_rate: int, reduce) -> np.ndarray:
-    """(F,) float32: `reduce(frames)` of each non-prosody component's features; prosody 0."""
+    """(F,) float32: `reduce(frames)` of each component's features that pads from a recording
+    (`pads_from_recording`); the others (prosody) 0."""
     pad = np.zeros(recipe.n_features, dtype=np.float32)
     slices = recipe.column_slices()
     for name in recipe.components:
-        if name == "prosody":
+        if not getattr(recipe, name).pads_from_recording:
             continue
         single = FeatureRecipe(name=f"{recipe.name}:{name}", sample_rate=recipe.sample_rate,
                                components=(name,), fps=recipe.fps, **{name: getattr(recipe, name)})

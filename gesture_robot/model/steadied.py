@@ -29,8 +29,6 @@ if TYPE_CHECKING:
     from gesture_robot.audio import FeatureRecipe
     from gesture_robot.model.gesture_model import GestureModel
 
-#: Components every phase shares rather than shifts (see `split_recipe`).
-SHARED_COMPONENTS = ("prosody",)
 
 
 #: `--exact`: one analysis, no shift: the authors' own pipeline, frame for frame.
@@ -108,8 +106,9 @@ def split_recipe(recipe: "FeatureRecipe") -> tuple["FeatureRecipe", "FeatureReci
     audio starts within a frame hardly moves them, and it is three quarters of the published
     recipe's streaming cost (bench). The spectral components (MFCC, spectrogram) are shifted.
     """
-    shifted_components = tuple(name for name in recipe.components if name not in SHARED_COMPONENTS)
-    shared_components = tuple(name for name in recipe.components if name in SHARED_COMPONENTS)
+    shared = {name: getattr(recipe, name).shared_across_phases for name in recipe.components}
+    shifted_components = tuple(name for name in recipe.components if not shared[name])
+    shared_components = tuple(name for name in recipe.components if shared[name])
     if not shifted_components or not shared_components:
         return recipe, None
     return (dataclasses.replace(recipe, components=shifted_components),
