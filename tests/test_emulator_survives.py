@@ -79,6 +79,8 @@ def _random_params(rng: random.Random, servo_ids: list[int]) -> bytes:
 
 
 def _fuzz(emulator: ServoEmulator, baud: int, build, instructions: tuple[int, ...], seed: int) -> None:  # type: ignore[no-untyped-def]
+    """Random valid packets; afterwards the only packets the emulator may have given up on are
+    those no servo can answer (anything else dropped would be an emulator bug kept quiet)."""
     rng = random.Random(seed)
     servo_ids = sorted(emulator.servos)
     with serial.Serial(emulator.device_path, baudrate=baud, timeout=0) as line:
@@ -102,7 +104,14 @@ def _still_serving(emulator: ServoEmulator) -> tuple[int, int]:
     raise AssertionError("every servo shares its id with another one")
 
 
-def test_dynamixel_2_emulator_survives_random_valid_packets_of_every_instruction() -> None:
+def _only_unanswerable_dropped(caplog: pytest.LogCaptureFixture) -> bool:
+    dropped = [r.getMessage() for r in caplog.records if "cannot answer" in r.getMessage()]
+    return all("UnanswerablePacket" in message for message in dropped)
+
+
+def test_dynamixel_2_emulator_survives_random_valid_packets_of_every_instruction(
+        caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level(logging.WARNING, logger="gesture_robot.sim.emulator")
     with ServoEmulator(load_robot("nao_dynamixel"), wire_timing=False) as emulator:
         _fuzz(emulator, 1_000_000, dxl_wire.build_packet, DXL2_INSTRUCTIONS, seed=12)
         assert emulator._thread is not None and emulator._thread.is_alive()
@@ -110,9 +119,12 @@ def test_dynamixel_2_emulator_survives_random_valid_packets_of_every_instruction
         with dynamixel_port(emulator, baud) as (port, handler):
             assert handler.ping(port, sid)[1] == dynamixel_sdk.COMM_SUCCESS
         assert emulator.stats.packets >= PACKETS_PER_PROTOCOL
+    assert _only_unanswerable_dropped(caplog)
 
 
-def test_dynamixel_1_emulator_survives_random_valid_packets_of_every_instruction(tmp_path: Path) -> None:
+def test_dynamixel_1_emulator_survives_random_valid_packets_of_every_instruction(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level(logging.WARNING, logger="gesture_robot.sim.emulator")
     robot: RobotDescription = protocol1_robot(tmp_path)
     with ServoEmulator(robot, wire_timing=False) as emulator:
         _fuzz(emulator, 1_000_000, feetech_wire.build_packet, ONE_ZERO_INSTRUCTIONS, seed=13)
@@ -121,9 +133,12 @@ def test_dynamixel_1_emulator_survives_random_valid_packets_of_every_instruction
         with dynamixel_port(emulator, baud, protocol=1.0) as (port, handler):
             assert handler.ping(port, sid)[1] == dynamixel_sdk.COMM_SUCCESS
         assert emulator.stats.packets >= PACKETS_PER_PROTOCOL
+    assert _only_unanswerable_dropped(caplog)
 
 
-def test_feetech_emulator_survives_random_valid_packets_of_every_instruction() -> None:
+def test_feetech_emulator_survives_random_valid_packets_of_every_instruction(
+        caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level(logging.WARNING, logger="gesture_robot.sim.emulator")
     with ServoEmulator(load_robot("nao_feetech"), wire_timing=False) as emulator:
         _fuzz(emulator, 1_000_000, feetech_wire.build_packet, ONE_ZERO_INSTRUCTIONS, seed=14)
         assert emulator._thread is not None and emulator._thread.is_alive()
@@ -131,3 +146,4 @@ def test_feetech_emulator_survives_random_valid_packets_of_every_instruction() -
         with feetech_port(emulator, baud) as (port, handler):
             assert handler.ping(port, sid)[1] == scservo_sdk.COMM_SUCCESS
         assert emulator.stats.packets >= PACKETS_PER_PROTOCOL
+    assert _only_unanswerable_dropped(caplog)
