@@ -195,3 +195,21 @@ def test_sampler_stage_trains_on_a_corpus_and_evaluate_compares_it(tmp_path: Pat
     assert main(["-q", "evaluate", str(corpus), "--model", str(output), "--temperature", "0.5"]) == 0
     printed = capsys.readouterr().out
     assert "model sampled (T=0.5, seed 0)" in printed and "model regression" in printed and "ground truth" in printed
+
+
+def test_smoothing_low_passes_what_motion_d_gets_but_not_the_draws_history() -> None:
+    import dataclasses
+
+    model = sampler_model()
+    streamer = model.streamer()
+    raw = streamer._sampler
+    smoothed = FrozenSampler(dataclasses.replace(model.sampler.config, smoothing=0.5).to_dict(), model.sampler)
+    rng = np.random.default_rng(4)
+    output = None
+    for _ in range(30):
+        encoding, regression = rng.standard_normal(UNITS).astype(np.float32), rng.standard_normal(BOTTLENECK).astype(np.float32)
+        draw, y = raw.step(encoding, regression), smoothed.step(encoding, regression)
+        output = draw if output is None else output + 0.5 * (draw - output)   # the same draws, low-passed
+        np.testing.assert_allclose(y, output, atol=1e-6)
+    with pytest.raises(ValueError, match="smoothing"):
+        SamplerConfig(4, 4, smoothing=1.0)

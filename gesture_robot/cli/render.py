@@ -6,6 +6,8 @@ import argparse
 import logging
 from pathlib import Path
 
+from gesture_robot.cli.sampling_args import add_sampling_arguments, apply_sampling
+
 log = logging.getLogger(__name__)
 
 DESCRIPTION = """\
@@ -49,6 +51,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads for inference (default 1)")
     parser.add_argument("--exact", action="store_true",
                         help="one analysis per frame, as the authors' pipeline (default: the recipe's steadied average)")
+    add_sampling_arguments(parser)
     parser.set_defaults(func=run)
 
 
@@ -94,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(args.threads)
     robot = load_robot(args.robot)
-    model = load_model(args.model)
+    model = apply_sampling(load_model(args.model), args)
     options = RenderOptions(width=width, height=height, fps=args.fps, camera=args.camera, skeleton=args.skeleton,
                             config=config, labels=args.labels, analysis_phases=phases_for(args.exact),
                             progress=logging.getLogger().getEffectiveLevel() < logging.WARNING)

@@ -17,7 +17,12 @@ exactly and samples in one step with no latent inference; training is exact maxi
 The numbers that chose K are in the default model's card.
 
 Drawing: component k ~ pi, then z_t = z_{t-1} + delta_k + T sigma_k eps (T the temperature);
-T = 0 gives the mixture mean sum_k pi_k (z_{t-1} + delta_k), deterministic. z_t is clipped to
+T = 0 gives the mixture mean sum_k pi_k (z_{t-1} + delta_k), deterministic. With `smoothing`
+s > 0 (a setting of the trained model, chosen by measured jerk) what goes to MotionD is a
+one-pole low-pass of the draws, y_t = y_{t-1} + (1 - s)(z_t - y_{t-1}), while the history stays
+the draws themselves (damping the history would damp the dynamics the model learned): SpeechE's
+frame-to-frame jitter, which the draws inherit through z~, is damped there (a lag of
+s / (1 - s) frames of 50 ms). z_t is clipped to
 [-1, 1], the range of MotionE's tanh, so MotionD only ever decodes representations of the kind
 it was trained on. A fixed seed makes every run reproducible (`SamplingOptions`); the
 generator restarts at each utterance (`reset`).
@@ -65,6 +70,11 @@ class SamplerConfig:
     representation_size: int
     hidden_widths: tuple[int, ...] = (128, 128)
     components: int = 4
+    smoothing: float = 0.0      # 0..1: each output moves (1 - smoothing) of the way to its draw
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.smoothing < 1.0:
+            raise ValueError(f"sampler smoothing must be in [0, 1), got {self.smoothing}")
 
     @property
     def input_size(self) -> int:
@@ -76,12 +86,13 @@ class SamplerConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return {"encoding_size": self.encoding_size, "representation_size": self.representation_size,
-                "hidden_widths": list(self.hidden_widths), "components": self.components}
+                "hidden_widths": list(self.hidden_widths), "components": self.components, "smoothing": self.smoothing}
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "SamplerConfig":
         return cls(int(values["encoding_size"]), int(values["representation_size"]),
-                   tuple(int(w) for w in values["hidden_widths"]), int(values["components"]))
+                   tuple(int(w) for w in values["hidden_widths"]), int(values["components"]),
+                   float(values.get("smoothing", 0.0)))
 
 
 def split_outputs(outputs: np.ndarray, config: SamplerConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -127,6 +138,7 @@ class FrozenSampler:
         self._rng = np.random.default_rng(self.options.seed)
         self._previous: np.ndarray | None = None
         self._before_previous: np.ndarray | None = None
+        self._output: np.ndarray | None = None
 
     def _outputs(self, x: np.ndarray) -> np.ndarray:
         for i, (matrix, offset) in enumerate(self._layers):
@@ -154,4 +166,8 @@ class FrozenSampler:
             z = self._previous + deltas[k] + temperature * np.exp(log_sigmas[k]) * noise
         z = np.clip(z, -REPRESENTATION_LIMIT, REPRESENTATION_LIMIT).astype(np.float32)
         self._before_previous, self._previous = self._previous, z
-        return z
+        if self._output is None or self.config.smoothing == 0.0:
+            self._output = z
+        else:
+            self._output = (self._output + (1.0 - self.config.smoothing) * (z - self._output)).astype(np.float32)
+        return self._output

@@ -51,6 +51,7 @@ class SamplerTrainOptions:
     learning_rate: float = 1e-3
     patience: int = 8
     history_noise: float = 0.02          # std of the noise on the history, representation units (chosen)
+    smoothing: float = 0.0               # output low-pass of the draws at inference (sampling.py)
     split: tuple[float, float, float] = (0.9, 0.05, 0.05)
     seed: int = 0
     threads: int = 0
@@ -117,6 +118,8 @@ def train_sampler(options: SamplerTrainOptions) -> SamplerTrainResult:
                                 "(train SpeechE + MotionD with --stage all)")
     if options.components < 1:
         raise GestureRobotError(f"--mixtures must be at least 1, got {options.components}")
+    if not 0.0 <= options.smoothing < 1.0:
+        raise GestureRobotError(f"--smoothing must be in 0..1 (1 excluded), got {options.smoothing}")
     if options.threads > 0:
         torch.set_num_threads(options.threads)
     torch.manual_seed(options.seed)
@@ -129,7 +132,8 @@ def train_sampler(options: SamplerTrainOptions) -> SamplerTrainResult:
     train_frames, validation_frames = _frames(model, data.train), _frames(model, data.validation)
     encoder = model.speech_encoder.config
     config = SamplerConfig(encoding_size=encoder.gru_units, representation_size=encoder.output_size,
-                           hidden_widths=tuple(options.hidden_widths), components=options.components)
+                           hidden_widths=tuple(options.hidden_widths), components=options.components,
+                           smoothing=options.smoothing)
     network = GestureSampler(config)
     settings = StageSettings(name=STAGE, epochs=options.epochs, batch_size=options.batch_size,
                              learning_rate=options.learning_rate, patience=options.patience, seed=options.seed)
@@ -148,7 +152,7 @@ def train_sampler(options: SamplerTrainOptions) -> SamplerTrainResult:
     model.provenance = {**model.provenance, "sampler": {
         "made_by": "gesture-robot train --stage sampler", "dataset": str(options.dataset),
         "components": config.components, "hidden_widths": list(config.hidden_widths),
-        "history_noise": options.history_noise, "epochs": state.epochs_done, "best_epoch": state.best_epoch,
+        "history_noise": options.history_noise, "smoothing": options.smoothing, "epochs": state.epochs_done, "best_epoch": state.best_epoch,
         "validation_nll_per_frame": state.best_val_loss, "regression_gaussian_nll_per_frame": regression_nll,
         "train_frames": int(len(train_frames[0])), "validation_frames": int(len(validation_frames[0]))}}
     model.save(options.output)
