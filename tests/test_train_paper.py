@@ -193,7 +193,7 @@ def test_baseline_regresses_raw_pose_and_velocity(tmp_path: Path) -> None:
     n_pose = 3 * len(JOINTS)
     assert targets[:, 6:9].max() == pytest.approx(30.0, abs=0.1)                 # the right hand, cm
     assert targets[:, n_pose:].max() == pytest.approx(60.0, abs=0.5)             # 30 cm x 2 rad/s
-    result = train(TrainOptions(tmp_path, tmp_path / "base.pt", stage="baseline", **TINY), data)
+    result = train(TrainOptions(tmp_path, tmp_path / "base.pt", stage="baseline", **{**TINY, "chunk_frames": 1}), data)
     model = GestureModel.load(result.model_path)
     assert model.kind == "baseline" and model.normalisation.mean.abs().max() == 0.0
     assert torch.equal(model.normalisation.max_val, torch.ones(3 * len(JOINTS)))
@@ -337,3 +337,10 @@ def test_evaluate_says_which_joints_it_averaged_over(tmp_path: Path, capsys: pyt
     assert "joints: the paper's 64 nodes incl. 13 End Sites (Table 1)" in capsys.readouterr().out
     assert main(["-q", "evaluate", str(corpus), "--model", str(model), "--no-gestures", "-s", "RightHand"]) == 0
     assert "joints: 1 selected joints (RightHand)" in capsys.readouterr().out
+
+
+def test_positions_only_config_writes_the_metadata_it_wrote_before_velocities_existed() -> None:
+    assert MotionAutoencoderConfig(138, 112).to_dict() == {"n_pose_values": 138, "representation_size": 112,
+                                                           "hidden_width": None}
+    with_velocities = MotionAutoencoderConfig(138, 112, with_velocities=True)
+    assert MotionAutoencoderConfig.from_dict(with_velocities.to_dict()) == with_velocities

@@ -54,7 +54,12 @@ class MotionAutoencoderConfig:
         return self.n_pose_values * (2 if self.with_velocities else 1)
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """The config as checkpoint metadata; `with_velocities` only when set, so a positions-only
+        model's metadata is what it was before the field existed (older readers still load it)."""
+        values = asdict(self)
+        if not self.with_velocities:
+            del values["with_velocities"]
+        return values
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "MotionAutoencoderConfig":

@@ -6,6 +6,8 @@ over joints and frames; also per second), each as mean and std over the test fil
 reference rows: the static mean pose (the training data's mean pose held still: APE of "doing
 nothing", zero motion) and the ground truth itself (APE 0, the motion statistics to aim for).
 Figure 5: histograms of per-frame acceleration for all joints, the shoulders and the hands.
+The table averages over every joint the model predicts, or over Table 1's 64 nodes including End
+Sites (`PAPER64_JOINTS`), optionally narrowed to named joints; its first line says which.
 """
 
 from __future__ import annotations

@@ -182,7 +182,7 @@ class TrainOptions:
                 f"--bottleneck {bottleneck} is not narrower than the DAE input ({n_joints} joints x "
                 f"{'6 (positions + velocities)' if self.dae_velocities else '3 (positions)'} = {width}); a "
                 f"bottleneck that wide learns nothing about motion; give --bottleneck below {width} "
-                f"(the paper: 325 of 384) or leave it out for {default_bottleneck(width)}")
+                f"(the paper keeps 325 of 384: {default_bottleneck(width)} here)")
         return bottleneck
 
 
