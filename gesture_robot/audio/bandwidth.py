@@ -8,11 +8,18 @@ such audio up to 44.1 kHz does not bring the band back, so the sample rate alone
 
 How the band is measured: the long-term power spectrum of the loud frames (those within
 `LOUD_FRAME_DB` of the loudest), in 250 Hz bands. Band-limited audio has a cliff where its band
-ends (resamplers, anti-alias filters and codecs cut 30 dB or more within a few hundred Hz), while
+ends (resamplers, anti-alias filters and codecs cut 40 dB or more within a few hundred Hz), while
 speech rolls off gradually (a few dB per kHz). The effective bandwidth is the lowest band edge
 where the level falls `CLIFF_DB` from the kHz under it to the kHz past a 500 Hz transition, and
 stays down (80 % of the bands further up no higher than 10 dB above that); without such an edge
 it is the Nyquist frequency of the input rate.
+
+Limits (measured): content that fades out gently rather than at a cliff is not caught. espeak-ng
+speaks at 22.05 kHz, so its own files read as 11 kHz (their Nyquist), but the same voice
+upsampled to 44.1 kHz (scipy's resample_poly, or played through PulseAudio into a 44.1 kHz
+capture) falls only ~15 dB in the kHz past 11 kHz and reads as full band; gentle (Butterworth)
+low-pass filters likewise. Level alone cannot tell an empty band from flat content (fricatives,
+noise), so no floor rule is used.
 """
 
 from __future__ import annotations
