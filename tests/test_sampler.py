@@ -21,7 +21,6 @@ from gesture_robot.model.sampler import GestureSampler, negative_log_likelihood
 from gesture_robot.model.sampling import FrozenSampler, SamplerConfig, SamplingOptions
 from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
 from gesture_robot.model.streaming import load_streamer
-from gesture_robot.paths import resolve_model
 
 RECIPE = RECIPES["mfcc"]
 JOINTS = ("Hips", "LeftForeArm", "LeftHand", "RightForeArm", "RightHand")
@@ -145,12 +144,27 @@ def test_checkpoint_round_trip_keeps_the_sampler_and_load_streamer_samples_witho
                                model.with_sampling(None).predict_features(feats), atol=1e-4)
 
 
-def test_format_version_two_is_written_and_version_one_files_still_load() -> None:
+def test_format_version_two_is_written_and_version_one_files_still_load(tmp_path: Path) -> None:
     assert FORMAT_VERSION == 2
-    shipped = resolve_model("iva19_trinity")                     # written as format version 1
-    with zipfile.ZipFile(shipped) as archive:
-        assert json.loads(archive.read(HEADER_MEMBER))["format_version"] == 1
-    model = GestureModel.load(shipped)
+    written = load_default_model().with_sampling(None)
+    written.sampler = None                                          # what a version-1 file could hold
+    path = written.save(tmp_path / "v2.pt")
+    old = tmp_path / "v1.pt"
+    with zipfile.ZipFile(path) as source, zipfile.ZipFile(old, "w") as target:
+        for member in source.namelist():
+            data = source.read(member)
+            if member == HEADER_MEMBER:
+                header = json.loads(data)
+                assert header["format_version"] == 2
+                header["metadata"].pop("sampler")                   # version 1 had no such key
+                header["format_version"] = 1
+                from gesture_robot.model.checkpoint import _digest
+
+                header["sha256"] = _digest(json.dumps(header["metadata"], sort_keys=True),
+                                           read_checkpoint(path)[1])
+                data = json.dumps(header).encode()
+            target.writestr(member, data)
+    model = GestureModel.load(old)
     assert model.sampler is None and not model.samples
 
 
