@@ -15,7 +15,7 @@ import os
 import queue
 from collections import deque
 import threading
-from typing import Callable
+from typing import Callable, Protocol
 
 import numpy as np
 
@@ -82,6 +82,13 @@ def raise_thread_priority(priority: int = REALTIME_PRIORITY) -> bool:
     return True
 
 
+class TargetFeeder(Protocol):
+    """A source of targets that runs first in each cycle (speak mode): it offers the loop targets
+    (`loop.offer_target`) and returns True while it owns them (live poses are then dropped)."""
+
+    def feed(self, now_s: float, loop: "ControlLoop") -> bool: ...
+
+
 class ControlLoop:
     """One control cycle per `run_cycle(now_s)`; `run(stop)` loops on a `DeadlineScheduler`.
 
@@ -94,7 +101,8 @@ class ControlLoop:
     def __init__(self, robot: RobotDescription, bus: ServoBus, controller, retargeter,
                  poses: "queue.Queue[PoseFrame]", clock: Clock, fps: float, watchdog: Watchdog,
                  stats: RuntimeStats, recorder: CommandRecorder | None, *, bus_stall_s: float,
-                 rest_reasons: Callable[[], list[str]] | None = None, present_read_every_s: float = 0.0):
+                 rest_reasons: Callable[[], list[str]] | None = None, present_read_every_s: float = 0.0,
+                 feeder: TargetFeeder | None = None):
         self.robot = robot
         self.bus = bus
         self.controller = controller
@@ -109,8 +117,7 @@ class ControlLoop:
         self.present_every = max(1, int(round(present_read_every_s / controller.control_period_s)))
         self.gestures_enabled = True
         self._idle_mode = getattr(controller, "idle", "rest")   # the configured silence behaviour
-        #: Optional `feeder(now_s) -> bool` run first each cycle (speak mode); True: it owns the targets.
-        self.feeder: Callable[[float], bool] | None = None
+        self.feeder = feeder
         self.force_rest = False                 # set at shutdown
         self.realtime = False                   # True when the loop got SCHED_FIFO
         self.t0_s: float | None = None
@@ -169,7 +176,7 @@ class ControlLoop:
     def _take_poses(self, now_s: float) -> None:
         # While speak mode owns the targets, live poses are drained unused (the microphone may
         # well be hearing the robot's own voice).
-        owned_by_feeder = self.feeder(now_s) if self.feeder is not None else False
+        owned_by_feeder = self.feeder.feed(now_s, self) if self.feeder is not None else False
         while True:
             try:
                 pose = self.poses.get_nowait()

@@ -39,6 +39,7 @@ from gesture_robot.runtime.pipeline import GesturePipeline, PoseFrame
 from gesture_robot.runtime.recorder import CommandRecorder, check_record_path
 from gesture_robot.runtime.scheduler import DeadlineScheduler
 from gesture_robot.runtime.signals import ShutdownRequest
+from gesture_robot.runtime.speak import SpeakMode, SpeakRequest
 from gesture_robot.runtime.watchdog import Watchdog
 from gesture_robot.runtime.wiring import make_control_loop, make_controller, make_retargeter
 
@@ -46,8 +47,6 @@ log = logging.getLogger(__name__)
 
 #: Poses the queue from the model stage holds (4 s at 20 fps); the playout buffer holds the rest.
 POSE_QUEUE_FRAMES = 80
-#: Speak mode hands frames to the controller this long before they are heard.
-SPEAK_FEED_AHEAD_S = 0.2
 #: Silence appended to an --input file so the lookahead flushes and the robot ends at rest.
 FILE_TRAILING_SILENCE_S = 2.5
 
@@ -100,19 +99,6 @@ def open_daemon_bus(options: DaemonOptions, robot: RobotDescription, control_per
     return open_bus(robot, options.port, control_period_s=control_period_s, **extra)
 
 
-@dataclass
-class SpeakRequest:
-    """An utterance being said: gestures computed for all of it ahead of playing (full lookahead)."""
-
-    path: Path
-    angles_rad: np.ndarray        # (T, n_joints) retargeted, at the model's fps
-    speaking: np.ndarray          # (T,) speech activity per model frame
-    fps: float
-    player: object = None
-    next_frame: int = 0
-    started_s: float = field(default_factory=time.monotonic)
-
-
 class Daemon:
     """Build with `Daemon(options)`, then `run()` (returns the exit status)."""
 
@@ -126,15 +112,20 @@ class Daemon:
         self.amplitude = options.config.control.amplitude
         self.live_cpu_fraction = float("nan")   # process CPU time / wall time while live (all processes)
         self.model_process: ModelProcess | None = None
+        self.watchdog: Watchdog | None = None
         self.bus = None
+        self.fps = 0.0                          # the model's frame rate, once known
+        self.joint_names: tuple[str, ...] = ()  # the model's skeleton, once known
+        self.retargeter = None
         self.controller = None
         self.control: ControlLoop | None = None
         self.stats: RuntimeStats | None = None
         self.recorder: CommandRecorder | None = None
-        self.speak: SpeakRequest | None = None
-        self._speak_lock = threading.Lock()
+        self.speaker: SpeakMode | None = None   # live runs only (speak mode and the API's /speak)
         self.api_server = None
+        self.monitor = None
         self.control_failed = False
+        self._saved_policy: tuple[int, int] | None = None
 
     def set_amplitude(self, amplitude: float) -> None:
         """Gesture amplitude around rest, 0..1.5 (the controller keeps every limit at any value)."""
@@ -161,10 +152,13 @@ class Daemon:
         self.controller = make_controller(self.robot, self.config, initial, fps)
         self.recorder = CommandRecorder(self.robot, self.control_period_s, o.record_path) if o.record_path else None
         simulated = self.robot.bus.protocol == "mujoco" or o.sim
+        if self.model_process is not None:
+            retarget = make_retargeter(self.robot, joint_names)
+            self.speaker = SpeakMode(self.model_process.prepare_speech, lambda q: retarget.sequence(q)[0], fps,
+                                     o.output_device, self.recorder)
         self.control = make_control_loop(self.robot, self.bus, self.config, self.controller, self.retargeter,
                                          self.poses, clock, fps, self.watchdog, self.stats, self.recorder,
-                                         simulated, rest_reasons=self._rest_reasons)
-        self.control.feeder = self._feed_speech
+                                         simulated, rest_reasons=self._rest_reasons, feeder=self.speaker)
 
     def _start_model_process(self, clock: Clock) -> ModelProcess:
         o, audio, model = self.options, self.config.audio, self.config.model
@@ -189,54 +183,16 @@ class Daemon:
             return ["microphone lost"]
         return []
 
-    # -- speak mode --
+    @property
+    def speak(self) -> SpeakRequest | None:
+        """The utterance being said (speak mode or the API's /speak), None when quiet."""
+        return self.speaker.current if self.speaker is not None else None
+
     def start_speaking(self, path: str | Path) -> SpeakRequest:
-        """Compute the gestures for the whole utterance (in the model process), then play it
-        through the speakers; the control loop follows the output stream's clock."""
-        from gesture_robot.audio.sources import SpeechPlayer
-
-        positions, speaking, samples, rate = self.model_process.prepare_speech(path)
-        angles, _ = make_retargeter(self.robot, self.joint_names).sequence(positions)   # (robot, human) angles
-        log.info("speech %s: %.1f s, %d gesture frames computed ahead", Path(path).name, samples.size / rate,
-                 angles.shape[0])
-        request = SpeakRequest(Path(path), angles, speaking, self.fps)
-        request.player = SpeechPlayer(samples, rate, self.options.output_device)
-        request.player.start()
-        with self._speak_lock:
-            previous, self.speak = self.speak, request
-        if previous is not None and previous.player is not None:
-            previous.player.stop()
-        return request
-
-    def _feed_speech(self, now_s: float) -> bool:
-        """Each control cycle while a file is spoken: hand the controller the pose of the moment
-        the listener hears (one frame early: the controller moves towards each target over one
-        frame). True while speak mode owns the targets."""
-        with self._speak_lock:
-            request = self.speak
-        if request is None:
-            return False
-        if request.player.finished:
-            with self._speak_lock:
-                if self.speak is request:
-                    self.speak = None
-            if self.recorder is not None and self.control.t0_s is not None:
-                self.recorder.utterance_start_t.append(request.player.heard_start_s - self.control.t0_s)
-            log.info("finished speaking %s", request.path.name)
-            return False
-        heard_s = request.player.position_s(time.monotonic())
-        if heard_s is None or heard_s < -SPEAK_FEED_AHEAD_S:
-            return True
-        # Frames go to the controller SPEAK_FEED_AHEAD_S before they are heard, each with the
-        # monotonic time at which the listener hears it.
-        due = min(int((heard_s + SPEAK_FEED_AHEAD_S) * request.fps) + 1, request.angles_rad.shape[0])
-        heard_start = request.player.heard_start_s
-        while request.next_frame < due:
-            k = request.next_frame
-            show_at = heard_start + k / request.fps
-            self.control.offer_target(request.angles_rad[k], bool(request.speaking[k]), float("nan"), show_at)
-            request.next_frame += 1
-        return True
+        """Say `path` and gesture to it (`runtime.speak`); needs a live run."""
+        if self.speaker is None:
+            raise ConfigError(None, "--speak", "speak mode needs a live run", "leave out --fast")
+        return self.speaker.start(path)
 
     # -- running live --
     def _start_api(self) -> None:
@@ -308,54 +264,62 @@ class Daemon:
         return threading.Thread(target=loop, name="control", daemon=True)
 
     def run(self) -> int:
-        """Run until stopped; 0 on a clean stop (rest, torque off), else non-zero."""
-        if self.options.record_path is not None:
-            check_record_path(self.options.record_path)      # a bad --record fails now, not at exit
-        if self.options.fast:
-            return self.run_fast()
-        clock = MonotonicClock()
-        self.watchdog = Watchdog(clock, {"model": self.config.watchdog.model_stall_seconds,
-                                         "bus": self.config.watchdog.bus_stall_seconds})
+        """Run until stopped (live, or --fast on a virtual clock); 0 on a clean stop (rest,
+        torque off), else non-zero. The set-up and the teardown are the same for both."""
+        o = self.options
+        if o.record_path is not None:
+            check_record_path(o.record_path)      # a bad --record fails now, not at exit
+        if o.fast and o.input_path is None:
+            raise ConfigError(None, "--fast", "--fast needs --input FILE", "add --input speech.wav")
+        clock = VirtualClock() if o.fast else MonotonicClock()
+        limits_s = {"bus": self.config.watchdog.bus_stall_seconds}
+        if not o.fast:                            # --fast computes the model in step: it cannot stall
+            limits_s["model"] = self.config.watchdog.model_stall_seconds
+        self.watchdog = Watchdog(clock, limits_s)
         self.shutdown.install()
         try:
             initial = self._open_bus()      # first: a wrong or busy port fails before the model loads
-            self.model_process = self._start_model_process(clock)
-            # After the model process is spawned (it must stay time-shared: it computes flat out),
-            # this thread and every thread it starts from here on inherit a real-time policy.
-            self._saved_policy = current_thread_policy()
-            raise_thread_priority(HELPER_PRIORITY)
-            p = self.model_process
-            self._build_control(clock, p.fps, p.lookahead_s, p.joint_names, initial)
-            p.go()
-            p.start_supervisor()
-            if self.options.speak_path is not None:
-                self.start_speaking(self.options.speak_path)
-            from gesture_robot.runtime.monitor import HealthMonitor
-
-            self._monitor = HealthMonitor(self.bus, self.shutdown.event)
-            self._monitor.start()
-            self._start_api()
-            # Everything allocated so far lives until exit: freeze it out of the collector, so a
-            # full collection (which stops every thread, the control loop too) stays short.
-            gc.collect()
-            gc.freeze()
-            control_thread = self._control_thread(clock)
-            control_thread.start()
-            log.info("running: %s -> %s at %.0f Hz (lookahead %.0f ms)%s", self._source_name(),
-                     type(self.bus).__name__, 1.0 / self.control_period_s, p.lookahead_s * 1e3,
-                     f"; API on http://{self.config.api.host}:{self.api_server.port}" if self.api_server else "")
-            viewer = self._start_viewer()
-            cpu0, wall0 = _cpu_seconds(self.model_process), time.monotonic()
-            self._main_wait(control_thread, viewer)
-            self.live_cpu_fraction = (_cpu_seconds(self.model_process) - cpu0) / max(1e-9, time.monotonic() - wall0)
-            control_thread.join(timeout=10.0)
-            if viewer is not None:
-                viewer.close()
-            if self.config.logging.stats_every_seconds:
-                self.print_stats()
-            return 1 if self.control_failed else 0
+            return self._run_fast(clock, initial) if o.fast else self._run_live(clock, initial)
         finally:
             self._teardown()
+
+    def _run_live(self, clock: MonotonicClock, initial: np.ndarray) -> int:
+        """Real time: the model process, the control thread, the monitor and the API, until stopped."""
+        self.model_process = self._start_model_process(clock)
+        # After the model process is spawned (it must stay time-shared: it computes flat out),
+        # this thread and every thread it starts from here on inherit a real-time policy.
+        self._saved_policy = current_thread_policy()
+        raise_thread_priority(HELPER_PRIORITY)
+        p = self.model_process
+        self._build_control(clock, p.fps, p.lookahead_s, p.joint_names, initial)
+        p.go()
+        p.start_supervisor()
+        if self.options.speak_path is not None:
+            self.start_speaking(self.options.speak_path)
+        from gesture_robot.runtime.monitor import HealthMonitor
+
+        self.monitor = HealthMonitor(self.bus, self.shutdown.event)
+        self.monitor.start()
+        self._start_api()
+        # Everything allocated so far lives until exit: freeze it out of the collector, so a
+        # full collection (which stops every thread, the control loop too) stays short.
+        gc.collect()
+        gc.freeze()
+        control_thread = self._control_thread(clock)
+        control_thread.start()
+        log.info("running: %s -> %s at %.0f Hz (lookahead %.0f ms)%s", self._source_name(),
+                 type(self.bus).__name__, 1.0 / self.control_period_s, p.lookahead_s * 1e3,
+                 f"; API on http://{self.config.api.host}:{self.api_server.port}" if self.api_server else "")
+        viewer = self._start_viewer()
+        cpu0, wall0 = _cpu_seconds(self.model_process), time.monotonic()
+        self._main_wait(control_thread, viewer)
+        self.live_cpu_fraction = (_cpu_seconds(self.model_process) - cpu0) / max(1e-9, time.monotonic() - wall0)
+        control_thread.join(timeout=10.0)
+        if viewer is not None:
+            viewer.close()
+        if self.config.logging.stats_every_seconds:
+            self.print_stats()
+        return 1 if self.control_failed else 0
 
     def _source_name(self) -> str:
         if self.options.speak_path is not None:
@@ -367,8 +331,8 @@ class Daemon:
     def _teardown(self) -> None:
         if self.api_server is not None:
             self.api_server.stop()
-        if self.speak is not None and self.speak.player is not None:
-            self.speak.player.stop()
+        if self.speaker is not None:
+            self.speaker.stop()
         if self.model_process is not None:
             self.model_process.stop()
         if self.bus is not None:
@@ -385,54 +349,44 @@ class Daemon:
             self.recorder.save(self.options.record_path)
         self.shutdown.restore()
         gc.unfreeze()
-        restore_thread_policy(getattr(self, "_saved_policy", None))
+        restore_thread_policy(self._saved_policy)
 
     # -- --fast: one thread, virtual time --
-    def run_fast(self) -> int:
-        """The whole pipeline as fast as possible on a virtual clock (needs --input)."""
+    def _run_fast(self, clock: VirtualClock, initial: np.ndarray) -> int:
+        """The whole pipeline in this thread as fast as the CPU allows, on the virtual clock."""
+        import torch
         from tqdm import tqdm
 
         from gesture_robot.audio.sources import load_speech_file
         from gesture_robot.model import load_model
 
         o = self.options
-        if o.input_path is None:
-            raise ConfigError(None, "--fast", "--fast needs --input FILE", "add --input speech.wav")
-        import torch
-
         torch.set_num_threads(self.config.model.torch_threads)
-        clock = VirtualClock()
-        self.watchdog = Watchdog(clock, {"bus": self.config.watchdog.bus_stall_seconds})
-        self.shutdown.install()
-        try:
-            initial = self._open_bus()
-            model = load_model(self.config.model.path or None)
-            self._build_control(clock, float(model.fps), model.future_frames / model.fps, tuple(model.joint_names),
-                                initial)
-            samples, rate = load_speech_file(o.input_path)
-            samples = np.concatenate([samples, np.zeros(int(FILE_TRAILING_SILENCE_S * rate), np.float32)])
-            audio = self.config.audio
-            pipeline = GesturePipeline(model, rate, audio.vad_aggressiveness, audio.silence_to_rest_seconds,
-                                       analysis_phases=phases_for(o.exact))
-            per_cycle = rate * self.control_period_s
-            cycles = int(np.ceil(samples.size / per_cycle))
-            if o.duration_s is not None:
-                cycles = min(cycles, int(o.duration_s / self.control_period_s))
-            self.watchdog.arm("bus")
-            fed = 0
-            for k in tqdm(range(cycles), desc="gesturing (fast)", unit="cycle", disable=None):
-                if self.shutdown.event.is_set():
-                    break
-                upto = min(samples.size, int(round((k + 1) * per_cycle)))
-                for pose in pipeline.push(samples[fed:upto], clock.now()):
-                    self.poses.put(pose)
-                fed = upto
-                self.control.run_cycle(clock.now())
-                clock.advance(self.control_period_s)
-            self._blend_to_rest_fast(clock)
-            return 0
-        finally:
-            self._teardown()
+        model = load_model(self.config.model.path or None)
+        self._build_control(clock, float(model.fps), model.future_frames / model.fps, tuple(model.joint_names),
+                            initial)
+        samples, rate = load_speech_file(o.input_path)
+        samples = np.concatenate([samples, np.zeros(int(FILE_TRAILING_SILENCE_S * rate), np.float32)])
+        audio = self.config.audio
+        pipeline = GesturePipeline(model, rate, audio.vad_aggressiveness, audio.silence_to_rest_seconds,
+                                   analysis_phases=phases_for(o.exact))
+        per_cycle = rate * self.control_period_s
+        cycles = int(np.ceil(samples.size / per_cycle))
+        if o.duration_s is not None:
+            cycles = min(cycles, int(o.duration_s / self.control_period_s))
+        self.watchdog.arm("bus")
+        fed = 0
+        for k in tqdm(range(cycles), desc="gesturing (fast)", unit="cycle", disable=None):
+            if self.shutdown.event.is_set():
+                break
+            upto = min(samples.size, int(round((k + 1) * per_cycle)))
+            for pose in pipeline.push(samples[fed:upto], clock.now()):
+                self.poses.put(pose)
+            fed = upto
+            self.control.run_cycle(clock.now())
+            clock.advance(self.control_period_s)
+        self._blend_to_rest_fast(clock)
+        return 0
 
     def _blend_to_rest_fast(self, clock: VirtualClock) -> None:
         from gesture_robot.runtime.control_loop import SHUTDOWN_BLEND_MAX_S
@@ -475,7 +429,7 @@ class DaemonControl:
         from gesture_robot.api.server import SpeakStarted
 
         request = self._daemon.start_speaking(path)
-        return SpeakStarted(str(request.path), request.angles_rad.shape[0] / request.fps)
+        return SpeakStarted(str(request.path), request.duration_s)
 
     def request_shutdown(self, reason: str) -> None:
         self._daemon.shutdown.request(reason)

@@ -16,7 +16,7 @@ from gesture_robot.config import DaemonConfig
 from gesture_robot.description import RobotDescription
 from gesture_robot.robot.bus import ServoBus
 from gesture_robot.runtime.clocks import Clock
-from gesture_robot.runtime.control_loop import ControlLoop
+from gesture_robot.runtime.control_loop import ControlLoop, TargetFeeder
 from gesture_robot.runtime.latency import RuntimeStats
 from gesture_robot.runtime.recorder import CommandRecorder
 from gesture_robot.runtime.watchdog import Watchdog
@@ -51,9 +51,10 @@ def make_retargeter(robot: RobotDescription, joint_names: tuple[str, ...]) -> "R
 def make_control_loop(robot: RobotDescription, bus: ServoBus, config: DaemonConfig, controller: "GestureController",
                       retargeter: "Retargeter", poses: "queue.Queue[PoseFrame]", clock: Clock, frame_fps: float,
                       watchdog: Watchdog, stats: RuntimeStats, recorder: CommandRecorder | None,
-                      simulated: bool, rest_reasons: Callable[[], list[str]] | None = None) -> ControlLoop:
-    """The `ControlLoop` for `bus` (`simulated`: a MuJoCo bus, read every cycle)."""
+                      simulated: bool, rest_reasons: Callable[[], list[str]] | None = None,
+                      feeder: TargetFeeder | None = None) -> ControlLoop:
+    """The `ControlLoop` for `bus` (`simulated`: a MuJoCo bus, read every cycle; `feeder`: speak mode)."""
     return ControlLoop(robot, bus, controller, retargeter, poses, clock, frame_fps, watchdog, stats, recorder,
-                       rest_reasons=rest_reasons,
+                       rest_reasons=rest_reasons, feeder=feeder,
                        present_read_every_s=0.0 if simulated else SERIAL_PRESENT_READ_EVERY_S,
                        bus_stall_s=config.watchdog.bus_stall_seconds)

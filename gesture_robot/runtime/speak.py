@@ -1,0 +1,125 @@
+"""Speak mode: the robot says a file through the speakers and gestures to it.
+
+Why apart from live listening: the whole utterance is known, so its gestures are computed ahead
+with the model's full lookahead (in the features/model process), and played against the output
+stream's clock, so each pose moves with the voice the listener hears rather than with when the
+samples were handed to PortAudio (`audio.sources.SpeechPlayer`).
+
+`SpeakMode.start(path)` prepares and starts an utterance (a new one replaces the one playing);
+the control loop calls `feed(now_s, loop)` first in every cycle, which offers the loop the frames
+due and says whether speak mode owns the targets this cycle.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable
+
+import numpy as np
+
+from gesture_robot.paths import shown
+
+if TYPE_CHECKING:
+    from gesture_robot.runtime.control_loop import ControlLoop
+    from gesture_robot.runtime.recorder import CommandRecorder
+
+log = logging.getLogger(__name__)
+
+#: Frames go to the controller this long before they are heard (the controller moves towards
+#: each target over one frame, and the output stream's clock estimate settles within this).
+SPEAK_FEED_AHEAD_S = 0.2
+
+#: path -> (positions (T, J, 3), speaking (T,), samples (n,), sample_rate): the model process's job.
+PrepareSpeech = Callable[[str | Path], tuple[np.ndarray, np.ndarray, np.ndarray, int]]
+#: positions (T, J, 3) -> robot angles (T, n_joints).
+RetargetSequence = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass
+class SpeakRequest:
+    """An utterance being said: gestures computed for all of it ahead of playing (full lookahead)."""
+
+    path: Path
+    angles_rad: np.ndarray        # (T, n_joints) retargeted, at the model's fps
+    speaking: np.ndarray          # (T,) speech activity per model frame
+    fps: float
+    player: object = None
+    next_frame: int = 0
+    started_s: float = field(default_factory=time.monotonic)
+
+    @property
+    def duration_s(self) -> float:
+        return self.angles_rad.shape[0] / self.fps
+
+
+class SpeakMode:
+    """Owns the utterance being said; safe to `start` from any thread (the API's)."""
+
+    def __init__(self, prepare: PrepareSpeech, retarget: RetargetSequence, fps: float,
+                 output_device: str | None, recorder: CommandRecorder | None):
+        self._prepare = prepare
+        self._retarget = retarget
+        self._fps = fps
+        self._output_device = output_device
+        self._recorder = recorder
+        self._lock = threading.Lock()
+        self._current: SpeakRequest | None = None
+
+    @property
+    def current(self) -> SpeakRequest | None:
+        """The utterance being said, None when quiet."""
+        return self._current
+
+    def start(self, path: str | Path) -> SpeakRequest:
+        """Compute the gestures for the whole utterance, then play it through the speakers."""
+        from gesture_robot.audio.sources import SpeechPlayer
+
+        positions, speaking, samples, rate = self._prepare(path)
+        angles = self._retarget(positions)
+        log.info("speech %s: %.1f s, %d gesture frames computed ahead", shown(Path(path).name), samples.size / rate,
+                 angles.shape[0])
+        request = SpeakRequest(Path(path), angles, speaking, self._fps)
+        request.player = SpeechPlayer(samples, rate, self._output_device)
+        request.player.start()
+        with self._lock:
+            previous, self._current = self._current, request
+        if previous is not None:
+            previous.player.stop()
+        return request
+
+    def stop(self) -> None:
+        with self._lock:
+            request, self._current = self._current, None
+        if request is not None:
+            request.player.stop()
+
+    def feed(self, now_s: float, loop: ControlLoop) -> bool:
+        """Each control cycle while a file is spoken: offer `loop` the poses of the moments the
+        listener hears, `SPEAK_FEED_AHEAD_S` early. True while speak mode owns the targets."""
+        request = self._current
+        if request is None:
+            return False
+        if request.player.finished:
+            with self._lock:
+                if self._current is request:
+                    self._current = None
+            if self._recorder is not None and loop.t0_s is not None:
+                self._recorder.utterance_start_t.append(request.player.heard_start_s - loop.t0_s)
+            log.info("finished speaking %s", shown(request.path.name))
+            return False
+        heard_s = request.player.position_s(time.monotonic())
+        if heard_s is None or heard_s < -SPEAK_FEED_AHEAD_S:
+            return True
+        # Each frame carries the monotonic time at which the listener hears it.
+        due = min(int((heard_s + SPEAK_FEED_AHEAD_S) * request.fps) + 1, request.angles_rad.shape[0])
+        heard_start = request.player.heard_start_s
+        while request.next_frame < due:
+            k = request.next_frame
+            loop.offer_target(request.angles_rad[k], bool(request.speaking[k]), float("nan"),
+                              heard_start + k / request.fps)
+            request.next_frame += 1
+        return True
