@@ -12,6 +12,18 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 REFERENCE_DIR = Path(os.environ.get("GESTURE_ROBOT_REFERENCE", REPO_ROOT.parent / "shared" / "reference" / "iva19_trinity"))
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _feature_cache_in_a_temporary_folder(tmp_path_factory: pytest.TempPathFactory):
+    """Tests never write the user's ~/.cache; subprocesses inherit the variable."""
+    saved = os.environ.get("GESTURE_ROBOT_CACHE")
+    os.environ["GESTURE_ROBOT_CACHE"] = str(tmp_path_factory.mktemp("feature_cache"))
+    yield
+    if saved is None:
+        os.environ.pop("GESTURE_ROBOT_CACHE", None)
+    else:
+        os.environ["GESTURE_ROBOT_CACHE"] = saved
+
+
 @pytest.fixture(scope="session")
 def iva19_dir() -> Path:
     """The authors' published model and golden outputs; tests that need it skip without it."""

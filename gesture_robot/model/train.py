@@ -291,12 +291,20 @@ def noisy_copies(takes: Sequence[Take], pairs: Sequence["Pair"], recipe: "Featur
     and every resumed run sees the same copies.
     """
     from gesture_robot.audio import extract_features, load_audio
+    from gesture_robot.audio.feature_cache import CachedFeatures, cached_features
 
     by_name = {pair.name: pair for pair in pairs}
     copies = []
     for take in tqdm(takes, desc="noisy copies", unit="take", disable=not progress or len(takes) < 2):
-        samples, rate = load_audio(by_name[take.name].audio_path, recipe.sample_rate)
-        features = extract_features(mix_white_noise(samples, _take_seed(seed, take.name)), rate, recipe)
+        audio_path, noise_seed = by_name[take.name].audio_path, _take_seed(seed, take.name)
+
+        def analyse() -> CachedFeatures:
+            samples, rate = load_audio(audio_path, recipe.sample_rate)
+            noisy = mix_white_noise(samples, noise_seed)
+            return CachedFeatures(extract_features(noisy, rate, recipe), len(samples) / rate)
+
+        variant = f"white noise peak {AUGMENT_NOISE_PEAK}, gain {AUGMENT_MIX_GAIN}, seed {noise_seed}"
+        features = cached_features(audio_path, recipe, analyse, variant).features
         n_frames = min(len(features), take.n_frames)
         copies.append(replace(take, name=f"{take.name}+noise", features=features[:n_frames].astype(np.float32),
                               positions=take.positions[:n_frames]))

@@ -294,18 +294,27 @@ def load_take(pair: Pair, recipe: "FeatureRecipe", fps: float = 20.0,
     Audio is read at `recipe.sample_rate` and turned into (T, recipe.n_features) features;
     motion is read, forward-kinematised and resampled to `fps` (which must be `recipe.fps`), with
     the root at the origin unless root_relative is False (see `load_motion`).
-    Raises LengthMismatchError where the durations differ by more than tolerance_s.
+    Raises LengthMismatchError where the durations differ by more than tolerance_s. Features
+    come through the on-disk feature cache (`audio/feature_cache.py`) where it is on.
     """
     from gesture_robot.audio import extract_features, load_audio
+    from gesture_robot.audio.feature_cache import CachedFeatures, cached_features
 
     if abs(float(recipe.fps) - fps) > 1e-9:
         raise ValueError(f"feature recipe '{recipe.name}' runs at {recipe.fps} fps but motion is asked at {fps} fps")
     positions, joint_names, motion_seconds = load_motion(pair.bvh_path, fps, root_relative, include_end_sites)
-    samples, sample_rate = load_audio(pair.audio_path, recipe.sample_rate)
-    audio_seconds = len(samples) / sample_rate
-    if abs(audio_seconds - motion_seconds) > tolerance_s:
+
+    def analyse() -> CachedFeatures:
+        samples, sample_rate = load_audio(pair.audio_path, recipe.sample_rate)
+        seconds = len(samples) / sample_rate
+        if abs(seconds - motion_seconds) > tolerance_s:    # before the costly analysis; nothing cached
+            raise LengthMismatchError(pair.name, seconds, motion_seconds, tolerance_s)
+        return CachedFeatures(extract_features(samples, sample_rate, recipe), seconds)
+
+    speech = cached_features(pair.audio_path, recipe, analyse)
+    features, audio_seconds = speech.features, speech.audio_seconds
+    if abs(audio_seconds - motion_seconds) > tolerance_s:        # a cached entry, motion since changed
         raise LengthMismatchError(pair.name, audio_seconds, motion_seconds, tolerance_s)
-    features = extract_features(samples, sample_rate, recipe)
     n_frames = min(len(features), len(positions))
     return Take(name=pair.name, features=np.ascontiguousarray(features[:n_frames], dtype=np.float32),
                 positions=np.ascontiguousarray(positions[:n_frames], dtype=np.float32),
