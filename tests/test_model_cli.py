@@ -10,7 +10,9 @@ from gesture_robot.cli import main
 @pytest.mark.parametrize(("command", "must_say"), [
     ("import-iva19", ["HDF5 SpeechE", "TensorBundle", "gesture-robot import-iva19 speech-driven-hand-gesture-generation-demo -o iva19.pt",
                       "git clone https://github.com/Svito-zar/speech-driven-hand-gesture-generation-demo"]),
-    ("generate", ["positions", "joint_names", "fps", "--plot", "gesture-robot generate speech.wav --model iva19_trinity"]),
+    ("generate", ["positions", "joint_names", "fps", "--plot", "gesture-robot generate speech.wav --model iva19_trinity",
+                  "--exact"]),
+    ("models", ["--model", "card", "gesture-robot models iva19_trinity"]),
 ])
 def test_help_describes_the_command_and_gives_examples(command: str, must_say: list[str],
                                                        capsys: pytest.CaptureFixture[str]):

@@ -38,10 +38,17 @@ def test_shipped_checkpoint_loads_by_name_from_the_package_alone():
     assert "shared" not in str(metadata["provenance"]) and "/" not in str(metadata["provenance"].keys())
 
 
+def _as_loaded(path: Path) -> tuple[dict, dict]:
+    """(metadata, arrays) of a checkpoint as this code reads it (config keys added or retired since
+    the file was written are normalised by loading)."""
+    model = load_model(path)
+    return model.metadata(), model.state_arrays()
+
+
 def test_shipped_checkpoint_equals_the_import_of_the_reference_folder(iva19_dir: Path, tmp_path: Path):
     assert main(["import-iva19", str(iva19_dir), "-o", str(tmp_path / "imported.pt")]) == 0
-    shipped_metadata, shipped_arrays = read_checkpoint(resolve_model(IVA19))
-    imported_metadata, imported_arrays = read_checkpoint(tmp_path / "imported.pt")
+    shipped_metadata, shipped_arrays = _as_loaded(resolve_model(IVA19))
+    imported_metadata, imported_arrays = _as_loaded(tmp_path / "imported.pt")
     assert shipped_metadata == imported_metadata
     assert sorted(shipped_arrays) == sorted(imported_arrays)
     for name, array in shipped_arrays.items():
@@ -57,7 +64,7 @@ def test_import_reads_a_checkout_of_the_authors_repository_layout(iva19_dir: Pat
         (checkout / "models" / name).symlink_to(iva19_dir / name)
     (checkout / "helpers" / "silence.wav").symlink_to(iva19_dir / "silence.wav")
     assert main(["import-iva19", str(checkout), "-o", str(tmp_path / "m.pt")]) == 0
-    assert read_checkpoint(tmp_path / "m.pt")[0] == read_checkpoint(resolve_model(IVA19))[0]
+    assert _as_loaded(tmp_path / "m.pt")[0] == _as_loaded(resolve_model(IVA19))[0]
 
 
 def test_generate_takes_a_shipped_models_name(tmp_path: Path):
@@ -88,6 +95,7 @@ def test_models_command_lists_names_lookahead_and_cards(capsys: pytest.CaptureFi
     out = capsys.readouterr().out
     assert "demo_model (default):" in out and f"{IVA19}:" in out
     assert "30 + 1 + 30 frames (1.5 s lookahead)" in out and "iva19_trinity.md" in out
+    assert "steadied over 4 analysis phases" in out and "up to 22.05 kHz (input needs 19.8 kHz)" in out
     assert main(["models", IVA19]) == 0
     card = capsys.readouterr().out
     assert "1.5 s of lookahead" in card and "Trinity" in card and "Apache" in card

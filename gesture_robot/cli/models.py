@@ -13,7 +13,7 @@ NAME to print the whole card."""
 
 EPILOG = """\
 examples:
-  gesture-robot models                         names, what each is, lookahead and audio band
+  gesture-robot models                         names, what each is, lookahead, audio band, phases
   gesture-robot models iva19_trinity           the authors' published model's full card
   gesture-robot generate speech.wav --model iva19_trinity -o g.npz
 """
@@ -41,12 +41,18 @@ def summary_line(name: str, path: Path) -> str:
     """'NAME  kind, recipe, context, lookahead, band, size' read from the checkpoint (numpy only)."""
     from gesture_robot.model.checkpoint import read_checkpoint
 
+    from gesture_robot.audio.bandwidth import needed_band_hz
+
     metadata, _ = read_checkpoint(path)
     recipe = metadata["recipe"]
     lookahead_s = metadata["future_frames"] / metadata["fps"]
-    return (f"  features '{recipe['name']}' at {recipe['sample_rate'] / 1000:g} kHz, context "
+    band_hz = metadata.get("audio_band_hz") or recipe["sample_rate"] / 2
+    phases = recipe.get("analysis_phases", 1)
+    return (f"  features '{recipe['name']}' at {recipe['sample_rate'] / 1000:g} kHz"
+            f"{f', steadied over {phases} analysis phases' if phases > 1 else ''}, context "
             f"{metadata['past_frames']} + 1 + {metadata['future_frames']} frames ({lookahead_s:g} s lookahead), "
             f"{len(metadata['skeleton']['joint_names'])} joints ({metadata['skeleton']['name']}), "
+            f"learned from audio up to {band_hz / 1000:.2f} kHz (input needs {needed_band_hz(band_hz) / 1000:.1f} kHz), "
             f"{path.stat().st_size / 1e6:.1f} MB")
 
 
