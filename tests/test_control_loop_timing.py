@@ -12,6 +12,7 @@ import pytest
 from bus_helpers import open_on_emulator
 from fault_helpers import as_hardware, received_limit_check
 
+from gesture_robot.config import load_config
 from gesture_robot.control import GestureController
 from gesture_robot.control.limiter import HOLD_GAP_PERIODS
 from gesture_robot.control.limits import divided_differences, held_segments
@@ -65,7 +66,8 @@ def _loop(robot: RobotDescription, bus, clock, start_rad: np.ndarray) -> Control
     controller = GestureController(robot, PERIOD_S, start_rad, frame_fps=20.0)
     watchdog = Watchdog(clock, {})
     return ControlLoop(robot, bus, controller, Retargeter.for_skeleton(robot, TRINITY46_JOINT_NAMES),
-                       queue.Queue(), clock, 20.0, watchdog, RuntimeStats(0.0), CommandRecorder(robot, PERIOD_S))
+                       queue.Queue(), clock, 20.0, watchdog, RuntimeStats(0.0), CommandRecorder(robot, PERIOD_S),
+                       bus_stall_s=load_config().watchdog.bus_stall_seconds)
 
 
 def _away_from_rest(robot: RobotDescription) -> np.ndarray:

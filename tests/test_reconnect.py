@@ -16,6 +16,7 @@ import pytest
 from bus_helpers import open_on_emulator
 from fault_helpers import as_hardware, received_limit_check
 
+from gesture_robot.config import load_config
 from gesture_robot.control import GestureController
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.retarget import TRINITY46_JOINT_NAMES, Retargeter
@@ -46,7 +47,8 @@ class LoopThread:
         self.controller = GestureController(robot, PERIOD_S, start_rad, frame_fps=20.0)
         self.loop = ControlLoop(robot, bus, self.controller, Retargeter.for_skeleton(robot, TRINITY46_JOINT_NAMES),
                                 queue.Queue(), clock, 20.0, Watchdog(clock, {}), RuntimeStats(0.0),
-                                CommandRecorder(robot, PERIOD_S))
+                                CommandRecorder(robot, PERIOD_S),
+                                bus_stall_s=load_config().watchdog.bus_stall_seconds)
         self.stop = threading.Event()
         self.scheduler = DeadlineScheduler(clock, PERIOD_S)
         self.thread = threading.Thread(target=self._run, daemon=True)
