@@ -124,6 +124,20 @@ def test_dae_drops_a_tenth_of_every_layer_input_while_training_and_none_in_eval(
         assert torch.equal(network.eval()(values), autoencoder.motion_d(autoencoder.motion_e(values)))
 
 
+def test_dae_starts_from_the_authors_initialisation() -> None:
+    from gesture_robot.model.train import build_autoencoder
+
+    options = TrainOptions(Path("d"), Path("m.pt"), bottleneck=100).with_preset()
+    autoencoder = build_autoencoder(options, PoseNormalisation.identity(6 * 50), 50)
+    encoder, decoder = autoencoder.motion_e[0], autoencoder.motion_d[0]
+    limit = 2.0 * np.sqrt(6.0 / (300 + 100))                     # DAE.py: 2 sqrt(6 / (fan_in + fan_out))
+    for layer in (encoder, decoder):
+        weights = layer.weight.detach().numpy()
+        assert np.abs(weights).max() <= limit and np.abs(weights).max() > 0.99 * limit
+        assert weights.std() == pytest.approx(limit / np.sqrt(3), rel=0.02)     # uniform, not torch's default
+        assert np.all(layer.bias.detach().numpy() == 0.0)
+
+
 # 5 ---------------------------------------------------------------------- bottleneck and input
 def test_paper_input_is_positions_and_velocities_interleaved_per_joint() -> None:
     take = _take("a", 0)

@@ -6,7 +6,8 @@ GestureGeneration/Speech_driven_gesture_generation_with_autoencoder):
   `PoseNormalisation` (max |Y_train| per dimension, uncentred: ae/utils/utils.py). Gaussian input
   noise of std 0.05 x one global std of the normalised training data (config.yaml
   `noise_variance`, learn_dataset_encoding.py `np.std(train_data, axis=(0, 1))`); dropout with
-  keep-probability 0.9 on every layer's input (`dropout_keep_prob`, DAE.py); loss = MSE of the
+  keep-probability 0.9 on every layer's input (`dropout_keep_prob`, DAE.py); weights uniform in
+  +-2 sqrt(6 / (in + out)), biases 0 (DAE.py `_create_variables`); loss = MSE of the
   error rescaled by max_val, plus optional L2 weight decay (utils.py `loss_reconstruction`,
   DAE.py `_create_variables`); Adam 1e-4, batch 128, 20 epochs, stop once the validation error is
   50 % above the best (`lr`, flags.py `batch_size`, `training_epochs`, `delta_for_early_stopping`).
@@ -487,7 +488,20 @@ def build_autoencoder(options: TrainOptions, normalisation: PoseNormalisation, n
     config = MotionAutoencoderConfig(n_pose_values=3 * n_joints,
                                      representation_size=options.resolved_bottleneck(n_joints),
                                      hidden_width=options.dae_hidden, with_velocities=bool(options.dae_velocities))
-    return MotionAutoencoder(config, normalisation)
+    autoencoder = MotionAutoencoder(config, normalisation)
+    initialise_dae(autoencoder)
+    return autoencoder
+
+
+def initialise_dae(autoencoder: MotionAutoencoder) -> None:
+    """The authors' DAE initialisation (DAE.py `_create_variables`): every matrix uniform in
+    +-2 sqrt(6 / (inputs + outputs)) (twice Glorot's range), every bias 0."""
+    with torch.no_grad():
+        for layer in autoencoder.modules():
+            if isinstance(layer, nn.Linear):
+                limit = 2.0 * (6.0 / (layer.in_features + layer.out_features)) ** 0.5
+                layer.weight.uniform_(-limit, limit)
+                layer.bias.zero_()
 
 
 def build_speech_encoder(options: TrainOptions, n_features: int, output_size: int) -> SpeechEncoder:
