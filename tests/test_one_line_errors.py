@@ -220,3 +220,13 @@ def test_offline_features_of_a_long_file_take_memory_of_the_order_of_the_audio_i
     # whole signal took 11 times the audio's size (840 MB for 10 minutes, 15 GB for 3 hours).
     audio_bytes = samples.size * 8
     assert peak_bytes < audio_bytes + 64e6, f"{peak_bytes / 1e6:.0f} MB for {audio_bytes / 1e6:.0f} MB of audio"
+
+
+def test_quiet_reaches_the_model_process_too(files):
+    done = gesture_robot("-q", "--sim", "--input", NON_UTF8_NAME, "--duration", "1", "--api-port", "0", "--no-viewer",
+                         cwd=files)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert " INFO " not in done.stderr, done.stderr[-2000:]      # e.g. the model process's "loaded ... model"
+    loud = gesture_robot("--sim", "--input", NON_UTF8_NAME, "--duration", "1", "--api-port", "0", "--no-viewer",
+                         cwd=files)
+    assert "gesture_robot.model" in loud.stderr                  # the line -q hides is there without it
