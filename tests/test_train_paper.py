@@ -180,6 +180,25 @@ def test_published_preset_has_the_shape_of_the_imported_model(iva19_dir: Path, t
     assert imported.motion_autoencoder.config.with_velocities == preset.dae_velocities
 
 
+@pytest.mark.parametrize("gru_flavour", ["torch", "keras_reset_before"])
+def test_speech_encoder_starts_from_keras_defaults(gru_flavour: str) -> None:
+    """train.py ran Keras 2.2.4: Dense / GRU kernels glorot_uniform, recurrent kernel orthogonal, biases 0."""
+    from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
+    from gesture_robot.model.train import initialise_speech_encoder
+
+    encoder = SpeechEncoder(SpeechEncoderConfig(n_features=30, frame_widths=(64,), gru_units=32, output_size=20,
+                                                gru_flavour=gru_flavour))
+    initialise_speech_encoder(encoder)
+    named = dict(encoder.named_parameters())
+    dense = named["frame_layers.0.dense.weight"].detach().numpy()
+    assert np.abs(dense).max() <= np.sqrt(6 / (30 + 64)) and dense.std() == pytest.approx(np.sqrt(2 / 94), rel=0.06)
+    recurrent = next(p for n, p in named.items() if "recurrent" in n or "weight_hh" in n).detach().numpy()
+    gram = recurrent @ recurrent.T if recurrent.shape[0] < recurrent.shape[1] else recurrent.T @ recurrent
+    np.testing.assert_allclose(gram, np.eye(32), atol=1e-5)                   # orthogonal
+    assert all(float(p.abs().max()) == 0.0 for n, p in named.items() if p.ndim == 1 and "batch_norm" not in n)
+    assert all(float(p.min()) == 1.0 for n, p in named.items() if n.endswith("batch_norm.weight"))
+
+
 # 7 ------------------------------------------------------------------------------ DAE optimiser
 def test_dae_stage_is_adam_1e4_batch_128_20_epochs_without_patience() -> None:
     settings = _stage_settings(TrainOptions(Path("d"), Path("m.pt")), "dae")

@@ -12,7 +12,8 @@ GestureGeneration/Speech_driven_gesture_generation_with_autoencoder):
   DAE.py `_create_variables`); Adam 1e-4, batch 128, 20 epochs, stop once the validation error is
   50 % above the best (`lr`, flags.py `batch_size`, `training_epochs`, `delta_for_early_stopping`).
 - `speech`: SpeechE maps speech context windows to MotionE's representation of the pose at the
-  window's centre, with MotionE frozen; Adam 1e-3 (train.py), batch 2048, up to 120 epochs.
+  window's centre, with MotionE frozen; Keras' default initialisation; Adam 1e-3 (train.py),
+  batch 2048, up to 120 epochs.
 - `all`: `dae` then `speech`; the model file is SpeechE + MotionD.
 - `baseline`: the speech encoder regresses raw, unnormalised positions + velocities, as the
   authors' train.py on `Y_train.npy` (that is what gives the paper's baseline jerk).
@@ -506,9 +507,27 @@ def initialise_dae(autoencoder: MotionAutoencoder) -> None:
 
 def build_speech_encoder(options: TrainOptions, n_features: int, output_size: int) -> SpeechEncoder:
     torch.manual_seed(options.seed + 1)
-    return SpeechEncoder(SpeechEncoderConfig(n_features=n_features, frame_widths=tuple(options.frame_widths or ()),
-                                             gru_units=int(options.gru_units or 0), output_size=output_size,
-                                             dropout=options.dropout))
+    encoder = SpeechEncoder(SpeechEncoderConfig(n_features=n_features, frame_widths=tuple(options.frame_widths or ()),
+                                                gru_units=int(options.gru_units or 0), output_size=output_size,
+                                                dropout=options.dropout))
+    initialise_speech_encoder(encoder)
+    return encoder
+
+
+def initialise_speech_encoder(encoder: SpeechEncoder) -> None:
+    """Keras 2.2.4's defaults, which the authors' train.py trained with: Dense and GRU input
+    kernels glorot_uniform, the GRU's recurrent kernel orthogonal, biases zeros (batch norm:
+    gamma 1, beta 0, as torch's). The limit sqrt(6 / (in + out)) of a GRU kernel spans its three gates."""
+    with torch.no_grad():
+        for name, parameter in encoder.named_parameters():
+            if "batch_norm" in name:
+                continue
+            if parameter.ndim == 1:
+                parameter.zero_()
+            elif name.endswith("recurrent_kernel") or name.split(".")[-1].startswith("weight_hh"):
+                nn.init.orthogonal_(parameter)
+            else:
+                nn.init.xavier_uniform_(parameter)
 
 
 def _dae_options(options: TrainOptions, autoencoder: MotionAutoencoder, extra: dict[str, Any]) -> dict[str, Any]:
