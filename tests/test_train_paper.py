@@ -189,10 +189,10 @@ def test_speech_encoder_starts_from_keras_defaults(gru_flavour: str) -> None:
     encoder = SpeechEncoder(SpeechEncoderConfig(n_features=30, frame_widths=(64,), gru_units=32, output_size=20,
                                                 gru_flavour=gru_flavour))
     initialise_speech_encoder(encoder)
-    named = dict(encoder.named_parameters())
-    dense = named["frame_layers.0.dense.weight"].detach().numpy()
+    named = {n: p.detach() for n, p in encoder.named_parameters()}
+    dense = named["frame_layers.0.dense.weight"].numpy()
     assert np.abs(dense).max() <= np.sqrt(6 / (30 + 64)) and dense.std() == pytest.approx(np.sqrt(2 / 94), rel=0.06)
-    recurrent = next(p for n, p in named.items() if "recurrent" in n or "weight_hh" in n).detach().numpy()
+    recurrent = next(p for n, p in named.items() if "recurrent" in n or "weight_hh" in n).numpy()
     gram = recurrent @ recurrent.T if recurrent.shape[0] < recurrent.shape[1] else recurrent.T @ recurrent
     np.testing.assert_allclose(gram, np.eye(32), atol=1e-5)                   # orthogonal
     assert all(float(p.abs().max()) == 0.0 for n, p in named.items() if p.ndim == 1 and "batch_norm" not in n)
