@@ -8,7 +8,8 @@ API (the training and evaluation code rely on these names):
     loaded = load_takes(split.train, recipe)             # LoadedTakes: takes + rejected (listed, logged)
 
 A dataset is either a folder (searched recursively) of audio files (.wav .flac .ogg .mp3) and
-.bvh files paired by file stem (`Audio/Recording_001.wav` + `Motion/Recording_001.bvh`), or a
+.bvh files paired by file stem (`Audio/Recording_001.wav` + `Motion/Recording_001.bvh`; the
+published layouts of GENEA 2020/2022/2023, BEAT and ZEGGS are such folders, see `layouts.py`), or a
 CSV manifest with a header and the columns `audio` and `bvh` (optional `name`); relative paths in
 a manifest are relative to the manifest's folder.
 
@@ -39,6 +40,7 @@ from tqdm import tqdm
 
 from gesture_robot.errors import ConfigError, GestureRobotError
 from gesture_robot.motion.bvh import parse_bvh
+from gesture_robot.motion.layouts import recognise_layout
 from gesture_robot.motion.resample import resample_positions
 
 if TYPE_CHECKING:  # the audio stage is imported when takes are loaded
@@ -85,6 +87,7 @@ class FolderScan:
     pairs: tuple[Pair, ...]
     audio_only: tuple[Path, ...]
     motion_only: tuple[Path, ...]
+    layout: str = "generic"        # the published layout recognised (`layouts.LAYOUTS`)
 
 
 @dataclass
@@ -153,13 +156,20 @@ def _by_stem(paths: list[Path], kind: str, folder: Path) -> dict[str, Path]:
 
 
 def scan_folder(folder: str | Path) -> FolderScan:
-    """Pairs by stem in a folder tree, and the files left without a partner."""
+    """Pairs by stem in a folder tree, and the files left without a partner.
+
+    The folder's published layout (`layouts.py`: GENEA 2020/2022/2023, BEAT, ZEGGS or generic)
+    says which files are the speaker's: GENEA 2023's interlocutor recordings are left out.
+    """
     folder = Path(folder)
     files = [p for p in folder.rglob("*") if p.is_file() and not p.name.startswith(".")]
+    layout = recognise_layout(folder, files)
+    files = [p for p in files if layout.keeps(p.relative_to(folder))]
+    log.info("%s: %s%s", folder, layout.title, f" (as published: {layout.expected})" if layout.expected else "")
     audio = _by_stem([p for p in files if p.suffix.lower() in AUDIO_EXTENSIONS], "audio", folder)
     motion = _by_stem([p for p in files if p.suffix.lower() == MOTION_EXTENSION], "BVH", folder)
     pairs = tuple(Pair(stem, audio[stem], motion[stem]) for stem in sorted(audio.keys() & motion.keys()))
-    return FolderScan(pairs=pairs,
+    return FolderScan(pairs=pairs, layout=layout.name,
                       audio_only=tuple(audio[s] for s in sorted(audio.keys() - motion.keys())),
                       motion_only=tuple(motion[s] for s in sorted(motion.keys() - audio.keys())))
 

@@ -3,21 +3,20 @@
 The model's output is a set of named 3D points. Retargeting only needs a few of them (hips and
 upper spine for the torso's up axis, the shoulder joints for its side axis, elbows, wrists,
 knuckles, finger tips, neck and head); a `SkeletonMapping` names them, so no code depends on
-joint indices. Two mappings are shipped:
-
-- `trinity46`: the 46-joint skeleton of the published IVA'19 English model (Trinity
-  Speech-Gesture data; order and meaning from the reference README: "RightArm" is the shoulder
-  joint, "RightForeArm" the elbow, "RightHand" the wrist; Y up, facing -Z).
-- `takeuchi64`: the paper's Japanese data (Takeuchi et al. 2017), recorded with a Noitom
-  Perception Neuron suit whose BVH names the hand's palm bones "RightInHandIndex" etc. and has
-  no "Spine3"; its upper spine joint is "Spine2".
+joint indices. Each skeleton's mapping is a data file, `mappings/NAME.toml` (where its names
+come from is written in it): `trinity46` (GENEA 2020 / Trinity, and BEAT, which names its joints
+the same way), `takeuchi64` (the paper's Japanese data, Perception Neuron) and `twh` (Talking
+With Hands, GENEA 2022 / 2023). A new skeleton is a new file.
 
 Mapping by names (not by skeleton name) lets any skeleton with these names work.
 """
 
 from __future__ import annotations
 
+import tomllib
 from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -117,30 +116,60 @@ def _arm_indices(arm: ArmJoints, row: dict[str, int]) -> ArmIndices:
         tips=np.array([row[t] for _, t in arm.finger_chains], dtype=np.intp))
 
 
-def _fingered_arm(side: str) -> ArmJoints:
-    """An arm of a BVH skeleton with 3-bone fingers (both shipped skeletons name the knuckle bone
-    `<Finger>1` and the last bone `<Finger>3`; Perception Neuron's extra palm bones are unused)."""
-    chains = tuple((f"{side}Hand{f}1", f"{side}Hand{f}3") for f in ("Index", "Middle", "Ring", "Pinky"))
-    return ArmJoints(shoulder=f"{side}Arm", elbow=f"{side}ForeArm", wrist=f"{side}Hand",
-                     index_knuckle=f"{side}HandIndex1", pinky_knuckle=f"{side}HandPinky1", finger_chains=chains)
+#: One TOML file per skeleton (the mapping as data): gesture_robot/retarget/mappings/NAME.toml.
+MAPPINGS_DIR = Path(__file__).resolve().parent / "mappings"
+SIDES = ("Left", "Right")
 
 
-#: The 46 joint names of the published Trinity model, in its output order (reference README).
-TRINITY46_JOINT_NAMES: tuple[str, ...] = (
-    "Hips", "Spine", "Spine1", "Spine2", "Spine3", "Neck", "Neck1", "Head",
-    *[n for side in ("Right", "Left") for n in (
-        f"{side}Shoulder", f"{side}Arm", f"{side}ForeArm", f"{side}Hand",
-        *[f"{side}Hand{f}{k}" for f in ("Thumb", "Index", "Middle", "Ring", "Pinky") for k in (1, 2, 3)])],
-)
+def _arm_from_template(template: dict[str, Any], side: str, path: Path) -> ArmJoints:
+    """An arm from the file's [arm] table, "{side}" replaced by that side's name."""
+    def named(value: str) -> str:
+        return value.replace("{side}", side)
+    try:
+        chains = tuple((named(knuckle), named(tip)) for knuckle, tip in template.get("finger_chains", ()))
+        return ArmJoints(shoulder=named(template["shoulder"]), elbow=named(template["elbow"]),
+                         wrist=named(template["wrist"]),
+                         index_knuckle=named(template["index_knuckle"]) if "index_knuckle" in template else None,
+                         pinky_knuckle=named(template["pinky_knuckle"]) if "pinky_knuckle" in template else None,
+                         finger_chains=chains)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(path, "arm", f"the [arm] table is incomplete or malformed ({exc})",
+                          "give shoulder, elbow and wrist (and optionally index_knuckle, pinky_knuckle, "
+                          "finger_chains) with {side} where the side's name goes") from exc
 
-MAPPINGS: dict[str, SkeletonMapping] = {
-    "trinity46": SkeletonMapping(
-        name="trinity46", hips="Hips", spine_upper="Spine3", neck="Neck", head="Head",
-        left=_fingered_arm("Left"), right=_fingered_arm("Right"), joint_names=TRINITY46_JOINT_NAMES),
-    "takeuchi64": SkeletonMapping(
-        name="takeuchi64", hips="Hips", spine_upper="Spine2", neck="Neck", head="Head",
-        left=_fingered_arm("Left"), right=_fingered_arm("Right")),
-}
+
+def load_mapping_file(path: str | Path) -> tuple[SkeletonMapping, tuple[str, ...]]:
+    """A mapping file -> (mapping, joint names whose presence makes it the first one tried)."""
+    path = Path(path)
+    try:
+        values = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(path, None, f"cannot read the skeleton mapping ({exc})", "fix or remove the file") from exc
+    for key in ("name", "hips", "spine_upper", "neck", "head", "arm"):
+        if key not in values:
+            raise ConfigError(path, key, "missing", "a mapping names hips, spine_upper, neck, head and an [arm] table")
+    side_names = {side: str(values.get("side_names", {}).get(side, side)) for side in SIDES}
+    order = values.get("joint_order")
+    mapping = SkeletonMapping(
+        name=str(values["name"]), hips=str(values["hips"]), spine_upper=str(values["spine_upper"]),
+        neck=str(values["neck"]), head=str(values["head"]),
+        left=_arm_from_template(values["arm"], side_names["Left"], path),
+        right=_arm_from_template(values["arm"], side_names["Right"], path),
+        joint_names=tuple(str(n) for n in order) if order else None)
+    return mapping, tuple(str(n) for n in values.get("prefer_when_present", ()))
+
+
+def _shipped_mappings() -> tuple[dict[str, SkeletonMapping], dict[str, tuple[str, ...]]]:
+    mappings, preferences = {}, {}
+    for path in sorted(MAPPINGS_DIR.glob("*.toml")):
+        mapping, prefer = load_mapping_file(path)
+        mappings[mapping.name], preferences[mapping.name] = mapping, prefer
+    return mappings, preferences
+
+
+MAPPINGS, _PREFER_WHEN_PRESENT = _shipped_mappings()
+#: The 46 joint names of the published Trinity model, in its output order (mappings/trinity46.toml).
+TRINITY46_JOINT_NAMES: tuple[str, ...] = MAPPINGS["trinity46"].joint_names or ()
 
 
 def find_mapping(joint_names: tuple[str, ...] | list[str], name: str | None = None) -> SkeletonMapping:
@@ -148,8 +177,8 @@ def find_mapping(joint_names: tuple[str, ...] | list[str], name: str | None = No
 
     By `name`, or else the first shipped mapping whose joints are all present.
 
-    Trinity's skeleton has "Spine3"; Perception Neuron's has "RightInHandIndex" and no "Spine3",
-    so the two are told apart by names alone.
+    Trinity's skeleton has "Spine3"; Perception Neuron's has "RightInHandIndex" and no "Spine3";
+    Talking With Hands names its bones "b_...": skeletons are told apart by names alone.
     """
     if name is not None:
         if name not in MAPPINGS:
@@ -157,15 +186,16 @@ def find_mapping(joint_names: tuple[str, ...] | list[str], name: str | None = No
                               f"use one of: {', '.join(MAPPINGS)}")
         return MAPPINGS[name].bind(joint_names)
     present = set(joint_names)
-    if "RightInHandIndex" in present or "LeftInHandIndex" in present:
-        order = ["takeuchi64", "trinity46"]
-    else:
-        order = ["trinity46", "takeuchi64"]
+    # First the mappings whose telltale joints are present (Perception Neuron's palm bones, ...),
+    # then those without telltales (trinity46), then the rest.
+    def rank(key: str) -> int:
+        telltales = _PREFER_WHEN_PRESENT[key]
+        return 0 if any(n in present for n in telltales) else 1 if not telltales else 2
+    order = sorted(MAPPINGS, key=rank)
     for key in order:
         if not MAPPINGS[key].missing(joint_names):
             return MAPPINGS[key].bind(joint_names)
     closest = min(MAPPINGS.values(), key=lambda m: len(m.missing(joint_names)))
     raise ConfigError(None, "joint_names", f"no shipped skeleton mapping fits these {len(joint_names)} joints "
                       f"(closest '{closest.name}' lacks {closest.missing(joint_names)[:6]})",
-                      "name the hips, spine, neck, head, arm and finger joints like the Trinity or "
-                      "Perception Neuron BVH skeletons")
+                      f"add a mapping file for this skeleton to {MAPPINGS_DIR} (see the shipped ones)")
