@@ -20,7 +20,8 @@ from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.retarget import TRINITY46_JOINT_NAMES, Retargeter
 from gesture_robot.robot.ticks import TickMap
 from gesture_robot.runtime.clocks import MonotonicClock, VirtualClock
-from gesture_robot.runtime.control_loop import ControlLoop, raise_thread_priority
+from gesture_robot.runtime.control_loop import ControlLoop
+from gesture_robot.runtime.scheduler import raise_thread_priority
 from gesture_robot.runtime.latency import RuntimeStats
 from gesture_robot.runtime.recorder import CommandRecorder
 from gesture_robot.runtime.scheduler import DeadlineScheduler

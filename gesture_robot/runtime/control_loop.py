@@ -11,7 +11,6 @@ latency/jitter, record. The cycle reuses its arrays; the only allocations are th
 from __future__ import annotations
 
 import logging
-import os
 import queue
 from collections import deque
 import threading
@@ -26,17 +25,11 @@ from gesture_robot.runtime.latency import RuntimeStats
 from gesture_robot.runtime.pipeline import PoseFrame
 from gesture_robot.runtime.playout import PosePlayout
 from gesture_robot.runtime.recorder import CommandRecorder
-from gesture_robot.runtime.scheduler import DeadlineScheduler
+from gesture_robot.runtime.scheduler import DeadlineScheduler, raise_thread_priority
 from gesture_robot.runtime.watchdog import Watchdog
 
 log = logging.getLogger(__name__)
 
-#: SCHED_FIFO priority of the control thread where allowed (below the kernel's IRQ threads at 50).
-REALTIME_PRIORITY = 20
-#: The daemon's other threads (main, pose reader, API, monitor) run at this lower real-time
-#: priority: they hold the GIL only for microseconds, but a time-shared thread preempted while
-#: holding it would stall the control loop until the kernel ran it again (priority inversion).
-HELPER_PRIORITY = 10
 #: A shutdown blend ends when every joint is this close to rest (rad) ...
 REST_TOLERANCE_RAD = 0.01
 #: ... and slower than this (rad/s) ...
@@ -49,37 +42,6 @@ SHUTDOWN_BLEND_MAX_S = 4.0
 MIN_WRITE_GAP_SHARE = 0.5
 #: What became of a cycle's command (`ControlLoop._send`).
 SENT, REFUSED, TOO_SOON = "sent", "refused", "too soon"
-
-
-def current_thread_policy() -> tuple[int, int] | None:
-    """(policy, priority) of the calling thread, to restore later; None where unsupported."""
-    try:
-        return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
-    except (AttributeError, OSError):
-        return None
-
-
-def restore_thread_policy(saved: tuple[int, int] | None) -> None:
-    if saved is None:
-        return
-    try:
-        os.sched_setscheduler(0, saved[0], os.sched_param(saved[1]))
-    except (AttributeError, PermissionError, OSError) as exc:
-        log.debug("could not restore the scheduling policy: %s", exc)
-
-
-def raise_thread_priority(priority: int = REALTIME_PRIORITY) -> bool:
-    """Real-time (SCHED_FIFO) scheduling for the calling thread where allowed (root, or a user
-    with an rtprio limit, e.g. `@audio - rtprio 95` in /etc/security/limits.d); otherwise the
-    default policy, and the jitter figures show it."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (AttributeError, PermissionError, OSError) as exc:
-        log.info("thread '%s' on the default scheduler (no real-time priority: %s)",
-                 threading.current_thread().name, exc)
-        return False
-    log.info("thread '%s' at SCHED_FIFO priority %d", threading.current_thread().name, priority)
-    return True
 
 
 class TargetFeeder(Protocol):

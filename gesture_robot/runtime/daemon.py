@@ -31,13 +31,13 @@ from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.errors import ConfigError
 from gesture_robot.model.steadied import phases_for
 from gesture_robot.runtime.clocks import Clock, MonotonicClock, VirtualClock
-from gesture_robot.runtime.control_loop import (HELPER_PRIORITY, ControlLoop, current_thread_policy,
-                                                raise_thread_priority, restore_thread_policy)
+from gesture_robot.runtime.control_loop import ControlLoop
 from gesture_robot.runtime.latency import RuntimeStats
 from gesture_robot.runtime.model_process import ModelProcess, ModelSpec, SourceSpec
 from gesture_robot.runtime.pipeline import GesturePipeline, PoseFrame
 from gesture_robot.runtime.recorder import CommandRecorder, check_record_path
-from gesture_robot.runtime.scheduler import DeadlineScheduler
+from gesture_robot.runtime.scheduler import (HELPER_PRIORITY, DeadlineScheduler, current_thread_policy,
+                                             raise_thread_priority, restore_thread_policy)
 from gesture_robot.runtime.signals import ShutdownRequest
 from gesture_robot.runtime.speak import SpeakMode, SpeakRequest
 from gesture_robot.runtime.watchdog import Watchdog

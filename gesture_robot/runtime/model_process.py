@@ -335,7 +335,7 @@ class ModelProcess:
         self._failed.set()
 
     def _read_loop(self, conn) -> None:
-        from gesture_robot.runtime.control_loop import HELPER_PRIORITY, raise_thread_priority
+        from gesture_robot.runtime.scheduler import HELPER_PRIORITY, raise_thread_priority
 
         # This thread takes the GIL 20+ times a second; time-shared, it could be preempted while
         # holding it and stall the control loop (it is started before the daemon's own threads

@@ -9,13 +9,59 @@ of one core (5 % for the default 0.5 ms at the default period).
 A deadline is *missed* when a cycle starts after the next cycle's deadline had already passed
 (the previous cycle overran a whole period). Missed cycles are skipped, not run in a burst: a
 bus must never receive a backlog of stale goals at once.
+
+The thread-priority helpers live here too: the scheduler's precision depends on the thread
+that runs it being scheduled first (SCHED_FIFO where allowed).
 """
 
 from __future__ import annotations
 
+import logging
+import os
+import threading
 from dataclasses import dataclass
 
 from gesture_robot.runtime.clocks import Clock
+
+log = logging.getLogger(__name__)
+
+#: SCHED_FIFO priority of the control thread where allowed (below the kernel's IRQ threads at 50).
+REALTIME_PRIORITY = 20
+#: The daemon's other threads (main, pose reader, API, monitor) run at this lower real-time
+#: priority: they hold the GIL only for microseconds, but a time-shared thread preempted while
+#: holding it would stall the control loop until the kernel ran it again (priority inversion).
+HELPER_PRIORITY = 10
+
+
+def current_thread_policy() -> tuple[int, int] | None:
+    """(policy, priority) of the calling thread, to restore later; None where unsupported."""
+    try:
+        return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    except (AttributeError, OSError):
+        return None
+
+
+def restore_thread_policy(saved: tuple[int, int] | None) -> None:
+    if saved is None:
+        return
+    try:
+        os.sched_setscheduler(0, saved[0], os.sched_param(saved[1]))
+    except (AttributeError, PermissionError, OSError) as exc:
+        log.debug("could not restore the scheduling policy: %s", exc)
+
+
+def raise_thread_priority(priority: int = REALTIME_PRIORITY) -> bool:
+    """Real-time (SCHED_FIFO) scheduling for the calling thread where allowed (root, or a user
+    with an rtprio limit, e.g. `@audio - rtprio 95` in /etc/security/limits.d); otherwise the
+    default policy, and the jitter figures show it."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, PermissionError, OSError) as exc:
+        log.info("thread '%s' on the default scheduler (no real-time priority: %s)",
+                 threading.current_thread().name, exc)
+        return False
+    log.info("thread '%s' at SCHED_FIFO priority %d", threading.current_thread().name, priority)
+    return True
 
 
 @dataclass(frozen=True)
