@@ -50,11 +50,17 @@ class CellWeights(NamedTuple):
 
 
 class StepGradients(NamedTuple):
-    """What `step_backward` returns for one step."""
+    """What `step_backward` returns for one step, by column block (no concatenated copies).
 
-    projected: Array         # dL/dx (B.., 3 units)
-    state: Array             # dL/dh of the state that went into the step (B.., units)
-    recurrent_output: Array  # dL/d(matmul outputs) (B.., 3 units): columns [:2u] times h, [2u:] times `candidate_operand`
+    The gates' inputs are x[:2u] + (h @ recurrent[:, :2u]) (+ bias), so one gradient serves both;
+    the candidate's input part x[2u:] and its recurrent product (of `candidate_operand`) may
+    differ (torch's cell scales the latter by r).
+    """
+
+    gates: Array                 # dL/d(gate pre-activations) (B.., 2 units)
+    candidate_input: Array       # dL/dx[2u:] (B.., units)
+    candidate_recurrent: Array   # dL/d(candidate_operand @ recurrent[:, 2u:] (+ bias[2u:])) (B.., units)
+    state: Array                 # dL/dh of the state that went into the step (B.., units)
 
 
 class KerasResetBeforeCell:
@@ -103,10 +109,9 @@ class KerasResetBeforeCell:
         grad_reset_state = grad_candidate @ recurrent[:, 2 * units:].T           # dL/d(r * h)
         grad_gates = ops.concatenate(grad_new_state * (state - candidate), grad_reset_state * state)
         grad_gates = grad_gates * (0.2 * ((gates > 0.0) & (gates < 1.0)))
-        grad_projected = ops.concatenate(grad_gates, grad_candidate)
         grad_state = (grad_new_state * update + grad_reset_state * reset
                       + grad_gates @ recurrent[:, :2 * units].T)
-        return StepGradients(grad_projected, grad_state, grad_projected)
+        return StepGradients(grad_gates, grad_candidate, grad_candidate, grad_state)
 
 
 class TorchResetAfterCell:
@@ -153,10 +158,10 @@ class TorchResetAfterCell:
         grad_candidate = grad_new_state * (1.0 - update) * (1.0 - candidate * candidate)
         grad_gates = ops.concatenate(grad_candidate * hidden_candidate, grad_new_state * (state - candidate))
         grad_gates = grad_gates * gates * (1.0 - gates)
-        grad_projected = ops.concatenate(grad_gates, grad_candidate)
-        grad_hidden = ops.concatenate(grad_gates, grad_candidate * reset)
-        grad_state = grad_new_state * update + grad_hidden @ recurrent.T
-        return StepGradients(grad_projected, grad_state, grad_hidden)
+        grad_hidden_candidate = grad_candidate * reset
+        grad_state = (grad_new_state * update + grad_gates @ recurrent[:, :2 * units].T
+                      + grad_hidden_candidate @ recurrent[:, 2 * units:].T)
+        return StepGradients(grad_gates, grad_candidate, grad_hidden_candidate, grad_state)
 
 
 GRU_CELLS: dict[str, type] = {cell.name: cell for cell in (TorchResetAfterCell, KerasResetBeforeCell)}

@@ -135,13 +135,17 @@ class WindowRecurrence(torch.autograd.Function):
             for step in reversed(range(ctx.window_frames)):
                 state, cache = states[step], caches[step]
                 grads = cell.step_backward(TORCH_OPS, grad, state, cache, recurrent)
-                grad_rows[:, step:step + n_windows] += grads.projected
-                output = grads.recurrent_output.reshape(-1, 3 * units)
-                grad_recurrent[:, :2 * units].addmm_(state.reshape(-1, units).T, output[:, :2 * units])
+                step_rows = grad_rows[:, step:step + n_windows]
+                step_rows[..., :2 * units] += grads.gates
+                step_rows[..., 2 * units:] += grads.candidate_input
+                gates = grads.gates.reshape(-1, 2 * units)
+                candidate = grads.candidate_recurrent.reshape(-1, units)
+                grad_recurrent[:, :2 * units].addmm_(state.reshape(-1, units).T, gates)
                 operand = cell.candidate_operand(state, cache).reshape(-1, units)
-                grad_recurrent[:, 2 * units:].addmm_(operand.T, output[:, 2 * units:])
+                grad_recurrent[:, 2 * units:].addmm_(operand.T, candidate)
                 if grad_bias is not None:
-                    grad_bias += output.sum(0)
+                    grad_bias[:2 * units] += gates.sum(0)
+                    grad_bias[2 * units:] += candidate.sum(0)
                 grad = grads.state
         ctx.blocks = None
         return grad_projected, grad_recurrent, grad_bias, None, None
