@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import soundfile
 
+from e2e_helpers import wait_for
 from test_daemon import model_path, speech_wav  # noqa: F401  (session fixtures: real model, espeak speech)
 
 from gesture_robot.config import load_config
@@ -39,14 +40,6 @@ def call(port: int, method: str, path: str, body: object | None = None, raw: byt
     except urllib.error.HTTPError as exc:
         return exc.code, json.loads(exc.read())
 
-
-def wait_for(condition, timeout_s: float) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if condition():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 @pytest.fixture(scope="module")

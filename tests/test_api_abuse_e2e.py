@@ -10,12 +10,12 @@ import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 import soundfile
 
+from e2e_helpers import goal_ticks, wait_for
 from fault_helpers import received_limit_check
 from test_daemon import model_path  # noqa: F401  (session fixture)
 
@@ -32,17 +32,6 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _goal_ticks(emulator: ServoEmulator) -> dict[int, int]:
-    return {sid: servo.get("goal_position") for sid, servo in emulator.servos.items()}
-
-
-def wait_for(condition, timeout_s: float) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if condition():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 def exchange(port: int, request: bytes) -> tuple[int, bytes]:
@@ -78,13 +67,13 @@ def test_hostile_requests_mid_gesture_change_nothing_and_a_proper_shutdown_still
     config = tmp_path / "lab.toml"
     config.write_text(f'[api]\nport = {port}\nspeak_dirs = ["{speak_dir}"]\n')
     with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
-        rest_goals = _goal_ticks(emulator)
+        rest_goals = goal_ticks(emulator)
         process = subprocess.Popen([sys.executable, "-m", "gesture_robot", "--port", emulator.device_path,
                                     "--robot", ROBOT, "--input", str(wav), "--model", str(model_path),
                                     "--config", str(config)],
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
-            moving = wait_for(lambda: sum(abs(v - rest_goals[k]) > 40 for k, v in _goal_ticks(emulator).items()) >= 2,
+            moving = wait_for(lambda: sum(abs(v - rest_goals[k]) > 40 for k, v in goal_ticks(emulator).items()) >= 2,
                               40)
             assert moving, "the arms never moved"
             answers = {
@@ -101,9 +90,9 @@ def test_hostile_requests_mid_gesture_change_nothing_and_a_proper_shutdown_still
                 "1 Hz wav": http(port, "POST", "/speak", json.dumps({"path": str(speak_dir / "one_hz.wav")}).encode()),
             }
             idle = [socket.create_connection(("127.0.0.1", port), timeout=10) for _ in range(300)]
-            before = _goal_ticks(emulator)
+            before = goal_ticks(emulator)
             time.sleep(1.0)
-            still_gesturing = sum(v != before[k] for k, v in _goal_ticks(emulator).items()) >= 2
+            still_gesturing = sum(v != before[k] for k, v in goal_ticks(emulator).items()) >= 2
             for sock in idle:
                 sock.close()
             alive = process.poll() is None

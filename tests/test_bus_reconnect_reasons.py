@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from bus_helpers import open_on_emulator
+from e2e_helpers import wait_for
 
 from gesture_robot.bench.runtime import speech_with_pauses
 from gesture_robot.config import load_config
@@ -34,14 +35,6 @@ def emulator(robot: RobotDescription, tmp_path: Path) -> Iterator[ServoEmulator]
     with ServoEmulator(robot, link_path=tmp_path / "ttyDXL") as emu:
         yield emu
 
-
-def wait_for(condition, timeout_s: float) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if condition():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 def _messages(caplog) -> list[str]:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from e2e_helpers import goal_ticks, wait_for
 from fault_helpers import received_limit_check
 from test_daemon import assert_limits_held, load_record, model_path  # noqa: F401  (session fixture)
 
@@ -29,17 +30,6 @@ from gesture_robot.sim.emulator import ServoEmulator
 ROBOT = "nao_dynamixel"
 
 
-def wait_for(condition, timeout_s: float) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if condition():
-            return True
-        time.sleep(0.02)
-    return False
-
-
-def _goal_ticks(emulator: ServoEmulator) -> dict[int, int]:
-    return {sid: servo.get("goal_position") for sid, servo in emulator.servos.items()}
 
 
 def _children(pid: int) -> list[int]:
@@ -64,8 +54,8 @@ def _start_daemon(emulator: ServoEmulator, wav: Path, model: Path, record: Path)
 
 
 def _wait_until_gesturing(emulator: ServoEmulator, process: subprocess.Popen) -> None:
-    rest_goals = _goal_ticks(emulator)
-    moving = wait_for(lambda: sum(abs(v - rest_goals[k]) > 40 for k, v in _goal_ticks(emulator).items()) >= 2, 40)
+    rest_goals = goal_ticks(emulator)
+    moving = wait_for(lambda: sum(abs(v - rest_goals[k]) > 40 for k, v in goal_ticks(emulator).items()) >= 2, 40)
     if not moving:
         process.kill()
         pytest.fail("the arms never moved: " + process.communicate()[1][-2000:])
@@ -89,7 +79,7 @@ def test_a_signal_mid_gesture_rests_turns_torque_off_writes_the_record_and_exits
             if process.poll() is None:
                 process.kill()
         torque = {sid: servo.get("torque_enable") for sid, servo in emulator.servos.items()}
-        last_goal_ticks = _goal_ticks(emulator)
+        last_goal_ticks = goal_ticks(emulator)
         received = received_limit_check(emulator, robot, since_s=sent_s)
     assert process.returncode == 0, stderr[-2000:]
     name = signal.Signals(signum).name

@@ -1,0 +1,23 @@
+"""Small helpers for tests that watch a running daemon or emulator from outside."""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+from gesture_robot.sim.emulator import ServoEmulator
+
+
+def wait_for(condition: Callable[[], bool], timeout_s: float) -> bool:
+    """Poll `condition` until it holds (True) or `timeout_s` passes (False)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def goal_ticks(emulator: ServoEmulator) -> dict[int, int]:
+    """Each emulated servo's goal position register, by id."""
+    return {sid: servo.get("goal_position") for sid, servo in emulator.servos.items()}
