@@ -16,7 +16,7 @@ import pytest
 import soundfile
 
 from e2e_helpers import goal_ticks, wait_for
-from fault_helpers import received_limit_check
+from fault_helpers import as_hardware, received_limit_check
 from test_daemon import model_path  # noqa: F401  (session fixture)
 
 from gesture_robot.bench.runtime import speech_with_pauses
@@ -55,7 +55,8 @@ def http(port: int, method: str, path: str, body: bytes = b"", **headers: str) -
 
 
 @pytest.mark.slow
-def test_hostile_requests_mid_gesture_change_nothing_and_a_proper_shutdown_still_works(model_path, tmp_path):  # noqa: F811
+def test_hostile_requests_mid_gesture_change_nothing_and_a_proper_shutdown_still_works(
+        model_path, tmp_path, short_gil_slices):  # noqa: F811
     robot = load_robot(ROBOT)
     wav = speech_with_pauses(40.0, tmp_path / "speech.wav")
     speak_dir = tmp_path / "utterances"
@@ -67,6 +68,7 @@ def test_hostile_requests_mid_gesture_change_nothing_and_a_proper_shutdown_still
     config = tmp_path / "lab.toml"
     config.write_text(f'[api]\nport = {port}\nspeak_dirs = ["{speak_dir}"]\n')
     with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
+        as_hardware(emulator)              # arrivals stamped when they arrive, whatever this process does
         rest_goals = goal_ticks(emulator)
         process = subprocess.Popen([sys.executable, "-m", "gesture_robot", "--port", emulator.device_path,
                                     "--robot", ROBOT, "--input", str(wav), "--model", str(model_path),

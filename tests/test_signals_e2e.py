@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from e2e_helpers import goal_ticks, wait_for
-from fault_helpers import received_limit_check
+from fault_helpers import as_hardware, received_limit_check
 from test_daemon import assert_limits_held, load_record, model_path  # noqa: F401  (session fixture)
 
 from gesture_robot.bench.runtime import speech_with_pauses
@@ -64,11 +64,12 @@ def _wait_until_gesturing(emulator: ServoEmulator, process: subprocess.Popen) ->
 @pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGHUP, signal.SIGUSR1, signal.SIGQUIT, signal.SIGALRM])
 def test_a_signal_mid_gesture_rests_turns_torque_off_writes_the_record_and_exits_zero(
-        model_path, tmp_path, signum):  # noqa: F811
+        model_path, tmp_path, signum, short_gil_slices):  # noqa: F811
     robot = load_robot(ROBOT)
     wav = speech_with_pauses(30.0, tmp_path / "speech.wav")
     record = tmp_path / "run.npz"
     with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
+        as_hardware(emulator)              # arrivals stamped when they arrive, whatever this process does
         process = _start_daemon(emulator, wav, model_path, record)
         try:
             _wait_until_gesturing(emulator, process)
