@@ -12,6 +12,7 @@ import soundfile
 
 from gesture_robot.cli import main
 from gesture_robot.description import load_robot
+from gesture_robot.runtime.recorder import limit_ratios, load_record
 from gesture_robot.sim.emulator import ServoEmulator
 from gesture_robot.sim.mujoco_backend import MujocoServoBackend
 from gesture_robot.sim.world import SimWorld
@@ -60,11 +61,10 @@ def test_daemon_drives_the_simulated_robot_through_the_emulated_bus(model_path: 
     arms = [servo_robot.index(name) for name in ARM_JOINTS]
     rest = servo_robot.rest_pose
 
-    # Everything commanded is inside the limits in force (the record carries them).
+    # Everything commanded is inside the limits in force (the record carries them), at the times
+    # the limiter bounded each command for (a late cycle's step covers its real elapsed time).
     assert np.all(commanded >= run["pos_min"] - 1e-9) and np.all(commanded <= run["pos_max"] + 1e-9)
-    # (per control period: the limiter's clock; `t` is the wall clock and jitters)
-    speed = np.abs(np.diff(commanded, axis=0)) / float(run["control_period_s"])
-    assert np.all(speed <= run["vel_max"] * (1 + 1e-3))
+    assert limit_ratios(load_record(record))["velocity"] <= 1 + 1e-3
 
     # The physics, read back over the wire: gestures while speech was heard ...
     # (the servos lag their goals by ~0.05 s, so the window reaches 0.5 s past the speech state).
