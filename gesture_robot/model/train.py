@@ -605,7 +605,8 @@ def _restore_finished_dae(options: TrainOptions, autoencoder: MotionAutoencoder)
         network.load_state_dict(state.best_state)
     except RuntimeError as exc:
         raise CheckpointError(f"{path}: the saved DAE does not fit these settings ({exc}); use the same "
-                              "--bottleneck and dataset, or train the DAE again") from None
+                              "--preset, --bottleneck, --dae-velocities / --dae-positions, --end-sites and "
+                              "dataset, or train the DAE again") from None
     return state
 
 
