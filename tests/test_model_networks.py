@@ -15,8 +15,11 @@ from gesture_robot.model.speech_encoder import (
     SpeechEncoderConfig,
     TorchGRU,
     WindowRecurrence,
-    hard_sigmoid,
 )
+
+
+def hard_sigmoid(x: torch.Tensor) -> torch.Tensor:
+    return KerasResetBeforeCell.hard_sigmoid(TORCH_OPS, x)
 
 
 def keras_gru_reference(x: np.ndarray, kernel: np.ndarray, recurrent: np.ndarray, bias: np.ndarray) -> np.ndarray:

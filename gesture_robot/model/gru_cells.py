@@ -76,6 +76,11 @@ class KerasResetBeforeCell:
     name = "keras_reset_before"
 
     @staticmethod
+    def hard_sigmoid(ops: ArrayOps, x: Array) -> Array:
+        """Keras 2.2.4's hard sigmoid, clip(0.2 x + 0.5, 0, 1) (not torch's x / 6 + 0.5)."""
+        return ops.clip_unit(0.2 * x + 0.5)
+
+    @staticmethod
     def weights(layer: Any) -> CellWeights:
         """From a KerasGRU (or its checkpoint arrays): Keras layout is already the cell's."""
         return CellWeights(layer.kernel, layer.bias, layer.recurrent_kernel, None)
@@ -85,7 +90,7 @@ class KerasResetBeforeCell:
              recurrent_bias: Array | None = None) -> tuple[Array, tuple[Array, Array]]:
         """One step: (x (B.., 3u), h (B.., u)) -> (h' (B.., u), cache for `step_backward`)."""
         units = state.shape[-1]
-        gates = ops.clip_unit(0.2 * (projected[..., :2 * units] + state @ recurrent[:, :2 * units]) + 0.5)
+        gates = KerasResetBeforeCell.hard_sigmoid(ops, projected[..., :2 * units] + state @ recurrent[:, :2 * units])
         update, reset = gates[..., :units], gates[..., units:]
         candidate = ops.tanh(projected[..., 2 * units:] + (reset * state) @ recurrent[:, 2 * units:])
         return candidate + update * (state - candidate), (gates, candidate)

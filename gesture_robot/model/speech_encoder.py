@@ -66,11 +66,6 @@ class SpeechEncoderConfig:
         return cls(**{**values, "frame_widths": tuple(values["frame_widths"])})
 
 
-def hard_sigmoid(x: torch.Tensor) -> torch.Tensor:
-    """Keras 2.2.4's hard sigmoid, clip(0.2 x + 0.5, 0, 1) (not torch's x / 6 + 0.5)."""
-    return torch.clamp(0.2 * x + 0.5, 0.0, 1.0)
-
-
 TORCH_OPS = ArrayOps(sigmoid=torch.sigmoid, tanh=torch.tanh, clip_unit=lambda x: torch.clamp(x, 0.0, 1.0),
                      concatenate=lambda a, b: torch.cat([a, b], dim=-1))
 
