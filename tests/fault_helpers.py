@@ -113,19 +113,21 @@ class LimitCheck:
 def torque_on_segments(emulator: ServoEmulator, servo_id: int, since_s: float = -math.inf) -> list[tuple[np.ndarray, np.ndarray]]:
     """The servo's applied goals split at torque switches: [(time_s (k,), goal_ticks (k,)), ...].
 
-    Goals before the first torque switch in the log form a segment of their own.
+    Goals before the first torque switch in the log form a segment of their own. Goals that
+    arrived together (one read, one time stamp) count as the last of them: that is the one the
+    servo acts on.
     """
-    goal_t, goal_ticks = emulator.received_goals().of(servo_id)
-    torque_t, _ = emulator.received_torque().of(servo_id)
-    keep = goal_t >= since_s
-    goal_t, goal_ticks = goal_t[keep], goal_ticks[keep]
-    # A torque entry is logged just before the goal it causes (same time stamp): searchsorted
-    # 'right' puts that goal after the switch.
-    segment_of = np.searchsorted(torque_t, goal_t, side="right")
+    goals, torque = emulator.received_goals(), emulator.received_torque()
+    mine = (goals.servo_id == servo_id) & (goals.time_s >= since_s)
+    goal_t, goal_ticks, goal_order = goals.time_s[mine], goals.goal_ticks[mine], goals.order[mine]
+    switch_order = torque.order[torque.servo_id == servo_id]
+    segment_of = np.searchsorted(switch_order, goal_order)     # switches logged before each goal
     segments = []
     for value in np.unique(segment_of):
         mask = segment_of == value
-        segments.append((goal_t[mask], goal_ticks[mask]))
+        t, ticks = goal_t[mask], goal_ticks[mask]
+        last_of_time = np.append(t[1:] != t[:-1], True)
+        segments.append((t[last_of_time], ticks[last_of_time]))
     return segments
 
 

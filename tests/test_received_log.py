@@ -9,16 +9,17 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 from bus_helpers import open_on_emulator
-from fault_helpers import assert_received_within_limits, received_limit_check
+from fault_helpers import as_hardware, assert_received_within_limits, received_limit_check
 
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.robot.ticks import TickMap
 from gesture_robot.sim.emulator import ServoEmulator
 
 @pytest.fixture(params=["nao_dynamixel", "nao_feetech"])
-def setup(request) -> Iterator[tuple[RobotDescription, ServoEmulator, object]]:
+def setup(request, short_gil_slices) -> Iterator[tuple[RobotDescription, ServoEmulator, object]]:
     robot = load_robot(request.param)
     with ServoEmulator(robot) as emulator:
+        as_hardware(emulator)
         bus = open_on_emulator(robot, emulator)
         try:
             yield robot, emulator, bus
@@ -27,12 +28,13 @@ def setup(request) -> Iterator[tuple[RobotDescription, ServoEmulator, object]]:
 
 
 def _smooth_moves(robot: RobotDescription, bus, seconds: float) -> None:
-    """A sway computed at each write's own time, about every 10 ms: 0.1 sin(3 t) rad has at most
-    0.3 rad/s, 0.9 rad/s^2 and 2.7 rad/s^3 whenever the writes really leave."""
+    """A sway computed at each write's own time, about every 10 ms: 0.03 sin(t) rad has at most
+    0.03 rad/s, so even a write the shared machine delays past the hold gap (the servo then
+    counts as standing) moves less than a tick in the step after it."""
     start = time.monotonic()
     centre = np.clip(robot.rest_pose, robot.pos_min + 0.1, robot.pos_max - 0.1)
     while (now := time.monotonic()) < start + seconds:
-        bus.write_goals(centre + 0.1 * np.sin(3.0 * (now - start)))
+        bus.write_goals(centre + 0.03 * np.sin(now - start))
         time.sleep(0.01)
 
 
@@ -102,7 +104,9 @@ def test_a_goal_squeezed_in_right_after_another_is_caught(setup) -> None:
     first[index] += 0.004
     second = first.copy()
     second[index] += 0.012
-    assert bus.write_goals(first) and bus.write_goals(second)
+    assert bus.write_goals(first)
+    time.sleep(0.001)                     # a read of its own (goals read together count as one)
+    assert bus.write_goals(second)
     bus.read_positions()
     check = received_limit_check(emulator, robot, arrival_jitter_s=0.0)
     assert any(v.joint == "RElbowRoll" for v in check.violations), check.summary()

@@ -472,11 +472,17 @@ class SdkServoBus(ServoBus):
         if reply is None:
             return False
         present = self._decode_position(reply.data)
+        torque_address, torque_size = self._torque_register()
+        torque = self._transaction(lambda: self._wire_read(servo_id, torque_address, torque_size))
+        if torque is not None and torque.data[0] == 1:
+            # Still holding (it was only silent): its goal stays, the caller plans on from here.
+            if reseed:
+                self._note_reseed(index, present)
+            return True
         goal = self.table["goal_position"]
         if self._transaction(lambda: self._wire_write(servo_id, goal.address, goal.size,
                                                       self._encode_position(present))) is None:
             return False
-        torque_address, torque_size = self._torque_register()
         error = self._transaction(lambda: self._wire_write(servo_id, torque_address, torque_size, 1))
         if error is None:
             return False

@@ -173,6 +173,8 @@ class ControlLoop:
         if self.t0_s is None:
             self.t0_s = now_s
             self._seed_to_record = self.controller.limiter.position.copy()     # where it starts
+            if self.recorder is not None:
+                self.recorder.origin_s = now_s
         self._take_poses(now_s)
         self._update_speaking(now_s)
         self._update_newest_audio(now_s)

@@ -18,6 +18,8 @@ report; `present_t` (frames,) s: when they were read (NaN: no read that cycle); 
 `acc_max` rad/s², `jerk_max` rad/s³ (joints,); `control_period_s` (); `hold_gap_s` (): after a
 gap this long the servos stood at their last goal (`gesture_robot.control.limits.held_segments`);
 `utterance_start_t` (utterances,) s: when each file of speak mode started to be heard;
+`origin_s` (): the control loop's clock at t = 0 (the real daemon's is time.monotonic, so a record
+lines up with other logs of the same machine, e.g. the emulator's received goals);
 `reseed` (frames, joints) rad: NaN, except where the limiter restarted at rest from the servos'
 positions before that cycle's command (the first cycle: where it started; then reconnects and
 servos back from a power loss). `limit_ratios(record)` checks a record against its limits.
@@ -93,6 +95,7 @@ class CommandRecorder:
         self._flushed = 0
         self._chunks = 0
         self.utterance_start_t: list[float] = []
+        self.origin_s = float("nan")            # set by the control loop at its first cycle
         self._stop = threading.Event()
         self._writer: threading.Thread | None = None
         if self.path is not None:
@@ -165,7 +168,8 @@ class CommandRecorder:
         return {"joint_names": np.array(r.joint_names), "pos_min": r.pos_min, "pos_max": r.pos_max,
                 "vel_max": r.vel_max, "acc_max": r.acc_max, "jerk_max": r.jerk_max,
                 "control_period_s": np.float64(self.control_period_s),
-                "hold_gap_s": np.float64(HOLD_GAP_PERIODS * self.control_period_s)}
+                "hold_gap_s": np.float64(HOLD_GAP_PERIODS * self.control_period_s),
+                "origin_s": np.float64(self.origin_s)}
 
     # -- disk --
     def _write_chunk(self, name: str, arrays: dict[str, np.ndarray]) -> None:

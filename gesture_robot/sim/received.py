@@ -24,11 +24,14 @@ from gesture_robot.sim.servo_backend import ServoMotionBackend
 
 @dataclass(frozen=True)
 class ReceivedGoals:
-    """Applied goals in arrival order, (k,) each: seconds (time.monotonic), servo id, ticks."""
+    """Applied goals in arrival order, (k,) each: seconds (time.monotonic), servo id, ticks, and
+    `order`: the entry's place among all goals and torque switches (packets read together share
+    a time; the order still tells which came first)."""
 
     time_s: np.ndarray
     servo_id: np.ndarray
     goal_ticks: np.ndarray
+    order: np.ndarray
 
     def of(self, servo_id: int) -> tuple[np.ndarray, np.ndarray]:
         """(time_s, goal_ticks) of one servo."""
@@ -38,11 +41,13 @@ class ReceivedGoals:
 
 @dataclass(frozen=True)
 class ReceivedTorque:
-    """Torque switches in arrival order, (k,) each: seconds, servo id, enabled (bool)."""
+    """Torque switches in arrival order, (k,) each: seconds, servo id, enabled (bool), `order`
+    (as in `ReceivedGoals`)."""
 
     time_s: np.ndarray
     servo_id: np.ndarray
     enabled: np.ndarray
+    order: np.ndarray
 
     def of(self, servo_id: int) -> tuple[np.ndarray, np.ndarray]:
         """(time_s, enabled) of one servo."""
@@ -61,16 +66,19 @@ class ReceiveLog:
     def __init__(self, now_s: Callable[[], float]):
         self.now_s = now_s
         self._lock = threading.Lock()
-        self._goals: list[tuple[float, int, int]] = []
-        self._torque: list[tuple[float, int, bool]] = []
+        self._goals: list[tuple[float, int, int, int]] = []
+        self._torque: list[tuple[float, int, bool, int]] = []
+        self._entries = 0
 
     def goal(self, servo_id: int, ticks: int) -> None:
         with self._lock:
-            self._goals.append((self.now_s(), int(servo_id), int(ticks)))
+            self._goals.append((self.now_s(), int(servo_id), int(ticks), self._entries))
+            self._entries += 1
 
     def torque(self, servo_id: int, enabled: bool) -> None:
         with self._lock:
-            self._torque.append((self.now_s(), int(servo_id), bool(enabled)))
+            self._torque.append((self.now_s(), int(servo_id), bool(enabled), self._entries))
+            self._entries += 1
 
     def clear(self) -> None:
         with self._lock:
@@ -80,14 +88,18 @@ class ReceiveLog:
     def goals(self) -> ReceivedGoals:
         with self._lock:
             rows = list(self._goals)
-        t, sid, ticks = (np.array(col) for col in zip(*rows)) if rows else (np.zeros(0), np.zeros(0), np.zeros(0))
-        return ReceivedGoals(t.astype(np.float64), sid.astype(np.int64), ticks.astype(np.int64))
+        t, sid, ticks, order = _columns(rows, 4)
+        return ReceivedGoals(t.astype(np.float64), sid.astype(np.int64), ticks.astype(np.int64), order.astype(np.int64))
 
     def torque_switches(self) -> ReceivedTorque:
         with self._lock:
             rows = list(self._torque)
-        t, sid, on = (np.array(col) for col in zip(*rows)) if rows else (np.zeros(0), np.zeros(0), np.zeros(0))
-        return ReceivedTorque(t.astype(np.float64), sid.astype(np.int64), on.astype(bool))
+        t, sid, on, order = _columns(rows, 4)
+        return ReceivedTorque(t.astype(np.float64), sid.astype(np.int64), on.astype(bool), order.astype(np.int64))
+
+
+def _columns(rows: list[tuple], width: int) -> list[np.ndarray]:
+    return [np.array(col) for col in zip(*rows)] if rows else [np.zeros(0) for _ in range(width)]
 
 
 class RecordingBackend:
