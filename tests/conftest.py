@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 from pathlib import Path
@@ -35,8 +36,22 @@ def iva19_dir() -> Path:
 @pytest.fixture
 def short_gil_slices():
     """For tests that run an emulator in the same process as a bus: hand the GIL over every
-    0.1 ms instead of 5 ms, so the emulator stamps a packet's arrival when it arrives."""
+    0.1 ms instead of 5 ms, and run the test's own thread at a real-time priority (below the
+    control loop's and the emulator's) where allowed, so no thread of this process is preempted
+    by the machine's other work while it holds the GIL: the emulator then stamps a packet's
+    arrival when it arrives."""
+    from gesture_robot.runtime.control_loop import current_thread_policy, restore_thread_policy
+
     saved = sys.getswitchinterval()
+    policy = current_thread_policy()
     sys.setswitchinterval(1e-4)
+    gc.collect()
+    gc.freeze()        # as the daemon does: a full collection stops every thread, the emulator's too
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(25))
+    except (AttributeError, PermissionError, OSError):
+        pass
     yield
+    restore_thread_policy(policy)
+    gc.unfreeze()
     sys.setswitchinterval(saved)

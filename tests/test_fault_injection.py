@@ -29,6 +29,8 @@ from gesture_robot.robot.ticks import TickMap
 from gesture_robot.runtime.recorder import limit_ratios, load_record
 from gesture_robot.sim.emulator import ServoEmulator
 
+pytestmark = pytest.mark.slow       # two daemon runs of about 25 s each
+
 LATE_CYCLES_S = (0.009, 0.025, 0.06)
 SILENT_S = 1.0
 CABLE_PULLED_S = 5.0
@@ -73,27 +75,32 @@ def _run_faults(robot_name: str, model: Path, folder: Path) -> dict:
                                    stdout=log_file, stderr=subprocess.STDOUT, text=True)
         try:
             assert _wait_for(lambda: _gesturing(emulator), 60), "the robot never gestured"
+            phases = seen["phases"] = [("late cycles", time.monotonic())]
             for stop_s in LATE_CYCLES_S:                 # late cycles: the OS did not run the daemon
                 time.sleep(0.3)
                 process.send_signal(signal.SIGSTOP)
                 time.sleep(stop_s)
                 process.send_signal(signal.SIGCONT)
+            phases.append(("silent servo", time.monotonic()))
             silent = robot.joint("RElbowRoll").servo.id
             emulator.faults.silent_ids.add(silent)
             time.sleep(SILENT_S)
             emulator.faults.silent_ids.discard(silent)
             assert _wait_for(lambda: _gesturing(emulator), 20), "no gestures after silence"
+            phases.append(("cable pulled", time.monotonic()))
             emulator.close_port()                        # the cable is pulled ...
             time.sleep(CABLE_PULLED_S)
             emulator.reopen_port()                       # ... and plugged back
             seen["gesturing_after_replug"] = _wait_for(lambda: _gesturing(emulator), 30)
             tick_map = TickMap.from_robot(robot)
+            phases.append(("power lost", time.monotonic()))
             emulator.faults.silent_ids.update(emulator.servos)        # power lost: nobody answers ...
             emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in tick_map.angles_to_ticks(robot.pos_min)))))
             time.sleep(POWER_LOST_S)
             emulator.faults.silent_ids.clear()                        # ... power back, RAM reset, slumped
             seen["torque_back"] = _wait_for(lambda: all(_torque(emulator)), 20)
             seen["gesturing_after_power"] = _wait_for(lambda: _gesturing(emulator), 30)
+            phases.append(("SIGTERM", time.monotonic()))
             process.send_signal(signal.SIGTERM)
             process.wait(timeout=30)
         finally:
@@ -115,12 +122,17 @@ def fault_run(request, model_path, tmp_path_factory):  # noqa: F811
 
 
 @pytest.mark.slow
+def _phase_of(fault_run: dict, time_s: float) -> str:
+    names = [name for name, start in fault_run["phases"] if start <= time_s]
+    return names[-1] if names else "start"
+
+
 def test_no_goal_the_servos_received_broke_a_limit_through_every_fault(fault_run) -> None:
     check = fault_run["check"]
-    assert check.goals_checked > 1000 and check.ok, check.summary()
+    where = sorted({_phase_of(fault_run, v.time_s) for v in check.violations})
+    assert check.goals_checked > 1000 and check.ok, (where, check.summary())
 
 
-@pytest.mark.slow
 def test_the_robot_gestures_again_after_the_cable_and_the_power_come_back(fault_run) -> None:
     assert fault_run["gesturing_after_replug"] and fault_run["torque_back"] and fault_run["gesturing_after_power"]
     log = fault_run["log"]
@@ -128,7 +140,6 @@ def test_the_robot_gestures_again_after_the_cable_and_the_power_come_back(fault_
     assert "re-seeded" in log and "does not answer" in log
 
 
-@pytest.mark.slow
 def test_the_record_holds_what_was_sent_and_keeps_every_limit_at_its_send_times(fault_run) -> None:
     record = fault_run["record"]
     assert (~record["sent"]).any() and np.isfinite(record["sent_t"][record["sent"]]).all()
@@ -137,7 +148,6 @@ def test_the_record_holds_what_was_sent_and_keeps_every_limit_at_its_send_times(
     assert ratios["position"] == 0 and max(ratios[k] for k in ("velocity", "acceleration", "jerk")) <= 1 + 1e-3, ratios
 
 
-@pytest.mark.slow
 def test_sigterm_after_the_faults_ends_at_rest_with_torque_off_and_status_zero(fault_run) -> None:
     assert fault_run["returncode"] == 0, fault_run["log"][-2000:]
     assert not any(fault_run["torque_at_exit"])

@@ -141,7 +141,13 @@ def test_servos_back_from_a_power_loss_are_treated_as_new_and_move_within_limits
 
 
 def test_a_short_power_dip_is_found_by_the_torque_check_and_the_servo_treated_as_new(rig) -> None:
+    """Dynamixel only: an X-series servo ignores goals while torque is off, so the bus finds it
+    (torque off, power-on profile) before it moves. A Feetech STS goes to the next goal at full
+    speed without torque ever being enabled: a dip too short for the servos to miss a reply
+    cannot be caught before that goal (only afterwards, from its power-on profile registers)."""
     robot, emulator, bus = rig
+    if robot.bus.protocol == "feetech":
+        pytest.skip("STS servos move to a goal without torque: see the docstring")
     tick_map = TickMap.from_robot(robot)
     with LoopThread(robot, bus, bus.read_positions()):
         assert _wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 10.0)

@@ -76,6 +76,9 @@ class ServoBus(ABC):
     def __init__(self, robot: RobotDescription):
         self.robot = robot
         self.stats = BusStats()
+        #: time.monotonic() just before the last goal write went onto the wire (None: no wire, e.g.
+        #: simulation): when the command really left, whatever delays its caller afterwards.
+        self.last_goal_sent_s: float | None = None
 
     @property
     def joint_names(self) -> tuple[str, ...]:

@@ -458,7 +458,7 @@ class SdkServoBus(ServoBus):
         error = self._transaction(lambda: self._wire_write(servo_id, address, size, 0))
         return error is not None
 
-    def _torque_on_at_present_locked(self, servo_id: int, reseed: bool = True) -> bool:
+    def _torque_on_at_present_locked(self, servo_id: int, reseed: bool = True, lost_power: bool = False) -> bool:
         """Profile from the joint limits, goal = present position, then torque on; with `reseed`
         (the caller did not ask for it: a servo came back) the present position becomes a
         pending re-seed. False (torque left as it is) when a step failed."""
@@ -474,8 +474,9 @@ class SdkServoBus(ServoBus):
         present = self._decode_position(reply.data)
         torque_address, torque_size = self._torque_register()
         torque = self._transaction(lambda: self._wire_read(servo_id, torque_address, torque_size))
-        if torque is not None and torque.data[0] == 1:
-            # Still holding (it was only silent): its goal stays, the caller plans on from here.
+        if torque is not None and torque.data[0] == 1 and not lost_power:
+            # Still holding (it was silent, or the cable was pulled): it got no goals meanwhile
+            # and stands at its last one; the caller re-plans from where it is.
             if reseed:
                 self._note_reseed(index, present)
             return True
@@ -558,8 +559,13 @@ class SdkServoBus(ServoBus):
         return ok
 
     def _send_goal_locked(self, ticks: np.ndarray) -> bool:
-        # Silent servos are sent their goals too: one that cannot answer may still hear.
-        payload = {sid: int(t) for sid, t in zip(self.servo_ids, ticks)}
+        # A servo that stopped answering gets no goals until it answers again and is set up anew:
+        # it may have lost power, and some servos (Feetech STS) go to a goal at full speed even
+        # with torque never enabled. Holding its last goal meanwhile is the safe thing it can do.
+        payload = {sid: int(t) for sid, t in zip(self.servo_ids, ticks) if sid not in self._silent}
+        if not payload:
+            return True
+        self.last_goal_sent_s = time.monotonic()
         ok = bool(self._transaction(lambda: self._wire_sync_write_goals(payload)))
         if ok:
             self._last_goal_ticks = ticks
@@ -681,12 +687,12 @@ class SdkServoBus(ServoBus):
         self._restore_torque_locked(servo_id)
         log.info("%s (id %d) rebooted", self._joint_of[servo_id], servo_id)
 
-    def _restore_torque_locked(self, servo_id: int) -> None:
+    def _restore_torque_locked(self, servo_id: int, lost_power: bool = False) -> None:
         """After a reboot, reconnect or power loss: the servo is treated as new (torque on where
         it is, and re-seeded from there), never sent back to the last goal."""
         if not self._torque_wanted:
             return
-        if not self._torque_on_at_present_locked(servo_id):
+        if not self._torque_on_at_present_locked(servo_id, lost_power=lost_power):
             log.warning("%s (id %d): torque not restored (no reply while setting it up); retrying later",
                         self._joint_of[servo_id], servo_id)
 
@@ -700,10 +706,18 @@ class SdkServoBus(ServoBus):
         self._torque_check_turn += 1
         address, size = self._torque_register()
         reply = self._transaction(lambda: self._wire_read(sid, address, size))
-        if reply is not None and reply.data[0] == 0 and self._torque_wanted:
-            log.warning("%s (id %d) has torque off though it should hold (power loss or reset?); "
-                        "treating it as new: torque on where it is", self._joint_of[sid], sid)
-            self._restore_torque_locked(sid)
+        # Our profile registers are RAM and never 0: a 0 there is the power-on value.
+        profile = self._profile_registers(self.servo_ids.index(sid))
+        reset = False
+        if profile:
+            reg = self.table[profile[0][0]]
+            value = self._transaction(lambda: self._wire_read(sid, reg.address, reg.size))
+            reset = value is not None and self._from_bytes(value.data) == 0
+        if self._torque_wanted and ((reply is not None and reply.data[0] == 0) or reset):
+            log.warning("%s (id %d) %s though it should hold (power loss or reset?); treating it as new: "
+                        "torque on where it is", self._joint_of[sid], sid,
+                        "has its power-on settings" if reset else "has torque off")
+            self._restore_torque_locked(sid, lost_power=True)
 
     # ------------------------------------------------------------------------------ health --
     def read_health(self) -> list[ServoHealth]:

@@ -20,7 +20,7 @@ import numpy as np
 
 from gesture_robot.description import RobotDescription
 from gesture_robot.robot.bus import WRITE_BUDGET_SHARE, ServoBus
-from gesture_robot.runtime.clocks import Clock
+from gesture_robot.runtime.clocks import Clock, MonotonicClock
 from gesture_robot.runtime.latency import RuntimeStats
 from gesture_robot.runtime.pipeline import PoseFrame
 from gesture_robot.runtime.playout import PosePlayout
@@ -223,7 +223,7 @@ class ControlLoop:
     def _send(self, now_s: float) -> tuple[str, np.ndarray, float, bool]:
         """Plan the command for the moment it leaves, send it, tell the limiter what happened.
 
-        Returns (SENT | REFUSED | TOO_SOON, command, time the write returned, whether it left
+        Returns (SENT | REFUSED | TOO_SOON, command, when it left (or the write returned), whether it left
         late: more than `send_slip_s` after the time it was planned for). TOO_SOON: the cycle
         came less than `min_write_gap_s` after the previous write (a late cycle's successor);
         REFUSED: the bus did not send it (re-seed pending, port lost, lock busy), and the limiter
@@ -252,12 +252,16 @@ class ControlLoop:
         if not ok:
             self.controller.limiter.not_sent()
             return REFUSED, commanded, written_s, False
-        late = written_s - plan_s > self.send_slip_s
+        # When the bytes left: the bus's own stamp where it has a wire and shares our clock (the
+        # thread may be held up after the write; that does not make the command late).
+        stamped = self.bus.last_goal_sent_s if isinstance(self.clock, MonotonicClock) else None
+        sent_s = written_s if stamped is None else stamped
+        late = sent_s - plan_s > self.send_slip_s
         if late:
-            self.controller.limiter.sent_at(written_s)
+            self.controller.limiter.sent_at(sent_s)
             self.late_writes += 1
-        self.last_sent_s = written_s if late else plan_s
-        return SENT, commanded, written_s, late
+        self.last_sent_s = sent_s if late else plan_s
+        return SENT, commanded, sent_s, late
 
     def at_rest(self) -> bool:
         output = self.controller.last_output

@@ -7,7 +7,8 @@ bus sent something else, or sent it late).
 One row per control cycle. File keys: `t` (frames,) s since start: the cycle's time;
 `commanded` (frames, joints) rad: the command of that cycle; `sent` (frames,) bool: whether it
 reached the bus (False: the bus refused it, the port was gone, or the cycle came too soon after
-a late write); `sent_t` (frames,) s: when the write returned, NaN when not sent; `limited_t`
+a late write); `sent_t` (frames,) s: when it left (the bus's stamp just before the wire write; the write's
+return where the bus has no wire), NaN when not sent; `limited_t`
 (frames,) s: the send time the limiter bounded it for (its divided differences over these times
 are inside every limit, exactly); `late` (frames,) bool: the write left more than the bus's
 write budget after that time (the thread was preempted mid-write); the limiter bounded the

@@ -306,17 +306,20 @@ class ServoEmulator:
                 readable, _, _ = select.select([master], [], [], self._wait_s(now))
             except (OSError, ValueError):
                 continue
+            # Stamped before the lock: a test thread holding it must not make packets look late.
+            woke_s = time.monotonic()
             with self._lock:
                 if self._master != master:
                     continue
                 try:
-                    self._serve_once(master, bool(readable))
+                    self._serve_once(master, bool(readable), woke_s)
                 except Exception as error:      # noqa: BLE001 - the serving thread must not die
                     self._log_once(-1, error, "serving")
                     self._parser.buffer.clear()
 
-    def _serve_once(self, master: int, readable: bool) -> None:
-        now = time.monotonic()
+    def _serve_once(self, master: int, readable: bool, woke_s: float) -> None:
+        """One pass: read what arrived (at `woke_s`, when select returned), answer, move the servos."""
+        now = woke_s
         if readable:
             try:
                 data = os.read(master, 4096)

@@ -14,6 +14,7 @@ holds where it is, `VirtualServo.on_write`), so a checker sees the servo's real 
 from __future__ import annotations
 
 import threading
+from array import array
 from dataclasses import dataclass
 from typing import Callable
 
@@ -59,47 +60,57 @@ class ReceiveLog:
     """Append-only log of applied goals and torque switches; thread-safe snapshots as arrays.
 
     `now_s()` gives the time stamped on each entry (the emulator: the arrival time of the packet
-    being handled). 100 Hz x 14 servos x 10 min is 840k entries, ~20 MB as tuples: fine for tests
-    and for `gesture-robot emulate` sessions; `clear()` starts afresh.
+    being handled). Entries live in flat typed arrays, not one object each: 100 Hz x 14 servos x
+    10 min is 840k entries, 27 MB, and nothing the garbage collector must walk (a full collection
+    over that many tuples would stall every thread of the process, the servos' included, for
+    milliseconds). `clear()` starts afresh.
     """
 
     def __init__(self, now_s: Callable[[], float]):
         self.now_s = now_s
         self._lock = threading.Lock()
-        self._goals: list[tuple[float, int, int, int]] = []
-        self._torque: list[tuple[float, int, bool, int]] = []
+        self._goals = _Columns("dqqq")        # time, servo id, ticks, order
+        self._torque = _Columns("dqqq")       # time, servo id, enabled, order
         self._entries = 0
 
     def goal(self, servo_id: int, ticks: int) -> None:
         with self._lock:
-            self._goals.append((self.now_s(), int(servo_id), int(ticks), self._entries))
+            self._goals.append(self.now_s(), int(servo_id), int(ticks), self._entries)
             self._entries += 1
 
     def torque(self, servo_id: int, enabled: bool) -> None:
         with self._lock:
-            self._torque.append((self.now_s(), int(servo_id), bool(enabled), self._entries))
+            self._torque.append(self.now_s(), int(servo_id), int(bool(enabled)), self._entries)
             self._entries += 1
 
     def clear(self) -> None:
         with self._lock:
-            self._goals.clear()
-            self._torque.clear()
+            self._goals = _Columns("dqqq")
+            self._torque = _Columns("dqqq")
 
     def goals(self) -> ReceivedGoals:
         with self._lock:
-            rows = list(self._goals)
-        t, sid, ticks, order = _columns(rows, 4)
-        return ReceivedGoals(t.astype(np.float64), sid.astype(np.int64), ticks.astype(np.int64), order.astype(np.int64))
+            t, sid, ticks, order = self._goals.arrays()
+        return ReceivedGoals(t, sid, ticks, order)
 
     def torque_switches(self) -> ReceivedTorque:
         with self._lock:
-            rows = list(self._torque)
-        t, sid, on, order = _columns(rows, 4)
-        return ReceivedTorque(t.astype(np.float64), sid.astype(np.int64), on.astype(bool), order.astype(np.int64))
+            t, sid, on, order = self._torque.arrays()
+        return ReceivedTorque(t, sid, on.astype(bool), order)
 
 
-def _columns(rows: list[tuple], width: int) -> list[np.ndarray]:
-    return [np.array(col) for col in zip(*rows)] if rows else [np.zeros(0) for _ in range(width)]
+class _Columns:
+    """Equal-length typed arrays (`array.array`), one per column of `typecodes`."""
+
+    def __init__(self, typecodes: str):
+        self.columns = [array(code) for code in typecodes]
+
+    def append(self, *values: float) -> None:
+        for column, value in zip(self.columns, values):
+            column.append(value)
+
+    def arrays(self) -> list[np.ndarray]:
+        return [np.array(column) for column in self.columns]
 
 
 class RecordingBackend:
