@@ -40,7 +40,7 @@ def short_gil_slices():
     control loop's and the emulator's) where allowed, so no thread of this process is preempted
     by the machine's other work while it holds the GIL: the emulator then stamps a packet's
     arrival when it arrives."""
-    from gesture_robot.runtime.control_loop import current_thread_policy, restore_thread_policy
+    from gesture_robot.runtime.scheduler import current_thread_policy, restore_thread_policy
 
     saved = sys.getswitchinterval()
     policy = current_thread_policy()
