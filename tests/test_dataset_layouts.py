@@ -155,3 +155,25 @@ def test_a_malformed_bvh_in_a_dataset_is_an_error_naming_the_file(tmp_path: Path
     broken.write_text("HIERARCHY\nROOT Hips\n{\n")
     with pytest.raises(GestureRobotError, match="Recording_002.bvh"):
         load_takes(discover_pairs(tmp_path), RECIPE, progress=False)
+
+
+@pytest.mark.slow
+def test_train_and_evaluate_read_a_genea2023_folder_and_the_model_maps_onto_the_robot(tmp_path: Path) -> None:
+    from gesture_robot.cli import main
+    from gesture_robot.model.gesture_model import GestureModel
+
+    corpus = tmp_path / "genea2023_dataset"
+    for number in range(4):
+        for agent in ("main-agent", "interloctr"):
+            take = f"trn_2023_v0_{number:03d}_{agent}"
+            _wav(corpus / "trn" / agent / "wav" / f"{take}.wav", 44_100, seconds=2.0)
+            _bvh(corpus / "trn" / agent / "bvh" / f"{take}.bvh", _twh_joints(), 30.0, seconds=2.0)
+    model_path = tmp_path / "twh.pt"
+    assert main(["-q", "train", str(corpus), "-o", str(model_path), "--stage", "baseline", "--recipe", "mfcc",
+                 "--past-frames", "3", "--future-frames", "2", "--frame-widths", "16", "--gru-units", "8",
+                 "--speech-epochs", "1", "--split", "2,1,1", "--threads", "1", "--no-progress", "--no-augment"]) == 0
+    model = GestureModel.load(model_path)
+    assert model.joint_names[:2] == ("body_world", "b_root")
+    assert find_mapping(model.joint_names).name == "twh"
+    assert main(["-q", "evaluate", str(corpus), "--model", str(model_path), "-o", str(tmp_path / "table.csv")]) == 0
+    assert (tmp_path / "table.csv").read_text().count("\n") >= 2

@@ -92,7 +92,8 @@ _ELBOW_RULES: tuple[Callable[[str], bool], ...] = (lambda n: n.endswith("elbow")
 
 
 def _find(lower_names: list[str], side: str, rules: Sequence[Callable[[str], bool]]) -> int | None:
-    prefixes = (side, side[0] + "_", side[0] + ".")
+    # "b_l_wrist": Talking With Hands (GENEA 2022/2023) prefixes its bones with "b_".
+    prefixes = (side, side[0] + "_", side[0] + ".", "b_" + side[0] + "_")
     for rule in rules:
         for i, name in enumerate(lower_names):
             if any(name.startswith(p) for p in prefixes) and rule(name):
