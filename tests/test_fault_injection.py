@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from e2e_helpers import wait_for
 from fault_helpers import as_hardware, received_limit_check
 from test_daemon import model_path  # noqa: F401  (session fixture)
 
@@ -35,15 +36,6 @@ LATE_CYCLES_S = (0.009, 0.025, 0.06)
 SILENT_S = 1.0
 CABLE_PULLED_S = 5.0
 POWER_LOST_S = 1.0
-
-
-def _wait_for(condition, timeout_s: float) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if condition():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 def _gesturing(emulator: ServoEmulator) -> bool:
@@ -74,7 +66,7 @@ def _run_faults(robot_name: str, model: Path, folder: Path) -> dict:
                                     "--record", str(record), "--api-port", "0"],
                                    stdout=log_file, stderr=subprocess.STDOUT, text=True)
         try:
-            assert _wait_for(lambda: _gesturing(emulator), 60), "the robot never gestured"
+            assert wait_for(lambda: _gesturing(emulator), 60), "the robot never gestured"
             phases = seen["phases"] = [("late cycles", time.monotonic())]
             for stop_s in LATE_CYCLES_S:                 # late cycles: the OS did not run the daemon
                 time.sleep(0.3)
@@ -86,20 +78,20 @@ def _run_faults(robot_name: str, model: Path, folder: Path) -> dict:
             emulator.faults.silent_ids.add(silent)
             time.sleep(SILENT_S)
             emulator.faults.silent_ids.discard(silent)
-            assert _wait_for(lambda: _gesturing(emulator), 20), "no gestures after silence"
+            assert wait_for(lambda: _gesturing(emulator), 20), "no gestures after silence"
             phases.append(("cable pulled", time.monotonic()))
             emulator.close_port()                        # the cable is pulled ...
             time.sleep(CABLE_PULLED_S)
             emulator.reopen_port()                       # ... and plugged back
-            seen["gesturing_after_replug"] = _wait_for(lambda: _gesturing(emulator), 30)
+            seen["gesturing_after_replug"] = wait_for(lambda: _gesturing(emulator), 30)
             tick_map = TickMap.from_robot(robot)
             phases.append(("power lost", time.monotonic()))
             emulator.faults.silent_ids.update(emulator.servos)        # power lost: nobody answers ...
             emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in tick_map.angles_to_ticks(robot.pos_min)))))
             time.sleep(POWER_LOST_S)
             emulator.faults.silent_ids.clear()                        # ... power back, RAM reset, slumped
-            seen["torque_back"] = _wait_for(lambda: all(_torque(emulator)), 20)
-            seen["gesturing_after_power"] = _wait_for(lambda: _gesturing(emulator), 30)
+            seen["torque_back"] = wait_for(lambda: all(_torque(emulator)), 20)
+            seen["gesturing_after_power"] = wait_for(lambda: _gesturing(emulator), 30)
             phases.append(("SIGTERM", time.monotonic()))
             process.send_signal(signal.SIGTERM)
             process.wait(timeout=30)

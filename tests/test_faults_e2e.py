@@ -18,6 +18,7 @@ import time
 import numpy as np
 import pytest
 
+from e2e_helpers import goal_ticks, wait_for
 from fault_helpers import as_hardware
 from test_daemon import assert_limits_held, load_record, model_path  # noqa: F401  (session fixture)
 
@@ -30,15 +31,6 @@ from gesture_robot.sim.emulator import ServoEmulator
 ROBOT = "nao_dynamixel"
 
 
-def wait_for(condition, timeout_s: float) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if condition():
-            return True
-        time.sleep(0.02)
-    return False
-
-
 class LogLines(logging.Handler):
     def __init__(self) -> None:
         super().__init__(logging.INFO)
@@ -49,10 +41,6 @@ class LogLines(logging.Handler):
 
     def has(self, text: str) -> bool:
         return any(text in line for line in self.lines)
-
-
-def _goal_ticks(emulator: ServoEmulator) -> dict[int, int]:
-    return {sid: servo.get("goal_position") for sid, servo in emulator.servos.items()}
 
 
 @pytest.fixture(scope="module")
@@ -83,9 +71,9 @@ def fault_run(model_path, tmp_path_factory):  # noqa: F811
                         np.abs(daemon.control.last_commanded - rest).max() > 0.05, 30), "never gestured"
         silent = robot.joint("LShoulderPitch").servo.id
         emulator.faults.silent_ids.add(silent)
-        before = _goal_ticks(emulator)
+        before = goal_ticks(emulator)
         time.sleep(1.0)
-        seen["goals_changed_while_silent"] = sum(v != before[k] for k, v in _goal_ticks(emulator).items()
+        seen["goals_changed_while_silent"] = sum(v != before[k] for k, v in goal_ticks(emulator).items()
                                                  if k != silent)
         emulator.faults.silent_ids.clear()
         emulator.faults.corrupt_ids.add(robot.joint("RElbowRoll").servo.id)
@@ -147,13 +135,13 @@ def test_sigterm_mid_gesture_blends_to_rest_turns_torque_off_and_exits_zero(mode
     wav = speech_with_pauses(30.0, tmp_path / "speech.wav")
     record = tmp_path / "sigterm.npz"
     with ServoEmulator(robot, link_path=tmp_path / "ttyEMU1") as emulator:
-        rest_goals = _goal_ticks(emulator)
+        rest_goals = goal_ticks(emulator)
         process = subprocess.Popen([sys.executable, "-m", "gesture_robot", "--port", emulator.device_path,
                                     "--robot", ROBOT, "--input", str(wav), "--model", str(model_path),
                                     "--record", str(record), "--api-port", "0"],
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
-            moving = wait_for(lambda: sum(abs(v - rest_goals[k]) > 40 for k, v in _goal_ticks(emulator).items()) >= 2, 40)
+            moving = wait_for(lambda: sum(abs(v - rest_goals[k]) > 40 for k, v in goal_ticks(emulator).items()) >= 2, 40)
             assert moving, "the arms never moved"
             process.send_signal(signal.SIGTERM)
             _, stderr = process.communicate(timeout=20)     # a stop that never ends fails here

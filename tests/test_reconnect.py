@@ -14,6 +14,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 from bus_helpers import open_on_emulator
+from e2e_helpers import wait_for
 from fault_helpers import as_hardware, received_limit_check
 
 from gesture_robot.config import load_config
@@ -92,15 +93,6 @@ def _present_rad(robot: RobotDescription, emulator: ServoEmulator) -> np.ndarray
     return tick_map.ticks_to_angles(np.array([ticks[sid] for sid in tick_map.servo_ids]))
 
 
-def _wait_for(condition, timeout_s: float) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if condition():
-            return True
-        time.sleep(0.02)
-    return False
-
-
 def _torque(emulator: ServoEmulator) -> list[int]:
     return [servo.get("torque_enable") for servo in emulator.servos.values()]
 
@@ -112,8 +104,8 @@ def test_a_pulled_and_replugged_cable_moves_on_from_where_the_servos_are(rig) ->
         emulator.close_port()
         time.sleep(OUTAGE_S)
         emulator.reopen_port()
-        assert _wait_for(lambda: bus.stats.reconnects >= 1 and bus.connected, 10.0), "never reconnected"
-        assert _wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 10.0)
+        assert wait_for(lambda: bus.stats.reconnects >= 1 and bus.connected, 10.0), "never reconnected"
+        assert wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 10.0)
     bus.read_positions()
     check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S)
     assert check.ok, check.summary()
@@ -131,8 +123,8 @@ def test_servos_back_from_a_power_loss_are_treated_as_new_and_move_within_limits
         emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in slumped))))
         time.sleep(OUTAGE_S)
         emulator.faults.silent_ids.clear()                      # power is back: RAM at power-on values
-        assert _wait_for(lambda: all(_torque(emulator)), 10.0), _torque(emulator)
-        assert _wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 15.0)
+        assert wait_for(lambda: all(_torque(emulator)), 10.0), _torque(emulator)
+        assert wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 15.0)
     bus.read_positions()
     check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S)
     assert check.ok, check.summary()
@@ -150,11 +142,11 @@ def test_a_short_power_dip_is_found_by_the_torque_check_and_the_servo_treated_as
         pytest.skip("STS servos move to a goal without torque: see the docstring")
     tick_map = TickMap.from_robot(robot)
     with LoopThread(robot, bus, bus.read_positions()):
-        assert _wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 10.0)
+        assert wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 10.0)
         # The servos kept answering (a dip shorter than the bus notices): torque off, slumped.
         emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in tick_map.angles_to_ticks(robot.pos_min)))))
-        assert _wait_for(lambda: all(_torque(emulator)), 10.0), _torque(emulator)
-        assert _wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 15.0)
+        assert wait_for(lambda: all(_torque(emulator)), 10.0), _torque(emulator)
+        assert wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 15.0)
     bus.read_positions()
     check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S)
     assert check.ok, check.summary()
