@@ -1,5 +1,6 @@
-"""The shipped demo model (gesture_robot/data/demo_model.pt): small, live-friendly, and it gestures
-during speech and rests in pauses on synthetic takes it never saw (another corpus seed)."""
+"""The shipped default model (gesture_robot/data/demo_model.pt): small, live-friendly, it samples
+varied gestures, uses the two arms differently with voices it never heard, and rests in pauses;
+its regression output (the paper's model) stays available."""
 
 from __future__ import annotations
 
@@ -8,40 +9,58 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gesture_robot.model.evaluate import joint_group
+from gesture_robot.audio import load_audio
 from gesture_robot.model.gesture_model import DEFAULT_MODEL_PATH, load_default_model
-from gesture_robot.model.metrics import average_position_error, speech_pause_motion
+from gesture_robot.model.gesture_stats import arm_joints, generator_stats, overall
+from gesture_robot.model.metrics import average_position_error
+from gesture_robot.model.sampling import SamplingOptions
 from gesture_robot.motion import discover_pairs, load_take
-from gesture_robot.motion.synth_corpus import read_corpus_info, write_corpus
+from gesture_robot.motion.synth_corpus import write_corpus
 
 pytestmark = pytest.mark.slow
 
+#: The voices tools/make_demo_model.sh holds out of the model's training corpus.
+HELD_OUT_SPEAKERS = ["flite:slt", "festival:cmu_us_slt_arctic_hts", "espeak-ng:en-gb-x-gbcwmd+*", "espeak-ng:*+f5"]
 
-def test_demo_model_is_small_and_looks_half_a_second_ahead() -> None:
+
+def test_demo_model_is_small_samples_and_looks_half_a_second_ahead() -> None:
     assert DEFAULT_MODEL_PATH.stat().st_size < 3 * 1024 * 1024          # "a few MB at most"
     model = load_default_model()
     assert model.kind == "speech_e+motion_d" and model.n_joints == 46
     assert model.future_frames == 10 and model.fps == 20.0              # 0.5 s lookahead for live use
+    assert model.samples and model.sampler.config.components == 4
     assert model.provenance["made_by"].endswith("train")
+    assert model.provenance["sampler"]["made_by"] == "gesture-robot train --stage sampler"
     assert Path(__file__).resolve().parents[1].joinpath("tools", "make_demo_model.sh").exists()
 
 
-def test_demo_model_gestures_with_unseen_speech_and_rests_in_pauses(tmp_path: Path) -> None:
-    # the demo saw seed 0 of the first corpus: clean espeak-ng speech, beats on both arms
-    write_corpus(tmp_path, takes=2, seconds=16, seed=12345, progress=False, voice="espeak-ng", gestures="beats",
-                 augmentation=False)
+@pytest.fixture(scope="module")
+def unheard(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Two takes spoken only by voices the default model never heard (seed 12345; it saw seed 0)."""
+    folder = tmp_path_factory.mktemp("unheard")
+    write_corpus(folder, takes=2, seconds=24, seed=12345, speakers=HELD_OUT_SPEAKERS, progress=False)
+    return folder
+
+
+def test_demo_model_uses_the_arms_differently_with_unheard_voices_and_rests_in_pauses(unheard: Path) -> None:
     model = load_default_model()
-    info = read_corpus_info(tmp_path)
-    hands = joint_group(model.joint_names, "hands")
-    rest = model.predict_features(np.repeat(model.pad_frame[None], 40, axis=0))[-1]
-    mean_pose = model.mean_pose
-    for pair in discover_pairs(tmp_path):
+    arm = arm_joints(model.joint_names)
+    rows = [generator_stats(pair.name, model, *load_audio(pair.audio_path), arm, band_limit=False)
+            for pair in discover_pairs(unheard)]
+    drawn = overall("default", rows)
+    assert drawn.arm_variance > 200.0                 # cm²: the arms move a lot (the old demo: 91 on real speech)
+    assert drawn.mirror_correlation < 0.6             # and not as mirror images of each other
+    assert drawn.speed_ratio > 2.0                    # the hands move in speech and rest in pauses
+    assert drawn.jerk < 1.5                           # cm/frame³: smooth
+
+
+def test_demo_models_regression_output_beats_the_mean_pose_and_draws_are_reproducible(unheard: Path) -> None:
+    model = load_default_model()
+    regression = model.with_sampling(None)
+    for pair in discover_pairs(unheard):
         take = load_take(pair, model.recipe)
-        positions = model.predict_features(take.features)
-        intervals = next(t.speech_intervals_s for t in info.takes if t.name == pair.name)
-        motion = speech_pause_motion(positions, intervals, model.fps, hands, rest_pose=rest)
-        assert motion.speech_excursion > 10.0                            # cm: the hands go out with speech
-        assert motion.excursion_ratio > 5.0                              # and come back to rest in pauses
-        assert motion.speech_speed > 3.0                                 # cm/s: they move while speech lasts
-        still = np.broadcast_to(mean_pose, take.positions.shape)
-        assert average_position_error(positions, take.positions) < 0.8 * average_position_error(still, take.positions)
+        positions = regression.predict_features(take.features)
+        still = np.broadcast_to(model.mean_pose, take.positions.shape)
+        assert average_position_error(positions, take.positions) < 0.9 * average_position_error(still, take.positions)
+        first = model.with_sampling(SamplingOptions(seed=5)).predict_features(take.features)
+        assert np.array_equal(first, model.with_sampling(SamplingOptions(seed=5)).predict_features(take.features))

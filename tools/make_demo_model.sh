@@ -1,25 +1,47 @@
 #!/usr/bin/env bash
-# Reproduce the demo model shipped as gesture_robot/data/demo_model.pt (card: gesture_robot/data/demo_model.md).
+# Reproduce the default model shipped as gesture_robot/data/demo_model.pt (card: gesture_robot/data/demo_model.md).
 #
 #   tools/make_demo_model.sh [WORK_DIR]
 #
-# 1. writes a synthetic corpus (60 takes x 30 s of espeak-ng speech + BVH gestures that follow it),
-# 2. trains SpeechE + MotionD on it from MFCC (the paper's input; it streams with a 20 ms window, where
-#    segmented Praat prosody would hold frames back 0.5 s) with a 0.5 s lookahead (10 future frames) for live use,
-# 3. copies the model into the package. The corpus, training states and loss curves stay in WORK_DIR.
-# 3 to 10 minutes on 2 CPU cores. Same seed, espeak-ng version and torch build -> same model.
+# 1. writes the synthetic gesture corpus (80 takes x 30 s; gesture units with phases, handedness, space and
+#    stroke shapes; speech from every installed TTS voice EXCEPT the held-out ones below, with room noise),
+# 2. writes held-out test speech: 6 takes spoken only by voices the model never hears in training, each as
+#    three sox-processed copies (16 kHz; 44.1 kHz with reverberation; 48 kHz high-passed and 8 dB quieter),
+# 3. trains SpeechE + MotionD (the regression) from MFCC with a 0.5 s lookahead (10 future frames),
+# 4. fits the sampler onto it (train --stage sampler: a 4-component mixture density model, draws low-passed),
+# 5. evaluates it on the corpus' test split (Table 1 + gesture statistics) and on the held-out speech
+#    (gesture statistics), writing both tables to WORK_DIR,
+# 6. copies the model into the package. The corpus, states and loss curves stay in WORK_DIR.
+# About 20 minutes on 2 free CPU cores. Same seed, TTS versions and torch build -> same model.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 WORK_DIR="${1:-$(mktemp -d -t gesture-robot-demo.XXXXXX)}"
 mkdir -p "$WORK_DIR"
+HELD_OUT='flite:slt,festival:cmu_us_slt_arctic_hts,espeak-ng:en-gb-x-gbcwmd+*,espeak-ng:*+f5'
+NOT_HELD_OUT="!${HELD_OUT//,/,!}"
 
-gesture-robot synth-corpus "$WORK_DIR/corpus" --takes 60 --seconds 30 --seed 0
+gesture-robot synth-corpus "$WORK_DIR/corpus" --takes 80 --seconds 30 --seed 0 --speakers "$NOT_HELD_OUT"
+gesture-robot synth-corpus "$WORK_DIR/heldout" --takes 6 --seconds 30 --seed 7 --speakers "$HELD_OUT"
+mkdir -p "$WORK_DIR/heldout_audio"
+for wav in "$WORK_DIR"/heldout/*.wav; do
+    stem="$(basename "$wav" .wav)"
+    sox "$wav" -r 16000 "$WORK_DIR/heldout_audio/${stem}_16k.wav"
+    sox "$wav" -r 44100 "$WORK_DIR/heldout_audio/${stem}_44k_reverb.wav" reverb 25 50 40
+    sox "$wav" -r 48000 "$WORK_DIR/heldout_audio/${stem}_48k_quiet.wav" highpass 100 gain -8
+done
 
 gesture-robot train "$WORK_DIR/corpus" -o "$WORK_DIR/demo_model.pt" \
     --recipe mfcc --past-frames 10 --future-frames 10 \
-    --bottleneck 40 --dae-epochs 20 \
-    --frame-widths 128,128 --gru-units 64 --speech-epochs 40 --patience 8 \
-    --speech-batch 512 --chunk-frames 32 --threads 1 --seed 0 --no-progress
+    --bottleneck 40 --dae-positions --dae-learning-rate 1e-3 --dae-epochs 20 \
+    --frame-widths 128,128 --gru-units 64 --speech-epochs 30 --patience 6 \
+    --speech-batch 512 --chunk-frames 32 --no-augment --threads 1 --seed 0 --no-progress
+gesture-robot train "$WORK_DIR/corpus" -o "$WORK_DIR/demo_model.pt" --stage sampler --mixtures 4 --smoothing 0.5 --spread 1.5 \
+    --epochs 40 --patience 6 --threads 1 --seed 0 --no-progress
+
+gesture-robot evaluate "$WORK_DIR/corpus" --model "$WORK_DIR/demo_model.pt" \
+    -o "$WORK_DIR/table1.csv" --gestures-csv "$WORK_DIR/gestures_corpus.csv"
+gesture-robot evaluate "$WORK_DIR/heldout_audio" --model "$WORK_DIR/demo_model.pt" --per-file \
+    --gestures-csv "$WORK_DIR/gestures_heldout.csv"
 
 cp "$WORK_DIR/demo_model.pt" gesture_robot/data/demo_model.pt
-echo "demo model: gesture_robot/data/demo_model.pt (loss curves: $WORK_DIR/demo_model.losses.png)"
+echo "default model: gesture_robot/data/demo_model.pt (tables and loss curves in $WORK_DIR)"

@@ -22,7 +22,10 @@ s > 0 (a setting of the trained model, chosen by measured jerk) what goes to Mot
 one-pole low-pass of the draws, y_t = y_{t-1} + (1 - s)(z_t - y_{t-1}), while the history stays
 the draws themselves (damping the history would damp the dynamics the model learned): SpeechE's
 frame-to-frame jitter, which the draws inherit through z~, is damped there (a lag of
-s / (1 - s) frames of 50 ms). z_t is clipped to
+s / (1 - s) frames of 50 ms). `spread` widens every learned sigma (times the temperature): a
+model fitted with the true history (teacher forcing) learns the spread of one step given a
+perfect past, and its free-running draws come out less varied than the data (exposure bias);
+the default model's spread is chosen by the gesture statistics of its free-running draws. z_t is clipped to
 [-1, 1], the range of MotionE's tanh, so MotionD only ever decodes representations of the kind
 it was trained on. A fixed seed makes every run reproducible (`SamplingOptions`); the
 generator restarts at each utterance (`reset`).
@@ -71,10 +74,13 @@ class SamplerConfig:
     hidden_widths: tuple[int, ...] = (128, 128)
     components: int = 4
     smoothing: float = 0.0      # 0..1: each output moves (1 - smoothing) of the way to its draw
+    spread: float = 1.0         # every learned sigma is multiplied by this (and by the temperature)
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.smoothing < 1.0:
             raise ValueError(f"sampler smoothing must be in [0, 1), got {self.smoothing}")
+        if not 0.0 < self.spread <= 3.0:
+            raise ValueError(f"sampler spread must be in (0, 3], got {self.spread}")
 
     @property
     def input_size(self) -> int:
@@ -86,13 +92,14 @@ class SamplerConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return {"encoding_size": self.encoding_size, "representation_size": self.representation_size,
-                "hidden_widths": list(self.hidden_widths), "components": self.components, "smoothing": self.smoothing}
+                "hidden_widths": list(self.hidden_widths), "components": self.components, "smoothing": self.smoothing,
+                "spread": self.spread}
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "SamplerConfig":
         return cls(int(values["encoding_size"]), int(values["representation_size"]),
                    tuple(int(w) for w in values["hidden_widths"]), int(values["components"]),
-                   float(values.get("smoothing", 0.0)))
+                   float(values.get("smoothing", 0.0)), float(values.get("spread", 1.0)))
 
 
 def split_outputs(outputs: np.ndarray, config: SamplerConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -157,7 +164,7 @@ class FrozenSampler:
         logits, deltas, log_sigmas = split_outputs(self._outputs(x.astype(np.float32)), self.config)
         weights = np.exp(logits - logits.max())
         weights /= weights.sum()
-        temperature = self.options.temperature
+        temperature = self.options.temperature * self.config.spread
         if temperature == 0.0:
             z = self._previous + weights @ deltas
         else:

@@ -95,11 +95,11 @@ class SpeakerStyle:
     def draw(cls, rng: np.random.Generator) -> "SpeakerStyle":
         """A random speaker: 85 % right-dominant (about the share of right-handers), own
         handedness mix, shape preferences, space, size and tempo."""
-        hands = rng.dirichlet([5.0, 2.5, 2.5])
+        hands = rng.dirichlet([4.5, 3.5, 2.0])
         return cls(dominant="Right" if rng.random() < 0.85 else "Left",
                    p_dominant=float(hands[0]), p_both=float(hands[1]), p_other=float(hands[2]),
                    shape_weights=tuple(float(w) for w in rng.dirichlet([3.5, 2.5, 2.2, 1.8])),
-                   p_periphery=float(rng.uniform(0.3, 0.6)),
+                   p_periphery=float(rng.uniform(0.2, 0.5)),
                    height_weights=tuple(float(w) for w in rng.dirichlet([4.0, 4.0, 2.0])),
                    expansiveness=float(rng.uniform(0.8, 1.2)), tempo=float(rng.uniform(0.85, 1.2)),
                    unit_gap_s=float(rng.uniform(0.8, 1.3)), p_parallel_both=float(rng.uniform(0.3, 0.7)))
@@ -272,7 +272,7 @@ def plan_arms(events: SpeechEvents, style: SpeakerStyle,
                 plan = plans[side]
                 side_sign = 1.0 if side == "Right" else -1.0
                 if hands in (side, "both"):
-                    jitter = rng.normal(0.0, 6.0, 5) if hands == "both" else 0.0   # two hands never quite alike
+                    jitter = rng.normal(0.0, 3.0, 5) if hands == "both" else 0.0   # two hands never quite alike
                     pre, end = stroke_poses(shape, location + jitter, strength, side_sign, parallel, rng)
                     plan.key(stroke_start - 0.05, pre)   # end of the preparation (a brief pre-stroke hold)
                     plan.key(max(apex, stroke_start + 0.1), end)
