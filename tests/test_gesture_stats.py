@@ -167,7 +167,10 @@ def test_evaluate_on_a_bare_audio_folder_prints_and_saves_the_gesture_statistics
     printed = capsys.readouterr().out
     assert "audio only (2 files)" in printed and "PCA PR" in printed and "goal (issue 15)" in printed
     with out.open(newline="") as handle:
-        rows = list(csv.DictReader(handle))
+        all_rows = list(csv.DictReader(handle))
+    names = list(dict.fromkeys(r["row"] for r in all_rows))       # the default model samples: draws + regression
+    assert len(names) == 2 and "sampled" in names[0] and names[1].endswith("regression")
+    rows = [r for r in all_rows if r["row"] == names[0]]
     assert [r["file"] for r in rows] == ["talk0", "talk1", "overall"]
     assert all(float(r["arm_variance"]) > 0 and np.isfinite(float(r["band_shift"])) for r in rows)
     assert float(rows[0]["band_shift"]) == 0.0      # 16 kHz audio has no band above 8 kHz to remove

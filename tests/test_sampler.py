@@ -16,7 +16,7 @@ from gesture_robot.cli import main
 from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
 from gesture_robot.model.checkpoint import FORMAT_VERSION, HEADER_MEMBER, read_checkpoint
 from gesture_robot.model.evaluate import sampled_and_regression
-from gesture_robot.model.gesture_model import GestureModel, Skeleton, load_default_model
+from gesture_robot.model.gesture_model import GestureModel, Skeleton, load_default_model, load_model
 from gesture_robot.model.sampler import GestureSampler, negative_log_likelihood
 from gesture_robot.model.sampling import FrozenSampler, SamplerConfig, SamplingOptions
 from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
@@ -169,11 +169,11 @@ def test_format_version_two_is_written_and_version_one_files_still_load(tmp_path
 
 
 def test_evaluate_rows_compare_a_samplers_draws_with_its_regression() -> None:
-    model, plain = sampler_model(), load_default_model()
-    rows = sampled_and_regression({"s": model, "demo": plain}, SamplingOptions(seed=2, temperature=0.5))
-    assert list(rows) == ["s sampled (T=0.5, seed 2)", "s regression", "demo"]
+    model, plain = sampler_model(), load_model("iva19_trinity")     # the published model has no sampler
+    rows = sampled_and_regression({"s": model, "iva19": plain}, SamplingOptions(seed=2, temperature=0.5))
+    assert list(rows) == ["s sampled (T=0.5, seed 2)", "s regression", "iva19"]
     assert rows["s sampled (T=0.5, seed 2)"].samples and not rows["s regression"].samples
-    assert rows["demo"] is plain
+    assert rows["iva19"] is plain
 
 
 def test_sampler_stage_without_a_trained_model_is_a_clear_error(tmp_path: Path,
