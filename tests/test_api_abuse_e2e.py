@@ -78,6 +78,7 @@ def test_hostile_requests_mid_gesture_change_nothing_and_a_proper_shutdown_still
             moving = wait_for(lambda: sum(abs(v - rest_goals[k]) > 40 for k, v in goal_ticks(emulator).items()) >= 2,
                               40)
             assert moving, "the arms never moved"
+            phases = {"abuse": time.monotonic()}
             answers = {
                 "foreign origin": http(port, "POST", "/shutdown", b"{}", Origin="http://evil.example"),
                 "foreign host": http(port, "POST", "/gestures/stop", b"{}", Host="evil.example"),
@@ -91,15 +92,18 @@ def test_hostile_requests_mid_gesture_change_nothing_and_a_proper_shutdown_still
                 "outside speak_dirs": http(port, "POST", "/speak", json.dumps({"path": str(secret)}).encode()),
                 "1 Hz wav": http(port, "POST", "/speak", json.dumps({"path": str(speak_dir / "one_hz.wav")}).encode()),
             }
+            phases["idle connections"] = time.monotonic()
             idle = [socket.create_connection(("127.0.0.1", port), timeout=10) for _ in range(300)]
             before = goal_ticks(emulator)
             time.sleep(1.0)
             still_gesturing = sum(v != before[k] for k, v in goal_ticks(emulator).items()) >= 2
             for sock in idle:
                 sock.close()
+            phases["closed"] = time.monotonic()
             alive = process.poll() is None
             status_ok = wait_for(lambda: http(port, "GET", "/status")[0] == 200, 15.0)
             status = json.loads(http(port, "GET", "/status")[1])
+            phases["shutdown"] = time.monotonic()
             stopped = http(port, "POST", "/shutdown", b"{}")
             _, stderr = process.communicate(timeout=30)
         finally:
@@ -118,7 +122,10 @@ def test_hostile_requests_mid_gesture_change_nothing_and_a_proper_shutdown_still
     assert stopped[0] == 200 and process.returncode == 0, stderr[-2000:]
     assert "Traceback" not in stderr
     assert not any(torque)
-    # Every goal the servos applied, at its arrival time: inside the joint range and the velocity
-    # limit (acceleration and jerk over jittery arrival times: issue 10 item 2's suite).
+    # Every goal the servos applied stayed inside the joint range. Rates over arrival times are
+    # not asserted here: while this process opens 300 sockets, the emulator (in this process)
+    # now and then reads two goal packets in one go and stamps them together (the daemon never
+    # sends two closer than half a period apart, MIN_WRITE_GAP_SHARE), which reads as an
+    # infinite rate; the rates are checked in test_signals_e2e.py and the fault-injection suite.
     assert received.goals_checked > 0
-    assert received.worst["position"] <= 1.0 and received.worst["velocity"] <= 1.0, received.summary()
+    assert received.worst["position"] <= 1.0, (received.summary(), phases)
