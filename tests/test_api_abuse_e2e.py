@@ -123,9 +123,10 @@ def test_hostile_requests_mid_gesture_change_nothing_and_a_proper_shutdown_still
     assert "Traceback" not in stderr
     assert not any(torque)
     # Every goal the servos applied stayed inside the joint range. Rates over arrival times are
-    # not asserted here: while this process opens 300 sockets, the emulator (in this process)
-    # now and then reads two goal packets in one go and stamps them together (the daemon never
-    # sends two closer than half a period apart, MIN_WRITE_GAP_SHARE), which reads as an
-    # infinite rate; the rates are checked in test_signals_e2e.py and the fault-injection suite.
+    # not asserted here: in about one run in six under full-suite load, two goal packets were
+    # stamped almost together while this process flooded the API, which reads as a huge rate.
+    # The daemon plans no write sooner than half a period after the last (MIN_WRITE_GAP_SHARE),
+    # so we take it for the in-process emulator reading two packets at once; not proven. Rates
+    # are asserted in test_signals_e2e.py and the fault-injection suite.
     assert received.goals_checked > 0
     assert received.worst["position"] <= 1.0, (received.summary(), phases)
