@@ -131,17 +131,44 @@ def torque_on_segments(emulator: ServoEmulator, servo_id: int, since_s: float = 
     return segments
 
 
+def corrected_arrivals(arrivals_s: np.ndarray, sent_s: np.ndarray, lag_s: float) -> np.ndarray:
+    """Arrival times with the emulator's own stalls taken out, using the host's wire stamps.
+
+    A packet cannot arrive before it was sent, and on a pty it arrives at once; the emulator
+    stamps it when its serving thread runs, which on a loaded machine (a test process that
+    also runs other threads) can be milliseconds later. `sent_s` (sorted, time.monotonic of the
+    same machine: a record's `sent_t + origin_s`) are when the bus put each sync write on the
+    wire. An arrival more than `lag_s` after the latest send before it is moved back to that
+    send plus `lag_s`: the servo got it then. Goals the bus sent outside its sync writes (the
+    set-up of a servo that came back) keep their stamps unless a sync write was that close."""
+    arrivals = np.asarray(arrivals_s, dtype=np.float64).copy()
+    if sent_s.size == 0:
+        return arrivals
+    index = np.searchsorted(sent_s, arrivals, side="right") - 1
+    known = index >= 0
+    latest = np.where(known, sent_s[np.maximum(index, 0)], -np.inf)
+    late = known & (arrivals - latest > lag_s)
+    arrivals[late] = latest[late] + lag_s
+    return arrivals
+
+
 def received_limit_check(emulator: ServoEmulator, robot: RobotDescription,
                          arrival_jitter_s: float = DEFAULT_ARRIVAL_JITTER_S,
                          since_s: float = -math.inf,
-                         control_period_s: float = DEFAULT_CONTROL_PERIOD_S) -> LimitCheck:
-    """Check every applied goal (arrived at or after `since_s`) against `robot`'s limits."""
+                         control_period_s: float = DEFAULT_CONTROL_PERIOD_S,
+                         sent_s: np.ndarray | None = None) -> LimitCheck:
+    """Check every applied goal (arrived at or after `since_s`) against `robot`'s limits.
+    `sent_s`: the bus's wire stamps (`corrected_arrivals`), for an emulator in a busy process."""
     tick_map = TickMap.from_robot(robot)
     check = LimitCheck()
     for index, joint in enumerate(robot.joints):
         sid = tick_map.servo_ids[index]
         tick_rad = 1.0 / float(tick_map.ticks_per_rad[index])
         for times, ticks in torque_on_segments(emulator, sid, since_s):
+            if sent_s is not None:
+                times = corrected_arrivals(times, np.sort(sent_s), arrival_jitter_s)
+                keep = np.append(times[1:] != times[:-1], True)   # moved onto one time: the last counts
+                times, ticks = times[keep], ticks[keep]
             angles = (ticks - tick_map.zero_offset_ticks[index]) * tick_map.direction[index] * tick_rad
             check.segments += 1
             check.goals_checked += int(times.size)

@@ -143,6 +143,8 @@ def test_a_late_cycle_end_to_end_keeps_every_limit_where_the_servos_are(dynamixe
     thread.join(timeout=30)
     bus.read_positions()                 # every goal handled by the emulator
     assert loop.writes_skipped_too_soon >= 1
-    check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S)
+    rows = loop.recorder.rows()
+    wire_s = rows["sent_t"][rows["sent"]] + loop.recorder.origin_s      # the bus's wire stamps
+    check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, sent_s=wire_s)
     assert check.goals_checked > 80 * len(robot.joints)
     assert check.ok, (check.summary(), loop.late_writes, loop.replanned_writes, loop.writes_skipped_too_soon)

@@ -60,6 +60,12 @@ class LoopThread:
         while not self.stop.is_set():
             self.loop.run_cycle(self.scheduler.wait_next().started_s)
 
+    def wire_stamps(self) -> np.ndarray:
+        """When the bus put each sync write on the wire (time.monotonic), from the loop's record:
+        the emulator's arrival stamps are corrected with them (`fault_helpers.corrected_arrivals`)."""
+        rows = self.loop.recorder.rows()
+        return rows["sent_t"][rows["sent"]] + self.loop.recorder.origin_s
+
     def __enter__(self) -> "LoopThread":
         self.thread.start()
         return self
@@ -107,7 +113,7 @@ def test_a_pulled_and_replugged_cable_moves_on_from_where_the_servos_are(rig) ->
         assert wait_for(lambda: bus.stats.reconnects >= 1 and bus.connected, 10.0), "never reconnected"
         assert wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 10.0)
     bus.read_positions()
-    check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S)
+    check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, sent_s=run.wire_stamps())
     assert check.ok, check.summary()
     assert all(_torque(emulator)) and run.loop.recorder.rows()["reseed"].shape[0] > 0
     assert bus.stats.reseeds >= len(robot.joints)
@@ -117,7 +123,7 @@ def test_servos_back_from_a_power_loss_are_treated_as_new_and_move_within_limits
     robot, emulator, bus = rig
     tick_map = TickMap.from_robot(robot)
     slumped = tick_map.angles_to_ticks(robot.pos_min)          # the issue's slump: each to its minimum
-    with LoopThread(robot, bus, bus.read_positions()):
+    with LoopThread(robot, bus, bus.read_positions()) as run:
         time.sleep(FAULT_AT_S)
         emulator.faults.silent_ids.update(emulator.servos)      # no power: nobody answers
         emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in slumped))))
@@ -126,7 +132,7 @@ def test_servos_back_from_a_power_loss_are_treated_as_new_and_move_within_limits
         assert wait_for(lambda: all(_torque(emulator)), 10.0), _torque(emulator)
         assert wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 15.0)
     bus.read_positions()
-    check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S)
+    check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, sent_s=run.wire_stamps())
     assert check.ok, check.summary()
     # A segment per servo before the loss and one after it: each started where the servo was.
     assert check.segments >= 2 * len(robot.joints)
@@ -141,12 +147,12 @@ def test_a_short_power_dip_is_found_by_the_torque_check_and_the_servo_treated_as
     if robot.bus.protocol == "feetech":
         pytest.skip("STS servos move to a goal without torque: see the docstring")
     tick_map = TickMap.from_robot(robot)
-    with LoopThread(robot, bus, bus.read_positions()):
+    with LoopThread(robot, bus, bus.read_positions()) as run:
         assert wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 10.0)
         # The servos kept answering (a dip shorter than the bus notices): torque off, slumped.
         emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in tick_map.angles_to_ticks(robot.pos_min)))))
         assert wait_for(lambda: all(_torque(emulator)), 10.0), _torque(emulator)
         assert wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 15.0)
     bus.read_positions()
-    check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S)
+    check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, sent_s=run.wire_stamps())
     assert check.ok, check.summary()

@@ -228,8 +228,8 @@ class ControlLoop:
         came less than `min_write_gap_s` after the previous write (a late cycle's successor);
         REFUSED: the bus did not send it (re-seed pending, port lost, lock busy), and the limiter
         forgets it, so the next step is bounded from what the servos really got."""
+        seed = self.bus.take_reseed()           # may wait for a reconnect's set-up: before planning
         plan_s = max(now_s, self.clock.now())
-        seed = self.bus.take_reseed()
         if seed is not None:
             self.controller.reseed(seed, plan_s)
             known = np.isfinite(seed)

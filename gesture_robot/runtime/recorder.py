@@ -258,26 +258,36 @@ def limit_ratios(record: dict[str, np.ndarray]) -> dict[str, float]:
     worst["position"] = float(max(0.0, np.max(record["pos_min"] - commanded, initial=0.0),
                                   np.max(commanded - record["pos_max"], initial=0.0)))
     limits = (record["vel_max"], record["acc_max"], record["jerk_max"])
+    # A re-seed of every joint restarts the limiter's clock one period before the next command;
+    # one of some joints only restarts those at rest as of the previous commands' own times.
+    full_seed = np.isfinite(reseed).all(axis=1)
     for joint in range(commanded.shape[1]):
         # Seeds between sent commands apply to the next sent one.
         seeds = np.full(times.size, np.nan)
-        last_seed, k = np.nan, 0
+        seed_full = np.zeros(times.size, dtype=bool)
+        last_seed, last_full, k = np.nan, False, 0
         for row in range(reseed.shape[0]):
             if np.isfinite(reseed[row, joint]):
-                last_seed = reseed[row, joint]
+                last_seed, last_full = reseed[row, joint], bool(full_seed[row])
             if k < reseed_rows.size and row == reseed_rows[k]:
-                seeds[k], last_seed, k = last_seed, np.nan, k + 1
+                seeds[k], seed_full[k] = last_seed, last_full
+                last_seed, last_full, k = np.nan, False, k + 1
         starts = list(np.flatnonzero(np.isfinite(seeds)))
         if not starts or starts[0] != 0:
             starts = [0] + starts
         for begin, end in zip(starts, starts[1:] + [times.size]):
             seed = seeds[begin] if np.isfinite(seeds[begin]) else commanded[begin, joint]
-            # The seed sits one period before the segment's first command (index begin - 1).
-            for t, p, first in held_segments(np.concatenate(([times[begin] - period], times[begin:end])),
-                                             np.concatenate(([seed], commanded[begin:end, joint])), period,
-                                             hold_gap):
+            if np.isfinite(seeds[begin]) and not seed_full[begin] and begin >= 3:
+                # At rest at the seed as of the three commands before (their times, the seed's value).
+                lead_t, lead = times[begin - 3:begin], 3
+            else:
+                # The seed sits one period before the segment's first command.
+                lead_t, lead = np.array([times[begin] - period]), 1
+            for t, p, first in held_segments(np.concatenate((lead_t, times[begin:end])),
+                                             np.concatenate((np.full(lead, seed), commanded[begin:end, joint])),
+                                             period, hold_gap):
                 real = t.size - 3
-                sample = begin - 1 + first + np.arange(real)          # index into the sent samples
+                sample = begin - lead + first + np.arange(real)       # index into the sent samples
                 for name, rate, limit in zip(("velocity", "acceleration", "jerk"), divided_differences(t, p), limits):
                     keep = np.ones(real, dtype=bool)
                     inside = sample >= 0
