@@ -7,12 +7,22 @@ from pathlib import Path
 
 from gesture_robot.bench import BENCH_MODULES, BenchOptions, format_table, run_bench, save_json
 
+EXAMPLES = """\
+examples:
+  gesture-robot bench                                   every figure (minutes), as the README's speed table
+  gesture-robot bench --quick                           a rough look in seconds
+  gesture-robot bench --only runtime --only model       only those areas
+  gesture-robot bench --only bus --port /dev/ttyUSB0 --robot nao_dynamixel   a real bus
+  gesture-robot bench --json figures.json               also keep the figures
+"""
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "bench", help="measure speed figures (latency, jitter, throughput) and print a table",
         description="Measure every speed figure of gesture-robot on this machine and print one table. "
-                    "Goals are those the project set itself; 'met' says whether this machine reached them.")
+                    "Goals are those the project set itself; 'met' says whether this machine reached them.",
+        epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="seconds instead of minutes (rough figures)")
     p.add_argument("--only", action="append", default=[], choices=BENCH_MODULES, metavar="AREA",
                    help=f"only this area (repeatable): {', '.join(BENCH_MODULES)}")

@@ -1,0 +1,22 @@
+"""Every subcommand's --help teaches: it says what the command does and shows examples (README)."""
+
+from __future__ import annotations
+
+import pytest
+
+from gesture_robot.cli import SUBCOMMAND_MODULES, main
+
+
+@pytest.mark.parametrize("module_name", SUBCOMMAND_MODULES)
+def test_every_subcommand_help_has_a_description_and_examples(module_name: str,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    command = module_name.replace("_", "-")
+    with pytest.raises(SystemExit) as exited:
+        main([command, "--help"])
+    assert exited.value.code == 0
+    text = capsys.readouterr().out
+    usage, _, rest = text.partition("\n\n")
+    assert usage.startswith(f"usage: gesture-robot {command}")
+    assert rest.split("\n\n")[0].strip(), "no description after the usage line"
+    assert "examples:" in text
+    assert f"gesture-robot {command}" in text.split("examples:", 1)[1] or command == "run"
