@@ -64,7 +64,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run = p.add_argument_group("run")
     run.add_argument("--config", type=Path, help="a TOML file overriding config/default.toml")
     run.add_argument("--record", type=Path, metavar="OUT.npz",
-                     help="write every command (t, commanded, present, limits) to OUT.npz at exit")
+                     help="record every command (sent, when, present positions, limits) to OUT.npz, "
+                          "in 1 s chunks while running (a kill loses at most the last second)")
     run.add_argument("--stats", type=float, metavar="N", help="print latency / jitter / misses every N seconds")
     run.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     run.add_argument("--api-port", type=int, help="control API port on loopback (0: off; default: config [api] port)")
