@@ -193,6 +193,18 @@ class FeatureRecipe:
         return sum(component_width(self, name) for name in self.components)
 
     @property
+    def work_period_seconds(self) -> float:
+        """Audio time between two bursts of a stream's computation: one frame, or one Praat segment
+        for segmented prosody (Praat runs once per segment, holding the GIL, then nothing until the
+        next). A stream that keeps up with real time computes each burst within this much wall time,
+        so a healthy stream is silent at most this long (the model watchdog's allowance, see
+        `runtime.model_process.model_stall_limit_s`). Of a whole-scope recipe: its streaming twin's."""
+        periods = [1.0 / self.fps]
+        if self.prosody is not None and "prosody" in self.components:
+            periods.append(self.prosody.segment_seconds)
+        return max(periods)
+
+    @property
     def streams_exactly(self) -> bool:
         """False where a stream must run a segmented twin (Praat over the whole file)."""
         return self.prosody is None or "prosody" not in self.components or self.prosody.scope != "whole"

@@ -169,7 +169,7 @@ class Daemon:
                             delay_output_s=-1.0 if o.delay_audio else None)
         spec = ModelSpec(model.path or None, audio.vad_aggressiveness, audio.silence_to_rest_seconds,
                          model.torch_threads, o.log_level, analysis_phases=phases_for(o.exact))
-        process = ModelProcess(spec, source, self.poses, self.watchdog)
+        process = ModelProcess(spec, source, self.poses, self.watchdog, self.config.watchdog.model_stall_seconds)
         process.start()
         return process
 
@@ -272,10 +272,9 @@ class Daemon:
         if o.fast and o.input_path is None:
             raise ConfigError(None, "--fast", "--fast needs --input FILE", "add --input speech.wav")
         clock = VirtualClock() if o.fast else MonotonicClock()
-        limits_s = {"bus": self.config.watchdog.bus_stall_seconds}
-        if not o.fast:                            # --fast computes the model in step: it cannot stall
-            limits_s["model"] = self.config.watchdog.model_stall_seconds
-        self.watchdog = Watchdog(clock, limits_s)
+        # The model's limit is set by its process once the model is known (`model_stall_limit_s`);
+        # --fast computes the model in step: it cannot stall.
+        self.watchdog = Watchdog(clock, {"bus": self.config.watchdog.bus_stall_seconds})
         self.shutdown.install()
         try:
             initial = self._open_bus()      # first: a wrong or busy port fails before the model loads

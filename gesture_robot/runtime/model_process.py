@@ -10,7 +10,11 @@ Messages child -> parent (tuples, pickled by `multiprocessing`):
 - ("ready", {"sample_rate", "source"}) once the source is open;
 - ("poses", positions (m, J, 3) float32, first_frame_index, newest_audio_s (m,) float64, speaking (m,) bool):
   each pose keeps its own audio capture time (a burst's first pose is not credited with its last's audio);
-- ("beat", lost: bool) at least every `BEAT_EVERY_S` (the watchdog's "model" heartbeat);
+- ("beat", lost: bool) at least every `BEAT_EVERY_S` between computations (the watchdog's "model"
+  heartbeat; every message counts as one). Praat holds the GIL, so no thread of the child could
+  beat during a Praat call: the watchdog's limit is instead the recipe's work period plus the
+  config's margin (`model_stall_limit_s`), so a healthy child that keeps up with real time never
+  trips it, and a stuck one trips it that long after its last message;
 - ("speech", request_id, positions (T, J, 3), speaking (T,), samples (n,), sample_rate) for speak mode;
 - ("finished",) at the end of a file; ("error", kind, message) on failure.
 Parent -> child: ("go",) once the control loop is ready (the source starts then),
@@ -73,6 +77,16 @@ class ModelSpec:
     log_level: int = logging.INFO
     #: Shifted feature analyses averaged (`model.steadied`): None the recipe's, 1 the single one.
     analysis_phases: int | None = None
+
+
+def model_stall_limit_s(margin_s: float, work_period_s: float) -> float:
+    """How long the model child may send nothing before the watchdog rests the robot.
+
+    A child that keeps up with real time computes each burst of work (one Praat segment, one
+    frame: `FeatureRecipe.work_period_seconds`) within that much audio time, so it is silent at
+    most `work_period_s`; `margin_s` ([watchdog] model_stall_seconds) covers scheduling and the
+    pipe. iva19_trinity: 0.5 s segments + 0.2 s = 0.7 s; the demo model (MFCC): 0.05 + 0.2 s."""
+    return margin_s + work_period_s
 
 
 def _load_model(path: str | None):
@@ -198,6 +212,7 @@ def child_main(conn, model_spec: ModelSpec, source_spec: SourceSpec, parent_pid:
         name = "none" if source is None else getattr(getattr(source, "device", None), "name", source_spec.input_path)
         conn.send(("ready", {"sample_rate": 0 if source is None else source.sample_rate, "source": name,
                              "fps": float(model.fps), "future_frames": int(model.future_frames),
+                             "work_period_s": float(model.recipe.streaming_twin().work_period_seconds),
                              "joint_names": tuple(model.joint_names)}))
         # Audio starts flowing only once the parent's control loop is ready for it, so a file
         # played in real time is not half over before the robot listens.
@@ -228,12 +243,15 @@ class ModelProcess:
     """
 
     def __init__(self, model_spec: ModelSpec, source_spec: SourceSpec, poses: "queue.Queue[PoseFrame]",
-                 watchdog: Watchdog):
+                 watchdog: Watchdog, stall_margin_s: float):
+        """`stall_margin_s`: [watchdog] model_stall_seconds, added to the model's work period."""
         self._context = multiprocessing.get_context("spawn")
         self._model_spec = model_spec
         self._source_spec = source_spec
         self.poses = poses
         self.watchdog = watchdog
+        self.stall_margin_s = stall_margin_s
+        self.stall_limit_s = float("nan")       # once the model is known (`model_stall_limit_s`)
         self.lost = False
         self.finished = False
         self.error: str | None = None
@@ -283,6 +301,8 @@ class ModelProcess:
         self.fps = info["fps"]
         self.lookahead_s = info["future_frames"] / info["fps"]
         self.joint_names = info["joint_names"]
+        self.stall_limit_s = model_stall_limit_s(self.stall_margin_s, info["work_period_s"])
+        self.watchdog.set_limit("model", self.stall_limit_s)
         with self._send_lock:
             self._conn, self._process = parent_conn, process
         self.watchdog.arm("model")

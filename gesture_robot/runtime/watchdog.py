@@ -30,6 +30,11 @@ class Watchdog:
         self._reported: set[str] = set()
         self._lock = threading.Lock()
 
+    def set_limit(self, stage: str, limit_s: float) -> None:
+        """A stage's limit, known only once the stage is up (the model's, from its recipe)."""
+        with self._lock:
+            self.limits_s[stage] = limit_s
+
     def arm(self, stage: str) -> None:
         with self._lock:
             self._armed.add(stage)
