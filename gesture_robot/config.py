@@ -15,6 +15,7 @@ from typing import Any, Literal, Mapping
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from gesture_robot.errors import ConfigError
+from gesture_robot.model.sampling import TEMPERATURE_RANGE, SamplingOptions
 from gesture_robot.paths import config_dir
 from gesture_robot.ranges import AMPLITUDE_RANGE, CONTROL_RATE_RANGE_HZ, IDLE_MODES
 from gesture_robot.toml_file import read_toml
@@ -40,6 +41,13 @@ class AudioSection(_Section):
 class ModelSection(_Section):
     path: str
     torch_threads: int = Field(ge=1, le=64)
+    seed: int
+    temperature: float = Field(ge=TEMPERATURE_RANGE[0], le=TEMPERATURE_RANGE[1])
+
+    @property
+    def sampling(self) -> SamplingOptions:
+        """How a model with a sampler draws in the daemon (`GestureModel.with_sampling`)."""
+        return SamplingOptions(seed=self.seed, temperature=self.temperature)
 
 
 class ControlSection(_Section):

@@ -30,6 +30,7 @@ examples:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from gesture_robot.cli.sampling_args import add_sampling_arguments
     from gesture_robot.ranges import AMPLITUDE_RANGE, IDLE_MODES
     from gesture_robot.robot.registry import PROTOCOLS
 
@@ -61,6 +62,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     motion.add_argument("--amplitude", type=float,
                         help=f"gesture amplitude around rest, {low:g}..{high:g} (default: config [control] amplitude)")
     motion.add_argument("--idle", choices=IDLE_MODES, help="in silence: hold rest or a subtle sway")
+    add_sampling_arguments(motion, from_config=True)
     run = p.add_argument_group("run")
     run.add_argument("--config", type=Path, help="a TOML file overriding config/default.toml")
     run.add_argument("--record", type=Path, metavar="OUT.npz",
@@ -76,7 +78,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 #: Each config key a flag overrides, and the flag (named in errors about that key).
 _FLAG_KEYS = {"robot.file": "--robot", "audio.source": "--input", "audio.device": "--device",
               "model.path": "--model", "control.amplitude": "--amplitude", "control.idle": "--idle",
-              "api.port": "--api-port", "logging.stats_every_seconds": "--stats"}
+              "api.port": "--api-port", "logging.stats_every_seconds": "--stats",
+              "model.seed": "--seed", "model.temperature": "--temperature"}
 
 
 def _robot_file(args: argparse.Namespace, configured: str) -> str | None:
@@ -106,7 +109,8 @@ def _options(args: argparse.Namespace):
     flags = {"audio.source": str(args.input) if args.input is not None else None, "audio.device": args.device,
              "model.path": args.model, "control.amplitude": args.amplitude, "control.idle": args.idle,
              "api.port": args.api_port, "logging.stats_every_seconds": args.stats,
-             "robot.file": _robot_file(args, configured.robot.file)}
+             "robot.file": _robot_file(args, configured.robot.file),
+             "model.seed": args.sampling_seed, "model.temperature": args.temperature}
     cfg = load_config(args.config, flags, _FLAG_KEYS)
     options = DaemonOptions(config=cfg, sim=args.sim, port=args.port, protocol=args.protocol, baud=args.baud,
                             fast=args.fast, speak_path=args.speak, delay_audio=args.delay_audio,

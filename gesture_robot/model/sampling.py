@@ -44,6 +44,8 @@ import numpy as np
 #: The seed every command uses unless told otherwise, so each run is reproducible.
 DEFAULT_SEED = 0
 DEFAULT_TEMPERATURE = 1.0
+#: Temperatures a command accepts: 0 (the mixture mean) to 3 (three times the learned spread).
+TEMPERATURE_RANGE = (0.0, 3.0)
 #: The range of MotionE's tanh output.
 REPRESENTATION_LIMIT = 1.0
 #: log sigma is kept in [LOG_SIGMA_MIN, LOG_SIGMA_MAX] (numerical floor; a step never spreads over
@@ -60,7 +62,7 @@ class SamplingOptions:
     temperature: float = DEFAULT_TEMPERATURE
 
     def __post_init__(self) -> None:
-        if not (0.0 <= self.temperature <= 3.0):
+        if not (TEMPERATURE_RANGE[0] <= self.temperature <= TEMPERATURE_RANGE[1]):
             raise ValueError(f"temperature must be in 0..3, got {self.temperature}")
 
 

@@ -33,7 +33,7 @@ from gesture_robot.model.steadied import phases_for
 from gesture_robot.runtime.clocks import Clock, MonotonicClock, VirtualClock
 from gesture_robot.runtime.control_loop import ControlLoop
 from gesture_robot.runtime.latency import RuntimeStats
-from gesture_robot.runtime.model_process import ModelProcess, ModelSpec, SourceSpec
+from gesture_robot.runtime.model_process import ModelProcess, ModelSpec, SourceSpec, load_sampling_model
 from gesture_robot.runtime.pipeline import GesturePipeline, PoseFrame
 from gesture_robot.runtime.recorder import CommandRecorder, check_record_path
 from gesture_robot.runtime.scheduler import (HELPER_PRIORITY, DeadlineScheduler, current_thread_policy,
@@ -168,7 +168,8 @@ class Daemon:
                             trailing_silence_s=FILE_TRAILING_SILENCE_S, live=live,
                             delay_output_s=-1.0 if o.delay_audio else None)
         spec = ModelSpec(model.path or None, audio.vad_aggressiveness, audio.silence_to_rest_seconds,
-                         model.torch_threads, o.log_level, analysis_phases=phases_for(o.exact))
+                         model.torch_threads, o.log_level, analysis_phases=phases_for(o.exact),
+                         sampling=model.sampling)
         process = ModelProcess(spec, source, self.poses, self.watchdog, self.config.watchdog.model_stall_seconds)
         process.start()
         return process
@@ -357,11 +358,10 @@ class Daemon:
         from tqdm import tqdm
 
         from gesture_robot.audio.sources import load_speech_file
-        from gesture_robot.model import load_model
 
         o = self.options
         torch.set_num_threads(self.config.model.torch_threads)
-        model = load_model(self.config.model.path or None)
+        model = load_sampling_model(self.config.model.path or None, self.config.model.sampling)
         self._build_control(clock, float(model.fps), model.future_frames / model.fps, tuple(model.joint_names),
                             initial)
         samples, rate = load_speech_file(o.input_path)

@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from gesture_robot.errors import AudioError, CheckpointError, GestureRobotError
+from gesture_robot.model.sampling import SamplingOptions
 from gesture_robot.paths import shown
 from gesture_robot.runtime.pipeline import GesturePipeline, PoseFrame
 from gesture_robot.runtime.watchdog import Watchdog
@@ -77,6 +78,8 @@ class ModelSpec:
     log_level: int = logging.INFO
     #: Shifted feature analyses averaged (`model.steadied`): None the recipe's, 1 the single one.
     analysis_phases: int | None = None
+    #: How a model with a sampler draws (config [model] seed / temperature); None: its own default.
+    sampling: SamplingOptions | None = None
 
 
 def model_stall_limit_s(margin_s: float, work_period_s: float) -> float:
@@ -89,10 +92,13 @@ def model_stall_limit_s(margin_s: float, work_period_s: float) -> float:
     return margin_s + work_period_s
 
 
-def _load_model(path: str | None):
+def load_sampling_model(path: str | None, sampling: SamplingOptions | None):
+    """The model at `path` (None: the default), drawing with `sampling` where it has a sampler;
+    the live child and --fast load it the same way, so both give the same gestures for a seed."""
     from gesture_robot.model import load_model
 
-    return load_model(path)
+    model = load_model(path)
+    return model if sampling is None or model.sampler is None else model.with_sampling(sampling)
 
 
 def _open_source(spec: SourceSpec, model):
@@ -197,7 +203,7 @@ def child_main(conn, model_spec: ModelSpec, source_spec: SourceSpec, parent_pid:
         import torch
 
         torch.set_num_threads(model_spec.torch_threads)
-        model = _load_model(model_spec.model_path)
+        model = load_sampling_model(model_spec.model_path, model_spec.sampling)
         source = _open_source(source_spec, model)
         pipeline = None
         from gesture_robot.audio.sources import FileSource

@@ -1,0 +1,55 @@
+"""`gesture-robot run --seed N --temperature T`: the default model's sampler draws in the daemon
+with the seed and temperature of the one config source (config/default.toml, --config, flags)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gesture_robot.config import load_config
+from gesture_robot.model.sampling import DEFAULT_SEED, DEFAULT_TEMPERATURE
+from gesture_robot.runtime.recorder import load_record
+from tests.test_daemon import espeak, run_cli
+
+
+@pytest.fixture(scope="module")
+def sentence(tmp_path_factory) -> Path:
+    import soundfile
+
+    folder = tmp_path_factory.mktemp("speech")
+    samples = espeak("I move my hands to show how big it is.", folder / "raw.wav")
+    path = folder / "sentence.wav"
+    soundfile.write(path, samples, 16000)
+    return path
+
+
+def _commanded(sentence: Path, out: Path, *flags: str) -> np.ndarray:
+    done = run_cli("--sim", "--no-viewer", "--input", str(sentence), "--fast", "--api-port", "0",
+                   "--record", str(out), *flags)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return load_record(out)["commanded"]
+
+
+def test_config_sampling_defaults_are_the_commands_defaults():
+    model = load_config().model
+    assert (model.seed, model.temperature) == (DEFAULT_SEED, DEFAULT_TEMPERATURE)
+
+
+@pytest.mark.slow
+def test_same_seed_same_poses_other_seed_other_poses(sentence, tmp_path):
+    from gesture_robot.model import load_model
+
+    assert load_model().sampler is not None, "the default model samples its gestures"
+    first = _commanded(sentence, tmp_path / "a.npz", "--seed", "7")
+    again = _commanded(sentence, tmp_path / "b.npz", "--seed", "7")
+    other = _commanded(sentence, tmp_path / "c.npz", "--seed", "8")
+    assert np.array_equal(first, again)
+    assert first.shape == other.shape and not np.allclose(first, other, atol=1e-4)
+
+
+def test_temperature_out_of_range_is_a_one_line_error(sentence):
+    done = run_cli("--sim", "--no-viewer", "--input", str(sentence), "--fast", "--temperature", "5")
+    assert done.returncode == 2
+    assert "--temperature" in done.stderr and "Traceback" not in done.stderr
