@@ -6,6 +6,7 @@ the one before (tests/fault_helpers.py), and torque comes back on where each ser
 
 from __future__ import annotations
 
+import math
 import queue
 import threading
 import time
@@ -21,7 +22,9 @@ from gesture_robot.config import load_config
 from gesture_robot.control import GestureController
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.retarget import TRINITY46_JOINT_NAMES, Retargeter
+from gesture_robot.robot import control_tables as ct
 from gesture_robot.robot.ticks import TickMap
+from gesture_robot.robot.transaction import PROFILE_HEADROOM
 from gesture_robot.runtime.clocks import MonotonicClock
 from gesture_robot.runtime.control_loop import ControlLoop
 from gesture_robot.runtime.scheduler import raise_thread_priority
@@ -139,20 +142,67 @@ def test_servos_back_from_a_power_loss_are_treated_as_new_and_move_within_limits
 
 
 def test_a_short_power_dip_is_found_by_the_torque_check_and_the_servo_treated_as_new(rig) -> None:
-    """Dynamixel only: an X-series servo ignores goals while torque is off, so the bus finds it
-    (torque off, power-on profile) before it moves. A Feetech STS goes to the next goal at full
-    speed without torque ever being enabled: a dip too short for the servos to miss a reply
-    cannot be caught before that goal (only afterwards, from its power-on profile registers)."""
+    """An X-series servo ignores goals while torque is off, so the bus finds it (torque off,
+    power-on profile) before it moves. A Feetech STS goes to the next goal without torque ever
+    being enabled, but every goal packet carries its speed and acceleration profile
+    (`FeetechBus._goal_block`), so it moves there within the joint's limits."""
     robot, emulator, bus = rig
-    if robot.bus.protocol == "feetech":
-        pytest.skip("STS servos move to a goal without torque: see the docstring")
     tick_map = TickMap.from_robot(robot)
     with LoopThread(robot, bus, bus.read_positions()) as run:
         assert wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 10.0)
-        # The servos kept answering (a dip shorter than the bus notices): torque off, slumped.
-        emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in tick_map.angles_to_ticks(robot.pos_min)))))
-        assert wait_for(lambda: all(_torque(emulator)), 10.0), _torque(emulator)
-        assert wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 15.0)
+        with ShaftPeaks(robot, emulator) as shaft:
+            # The servos kept answering (a dip shorter than the bus notices): torque off, slumped.
+            emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in tick_map.angles_to_ticks(robot.pos_min)))))
+            assert wait_for(lambda: all(_torque(emulator)), 10.0), _torque(emulator)
+            assert wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 15.0)
     bus.read_positions()
     check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, sent_s=run.wire_stamps())
     assert check.ok, check.summary()
+    # The move from the slump back to rest, as the shafts made it (the goal log cannot show it on
+    # an STS: the goal that switched torque on is the first of its segment): within the servo
+    # profile the bus sets, the joint limits times PROFILE_HEADROOM, plus one register unit (the
+    # profile values are rounded up to a whole unit; the coarser family's unit: Dynamixel's).
+    assert np.all(shaft.velocity_ratio <= PROFILE_HEADROOM + _DXL_VELOCITY_UNIT_RAD_S / robot.vel_max), \
+        shaft.velocity_ratio
+    assert np.all(shaft.acceleration_ratio <= PROFILE_HEADROOM + _DXL_ACCELERATION_UNIT_RAD_S2 / robot.acc_max), \
+        shaft.acceleration_ratio
+
+
+#: One Profile Velocity / Profile Acceleration unit of an X-series servo (control_tables), rad/s(^2).
+_DXL_VELOCITY_UNIT_RAD_S = ct.DYNAMIXEL_VELOCITY_UNIT_RPM * 2.0 * math.pi / 60.0
+_DXL_ACCELERATION_UNIT_RAD_S2 = ct.DYNAMIXEL_ACCELERATION_UNIT_RPM2 * 2.0 * math.pi / 3600.0
+
+
+class ShaftPeaks:
+    """Samples the emulator's shafts (its motion backend: the servo's own velocity and the
+    acceleration its profile allows) every millisecond; keeps, per joint, the peak |velocity| /
+    vel_max and, while it moves, the peak acceleration limit / acc_max."""
+
+    def __init__(self, robot: RobotDescription, emulator: ServoEmulator):
+        self.robot, self.emulator = robot, emulator
+        self.tick_map = TickMap.from_robot(robot)
+        self.velocity_ratio = np.zeros(len(robot.joints))
+        self.acceleration_ratio = np.zeros(len(robot.joints))
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.emulator.present_ticks()                   # advances the shafts to now
+            for index, sid in enumerate(self.tick_map.servo_ids):
+                state = self.emulator.backend.servos[sid]
+                per_rad = float(self.tick_map.ticks_per_rad[index])
+                speed = abs(state.velocity_ticks_s) / per_rad
+                self.velocity_ratio[index] = max(self.velocity_ratio[index], speed / self.robot.vel_max[index])
+                if speed > 0.0:
+                    self.acceleration_ratio[index] = max(self.acceleration_ratio[index],
+                                                         state.acceleration_limit / per_rad / self.robot.acc_max[index])
+            time.sleep(0.001)
+
+    def __enter__(self) -> "ShaftPeaks":
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)

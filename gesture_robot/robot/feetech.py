@@ -75,6 +75,9 @@ class FeetechBus(Protocol1LayoutBus):
         self.byte_order = "little" if self.end == 0 else "big"
         self._handler = sdk.protocol_packet_handler()
         self._claimed = False
+        #: Each servo's Goal Speed / Acceleration values (`_profile_registers`), sent with every goal.
+        self._sts_profiles = {servo_id: dict(self._profile_registers(index))
+                              for index, servo_id in enumerate(self.servo_ids)}
 
     def open(self) -> None:
         if not self._claimed:
@@ -98,13 +101,32 @@ class FeetechBus(Protocol1LayoutBus):
             self._claimed = False
 
     # ---------------------------------------------------------------------------- wire --
+    def _goal_block(self) -> tuple[int, int]:
+        """STS: Acceleration(41) through Goal Speed(46-47), 7 bytes, as Feetech's own
+        SMS_STS::SyncWritePosEx sends them (ACC, position, time 0, speed from SMS_STS_ACC = 41), so
+        every goal carries the servo's profile: a servo whose RAM went back to its power-on 0 =
+        unlimited in a dip too short to notice still moves to the goal at the joint's limits.
+        SCS has no Acceleration register: Goal Position alone."""
+        if self.end != 0:
+            return super()._goal_block()
+        first, last = self.table["acceleration"], self.table["goal_speed"]
+        return first.address, last.address + last.size - first.address
+
+    def _goal_bytes(self, servo_id: int, ticks: int) -> list[int]:
+        """One servo's part of the goal sync write (see `_goal_block`)."""
+        position = self._to_bytes(ct.to_sign_magnitude(int(ticks), ct.FEETECH_POSITION_SIGN_BIT),
+                                  self.table["goal_position"].size)
+        if self.end != 0:
+            return position
+        profile = self._sts_profiles[servo_id]
+        return ([profile["acceleration"]] + position + self._to_bytes(0, self.table["goal_time"].size)
+                + self._to_bytes(profile["goal_speed"], self.table["goal_speed"].size))
+
     def _wire_sync_write_goals(self, goal_ticks: dict[int, int]) -> bool:
         writer = self._goal_writer
         writer.clearParam()
-        size = self.table["goal_position"].size
         for servo_id, ticks in goal_ticks.items():
-            raw = ct.to_sign_magnitude(int(ticks), ct.FEETECH_POSITION_SIGN_BIT)
-            writer.addParam(servo_id, self._to_bytes(raw, size))
+            writer.addParam(servo_id, self._goal_bytes(servo_id, ticks))
         return writer.txPacket() == sdk.COMM_SUCCESS
 
     def _wire_sync_read(self, address: int, length: int, ids: list[int]) -> dict[int, Reply]:

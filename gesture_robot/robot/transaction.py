@@ -183,9 +183,14 @@ class SdkServoBus(ServoBus):
     def _make_port(self) -> TimedPortMixin:
         """A PortHandler (ours) for `self.port_name`, and the goal writer on it."""
         port = self.port_class(self.port_name)
-        goal = self.table["goal_position"]
-        self._goal_writer = self.sdk.GroupSyncWrite(port, self._handler, goal.address, goal.size)
+        address, size = self._goal_block()
+        self._goal_writer = self.sdk.GroupSyncWrite(port, self._handler, address, size)
         return port
+
+    def _goal_block(self) -> tuple[int, int]:
+        """(first address, bytes) each servo's part of the per-cycle sync write covers."""
+        goal = self.table["goal_position"]
+        return goal.address, goal.size
 
     def _to_bytes(self, value: int, size: int) -> list[int]:
         """A register value as the bytes on the wire (negative values in two's complement)."""
