@@ -128,10 +128,10 @@ def test_servos_back_from_a_power_loss_are_treated_as_new_and_move_within_limits
     slumped = tick_map.angles_to_ticks(robot.pos_min)          # the slump: each to its minimum
     with LoopThread(robot, bus, bus.read_positions()) as run:
         time.sleep(FAULT_AT_S)
-        emulator.faults.silent_ids.update(emulator.servos)      # no power: nobody answers
+        emulator.faults.unpowered_ids.update(emulator.servos)   # no power: nobody hears or answers
         emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in slumped))))
         time.sleep(OUTAGE_S)
-        emulator.faults.silent_ids.clear()                      # power is back: RAM at power-on values
+        emulator.faults.unpowered_ids.clear()                   # power is back: RAM at power-on values
         assert wait_for(lambda: all(_torque(emulator)), 10.0), _torque(emulator)
         assert wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 15.0)
     bus.read_positions()

@@ -393,10 +393,11 @@ class ServoEmulator:
         self._wire_free_at = t
 
     def _hearing(self) -> list[VirtualServo]:
-        """The servos that hear the client: on the cable, listening at the client's speed."""
+        """The servos that hear the client: on the cable, powered, listening at the client's speed."""
         client = self._client_bps if self._client_bps is not None else self.client_baud_bps()
         return [servo for sid, servo in self.servos.items()
-                if sid in self.plugged_ids and rates_match(servo.baud_bps(), client)]
+                if sid in self.plugged_ids and sid not in self.faults.unpowered_ids
+                and rates_match(servo.baud_bps(), client)]
 
     def _return_delay_s(self, servo_id: int) -> float:
         servo = self.servos.get(servo_id)

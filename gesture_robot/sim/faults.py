@@ -27,6 +27,8 @@ class FaultPlan:
     """The faults in force now. The emulator reads it on every packet, so tests can change it live."""
 
     silent_ids: set[int] = field(default_factory=set)
+    #: Servos without power: they neither hear nor answer (a silent servo still executes writes).
+    unpowered_ids: set[int] = field(default_factory=set)
     corrupt_ids: set[int] = field(default_factory=set)
     late_ids: dict[int, float] = field(default_factory=dict)     # id -> extra delay, s
     noise_bytes_per_s: float = 0.0
