@@ -86,10 +86,10 @@ def _run_faults(robot_name: str, model: Path, folder: Path) -> dict:
             seen["gesturing_after_replug"] = wait_for(lambda: _gesturing(emulator), 30)
             tick_map = TickMap.from_robot(robot)
             phases.append(("power lost", time.monotonic()))
-            emulator.faults.silent_ids.update(emulator.servos)        # power lost: nobody answers ...
+            emulator.faults.unpowered_ids.update(emulator.servos)     # power lost: nobody hears or answers ...
             emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in tick_map.angles_to_ticks(robot.pos_min)))))
             time.sleep(POWER_LOST_S)
-            emulator.faults.silent_ids.clear()                        # ... power back, RAM reset, slumped
+            emulator.faults.unpowered_ids.clear()                     # ... power back, RAM reset, slumped
             seen["torque_back"] = wait_for(lambda: all(_torque(emulator)), 20)
             seen["gesturing_after_power"] = wait_for(lambda: _gesturing(emulator), 30)
             phases.append(("SIGTERM", time.monotonic()))
@@ -121,16 +121,14 @@ def _phase_of(fault_run: dict, time_s: float) -> str:
 
 
 def test_no_goal_the_servos_received_broke_a_limit_through_the_faults(fault_run) -> None:
-    """Late cycles, a silent servo, the cable pulled and plugged back, SIGTERM: every goal inside
-    every limit at the servos (arrival stamps corrected for this test process's own stalls with
-    the bus's wire stamps, `fault_helpers.corrected_arrivals`). The recovery from a power loss is
-    left out here: on this shared machine it still shows steps of a few times the acceleration
-    limit at the servos (open), and the test names the phase when it fails."""
+    """Late cycles, a silent servo, the cable pulled and plugged back, a power loss, SIGTERM: every
+    goal inside every limit at the servos (arrival stamps corrected for this test process's own
+    stalls with the bus's wire stamps, `fault_helpers.corrected_arrivals`); the test names the
+    phase when it fails."""
     check = fault_run["check"]
     assert check.goals_checked > 1000
-    outside = [v for v in check.violations if _phase_of(fault_run, v.time_s) != "power lost"]
-    where = sorted({_phase_of(fault_run, v.time_s) for v in outside})
-    assert not outside, (where, check.summary())
+    where = sorted({_phase_of(fault_run, v.time_s) for v in check.violations})
+    assert not check.violations, (where, check.summary())
 
 
 def test_the_robot_gestures_again_after_the_cable_and_the_power_come_back(fault_run) -> None:
