@@ -158,6 +158,7 @@ class MotionLimiter:
         self.last_sent_s: float | None = None if at_s is None else float(at_s)
         self._intervals_s = (self.control_period_s, self.control_period_s)
         self._undo: tuple | None = None
+        self._bounded_from: tuple = (self.position, self.velocity, self.last_sent_s, self.control_period_s)
         self._last_target = self.position.copy()
         self._planned_target = self.position.copy()
         self._sync_planner(self.position, self.velocity, self.acceleration)
@@ -208,6 +209,13 @@ class MotionLimiter:
         """
         target = self._clean_target(self._as_vector(target_rad, "targets"))
         elapsed_s = self._elapsed_s(now_s)
+        # The state before this command, taken before any hold below: when this command is not
+        # sent, the next one must find the gap again from the last command that really left, not
+        # from a hold anchored one period before this attempt (that hold would let the next step
+        # be bounded as one from rest over two periods, where the servo stood since the gap).
+        undo = (self.position, self.velocity, self.acceleration, self.last_sent_s, self._intervals_s,
+                self._planned_target, list(self._inp.current_position), list(self._inp.current_velocity),
+                list(self._inp.current_acceleration))
         if elapsed_s > self.hold_gap_s:
             # No command for a while: the servos reached the last one and stand still there. A
             # servo executes a goal at its own speed, not over the gap, so the next step is
@@ -215,9 +223,9 @@ class MotionLimiter:
             self.reseed(self.position.copy(), None)
             self.last_sent_s = float(now_s) - self.control_period_s
             elapsed_s = self.control_period_s
-        self._undo = (self.position, self.velocity, self.acceleration, self.last_sent_s, self._intervals_s,
-                      self._planned_target, list(self._inp.current_position), list(self._inp.current_velocity),
-                      list(self._inp.current_acceleration))
+        self._undo = undo
+        #: What this command was bounded from (after any hold): `sent_at` re-measures from it.
+        self._bounded_from = (self.position, self.velocity, self.last_sent_s, self._intervals_s[0])
         self._otg.delta_time = elapsed_s
         candidate = self._plan(target)
         position = self._guard(candidate, elapsed_s)
@@ -244,11 +252,10 @@ class MotionLimiter:
         step is bounded from there (its own velocity and acceleration as they really were)."""
         if self._undo is None or self.last_sent_s is None or sent_s == self.last_sent_s:
             return
-        previous_s = self._undo[3]
+        p_prev, v_prev, previous_s, h1 = self._bounded_from
         interval = float(sent_s) - previous_s
         if not np.isfinite(interval) or interval < MIN_INTERVAL_S:
             return
-        p_prev, v_prev, a_prev, h1 = self._undo[0], self._undo[1], self._undo[2], self._undo[4][0]
         self.velocity = (self.position - p_prev) / interval
         self.acceleration = 2.0 * (self.velocity - v_prev) / (interval + h1)
         self._intervals_s = (interval, h1)
