@@ -236,10 +236,8 @@ _FEETECH_SHARED: dict[str, Register] = {
     "moving": _ro(66, 1),
 }
 
-#: Feetech STS series (STS3215), little-endian, up to its last documented address (Feetech
-#: SMS/STS memory table, as LeRobot's `feetech/tables.py` transcribes it: 18..39 tuning EEPROM,
-#: 71 a second goal position, 80..86 factory parameters).
-FEETECH_STS_TABLE: dict[str, Register] = _in_address_order(_FEETECH_SHARED, {
+#: Tuning EEPROM that STS and SCS share at the same addresses (18..27, both memory tables).
+_FEETECH_TUNING: dict[str, Register] = {
     "phase": _ee(18, 1),
     "unloading_condition": _ee(19, 1),
     "led_alarm_condition": _ee(20, 1),
@@ -249,6 +247,13 @@ FEETECH_STS_TABLE: dict[str, Register] = _in_address_order(_FEETECH_SHARED, {
     "minimum_startup_force": _ee(24, 2),
     "cw_dead_zone": _ee(26, 1),
     "ccw_dead_zone": _ee(27, 1),
+}
+
+#: Feetech STS series (STS3215), little-endian, up to its last documented address (Feetech
+#: SMS/STS memory table, as LeRobot's `feetech/tables.py` transcribes it: 18..39 tuning EEPROM,
+#: 71 a second goal position, 80..86 factory parameters).
+FEETECH_STS_TABLE: dict[str, Register] = _in_address_order(_FEETECH_SHARED, {
+    **_FEETECH_TUNING,
     "protection_current": _ee(28, 2),
     "angular_resolution": _ee(30, 1),
     "offset": _ee(31, 2),
@@ -291,15 +296,7 @@ FEETECH_BAUD_RATES: dict[int, int] = {0: 1_000_000, 1: 500_000, 2: 250_000, 3: 1
 #: Feetech SCS series (SCS0009), big-endian, 1024 steps, no acceleration register; Lock sits
 #: where STS has Torque Limit.
 FEETECH_SCS_TABLE: dict[str, Register] = _in_address_order(_FEETECH_SHARED, {
-    "phase": _ee(18, 1),
-    "unloading_condition": _ee(19, 1),
-    "led_alarm_condition": _ee(20, 1),
-    "p_coefficient": _ee(21, 1),
-    "d_coefficient": _ee(22, 1),
-    "i_coefficient": _ee(23, 1),
-    "minimum_startup_force": _ee(24, 2),
-    "cw_dead_zone": _ee(26, 1),
-    "ccw_dead_zone": _ee(27, 1),
+    **_FEETECH_TUNING,
     "protective_torque": _ee(37, 1),
     "protection_time": _ee(38, 1),
     "lock": Register(48, 1),
