@@ -1,6 +1,6 @@
 """A bus that cannot come back says why, and a close never claims a torque-off that did not
 reach the servos: the real SDK over the emulator's pty, with the port pulled and the process
-out of file descriptors (the 256-fd limit of issue 10 item 6)."""
+out of file descriptors (a 256-fd limit)."""
 
 from __future__ import annotations
 
@@ -9,31 +9,17 @@ import os
 import resource
 import threading
 import time
-from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 import pytest
 from bus_helpers import open_on_emulator
 from e2e_helpers import wait_for
+from test_dynamixel_bus import emulator, robot  # noqa: F401  (fixtures: an XL330 robot on the emulator)
 
 from gesture_robot.bench.runtime import speech_with_pauses
 from gesture_robot.config import load_config
-from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.paths import resolve_model
 from gesture_robot.runtime.daemon import Daemon, DaemonOptions
-from gesture_robot.sim.emulator import ServoEmulator
-
-
-@pytest.fixture(scope="module")
-def robot() -> RobotDescription:
-    return load_robot("nao_dynamixel")
-
-
-@pytest.fixture
-def emulator(robot: RobotDescription, tmp_path: Path) -> Iterator[ServoEmulator]:
-    with ServoEmulator(robot, link_path=tmp_path / "ttyDXL") as emu:
-        yield emu
 
 
 
