@@ -227,6 +227,8 @@ def test_a_malformed_bvh_in_a_dataset_is_an_error_naming_the_file(tmp_path: Path
 
 @pytest.mark.slow
 def test_train_and_evaluate_read_a_genea2023_folder_and_the_model_maps_onto_the_robot(tmp_path: Path) -> None:
+    from train_helpers import run_train
+
     from gesture_robot.cli import main
     from gesture_robot.model.gesture_model import GestureModel
 
@@ -237,38 +239,9 @@ def test_train_and_evaluate_read_a_genea2023_folder_and_the_model_maps_onto_the_
             _wav(corpus / "trn" / agent / "wav" / f"{take}.wav", 44_100, seconds=2.0)
             _bvh(corpus / "trn" / agent / "bvh" / f"{take}.bvh", _twh_joints(), 30.0, seconds=2.0)
     model_path = tmp_path / "twh.pt"
-    assert (
-        main(
-            [
-                "-q",
-                "train",
-                str(corpus),
-                "-o",
-                str(model_path),
-                "--stage",
-                "baseline",
-                "--recipe",
-                "mfcc",
-                "--past-frames",
-                "3",
-                "--future-frames",
-                "2",
-                "--frame-widths",
-                "16",
-                "--gru-units",
-                "8",
-                "--speech-epochs",
-                "1",
-                "--split",
-                "2,1,1",
-                "--threads",
-                "1",
-                "--no-progress",
-                "--no-augment",
-            ]
-        )
-        == 0
-    )
+    network = dict(recipe="mfcc", past_frames=3, future_frames=2, frame_widths=(16,), gru_units=8)
+    run = dict(speech_epochs=1, split=(2, 1, 1), threads=1, progress=False, augment=False)
+    assert run_train(corpus, model_path, stage="baseline", **network, **run) == 0
     model = GestureModel.load(model_path)
     assert model.joint_names[:2] == ("body_world", "b_root")
     assert find_mapping(model.joint_names).name == "twh"

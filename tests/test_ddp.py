@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from train_helpers import train_args
 
 WORKER = textwrap.dedent("""
     import json, sys
@@ -39,27 +40,23 @@ WORKER = textwrap.dedent("""
 """)
 
 
+def _torchrun_two_processes(*program: str, timeout_s: float) -> subprocess.CompletedProcess[str]:
+    """`python -m torch.distributed.run --standalone --nproc_per_node 2 PROGRAM...`, one BLAS thread
+    a process (two ranks share the two cores); its output captured."""
+    return subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2", *program],
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )
+
+
 @pytest.mark.slow
 def test_two_gloo_processes_train_and_agree(tmp_path: Path) -> None:
     worker = tmp_path / "worker.py"
     worker.write_text(WORKER)
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "torch.distributed.run",
-            "--standalone",
-            "--nproc_per_node",
-            "2",
-            str(worker),
-            str(tmp_path),
-        ],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    result = _torchrun_two_processes(str(worker), str(tmp_path), timeout_s=120)
     assert result.returncode == 0, result.stderr[-3000:]
     reports = [json.loads((tmp_path / f"rank{r}.json").read_text()) for r in (0, 1)]
     assert [r["world_size"] for r in reports] == [2, 2]
@@ -84,48 +81,9 @@ def test_gesture_robot_train_runs_under_torchrun_with_two_processes(tmp_path: Pa
     corpus = tmp_path / "corpus"
     write_corpus(corpus, takes=4, seconds=8, seed=1, progress=False)
     output = tmp_path / "ddp.pt"
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "torch.distributed.run",
-            "--standalone",
-            "--nproc_per_node",
-            "2",
-            "-m",
-            "gesture_robot",
-            "train",
-            str(corpus),
-            "-o",
-            str(output),
-            "--recipe",
-            "mfcc",
-            "--past-frames",
-            "3",
-            "--future-frames",
-            "2",
-            "--bottleneck",
-            "8",
-            "--frame-widths",
-            "16",
-            "--gru-units",
-            "8",
-            "--dae-epochs",
-            "2",
-            "--speech-epochs",
-            "2",
-            "--speech-batch",
-            "64",
-            "--split",
-            "2,1,1",
-            "--no-progress",
-        ],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=150,
-    )
+    sizes = dict(bottleneck=8, frame_widths=(16,), gru_units=8, dae_epochs=2, speech_epochs=2, speech_batch=64)
+    options = dict(recipe="mfcc", past_frames=3, future_frames=2, **sizes, split=(2, 1, 1), progress=False)
+    result = _torchrun_two_processes("-m", "gesture_robot", *train_args(corpus, output, **options), timeout_s=150)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "rank 1 of 2 joined the gloo process group" in result.stderr
     model = GestureModel.load(output)

@@ -8,6 +8,7 @@ from pathlib import Path
 import matplotlib.image
 import numpy as np
 import pytest
+from train_helpers import run_train, train_small_mfcc_model
 
 from gesture_robot.audio import RECIPES
 from gesture_robot.cli import main
@@ -17,8 +18,6 @@ from gesture_robot.model.evaluate import GROUND_TRUTH, STATIC_MEAN_POSE, evaluat
 from gesture_robot.model.gesture_model import GestureModel, Skeleton
 from gesture_robot.model.metrics import average_position_error
 from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
-from gesture_robot.model.train import train
-from gesture_robot.model.train_options import TrainOptions
 from gesture_robot.motion import discover_pairs, load_take
 from gesture_robot.motion.synth_corpus import write_corpus
 from gesture_robot.motion.trinity_skeleton import TRINITY_JOINT_NAMES
@@ -36,23 +35,8 @@ def corpus(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def model_path(corpus: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     output = tmp_path_factory.mktemp("model") / "tiny.pt"
-    train(
-        TrainOptions(
-            dataset=corpus,
-            output=output,
-            recipe="mfcc",
-            past_frames=3,
-            future_frames=2,
-            bottleneck=12,
-            frame_widths=(24,),
-            gru_units=16,
-            dae_epochs=3,
-            speech_epochs=3,
-            speech_batch=128,
-            split=(4, 1, 1),
-            threads=1,
-            progress=False,
-        )
+    train_small_mfcc_model(
+        corpus, output, bottleneck=12, frame_widths=(24,), gru_units=16, dae_epochs=3, speech_epochs=3, split=(4, 1, 1)
     )
     return output
 
@@ -145,27 +129,7 @@ def test_a_model_for_another_skeleton_is_refused(corpus: Path) -> None:
 @pytest.fixture(scope="module")
 def fgd_embedder_path(corpus: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     output = tmp_path_factory.mktemp("fgd") / "corpus.fgd.pt"
-    assert (
-        main(
-            [
-                "-q",
-                "train",
-                str(corpus),
-                "-o",
-                str(output),
-                "--stage",
-                "fgd-embedder",
-                "--split",
-                "4,1,1",
-                "--epochs",
-                "4",
-                "--threads",
-                "1",
-                "--no-progress",
-            ]
-        )
-        == 0
-    )
+    assert run_train(corpus, output, stage="fgd-embedder", split=(4, 1, 1), epochs=4, threads=1, progress=False) == 0
     return output
 
 

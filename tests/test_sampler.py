@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from train_helpers import run_train, train_small_mfcc_model
 
 from gesture_robot.audio import RECIPES
 from gesture_robot.cli import main
@@ -214,54 +215,16 @@ def test_generate_refuses_a_temperature_outside_its_range(tmp_path: Path, capsys
 def test_sampler_stage_trains_on_a_corpus_and_evaluate_compares_it(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from gesture_robot.model.train import train
-    from gesture_robot.model.train_options import TrainOptions
     from gesture_robot.motion.synth_corpus import write_corpus
 
     corpus = tmp_path / "corpus"
     write_corpus(corpus, takes=4, seconds=8, seed=3, voice="synthetic", progress=False)
     output = tmp_path / "model.pt"
-    train(
-        TrainOptions(
-            dataset=corpus,
-            output=output,
-            recipe="mfcc",
-            past_frames=3,
-            future_frames=2,
-            bottleneck=8,
-            frame_widths=(16,),
-            gru_units=8,
-            dae_epochs=2,
-            speech_epochs=2,
-            speech_batch=128,
-            split=(2, 1, 1),
-            threads=1,
-            progress=False,
-        )
+    train_small_mfcc_model(
+        corpus, output, bottleneck=8, frame_widths=(16,), gru_units=8, dae_epochs=2, speech_epochs=2, split=(2, 1, 1)
     )
-    assert (
-        main(
-            [
-                "-q",
-                "train",
-                str(corpus),
-                "-o",
-                str(output),
-                "--stage",
-                "sampler",
-                "--mixtures",
-                "2",
-                "--epochs",
-                "3",
-                "--split",
-                "2,1,1",
-                "--threads",
-                "1",
-                "--no-progress",
-            ]
-        )
-        == 0
-    )
+    code = run_train(corpus, output, stage="sampler", mixtures=2, epochs=3, split=(2, 1, 1), threads=1, progress=False)
+    assert code == 0
     assert "best validation NLL" in capsys.readouterr().out
     model = GestureModel.load(output, SAMPLING)
     assert model.samples and model.sampler.config.components == 2

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from corpus_helpers import read_corpus_info
+from train_helpers import run_train, train_args
 
 from gesture_robot.cli import main
 from gesture_robot.model.evaluate import evaluate_models, joint_group
@@ -26,31 +27,20 @@ pytestmark = pytest.mark.slow
 
 #: A model small enough to train in seconds on 2 busy cores, but the paper's structure. The DAE
 #: learns at 1e-3, not the paper's 1e-4: 20 epochs of this corpus are ~540 steps, the paper's ~32,000.
-TINY = [
-    "--recipe",
-    "mfcc",
-    "--past-frames",
-    "6",
-    "--future-frames",
-    "4",
-    "--bottleneck",
-    "24",
-    "--dae-learning-rate",
-    "1e-3",
-    "--frame-widths",
-    "48,48",
-    "--gru-units",
-    "32",
-    "--dae-batch",
-    "64",
-    "--speech-batch",
-    "128",
-    "--split",
-    "6,1,1",
-    "--threads",
-    "1",
-    "--no-progress",
-]
+TINY = dict(
+    recipe="mfcc",
+    past_frames=6,
+    future_frames=4,
+    bottleneck=24,
+    dae_learning_rate="1e-3",
+    frame_widths=(48, 48),
+    gru_units=32,
+    dae_batch=64,
+    speech_batch=128,
+    split=(6, 1, 1),
+    threads=1,
+    progress=False,
+)
 
 
 @pytest.fixture(scope="module")
@@ -63,8 +53,7 @@ def corpus(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def trained(corpus: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     output = tmp_path_factory.mktemp("model") / "tiny.pt"
-    code = main(["-q", "train", str(corpus), "-o", str(output), *TINY, "--dae-epochs", "20", "--speech-epochs", "25"])
-    assert code == 0
+    assert run_train(corpus, output, **TINY, dae_epochs=20, speech_epochs=25) == 0
     return output
 
 
@@ -104,59 +93,24 @@ def test_trained_model_moves_during_speech_and_rests_in_pauses(trained: Path, co
 
 def test_stage_dae_then_stage_speech_give_a_model(corpus: Path, tmp_path: Path) -> None:
     output = tmp_path / "two_step.pt"
-    assert main(["-q", "train", str(corpus), "-o", str(output), *TINY, "--stage", "dae", "--dae-epochs", "2"]) == 0
+    assert run_train(corpus, output, **TINY, stage="dae", dae_epochs=2) == 0
     assert not output.exists() and load_state(state_path_for(output, "dae")).finished
-    assert (
-        main(
-            [
-                "-q",
-                "train",
-                str(corpus),
-                "-o",
-                str(output),
-                *TINY,
-                "--stage",
-                "speech",
-                "--speech-epochs",
-                "2",
-                "--chunk-frames",
-                "16",
-            ]
-        )
-        == 0
-    )
+    assert run_train(corpus, output, **TINY, stage="speech", speech_epochs=2, chunk_frames=16) == 0
     assert GestureModel.load(output).kind == "speech_e+motion_d"
 
 
 def test_stage_speech_without_a_trained_dae_is_refused_clearly(
     corpus: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    code = main(["train", str(corpus), "-o", str(tmp_path / "m.pt"), *TINY, "--stage", "speech"])
+    code = main(train_args(corpus, tmp_path / "m.pt", **TINY, stage="speech"))
     assert code == 2
     assert "needs a trained DAE" in capsys.readouterr().err
 
 
 def test_baseline_stage_predicts_pose_and_velocity(corpus: Path, tmp_path: Path) -> None:
     output = tmp_path / "baseline.pt"
-    assert (
-        main(
-            [
-                "-q",
-                "train",
-                str(corpus),
-                "-o",
-                str(output),
-                *TINY,
-                "--stage",
-                "baseline",
-                "--speech-epochs",
-                "3",
-                "--chunk-frames",
-                "1",
-            ]
-        )
-        == 0
-    )  # independent windows
+    # chunks of one frame: independent windows
+    assert run_train(corpus, output, **TINY, stage="baseline", speech_epochs=3, chunk_frames=1) == 0
     model = GestureModel.load(output)
     assert model.kind == "baseline"
     assert model.speech_encoder.config.output_size == 2 * 46 * 3  # pose + velocity

@@ -377,6 +377,8 @@ def test_paper64_is_the_authors_64_nodes_with_end_sites(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_evaluate_says_which_joints_it_averaged_over(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from train_helpers import run_train
+
     from gesture_robot.cli import main
 
     corpus = tmp_path / "corpus"
@@ -386,39 +388,9 @@ def test_evaluate_says_which_joints_it_averaged_over(tmp_path: Path, capsys: pyt
         (corpus / f"take{i}.bvh").write_text(_paper_skeleton_bvh(60, i))
         scipy.io.wavfile.write(corpus / f"take{i}.wav", 16000, (0.1 * rng.normal(size=48000)).astype(np.float32))
     model = tmp_path / "m.pt"
-    assert (
-        main(
-            [
-                "-q",
-                "train",
-                str(corpus),
-                "-o",
-                str(model),
-                "--end-sites",
-                "--recipe",
-                "mfcc",
-                "--past-frames",
-                "2",
-                "--future-frames",
-                "2",
-                "--frame-widths",
-                "8",
-                "--gru-units",
-                "6",
-                "--bottleneck",
-                "20",
-                "--epochs",
-                "1",
-                "--split",
-                "2,1,1",
-                "--threads",
-                "1",
-                "--no-progress",
-                "--no-augment",
-            ]
-        )
-        == 0
-    )
+    network = dict(recipe="mfcc", past_frames=2, future_frames=2, frame_widths=(8,), gru_units=6, bottleneck=20)
+    run = dict(epochs=1, split=(2, 1, 1), threads=1, progress=False, augment=False)
+    assert run_train(corpus, model, end_sites=True, **network, **run) == 0
     assert len(GestureModel.load(model).joint_names) == 64
     assert main(["-q", "evaluate", str(corpus), "--model", str(model), "--no-gestures", "--joints", "paper64"]) == 0
     assert "joints: the paper's 64 nodes incl. 13 End Sites (Table 1)" in capsys.readouterr().out

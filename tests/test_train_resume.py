@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from train_helpers import train_args
 
 from gesture_robot.cli import main
 from gesture_robot.model.train_loop import load_state, state_path_for
@@ -18,21 +19,7 @@ from gesture_robot.motion.synth_corpus import write_corpus
 
 pytestmark = pytest.mark.slow
 
-TINY = [
-    "--recipe",
-    "mfcc",
-    "--past-frames",
-    "3",
-    "--future-frames",
-    "2",
-    "--bottleneck",
-    "16",
-    "--split",
-    "4,1,1",
-    "--threads",
-    "1",
-    "--no-progress",
-]
+TINY = dict(recipe="mfcc", past_frames=3, future_frames=2, bottleneck=16, split=(4, 1, 1), threads=1, progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -63,17 +50,7 @@ def test_training_killed_mid_run_resumes_losing_at_most_the_epoch_in_progress(co
         "-m",
         "gesture_robot",
         "-q",
-        "train",
-        str(corpus),
-        "-o",
-        str(output),
-        *TINY,
-        "--stage",
-        "dae",
-        "--dae-batch",
-        "8",
-        "--patience",
-        "1000",
+        *train_args(corpus, output, **TINY, stage="dae", dae_batch=8, patience=1000),
     ]
     state_file = state_path_for(output, "dae")
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
@@ -105,6 +82,6 @@ def test_a_corrupt_training_state_is_refused_on_resume(
     output = tmp_path / "corrupt.pt"
     state_file = state_path_for(output, "dae")
     state_file.write_bytes(b"PK\x03\x04 half a zip archive")
-    code = main(["train", str(corpus), "-o", str(output), *TINY, "--stage", "dae", "--resume"])
+    code = main(train_args(corpus, output, **TINY, stage="dae", resume=True))
     assert code == 2
     assert "truncated or corrupt" in capsys.readouterr().err
