@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import time
-from typing import Callable
+from pathlib import Path
+from typing import IO, Callable
+
+from cli_helpers import gesture_robot_command
 
 from gesture_robot.sim.emulator import ServoEmulator
 
@@ -33,3 +37,22 @@ def holds_while_stopped(pid: int, condition: Callable[[], bool], timeout_s: floa
 def goal_ticks(emulator: ServoEmulator) -> dict[int, int]:
     """Each emulated servo's goal position register, by id."""
     return {sid: servo.get("goal_position") for sid, servo in emulator.servos.items()}
+
+
+def start_daemon_on(
+    emulator: ServoEmulator,
+    robot: str,
+    wav: Path,
+    model: Path,
+    *arguments: str,
+    stdout: int | IO[str] = subprocess.PIPE,
+    stderr: int | IO[str] = subprocess.PIPE,
+    env: dict[str, str] | None = None,
+    **options: object,
+) -> subprocess.Popen[str]:
+    """`gesture-robot ARGUMENTS... --port EMULATOR --robot ROBOT --input WAV --model MODEL FLAGS...`
+    started as its own process: the daemon driving the emulator's servos from a WAV heard live."""
+    command = gesture_robot_command(
+        *arguments, port=emulator.device_path, robot=robot, input=wav, model=model, **options
+    )
+    return subprocess.Popen(command, stdout=stdout, stderr=stderr, env=env, text=True)

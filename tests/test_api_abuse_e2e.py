@@ -7,14 +7,12 @@ from __future__ import annotations
 
 import json
 import socket
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
 import soundfile
-from e2e_helpers import goal_ticks, wait_for
+from e2e_helpers import goal_ticks, start_daemon_on, wait_for
 from fault_helpers import as_hardware, received_limit_check
 from test_daemon import model_path  # noqa: F401  (session fixture)
 
@@ -72,26 +70,7 @@ def test_hostile_requests_mid_gesture_change_nothing_and_a_proper_shutdown_still
     with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
         as_hardware(emulator)  # arrivals stamped when they arrive, whatever this process does
         rest_goals = goal_ticks(emulator)
-        process = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "gesture_robot",
-                "--port",
-                emulator.device_path,
-                "--robot",
-                ROBOT,
-                "--input",
-                str(wav),
-                "--model",
-                str(model_path),
-                "--config",
-                str(config),
-            ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+        process = start_daemon_on(emulator, ROBOT, wav, model_path, config=config)
         try:
             moving = wait_for(
                 lambda: sum(abs(v - rest_goals[k]) > 40 for k, v in goal_ticks(emulator).items()) >= 2, 40

@@ -4,9 +4,9 @@
 from __future__ import annotations
 
 import subprocess
-import sys
 
 import pytest
+from cli_helpers import gesture_robot_command
 from test_daemon import model_path, run_cli, speech_wav  # noqa: F401  (session fixtures)
 
 
@@ -52,23 +52,7 @@ def test_list_devices_answers_even_without_a_sound_card():
 def test_live_sim_without_a_display_runs_headless_says_so_and_prints_stats(tmp_path, model_path, speech_wav):
     env_display = {k: v for k, v in __import__("os").environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "gesture_robot",
-            "-v",
-            "--sim",
-            "--input",
-            str(speech_wav[0]),
-            "--model",
-            str(model_path),
-            "--duration",
-            "3",
-            "--stats",
-            "1",
-            "--api-port",
-            "0",
-        ],
+        gesture_robot_command("-v", sim=True, input=speech_wav[0], model=model_path, duration=3, stats=1, api_port=0),
         capture_output=True,
         text=True,
         timeout=90,

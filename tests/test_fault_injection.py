@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from e2e_helpers import wait_for
+from e2e_helpers import start_daemon_on, wait_for
 from fault_helpers import STARVED_EVERY_S, Starvation, as_hardware, received_limit_check
 from test_daemon import model_path  # noqa: F401  (session fixture)
 
@@ -114,27 +114,8 @@ def _run_faults(robot_name: str, mode: str, model: Path, folder: Path) -> dict:
     sys.setswitchinterval(1e-4)  # the emulator's thread shares this process (conftest.short_gil_slices)
     with ServoEmulator(robot, link_path=folder / "ttyEMU") as emulator, open(log_path, "w") as log_file:
         as_hardware(emulator)
-        process = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "gesture_robot",
-                "--port",
-                emulator.device_path,
-                "--robot",
-                robot_name,
-                "--input",
-                str(wav),
-                "--model",
-                str(model),
-                "--record",
-                str(record),
-                "--api-port",
-                "0",
-            ],
-            stdout=log_file,
-            stderr=subprocess.STDOUT,
-            text=True,
+        process = start_daemon_on(
+            emulator, robot_name, wav, model, record=record, api_port=0, stdout=log_file, stderr=subprocess.STDOUT
         )
         try:
             with _machine(mode, process) as machine:

@@ -9,14 +9,13 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from e2e_helpers import goal_ticks, wait_for
+from e2e_helpers import goal_ticks, start_daemon_on, wait_for
 from fault_helpers import as_hardware, received_limit_check
 from test_daemon import assert_limits_held, load_record, model_path  # noqa: F401  (session fixture)
 
@@ -52,28 +51,7 @@ def _alive(pid: int) -> bool:
 
 
 def _start_daemon(emulator: ServoEmulator, wav: Path, model: Path, record: Path) -> subprocess.Popen:
-    return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "gesture_robot",
-            "--port",
-            emulator.device_path,
-            "--robot",
-            ROBOT,
-            "--input",
-            str(wav),
-            "--model",
-            str(model),
-            "--record",
-            str(record),
-            "--api-port",
-            "0",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    return start_daemon_on(emulator, ROBOT, wav, model, record=record, api_port=0)
 
 
 def _wait_until_gesturing(emulator: ServoEmulator, process: subprocess.Popen) -> None:

@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import base64
 import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
 import soundfile
+from cli_helpers import gesture_robot_command
 from test_daemon import SENTENCE, SPEECH_RATE, assert_limits_held, espeak, load_record, model_path  # noqa: F401
 from test_live_audio import pulse_env  # noqa: F401  (module fixture: a running null sink)
 
@@ -31,22 +31,7 @@ def test_speak_mode_gestures_start_with_the_heard_voice(pulse_env, model_path, t
     )
     record = tmp_path / "speak.npz"
     done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "gesture_robot",
-            "-v",
-            "--sim",
-            "--speak",
-            str(wav),
-            "--model",
-            str(model_path),
-            "--record",
-            str(record),
-            "--api-port",
-            "0",
-            "--no-viewer",
-        ],
+        gesture_robot_command("-v", sim=True, speak=wav, model=model_path, record=record, api_port=0, viewer=False),
         env={**pulse_env, "MUJOCO_GL": "egl"},
         capture_output=True,
         text=True,

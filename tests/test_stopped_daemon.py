@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from e2e_helpers import wait_for
+from e2e_helpers import start_daemon_on, wait_for
 from fault_helpers import LimitCheck, as_hardware, received_limit_check
 from test_daemon import model_path  # noqa: F401  (session fixture)
 
@@ -89,27 +89,15 @@ def test_no_goal_breaks_a_limit_when_the_daemon_or_its_model_is_stopped(
             open(tmp_path / "daemon.log", "w") as log_file,
         ):
             as_hardware(emulator)
-            process = subprocess.Popen(
-                [
-                    sys.executable,
-                    "-m",
-                    "gesture_robot",
-                    "--port",
-                    emulator.device_path,
-                    "--robot",
-                    robot_name,
-                    "--input",
-                    str(wav),
-                    "--model",
-                    str(model_path),
-                    "--record",
-                    str(record),
-                    "--api-port",
-                    "0",
-                ],
+            process = start_daemon_on(
+                emulator,
+                robot_name,
+                wav,
+                model_path,
+                record=record,
+                api_port=0,
                 stdout=log_file,
                 stderr=subprocess.STDOUT,
-                text=True,
             )
             try:
                 assert wait_for(lambda: _gesturing(emulator), 60), "the robot never gestured"

@@ -7,13 +7,13 @@ from __future__ import annotations
 import json
 import socket
 import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
 import soundfile
-from e2e_helpers import goal_ticks, wait_for
+from cli_helpers import gesture_robot_command
+from e2e_helpers import goal_ticks, start_daemon_on, wait_for
 from fault_helpers import as_hardware, received_limit_check
 from test_api_abuse_e2e import _free_port
 from test_daemon import load_record, model_path  # noqa: F401  (session fixture)
@@ -72,30 +72,10 @@ def test_say_plays_its_lexical_gestures_within_every_limit_at_the_servos(
     with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
         as_hardware(emulator)
         head = _head_yaw_id(robot)
-        process = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "gesture_robot",
-                "-v",
-                "say",
-                TEXT,
-                "--port",
-                emulator.device_path,
-                "--robot",
-                ROBOT,
-                "--model",
-                str(model_path),
-                "--api-port",
-                "0",
-                "--record",
-                str(record),
-            ],
-            env=pulse_env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
+        command = gesture_robot_command(
+            "-v", "say", TEXT, port=emulator.device_path, robot=ROBOT, model=model_path, api_port=0, record=record
         )
+        process = subprocess.Popen(command, env=pulse_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             _, stderr = process.communicate(timeout=120)
         finally:
@@ -130,29 +110,8 @@ def test_api_say_and_live_words_answer_bad_input_clearly_and_keep_the_robot_movi
     with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
         as_hardware(emulator)
         rest = goal_ticks(emulator)
-        process = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "gesture_robot",
-                "-v",
-                "--port",
-                emulator.device_path,
-                "--robot",
-                ROBOT,
-                "--input",
-                str(wav),
-                "--model",
-                str(model_path),
-                "--config",
-                str(config),
-                "--record",
-                str(tmp_path / "api.npz"),
-            ],
-            env=env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
+        process = start_daemon_on(
+            emulator, ROBOT, wav, model_path, "-v", config=config, record=tmp_path / "api.npz", env=env
         )
         try:
             assert wait_for(lambda: sum(abs(v - rest[k]) > 40 for k, v in goal_ticks(emulator).items()) >= 2, 60)
@@ -188,7 +147,7 @@ def test_api_say_and_live_words_answer_bad_input_clearly_and_keep_the_robot_movi
             time.sleep(1.0)
             # The command a dialogue system's script would run: found by the address file, token and all.
             said = subprocess.run(
-                [sys.executable, "-m", "gesture_robot", "say", "Yes, you are right.", "--to-daemon"],
+                gesture_robot_command("say", "Yes, you are right.", to_daemon=True),
                 env=env,
                 capture_output=True,
                 text=True,

@@ -1,9 +1,8 @@
 """Training runs the tests share: `gesture-robot train`'s command line built from keyword options.
 
 Each test trains a model of its own size (the figures it asserts were measured on that size), so
-what is shared is how options become the command, one spelling for every flag: `past_frames=3` is
-`--past-frames 3`, a tuple is comma-joined (`split=(4, 1, 1)` is `--split 4,1,1`), True is the bare
-flag (`end_sites=True`) and False its `--no-` form (`progress=False` is `--no-progress`).
+what is shared is how options become the command (`cli_helpers.cli_flags`: `past_frames=3` is
+`--past-frames 3`, `progress=False` is `--no-progress`) and the in-process training of a small model.
 """
 
 from __future__ import annotations
@@ -11,28 +10,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from cli_helpers import cli_flags
+
 from gesture_robot.cli import main
-
-
-def train_flags(**options: object) -> list[str]:
-    """The command-line flags that say `options`, in their order."""
-    flags: list[str] = []
-    for name, value in options.items():
-        flag = "--" + name.replace("_", "-")
-        if value is True:
-            flags.append(flag)
-        elif value is False:
-            flags.append("--no-" + flag[2:])
-        elif isinstance(value, tuple):
-            flags += [flag, ",".join(str(part) for part in value)]
-        else:
-            flags += [flag, str(value)]
-    return flags
 
 
 def train_args(corpus: Path, output: Path, **options: object) -> list[str]:
     """`train CORPUS -o OUTPUT FLAGS...`: what follows the program (and its global options)."""
-    return ["train", str(corpus), "-o", str(output), *train_flags(**options)]
+    return ["train", str(corpus), "-o", str(output), *cli_flags(**options)]
 
 
 def run_train(corpus: Path, output: Path, **options: object) -> int:
