@@ -126,3 +126,50 @@ def test_a_late_rest_is_never_played_late_and_the_utterance_goes_on_from_what_is
     # ...and from there on every frame is played, to the end.
     assert order[first_frames:] == list(range(resumed, frames))
     assert request.complete and request.angles_rad.shape[0] == frames
+
+
+def test_the_sound_starts_with_the_first_frames_retargeted_and_the_rest_follows_in_order(pulse_env, tmp_path):  # noqa: F811
+    """Only the frames the first moment needs are retargeted before the sound starts; the rest of
+    the first part and then the rest of the utterance are retargeted while it plays, on from the
+    last frame, and every frame reaches the control loop once, in order."""
+    from gesture_robot.audio.devices import format_device_list
+    from gesture_robot.runtime.speak import SpeakMode, frames_before_sound
+
+    if "pulse" not in format_device_list("output"):
+        pytest.skip("PortAudio in this process has no 'pulse' device (the server started after it loaded)")
+    fps, rate, seconds, first_frames = 20.0, 16000, 2.5, 30
+    wav = tmp_path / "tone.wav"
+    soundfile.write(wav, (0.1 * np.sin(np.arange(int(seconds * rate)) * 0.1)).astype(np.float32), rate)
+    frames = int(seconds * fps)
+    positions = np.zeros((frames, 1, 3))
+    positions[:, 0, 0] = np.arange(frames)
+    calls: list[tuple[int, ...]] = []  # the frames of each retargeting call, in call order
+    held = threading.Event()  # retargeting after the head waits until the sound has started
+
+    def retarget(p):
+        if calls:
+            held.wait(10.0)
+        calls.append(tuple(int(k) for k in p[:, 0, 0]))
+        return p[:, :, 0].copy()
+
+    def prepare_in_parts(path, first_part_s):
+        samples, got_rate = soundfile.read(path, dtype="float32")
+        return (positions[:first_frames], np.ones(first_frames, bool), samples, got_rate), lambda: (
+            positions,
+            np.ones(frames, bool),
+        )
+
+    speaker = SpeakMode(None, retarget, fps, "pulse", recorder=None, prepare_in_parts=prepare_in_parts)
+    request = speaker.start(wav, first_part_s=first_frames / fps)
+    head = frames_before_sound(fps)
+    # The sound is started (start returned) with the head alone retargeted, the rest held back.
+    assert calls == [tuple(range(head))] and request.angles_rad.shape[0] == head and not request.complete
+    held.set()
+    targets = _Targets()
+    end = time.monotonic() + 15.0
+    while speaker.feed(time.monotonic(), targets) and time.monotonic() < end:
+        time.sleep(0.005)
+    assert time.monotonic() < end, "the utterance never finished"
+    assert [k for call in calls for k in call] == list(range(frames))  # on from the last frame, each once
+    assert [k for k, _, _ in targets.offered] == list(range(frames))  # nothing held back, nothing twice
+    assert request.complete and not request.starved

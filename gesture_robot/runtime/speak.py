@@ -10,14 +10,19 @@ the control loop calls `feed(now_s, loop)` first in every cycle, which offers th
 due and says whether speak mode owns the targets this cycle.
 
 `start(path, gestures, first_part_s=...)` (say) starts the sound once the poses of the first
-part are ready (`speech_prep.first_part`), and a thread lays the gestures over the rest and
-retargets it while the first part plays (`_complete`); the frames only ever grow, the first
-part's unchanged, so the control loop reads whatever is there without a lock.
+part are ready (`speech_prep.first_part`) and laid over, and the first of them retargeted (those
+its first moment needs, `frames_before_sound`); a thread retargets the rest of the first part, then
+lays the gestures over the rest of the utterance and retargets it, while the first part plays
+(`_complete`), a chunk at a time. Why not all before the sound: retargeting takes 1-9 ms a frame
+on this machine (more the busier it is), so the first part's 30 frames alone were a third of
+say's way to its first sound, while a frame lasts 50 ms. The frames only ever grow, those handed
+over unchanged, so the control loop reads whatever is there without a lock.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -39,6 +44,15 @@ log = logging.getLogger(__name__)
 #: Frames go to the controller this long before they are heard (the controller moves towards
 #: each target over one frame, and the output stream's clock estimate settles within this).
 SPEAK_FEED_AHEAD_S = 0.2
+#: Frames a say's rest is retargeted and handed to the control loop in, while it plays (0.5 s).
+RETARGET_CHUNK_FRAMES = 10
+
+
+def frames_before_sound(fps: float) -> int:
+    """How many of a say's frames are retargeted before its sound starts: those offered the
+    moment its first sample is heard (`SPEAK_FEED_AHEAD_S` ahead), and one more."""
+    return math.ceil(SPEAK_FEED_AHEAD_S * fps) + 1
+
 
 #: path -> (positions (T, J, 3), speaking (T,), samples (n,), sample_rate): the model process's job.
 PrepareSpeech = Callable[[str | Path], tuple[np.ndarray, np.ndarray, np.ndarray, int]]
@@ -115,7 +129,8 @@ class SpeakMode:
     ) -> SpeakRequest:
         """Compute the gestures for the whole utterance (`gestures`: its words' gestures laid
         over), then play it through the speakers. With `first_part_s` (and `prepare_in_parts`):
-        play once that much is computed; the rest is computed while it plays."""
+        play once that much is computed and its first frames retargeted; the rest is computed
+        while it plays."""
         from gesture_robot.audio.loading import AudioReader
         from gesture_robot.audio.sources import SpeechPlayer
         from gesture_robot.runtime.speech_prep import check_utterance_length
@@ -131,17 +146,20 @@ class SpeakMode:
         prepared_s = time.monotonic()
         if gestures is not None:
             positions, speaking = gestures(positions, speaking, samples, rate)
+        in_parts = first_part_s is not None and self._prepare_in_parts is not None
         with self._retarget_lock:
-            angles = self._retarget(positions)
+            angles = self._retarget(positions[: frames_before_sound(self._fps)] if in_parts else positions)
         log.info(
-            "speech %s: %.1f s, %d gesture frames computed ahead (prepared in %.3f s, laid over, retargeted in %.3f s)",
+            "speech %s: %.1f s, %d gesture frames computed ahead, %d retargeted before the sound "
+            "(prepared in %.3f s, laid over, retargeted in %.3f s)",
             shown(Path(path).name),
             samples.size / rate,
+            len(speaking),
             angles.shape[0],
             prepared_s - asked_s,
             time.monotonic() - prepared_s,
         )
-        level = frame_levels_db(samples, rate, self._fps, angles.shape[0])
+        level = frame_levels_db(samples, rate, self._fps, len(speaking))
         request = SpeakRequest(
             Path(path),
             angles,
@@ -151,40 +169,49 @@ class SpeakMode:
             positions=positions,
             level_db=level,
             audio_s=samples.size / rate,
+            complete=not in_parts,
         )
         request.player.start()
         with self._lock:
             previous, self._current = self._current, request
         if previous is not None:
             previous.player.stop()
-        if rest is not None:
-            request.complete = False
+        if in_parts:
             threading.Thread(
-                target=self._complete, args=(request, rest, gestures, samples, rate), name="speak-rest", daemon=True
+                target=self._complete,
+                args=(request, positions, rest, gestures, samples, rate),
+                name="speak-rest",
+                daemon=True,
             ).start()
         return request
 
     def _complete(
         self,
         request: SpeakRequest,
-        rest: Callable[[], tuple[np.ndarray, np.ndarray]],
+        first: np.ndarray,
+        rest: Callable[[], tuple[np.ndarray, np.ndarray]] | None,
         gestures: GestureLayer | None,
         samples: np.ndarray,
         rate: int,
     ) -> None:
-        """The rest of an utterance started from its first part: laid over, retargeted on from the
-        first part's last frame, and appended (angles last: the control loop reads up to them)."""
+        """The frames of an utterance started from the head of its first part: the rest of the
+        first part (`first`, laid over), then, where `rest` gives more, the rest of the utterance
+        laid over and retargeted on from the first part's last frame; appended a chunk at a time."""
         from gesture_robot.errors import GestureRobotError
 
-        n = request.angles_rad.shape[0]
+        n = first.shape[0]
         try:
+            if not self._retarget_into(request, first) or rest is None:
+                return
             positions, speaking = rest()
             if gestures is not None:
                 positions, speaking = gestures(positions, speaking, samples, rate)
-            with self._retarget_lock:
-                if self._current is not request:
-                    return  # replaced or stopped meanwhile
-                angles = self._retarget(positions[n:])
+            # What the control loop reads beside each frame first, then the frames (angles last).
+            request.speaking = np.concatenate([request.speaking[:n], np.asarray(speaking[n:], dtype=bool)])
+            request.positions = np.asarray(positions)
+            request.level_db = frame_levels_db(samples, rate, self._fps, positions.shape[0])
+            if not self._retarget_into(request, positions):
+                return
         except GestureRobotError as exc:
             log.error("the rest of %s could not be prepared (%s): stopped speaking it", shown(request.path.name), exc)
             with self._lock:
@@ -192,11 +219,8 @@ class SpeakMode:
                     self._current = None
             request.player.stop()
             return
-        request.speaking = np.concatenate([request.speaking[:n], np.asarray(speaking[n:], dtype=bool)])
-        request.positions = np.asarray(positions)
-        request.level_db = frame_levels_db(samples, rate, self._fps, positions.shape[0])
-        request.angles_rad = np.concatenate([request.angles_rad, angles])
-        request.complete = True
+        finally:
+            request.complete = True
         if request.starved:
             late_s = time.monotonic() - (request.player.heard_start_s or 0.0) - (n / request.fps - SPEAK_FEED_AHEAD_S)
             log.warning(
@@ -204,6 +228,17 @@ class SpeakMode:
                 shown(request.path.name),
                 late_s,
             )
+
+    def _retarget_into(self, request: SpeakRequest, positions: np.ndarray) -> bool:
+        """Retarget `positions` on from the request's last frame, `RETARGET_CHUNK_FRAMES` at a
+        time, each chunk handed over as it is done; False once the request is replaced or stopped."""
+        while (done := request.angles_rad.shape[0]) < positions.shape[0]:
+            with self._retarget_lock:
+                if self._current is not request:
+                    return False
+                chunk = self._retarget(positions[done : done + RETARGET_CHUNK_FRAMES])
+            request.angles_rad = np.concatenate([request.angles_rad, chunk])
+        return True
 
     def stop(self) -> None:
         with self._lock:
