@@ -18,7 +18,7 @@ from gesture_robot.errors import GestureRobotError
 from gesture_robot.motion.bvh import BvhFile, BvhJoint
 from gesture_robot.motion.bvh_write import write_bvh
 from gesture_robot.motion.dataset import discover_pairs, load_takes, scan_folder
-from gesture_robot.motion.trinity_skeleton import ROOT_CHANNELS, ROTATION_CHANNELS, trinity_joints
+from gesture_robot.motion.trinity_skeleton import ROOT_CHANNELS, ROTATION_CHANNELS, TRINITY_JOINT_NAMES, trinity_joints
 from gesture_robot.retarget.mapping import find_mapping
 
 RECIPE = RECIPES["mfcc"]
@@ -154,21 +154,7 @@ def test_zeggs_skeleton_has_the_published_75_bones() -> None:
     joints = _zeggs_joints()
     assert len(joints) == 75 and len({j.name for j in joints}) == 75
     names = [j.name for j in joints]
-    assert names[:13] == [
-        "Hips",
-        "Spine",
-        "Spine1",
-        "Spine2",
-        "Spine3",
-        "Neck",
-        "Neck1",
-        "Head",
-        "HeadEnd",
-        "RightShoulder",
-        "RightArm",
-        "RightForeArm",
-        "RightHand",
-    ]
+    assert names[:13] == [*TRINITY_JOINT_NAMES[:8], "HeadEnd", *TRINITY_JOINT_NAMES[8:12]]  # Trinity's, + HeadEnd
     assert names[33:35] == ["RightForeArmEnd", "RightArmEnd"] and names[-1] == "LeftUpLegEnd"
     assert [joints[i].parent_index for i in (9, 33, 34, 61, 66, 67)] == [4, 12, 11, 0, 63, 62]  # as published
 

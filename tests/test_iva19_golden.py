@@ -16,8 +16,9 @@ import torch
 from gesture_robot.audio import load_audio
 from gesture_robot.cli import main
 from gesture_robot.model.gesture_model import GestureModel
-from gesture_robot.model.iva19 import TRINITY46_JOINT_NAMES, load_dae
+from gesture_robot.model.iva19 import load_dae
 from gesture_robot.model.streaming import load_streamer
+from gesture_robot.retarget import TRINITY46_JOINT_NAMES
 
 #: Float32 precision of z (|z| <= 0.5): what one float32 network evaluation can differ by.
 Z_TOLERANCE = 1e-5

@@ -23,6 +23,7 @@ from gesture_robot.model.gesture_model import GestureModel, Skeleton
 from gesture_robot.model.keras_hdf5 import KerasLayer, KerasModel, read_keras_hdf5
 from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
 from gesture_robot.model.tensorbundle import read_tensorbundle
+from gesture_robot.motion.trinity_skeleton import TRINITY_JOINT_NAMES
 
 log = logging.getLogger(__name__)
 
@@ -43,32 +44,8 @@ DAE_VARIABLES = {
 }
 
 
-def _fingers(side: str) -> list[str]:
-    return [f"{side}Hand{finger}{i}" for finger in ("Thumb", "Index", "Middle", "Ring", "Pinky") for i in (1, 2, 3)]
-
-
-#: The 46 joints of the Trinity Speech-Gesture skeleton, in the model's output order (README).
-TRINITY46_JOINT_NAMES: tuple[str, ...] = (
-    "Hips",
-    "Spine",
-    "Spine1",
-    "Spine2",
-    "Spine3",
-    "Neck",
-    "Neck1",
-    "Head",
-    "RightShoulder",
-    "RightArm",
-    "RightForeArm",
-    "RightHand",
-    *_fingers("Right"),
-    "LeftShoulder",
-    "LeftArm",
-    "LeftForeArm",
-    "LeftHand",
-    *_fingers("Left"),
-)
-TRINITY46 = Skeleton(name="trinity46", joint_names=TRINITY46_JOINT_NAMES, units="cm", up_axis="+y", facing="-z")
+#: The authors' model outputs the 46 joints of the Trinity Speech-Gesture skeleton in the BVH's order (README).
+TRINITY46 = Skeleton(name="trinity46", joint_names=TRINITY_JOINT_NAMES, units="cm", up_axis="+y", facing="-z")
 
 
 def _layers_of(model: KerasModel, class_name: str) -> list[KerasLayer]:
@@ -292,10 +269,10 @@ def import_iva19(folder: str | Path) -> GestureModel:
         _load_vector(model_folder / "mean_pose.npy"),
         _load_vector(model_folder / "max_val.npy"),
     )
-    if autoencoder.config.n_pose_values != 3 * len(TRINITY46_JOINT_NAMES):
+    if autoencoder.config.n_pose_values != 3 * len(TRINITY_JOINT_NAMES):
         raise CheckpointError(
             f"{folder}: the DAE has {autoencoder.config.n_pose_values} pose values, the Trinity "
-            f"skeleton {3 * len(TRINITY46_JOINT_NAMES)}"
+            f"skeleton {3 * len(TRINITY_JOINT_NAMES)}"
         )
     recipe = RECIPES[RECIPE_NAME]
     model = GestureModel(

@@ -36,9 +36,8 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
 
-from gesture_robot.description import RobotDescription, ServoModel
+from gesture_robot.description import RobotDescription
 from gesture_robot.errors import BusError
 from gesture_robot.robot.registry import PROTOCOLS, bus_entry, load_part
 from gesture_robot.robot.ticks import TickMap
@@ -69,22 +68,9 @@ class EmulatorStats:
     instructions: Counter[int] = field(default_factory=Counter)  # instruction byte -> packets
 
 
-class VendorServoClass(Protocol):
-    """A vendor's `VirtualServo` subclass (its registry entry's `emulator.servo`), as the emulator
-    uses the class: one per servo of the robot file, and its Baud Rate register's values."""
-
-    __name__: str
-
-    def __call__(
-        self,
-        servo_id: int,
-        model: ServoModel,
-        backend: ServoMotionBackend,
-        return_delay_us: int,
-        baud_value: int | None = None,
-    ) -> VirtualServo: ...
-
-    def baud_register_rates(self) -> dict[int, int]: ...
+#: A vendor's `VirtualServo` subclass (its registry entry's `emulator.servo`): the emulator builds one
+#: per servo of the robot file and asks the class its Baud Rate register's values.
+VendorServoClass = type[VirtualServo]
 
 
 class ServoEmulator(EmulatorControls):

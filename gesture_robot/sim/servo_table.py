@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar
 
 from gesture_robot.description import ServoModel
 from gesture_robot.robot import control_tables as ct
@@ -61,25 +62,49 @@ class VirtualServo(ServoMemory, ABC):
     """Control table + rules of one servo. Not thread-safe: the emulator calls it under its lock.
 
     `servo_id` is the id the robot file gave this servo: the motion backend's key and the name
-    tests use, whatever the ID register says later. `bus_id` is the ID register: what it answers to."""
+    tests use, whatever the ID register says later. `bus_id` is the ID register: what it answers to.
+    Every family is built here alike: factory values, the robot file's set-up on top, power-on RAM."""
+
+    #: Baud Rate register value where the emulator names none (the family's usual robot set-up).
+    default_baud_value: ClassVar[int]
+    #: Return Delay Time register unit, us (the manual's).
+    return_delay_unit_us: ClassVar[int]
 
     def __init__(
         self,
         servo_id: int,
         model: ServoModel,
         backend: ServoMotionBackend,
-        little_endian: bool,
-        table: dict[str, ct.Register],
-        table_size: int,
-        eeprom_end: int,
+        return_delay_us: int,
+        baud_value: int | None = None,
     ):
-        super().__init__(little_endian, table, table_size, eeprom_end)
+        super().__init__(*self.memory_layout(model))
         self.servo_id = servo_id
         self.model = model
         self.backend = backend
         self.goals = GoalLog()
         self.hardware_error = 0
         self.pending_write: tuple[int, bytes] | None = None  # Reg Write waiting for Action
+        self.take_model(model)
+        self.put_factory_values()
+        self.put("id", servo_id)
+        self.put("baud_rate", self.default_baud_value if baud_value is None else baud_value)
+        self.put("return_delay_time", return_delay_us // self.return_delay_unit_us)
+        self.put("min_position_limit", model.min_ticks)
+        self.put("max_position_limit", model.max_ticks)
+        self.keep_set_up()
+        self.reset_ram()
+
+    @classmethod
+    @abstractmethod
+    def memory_layout(cls, model: ServoModel) -> tuple[bool, dict[str, ct.Register], int, int]:
+        """(little endian, register table, table size in bytes, EEPROM end address) of `model`."""
+
+    def take_model(self, model: ServoModel) -> None:
+        """The family's own state from the model, before its factory values are written (none here)."""
+
+    def keep_set_up(self) -> None:
+        """What the family keeps of its set-up EEPROM beyond the memory itself (nothing here)."""
 
     @property
     def bus_id(self) -> int:

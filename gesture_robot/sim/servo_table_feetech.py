@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from gesture_robot.description import ServoModel
 from gesture_robot.robot import control_tables as ct
-from gesture_robot.sim.servo_backend import ServoMotionBackend
 from gesture_robot.sim.servo_table import AccessError, StatusFaultServo, position_in_turn, shaft_in_this_turn
 
 
@@ -23,29 +22,22 @@ class FeetechServo(StatusFaultServo):
     speed_registers = ("goal_speed",)
     position_map_registers = ("offset",)
 
-    def __init__(
-        self,
-        servo_id: int,
-        model: ServoModel,
-        backend: ServoMotionBackend,
-        return_delay_us: int,
-        baud_value: int | None = None,
-    ):
+    default_baud_value = 0
+    return_delay_unit_us = ct.FEETECH_RETURN_DELAY_UNIT_US
+
+    @classmethod
+    def memory_layout(cls, model: ServoModel) -> tuple[bool, dict[str, ct.Register], int, int]:
         end = int(model.protocol_version)
-        table = ct.feetech_table(end)
         size = ct.FEETECH_STS_TABLE_SIZE if end == 0 else ct.FEETECH_SCS_TABLE_SIZE
-        super().__init__(servo_id, model, backend, end == 0, table, size, ct.FEETECH_EEPROM_END)
-        self.sts = end == 0
+        return end == 0, ct.feetech_table(end), size, ct.FEETECH_EEPROM_END
+
+    def take_model(self, model: ServoModel) -> None:
+        self.sts = int(model.protocol_version) == 0
         #: Goal writes switch torque on until torque was explicitly written (see `on_goal_write`).
         self.torque_ever_written = False
-        self.put_factory_values()
-        self.put("id", servo_id)
-        self.put("baud_rate", 0 if baud_value is None else baud_value)
-        self.put("return_delay_time", return_delay_us // ct.FEETECH_RETURN_DELAY_UNIT_US)
-        self.put("min_position_limit", model.min_ticks)
-        self.put("max_position_limit", model.max_ticks)
+
+    def keep_set_up(self) -> None:
         self.flash = bytes(self.memory[: self.eeprom_end])  # what survives a power cycle
-        self.reset_ram()
 
     def put_factory_values(self) -> None:
         """STS3215 / SCS0009 factory values (Feetech memory tables; ID 1, 1 Mbps, answer all)."""

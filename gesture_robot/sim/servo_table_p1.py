@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from gesture_robot.description import ServoModel
 from gesture_robot.robot import control_tables as ct
-from gesture_robot.sim.servo_backend import ServoMotionBackend
 from gesture_robot.sim.servo_table import (
     AccessError,
     StatusFaultServo,
@@ -50,24 +49,16 @@ class DynamixelP1Servo(StatusFaultServo):
     profile_registers = ("moving_speed", "goal_acceleration")  # the second: MX-28 only
     speed_registers = ("moving_speed",)
 
-    def __init__(
-        self,
-        servo_id: int,
-        model: ServoModel,
-        backend: ServoMotionBackend,
-        return_delay_us: int,
-        baud_value: int | None = None,
-    ):
+    default_baud_value = 1
+    return_delay_unit_us = ct.DYNAMIXEL_RETURN_DELAY_UNIT_US
+
+    @classmethod
+    def memory_layout(cls, model: ServoModel) -> tuple[bool, dict[str, ct.Register], int, int]:
         table, size = ct.dynamixel_p1_table(model.name)
-        super().__init__(servo_id, model, backend, True, table, size, ct.DYNAMIXEL_P1_EEPROM_END)
+        return True, table, size, ct.DYNAMIXEL_P1_EEPROM_END
+
+    def take_model(self, model: ServoModel) -> None:
         self.mx = model.name.startswith("MX")
-        self.put_factory_values()
-        self.put("id", servo_id)
-        self.put("baud_rate", 1 if baud_value is None else baud_value)
-        self.put("return_delay_time", return_delay_us // ct.DYNAMIXEL_RETURN_DELAY_UNIT_US)
-        self.put("min_position_limit", model.min_ticks)
-        self.put("max_position_limit", model.max_ticks)
-        self.reset_ram()
 
     def put_factory_values(self) -> None:
         """e-Manual AX-12A / MX-28 (Protocol 1.0) "Initial Value" columns."""

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from gesture_robot.description import ServoModel
 from gesture_robot.robot import control_tables as ct
-from gesture_robot.sim.servo_backend import ServoMotionBackend
 from gesture_robot.sim.servo_table import AccessError, VirtualServo, rev_per_min_to_ticks_s, signed
 from gesture_robot.sim.x_series_models import write_range_error, x_series_model
 
@@ -26,29 +25,20 @@ class DynamixelServo(VirtualServo):
     position_map_registers = ("homing_offset", "drive_mode")
     firmware_version = 46
 
-    def __init__(
-        self,
-        servo_id: int,
-        model: ServoModel,
-        backend: ServoMotionBackend,
-        return_delay_us: int,
-        baud_value: int | None = None,
-    ):
+    default_baud_value = 3
+    return_delay_unit_us = ct.DYNAMIXEL_RETURN_DELAY_UNIT_US
+
+    @classmethod
+    def memory_layout(cls, model: ServoModel) -> tuple[bool, dict[str, ct.Register], int, int]:
         table, size = ct.dynamixel_x_table(model.name)
-        super().__init__(servo_id, model, backend, True, table, size, ct.DYNAMIXEL_X_EEPROM_END)
+        return True, table, size, ct.DYNAMIXEL_X_EEPROM_END
+
+    def take_model(self, model: ServoModel) -> None:
         self.info = ct.DYNAMIXEL_MODEL_INFO.get(model.name)
         self.nominal_voltage_v = self.info.nominal_voltage_v if self.info else 12.0
         self.indirect = ct.dynamixel_x_indirect_layout(model.name)
         self.x_model = x_series_model(model.name)
         self.turn_offset_ticks = 0  # what Clear (0x10) took off the multi-turn count
-        self.put_factory_values()
-        # The robot's set-up on top of the factory values.
-        self.put("id", servo_id)
-        self.put("baud_rate", 3 if baud_value is None else baud_value)
-        self.put("return_delay_time", return_delay_us // ct.DYNAMIXEL_RETURN_DELAY_UNIT_US)
-        self.put("max_position_limit", model.max_ticks)
-        self.put("min_position_limit", model.min_ticks)
-        self.reset_ram()
 
     def put_factory_values(self) -> None:
         """The model's e-Manual control table "Initial Value" column (`x_series_models`)."""
