@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, Literal, Mapping
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, ValidationError
 
 from gesture_robot.errors import TYPE_FIXES, ConfigError
-from gesture_robot.paths import config_dir
+from gesture_robot.paths import default_config_path
 from gesture_robot.ranges import AMPLITUDE_RANGE, CONTROL_RATE_RANGE_HZ, TEMPERATURE_RANGE, IdleMode
 from gesture_robot.toml_file import read_toml
 
@@ -107,7 +107,7 @@ class DaemonConfig(_Section):
     logging: LoggingSection
 
 
-DEFAULT_CONFIG_PATH = config_dir() / "default.toml"
+DEFAULT_CONFIG_PATH = default_config_path()
 
 _FIXES = {
     "extra_forbidden": "remove it or check its spelling (see config/default.toml for every key)",

@@ -34,6 +34,11 @@ def config_dir() -> Path:
     return project_root() / "config"
 
 
+def default_config_path() -> Path:
+    """config/default.toml: the one file that holds every config default."""
+    return config_dir() / "default.toml"
+
+
 def sim_dir() -> Path:
     return project_root() / "sim"
 

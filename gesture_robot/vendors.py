@@ -7,20 +7,21 @@ command lines offer `SERIAL_PROTOCOLS`, and `gesture_robot.robot.registry` (the 
 model) import the parts an entry names only when that vendor is used, so one vendor's SDK never
 loads for another's bus.
 
-A reference is "module:attribute". Adding a vendor is one `VendorEntry` below plus the modules it
-names; `tests/test_bus_registry.py` fails for an entry whose parts are missing or of the wrong kind.
+A reference is "module:attribute". The entries are named tuples, not dataclasses: every command
+line reads this module, and `dataclasses` (through `inspect`) was a fifth of `say`'s own imports.
+Adding a vendor is one `VendorEntry` below plus the modules it names; `tests/test_bus_registry.py`
+fails for an entry whose parts are missing or of the wrong kind.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 #: The protocol a robot file names for the simulated robot (no serial bus, no vendor entry).
 SIMULATED_PROTOCOL = "mujoco"
 
 
-@dataclass(frozen=True)
-class EmulatorParts:
+class EmulatorParts(NamedTuple):
     """What `ServoEmulator` needs to play a vendor's servos on a pty.
 
     `servo`: the `VirtualServo` subclass (its control table and rules); `wire`: the
@@ -32,8 +33,7 @@ class EmulatorParts:
     responder: str
 
 
-@dataclass(frozen=True)
-class VendorEntry:
+class VendorEntry(NamedTuple):
     """One kind of serial bus: robot files with `protocol` (and `protocol_version`, where not
     None) are driven by `module.class_name`, emulated by `emulator`, and timed on the wire by
     `wire_cost` (a function `(n_servos, fast_sync_read) -> (bytes on the wire, status packets)`

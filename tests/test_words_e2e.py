@@ -145,9 +145,10 @@ def test_api_say_and_live_words_answer_bad_input_clearly_and_keep_the_robot_movi
                 ),
             }
             time.sleep(1.0)
-            # The command a dialogue system's script would run: found by the address file, token and all.
+            # The command a dialogue system's script would run: plain `say` goes to the running daemon,
+            # found by the address file, token and all (a daemon of its own could not open the bus).
             said = subprocess.run(
-                gesture_robot_command("say", "Yes, you are right.", to_daemon=True),
+                gesture_robot_command("say", "Yes, you are right."),
                 env=env,
                 capture_output=True,
                 text=True,

@@ -7,17 +7,26 @@ so each figure is an upper bound that includes the capture's own latency.
 
   api: a daemon (`run --sim --api-port P`, a silent --input, the speech preparer warm) is sent
        POST /say N times; the figure runs from just before the request is sent.
-  to-daemon: the same daemon, `gesture-robot say TEXT --to-daemon` N times; the figure runs from
-       just before the process is spawned (interpreter start, the command's imports, the request).
-  cli: `gesture-robot say TEXT --sim` N times; the figure runs from just before the process is
-       spawned (interpreter start, imports, model loads, bus, everything).
+  say: the same daemon, `gesture-robot say TEXT` N times (it finds the daemon by the address
+       file its API writes, in a runtime folder of this run's own); the figure runs from just
+       before the process is spawned (interpreter start, the command's imports, the request).
+  to-daemon: the same with `say TEXT --to-daemon`.
+  cli: `gesture-robot say TEXT --sim` N times, no daemon running (it starts its own); the figure
+       runs from just before the process is spawned (interpreter start, imports, model loads, bus).
 
-usage: eval "$(bash tools/pulse-null-sink.sh start)"; python3 tools/say_first_sound.py api|to-daemon|cli [N [TEXT]]
+The command is the console script beside this interpreter (`gesture-robot` in its bin folder, as
+a venv runs it; --command names another, e.g. a pyenv shim), else `python -m gesture_robot`.
+The load average is printed before and after.
+
+usage: eval "$(bash tools/pulse-null-sink.sh start)"
+       python3 tools/say_first_sound.py api|say|to-daemon|cli [N [TEXT]] [--command PATH]
 """
 
 from __future__ import annotations
 
+import argparse
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -100,7 +109,7 @@ def _wait_for_api(port: int, timeout_s: float = 120.0) -> None:
     raise TimeoutError("the daemon's API never answered")
 
 
-def measure_api(n: int, ears: FirstSound, through_command: bool = False) -> list[float]:
+def measure_api(n: int, ears: FirstSound, command: list[str] | None = None, extra: tuple[str, ...] = ()) -> list[float]:
     with tempfile.TemporaryDirectory(prefix="say-first-sound-") as folder:
         silence = Path(folder) / "silence.wav"
         soundfile.write(silence, np.zeros(RATE * 600, np.float32), RATE)
@@ -109,11 +118,15 @@ def measure_api(n: int, ears: FirstSound, through_command: bool = False) -> list
             port = s.getsockname()[1]
         config = Path(folder) / "lab.toml"
         config.write_text(f'[api]\nport = {port}\nspeak_dirs = ["{folder}"]\n')
+        runtime = Path(folder) / "run"
+        runtime.mkdir(mode=0o700)
+        env = {**os.environ, "XDG_RUNTIME_DIR": str(runtime)}  # its address file is this run's own
         daemon = subprocess.Popen(
             [sys.executable, "-m", "gesture_robot", "-v", "run", "--sim", "--no-viewer", "--input", str(silence)]
             + ["--config", str(config)],
             stdout=subprocess.DEVNULL,
             stderr=open(Path(tempfile.gettempdir()) / "say-first-sound-daemon.log", "w"),
+            env=env,
         )
         try:
             _wait_for_api(port)
@@ -124,18 +137,10 @@ def measure_api(n: int, ears: FirstSound, through_command: bool = False) -> list
             for _ in range(n):
                 ears.quiet_for(1.0)
                 asked = time.monotonic()
-                if through_command:
-                    command = [
-                        sys.executable,
-                        "-m",
-                        "gesture_robot",
-                        "say",
-                        TEXT,
-                        "--to-daemon",
-                        "--config",
-                        str(config),
-                    ]
-                    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, timeout=60)
+                if command is not None:
+                    subprocess.run(
+                        [*command, "say", TEXT, *extra], check=True, stdout=subprocess.DEVNULL, timeout=60, env=env
+                    )
                 else:
                     post(port, "/say", {"text": TEXT})
                 times.append(ears.wait(asked) - asked)
@@ -147,13 +152,13 @@ def measure_api(n: int, ears: FirstSound, through_command: bool = False) -> list
     return times
 
 
-def measure_cli(n: int, ears: FirstSound) -> list[float]:
+def measure_cli(n: int, ears: FirstSound, command: list[str]) -> list[float]:
     times = []
     for _ in range(n):
         ears.quiet_for(1.0)
         asked = time.monotonic()
         process = subprocess.Popen(
-            [sys.executable, "-m", "gesture_robot", "say", TEXT, "--sim", "--no-viewer"],
+            [*command, "say", TEXT, "--no-daemon", "--sim", "--no-viewer"],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
@@ -162,17 +167,38 @@ def measure_cli(n: int, ears: FirstSound) -> list[float]:
     return times
 
 
+def default_command() -> list[str]:
+    """The console script beside this interpreter (as a venv runs it), else `python -m gesture_robot`."""
+    script = Path(sys.executable).parent / "gesture-robot"
+    return [str(script)] if script.exists() else [sys.executable, "-m", "gesture_robot"]
+
+
 def main() -> None:
     global TEXT
-    mode, n = sys.argv[1], int(sys.argv[2]) if len(sys.argv) > 2 else 5
-    TEXT = sys.argv[3] if len(sys.argv) > 3 else TEXT
+    parser = argparse.ArgumentParser(description="say from command to first sound")
+    parser.add_argument("mode", choices=("api", "say", "to-daemon", "cli"))
+    parser.add_argument("n", type=int, nargs="?", default=5)
+    parser.add_argument("text", nargs="?", default=TEXT)
+    parser.add_argument("--command", help="the gesture-robot command to run (default: the console script)")
+    args = parser.parse_args()
+    TEXT = args.text
+    command = [args.command] if args.command else default_command()
+    load_before = os.getloadavg()
     ears = FirstSound()
-    if mode == "cli":
-        times = measure_cli(n, ears)
+    if args.mode == "cli":
+        times = measure_cli(args.n, ears, command)
+    elif args.mode == "api":
+        times = measure_api(args.n, ears)
     else:
-        times = measure_api(n, ears, through_command=mode == "to-daemon")
+        times = measure_api(args.n, ears, command, ("--to-daemon",) if args.mode == "to-daemon" else ())
+    load_after = os.getloadavg()
+    mode = args.mode
     print(f"{mode}: {len(TEXT.split())} words, first sound after " + ", ".join(f"{t:.3f}" for t in times) + " s")
-    print(f"{mode}: best {min(times):.3f} s, median {float(np.median(times)):.3f} s")
+    print(
+        f"{mode}: median {float(np.median(times)):.3f} s, range {min(times):.3f}-{max(times):.3f} s over {len(times)}; "
+        f"load {load_before[0]:.2f} -> {load_after[0]:.2f}"
+        + ("" if mode == "api" else f"; command {' '.join(command)}")
+    )
 
 
 if __name__ == "__main__":

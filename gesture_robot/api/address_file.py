@@ -1,6 +1,6 @@
 """Where the running daemon's API listens, written down for commands on the same computer.
 
-`gesture-robot say TEXT --to-daemon` must reach the daemon at once: loading and validating the
+`gesture-robot say TEXT` must reach a running daemon at once: loading and validating the
 config to learn its `[api]` port and token would cost the command most of its 0.3 s budget
 (pydantic alone takes ~0.4 s to import). So the API server writes its address and token, when it
 starts serving, to a file only this user can read (mode 0600 in a 0700 folder, as the token is a
@@ -9,20 +9,26 @@ was killed leaves the file behind; its process id tells a reader that it is stal
 
 The file is `$XDG_RUNTIME_DIR/gesture-robot/api.json` (the per-user runtime folder systemd makes),
 else `/tmp/gesture-robot-UID/api.json`. With several daemons, the last one started is named.
+Where the command names the `[api]` itself (--config, --api-port), `configured_address` reads it
+as plain TOML, for the same reason.
 """
 
 from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, NamedTuple
 
 from gesture_robot.errors import GestureRobotError
 
 
-@dataclass(frozen=True)
-class ApiAddress:
+class NoDaemon(GestureRobotError):
+    """No daemon is there to take a request (no address file, a daemon that is gone, an API that
+    is off): `say` may start one of its own for its text without two daemons fighting for a bus."""
+
+
+class ApiAddress(NamedTuple):
     """What a client needs to reach the daemon's API: where it listens, its token, whose it is."""
 
     host: str
@@ -45,7 +51,7 @@ def write_address(address: ApiAddress) -> Path:
     temporary = path.with_name(f".{path.name}.{address.pid}")
     fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w", encoding="utf-8") as stream:
-        json.dump(address.__dict__, stream)
+        json.dump(address._asdict(), stream)
     os.replace(temporary, path)  # readers see the old file or the new one, never half of one
     return path
 
@@ -68,11 +74,11 @@ def read_address() -> ApiAddress:
         fields = json.loads(path.read_text(encoding="utf-8"))
         address = ApiAddress(str(fields["host"]), int(fields["port"]), str(fields["token"]), int(fields["pid"]))
     except FileNotFoundError:
-        raise GestureRobotError(f"no daemon with an API is running ({path} is missing): {start}") from None
+        raise NoDaemon(f"no daemon with an API is running ({path} is missing): {start}") from None
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise GestureRobotError(f"{path}: cannot be read ({exc}): {start}") from None
+        raise NoDaemon(f"{path}: cannot be read ({exc}): {start}") from None
     if not _alive(address.pid):
-        raise GestureRobotError(f"the daemon named in {path} (pid {address.pid}) is not running: {start}")
+        raise NoDaemon(f"the daemon named in {path} (pid {address.pid}) is not running: {start}")
     return address
 
 
@@ -84,3 +90,29 @@ def _alive(pid: int) -> bool:
     except PermissionError:
         return True  # it exists, run by someone else
     return True
+
+
+def configured_address(config_path: Path | None, port: int | None) -> tuple[str, int, str] | None:
+    """(host, port, token) of the `[api]` that config/default.toml, then `config_path` (--config),
+    then `port` (--api-port) give, read as plain TOML without the config's validation (pydantic:
+    most of the command's time). None where a value is not plainly valid (a port that is no whole
+    number in 0..65535, a host or a token that is no string): the caller then loads the config,
+    whose validation is the one that says what is wrong and how to fix it."""
+    from gesture_robot.paths import default_config_path
+    from gesture_robot.toml_file import read_toml
+
+    api: dict[str, Any] = {}
+    files = [(default_config_path(), "reinstall gesture-robot")]
+    if config_path is not None:
+        files.append((Path(config_path), "check the path given to --config"))
+    for path, fix in files:
+        section = read_toml(path, "config file", fix).get("api", {})
+        if not isinstance(section, dict):
+            return None
+        api.update(section)
+    if port is not None:
+        api["port"] = port
+    host, number, token = api.get("host"), api.get("port"), api.get("token")
+    if not (isinstance(host, str) and isinstance(token, str) and type(number) is int and 0 <= number <= 65535):
+        return None
+    return host, number, token

@@ -1,6 +1,6 @@
 """A client for the daemon's local API, for commands that hand work to a daemon already running.
 
-`gesture-robot say TEXT --to-daemon` posts to the running daemon instead of starting one: its bus
+`gesture-robot say TEXT` posts to the running daemon instead of starting one (where one runs): its bus
 is open, its model loaded and its TTS engine warm, so the sound starts within the API's own
 figure (docs/words.md), not after a daemon's start-up. Only the standard library's socket and
 json are imported here (http.client pulls in email and ssl: a tenth of a second), so the command
@@ -13,7 +13,13 @@ import json
 import socket
 from typing import Any
 
+from gesture_robot.api.address_file import NoDaemon
 from gesture_robot.errors import GestureRobotError
+
+
+class NoDaemonListens(NoDaemon):
+    """Nothing listens at the address (the connection was refused, so nothing was sent)."""
+
 
 #: How long to wait for an answer: /say answers once the utterance's first part is prepared
 #: (a fraction of a second; seconds on a machine loaded with other work).
@@ -40,9 +46,10 @@ def post_json(host: str, port: int, path: str, body: dict[str, Any], token: str 
             while chunk := connection.recv(65536):
                 reply += chunk
     except OSError as exc:
-        raise GestureRobotError(
+        kind = NoDaemonListens if isinstance(exc, ConnectionRefusedError) else GestureRobotError
+        raise kind(
             f"no daemon answers on {where} ({exc.strerror or exc}): start one with `gesture-robot run ...` "
-            "(its [api] port not 0), or leave out --to-daemon to start one for this text"
+            "(its [api] port not 0), or say it with a daemon of its own (--no-daemon)"
         ) from exc
     status, answer = _status_and_json(reply)
     if status != 200:

@@ -537,8 +537,8 @@ class ControlApiServer:
         where = ApiAddress(self.settings.host, self.port, self.settings.token, os.getpid())
         try:
             write_address(where)
-        except OSError as exc:  # the API serves all the same; only `say --to-daemon` cannot find it
-            log.warning("could not write the API's address file (%s): `say --to-daemon` needs --api-port", exc)
+        except OSError as exc:  # the API serves all the same; only `say` cannot find it
+            log.warning("could not write the API's address file (%s): `say` needs --api-port to find it", exc)
 
     def stop(self) -> None:
         if self._thread.is_alive():  # bound but never started (the daemon failed before): close only

@@ -16,7 +16,7 @@ import importlib
 import logging
 import sys
 from collections.abc import Collection
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from gesture_robot import __version__
 from gesture_robot.errors import GestureRobotError
@@ -24,10 +24,10 @@ from gesture_robot.errors import GestureRobotError
 log = logging.getLogger("gesture_robot")
 
 
-@dataclass(frozen=True)
-class Subcommand:
+class Subcommand(NamedTuple):
     """One subcommand: its name on the command line, its line in `gesture-robot --help`, and the
-    module (under gesture_robot.cli) that builds its arguments and runs it."""
+    module (under gesture_robot.cli) that builds its arguments and runs it. A named tuple: a
+    dataclass would import `dataclasses` (and `inspect`) into every command's start."""
 
     name: str
     help: str
