@@ -44,9 +44,12 @@ Tolerances, and why (the allowed value is the limit plus what these two errors c
   the same relative slack (times the measured rate, capped at the limit) enters the higher
   differences. The default 1 ms covers a loaded 2-core machine with the daemon in its own
   process; an in-process daemon shares the GIL with the emulator and needs more. Given the
-  host's send times (`sent_s`), a stamp later than that is the emulator's stall, not the wire's,
-  and each goal is put at its own send, also where the stalled thread read several at once
-  (`arrivals_from_sends`); goals the host itself sent close together are judged as sent.
+  daemon's record (`record=`), each goal is matched to the write that carried it by its content
+  (`arrivals_from_record`) and judged between that write's two stamps (just before and just after
+  the wire write: a write held up inside it shows) plus the jitter; a stamp later than that is the
+  emulator's own stall, not the wire's. Given only the send stamps (`sent_s`), goals are matched
+  by stamps (`arrivals_from_sends`), which a stall ending just after a send was stamped can shift
+  by a send. Goals the host itself sent close together are judged as sent either way.
 """
 
 from __future__ import annotations
@@ -199,6 +202,123 @@ def arrivals_from_sends(
     return times, keep
 
 
+#: How long after its send the emulator may read a goal and still be matched to it (s): a stall
+#: of the emulator's own process (its thread waiting for the GIL or its lock on a loaded machine).
+MAX_READ_DELAY_S = 0.5
+
+
+class RecordSends(NamedTuple):
+    """The goal writes a daemon's `--record` says left: when each left the host (`time_s`, the
+    bus's stamp before the write, time.monotonic), when the write returned (`end_s`; the bytes
+    went out in between) and each servo's goal in ticks (`ticks` (sends, servos), the record's
+    command through the bus's tick map)."""
+
+    time_s: np.ndarray
+    end_s: np.ndarray
+    ticks: np.ndarray
+
+    @classmethod
+    def of(cls, record: dict[str, np.ndarray], robot: RobotDescription) -> RecordSends:
+        sent = record["sent"].astype(bool)
+        origin_s = float(record["origin_s"])
+        time_s = record["sent_t"][sent] + origin_s
+        end_s = record["sent_end_t"][sent] + origin_s if "sent_end_t" in record else time_s
+        tick_map = TickMap.from_robot(robot)
+        wide = np.full(len(robot.joints), np.inf)  # the bus admits a joint found outside its limits
+        ticks = np.array([tick_map.angles_to_ticks(row, -wide, wide) for row in record["commanded"][sent]])
+        return cls(time_s, np.where(np.isfinite(end_s), end_s, time_s), ticks.reshape(-1, len(robot.joints)))
+
+
+def arrivals_from_record(
+    stamps_s: np.ndarray, goal_ticks: np.ndarray, sends: RecordSends, joint_index: int, lag_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each goal one servo applied matched to the write that carried it, by its content: (times, matched).
+
+    The servo applies its goals in the order they were sent, so the k-th goal it applied is the
+    first send after the (k-1)-th's that carried the same ticks to it and left no later than the
+    emulator read it (before its next read, whose stamp bounds it) and not more than
+    `MAX_READ_DELAY_S` before. A matched goal is judged where it really reached the servo: a pty
+    delivers a write at once, so between its send and the write's return, plus `lag_s` (the
+    emulator stamps when its thread reads; a stamp later than that is its own stall, a stamp
+    earlier is a read that woke before the bytes came). Unlike matching by stamps alone
+    (`arrivals_from_sends`) nothing here depends on how close a send's stamp lies to a read: a
+    stalled emulator that read two goals together just after a third was stamped, but before its
+    bytes came, once put each goal on the send after its own, and every goal after them too (an
+    op3 soak run, the servo side judged a 41.7x acceleration the record did not have). A goal no
+    send carried (a set-up's goal at the present position) keeps its stamp (`matched` False)."""
+    stamps = np.asarray(stamps_s, dtype=np.float64)
+    times, matched = stamps.copy(), np.zeros(stamps.size, dtype=bool)
+    sent_ticks = sends.ticks[:, joint_index]
+    next_read_s = np.append(stamps[1:], np.inf)
+    for later in range(stamps.size - 2, -1, -1):  # the next read with a stamp of its own
+        if stamps[later + 1] == stamps[later]:
+            next_read_s[later] = next_read_s[later + 1]
+    pointer = 0
+    for k in range(stamps.size):
+        start = max(pointer, int(np.searchsorted(sends.time_s, stamps[k] - MAX_READ_DELAY_S)))
+        stop = int(np.searchsorted(sends.time_s, next_read_s[k], side="right"))
+        same = np.flatnonzero(sent_ticks[start:stop] == goal_ticks[k])
+        if same.size == 0:
+            continue
+        send = start + int(same[0])
+        times[k] = np.clip(stamps[k], sends.time_s[send], sends.end_s[send] + lag_s)
+        matched[k], pointer = True, send + 1
+    return times, matched
+
+
+class JudgedSegment(NamedTuple):
+    """One torque-on segment of one joint as the judge sees it: the emulator's own stamps
+    (`stamped_s`), the times it judges them at (`time_s`: corrected with the wire stamps where
+    given) and the goals (ticks and rad), (k,) each."""
+
+    joint_index: int
+    stamped_s: np.ndarray
+    time_s: np.ndarray
+    goal_ticks: np.ndarray
+    angles_rad: np.ndarray
+
+
+def judged_segments(
+    emulator: ServoEmulator,
+    robot: RobotDescription,
+    arrival_jitter_s: float = DEFAULT_ARRIVAL_JITTER_S,
+    since_s: float = -math.inf,
+    sent_s: np.ndarray | None = None,
+    record: dict[str, np.ndarray] | None = None,
+) -> list[JudgedSegment]:
+    """Every applied goal (arrived at or after `since_s`), per joint and torque-on segment, at
+    the time the judge puts it: matched to its write by content where a `record` is given
+    (`arrivals_from_record`), by the wire stamps alone where only `sent_s` is
+    (`arrivals_from_sends`), else at the emulator's stamps."""
+    tick_map = TickMap.from_robot(robot)
+    sends = RecordSends.of(record, robot) if record is not None else None
+    corrected = sends is not None or sent_s is not None
+    judged = []
+    for index in range(len(robot.joints)):
+        sid = tick_map.servo_ids[index]
+        tick_rad = 1.0 / float(tick_map.ticks_per_rad[index])
+        for times, ticks, hold_first in torque_on_segments(emulator, sid, since_s, together_as_last=not corrected):
+            stamped = times
+            if corrected:
+                times, own = times.copy(), np.ones(times.size, dtype=bool)
+                sent = hold_first  # the hold keeps its stamp: it has no send of its own
+                if sends is not None:
+                    times[sent:], _ = arrivals_from_record(times[sent:], ticks[sent:], sends, index, arrival_jitter_s)
+                else:
+                    assert sent_s is not None
+                    after_s = times[0] if hold_first else -math.inf
+                    times[sent:], own[sent:] = arrivals_from_sends(
+                        times[sent:], np.sort(sent_s), arrival_jitter_s, after_s
+                    )
+                keep = np.flatnonzero(own)
+                last = np.append(times[keep][1:] != times[keep][:-1], True)  # moved onto one time: the last counts
+                keep = keep[last]
+                stamped, times, ticks = stamped[keep], times[keep], ticks[keep]
+            angles = (ticks - tick_map.zero_offset_ticks[index]) * tick_map.direction[index] * tick_rad
+            judged.append(JudgedSegment(index, stamped, times, ticks, angles))
+    return judged
+
+
 def received_limit_check(
     emulator: ServoEmulator,
     robot: RobotDescription,
@@ -206,25 +326,20 @@ def received_limit_check(
     since_s: float = -math.inf,
     control_period_s: float = DEFAULT_CONTROL_PERIOD_S,
     sent_s: np.ndarray | None = None,
+    record: dict[str, np.ndarray] | None = None,
 ) -> LimitCheck:
-    """Check every applied goal (arrived at or after `since_s`) against `robot`'s limits.
-    `sent_s`: the bus's wire stamps (`arrivals_from_sends`), for an emulator in a busy process."""
+    """Check every applied goal (arrived at or after `since_s`) against `robot`'s limits, for an
+    emulator in a busy process judged where each goal really reached it: `record` (the daemon's
+    `--record`, loaded: each goal matched to its write by content, `arrivals_from_record`), or
+    `sent_s`, the bus's wire stamps alone (`arrivals_from_sends`)."""
     tick_map = TickMap.from_robot(robot)
     check = LimitCheck()
-    for index, joint in enumerate(robot.joints):
-        sid = tick_map.servo_ids[index]
+    for segment in judged_segments(emulator, robot, arrival_jitter_s, since_s, sent_s, record):
+        index = segment.joint_index
         tick_rad = 1.0 / float(tick_map.ticks_per_rad[index])
-        for times, ticks, hold_first in torque_on_segments(emulator, sid, since_s, together_as_last=sent_s is None):
-            if sent_s is not None:
-                times, own = times.copy(), np.ones(times.size, dtype=bool)
-                sent = hold_first  # the hold keeps its stamp: it has no send of its own
-                after_s = times[0] if hold_first else -math.inf
-                times[sent:], own[sent:] = arrivals_from_sends(times[sent:], np.sort(sent_s), arrival_jitter_s, after_s)
-                times, ticks = times[own], ticks[own]
-                keep = np.append(times[1:] != times[:-1], True)  # moved onto one time: the last counts
-                times, ticks = times[keep], ticks[keep]
-            angles = (ticks - tick_map.zero_offset_ticks[index]) * tick_map.direction[index] * tick_rad
-            _check_joint(check, robot, index, times, angles, tick_rad, arrival_jitter_s, control_period_s)
+        _check_joint(
+            check, robot, index, segment.time_s, segment.angles_rad, tick_rad, arrival_jitter_s, control_period_s
+        )
     return check
 
 

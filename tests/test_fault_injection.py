@@ -26,11 +26,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from e2e_helpers import start_daemon_on, wait_for
+from fault_evidence import EVIDENCE_ALWAYS_ENV, EVIDENCE_ENV, keep_evidence
 from fault_helpers import STARVED_EVERY_S, Starvation, as_hardware, received_limit_check
 from test_daemon import model_path  # noqa: F401  (session fixture)
 
 from gesture_robot.bench.runtime import speech_with_pauses
-from gesture_robot.description import load_robot
+from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.robot.ticks import TickMap
 from gesture_robot.runtime.recorder import limit_ratios, load_record
 from gesture_robot.sim.emulator import ServoEmulator
@@ -130,11 +131,26 @@ def _run_faults(robot_name: str, mode: str, model: Path, folder: Path) -> dict:
         seen["returncode"] = process.returncode
         seen["torque_at_exit"] = _torque(emulator)
         seen["record"] = load_record(record)
-        wire_s = seen["record"]["sent_t"][seen["record"]["sent"]] + float(seen["record"]["origin_s"])
-        seen["check"] = received_limit_check(emulator, robot, sent_s=wire_s)
+        seen["check"] = received_limit_check(emulator, robot, record=seen["record"])
+        seen["evidence"] = _evidence_if_breached(emulator, robot, seen, folder, f"{robot_name}-{mode}")
     sys.setswitchinterval(saved_switch)
     seen["log"] = log_path.read_text()
     return seen
+
+
+def _evidence_if_breached(
+    emulator: ServoEmulator, robot: RobotDescription, seen: dict, folder: Path, name: str
+) -> Path | None:
+    """Where the evidence of a breach (servo side or record) was kept (`fault_evidence`), None if none
+    (every run's with GESTURE_ROBOT_EVIDENCE_ALWAYS=1, to study near misses): in the soak's folder
+    for this round where it names one, else beside the run's files."""
+    ratios = limit_ratios(seen["record"])
+    breached = seen["check"].violations or max(ratios[k] for k in ("velocity", "acceleration", "jerk")) > 1 + 1e-3
+    if not breached and os.environ.get(EVIDENCE_ALWAYS_ENV) != "1":
+        return None
+    where = Path(os.environ[EVIDENCE_ENV]) / name if os.environ.get(EVIDENCE_ENV) else folder / "evidence"
+    files = {"daemon.log": folder / "daemon.log", "run.npz": folder / "run.npz"}
+    return keep_evidence(where, emulator, robot, seen["check"], seen["record"], files, seen["phases"])
 
 
 SOAK = os.environ.get("GESTURE_ROBOT_SOAK") == "1"
@@ -177,7 +193,7 @@ def test_no_goal_the_servos_received_broke_a_limit_through_the_faults(fault_run)
     assert check.goals_checked > 1000
     outside_power_loss = [v for v in check.violations if _phase_of(fault_run, v.time_s) != POWER_LOSS_PHASE]
     where = sorted({_phase_of(fault_run, v.time_s) for v in outside_power_loss})
-    assert not outside_power_loss, (where, check.summary())
+    assert not outside_power_loss, (where, check.summary(), f"evidence: {fault_run['evidence']}")
 
 
 def test_no_goal_the_servos_received_broke_a_limit_after_the_power_came_back(fault_run) -> None:
@@ -186,7 +202,7 @@ def test_no_goal_the_servos_received_broke_a_limit_after_the_power_came_back(fau
     one) used to reach the servos at up to 24x the acceleration limit (`GoalWrites._at_hold_edge`)."""
     check = fault_run["check"]
     after_power = [v for v in check.violations if _phase_of(fault_run, v.time_s) == POWER_LOSS_PHASE]
-    assert not after_power, check.summary()
+    assert not after_power, (check.summary(), f"evidence: {fault_run['evidence']}")
 
 
 def test_the_robot_gestures_again_after_the_cable_and_the_power_come_back(fault_run) -> None:
@@ -207,7 +223,7 @@ def test_the_record_holds_what_was_sent_and_keeps_every_limit_at_its_send_times(
     excess = np.maximum(record["pos_min"] - found, found - record["pos_max"])
     found_outside = float(np.max(np.where(np.isfinite(excess), excess, 0.0), initial=0.0))
     assert ratios["position"] <= found_outside + 1e-12, (ratios, found_outside)
-    assert max(ratios[k] for k in ("velocity", "acceleration", "jerk")) <= 1 + 1e-3, ratios
+    assert max(ratios[k] for k in ("velocity", "acceleration", "jerk")) <= 1 + 1e-3, (ratios, fault_run["evidence"])
 
 
 def test_sigterm_after_the_faults_ends_at_rest_with_torque_off_and_status_zero(fault_run) -> None:

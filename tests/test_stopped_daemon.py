@@ -120,8 +120,7 @@ def test_no_goal_breaks_a_limit_when_the_daemon_or_its_model_is_stopped(
                     process.wait()
             torque = [servo.get("torque_enable") for servo in emulator.servos.values()]
             run = load_record(record)
-            wire_s = run["sent_t"][run["sent"]] + float(run["origin_s"])
-            check = received_limit_check(emulator, robot, sent_s=wire_s)
+            check = received_limit_check(emulator, robot, record=run)
     finally:
         sys.setswitchinterval(saved_switch)
     assert process.returncode == 0 and not any(torque), (tmp_path / "daemon.log").read_text()[-2000:]

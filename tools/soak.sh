@@ -5,22 +5,30 @@
 # (default 20), each round with its own stop schedule (GESTURE_ROBOT_SOAK_SEED). Not in CI (which runs
 # the starved machine and the shortest stop sequence once per vendor): about 3.5 minutes a round on 2 cores.
 #
-#   bash tools/soak.sh [ROUNDS] [OUT_DIR]
+#   bash tools/soak.sh [ROUNDS] [OUT_DIR] [SELECTION]
 #
+# SELECTION (optional): a pytest -k expression, to soak one case only (e.g. "op3-quiet" or
+# "nao_dynamixel and SIGTERM"); the whole matrix takes both cores for about an hour.
 # Prints one line per round and, at the end, the passed / failed count of every test id; each
-# round's pytest output is kept in OUT_DIR (default: a new temporary folder). Exit status 1 when
-# any test failed in any round.
+# round's pytest output is kept in OUT_DIR (default: a new temporary folder), and for each run the
+# servo-side judge or the record check failed, its evidence in OUT_DIR/round_N.evidence/CASE/
+# (judge.txt: each violation's goals with their arrival stamps beside the record's planned and
+# sent times; received.npz: all the emulator applied; the record and the daemon's log; see
+# tests/fault_evidence.py). Exit status 1 when any test failed in any round.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 
 rounds="${1:-20}"
 out="${2:-$(mktemp -d -t soak.XXXXXX)}"
+selection=()
+[ -n "${3:-}" ] && selection=(-k "$3")
 mkdir -p "$out"
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 export GESTURE_ROBOT_SOAK=1             # the quiet machine too (CI runs the starved one)
 
 for round in $(seq 1 "$rounds"); do
-    GESTURE_ROBOT_SOAK_SEED="$round" python3 -m pytest -q -rA -p no:cacheprovider \
+    GESTURE_ROBOT_SOAK_SEED="$round" GESTURE_ROBOT_EVIDENCE_DIR="$out/round_$round.evidence" \
+        python3 -m pytest -q -rA -p no:cacheprovider "${selection[@]}" \
         tests/test_fault_injection.py tests/test_stopped_daemon.py >"$out/round_$round.log" 2>&1
     echo "round $round: $(tail -n 1 "$out/round_$round.log")"
 done

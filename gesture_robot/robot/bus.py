@@ -82,6 +82,8 @@ class ServoBus(ABC):
         #: time.monotonic() just before the last goal write went onto the wire (None: no wire, e.g.
         #: simulation): when the command really left, whatever delays its caller afterwards.
         self.last_goal_sent_s: float | None = None
+        #: time.monotonic() just after that write returned: the bytes left between the two stamps.
+        self.last_goal_sent_end_s: float | None = None
 
     @property
     def joint_names(self) -> tuple[str, ...]:

@@ -242,6 +242,7 @@ class SdkServoBus(HealthReads):
             port.send_deadline_s = None
         if ok:
             self.last_goal_sent_s = port.last_write_s
+            self.last_goal_sent_end_s = port.last_write_end_s
             self._last_goal_ticks = ticks
             self.last_goal_applied = np.array([sid in payload for sid in self.servo_ids])
         elif not_after_s is not None and time.monotonic() > not_after_s:

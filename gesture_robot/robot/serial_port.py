@@ -62,8 +62,11 @@ class TimedPortMixin(_SdkPortHandler):
     #: time.monotonic() after which `writePort` sends nothing (the bus sets it around a goal
     #: write: a goal leaving later than its deadline is not sent at all); None: no deadline.
     send_deadline_s: float | None = None
-    #: time.monotonic() at which the last `writePort` handed its bytes to the kernel.
+    #: time.monotonic() just before the last `writePort` handed its bytes to the kernel ...
     last_write_s: float = 0.0
+    #: ... and just after the kernel took them: the bytes left in between (a thread preempted
+    #: after the deadline check sends late, and only this stamp shows it).
+    last_write_end_s: float = 0.0
 
     def configure_timing(self, latency_ms: float, margin_ms: float, write_timeout_s: float = 1.0) -> None:
         self.latency_ms = latency_ms
@@ -128,7 +131,10 @@ class TimedPortMixin(_SdkPortHandler):
         if self.send_deadline_s is not None and now > self.send_deadline_s:
             return 0
         self.last_write_s = now
-        return super().writePort(packet)
+        try:
+            return super().writePort(packet)
+        finally:
+            self.last_write_end_s = time.monotonic()
 
     def readPort(self, length: int) -> bytes:  # noqa: N802
         if length <= 0:

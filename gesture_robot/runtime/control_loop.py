@@ -23,7 +23,7 @@ from gesture_robot.description import RobotDescription
 from gesture_robot.robot.bus import ServoBus
 from gesture_robot.runtime.alignment import CycleAligner
 from gesture_robot.runtime.clocks import Clock, MonotonicClock
-from gesture_robot.runtime.goal_writes import AT_HOLD_EDGE, SENT, TOO_SOON, GoalWrites, WriteResult
+from gesture_robot.runtime.goal_writes import SENT, SKIPPED, GoalWrites, WriteResult
 from gesture_robot.runtime.latency import PoseStamps, RuntimeStats
 from gesture_robot.runtime.pipeline import PoseFrame
 from gesture_robot.runtime.playout import PosePlayout
@@ -255,7 +255,7 @@ class ControlLoop:
             self._seed_to_record = write.reseed_rad
         if ok:
             self.watchdog.beat("bus")
-        if write.outcome not in (TOO_SOON, AT_HOLD_EDGE):
+        if write.outcome not in SKIPPED:
             self._account_write(ok, ok and reason == "", write.written_s)
         present = None
         if self._cycle % self.present_every == 0:
@@ -297,6 +297,7 @@ class ControlLoop:
             present,
             gesturing,
             sent_t_s=write.written_s - t0 if ok else None,
+            sent_end_t_s=write.left_by_s - t0 if ok and write.left_by_s is not None else None,
             limited_t_s=limited_s - t0 if ok and limited_s is not None else None,
             present_t_s=self.clock.now() - t0 if present is not None else None,
             reseed_rad=self._seed_to_record,

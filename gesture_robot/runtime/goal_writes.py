@@ -34,20 +34,26 @@ MIN_WRITE_GAP_SHARE = 0.5
 DELIVERY_JITTER_S = 0.002
 #: What became of a cycle's command (`GoalWrites.send`).
 SENT, REFUSED, TOO_SOON, AT_HOLD_EDGE = "sent", "refused", "too soon", "at the hold edge"
+AFTER_LATE = "after a late write"
+#: The outcomes that send nothing and leave the limiter as it was (the cycle is skipped).
+SKIPPED = (TOO_SOON, AT_HOLD_EDGE, AFTER_LATE)
 
 
 @dataclass(frozen=True)
 class WriteResult:
-    """One cycle's write: `outcome` (SENT | REFUSED | TOO_SOON | AT_HOLD_EDGE), the command (the
-    previous one where nothing was sent), when it left (or the write returned, or was planned),
-    whether it left late (more than `send_slip_s` after its plan), and where the limiter was
-    re-seeded this cycle (rad, NaN for joints not read; None: no re-seed)."""
+    """One cycle's write: `outcome` (SENT | REFUSED | TOO_SOON | AT_HOLD_EDGE | AFTER_LATE), the
+    command (the previous one where nothing was sent), when it left (or the write returned, or was
+    planned), whether it may have left late (its write returned more than `send_slip_s` after its
+    plan), where the limiter was re-seeded this cycle (rad, NaN for joints not read; None: no
+    re-seed), and when the write returned (`left_by_s`: the bytes left between `written_s` and it;
+    None where the bus has no wire stamps)."""
 
     outcome: str
     commanded: np.ndarray
     written_s: float
     late: bool
     reseed_rad: np.ndarray | None = None
+    left_by_s: float | None = None
 
 
 class GoalWrites:
@@ -67,8 +73,11 @@ class GoalWrites:
         self.hold_edge_s = min(self.send_slip_s + DELIVERY_JITTER_S, 0.5 * period_s)
         self.last_sent_s: float | None = None  # when the last command left (clock base)
         self.last_refused_s: float | None = None  # when a command was last not sent (clock base)
+        #: After a write that may have left late, nothing is sent before this (`_write`).
+        self.quiet_until_s: float | None = None
         self.writes_skipped_too_soon = 0
         self.writes_skipped_at_hold_edge = 0
+        self.writes_skipped_after_late = 0
         self.replanned_writes = 0
         self.late_writes = 0  # left more than send_slip_s after their plan
 
@@ -83,6 +92,9 @@ class GoalWrites:
         seed = self.bus.take_reseed()  # may wait for a reconnect's set-up: before planning
         plan_s = max(now_s, self.clock.now())
         reseed_rad = self._reseed(seed, plan_s) if seed is not None else None
+        if self.quiet_until_s is not None and plan_s < self.quiet_until_s:
+            self.writes_skipped_after_late += 1
+            return WriteResult(AFTER_LATE, last_commanded, plan_s, False, reseed_rad)
         if self.last_sent_s is not None and plan_s - self.last_sent_s < self.min_write_gap_s:
             self.writes_skipped_too_soon += 1
             return WriteResult(TOO_SOON, last_commanded, plan_s, False, reseed_rad)
@@ -139,18 +151,33 @@ class GoalWrites:
             self.controller.limiter.not_sent()
             self.last_refused_s = written_s
             return WriteResult(REFUSED, commanded, written_s, False, reseed_rad)
-        # When the bytes left: the bus's own stamp where it has a wire and shares our clock (the
-        # thread may be held up after the write; that does not make the command late).
+        # When the bytes left: between the bus's own stamps just before and just after the wire
+        # write where it has a wire and shares our clock (the thread may be held up after the
+        # write returned; that does not make the command late).
         stamped = self.bus.last_goal_sent_s if on_machine_clock else None
+        ended = self.bus.last_goal_sent_end_s if on_machine_clock else None
         sent_s = written_s if stamped is None else stamped
-        late = sent_s - plan_s > self.send_slip_s
+        left_by_s = sent_s if ended is None else max(sent_s, ended)
+        late = left_by_s - plan_s > self.send_slip_s
         if late:
-            self.controller.limiter.sent_at(sent_s)
-            self.late_writes += 1
-        # The too-soon rule counts from when the bytes left, not from the plan: a write that left
-        # within its slip after the plan would otherwise let the next one follow closer than the gap.
-        self.last_sent_s = sent_s
-        return WriteResult(SENT, commanded, sent_s, late, reseed_rad)
+            self._after_late_write(left_by_s)
+        # The too-soon rule counts from when the bytes may have left at the latest, not from the
+        # plan: a write that left within its slip after the plan (or was held up inside the write
+        # itself) would otherwise let the next one follow closer than the gap.
+        self.last_sent_s = left_by_s
+        return WriteResult(SENT, commanded, sent_s, late, reseed_rad, left_by_s if ended is not None else None)
+
+    def _after_late_write(self, left_by_s: float) -> None:
+        """The write was held up between its deadline check and the wire (preempted, SIGSTOP: a
+        window no check can close), so its bytes left at some moment up to `left_by_s`, perhaps
+        late for the step it carries. Its own arrival cannot be undone; what follows it can be
+        made safe: the limiter counts it as sent at `left_by_s`, and nothing more is sent until
+        the servos surely stand at it (the limiter's hold gap and its edge after `left_by_s`), so
+        the next step is one from rest wherever in that window the bytes really left. Without
+        this the next goal was planned from a velocity the servo never had."""
+        self.controller.limiter.sent_at(left_by_s)
+        self.late_writes += 1
+        self.quiet_until_s = left_by_s + self.controller.limiter.hold_gap_s + self.hold_edge_s
 
     def _skip_at_hold_edge(self, plan_s: float) -> bool:
         """`_at_hold_edge`, counted in `writes_skipped_at_hold_edge` when it holds (that cycle sends nothing)."""

@@ -8,12 +8,15 @@ One row per control cycle. File keys: `t` (frames,) s since start: the cycle's t
 `commanded` (frames, joints) rad: the command of that cycle; `sent` (frames,) bool: whether it
 reached the bus (False: the bus refused it, the port was gone, or the cycle came too soon after
 a late write); `sent_t` (frames,) s: when it left (the bus's stamp just before the wire write; the write's
-return where the bus has no wire), NaN when not sent; `limited_t`
+return where the bus has no wire), NaN when not sent; `sent_end_t` (frames,) s: the bus's stamp
+just after the wire write returned (the bytes left between the two; NaN where not sent or no
+wire); `limited_t`
 (frames,) s: the send time the limiter bounded it for (its divided differences over these times
-are inside every limit, exactly); `late` (frames,) bool: the write left more than the bus's
-write budget after that time (the thread was preempted mid-write); the limiter bounded the
-next commands from when it really left, but this command's own acceleration and jerk at its
-real time (and the next one's jerk) are outside that guarantee; `present` (frames, joints) rad, NaN
+are inside every limit, exactly); `late` (frames,) bool: the wire write returned more than the
+bus's write budget after that time (the thread was preempted inside the write), so it may have
+left late; the limiter bounded what followed from its return (and sent nothing until the servos
+stood), but this command's own acceleration and jerk at its real time (and the next one's
+jerk) are outside that guarantee; `present` (frames, joints) rad, NaN
 where the bus did not
 report; `present_t` (frames,) s: when they were read (NaN: no read that cycle); `speaking`
 (frames,) bool; `joint_names` (joints,) str; `pos_min`, `pos_max` rad, `vel_max` rad/s,
@@ -63,6 +66,7 @@ _ROW_KEYS = (
     "commanded",
     "sent",
     "sent_t",
+    "sent_end_t",
     "limited_t",
     "late",
     "present",
@@ -152,6 +156,7 @@ class CommandRecorder:
             "sent": np.zeros(k, dtype=bool),
             "late": np.zeros(k, dtype=bool),
             "sent_t": np.full(k, np.nan),
+            "sent_end_t": np.full(k, np.nan),
             "limited_t": np.full(k, np.nan),
             "present": np.full((k, n), np.nan),
             "present_t": np.full(k, np.nan),
@@ -168,6 +173,7 @@ class CommandRecorder:
         speaking: bool,
         sent_t_s: float | None = None,
         limited_t_s: float | None = None,
+        sent_end_t_s: float | None = None,
         present_t_s: float | None = None,
         reseed_rad: np.ndarray | None = None,
         late: bool = False,
@@ -187,6 +193,7 @@ class CommandRecorder:
             block["sent"][row] = sent_t_s is not None
             block["applied"][row] = (sent_t_s is not None) & (True if applied is None else applied)
             block["sent_t"][row] = np.nan if sent_t_s is None else sent_t_s
+            block["sent_end_t"][row] = np.nan if sent_end_t_s is None else sent_end_t_s
             block["limited_t"][row] = np.nan if limited_t_s is None else limited_t_s
             if present_rad is not None:
                 block["present"][row] = present_rad

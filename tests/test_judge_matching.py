@@ -1,0 +1,95 @@
+"""The servo-side judge puts each goal on the write that carried it, matched by content.
+
+An op3 soak run (load 15-20, the starved machine) failed the servo-side check with a 41.7x
+acceleration and 2.6x velocity in the late-cycle phase while the record, at its send times, kept
+every limit. Kept evidence of the same failure, made on purpose (a stall of the emulator's own
+process), showed why: the emulator's thread, held up ~20 ms, read two goals together under one
+stamp taken 0.1 ms after the host stamped a third write whose bytes had not yet come (the host
+stamps just before its write). Matching goals to sends by stamps alone put the two on the last two
+sends before the stamp, one send too late each, and every later goal stayed one send late; at the
+next late cycle the shifted times made a smooth step look like a jump. Here the same reads are
+made with their stamps on a virtual clock (`ServoEmulator.receive`), so the case happens every
+run: the stamps-only judge reports the breach that is not there, the content-matched one does not,
+and a real burst (the host sending goals together) is still caught.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from fault_helpers import LimitCheck, RecordSends, arrivals_from_record, received_limit_check
+
+from gesture_robot.description import load_robot
+from gesture_robot.robot.ticks import TickMap
+from gesture_robot.sim import dxl_wire
+from gesture_robot.sim.emulator import ServoEmulator
+
+PERIOD_S = 0.01
+#: The stalled read: goals STALLED_AT and the next one read together, stamped just after the host
+#: stamped the write after them (its bytes come in the next read).
+STALLED_AT = 40
+#: A late cycle later on: this write is never sent (the cycle before it ran 10 ms late).
+SKIPPED = 60
+
+
+def _motion(host_bunched: bool = False) -> tuple[ServoEmulator, dict[str, np.ndarray]]:
+    """HeadYaw moving smoothly, one Write per cycle handed to the emulator with its read stamps,
+    and the record the host would have written of it (`sent_t`, `commanded`)."""
+    robot = load_robot("nao_dynamixel")
+    tick_map = TickMap.from_robot(robot)
+    emulator = ServoEmulator(robot, wire_timing=False)
+    emulator.receive(dxl_wire.build_packet(1, 0x03, bytes([64, 0, 1])), 100.0, client_bps=robot.bus.baud)  # torque on
+    start_rad = float(tick_map.ticks_to_angles(np.array([emulator.servo(1).get("present_position")] * 14))[0])
+    sends_s = 100.1 + PERIOD_S * np.delete(np.arange(100), SKIPPED)
+    angles = start_rad + 0.3 * (1 - np.cos(np.pi * (sends_s - sends_s[0]))) ** 2  # v <= 1.9 rad/s, a <= 9 rad/s^2
+    if host_bunched:  # the host itself sent the next four cycles' goals 20 us apart: a real jump
+        sends_s[STALLED_AT + 1 : STALLED_AT + 5] = sends_s[STALLED_AT] + 2e-5 * np.arange(1, 5)
+    stamps_s = sends_s + 2e-4
+    stamps_s[STALLED_AT : STALLED_AT + 2] = sends_s[STALLED_AT + 2] + 1e-4
+    for angle, at_s in zip(angles, stamps_s):
+        ticks = int(np.rint(tick_map.zero_offset_ticks[0] + tick_map.direction[0] * angle * tick_map.ticks_per_rad[0]))
+        emulator.receive(dxl_wire.build_packet(1, 0x03, bytes([116, 0]) + ticks.to_bytes(4, "little")), at_s)
+    commanded = np.tile(robot.rest_pose, (angles.size, 1))
+    commanded[:, 0] = angles
+    record = {"sent": np.ones(angles.size, dtype=bool), "sent_t": sends_s - 100.0, "origin_s": np.float64(100.0)}
+    return emulator, {**record, "commanded": commanded}
+
+
+def _judged(host_bunched: bool = False, by_content: bool = True) -> LimitCheck:
+    emulator, record = _motion(host_bunched)
+    robot = load_robot("nao_dynamixel")
+    if by_content:
+        return received_limit_check(emulator, robot, record=record)
+    return received_limit_check(emulator, robot, sent_s=record["sent_t"] + 100.0)
+
+
+def test_a_stalled_read_just_after_a_send_was_stamped_shifts_the_stamp_matched_goals() -> None:
+    """The event is real: matched by stamps alone, the smooth motion breaks the limits."""
+    shifted = _judged(by_content=False)
+    assert not shifted.ok and shifted.worst["acceleration"] > 3, shifted.summary()
+
+
+def test_goals_matched_by_content_are_judged_at_their_own_writes() -> None:
+    judged = _judged()
+    assert judged.goals_checked >= 99 and judged.ok, judged.summary()
+
+
+def test_goals_the_host_sent_together_still_break_the_limits_when_matched_by_content() -> None:
+    burst = _judged(host_bunched=True)  # four steps in 80 us, then a step from rest
+    assert not burst.ok and burst.worst["acceleration"] > 1, burst.summary()
+
+
+def test_a_goal_no_write_carried_keeps_its_stamp() -> None:
+    """A set-up's goal at the present position (no record row) is judged where it was read."""
+    robot = load_robot("nao_dynamixel")
+    record = {
+        "sent": np.ones(2, dtype=bool),
+        "sent_t": np.array([0.0, 0.01]),
+        "origin_s": np.float64(5.0),
+        "commanded": np.tile(robot.rest_pose, (2, 1)),
+    }
+    sends = RecordSends.of(record, robot)
+    stamps = np.array([5.0002, 5.0050, 5.0102])
+    goals = np.array([sends.ticks[0, 0], sends.ticks[0, 0] + 7, sends.ticks[1, 0]])
+    times, matched = arrivals_from_record(stamps, goals, sends, 0, 1e-3)
+    assert matched.tolist() == [True, False, True]
+    assert np.allclose(times, [5.0002, 5.0050, 5.0102])
