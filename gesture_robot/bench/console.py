@@ -28,6 +28,9 @@ if TYPE_CHECKING:
 AREA = "console"
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
+#: Live seconds per run: 2,000 cycles at 100 Hz; quick, 200 (a rough p99, the page open for most
+#: of the run once it has loaded).
+QUICK_SECONDS, FULL_SECONDS = 2.0, 20.0
 
 
 def _browser() -> tuple[WebDriver | None, str]:
@@ -101,7 +104,7 @@ def _free_port() -> int:
 def run(options: BenchOptions) -> list[BenchRow]:
     from gesture_robot.bench.runtime import speech_with_pauses
 
-    duration_s = 5.0 if options.quick else 20.0  # 2,000 cycles at 100 Hz per run
+    duration_s = QUICK_SECONDS if options.quick else FULL_SECONDS
     rows: list[BenchRow] = []
     with tempfile.TemporaryDirectory() as tmp:
         wav = speech_with_pauses(duration_s + 3.0, Path(tmp) / "speech.wav")

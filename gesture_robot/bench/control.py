@@ -57,7 +57,7 @@ def _percentiles_ms(seconds: list[float]) -> tuple[float, float]:
 
 def run(options: BenchOptions) -> list[BenchRow]:
     robot = load_robot(options.robot)
-    cycles = 1_000 if options.quick else 6_000  # 15 passes over the 400 poses
+    cycles = 400 if options.quick else 6_000  # one pass / 15 passes over the 400 poses
     poses = gesturing_skeleton(robot.kinematics, 400)
     retargeter = Retargeter(robot, MAPPINGS["trinity46"])
     limiter = MotionLimiter(robot, options.control_period_s)

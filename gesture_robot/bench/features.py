@@ -9,6 +9,7 @@ stream has no goal beyond real time; its rows show that a 10 ms block costs a sm
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 
@@ -26,8 +27,12 @@ BLOCK_SECONDS = 0.01
 OFFLINE_GOAL_S = 0.15  # the project's goal: 20 s offline <= 0.15 s warm (whole pipeline)
 
 
+@functools.lru_cache(maxsize=8)
 def voice_like(seconds: float, sample_rate: int, seed: int = 0) -> np.ndarray:
-    """Harmonic syllables with a gliding F0 and pauses, plus a little noise (float32, peak 0.8)."""
+    """Harmonic syllables with a gliding F0 and pauses, plus a little noise (float32, peak 0.8).
+
+    Made once per (seconds, rate, seed) in a bench run and shared read-only: the areas ask for
+    the same signals again (20 s at 16 kHz twice in `model`, each recipe's 1 s in `features`)."""
     rng = np.random.default_rng(seed)
     t = np.arange(int(seconds * sample_rate)) / sample_rate
     f0 = 150 + 50 * np.sin(2 * np.pi * 0.7 * t)
@@ -35,7 +40,9 @@ def voice_like(seconds: float, sample_rate: int, seed: int = 0) -> np.ndarray:
     voiced = sum(np.sin(k * phase) / k for k in range(1, 12))
     envelope = np.clip(np.sin(2 * np.pi * 2.5 * t), 0, None) ** 2 * (np.sin(2 * np.pi * 0.3 * t) > -0.6)
     signal = 0.3 * voiced * envelope + 0.003 * rng.standard_normal(t.size)
-    return (signal / np.max(np.abs(signal)) * 0.8).astype(np.float32)
+    samples = (signal / np.max(np.abs(signal)) * 0.8).astype(np.float32)
+    samples.flags.writeable = False
+    return samples
 
 
 def offline_seconds(samples: np.ndarray, sample_rate: int, name: str, repeats: int) -> float:

@@ -137,14 +137,14 @@ def _window_costs_ms(model: Any, features: np.ndarray) -> np.ndarray:
     return np.array(costs) * 1000.0
 
 
-def _offline_seconds(model: Any, samples: np.ndarray, sample_rate: int, repeats: int) -> tuple[float, float]:
-    """(features + model, model alone) for the whole signal, best of `repeats` warm runs."""
-    from gesture_robot.audio import extract_features
-
+def _offline_seconds(
+    model: Any, samples: np.ndarray, sample_rate: int, features: np.ndarray, repeats: int
+) -> tuple[float, float]:
+    """(features + model, model alone) for the whole signal (`features` its features), best of
+    `repeats` warm runs."""
     # The single analysis (`--exact`): the authors' pipeline, whose timing the goal compares with;
     # steadied inference costs per phase (`bench --only steadied`).
     model.generate(samples[:sample_rate], sample_rate, EXACT_PHASES)  # warm-up
-    features = extract_features(samples, sample_rate, model.recipe)
     best_total = best_model = float("inf")
     for _ in range(repeats):
         began = time.perf_counter()
@@ -258,7 +258,7 @@ def run(options: BenchOptions) -> list[BenchRow]:
                 default, "default model with its sampler", default_features[: default.future_frames + n_windows]
             )
         progress.update(1)
-        total, model_only = _offline_seconds(model, samples, sample_rate, repeats)
+        total, model_only = _offline_seconds(model, samples, sample_rate, features, repeats)
         rows.append(
             BenchRow(
                 AREA,

@@ -144,7 +144,7 @@ def _our_times(wav_samples: np.ndarray, sample_rate: int, quick: bool) -> StackT
     features = extract_features(samples, model.recipe.sample_rate, model.recipe)
     windows = 50 if quick else 200
     per_window = float(np.median(_window_costs_ms(model, features[: model.future_frames + windows])))
-    offline, _ = _offline_seconds(model, samples, model.recipe.sample_rate, 1 if quick else 3)
+    offline, _ = _offline_seconds(model, samples, model.recipe.sample_rate, features, 1 if quick else 3)
     with tempfile.TemporaryDirectory() as folder:
         samples_path = Path(folder) / "speech.npy"
         np.save(samples_path, samples[: 3 * model.recipe.sample_rate])

@@ -15,6 +15,7 @@ removes); with `options.port`, the bus on that port instead of MuJoCo.
 
 from __future__ import annotations
 
+import functools
 import logging
 import shutil
 import subprocess
@@ -51,6 +52,16 @@ SENTENCES = (
 def speech_with_pauses(duration_s: float, path: Path, sample_rate: int = 16000) -> Path:
     """A WAV of espeak-ng sentences separated by 1.5 s pauses, `duration_s` long (a plain
     voice-like tone sequence where espeak-ng is missing)."""
+    one_round = _sentences_with_pauses(sample_rate)
+    repeats = int(np.ceil(duration_s * sample_rate / one_round.size))
+    soundfile.write(path, np.tile(one_round, repeats)[: int(duration_s * sample_rate)], sample_rate)
+    return path
+
+
+@functools.lru_cache(maxsize=2)
+def _sentences_with_pauses(sample_rate: int) -> np.ndarray:
+    """The sentences once, each followed by its pause: synthesised once per bench run, as the
+    runtime and console areas both play them."""
     pieces: list[np.ndarray] = []
     pause = np.zeros(int(1.5 * sample_rate), dtype=np.float32)
     with tempfile.TemporaryDirectory() as tmp:
@@ -69,9 +80,8 @@ def speech_with_pauses(duration_s: float, path: Path, sample_rate: int = 16000) 
                 ).astype(np.float32)
             pieces += [samples, pause]
     one_round = np.concatenate(pieces)
-    repeats = int(np.ceil(duration_s * sample_rate / one_round.size))
-    soundfile.write(path, np.tile(one_round, repeats)[: int(duration_s * sample_rate)], sample_rate)
-    return path
+    one_round.flags.writeable = False
+    return one_round
 
 
 def _row(figure: str, value: float, unit: str, goal: str = "", met: bool | None = None, note: str = "") -> BenchRow:

@@ -34,6 +34,7 @@ TEN_WORDS = "The train leaves at nine, so you should hurry now."
 
 def first_sound_seconds(repeats: int) -> tuple[list[float], str]:
     """Seconds from `say` to the first sample heard, per repeat; a note on what was measured."""
+    from gesture_robot.audio.devices import resolve_device
     from gesture_robot.config import load_config
     from gesture_robot.description import load_robot
     from gesture_robot.errors import AudioError
@@ -45,6 +46,10 @@ def first_sound_seconds(repeats: int) -> tuple[list[float], str]:
     from gesture_robot.runtime.speech_prep import FIRST_PART_S
     from gesture_robot.runtime.watchdog import Watchdog
 
+    try:  # no sound card: nothing to time, so the model process is not started for nothing
+        resolve_device(None, "output")
+    except AudioError as exc:
+        return [], f"no sound output here ({str(exc).splitlines()[0]})"
     config = load_config()
     spec = ModelSpec(
         config.model.path or None,
