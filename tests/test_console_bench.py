@@ -1,5 +1,5 @@
 """`gesture-robot bench --only console --quick`: jitter and CPU rows with the page closed and open
-(the figures are measured on a 5 s live run each; their values are the bench's business)."""
+(the figures are measured on a 2 s live run each; their values are the bench's business)."""
 
 from __future__ import annotations
 
@@ -20,6 +20,6 @@ def test_quick_console_bench_measures_the_loop_with_the_page_closed_and_open():
         assert jitter.unit == "ms" and jitter.goal == "<= 2 ms" and math.isfinite(jitter.value)
         assert 0 < cpu.value < 200  # the daemon and its model process: at most two cores
         assert by_figure[f"control jitter max, {label}"].value >= jitter.value
-    assert by_figure["control jitter p99, page open"].note.startswith("5 s live")
+    assert by_figure["control jitter p99, page open"].note.startswith("2 s live")
     fetched = by_figure["control jitter p99, page open"].note.split("page open: ")[1].split()[0]
     assert int(fetched) > 0  # the page really polled the loop's rings

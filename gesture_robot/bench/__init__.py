@@ -59,6 +59,9 @@ class BenchOptions:
     only: list[str] = field(default_factory=list)
     reference: Path | None = None  # a checkout of the authors' demo (bench/reference.py)
     control_period_s: float = field(default_factory=_configured_control_period_s)
+    #: What one area measured that a later area of the same run reuses instead of measuring the
+    #: same again (`bench.runtime.LIVE_RUN_KEY`), by key.
+    shared: dict[str, object] = field(default_factory=dict)
 
 
 @dataclass

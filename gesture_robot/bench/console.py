@@ -6,7 +6,9 @@ client, the second with the console open in a headless Chromium (Debian's `chrom
 `chromium-driver`, driven by Selenium, as the console's tests do), polling telemetry at 10 Hz,
 status at 4 Hz and health once a second. The daemon's CPU is the whole daemon (every thread
 and the model process); the browser's own CPU is not in it. Without the browser the "open"
-rows read n/a and say why.
+rows read n/a and say why. In a quick run after the runtime area, the "page closed" rows are
+that area's live run (the same daemon, speech and robot, no client), so only the page-open run
+is made here.
 """
 
 from __future__ import annotations
@@ -23,11 +25,15 @@ from gesture_robot.bench import BenchOptions, BenchRow
 if TYPE_CHECKING:
     from selenium.webdriver.remote.webdriver import WebDriver
 
+    from gesture_robot.bench.runtime import LiveRun
     from gesture_robot.runtime.latency import StatsSnapshot
 
 AREA = "console"
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
+#: Live seconds per run: 2,000 cycles at 100 Hz; quick, 200 (a rough p99, the page open for most
+#: of the run once it has loaded).
+QUICK_SECONDS, FULL_SECONDS = 2.0, 20.0
 #: Live seconds per run: 2,000 cycles at 100 Hz; quick, 200 (a rough p99, the page open for most
 #: of the run once it has loaded).
 QUICK_SECONDS, FULL_SECONDS = 2.0, 20.0
@@ -101,16 +107,35 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _shared_closed_run(options: BenchOptions) -> LiveRun | None:
+    """A quick run's "page closed" run: the runtime area's, where it ran before in this bench
+    (the same daemon, speech and robot with no client; one live run fewer)."""
+    from gesture_robot.bench.runtime import LIVE_RUN_KEY, LiveRun
+
+    shared = options.shared.get(LIVE_RUN_KEY) if options.quick else None
+    return shared if isinstance(shared, LiveRun) else None
+
+
 def run(options: BenchOptions) -> list[BenchRow]:
     from gesture_robot.bench.runtime import speech_with_pauses
 
     duration_s = QUICK_SECONDS if options.quick else FULL_SECONDS
     rows: list[BenchRow] = []
+    shared = _shared_closed_run(options)
     with tempfile.TemporaryDirectory() as tmp:
         wav = speech_with_pauses(duration_s + 3.0, Path(tmp) / "speech.wav")
         for label, with_page in (("page closed", False), ("page open", True)):
-            measured, note = _live_run(wav, duration_s, options.control_period_s, with_page)
-            head = f"{duration_s:.0f} s live, {1.0 / options.control_period_s:g} Hz, MuJoCo"
+            measured: tuple[StatsSnapshot, float] | None
+            if not with_page and shared is not None:
+                measured, note, seconds = (
+                    (shared.snapshot, shared.cpu_fraction),
+                    "the runtime area's run",
+                    shared.seconds,
+                )
+            else:
+                measured, note = _live_run(wav, duration_s, options.control_period_s, with_page)
+                seconds = duration_s
+            head = f"{seconds:.0f} s live, {1.0 / options.control_period_s:g} Hz, MuJoCo"
             if measured is None:
                 nan = float("nan")
                 rows += [

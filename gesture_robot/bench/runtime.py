@@ -20,6 +20,7 @@ import logging
 import shutil
 import subprocess
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -28,6 +29,7 @@ import soundfile
 
 from gesture_robot.audio import load_audio
 from gesture_robot.bench import BenchOptions, BenchRow
+from gesture_robot.runtime.latency import StatsSnapshot
 
 if TYPE_CHECKING:
     from gesture_robot.runtime.daemon import Daemon
@@ -42,6 +44,9 @@ CPU_GOAL_PERCENT = 20.0
 #: 30 s gives ~600 poses and 3,000 cycles at 100 Hz: p99s that moved less than a run-to-run spread
 #: against 40 s (2026-12-22); the unaligned run is the comparison, half as long.
 QUICK_SECONDS, FULL_SECONDS, UNALIGNED_SECONDS = 3.0, 30.0, 15.0
+#: `BenchOptions.shared` key of the aligned run on MuJoCo with no client (a `LiveRun`): a quick
+#: run's console area takes it as its "page closed" run.
+LIVE_RUN_KEY = "runtime: live run on MuJoCo, no client"
 SENTENCES = (
     "When I talk about the robot, I move my hands to show the size of things.",
     "This one was big, and that one was very small.",
@@ -82,6 +87,16 @@ def _sentences_with_pauses(sample_rate: int) -> np.ndarray:
     one_round = np.concatenate(pieces)
     one_round.flags.writeable = False
     return one_round
+
+
+@dataclass(frozen=True)
+class LiveRun:
+    """What a live run measured: its stats at the stop, the CPU fraction of the daemon and its
+    model process while live, and how many seconds it ran live."""
+
+    snapshot: StatsSnapshot
+    cpu_fraction: float
+    seconds: float
 
 
 def _row(figure: str, value: float, unit: str, goal: str = "", met: bool | None = None, note: str = "") -> BenchRow:
@@ -136,6 +151,8 @@ def run(options: BenchOptions) -> list[BenchRow]:
         "" if status == 0 else f"; exit {status}"
     )
     cpu_percent = 100.0 * daemon.live_cpu_fraction
+    if options.port is None and status == 0:
+        options.shared[LIVE_RUN_KEY] = LiveRun(snap, daemon.live_cpu_fraction, duration_s)
     rows = [
         _row("control jitter p50", snap.jitter_p50_ms, "ms", note=note),
         _row("control jitter p99", snap.jitter_p99_ms, "ms", "<= 2 ms", snap.jitter_p99_ms <= 2.0),
