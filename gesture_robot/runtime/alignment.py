@@ -66,6 +66,9 @@ class CycleAligner:
     """Collects arrival phases for the control loop and says, once per window, how far to move."""
 
     def __init__(self, period_s: float, window_poses: int = WINDOW_POSES, first_window_poses: int = FIRST_WINDOW_POSES):
+        # Made before the loop runs live: numpy's first quantile imports numpy.ma (10-50 ms,
+        # holding the GIL), which would otherwise stall the control thread at its first window.
+        cycle_shift_s(np.zeros(2), period_s)
         self.period_s = period_s
         self.window_poses = window_poses
         self._window = first_window_poses
