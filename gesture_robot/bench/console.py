@@ -31,12 +31,18 @@ if TYPE_CHECKING:
 AREA = "console"
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
-#: Live seconds per run: 2,000 cycles at 100 Hz; quick, 200 (a rough p99, the page open for most
-#: of the run once it has loaded).
+#: Live seconds per run (with the page open: after it has loaded): 2,000 cycles at 100 Hz; quick,
+#: 200 (a rough p99).
 QUICK_SECONDS, FULL_SECONDS = 2.0, 20.0
-#: Live seconds per run: 2,000 cycles at 100 Hz; quick, 200 (a rough p99, the page open for most
-#: of the run once it has loaded).
+#: How much longer a page-open run may run live while the page loads (it stops `duration_s` after
+#: the page has loaded): loading took 0.5-8 s at load 1-10.
+PAGE_LOAD_ALLOWANCE_S = 15.0
+#: Live seconds per run (with the page open: after it has loaded): 2,000 cycles at 100 Hz; quick,
+#: 200 (a rough p99).
 QUICK_SECONDS, FULL_SECONDS = 2.0, 20.0
+#: How much longer a page-open run may run live while the page loads (it stops `duration_s` after
+#: the page has loaded): loading took 0.5-8 s at load 1-10.
+PAGE_LOAD_ALLOWANCE_S = 15.0
 
 
 def _browser() -> tuple[WebDriver | None, str]:
@@ -67,7 +73,8 @@ def _live_run(
     wav: Path, duration_s: float, control_period_s: float, with_page: bool
 ) -> tuple[tuple[StatsSnapshot, float] | None, str]:
     """((stats snapshot, CPU fraction), note) of one live run (None without a browser for the
-    page); with `with_page`, the console open throughout."""
+    page); with `with_page`, the console open for `duration_s` once it has loaded (the run is
+    live from just before the page loads)."""
     from gesture_robot.config import load_config
     from gesture_robot.runtime.daemon import Daemon
     from gesture_robot.runtime.daemon_options import DaemonOptions
@@ -76,7 +83,8 @@ def _live_run(
     config = load_config(
         overrides={"audio.source": str(wav), "api.port": _free_port(), "control.rate_hz": 1.0 / control_period_s}
     )
-    daemon = Daemon(DaemonOptions(config=config, sim=True, duration_s=duration_s, viewer=False))
+    cap_s = duration_s + (PAGE_LOAD_ALLOWANCE_S if with_page else 0.0)
+    daemon = Daemon(DaemonOptions(config=config, sim=True, duration_s=cap_s, viewer=False))
     browser, why = _browser() if with_page else (None, "")
     if with_page and browser is None:
         return None, why
@@ -88,6 +96,9 @@ def _live_run(
             time.sleep(0.05)
         if browser is not None and daemon.api_server is not None:
             browser.get(f"http://127.0.0.1:{daemon.api_server.port}/")
+            loaded_s = time.monotonic()
+            thread.join(timeout=duration_s)  # the page open `duration_s`, however long it took to load
+            daemon.shutdown.request(f"bench: the page was open {time.monotonic() - loaded_s:.1f} s")
         thread.join()
         polls = browser.execute_script("return ui.cyclesFrom") if browser is not None else 0
     finally:
@@ -123,7 +134,7 @@ def run(options: BenchOptions) -> list[BenchRow]:
     rows: list[BenchRow] = []
     shared = _shared_closed_run(options)
     with tempfile.TemporaryDirectory() as tmp:
-        wav = speech_with_pauses(duration_s + 3.0, Path(tmp) / "speech.wav")
+        wav = speech_with_pauses(duration_s + PAGE_LOAD_ALLOWANCE_S + 3.0, Path(tmp) / "speech.wav")
         for label, with_page in (("page closed", False), ("page open", True)):
             measured: tuple[StatsSnapshot, float] | None
             if not with_page and shared is not None:
