@@ -124,7 +124,7 @@ def _missing_servo_row(robot: RobotDescription, reads: int, control_period_s: fl
 
 
 def run(options: BenchOptions) -> list[BenchRow]:
-    cycles = 100 if options.quick else 1000
+    cycles = 50 if options.quick else 1000
     if options.port:
         robot = load_robot(options.robot if options.robot != "nao_sim" else "nao_dynamixel")
         bus = open_bus(robot, options.port, control_period_s=options.control_period_s)

@@ -85,7 +85,7 @@ def frame_ms(robot: RobotDescription, frames: int, camera: str, control_period_s
 def run(options: BenchOptions) -> list[BenchRow]:
     robot = load_robot("nao_sim")
     seconds = 3.0 if options.quick else 20.0
-    frames = 10 if options.quick else 60
+    frames = 5 if options.quick else 60
     factor, step_us = real_time_factor(robot, seconds, options.control_period_s)
     rows = [
         BenchRow(
