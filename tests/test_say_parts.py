@@ -33,19 +33,12 @@ def utterance():
 
 
 def test_the_first_part_is_the_whole_utterances_first_frames(model, utterance):
-    from gesture_robot.audio.vad import speech_per_frame
+    from gesture_robot.audio.vad import speech_per_frame_with
 
     spec = ModelSpec(None)
     samples, rate = utterance.samples, utterance.sample_rate
     whole = model.generate(samples, rate, spec.analysis_phases)
-    whole_speaking = speech_per_frame(
-        samples,
-        rate,
-        whole.shape[0],
-        model.fps,
-        aggressiveness=spec.vad_aggressiveness,
-        silence_to_rest_seconds=spec.silence_to_rest_seconds,
-    )
+    whole_speaking = speech_per_frame_with(spec, samples, rate, whole.shape[0], model.fps)
     kind, positions, speaking, _, _ = first_part_of(model, spec, samples, rate, FIRST_PART_S, "test")
     n = round(FIRST_PART_S * model.fps)
     assert kind == "speech_first" and positions.shape[0] == n < whole.shape[0]

@@ -166,6 +166,32 @@ def speech_per_frame(
     return tracker.states(n_frames)
 
 
+class VadSettings(Protocol):
+    """The speech detector's two settings, as the config's [audio] table and a model stage's spec
+    (`runtime.model_child.ModelSpec`) both hold them."""
+
+    @property
+    def vad_aggressiveness(self) -> int: ...
+
+    @property
+    def silence_to_rest_seconds(self) -> float: ...
+
+
+def speech_per_frame_with(
+    settings: VadSettings, samples: np.ndarray, sample_rate: int, n_frames: int, fps: float
+) -> np.ndarray:
+    """`speech_per_frame` with the detector set as `settings` say: what the daemon's live state
+    would be at each of `n_frames` poses (say, speak, render and the words evaluation replay it)."""
+    return speech_per_frame(
+        samples,
+        sample_rate,
+        n_frames,
+        fps,
+        aggressiveness=settings.vad_aggressiveness,
+        silence_to_rest_seconds=settings.silence_to_rest_seconds,
+    )
+
+
 class SpeechPerFrame:
     """`speech_per_frame` of a signal that arrives in blocks: `push(block)`, then `states(n_frames)`.
 

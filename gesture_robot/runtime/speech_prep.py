@@ -99,19 +99,12 @@ def read_utterance(path: str | Path) -> tuple[np.ndarray, int]:
 def prepare_speech(model, spec, path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Positions (T, J, 3) for a whole utterance (full lookahead), speech activity (T,) per model
     frame, the samples and their rate. `spec`: the stage's `ModelSpec` (model_process)."""
-    from gesture_robot.audio.vad import speech_per_frame
+    from gesture_robot.audio.vad import speech_per_frame_with
 
     samples, rate = read_utterance(path)
     model.bandwidth_guard().check(samples, rate, shown(path))
     positions = model.generate(samples, rate, spec.analysis_phases, where=shown(path))
-    speaking = speech_per_frame(
-        samples,
-        rate,
-        positions.shape[0],
-        model.fps,
-        aggressiveness=spec.vad_aggressiveness,
-        silence_to_rest_seconds=spec.silence_to_rest_seconds,
-    )
+    speaking = speech_per_frame_with(spec, samples, rate, positions.shape[0], model.fps)
     return positions, speaking, samples, rate
 
 
@@ -137,21 +130,14 @@ def first_part_of(
     model, spec, samples: np.ndarray, rate: int, first_s: float, where: str
 ) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, int]:
     """`first_part` of samples in memory (`where` names them in errors)."""
-    from gesture_robot.audio.vad import speech_per_frame
+    from gesture_robot.audio.vad import speech_per_frame_with
 
     needed_s = first_s + model.future_frames / model.fps + FIRST_PART_MARGIN_S
     whole = samples.size <= needed_s * rate
     head = samples if whole else samples[: int(needed_s * rate)]
     positions = model.generate(head, rate, spec.analysis_phases, where=where)
     n = positions.shape[0] if whole else min(positions.shape[0], round(first_s * model.fps))
-    speaking = speech_per_frame(
-        head,
-        rate,
-        positions.shape[0],
-        model.fps,
-        aggressiveness=spec.vad_aggressiveness,
-        silence_to_rest_seconds=spec.silence_to_rest_seconds,
-    )
+    speaking = speech_per_frame_with(spec, head, rate, positions.shape[0], model.fps)
     return ("speech" if whole else "speech_first"), positions[:n], speaking[:n], samples, rate
 
 

@@ -111,7 +111,7 @@ def render_video(
     Raises `AudioError` / `ConfigError` / `SimError` with what to fix.
     """
     from gesture_robot.audio import load_audio
-    from gesture_robot.audio.vad import speech_per_frame
+    from gesture_robot.audio.vad import speech_per_frame_with
     from gesture_robot.errors import ConfigError
     from gesture_robot.paths import shown
     from gesture_robot.retarget import Retargeter
@@ -139,15 +139,7 @@ def render_video(
     model.bandwidth_guard().check(samples, sample_rate, shown(audio_path))
     positions = model.generate(samples, sample_rate, options.analysis_phases, where=shown(audio_path))
     period_s = options.config.control.control_period_s
-    audio = options.config.audio
-    speaking = speech_per_frame(
-        samples,
-        sample_rate,
-        positions.shape[0],
-        model.fps,
-        aggressiveness=audio.vad_aggressiveness,
-        silence_to_rest_seconds=audio.silence_to_rest_seconds,
-    )
+    speaking = speech_per_frame_with(options.config.audio, samples, sample_rate, positions.shape[0], model.fps)
     if options.gesture_layer is not None:
         positions, speaking = options.gesture_layer(positions, speaking, samples, sample_rate)
     angles, _ = Retargeter.for_skeleton(robot, model.joint_names, neutral_pose=model.mean_pose).sequence(positions)

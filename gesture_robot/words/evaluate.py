@@ -108,7 +108,7 @@ def evaluate_words(
     folder: Path, model: PoseModel, robot: RobotDescription, config: DaemonConfig, lexicon: Lexicon
 ) -> WordsEvaluation:
     from gesture_robot.audio import load_audio
-    from gesture_robot.audio.vad import speech_per_frame
+    from gesture_robot.audio.vad import speech_per_frame_with
     from gesture_robot.retarget import Retargeter
 
     result = WordsEvaluation()
@@ -129,14 +129,7 @@ def evaluate_words(
         else:
             words = WordTimes(tuple(reference or ()), " ".join(w.text for w in reference or ()), "json")
         positions = model.generate(samples, rate)
-        speaking = speech_per_frame(
-            samples,
-            rate,
-            positions.shape[0],
-            model.fps,
-            aggressiveness=audio_cfg.vad_aggressiveness,
-            silence_to_rest_seconds=audio_cfg.silence_to_rest_seconds,
-        )
+        speaking = speech_per_frame_with(audio_cfg, samples, rate, positions.shape[0], model.fps)
         laid, speaking_laid, hits = gestures.apply(positions, model.fps, speaking, words, samples, rate)
         if not hits:
             result.plain_files += 1
