@@ -72,8 +72,11 @@ def test_the_words_bench_gives_its_rows(pulse_env, monkeypatch):  # noqa: F811
     rows = bench_words.run(BenchOptions(quick=True))
     assert [r.figure for r in rows] == [
         "say: command to first sound, 10 words",
+        "say: the command's start to its request at the daemon",
+        "say: the daemon's say path, request to first sound",
         "strokes: apex at the servos within 150 ms of the word",
         "alignment: median |aligned - engine| word start",
     ]
     assert all(r.area == "words" and r.unit for r in rows)
-    assert np.isfinite(rows[1].value) and np.isfinite(rows[2].value)
+    assert all(np.isfinite(r.value) for r in rows[1:])  # the command reached the address it was given
+    assert rows[0].value == rows[1].value + rows[2].value

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -37,15 +38,15 @@ class ApiAddress(NamedTuple):
     pid: int
 
 
-def address_file_path() -> Path:
-    runtime = os.environ.get("XDG_RUNTIME_DIR")
+def address_file_path(environ: Mapping[str, str] = os.environ) -> Path:
+    runtime = environ.get("XDG_RUNTIME_DIR")
     folder = Path(runtime) / "gesture-robot" if runtime else Path(f"/tmp/gesture-robot-{os.getuid()}")
     return folder / "api.json"
 
 
-def write_address(address: ApiAddress) -> Path:
-    """Write the address file for this user only; returns its path."""
-    path = address_file_path()
+def write_address(address: ApiAddress, environ: Mapping[str, str] = os.environ) -> Path:
+    """Write the address file for this user only (where `environ` puts it); returns its path."""
+    path = address_file_path(environ)
     path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
     os.chmod(path.parent, 0o700)
     temporary = path.with_name(f".{path.name}.{address.pid}")

@@ -1,19 +1,30 @@
 """Bench rows of the words' gestures: `say` from command to first sound, and the stroke and
 alignment figures of `evaluate --words` on utterances synthesised here.
 
-Command to first sound walks the daemon's own say path with its own parts: the text synthesised
-in-process (`runtime.say.DaemonWords.say`), its first part prepared in the features/model
-stage's loop (a real `ModelProcess` as `say` starts it, its speech preparer warm, as in a daemon
-whose first request has been served), the words' gestures laid over and retargeted, and the
-sound started by `SpeakMode.start` (the rest is prepared while it plays); the figure ends at the
+Command to first sound is two measured parts, added: the command's own start and the daemon's
+say path. The command's start (`command_start_seconds`): `gesture-robot say TEXT` spawned as a
+user runs it (the console script beside this interpreter, as in a venv, else `python -m
+gesture_robot`), finding a running daemon by an address file in a runtime folder of this run's
+own, to the moment its whole request has arrived at the address; the listener there answers at
+once, so the figure is the interpreter's start, the command's imports, the address file and the
+request. The daemon's say path walks the daemon's own parts: the text synthesised in-process
+(`runtime.say.DaemonWords.say`), its first part prepared in the features/model stage's loop (a
+real `ModelProcess` as `say` starts it, its speech preparer warm, as in a daemon whose first
+request has been served), the words' gestures laid over and the first frames retargeted, and the
+sound started by `SpeakMode.start` (the rest is computed while it plays); it ends at the
 monotonic time the player's first callback says its first sample reaches the sound card
-(`heard_start_s`). Without an output device the row says so and has no value.
+(`heard_start_s`). Without an output device the rows say so and have no value.
 """
 
 from __future__ import annotations
 
+import json
 import logging
+import os
 import queue
+import socket
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -89,7 +100,62 @@ def first_sound_seconds(repeats: int) -> tuple[list[float], str]:
         speaker.stop()
         stage.stop()
         words.close()
-    return times, f"espeak-ng, demo model, first part {FIRST_PART_S:.1f} s, warm speech preparer, best of {repeats}"
+    return times, f"espeak-ng, demo model, first part {FIRST_PART_S:.1f} s, warm speech preparer"
+
+
+def say_command() -> list[str]:
+    """`gesture-robot` as a user runs it: the console script beside this interpreter (a venv's
+    bin folder), else this interpreter running the package."""
+    script = Path(sys.executable).parent / "gesture-robot"
+    return [str(script)] if script.exists() else [sys.executable, "-m", "gesture_robot"]
+
+
+def command_start_seconds(repeats: int) -> tuple[list[float], str]:
+    """Seconds from spawning `gesture-robot say TEN_WORDS` to its whole request at the running
+    daemon's address (an address file naming a listener here, which answers at once)."""
+    from gesture_robot.api.address_file import ApiAddress, write_address
+
+    command = say_command()
+    times: list[float] = []
+    with tempfile.TemporaryDirectory(prefix="gesture-robot-bench-say-") as folder, socket.socket() as listener:
+        listener.bind(("127.0.0.1", 0))
+        listener.listen(1)
+        env = {**os.environ, "XDG_RUNTIME_DIR": folder}
+        write_address(ApiAddress("127.0.0.1", listener.getsockname()[1], "", os.getpid()), env)
+        for _ in range(repeats + 1):  # the first warms the file cache
+            spawned = time.monotonic()
+            process = subprocess.Popen([*command, "say", TEN_WORDS], env=env, stdout=subprocess.DEVNULL)
+            try:
+                listener.settimeout(60.0)
+                connection, _ = listener.accept()
+                with connection:
+                    _read_request(connection)
+                    arrived = time.monotonic()
+                    body = json.dumps({"saying": TEN_WORDS, "duration_s": 2.7}).encode()
+                    connection.sendall(b"HTTP/1.1 200 OK\r\nContent-Length: %d\r\n\r\n%s" % (len(body), body))
+            finally:
+                process.wait(timeout=60)
+            times.append(arrived - spawned)
+    return times[
+        1:
+    ], f"{' '.join(Path(part).name for part in command[:1])}{' -m gesture_robot' if len(command) > 1 else ''}"
+
+
+def _read_request(connection: socket.socket) -> None:
+    """Read one HTTP request whole: its head and the Content-Length of body after it."""
+    data = b""
+    while True:
+        head, found, body = data.partition(b"\r\n\r\n")
+        if found:
+            lengths = [
+                int(line.split(b":")[1]) for line in head.split(b"\r\n") if line.lower().startswith(b"content-length:")
+            ]
+            if len(body) >= sum(lengths):
+                return
+        chunk = connection.recv(65536)
+        if not chunk:
+            return
+        data += chunk
 
 
 def run(options: BenchOptions) -> list[BenchRow]:
@@ -99,18 +165,34 @@ def run(options: BenchOptions) -> list[BenchRow]:
     from gesture_robot.words.evaluate import WITH_WORDS, WITHOUT_WORDS, evaluate_words, words_corpus
     from gesture_robot.words.lexicon import load_lexicon
 
-    times, note = first_sound_seconds(1 if options.quick else 5)
-    best = float(min(times)) if times else float("nan")
+    times, note = first_sound_seconds(2 if options.quick else 10)
+    starts, command = command_start_seconds(2 if options.quick else 10)
+    daemon_s = float(np.median(times)) if times else float("nan")
+    start_s = float(np.median(starts))
     rows = [
         BenchRow(
             AREA,
             "say: command to first sound, 10 words",
-            best,
+            start_s + daemon_s,
             "s",
             goal=f"<= {FIRST_SOUND_GOAL_S} s",
-            met=bool(best <= FIRST_SOUND_GOAL_S) if times else None,
-            note=note + (f"; median {np.median(times):.3f} s" if times else ""),
-        )
+            met=bool(start_s + daemon_s <= FIRST_SOUND_GOAL_S) if times else None,
+            note="the two rows below added (their medians), a daemon running" if times else note,
+        ),
+        BenchRow(
+            AREA,
+            "say: the command's start to its request at the daemon",
+            start_s,
+            "s",
+            note=f"{command}, median of {len(starts)} ({min(starts):.3f}-{max(starts):.3f} s)",
+        ),
+        BenchRow(
+            AREA,
+            "say: the daemon's say path, request to first sound",
+            daemon_s,
+            "s",
+            note=note + (f"; median of {len(times)} ({min(times):.3f}-{max(times):.3f} s)" if times else ""),
+        ),
     ]
     texts = WITH_WORDS[:1] if options.quick else WITH_WORDS + WITHOUT_WORDS
     with tempfile.TemporaryDirectory(prefix="gesture-robot-bench-words-") as folder:
