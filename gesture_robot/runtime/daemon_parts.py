@@ -110,7 +110,7 @@ class DaemonParts:
         transcript) is given; needs a live run."""
         if self.speaker is None or self.words is None:
             raise ConfigError(None, "--speak", "speak mode needs a live run", "leave out --fast")
-        layer = self.words.transcript_layer(text, shown(Path(path).name)) if text is not None else None
+        layer = None if text is None else self.words.transcript_layer(Path(path), text, shown(Path(path).name))
         return self.speaker.start(path, layer)
 
     def start_saying(self, text: str, voice: str | None = None) -> SpeakRequest:

@@ -7,8 +7,9 @@ knows nothing of the runtime; this is where it meets speak mode and the control 
   comes quickly), written to a WAV in a private folder for the speech preparer, and said as speak
   mode says a file; the engine's word times place the lexical gestures over the model's poses,
   computed with the whole utterance known.
-- speak with a transcript: the transcript is aligned with the file once it is prepared; a
-  transcript that does not match is logged and the file is gestured to from its audio alone.
+- speak with a transcript: the transcript is aligned with the file on a thread of its own while
+  the file's poses are prepared; a transcript that does not match is logged and the file is
+  gestured to from its audio alone.
 - live words: `LiveWordGestures` keeps their gestures, and the control loop's retargeter lays
   them over each live pose at the moment it is handed over (`WordRetargeter`).
 """
@@ -21,6 +22,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -49,6 +51,9 @@ class DaemonWords:
         self.fps = fps
         self._folder = Path(tempfile.mkdtemp(prefix="gesture-robot-say-"))
         self._numbers = itertools.count(1)
+        #: Transcripts being aligned (`transcript_layer`); two, so a /speak that replaces one
+        #: being aligned need not wait for it.
+        self._aligner = ThreadPoolExecutor(max_workers=2, thread_name_prefix="transcript-align")
         _warm_tts()
 
     def layer(self, words: WordTimes, lead_s: float = 0.0) -> GestureLayer:
@@ -68,15 +73,20 @@ class DaemonWords:
 
         return lay
 
-    def transcript_layer(self, text: str, where: str) -> GestureLayer:
-        """For `/speak {"path", "text"}`: align once the file's samples are known."""
+    def transcript_layer(self, path: Path, text: str, where: str) -> GestureLayer:
+        """For `/speak {"path", "text"}`: the transcript is aligned with the file on a thread of
+        its own, from now on, while the speech preparer computes the poses; the layer waits for
+        it. Why: one after the other, the sound waited for both (6 s of speech at load 15: the
+        alignment 0.8 s, the poses 0.4 s), and the alignment held the request's own thread."""
+        from gesture_robot.runtime.speech_prep import read_utterance
+
         text = check_text(text, f"{where} text")
+        aligned = self._aligner.submit(lambda: words_for_recording(*read_utterance(path), text, where))
 
         def lay(
             positions: np.ndarray, speaking: np.ndarray, samples: np.ndarray, rate: int
         ) -> tuple[np.ndarray, np.ndarray]:
-            words = words_for_recording(samples, rate, text, where)
-            laid, speaking, _ = self.gestures.apply(positions, self.fps, speaking, words, samples, rate)
+            laid, speaking, _ = self.gestures.apply(positions, self.fps, speaking, aligned.result(), samples, rate)
             return laid, speaking
 
         return lay
@@ -115,6 +125,7 @@ class DaemonWords:
         return self.live.add(check_words(raw, "/words", not_before_s=now - LATE_WORDS_LIMIT_S), now)
 
     def close(self) -> None:
+        self._aligner.shutdown(wait=False, cancel_futures=True)
         shutil.rmtree(self._folder, ignore_errors=True)
 
 
