@@ -72,13 +72,14 @@ def test_a_write_held_up_inside_the_wire_write_is_marked_late_and_nothing_after_
     bus.read_positions()  # every goal handled by the emulator
     rows = loop.recorder.rows()
     record = {**rows, "origin_s": np.float64(loop.recorder.origin_s)}
-    late = np.flatnonzero(rows["late"])
-    assert late.size == 1 and rows["sent_end_t"][late[0]] - rows["sent_t"][late[0]] >= HELD_UP_S, late
-    after = rows["sent_t"][late[0] + 1 :][rows["sent"][late[0] + 1 :]]
-    assert after[0] - rows["sent_end_t"][late[0]] > 3 * PERIOD_S  # the servos stood before the next goal
+    held_rows = np.flatnonzero(rows["sent_end_t"] - rows["sent_t"] >= HELD_UP_S)
+    assert held_rows.size == 1 and rows["late"][held_rows[0]], held_rows  # (the machine may add late ones)
+    held_row = int(held_rows[0])
+    after = rows["sent_t"][held_row + 1 :][rows["sent"][held_row + 1 :]]
+    assert after[0] - rows["sent_end_t"][held_row] > 3 * PERIOD_S  # the servos stood before the next goal
     assert loop.writes.writes_skipped_after_late >= 2
     # From the held-up goal's own arrival on (its own step left late: what no host can bound),
     # every goal keeps every limit where the servos are.
-    since_s = rows["sent_t"][late[0]] + loop.recorder.origin_s
+    since_s = rows["sent_t"][held_row] + loop.recorder.origin_s
     check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, since_s=since_s, record=record)
     assert check.goals_checked > 50 * len(robot.joints) and check.ok, check.summary()

@@ -43,8 +43,8 @@ SKIPPED = (TOO_SOON, AT_HOLD_EDGE, AFTER_LATE)
 class WriteResult:
     """One cycle's write: `outcome` (SENT | REFUSED | TOO_SOON | AT_HOLD_EDGE | AFTER_LATE), the
     command (the previous one where nothing was sent), when it left (or the write returned, or was
-    planned), whether it may have left late (its write returned more than `send_slip_s` after its
-    plan), where the limiter was re-seeded this cycle (rad, NaN for joints not read; None: no
+    planned), whether it may have left late (its write returned more than `late_after_s` after
+    its plan), where the limiter was re-seeded this cycle (rad, NaN for joints not read; None: no
     re-seed), and when the write returned (`left_by_s`: the bytes left between `written_s` and it;
     None where the bus has no wire stamps)."""
 
@@ -69,8 +69,14 @@ class GoalWrites:
         #: A command planned longer ago than this is planned again before it is written (the thread
         #: was preempted while planning); one that left this late is reported to the limiter.
         self.send_slip_s = WRITE_BUDGET_SHARE * period_s
-        #: A write this close to the limiter's hold gap after the previous one is not sent (`_at_hold_edge`).
-        self.hold_edge_s = min(self.send_slip_s + DELIVERY_JITTER_S, 0.5 * period_s)
+        #: The port starts a write at most one slip after its plan (its deadline check); one whose
+        #: wire write returned more than a further slip after that was held up inside the write and
+        #: may have left that late (`_after_late_write`). Within it, the bytes left at most two
+        #: slips after the plan: a few microseconds in the write itself are no hold-up.
+        self.late_after_s = 2 * self.send_slip_s
+        #: A write this close to the limiter's hold gap after the previous one is not sent (`_at_hold_edge`):
+        #: where each goal left (up to two slips after its plan) and its delivery jitter.
+        self.hold_edge_s = min(self.late_after_s + DELIVERY_JITTER_S, 0.5 * period_s)
         self.last_sent_s: float | None = None  # when the last command left (clock base)
         self.last_refused_s: float | None = None  # when a command was last not sent (clock base)
         #: After a write that may have left late, nothing is sent before this (`_write`).
@@ -158,7 +164,7 @@ class GoalWrites:
         ended = self.bus.last_goal_sent_end_s if on_machine_clock else None
         sent_s = written_s if stamped is None else stamped
         left_by_s = sent_s if ended is None else max(sent_s, ended)
-        late = left_by_s - plan_s > self.send_slip_s
+        late = left_by_s - plan_s > self.late_after_s
         if late:
             self._after_late_write(left_by_s)
         # The too-soon rule counts from when the bytes may have left at the latest, not from the

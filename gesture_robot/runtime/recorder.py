@@ -12,7 +12,7 @@ return where the bus has no wire), NaN when not sent; `sent_end_t` (frames,) s: 
 just after the wire write returned (the bytes left between the two; NaN where not sent or no
 wire); `limited_t`
 (frames,) s: the send time the limiter bounded it for (its divided differences over these times
-are inside every limit, exactly); `late` (frames,) bool: the wire write returned more than the
+are inside every limit, exactly); `late` (frames,) bool: the wire write returned more than twice the
 bus's write budget after that time (the thread was preempted inside the write), so it may have
 left late; the limiter bounded what followed from its return (and sent nothing until the servos
 stood), but this command's own acceleration and jerk at its real time (and the next one's
