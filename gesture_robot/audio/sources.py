@@ -9,6 +9,7 @@ stamped from PortAudio's stream clock (the ADC time of the block), converted to 
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 import time
@@ -418,6 +419,16 @@ class MicrophoneSource(SpeechSource):
             log.warning("microphone back: '%s'", self.device.name)
 
 
+@functools.lru_cache(maxsize=16)
+def output_device(device: str | int | None, sample_rate: int) -> tuple[DeviceInfo, int]:
+    """The output device `device` names (None: the default) and the rate it plays `sample_rate`
+    at, looked up once per process: PortAudio's device list is fixed once it is initialised, and
+    the look-up (the device list read twice, the device opened on trial at each rate) took 8-46 ms
+    of each say's way to its first sound here. A look-up that fails is not kept."""
+    found = resolve_device(device, "output")
+    return found, negotiate_sample_rate(found, sample_rate, "output")
+
+
 class SpeechPlayer:
     """Speak mode: plays samples through an output stream and tells where playback is.
 
@@ -435,8 +446,7 @@ class SpeechPlayer:
     """
 
     def __init__(self, samples: np.ndarray, sample_rate: int, device: str | int | None = None):
-        self.device = resolve_device(device, "output")
-        self.sample_rate = negotiate_sample_rate(self.device, sample_rate, "output")
+        self.device, self.sample_rate = output_device(device, sample_rate)
         if self.sample_rate != sample_rate:
             from gesture_robot.audio.resample import resample
 
