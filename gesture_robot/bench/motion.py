@@ -61,16 +61,16 @@ def _bvh_rows(n_frames: int, folder: Path) -> list[BenchRow]:
     ]
 
 
-def _corpus_row(seconds_per_take: float, folder: Path) -> BenchRow:
+def _corpus_row(takes: int, seconds_per_take: float, folder: Path) -> BenchRow:
     _, elapsed_s = _timed(
-        lambda: write_corpus(folder / "corpus", takes=2, seconds=seconds_per_take, seed=0, progress=False)
+        lambda: write_corpus(folder / "corpus", takes=takes, seconds=seconds_per_take, seed=0, progress=False)
     )
     return BenchRow(
         AREA,
         "synth-corpus generation",
-        2 * seconds_per_take / elapsed_s,
+        takes * seconds_per_take / elapsed_s,
         "x real time",
-        note="WAV + 60 fps BVH, default voice",
+        note=f"WAV + 60 fps BVH, default voice; {takes} x {seconds_per_take:g} s",
     )
 
 
@@ -78,4 +78,6 @@ def run(options: BenchOptions) -> list[BenchRow]:
     n_frames = 3_000 if options.quick else 20_000
     with tempfile.TemporaryDirectory(prefix="gesture-robot-bench-motion-") as tmp:
         folder = Path(tmp)
-        return _bvh_rows(n_frames, folder) + [_corpus_row(4.0 if options.quick else 10.0, folder)]
+        # Quick: one take of the shortest length a take may have (one phrase and its pauses).
+        corpus = _corpus_row(1, 4.0, folder) if options.quick else _corpus_row(2, 10.0, folder)
+        return _bvh_rows(n_frames, folder) + [corpus]
