@@ -34,30 +34,32 @@ CHROMEDRIVER = "/usr/bin/chromedriver"
 #: Live seconds per run (with the page open: after it has loaded): 2,000 cycles at 100 Hz; quick,
 #: 200 (a rough p99).
 QUICK_SECONDS, FULL_SECONDS = 2.0, 20.0
-#: How much longer a page-open run may run live while the page loads (it stops `duration_s` after
-#: the page has loaded): loading took 0.5-8 s at load 1-10.
-PAGE_LOAD_ALLOWANCE_S = 15.0
-#: Live seconds per run (with the page open: after it has loaded): 2,000 cycles at 100 Hz; quick,
-#: 200 (a rough p99).
-QUICK_SECONDS, FULL_SECONDS = 2.0, 20.0
-#: How much longer a page-open run may run live while the page loads (it stops `duration_s` after
-#: the page has loaded): loading took 0.5-8 s at load 1-10.
-PAGE_LOAD_ALLOWANCE_S = 15.0
+#: How much longer a page-open run may run live while the browser starts and the page loads: a
+#: cap only, the bench stops the run `duration_s` after the page has loaded (starting and loading
+#: took 2-17 s at load 1-18).
+PAGE_LOAD_ALLOWANCE_S = 60.0
 
 
-def _browser() -> tuple[WebDriver | None, str]:
-    """A headless Chromium, or None (with the reason) where it or Selenium is missing."""
+def _browser_missing() -> str:
+    """Why no headless Chromium can be driven here ("" where it can)."""
     chromium = shutil.which("chromium") or CHROMIUM
     driver = shutil.which("chromedriver") or CHROMEDRIVER
     if not (Path(chromium).exists() and Path(driver).exists()):
-        return None, "chromium / chromium-driver not installed (tools/setup.sh)"
+        return "chromium / chromium-driver not installed (tools/setup.sh)"
     try:
-        from selenium import webdriver
-        from selenium.webdriver.chrome.service import Service
+        import selenium  # noqa: F401
     except ImportError:
-        return None, "selenium not installed (pip install selenium)"
+        return "selenium not installed (pip install selenium)"
+    return ""
+
+
+def _browser() -> WebDriver:
+    """A headless Chromium (where `_browser_missing` says one can be driven)."""
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
     options = webdriver.ChromeOptions()
-    options.binary_location = chromium
+    options.binary_location = shutil.which("chromium") or CHROMIUM
     for arg in (
         "--headless=new",
         "--no-sandbox",
@@ -66,7 +68,29 @@ def _browser() -> tuple[WebDriver | None, str]:
         "--window-size=1400,1600",
     ):
         options.add_argument(arg)
-    return webdriver.Chrome(service=Service(driver), options=options), ""
+    return webdriver.Chrome(service=Service(shutil.which("chromedriver") or CHROMEDRIVER), options=options)
+
+
+class _BrowserStart(threading.Thread):
+    """Chromium launched beside the daemon's set-up (its model process loading, MuJoCo opening)
+    instead of before it: 1.5-3 s each; the page-open time counts from the page's load anyway."""
+
+    def __init__(self) -> None:
+        super().__init__(name="bench-browser", daemon=True)
+        self.browser: WebDriver | None = None
+        self.error: Exception | None = None
+
+    def run(self) -> None:
+        try:
+            self.browser = _browser()
+        except Exception as exc:  # handed to the bench's thread, which raises it
+            self.error = exc
+
+    def ready(self) -> WebDriver:
+        self.join()
+        if self.browser is None:
+            raise self.error or RuntimeError("the browser did not start")
+        return self.browser
 
 
 def _live_run(
@@ -80,18 +104,23 @@ def _live_run(
     from gesture_robot.runtime.daemon_options import DaemonOptions
     from gesture_robot.runtime.daemon_parts import built
 
+    missing = _browser_missing() if with_page else ""
+    if missing:
+        return None, missing
     config = load_config(
         overrides={"audio.source": str(wav), "api.port": _free_port(), "control.rate_hz": 1.0 / control_period_s}
     )
     cap_s = duration_s + (PAGE_LOAD_ALLOWANCE_S if with_page else 0.0)
     daemon = Daemon(DaemonOptions(config=config, sim=True, duration_s=cap_s, viewer=False))
-    browser, why = _browser() if with_page else (None, "")
-    if with_page and browser is None:
-        return None, why
+    launch = _BrowserStart() if with_page else None
+    if launch is not None:
+        launch.start()
     result: dict[str, int] = {}
     thread = threading.Thread(target=lambda: result.setdefault("status", daemon.run()), daemon=True)
     thread.start()
+    browser = None
     try:
+        browser = launch.ready() if launch is not None else None
         while daemon.api_server is None and thread.is_alive():
             time.sleep(0.05)
         if browser is not None and daemon.api_server is not None:
@@ -102,8 +131,11 @@ def _live_run(
         thread.join()
         polls = browser.execute_script("return ui.cyclesFrom") if browser is not None else 0
     finally:
-        if browser is not None:
-            browser.quit()
+        if thread.is_alive():  # the browser failed: stop the run instead of waiting out its cap
+            daemon.shutdown.request("bench: no browser")
+            thread.join()
+        if launch is not None and launch.browser is not None:
+            launch.browser.quit()
     note = f"exit {result.get('status')}" if result.get("status") != 0 else ""
     if browser is not None:
         note = f"page open: {polls} cycles fetched by the page" + (f"; {note}" if note else "")
