@@ -19,6 +19,7 @@ from gesture_robot.model import load_model
 from gesture_robot.runtime import speech_prep
 from gesture_robot.runtime.model_process import ModelSpec
 from gesture_robot.runtime.speech_prep import UTTERANCE_MAX_SECONDS, read_utterance, speech_reply
+from gesture_robot.runtime.stage_messages import SpeechError
 
 RATE = 16000
 #: How much more a fresh process may hold at its peak for the hour-long file than for the 10 s one
@@ -66,8 +67,8 @@ def test_a_fast_run_of_an_hour_long_input_holds_what_a_short_one_does(tmp_path: 
 def test_the_speech_preparer_answers_a_file_past_the_utterance_limit_with_one_line(tmp_path: Path) -> None:
     hour = sparse_wav(tmp_path / "hour.wav", 3600.0)
     answer = speech_reply(load_model("demo_model"), ModelSpec(None), 7, str(hour))
-    assert answer[:2] == ("speech_error", 7), answer[:2]
-    message = answer[2]
+    assert isinstance(answer, SpeechError) and answer.request == 7, answer
+    message = answer.message
     assert "\n" not in message and "hour.wav" in message and "run --input" in message, message
     assert f"{UTTERANCE_MAX_SECONDS / 60:.0f} min" in message and "60.0 min long" in message, message
 

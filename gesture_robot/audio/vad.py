@@ -168,7 +168,7 @@ def speech_per_frame(
 
 class VadSettings(Protocol):
     """The speech detector's two settings, as the config's [audio] table and a model stage's spec
-    (`runtime.model_child.ModelSpec`) both hold them."""
+    (`runtime.stage_messages.ModelSpec`) both hold them."""
 
     @property
     def vad_aggressiveness(self) -> int: ...

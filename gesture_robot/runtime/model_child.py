@@ -9,20 +9,20 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from multiprocessing.connection import wait as wait_for_messages
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
 
 from gesture_robot.blas import use_threads
 from gesture_robot.errors import GestureRobotError
-from gesture_robot.model.sampling import SamplingOptions
+from gesture_robot.runtime import stage_messages as messages
 from gesture_robot.runtime.child_start import die_with_parent, load_sampling_model
 from gesture_robot.runtime.pipeline import GesturePipeline
 from gesture_robot.runtime.scheduler import MODEL_PRIORITY, raise_thread_priority, use_time_sharing
-from gesture_robot.runtime.speech_prep import SpeechPreparer, speech_reply, warm_first_part
+from gesture_robot.runtime.speech_prep import SpeechPreparer, first_part_reply, warm_first_part
+from gesture_robot.runtime.stage_messages import ModelSpec, SourceSpec
 
 if TYPE_CHECKING:
     from gesture_robot.audio.sources import FileSource, MicrophoneSource
@@ -68,38 +68,6 @@ class CpuShare:
         self._start_cpu_s += cpu_s
 
 
-@dataclass(frozen=True)
-class SourceSpec:
-    """What the child opens: a file (real time) or a microphone; None: no live source (speak only)."""
-
-    input_path: str | None = None
-    device: str | None = None
-    block_seconds: float = 0.01
-    delay_output_s: float | None = None
-    output_device: str | None = None
-    trailing_silence_s: float = 2.0
-    live: bool = True
-    skip_seconds: float = 0.0  # a restarted stage resumes a file where real time has reached
-
-
-@dataclass(frozen=True)
-class ModelSpec:
-    model_path: str | None
-    vad_aggressiveness: int = 2
-    silence_to_rest_seconds: float = 0.6
-    torch_threads: int = 1
-    log_level: int = logging.INFO
-    #: Shifted feature analyses averaged (`model.steadied`): None the recipe's, 1 the single one.
-    analysis_phases: int | None = None
-    #: How a model with a sampler draws (config [model] seed / temperature); None: its own default.
-    sampling: SamplingOptions | None = None
-    #: Whether speak requests can come (speak mode, `[api] speak_dirs`): the speech preparer then
-    #: starts with the stage, so the first request does not wait for its model to load.
-    speak_requests: bool = False
-    #: The live source's model (config `[model]` `live_model`); None: `model_path`'s.
-    live_model_path: str | None = None
-
-
 def _open_source(spec: SourceSpec, model: PoseModel) -> FileSource | MicrophoneSource | None:
     from gesture_robot.audio.sources import FileSource, MicrophoneSource
 
@@ -138,8 +106,12 @@ def live_lag_message(lookahead_s: float, delay_output_s: float | None) -> str:
     )
 
 
+#: The child's end of its pipe to the daemon.
+DaemonConnection: TypeAlias = "Connection[messages.ChildMessage, messages.DaemonMessage]"
+
+
 def _serve(
-    conn: Connection,
+    conn: DaemonConnection,
     source: FileSource | MicrophoneSource | None,
     pipeline: GesturePipeline | None,
     preparer: SpeechPreparer,
@@ -156,15 +128,15 @@ def _serve(
     while True:
         while conn.poll():
             message = conn.recv()
-            if message[0] == "stop":
+            if isinstance(message, messages.Stop):
                 return
-            if message[0] == "speak":
+            if isinstance(message, messages.Speak):
                 cpu.exclude(_take_speak(conn, message, preparer, model, model_spec))
         for reply in preparer.replies():
             conn.send(reply)
         now = time.monotonic()
         if now - last_beat >= BEAT_EVERY_S:
-            conn.send(("beat", bool(source is not None and source.lost)))
+            conn.send(messages.Beat(bool(source is not None and source.lost)))
             last_beat = now
         if source is None or pipeline is None or finished_sent:  # a source always has its pipeline
             # Wake for a request or the preparer's answer at once: say's first sound waits on both.
@@ -184,8 +156,7 @@ def _serve(
             )
         if poses:
             conn.send(
-                (
-                    "poses",
+                messages.Poses(
                     np.stack([p.positions for p in poses]),
                     poses[0].frame_index,
                     np.array([p.newest_audio_s for p in poses]),
@@ -195,31 +166,30 @@ def _serve(
                 )
             )
         if not band_sent and pipeline.bandwidth.measured_hz is not None:
-            conn.send(("band", float(pipeline.bandwidth.measured_hz)))
+            conn.send(messages.Band(float(pipeline.bandwidth.measured_hz)))
             band_sent = True
         if source.finished:
-            conn.send(("finished",))
+            conn.send(messages.Finished())
             finished_sent = True
 
 
 def _take_speak(
-    conn: Connection, message: tuple[Any, ...], preparer: SpeechPreparer, model: PoseModel, model_spec: ModelSpec
+    conn: DaemonConnection, message: messages.Speak, preparer: SpeechPreparer, model: PoseModel, model_spec: ModelSpec
 ) -> float:
     """A speak request: to the preparer (beside this loop, never in it); one with a first part
     (say) has that part computed here first, bounded work (`speech_prep.first_part`). Returns
     the CPU seconds this thread spent on it."""
-    _, request, path, timeout_s, first_s = message
     cpu_s = time.thread_time()
-    if first_s is not None:
-        reply = speech_reply(model, model_spec, request, path, first_s)
+    if message.first_part_s is not None:
+        reply = first_part_reply(model, model_spec, message.request, message.path, message.first_part_s)
         conn.send(reply)
-        if reply[0] != "speech_first":
+        if not isinstance(reply, messages.SpeechFirst):
             return time.thread_time() - cpu_s  # an error, or the first part was all of it
-    preparer.submit(request, path, timeout_s)
+    preparer.submit(message.request, message.path, message.timeout_s)
     return time.thread_time() - cpu_s
 
 
-def child_main(conn: Connection, model_spec: ModelSpec, source_spec: SourceSpec, parent_pid: int) -> None:
+def child_main(conn: DaemonConnection, model_spec: ModelSpec, source_spec: SourceSpec, parent_pid: int) -> None:
     """Entry point of the child process."""
     from gesture_robot.runtime.signals import ignore_stop_signals
 
@@ -260,30 +230,25 @@ def child_main(conn: Connection, model_spec: ModelSpec, source_spec: SourceSpec,
             warm_first_part(model, model_spec)  # before "ready": the watchdog is not armed yet
         name = "none" if source is None else getattr(getattr(source, "device", None), "name", source_spec.input_path)
         conn.send(
-            (
-                "ready",
-                {
-                    "sample_rate": 0 if source is None else source.sample_rate,
-                    "source": name,
-                    "fps": float(model.fps),
-                    "future_frames": int(model.future_frames),
-                    "work_period_s": float(model.recipe.streaming_twin().work_period_seconds),
-                    "joint_names": tuple(model.joint_names),
-                    "model": str(model.name),
-                    "band": {
-                        "needed_hz": float(model.needed_audio_band_hz),
-                        "trained_hz": float(model.trained_audio_band_hz),
-                    },
-                },
+            messages.Ready(
+                sample_rate=0 if source is None else source.sample_rate,
+                source=str(name),
+                fps=float(model.fps),
+                future_frames=int(model.future_frames),
+                work_period_s=float(model.recipe.streaming_twin().work_period_seconds),
+                joint_names=tuple(model.joint_names),
+                model=str(model.name),
+                needed_band_hz=float(model.needed_audio_band_hz),
+                trained_band_hz=float(model.trained_audio_band_hz),
             )
         )
         # Audio starts flowing only once the parent's control loop is ready for it, so a file
         # played in real time is not half over before the robot listens.
         while True:
             message = conn.recv()
-            if message[0] == "stop":
+            if isinstance(message, messages.Stop):
                 return
-            if message[0] == "go":
+            if isinstance(message, messages.Go):
                 break
         if model_spec.speak_requests and not early:
             preparer.start()  # a live run: as before, once the control loop is ready
@@ -299,9 +264,9 @@ def child_main(conn: Connection, model_spec: ModelSpec, source_spec: SourceSpec,
             source.read(timeout_s=0.0)  # drop what the microphone heard while the robot was not ready
         _serve(conn, source, pipeline, preparer, realtime, model, model_spec)
     except GestureRobotError as exc:
-        conn.send(("error", type(exc).__name__, str(exc)))
+        conn.send(messages.StageFailed(type(exc).__name__, str(exc)))
     except Exception as exc:  # reported to the parent, which rests the robot
-        conn.send(("error", type(exc).__name__, f"features/model process failed: {exc!r}"))
+        conn.send(messages.StageFailed(type(exc).__name__, f"features/model process failed: {exc!r}"))
     finally:
         preparer.close()
         if source is not None:

@@ -12,27 +12,23 @@ allowed), so other work on the machine cannot hold up a pose; speak requests are
 time-shared, and a child that uses more than `model_child.REALTIME_CPU_SHARE` of a core gives the priority
 up for good.
 
-Messages child -> parent (tuples, pickled by `multiprocessing`):
-- ("ready", {"sample_rate", "source", "model", "band", ...}) once the source is open (`band`: the
-  bandwidth the model needs and learned from, Hz);
-- ("band", measured_hz) once the live input's bandwidth is measured (the console shows the verdict);
-- ("poses", positions (m, J, 3) float32, first_frame_index, newest_audio_s (m,) float64, speaking (m,) bool,
-  computed_s, audio_level_db (m,) float32): each pose keeps its own audio capture time (a burst's
-  first pose is not credited with its last's audio); `computed_s` is when the model stage finished
-  them (the pipe's share of latency starts there);
-- ("beat", lost: bool) at least every `model_child.BEAT_EVERY_S` between computations (the watchdog's "model"
+Messages child -> parent (`runtime.stage_messages`, pickled by `multiprocessing`):
+- `Ready` once the source is open (with the bandwidth the model needs and learned from, Hz);
+- `Band` once the live input's bandwidth is measured (the console shows the verdict);
+- `Poses`: each pose keeps its own audio capture time (a burst's first pose is not credited with
+  its last's audio); `computed_s` is when the model stage finished them (the pipe's share of
+  latency starts there);
+- `Beat` at least every `model_child.BEAT_EVERY_S` between computations (the watchdog's "model"
   heartbeat; every message counts as one). Praat holds the GIL, so no thread of the child could
   beat during a Praat call: the watchdog's limit is instead the recipe's work period plus the
   config's margin (`model_stall_limit_s`), so a healthy child that keeps up with real time never
   trips it, and a stuck one trips it that long after its last message;
-- ("speech", request_id, positions (T, J, 3), speaking (T,), samples (n,), sample_rate) or
-  ("speech_error", request_id, message) for speak mode, prepared beside this loop, in the preparer
-  process of `runtime.speech_prep` (in the loop it would stall the stage past the watchdog's limit);
-  ("speech_first", request_id, ...) first for a request with a first part (say): computed in
-  this loop, bounded (`speech_prep.first_part`);
-- ("finished",) at the end of a file; ("error", kind, message) on failure.
-Parent -> child: ("go",) once the control loop is ready (the source starts then),
-("speak", request_id, path, timeout_s, first_part_s | None), ("stop",).
+- `Speech` or `SpeechError` for speak mode, prepared beside this loop, in the preparer process of
+  `runtime.speech_prep` (in the loop it would stall the stage past the watchdog's limit);
+  `SpeechFirst` first for a request with a first part (say): computed in this loop, bounded
+  (`speech_prep.first_part`);
+- `Finished` at the end of a file; `StageFailed` on failure.
+Parent -> child: `Go` once the control loop is ready (the source starts then), `Speak`, `Stop`.
 Times are `time.monotonic()` seconds: CLOCK_MONOTONIC, the same in both processes.
 """
 
@@ -48,12 +44,31 @@ from dataclasses import replace
 from multiprocessing.connection import Connection
 from multiprocessing.context import SpawnProcess
 from pathlib import Path
+from typing import Callable
+
+import numpy as np
 
 from gesture_robot.errors import AudioError, CheckpointError, GestureRobotError
 from gesture_robot.runtime.model_child import ModelSpec, SourceSpec, child_main
 from gesture_robot.runtime.pipeline import PoseFrame
 from gesture_robot.runtime.scheduler import raise_thread_priority
 from gesture_robot.runtime.speech_prep import ANSWER_MARGIN_S
+from gesture_robot.runtime.stage_messages import (
+    Band,
+    Beat,
+    ChildMessage,
+    DaemonMessage,
+    Finished,
+    Go,
+    Poses,
+    Ready,
+    Speak,
+    Speech,
+    SpeechError,
+    SpeechFirst,
+    StageFailed,
+    Stop,
+)
 from gesture_robot.runtime.watchdog import Watchdog
 
 log = logging.getLogger(__name__)
@@ -62,7 +77,9 @@ READY_TIMEOUT_S = 120.0
 #: Wait before restarting a failed stage, doubled after each failed restart up to the second value:
 #: a stage that fails at once (a deleted model file) does not spin the CPU the control loop needs.
 RESTART_BACKOFF_S = (0.5, 30.0)
-_ERRORS = {"AudioError": AudioError, "CheckpointError": CheckpointError}
+_ERRORS: dict[str, type[GestureRobotError]] = {"AudioError": AudioError, "CheckpointError": CheckpointError}
+#: (positions (T, J, 3), speaking (T,), samples (n,), sample_rate): a prepared utterance.
+Prepared = tuple[np.ndarray, np.ndarray, np.ndarray, int]
 
 
 def model_stall_limit_s(margin_s: float, work_period_s: float) -> float:
@@ -109,14 +126,14 @@ class ModelProcess:
         self.model_name = ""
         self.band_hz: dict[str, float] = {}  # the band the model needs and learned from
         self.measured_band_hz: float | None = None
-        self._speech: dict[int, tuple] = {}
-        self._speech_first: dict[int, tuple] = {}  # say's first parts, by request
+        self._speech: dict[int, Speech | SpeechError] = {}
+        self._speech_first: dict[int, SpeechFirst] = {}  # say's first parts, by request
         self._pending_speech: set[int] = set()
         self._speech_ready = threading.Condition()
         self._next_request = 0
         self._send_lock = threading.Lock()
         #: The pipe to the child and the child, once started (`_spawn`; replaced on a restart).
-        self._conn: Connection[tuple[object, ...], tuple[object, ...]] | None = None
+        self._conn: Connection[DaemonMessage, ChildMessage] | None = None
         self._process: SpawnProcess | None = None
         self._went_s: float | None = None  # when the source started ("go"), monotonic s
         self._failed = threading.Event()
@@ -127,6 +144,7 @@ class ModelProcess:
         self._spawn(self._source_spec)
 
     def _spawn(self, source_spec: SourceSpec) -> None:
+        parent_conn: Connection[DaemonMessage, ChildMessage]
         parent_conn, child_conn = self._context.Pipe()
         process = self._context.Process(
             target=child_main,
@@ -144,18 +162,18 @@ class ModelProcess:
         except EOFError:
             _end(process)
             raise GestureRobotError("the features/model process ended while starting (see the log above)") from None
-        if message[0] == "error":
+        if not isinstance(message, Ready):
             _end(process)
-            raise _ERRORS.get(message[1], GestureRobotError)(message[2])
-        info = message[1]
-        self.source_name = info["source"]
-        self.sample_rate = info["sample_rate"]
-        self.fps = info["fps"]
-        self.lookahead_s = info["future_frames"] / info["fps"]
-        self.joint_names = info["joint_names"]
-        self.model_name = info["model"]
-        self.band_hz = info["band"]
-        self.stall_limit_s = model_stall_limit_s(self.stall_margin_s, info["work_period_s"])
+            failure = message if isinstance(message, StageFailed) else StageFailed("", f"started with {message!r}")
+            raise _ERRORS.get(failure.error_type, GestureRobotError)(failure.message)
+        self.source_name = message.source
+        self.sample_rate = message.sample_rate
+        self.fps = message.fps
+        self.lookahead_s = message.future_frames / message.fps
+        self.joint_names = message.joint_names
+        self.model_name = message.model
+        self.band_hz = {"needed_hz": message.needed_band_hz, "trained_hz": message.trained_band_hz}
+        self.stall_limit_s = model_stall_limit_s(self.stall_margin_s, message.work_period_s)
         self.watchdog.set_limit("model", self.stall_limit_s)
         with self._send_lock:
             self._conn, self._process = parent_conn, process
@@ -174,42 +192,40 @@ class ModelProcess:
                 except queue.Empty:
                     pass
 
-    def _handle(self, message: tuple) -> None:
-        kind = message[0]
-        if kind == "beat":
-            if message[1] != self.lost:
-                self.lost = message[1]
-        elif kind == "poses":
+    def _handle(self, message: ChildMessage) -> None:
+        if isinstance(message, Beat):
+            if message.lost != self.lost:
+                self.lost = message.lost
+        elif isinstance(message, Poses):
             received_s = time.monotonic()
-            _, positions, first, newest, speaking, computed_s, levels_db = message
-            for i in range(positions.shape[0]):
+            for i in range(message.positions.shape[0]):
                 self._offer(
                     PoseFrame(
-                        positions[i],
-                        first + i,
-                        float(newest[i]),
-                        bool(speaking[i]),
-                        computed_s,
+                        message.positions[i],
+                        message.first_frame_index + i,
+                        float(message.newest_audio_s[i]),
+                        bool(message.speaking[i]),
+                        message.computed_s,
                         received_s,
-                        float(levels_db[i]),
+                        float(message.audio_level_db[i]),
                     )
                 )
-        elif kind == "band":
-            self.measured_band_hz = message[1]
-        elif kind == "speech_first":
+        elif isinstance(message, Band):
+            self.measured_band_hz = message.measured_hz
+        elif isinstance(message, SpeechFirst):
             with self._speech_ready:
-                self._speech_first[message[1]] = message
+                self._speech_first[message.request] = message
                 self._speech_ready.notify_all()
-        elif kind in ("speech", "speech_error"):
+        elif isinstance(message, Speech | SpeechError):
             with self._speech_ready:
-                self._speech[message[1]] = message
-                self._pending_speech.discard(message[1])
+                self._speech[message.request] = message
+                self._pending_speech.discard(message.request)
                 self._speech_ready.notify_all()
-        elif kind == "finished":
+        elif isinstance(message, Finished):
             self.finished = True
             self.watchdog.disarm("model")
-        elif kind == "error":
-            self._fail(message[2])
+        elif isinstance(message, StageFailed):
+            self._fail(message.message)
 
     def _fail(self, reason: str) -> None:
         """The child failed: the robot rests (`error` is set) until `supervise` has a new one."""
@@ -219,8 +235,7 @@ class ModelProcess:
         log.error("%s: the robot rests while the features/model stage restarts", reason)
         with self._speech_ready:
             for request in self._pending_speech:
-                self._speech[request] = (
-                    "speech_error",
+                self._speech[request] = SpeechError(
                     request,
                     "the features/model stage failed while preparing this file; it restarts, try again in a moment",
                 )
@@ -228,7 +243,7 @@ class ModelProcess:
             self._speech_ready.notify_all()
         self._failed.set()
 
-    def _read_loop(self, conn) -> None:
+    def _read_loop(self, conn: Connection[DaemonMessage, ChildMessage]) -> None:
         from gesture_robot.runtime.scheduler import HELPER_PRIORITY
 
         # This thread takes the GIL 20+ times a second; time-shared, it could be preempted while
@@ -268,7 +283,7 @@ class ModelProcess:
             try:
                 self._spawn(self._restart_source())
                 if self._went_s is not None:
-                    self._send(("go",))
+                    self._send(Go())
             except (GestureRobotError, OSError) as exc:
                 log.error(
                     "features/model stage restart %d failed (%s); trying again in %.0f s",
@@ -289,27 +304,34 @@ class ModelProcess:
             return replace(spec, live=spec.live and not self.finished)
         return replace(spec, skip_seconds=spec.skip_seconds + time.monotonic() - self._went_s)
 
-    def _send(self, message: tuple) -> None:
+    def _send(self, message: DaemonMessage) -> None:
         with self._send_lock:
             if self._conn is None:
                 raise BrokenPipeError("the features/model process has not been started")
             self._conn.send(message)
 
-    def prepare_speech(self, path: str | Path, timeout_s: float = 120.0):
+    def prepare_speech(self, path: str | Path, timeout_s: float = 120.0) -> Prepared:
         """(positions (T, J, 3), speaking (T,), samples, sample_rate) for a file, computed by the child."""
         request = self._ask(path, timeout_s, None)
-        return self._answer(request, path, timeout_s, lambda: request in self._speech)
+        return _prepared(self._answer(request, path, timeout_s, lambda: request in self._speech))
 
-    def prepare_speech_parts(self, path: str | Path, first_part_s: float, timeout_s: float = 120.0):
+    def prepare_speech_parts(
+        self, path: str | Path, first_part_s: float, timeout_s: float = 120.0
+    ) -> tuple[Prepared, Callable[[], tuple[np.ndarray, np.ndarray]] | None]:
         """Say's preparation in two parts: ((positions (n, J, 3), speaking (n,), samples, rate) of
         the first `first_part_s`, rest) where `rest()` waits for the whole utterance's
         (positions (T, J, 3), speaking (T,)) (T >= n; its first n the same), or None when the
         first part is all of it. Errors as `prepare_speech`'s."""
         request = self._ask(path, timeout_s, first_part_s)
         first = self._answer(request, path, timeout_s, lambda: request in self._speech_first or request in self._speech)
-        if isinstance(first[0], str):  # ("speech_first", ...): the preparer computes the whole
-            return tuple(first[1:]), lambda: tuple(self._answer(request, path, timeout_s, None)[:2])
-        return tuple(first), None
+        if isinstance(first, SpeechFirst):  # the preparer computes the whole meanwhile
+
+            def rest() -> tuple[np.ndarray, np.ndarray]:
+                whole = self._answer(request, path, timeout_s, lambda: request in self._speech)
+                return whole.positions, whole.speaking
+
+            return _prepared(first), rest
+        return _prepared(first), None
 
     def _ask(self, path: str | Path, timeout_s: float, first_part_s: float | None) -> int:
         if self.error is not None:
@@ -319,32 +341,32 @@ class ModelProcess:
             self._next_request += 1
             self._pending_speech.add(request)
         try:
-            self._send(("speak", request, str(path), timeout_s, first_part_s))
+            self._send(Speak(request, str(path), timeout_s, first_part_s))
         except (OSError, ValueError) as exc:
             raise GestureRobotError("the features/model stage is restarting; try again in a moment") from exc
         return request
 
-    def _answer(self, request: int, path: str | Path, timeout_s: float, ready) -> tuple:
-        """The reply to `request` once `ready()` (default: its whole answer is in): a first part
-        is ("speech_first", positions, ...), an answer (positions, ...); an error is raised."""
-        ready = ready or (lambda: request in self._speech)
+    def _answer(
+        self, request: int, path: str | Path, timeout_s: float, ready: Callable[[], bool]
+    ) -> Speech | SpeechFirst:
+        """The reply to `request` once `ready()`: its first part, or its whole answer once that is
+        in (the first part then goes unused); a `SpeechError` is raised as an `AudioError`."""
         with self._speech_ready:
             if not self._speech_ready.wait_for(ready, timeout_s + ANSWER_MARGIN_S):
                 self._pending_speech.discard(request)
                 raise GestureRobotError(f"preparing {path} took longer than {timeout_s:.0f} s")
-            if request in self._speech:
-                message = self._speech.pop(request)
-                self._speech_first.pop(request, None)
-            else:
-                return ("speech_first", *self._speech_first.pop(request)[2:])
-        if message[0] == "speech_error":
-            raise AudioError(message[2])
-        return message[2:]
+            if request not in self._speech:
+                return self._speech_first.pop(request)
+            message = self._speech.pop(request)
+            self._speech_first.pop(request, None)
+        if isinstance(message, SpeechError):
+            raise AudioError(message.message)
+        return message
 
     def go(self) -> None:
         """Start the speech source (the child waits for this after "ready")."""
         self._went_s = time.monotonic()
-        self._send(("go",))
+        self._send(Go())
 
     @property
     def pid(self) -> int | None:
@@ -353,14 +375,18 @@ class ModelProcess:
     def stop(self) -> None:
         self._stopping.set()
         try:
-            self._send(("stop",))
+            self._send(Stop())
         except (OSError, ValueError, AttributeError):
             pass
         if self._process is not None:
             _end(self._process)
 
 
-def _end(process, grace_s: float = 5.0) -> None:
+def _prepared(answer: Speech | SpeechFirst) -> Prepared:
+    return answer.positions, answer.speaking, answer.samples, answer.sample_rate
+
+
+def _end(process: SpawnProcess, grace_s: float = 5.0) -> None:
     """Wait for a child to exit, then terminate it, then kill it: it never outlives its parent."""
     process.join(timeout=grace_s)
     if process.is_alive():

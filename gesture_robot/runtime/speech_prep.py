@@ -13,8 +13,8 @@ error answer; the next request starts a new one.
 
 The preparer starts with the stage where speak requests can come (speak mode, `[api] speak_dirs`;
 the model is loaded a second time only there), else with the first request, and serves them in
-order. Messages in: the `ModelSpec` (model_process) first, then ("speak", request_id, path) and
-("stop",); out: what `speech_reply` answers.
+order. Messages in (`runtime.stage_messages`): the `ModelSpec` first, then `Prepare` and `Stop`;
+out: what `speech_reply` answers (`Speech` or `SpeechError`).
 
 Say's first part: an utterance to be said at once (`say`, `POST /say`) need not wait for the
 model over all of it. The poses of its first `FIRST_PART_S` need only that much audio and the
@@ -35,15 +35,30 @@ import time
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable, TypeAlias, TypeVar
 
 import numpy as np
 
 from gesture_robot.errors import GestureRobotError
 from gesture_robot.paths import shown
+from gesture_robot.runtime.stage_messages import (
+    ModelSpec,
+    Prepare,
+    PreparerMessage,
+    Speech,
+    SpeechAnswer,
+    SpeechError,
+    SpeechFirst,
+    Stop,
+)
 
 if TYPE_CHECKING:
     from gesture_robot.audio.loading import AudioReader
+    from gesture_robot.model.protocol import PoseModel
+
+#: The live stage's end of its socket to the preparer, and the preparer's end.
+ToPreparer: TypeAlias = "Connection[ModelSpec | PreparerMessage, Speech | SpeechError]"
+FromLiveStage: TypeAlias = "Connection[Speech | SpeechError, ModelSpec | PreparerMessage]"
 
 log = logging.getLogger(__name__)
 
@@ -96,9 +111,9 @@ def read_utterance(path: str | Path) -> tuple[np.ndarray, int]:
     return np.concatenate(blocks), reader.sample_rate
 
 
-def prepare_speech(model, spec, path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+def prepare_speech(model: PoseModel, spec: ModelSpec, path: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Positions (T, J, 3) for a whole utterance (full lookahead), speech activity (T,) per model
-    frame, the samples and their rate. `spec`: the stage's `ModelSpec` (model_process)."""
+    frame, the samples and their rate. `spec`: the stage's."""
     from gesture_robot.audio.vad import speech_per_frame_with
 
     samples, rate = read_utterance(path)
@@ -118,7 +133,9 @@ FIRST_PART_S = 1.5
 FIRST_PART_MARGIN_S = 0.3
 
 
-def first_part(model, spec, path: str, first_s: float) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, int]:
+def first_part(
+    model: PoseModel, spec: ModelSpec, path: str, first_s: float
+) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, int]:
     """(kind, positions (n, J, 3), speaking (n,), samples, rate) of the first `first_s` of an
     utterance: kind "speech_first", or "speech" where that part is all of it (nothing left for
     the preparer). The poses are the whole utterance's first n (the model sees no further)."""
@@ -127,7 +144,7 @@ def first_part(model, spec, path: str, first_s: float) -> tuple[str, np.ndarray,
 
 
 def first_part_of(
-    model, spec, samples: np.ndarray, rate: int, first_s: float, where: str
+    model: PoseModel, spec: ModelSpec, samples: np.ndarray, rate: int, first_s: float, where: str
 ) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, int]:
     """`first_part` of samples in memory (`where` names them in errors)."""
     from gesture_robot.audio.vad import speech_per_frame_with
@@ -141,7 +158,7 @@ def first_part_of(
     return ("speech" if whole else "speech_first"), positions[:n], speaking[:n], samples, rate
 
 
-def warm_first_part(model, spec) -> None:
+def warm_first_part(model: PoseModel, spec: ModelSpec) -> None:
     """Compute a first part once on a synthetic signal, so the first say does not pay for what a
     first call loads and allocates (measured: 1.4 s instead of 0.03 s at load 15); at espeak-ng's
     rate, so the resampling is warm too."""
@@ -150,26 +167,40 @@ def warm_first_part(model, spec) -> None:
     first_part_of(model, spec, (0.1 * np.sin(2 * np.pi * 150 * t)).astype(np.float32), rate, FIRST_PART_S, "warm-up")
 
 
-def speech_reply(model, spec, request: int, path: str, first_s: float | None = None) -> tuple:
-    """The answer to one speak request, ("speech", request, positions, speaking, samples, rate)
-    or ("speech_error", request, message): whatever goes wrong is an answer, never the end.
-    With `first_s`: the first part only (`first_part`), ("speech_first", ...) unless it is all."""
+def speech_reply(model: PoseModel, spec: ModelSpec, request: int, path: str) -> Speech | SpeechError:
+    """The answer to one speak request, the whole utterance prepared or why it could not be:
+    whatever goes wrong is an answer, never the end."""
+    return _answer_or_error(request, path, lambda: Speech(request, *prepare_speech(model, spec, path)))
+
+
+def first_part_reply(model: PoseModel, spec: ModelSpec, request: int, path: str, first_s: float) -> SpeechAnswer:
+    """`speech_reply` of the first `first_s` only (`first_part`): a `SpeechFirst`, or a `Speech`
+    where that part is all of the utterance."""
+
+    def answer() -> Speech | SpeechFirst:
+        kind, positions, speaking, samples, rate = first_part(model, spec, path, first_s)
+        return (SpeechFirst if kind == "speech_first" else Speech)(request, positions, speaking, samples, rate)
+
+    return _answer_or_error(request, path, answer)
+
+
+_Answer = TypeVar("_Answer", Speech, "Speech | SpeechFirst")
+
+
+def _answer_or_error(request: int, path: str, answer: Callable[[], _Answer]) -> _Answer | SpeechError:
     try:
-        if first_s is not None:
-            kind, *prepared = first_part(model, spec, path, first_s)
-            return (kind, request, *prepared)
-        return ("speech", request, *prepare_speech(model, spec, path))
+        return answer()
     except GestureRobotError as exc:
-        return ("speech_error", request, str(exc))
+        return SpeechError(request, str(exc))
     except MemoryError:
-        return ("speech_error", request, f"{path!r}: too large to prepare in memory; give a shorter file")
+        return SpeechError(request, f"{path!r}: too large to prepare in memory; give a shorter file")
     except Exception as exc:  # bad input must not end the preparer; the log keeps the details
         log.exception("preparing %r failed", path)
-        return ("speech_error", request, f"{path!r}: cannot be prepared ({type(exc).__name__}: {exc})")
+        return SpeechError(request, f"{path!r}: cannot be prepared ({type(exc).__name__}: {exc})")
 
 
-def preparer_main(conn, model_spec, parent_pid: int) -> None:
-    """Entry point of the preparer process: load the model, then answer requests until ("stop",)."""
+def preparer_main(conn: FromLiveStage, model_spec: ModelSpec, parent_pid: int) -> None:
+    """Entry point of the preparer process: load the model, then answer requests until `Stop`."""
     from gesture_robot.runtime.child_start import die_with_parent, load_sampling_model
     from gesture_robot.runtime.signals import ignore_stop_signals
 
@@ -179,7 +210,8 @@ def preparer_main(conn, model_spec, parent_pid: int) -> None:
     logging.basicConfig(
         level=model_spec.log_level, format="%(asctime)s %(levelname)-7s %(name)s: %(message)s", datefmt="%H:%M:%S"
     )
-    model, load_error = None, ""
+    model: PoseModel | None = None
+    load_error = ""
     try:
         from gesture_robot.blas import use_threads
 
@@ -191,14 +223,12 @@ def preparer_main(conn, model_spec, parent_pid: int) -> None:
     try:
         while True:
             message = conn.recv()
-            if message[0] == "stop":
-                return
-            request, path = message[1], message[2]
-            conn.send(
-                speech_reply(model, model_spec, request, path)
-                if model is not None
-                else ("speech_error", request, load_error)
-            )
+            if not isinstance(message, Prepare):
+                return  # Stop (or a second spec, which no live stage sends)
+            if model is None:
+                conn.send(SpeechError(message.request, load_error))
+            else:
+                conn.send(speech_reply(model, model_spec, message.request, message.path))
     except (EOFError, OSError):
         return  # the live stage is gone
     finally:
@@ -218,10 +248,10 @@ class SpeechPreparer:
     """The live stage's side of the preparer: `submit` never blocks on preparing, `replies` hands
     back what is ready. Used from one thread (the live stage's loop)."""
 
-    def __init__(self, model_spec):
+    def __init__(self, model_spec: ModelSpec):
         self._model_spec = model_spec
-        self._process: subprocess.Popen | None = None
-        self._conn: Connection | None = None  # to the preparer, while one runs
+        self._process: subprocess.Popen[bytes] | None = None
+        self._conn: ToPreparer | None = None  # to the preparer, while one runs
         self._pending: dict[int, _Pending] = {}  # by request id, in the order sent
 
     def submit(self, request: int, path: str, timeout_s: float) -> None:
@@ -232,19 +262,19 @@ class SpeechPreparer:
         assert conn is not None, "start() leaves the running preparer's connection"
         self._pending[request] = _Pending(path, time.monotonic() + timeout_s, timeout_s)
         try:
-            conn.send(("speak", request, path))
+            conn.send(Prepare(request, path))
         except (OSError, ValueError):
             pass  # the preparer is gone: `replies` reads the EOF and answers
 
-    def replies(self) -> list[tuple]:
+    def replies(self) -> list[Speech | SpeechError]:
         """The answers ready now (never waits). A preparer that died, or that is still on a
         request past its time-out (a file that never ends, a stuck disk), is ended: the requests
         it held are answered with an error, so no later request waits behind them."""
-        out: list[tuple] = []
+        out: list[Speech | SpeechError] = []
         try:
             while self._conn is not None and self._conn.poll():
                 reply = self._conn.recv()
-                self._pending.pop(reply[1], None)
+                self._pending.pop(reply.request, None)
                 out.append(reply)
         except (EOFError, OSError):
             return out + self._lost()
@@ -252,10 +282,8 @@ class SpeechPreparer:
         late = [(request, job) for request, job in self._pending.items() if now > job.deadline_s]
         if late:
             out.extend(
-                (
-                    "speech_error",
-                    request,
-                    f"preparing {job.path!r} took longer than {job.timeout_s:.0f} s; give a shorter file",
+                SpeechError(
+                    request, f"preparing {job.path!r} took longer than {job.timeout_s:.0f} s; give a shorter file"
                 )
                 for request, job in late
             )
@@ -269,14 +297,14 @@ class SpeechPreparer:
             out.extend(self._lost(reason="replaced"))
         return out
 
-    def connections(self) -> list:
+    def connections(self) -> list[ToPreparer]:
         """What to wait on for the preparer's answers (none while it is not started)."""
         return [] if self._conn is None else [self._conn]
 
     def close(self) -> None:
         if self._conn is not None:
             try:
-                self._conn.send(("stop",))
+                self._conn.send(Stop())
             except (OSError, ValueError):
                 pass
         self._end(grace_s=2.0)
@@ -304,7 +332,7 @@ class SpeechPreparer:
         self._process = process
         self._conn.send(self._model_spec)
 
-    def _lost(self, reason: str = "") -> list[tuple]:
+    def _lost(self, reason: str = "") -> list[Speech | SpeechError]:
         """The preparer ended (or is ended, `reason`): every request it held is answered, and the
         next one starts a new preparer."""
         process = self._process
@@ -316,8 +344,8 @@ class SpeechPreparer:
                 None if process is None else process.returncode,
                 f" while preparing {held}" if held else "",
             )
-        answers = [
-            ("speech_error", request, f"{job.path!r}: the speech preparer ended while preparing it; try again")
+        answers: list[Speech | SpeechError] = [
+            SpeechError(request, f"{job.path!r}: the speech preparer ended while preparing it; try again")
             for request, job in self._pending.items()
         ]
         self._pending.clear()
@@ -346,5 +374,8 @@ class SpeechPreparer:
 
 if __name__ == "__main__":
     # argv: the socket's file descriptor, the live stage's pid; the model spec comes first on the socket.
-    _conn = Connection(int(sys.argv[1]))
-    preparer_main(_conn, _conn.recv(), int(sys.argv[2]))
+    _conn: FromLiveStage = Connection(int(sys.argv[1]))
+    _spec = _conn.recv()
+    if not isinstance(_spec, ModelSpec):
+        raise SystemExit(f"speech preparer: started with a {type(_spec).__name__}, not the live stage's ModelSpec")
+    preparer_main(_conn, _spec, int(sys.argv[2]))
