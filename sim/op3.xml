@@ -81,10 +81,13 @@
             <joint name="l_el" axis="1 0 0"/>
             <site name="left_arm_elbow" pos="0 0 0"/>
             <geom class="servo" type="cylinder" fromto="-0.034 0 0 -0.004 0 0" size="0.016"/>
-            <!-- Forearm: the line through the link's centre of mass (Menagerie op3.xml l_el_link inertial
-                 -0.019, 0.07033, 0.0038), to twice that distance (an estimate of the hand's end). -->
-            <geom type="capsule" fromto="-0.019 0.012 0.001 -0.038 0.13 0.0076" size="0.017"/>
-            <site name="left_arm_wrist" pos="-0.038 0.1407 0.0076"/>
+            <!-- Forearm: parallel to the upper arm (straight at l_el = 0) on the line of both links' centres of
+                 mass, x -0.019, z 0.0038 (Menagerie op3.xml inertials: l_sho_roll_link -0.01844, l_el_link -0.019,
+                 0.07033, 0.0038), from the elbow's axis to twice the centre of mass's distance (an estimate of
+                 the hand's end: ROBOTIS publishes no hand length). -->
+            <geom type="capsule" fromto="-0.019 0.012 0.0038 -0.019 0.13 0.0038" size="0.017"/>
+            <site name="left_arm_forearm" pos="-0.019 0 0.0038"/>
+            <site name="left_arm_wrist" pos="-0.019 0.1407 0.0038"/>
           </body>
         </body>
       </body>
@@ -102,10 +105,13 @@
             <joint name="r_el" axis="1 0 0"/>
             <site name="right_arm_elbow" pos="0 0 0"/>
             <geom class="servo" type="cylinder" fromto="-0.034 0 0 -0.004 0 0" size="0.016"/>
-            <!-- Forearm: the line through the link's centre of mass (Menagerie op3.xml l_el_link inertial
-                 -0.019, 0.07033, 0.0038), to twice that distance (an estimate of the hand's end). -->
-            <geom type="capsule" fromto="-0.019 -0.012 0.001 -0.038 -0.13 0.0076" size="0.017"/>
-            <site name="right_arm_wrist" pos="-0.038 -0.1407 0.0076"/>
+            <!-- Forearm: parallel to the upper arm (straight at l_el = 0) on the line of both links' centres of
+                 mass, x -0.019, z 0.0038 (Menagerie op3.xml inertials: l_sho_roll_link -0.01844, l_el_link -0.019,
+                 0.07033, 0.0038), from the elbow's axis to twice the centre of mass's distance (an estimate of
+                 the hand's end: ROBOTIS publishes no hand length). -->
+            <geom type="capsule" fromto="-0.019 -0.012 0.0038 -0.019 -0.13 0.0038" size="0.017"/>
+            <site name="right_arm_forearm" pos="-0.019 0 0.0038"/>
+            <site name="right_arm_wrist" pos="-0.019 -0.1407 0.0038"/>
           </body>
         </body>
       </body>

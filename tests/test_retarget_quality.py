@@ -2,10 +2,11 @@
 
 Real speech (alsa-utils' voice prompts) through the default and the published model; per arm
 the figures of `retarget/quality.py`: the hand's place follows the speaker's on every robot (a
-3-joint arm too), the upper arm and forearm follow where the robot can show them, and less than
-1 % of frames sit at a hard limit. A motion made of poses the robot can show (its own joint
-space, drawn as a speaker) must come back with the same directions: that checks the solver, the
-model's axes and the chains together.
+3-joint arm too), the upper arm and forearm follow where the robot can show them (an arm that cannot
+turn its forearm about the upper arm, OP3's, the upper arm and the elbow's bend:
+`quality.shown_figures`), on most frames, and less than 1 % of frames sit at a hard limit. A motion
+made of poses the robot can show (its own joint space, drawn as a speaker) must come back with the
+same directions: that checks the solver, the model's axes and the chains together.
 """
 
 from __future__ import annotations
@@ -52,8 +53,9 @@ def test_the_hands_follow_the_speaker_and_no_joint_sits_at_a_limit(name: str, sp
     for chain in ("left_arm", "right_arm"):
         quality = arm_quality(retargeter, positions, angles, chain)
         assert quality.hand_correlation >= 0.9, (chain, quality)
-        if quality.reachable_share >= 0.5:
-            assert quality.segment_correlation >= 0.9, (chain, quality)
+        # Judged where the robot can show the pose, and on most frames (no arm passes by showing few).
+        assert quality.reachable_share >= 0.5, (chain, quality)
+        assert quality.segment_correlation >= 0.9, (chain, quality)
     at_limit = at_limit_share(retargeter, angles)
     assert at_limit.max() < 0.01, dict(zip(robot.joint_names, at_limit.round(3)))
 

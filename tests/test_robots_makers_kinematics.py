@@ -136,3 +136,24 @@ def test_op3s_rest_pose_hangs_the_hands_below_the_shoulders() -> None:
     urdf = urdf_frames(OP3_ARMS, {n: float(op3.rest_pose[op3.index(n)]) for n in OP3_LINKS})
     for side in ("l", "r"):
         assert urdf[f"{side}_el"][0][2] < urdf[f"{side}_sho_roll"][0][2] - 0.05, side
+
+
+@pytest.mark.parametrize("side", ["l", "r"])
+def test_op3s_forearm_line_bends_from_the_upper_arm_by_the_elbow_angle(side: str) -> None:
+    """The line retargeting reads as OP3's forearm (sites `<arm>_forearm` -> `<arm>_wrist`) runs along the
+    upper arm at a straight elbow and bends from it by the elbow's angle: both links' centres of mass lie on
+    one line along the arm (Menagerie op3.xml inertials). A line skewed off the arm (it was 15 deg, through
+    twice the forearm's centre-of-mass offset) turns every forearm the solver shows out of the arm's plane."""
+    import mujoco
+
+    chain = "left_arm" if side == "l" else "right_arm"
+    for elbow_rad in (-1.5, -0.6, 0.0, 0.7, 1.5):
+        angles = _random_arm_angles("op3", [f"{side}_sho_pitch", f"{side}_sho_roll"], seed=int(10 * elbow_rad) + 20)
+        model, data, _ = _our_world("op3", angles | {f"{side}_el": elbow_rad})
+
+        def site(point: str) -> np.ndarray:
+            return data.site_xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"{chain}_{point}")]
+
+        upper, fore = site("elbow") - site("shoulder"), site("wrist") - site("forearm")
+        bend = math.acos(float(upper @ fore) / float(np.linalg.norm(upper) * np.linalg.norm(fore)))
+        assert abs(bend - abs(elbow_rad)) < math.radians(1.0), (elbow_rad, math.degrees(bend))

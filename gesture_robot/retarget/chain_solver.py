@@ -61,8 +61,14 @@ REST_PULL = 0.002
 #: the speaker's and the robot's alike: where the hand is, scale-free). An arm with fewer joints than a human's
 #: (OP3's three: no turn about the upper arm) cannot show an upper arm hanging down with the forearm
 #: forward, but it can put its hand where the speaker's is, bending its elbow as far; on an arm that
-#: can show both segments the reach is met with them, so it changes nothing there.
-WEIGHTS = {"upper": 1.0, "fore": 0.55, "across": 0.5, "torso": 1.0, "flexion": 0.75, "reach": 3.0}
+#: can show both segments every term is met at once, so the weights change nothing there (NAO, Poppy).
+#: On a 3-joint arm they are the trade between the upper arm and the hand: its elbow bends in the plane
+#: of the shoulder's side axis, so a hand put exactly where the speaker's is in front of the chest lifts
+#: the elbow out to the side (OP3 with reach 3 / upper 1 / forearm 0.55: upper arm 7-28 deg off the
+#: speaker's, median per arm, on the published and the default model's motion for recorded speech).
+#: Upper arm and reach 2, forearm 0.3 keep the upper arm within 4-15 deg and the hand's place within
+#: 1-11 deg (median) of the NAO-like robot's (retarget/quality.py, tests/test_retarget_quality.py).
+WEIGHTS = {"upper": 2.0, "fore": 0.3, "across": 0.5, "torso": 1.0, "flexion": 0.75, "reach": 2.0}
 #: Steps per frame at most, and the step size (rad) below which the solve has converged: the steps
 #: shrink at least tenfold each near the solution, so after one of 1e-3 rad the error left is ~1e-4 rad,
 #: far inside the 0.01 rad the analytic IK is held to (tests/test_retarget_generic.py).
