@@ -143,3 +143,71 @@ def test_the_tool_writes_a_neutral_table_the_mapping_file_reads(twh_motion, tmp_
     expected = neutral_from_motion(find_mapping(names), positions, "x")
     assert mapping.neutral is not None and mapping.neutral.source == "the test's take"
     assert mapping.neutral.head_tilt_rad == pytest.approx(expected.head_tilt_rad, abs=1e-4)
+
+
+def test_the_runtime_retargeter_takes_the_models_mean_pose(twh_motion) -> None:
+    """The daemon, say/speak mode and the offline player build their retargeter in one place
+    (`runtime.wiring.make_retargeter`): a model's mean pose gives the TWH skeleton's neutral there too."""
+    from gesture_robot.runtime.wiring import make_retargeter
+
+    positions, names = twh_motion
+    robot = load_robot("nao_sim")
+    retargeter = make_retargeter(robot, names, positions.mean(axis=0))
+    assert retargeter.mapping.neutral is not None
+    assert abs(np.median(retargeter.sequence(positions)[0][:, robot.index("HeadPitch")])) < 0.1
+    assert make_retargeter(robot, names, None).mapping.neutral is None
+
+
+def _twh_user_model(mean_pose: np.ndarray, names: tuple[str, ...]):
+    """A user's model on the TWH layout (random weights; its training mean pose is `mean_pose`)."""
+    from gesture_robot.audio import RECIPES
+    from gesture_robot.model.autoencoder import PoseNormalisation
+    from gesture_robot.model.gesture_model import GestureModel
+    from gesture_robot.model.skeleton import Skeleton
+    from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
+
+    recipe = RECIPES["mfcc"]
+    n_pose = 3 * len(names)
+    encoder = SpeechEncoder(
+        SpeechEncoderConfig(n_features=recipe.n_features, frame_widths=(8,), gru_units=4, output_size=n_pose)
+    )
+    return GestureModel(
+        encoder,
+        recipe=recipe,
+        skeleton=Skeleton("twh_user", names),
+        past_frames=1,
+        future_frames=1,
+        pad_frame=np.zeros(recipe.n_features, np.float32),
+        normalisation=PoseNormalisation(mean_pose.reshape(-1), np.ones(n_pose)),
+    ).eval()
+
+
+def test_the_live_model_process_hands_the_daemon_its_models_mean_pose(twh_motion, tmp_path: Path) -> None:
+    """The live model runs in a child process: its mean pose comes back with its joint names, and
+    the daemon's retargeter is made with it (`Daemon._build_control`, `wire_live_speech`)."""
+    import queue
+
+    from gesture_robot.runtime.clocks import MonotonicClock
+    from gesture_robot.runtime.model_child import ModelSpec, SourceSpec
+    from gesture_robot.runtime.model_process import ModelProcess
+    from gesture_robot.runtime.watchdog import Watchdog
+    from gesture_robot.runtime.wiring import make_retargeter
+
+    positions, names = twh_motion
+    model_path = _twh_user_model(positions.mean(axis=0), names).save(tmp_path / "twh_user.pt")
+    process = ModelProcess(
+        ModelSpec(str(model_path)),
+        SourceSpec(input_path=str(SPEECH[0]), trailing_silence_s=0.0),
+        queue.Queue(maxsize=400),
+        Watchdog(MonotonicClock(), {}),
+        stall_margin_s=0.2,
+    )
+    process.start()
+    try:
+        assert process.joint_names == names and process.mean_pose is not None
+        assert np.allclose(process.mean_pose, positions.mean(axis=0), atol=1e-4)
+        neutral = make_retargeter(load_robot("nao_sim"), process.joint_names, process.mean_pose).mapping.neutral
+        expected = neutral_from_motion(find_mapping(names), positions.mean(axis=0)[None], "x", spread=False)
+        assert neutral is not None and neutral.head_tilt_rad == pytest.approx(expected.head_tilt_rad, abs=1e-4)
+    finally:
+        process.stop()

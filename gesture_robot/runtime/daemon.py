@@ -78,13 +78,19 @@ class Daemon(DaemonParts):
         return np.where(np.isfinite(present), present, self.robot.rest_pose)
 
     def _build_control(
-        self, clock: Clock, fps: float, lookahead_s: float, joint_names: tuple[str, ...], initial: np.ndarray
+        self,
+        clock: Clock,
+        fps: float,
+        lookahead_s: float,
+        joint_names: tuple[str, ...],
+        mean_pose: np.ndarray | None,
+        initial: np.ndarray,
     ) -> None:
         o = self.options
         self.stats = RuntimeStats(lookahead_s)
         self.fps = fps
-        retargeter = self.retargeter = make_retargeter(self.robot, joint_names)
-        self.joint_names = joint_names
+        retargeter = self.retargeter = make_retargeter(self.robot, joint_names, mean_pose)
+        self.joint_names, self.mean_pose = joint_names, mean_pose
         self.controller = make_controller(self.robot, self.config, initial, fps)
         self.recorder = CommandRecorder(self.robot, self.control_period_s, o.record_path) if o.record_path else None
         simulated = self.robot.bus.protocol == "mujoco" or o.sim
@@ -218,7 +224,7 @@ class Daemon(DaemonParts):
         self._saved_policy = current_thread_policy()
         raise_thread_priority(HELPER_PRIORITY)
         shorten_gil_slices(self.control_period_s)
-        self._build_control(clock, p.fps, p.lookahead_s, p.joint_names, initial)
+        self._build_control(clock, p.fps, p.lookahead_s, p.joint_names, p.mean_pose, initial)
         p.go()
         p.start_supervisor()
         if self.options.speak_path is not None:
@@ -276,7 +282,8 @@ class Daemon(DaemonParts):
     def _run_fast(self, clock: VirtualClock, initial: np.ndarray) -> int:
         """The whole pipeline in this thread as fast as the CPU allows, on the virtual clock."""
         model = load_fast_model(self.config)
-        self._build_control(clock, float(model.fps), model.future_frames / model.fps, tuple(model.joint_names), initial)
+        fps = float(model.fps)
+        self._build_control(clock, fps, model.future_frames / fps, tuple(model.joint_names), model.mean_pose, initial)
         play_file_fast(self, self.options, model, clock)
         return 0
 

@@ -23,6 +23,8 @@ from gesture_robot.runtime.signals import ShutdownRequest
 from gesture_robot.runtime.speech_prep import FIRST_PART_S
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from gesture_robot.api.server import ControlApiServer
     from gesture_robot.control import GestureController
     from gesture_robot.retarget import Retargeter
@@ -71,6 +73,7 @@ class DaemonParts:
         self.bus: ServoBus | None = None
         self.fps = 0.0  # the model's frame rate, once known
         self.joint_names: tuple[str, ...] = ()  # the model's skeleton, once known
+        self.mean_pose: np.ndarray | None = None  # (J, 3) the model's training mean pose, once known
         self.retargeter: Retargeter | WordRetargeter | None = None
         self.controller: GestureController | None = None
         self.control: ControlLoop | None = None

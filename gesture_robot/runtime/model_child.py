@@ -237,6 +237,7 @@ def child_main(conn: DaemonConnection, model_spec: ModelSpec, source_spec: Sourc
                 future_frames=int(model.future_frames),
                 work_period_s=float(model.recipe.streaming_twin().work_period_seconds),
                 joint_names=tuple(model.joint_names),
+                mean_pose=np.asarray(model.mean_pose, dtype=np.float64),
                 model=str(model.name),
                 needed_band_hz=float(model.needed_audio_band_hz),
                 trained_band_hz=float(model.trained_audio_band_hz),

@@ -123,6 +123,7 @@ class ModelProcess:
         self.fps = 0.0
         self.lookahead_s = 0.0
         self.joint_names: tuple[str, ...] = ()
+        self.mean_pose: np.ndarray | None = None  # (J, 3) the model's training mean pose, once started
         self.model_name = ""
         self.band_hz: dict[str, float] = {}  # the band the model needs and learned from
         self.measured_band_hz: float | None = None
@@ -171,6 +172,7 @@ class ModelProcess:
         self.fps = message.fps
         self.lookahead_s = message.future_frames / message.fps
         self.joint_names = message.joint_names
+        self.mean_pose = message.mean_pose
         self.model_name = message.model
         self.band_hz = {"needed_hz": message.needed_band_hz, "trained_hz": message.trained_band_hz}
         self.stall_limit_s = model_stall_limit_s(self.stall_margin_s, message.work_period_s)

@@ -34,6 +34,7 @@ class Utterance:
     speaking: np.ndarray  # (T,) bool: speech activity per model frame
     fps: float
     joint_names: tuple[str, ...]  # the model's skeleton joints (for the loop's retargeter)
+    mean_pose: np.ndarray | None = None  # (J, 3) the model's training mean pose (that retargeter's neutral)
 
 
 class OfflinePlayer:
@@ -62,7 +63,7 @@ class OfflinePlayer:
             bus,
             config,
             controller,
-            make_retargeter(robot, utterance.joint_names),
+            make_retargeter(robot, utterance.joint_names, utterance.mean_pose),
             queue.Queue(),
             self.clock,
             utterance.fps,

@@ -68,6 +68,8 @@ class Ready(NamedTuple):
     #: The recipe's longest burst of work, s: part of the watchdog's limit (`model_stall_limit_s`).
     work_period_s: float
     joint_names: tuple[str, ...]
+    #: (J, 3) the model's training mean pose: the skeleton's neutral where its mapping has none.
+    mean_pose: np.ndarray
     model: str
     #: The bandwidth an input needs for this model, and the one it learned from, Hz.
     needed_band_hz: float

@@ -49,10 +49,14 @@ def make_controller(
     )
 
 
-def make_retargeter(robot: RobotDescription, joint_names: tuple[str, ...]) -> "Retargeter":
+def make_retargeter(
+    robot: RobotDescription, joint_names: tuple[str, ...], mean_pose: np.ndarray | None
+) -> "Retargeter":
+    """The retargeter for the model's skeleton; `mean_pose` (J, 3), the model's training mean, gives the
+    skeleton's neutral where its mapping has none (a user's model on the TWH layout: `Retargeter.for_skeleton`)."""
     from gesture_robot.retarget import Retargeter
 
-    return Retargeter.for_skeleton(robot, joint_names)
+    return Retargeter.for_skeleton(robot, joint_names, neutral_pose=mean_pose)
 
 
 def make_control_loop(

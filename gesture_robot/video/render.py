@@ -143,7 +143,7 @@ def render_video(
     if options.gesture_layer is not None:
         positions, speaking = options.gesture_layer(positions, speaking, samples, sample_rate)
     angles, _ = Retargeter.for_skeleton(robot, model.joint_names, neutral_pose=model.mean_pose).sequence(positions)
-    utterance = Utterance(angles, speaking, model.fps, tuple(model.joint_names))
+    utterance = Utterance(angles, speaking, model.fps, tuple(model.joint_names), model.mean_pose)
     drawer = None
     world = SimWorld(robot)
     skeleton_world = None
