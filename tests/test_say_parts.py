@@ -166,3 +166,53 @@ def test_the_sound_starts_with_the_first_frames_retargeted_and_the_rest_follows_
     assert [k for call in calls for k in call] == list(range(frames))  # on from the last frame, each once
     assert [k for k, _, _ in targets.offered] == list(range(frames))  # nothing held back, nothing twice
     assert request.complete and not request.starved
+
+
+def test_a_newer_utterance_stops_the_retargeting_of_the_one_it_replaces(pulse_env, tmp_path):  # noqa: F811
+    """The retargeter goes on from its last frame, so once a newer say has retargeted its first
+    frames, no frame of the utterance it replaced is retargeted any more, even where the older
+    one's rest comes while the newer one's sound is still being started."""
+    from gesture_robot.audio.devices import format_device_list
+    from gesture_robot.runtime.speak import SpeakMode, frames_before_sound
+
+    if "pulse" not in format_device_list("output"):
+        pytest.skip("PortAudio in this process has no 'pulse' device (the server started after it loaded)")
+    fps, rate, seconds = 20.0, 16000, 2.0
+    wav = tmp_path / "tone.wav"
+    soundfile.write(wav, (0.1 * np.sin(np.arange(int(seconds * rate)) * 0.1)).astype(np.float32), rate)
+    frames, head = int(seconds * fps), frames_before_sound(fps)
+    calls: list[set[int]] = []  # which utterances each retargeting call had frames of
+    released, reached = threading.Event(), threading.Event()  # the first utterance's rest
+    utterances = iter((1, 2))
+
+    def retarget(p):
+        calls.append(set(p[:, 0, 1].astype(int)))
+        if calls[-1] == {2}:  # the second's head: the first's rest comes now, before its sound starts
+            released.set()
+            reached.wait(10.0)
+        return p[:, :, 0].copy()
+
+    def prepare_in_parts(path, first_part_s):
+        samples, got_rate = soundfile.read(path, dtype="float32")
+        number = next(utterances)
+        positions = np.zeros((frames, 1, 3))
+        positions[:, 0, 0], positions[:, 0, 1] = np.arange(frames), number
+
+        def rest():
+            if number == 1:
+                released.wait(10.0)
+                reached.set()
+            return positions, np.ones(frames, bool)
+
+        return (positions[:head], np.ones(head, bool), samples, got_rate), rest
+
+    speaker = SpeakMode(None, retarget, fps, "pulse", recorder=None, prepare_in_parts=prepare_in_parts)
+    first = speaker.start(wav, first_part_s=head / fps)
+    second = speaker.start(wav, first_part_s=head / fps)
+    end = time.monotonic() + 10.0
+    while not (first.complete and second.complete) and time.monotonic() < end:
+        time.sleep(0.01)
+    speaker.stop()
+    assert reached.is_set() and first.complete and second.complete
+    assert calls[0] == {1} and all(call == {2} for call in calls[1:]), calls  # the first: its head alone
+    assert first.angles_rad.shape[0] == head and second.angles_rad.shape[0] == frames

@@ -118,6 +118,9 @@ class SpeakMode:
         self._current: SpeakRequest | None = None
         #: One retargeting at a time (the retargeter is stateful; say's rest runs in its own thread).
         self._retarget_lock = threading.Lock()
+        #: Utterances started so far: a rest still being retargeted stops once a newer one has
+        #: retargeted its first frames (each goes on from the retargeter's last frame).
+        self._started = 0
 
     @property
     def current(self) -> SpeakRequest | None:
@@ -148,6 +151,8 @@ class SpeakMode:
             positions, speaking = gestures(positions, speaking, samples, rate)
         in_parts = first_part_s is not None and self._prepare_in_parts is not None
         with self._retarget_lock:
+            self._started += 1
+            number = self._started
             angles = self._retarget(positions[: frames_before_sound(self._fps)] if in_parts else positions)
         log.info(
             "speech %s: %.1f s, %d gesture frames computed ahead, %d retargeted before the sound "
@@ -179,7 +184,7 @@ class SpeakMode:
         if in_parts:
             threading.Thread(
                 target=self._complete,
-                args=(request, positions, rest, gestures, samples, rate),
+                args=(request, number, positions, rest, gestures, samples, rate),
                 name="speak-rest",
                 daemon=True,
             ).start()
@@ -188,6 +193,7 @@ class SpeakMode:
     def _complete(
         self,
         request: SpeakRequest,
+        number: int,
         first: np.ndarray,
         rest: Callable[[], tuple[np.ndarray, np.ndarray]] | None,
         gestures: GestureLayer | None,
@@ -201,7 +207,7 @@ class SpeakMode:
 
         n = first.shape[0]
         try:
-            if not self._retarget_into(request, first) or rest is None:
+            if not self._retarget_into(request, number, first) or rest is None:
                 return
             positions, speaking = rest()
             if gestures is not None:
@@ -210,7 +216,7 @@ class SpeakMode:
             request.speaking = np.concatenate([request.speaking[:n], np.asarray(speaking[n:], dtype=bool)])
             request.positions = np.asarray(positions)
             request.level_db = frame_levels_db(samples, rate, self._fps, positions.shape[0])
-            if not self._retarget_into(request, positions):
+            if not self._retarget_into(request, number, positions):
                 return
         except GestureRobotError as exc:
             log.error("the rest of %s could not be prepared (%s): stopped speaking it", shown(request.path.name), exc)
@@ -229,12 +235,13 @@ class SpeakMode:
                 late_s,
             )
 
-    def _retarget_into(self, request: SpeakRequest, positions: np.ndarray) -> bool:
+    def _retarget_into(self, request: SpeakRequest, number: int, positions: np.ndarray) -> bool:
         """Retarget `positions` on from the request's last frame, `RETARGET_CHUNK_FRAMES` at a
-        time, each chunk handed over as it is done; False once the request is replaced or stopped."""
+        time, each chunk handed over as it is done; False once the request (utterance `number`)
+        is replaced or stopped."""
         while (done := request.angles_rad.shape[0]) < positions.shape[0]:
             with self._retarget_lock:
-                if self._current is not request:
+                if self._started != number or self._current is not request:
                     return False
                 chunk = self._retarget(positions[done : done + RETARGET_CHUNK_FRAMES])
             request.angles_rad = np.concatenate([request.angles_rad, chunk])
