@@ -1,22 +1,25 @@
-"""Bench area `control`: retargeting + safety layer cost per control cycle, 14 joints.
+"""Bench area `control`: the daemon's control cycle, 14 joints, as its loop runs it.
 
-Figures (median and p99, ms): one retargeting frame (analytic IK + soft limits), one
-`MotionLimiter.update` (Ruckig + guard), and both together as one control cycle (goal: median
-<= 0.2 ms). The motion is a synthetic gesturing skeleton (NAO-like FK of slow
-sinusoids on every joint, in centimetres, on the Trinity skeleton), so no model or data file
-is needed. In the daemon a retargeting frame comes at 20 fps and the limiter runs at the control
-rate, so "both together" is the worst cycle, not the average one.
+The control loop (`runtime.control_loop.ControlLoop`) retargets a model frame in the cycle it falls
+due, 20 fps, and steps the `GestureController` (interpolation, speech blend, `MotionLimiter`: Ruckig +
+guard) in every cycle, 100 Hz by default: at that rate one cycle in five retargets. Figures (median
+and p99, ms): one retargeting frame (the generic solve + soft limits), one controller step, and the
+cycle as the daemon runs it (goal: median <= 0.2 ms), with the cycles that retarget apart (the
+cycle's worst case, one frame period in five). The motion is a synthetic gesturing skeleton
+(NAO-like FK of slow sinusoids on every joint, in centimetres, on the Trinity skeleton), so no model
+or data file is needed.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 
 import numpy as np
 from tqdm import tqdm
 
 from gesture_robot.bench import BenchOptions, BenchRow
-from gesture_robot.control import MotionLimiter
+from gesture_robot.control import GestureController
 from gesture_robot.description import NAO_JOINTS, Kinematics, load_robot
 from gesture_robot.retarget import MAPPINGS, NAO_ANGLE_NAMES, TRINITY46_JOINT_NAMES, Retargeter, nao_skeleton_positions
 
@@ -55,33 +58,60 @@ def _percentiles_ms(seconds: list[float]) -> tuple[float, float]:
     return float(np.median(values)), float(np.percentile(values, 99))
 
 
+@dataclass
+class CycleTimes:
+    """Per control cycle of `daemon_cycles`: seconds spent, and whether it retargeted a frame."""
+
+    retarget_s: list[float] = field(default_factory=list)  # one per retargeted frame
+    step_s: list[float] = field(default_factory=list)  # the controller step, every cycle
+    cycle_s: list[float] = field(default_factory=list)  # both, every cycle
+    retargeted: list[bool] = field(default_factory=list)
+
+
+def daemon_cycles(retargeter: Retargeter, controller: GestureController, poses: np.ndarray, cycles: int) -> CycleTimes:
+    """Run `cycles` control cycles as the daemon's loop does: a pose retargeted and pushed in the
+    cycle it falls due (every `frame period / control period` cycles, shown one frame later, as the
+    loop's lead), the controller stepped in every cycle, on a virtual clock."""
+    period_s = controller.control_period_s
+    every = max(1, round(1.0 / (FRAME_FPS * period_s)))
+    times = CycleTimes()
+    clock = time.perf_counter
+    for k in tqdm(range(cycles), desc="bench control", unit="cycle", leave=False, disable=cycles <= 400):
+        now_s = k * period_s
+        started = clock()
+        due = k % every == 0
+        if due:
+            controller.push_frame(retargeter.frame(poses[(k // every) % poses.shape[0]]), now_s + every * period_s)
+        stepping = clock()
+        controller.step(now_s)
+        done = clock()
+        if due:
+            times.retarget_s.append(stepping - started)
+        times.step_s.append(done - stepping)
+        times.cycle_s.append(done - started)
+        times.retargeted.append(due)
+    return times
+
+
 def run(options: BenchOptions) -> list[BenchRow]:
     robot = load_robot(options.robot)
-    cycles = 400 if options.quick else 6_000  # one pass / 15 passes over the 400 poses
+    cycles = 400 if options.quick else 6_000
     poses = gesturing_skeleton(robot.kinematics, 400)
     retargeter = Retargeter(robot, MAPPINGS["trinity46"])
-    limiter = MotionLimiter(robot, options.control_period_s)
-    retarget_s, limiter_s, cycle_s = [], [], []
-    clock = time.perf_counter
-    for k in tqdm(range(cycles), desc="bench control", unit="cycle", leave=False, disable=options.quick):
-        started = clock()
-        angles = retargeter.frame(poses[k % poses.shape[0]])
-        middle = clock()
-        limiter.update(angles)
-        done = clock()
-        retarget_s.append(middle - started)
-        limiter_s.append(done - middle)
-        cycle_s.append(done - started)
+    controller = GestureController(robot, options.control_period_s, robot.rest_pose, frame_fps=FRAME_FPS)
+    controller.set_speaking(True)
+    times = daemon_cycles(retargeter, controller, poses, cycles)
     rate_hz = 1.0 / options.control_period_s
-    retarget_share = FRAME_FPS * options.control_period_s  # cycles that retarget a new frame
+    retargeting = np.array(times.retargeted)
+    cycle_s = np.array(times.cycle_s)
     rows = []
-    for label, samples in (("retarget one frame", retarget_s), ("limiter update", limiter_s)):
+    for label, samples in (("retarget one frame", times.retarget_s), ("controller step", times.step_s)):
         median, p99 = _percentiles_ms(samples)
         rows += [
             BenchRow(AREA, f"{label} median", median, "ms", note=f"{len(robot.joints)} joints"),
             BenchRow(AREA, f"{label} p99", p99, "ms"),
         ]
-    median, p99 = _percentiles_ms(cycle_s)
+    median, p99 = _percentiles_ms(list(cycle_s))
     rows += [
         BenchRow(
             AREA,
@@ -90,20 +120,21 @@ def run(options: BenchOptions) -> list[BenchRow]:
             "ms",
             f"<= {GOAL_MS} ms",
             median <= GOAL_MS,
-            f"{cycles} cycles, {len(robot.joints)} joints, robot {options.robot}",
+            f"{cycles} cycles at {rate_hz:g} Hz, {int(retargeting.sum())} retarget a {FRAME_FPS:g} fps frame, "
+            f"{len(robot.joints)} joints, robot {options.robot}",
         ),
         BenchRow(AREA, "retarget + limiter per cycle p99", p99, "ms"),
         BenchRow(
             AREA,
-            f"typical cycle, retarget at {FRAME_FPS:g} fps of {rate_hz:g} Hz",
-            float(np.median(limiter_s) * 1e3 + np.median(retarget_s) * 1e3 * retarget_share),
+            "a cycle that retargets, median",
+            _percentiles_ms(list(cycle_s[retargeting]))[0],
             "ms",
-            note=f"limiter median + {retarget_share:.2f} of the retarget median: the daemon's loop",
+            note=f"{retargeting.mean():.2f} of the cycles: the retargeting frame plus the step",
         ),
         BenchRow(
             AREA,
             "limiter guard corrections",
-            float(limiter.stats.guard_corrections),
+            float(controller.limiter.stats.guard_corrections),
             "joint-cycles",
             note="0 expected: the planner keeps inside the limits",
         ),
