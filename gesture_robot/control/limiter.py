@@ -215,7 +215,7 @@ class MotionLimiter:
         bounded by the time since the previous command was sent. None: one nominal period later.
         """
         target = self._clean_target(self._as_vector(target_rad, "targets"))
-        elapsed_s = self._elapsed_s(now_s)
+        previous_s, elapsed_s = self._since_last_sent(now_s)
         # The state before this command, taken before any hold below: when this command is not
         # sent, the next one must find the gap again from the last command that really left, not
         # from a hold anchored one period before this attempt (that hold would let the next step
@@ -228,30 +228,31 @@ class MotionLimiter:
             self._intervals_s,
             self._planner.saved(),
         )
-        if elapsed_s > self.hold_gap_s:
+        if now_s is not None and elapsed_s > self.hold_gap_s:  # (no `now_s`: one period, never a gap)
             # No command for a while: the servos reached the last one and stand still there. A
             # servo executes a goal at its own speed, not over the gap, so the next step is
             # bounded as a step from rest one period long.
             self.reseed(self.position.copy(), None)
-            self.last_sent_s = float(now_s) - self.control_period_s  # type: ignore[arg-type]
+            self.last_sent_s = float(now_s) - self.control_period_s
             elapsed_s = self.control_period_s
         self._undo = undo
         #: What this command was bounded from (after any hold): `sent_at` re-measures from it.
         self._bounded_from = (self.position, self.velocity, self.last_sent_s, self._intervals_s[0])
         candidate = self._plan(target, elapsed_s)
         position = self._guard(candidate, elapsed_s)
-        self.last_sent_s = (self.last_sent_s + elapsed_s) if now_s is None else float(now_s)  # type: ignore[operator]
+        self.last_sent_s = (previous_s + elapsed_s) if now_s is None else float(now_s)
         self._anchored = False
         self.stats.cycles += 1
         # Copies: a caller changing its command in place must not change the limiter's state.
         return LimiterOutput(position.copy(), self.velocity.copy(), self.acceleration.copy())
 
-    def _elapsed_s(self, now_s: float | None) -> float:
-        """Seconds since the previous command left (the nominal period when unknown)."""
+    def _since_last_sent(self, now_s: float | None) -> tuple[float, float]:
+        """When the previous command left (one period before `now_s` when unknown, and so
+        recorded) and the seconds since (the nominal period without `now_s`)."""
         if self.last_sent_s is None:
             self.last_sent_s = (0.0 if now_s is None else float(now_s)) - self.control_period_s
         if now_s is None:
-            return self.control_period_s
+            return self.last_sent_s, self.control_period_s
         elapsed = float(now_s) - self.last_sent_s
         if not np.isfinite(elapsed) or elapsed < MIN_INTERVAL_S:
             raise SafetyError(
@@ -259,7 +260,7 @@ class MotionLimiter:
                 f"(at {self.last_sent_s} s); the caller must not send faster than every "
                 f"{MIN_INTERVAL_S * 1e3:g} ms"
             )
-        return elapsed
+        return self.last_sent_s, elapsed
 
     def sent_at(self, sent_s: float) -> None:
         """The last command left at `sent_s` rather than the `now_s` it was planned for: the next
