@@ -62,25 +62,31 @@ def test_the_hands_follow_the_speaker_and_no_joint_sits_at_a_limit(name: str, sp
 
 def test_the_three_robots_move_their_hands_alike_on_the_same_model_output(speech_motion) -> None:
     """What `render --robot` shows for each body, direction-wise: the hand's place in the body's frame,
-    normalised (an arm of the speaker's proportions), against the NAO-like robot's, frame by frame."""
+    normalised (an arm of the speaker's proportions), and the upper arm (where the elbow is: a 3-joint
+    arm that lifts its elbows to the side to put the hand in place reads as another gesture), against
+    the NAO-like robot's, frame by frame."""
     positions, joint_names = speech_motion
-    hands = {}
+    hands, uppers = {}, {}
     for name in BODIES:
         retargeter = Retargeter.for_skeleton(load_robot(name), joint_names)
         angles, _ = retargeter.sequence(positions)
-        hands[name] = {
-            chain: hand_place(
-                robot_segments(retargeter, angles, chain), human_upper_shares(retargeter, positions, side)
-            )
-            for chain, side in (("left_arm", "left"), ("right_arm", "right"))
-        }
+        for chain, side in (("left_arm", "left"), ("right_arm", "right")):
+            segments = robot_segments(retargeter, angles, chain)
+            hands[name, chain] = hand_place(segments, human_upper_shares(retargeter, positions, side))
+            uppers[name, chain] = segments[:, 0]
     for name in ("op3", "poppy_torso"):
         for chain in ("left_arm", "right_arm"):
-            nao, other = hands["nao_sim"][chain], hands[name][chain]
-            cosine = (nao * other).sum(axis=1) / np.linalg.norm(nao, axis=1) / np.linalg.norm(other, axis=1)
-            apart_deg = np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
+            nao, other = hands["nao_sim", chain], hands[name, chain]
             assert vector_correlation(nao, other) >= 0.9, (name, chain)
-            assert np.median(apart_deg) <= 20.0, (name, chain, float(np.median(apart_deg)))
+            assert np.median(_degrees_apart(nao, other)) <= 20.0, (name, chain)
+            upper_apart = np.median(_degrees_apart(uppers["nao_sim", chain], uppers[name, chain]))
+            assert upper_apart <= 20.0, (name, chain, float(upper_apart))
+
+
+def _degrees_apart(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(T,) the angle (deg) between two (T, 3) series of vectors, frame by frame."""
+    cosine = (a * b).sum(axis=1) / np.linalg.norm(a, axis=1) / np.linalg.norm(b, axis=1)
+    return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
 
 
 def _speaker_from_robot_arms(retargeter: Retargeter, angles: np.ndarray) -> np.ndarray:
