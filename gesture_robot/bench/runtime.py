@@ -10,7 +10,9 @@ kept as a secondary figure (see `gesture_robot.runtime.latency`); CPU use of the
 model process while live (goal <= 20 % of one core). 30 s (quick: 3 s) of speech with pauses
 from a file played in real time, exactly as a microphone would deliver it, and in the full run
 15 s more with the control cycles not aligned with the poses' arrivals (what the alignment
-removes); with `options.port`, the bus on that port instead of MuJoCo.
+removes); with `options.port`, the bus on that port instead of MuJoCo. The aligned run on MuJoCo
+is left in `options.shared` (`LIVE_RUN_KEY`): a quick run's console area takes it as its run with
+the page closed.
 """
 
 from __future__ import annotations
