@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import queue
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+from fault_helpers import as_hardware
 
 from gesture_robot.config import load_config
 from gesture_robot.control import GestureController
@@ -33,6 +36,26 @@ def open_on_emulator(robot: RobotDescription, emulator: ServoEmulator, **options
     options.setdefault("control_period_s", CONTROL_PERIOD_S)
     options.setdefault("timeout_margin_ms", MARGIN_MS)
     return open_bus(robot, emulator.device_path, **options)
+
+
+@contextmanager
+def emulated_hardware(robot: RobotDescription, folder: Path) -> Iterator[ServoEmulator]:
+    """`robot`'s servos emulated behind `folder`/ttyEMU, stamping arrivals as hardware would
+    (`fault_helpers.as_hardware`: when they arrive, whatever this process does)."""
+    with ServoEmulator(robot, link_path=folder / "ttyEMU") as emulator:
+        as_hardware(emulator)
+        yield emulator
+
+
+@contextmanager
+def torqued_bus(robot: RobotDescription, emulator: ServoEmulator, **options: object) -> Iterator[SdkServoBus]:
+    """The bus opened on the emulator (`open_on_emulator`) with torque on; closed (torque off) on the way out."""
+    bus = open_on_emulator(robot, emulator, **options)
+    try:
+        bus.enable_torque(True)
+        yield bus
+    finally:
+        bus.close()
 
 
 def recording_loop(robot: RobotDescription, bus: ServoBus, controller: GestureController, clock: Clock) -> ControlLoop:

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile
+from cli_helpers import cli_flags
 
 from gesture_robot.audio import load_audio
 from gesture_robot.config import load_config
@@ -85,19 +86,7 @@ def assert_limits_held(record: dict, tolerance: float = 1e-6) -> None:
 def fast_record(tmp_path_factory, model_path, speech_wav) -> tuple[dict, list[tuple[float, float]], str]:
     wav, spans = speech_wav
     out = tmp_path_factory.mktemp("run") / "fast.npz"
-    done = run_cli(
-        "-v",
-        "--sim",
-        "--input",
-        str(wav),
-        "--fast",
-        "--model",
-        str(model_path),
-        "--record",
-        str(out),
-        "--api-port",
-        "0",
-    )
+    done = run_cli("-v", *cli_flags(sim=True, input=wav, fast=True, model=model_path, record=out, api_port=0))
     assert done.returncode == 0, done.stderr[-3000:]
     return load_record(out), spans, done.stderr
 
@@ -178,18 +167,7 @@ def test_arms_move_during_speech_and_rest_in_the_pause(fast_record):
 def test_idle_breathe_sways_gently_in_silence_within_every_limit(tmp_path, model_path, speech_wav):
     out = tmp_path / "idle.npz"
     done = run_cli(
-        "--sim",
-        "--input",
-        str(speech_wav[0]),
-        "--fast",
-        "--model",
-        str(model_path),
-        "--record",
-        str(out),
-        "--api-port",
-        "0",
-        "--idle",
-        "breathe",
+        *cli_flags(sim=True, input=speech_wav[0], fast=True, model=model_path, record=out, api_port=0, idle="breathe")
     )
     assert done.returncode == 0, done.stderr[-3000:]
     record = load_record(out)

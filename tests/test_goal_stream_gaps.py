@@ -17,13 +17,12 @@ import time
 
 import numpy as np
 import pytest
-from bus_helpers import open_on_emulator
-from fault_helpers import as_hardware, received_limit_check
+from bus_helpers import emulated_hardware, torqued_bus
+from fault_helpers import received_limit_check
 from test_reconnect import IN_PROCESS_JITTER_S, PERIOD_S, LoopThread
 
 from gesture_robot.description import load_robot
 from gesture_robot.runtime.monitor import HealthMonitor
-from gesture_robot.sim.emulator import ServoEmulator
 
 #: The monitor sweeps this often here (the daemon's: 1 s), so a short run holds many sweeps.
 SWEEP_EVERY_S = 0.2
@@ -33,28 +32,22 @@ RUN_S = 2.0
 @pytest.mark.parametrize("robot_name", ["nao_dynamixel", "nao_feetech", "op3", "poppy_torso"])
 def test_no_goal_waits_for_the_monitors_health_reads(robot_name, short_gil_slices, tmp_path) -> None:
     robot = load_robot(robot_name)
-    with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
-        as_hardware(emulator)
-        bus = open_on_emulator(robot, emulator)
-        try:
-            bus.enable_torque(True)
-            stop = threading.Event()
-            monitor = HealthMonitor(bus, stop, period_s=SWEEP_EVERY_S)
-            sweeps = []
-            polled = monitor.poll_once
+    with emulated_hardware(robot, tmp_path) as emulator, torqued_bus(robot, emulator) as bus:
+        stop = threading.Event()
+        monitor = HealthMonitor(bus, stop, period_s=SWEEP_EVERY_S)
+        sweeps = []
+        polled = monitor.poll_once
 
-            def counted() -> None:
-                polled()
-                sweeps.append([h.responding for h in monitor.latest])
+        def counted() -> None:
+            polled()
+            sweeps.append([h.responding for h in monitor.latest])
 
-            monitor.poll_once = counted  # type: ignore[method-assign]
-            with LoopThread(robot, bus, bus.read_positions()):
-                monitor.start()
-                time.sleep(RUN_S)
-                stop.set()
-                monitor.join(timeout=10)
-        finally:
-            bus.close()
+        monitor.poll_once = counted  # type: ignore[method-assign]
+        with LoopThread(robot, bus, bus.read_positions()):
+            monitor.start()
+            time.sleep(RUN_S)
+            stop.set()
+            monitor.join(timeout=10)
     assert len(sweeps) >= 3 and all(all(s) and len(s) == len(robot.joints) for s in sweeps), sweeps
     assert bus.stats.busy_writes == 0, bus.stats
     assert bus.stats.writes > RUN_S / 0.02 and np.isfinite(bus.stats.writes)
@@ -90,17 +83,12 @@ class HeldUpWrites:
 @pytest.mark.parametrize("robot_name", ["nao_dynamixel", "nao_feetech"])
 def test_a_goal_write_held_up_past_its_slip_is_sent_again_in_its_cycle(robot_name, short_gil_slices, tmp_path) -> None:
     robot = load_robot(robot_name)
-    with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
-        as_hardware(emulator)
-        bus = open_on_emulator(robot, emulator)
-        try:
-            bus.enable_torque(True)
+    with emulated_hardware(robot, tmp_path) as emulator:
+        with torqued_bus(robot, emulator) as bus:
             held = HeldUpWrites(bus._port, HELD_EVERY, HELD_S)
             with LoopThread(robot, bus, bus.read_positions()) as run:
                 time.sleep(RUN_S)
             wire_s = run.wire_stamps()
-        finally:
-            bus.close()
         arrivals_s = np.unique(emulator.received_goals().of(robot.joints[0].servo.id)[0])
         check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, sent_s=wire_s)
     assert len(held.held_at_s) >= RUN_S / PERIOD_S / HELD_EVERY / 2 and bus.stats.stale_writes >= len(held.held_at_s)

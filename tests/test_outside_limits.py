@@ -14,9 +14,9 @@ import time
 
 import numpy as np
 import pytest
-from bus_helpers import open_on_emulator
+from bus_helpers import emulated_hardware, torqued_bus
 from e2e_helpers import wait_for
-from fault_helpers import as_hardware, received_limit_check
+from fault_helpers import received_limit_check
 from test_reconnect import IN_PROCESS_JITTER_S, LoopThread
 
 from gesture_robot.description import RobotDescription, load_robot
@@ -63,24 +63,16 @@ def test_a_joint_that_sagged_past_its_limit_without_power_comes_back_in_with_a_p
     robot_name, short_gil_slices, tmp_path
 ) -> None:
     robot = load_robot(robot_name)
-    with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
-        as_hardware(emulator)
-        bus = open_on_emulator(robot, emulator)
-        try:
-            bus.enable_torque(True)
-            with LoopThread(robot, bus, bus.read_positions()) as run:
-                assert wait_for(lambda: _at_rest(robot, emulator), 15.0)
-                emulator.faults.unpowered_ids.update(emulator.servos)  # power lost ...
-                emulator.power_loss(_ticks_at(robot, _outside_pose(robot)))
-                time.sleep(0.5)
-                emulator.faults.unpowered_ids.clear()  # ... and back, sagged
-                assert wait_for(lambda: all(_torque(emulator)), 10.0), _torque(emulator)
-                assert wait_for(lambda: _at_rest(robot, emulator), 15.0), _present_rad(robot, emulator)
-            check = received_limit_check(
-                emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, sent_s=run.wire_stamps()
-            )
-        finally:
-            bus.close()
+    with emulated_hardware(robot, tmp_path) as emulator, torqued_bus(robot, emulator) as bus:
+        with LoopThread(robot, bus, bus.read_positions()) as run:
+            assert wait_for(lambda: _at_rest(robot, emulator), 15.0)
+            emulator.faults.unpowered_ids.update(emulator.servos)  # power lost ...
+            emulator.power_loss(_ticks_at(robot, _outside_pose(robot)))
+            time.sleep(0.5)
+            emulator.faults.unpowered_ids.clear()  # ... and back, sagged
+            assert wait_for(lambda: all(_torque(emulator)), 10.0), _torque(emulator)
+            assert wait_for(lambda: _at_rest(robot, emulator), 15.0), _present_rad(robot, emulator)
+        check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, sent_s=run.wire_stamps())
     assert check.ok, check.summary()
 
 
@@ -89,12 +81,9 @@ def test_servos_started_outside_their_limits_are_brought_inside_with_a_planned_m
     robot_name, short_gil_slices, tmp_path
 ) -> None:
     robot = load_robot(robot_name)
-    with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
-        as_hardware(emulator)
+    with emulated_hardware(robot, tmp_path) as emulator:
         emulator.power_loss(_ticks_at(robot, _outside_pose(robot)))
-        bus = open_on_emulator(robot, emulator)
-        try:
-            bus.enable_torque(True)
+        with torqued_bus(robot, emulator) as bus:
             start = bus.read_positions()
             assert start[robot.index("LElbowRoll")] == pytest.approx(SAGGED_ELBOW_RAD, abs=0.01)
             with LoopThread(robot, bus, start) as run:
@@ -102,8 +91,6 @@ def test_servos_started_outside_their_limits_are_brought_inside_with_a_planned_m
             check = received_limit_check(
                 emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, sent_s=run.wire_stamps()
             )
-        finally:
-            bus.close()
         limits = {
             sid: (servo.get("min_position_limit"), servo.get("max_position_limit"))
             for sid, servo in emulator.servos.items()

@@ -4,16 +4,20 @@ first bus write that it moves, with that write really moving towards it."""
 from __future__ import annotations
 
 import queue
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
 
-from gesture_robot.config import load_config
+from gesture_robot.config import DaemonConfig, load_config
+from gesture_robot.control.controller import GestureController
 from gesture_robot.control.limits import divided_differences
-from gesture_robot.description import load_robot
+from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.retarget import MAPPINGS, TRINITY46_JOINT_NAMES, nao_skeleton_positions
 from gesture_robot.retarget.nao_kinematics import ANGLE_INDEX
 from gesture_robot.runtime.clocks import VirtualClock
+from gesture_robot.runtime.control_loop import ControlLoop
 from gesture_robot.runtime.latency import RuntimeStats
 from gesture_robot.runtime.pipeline import PoseFrame
 from gesture_robot.runtime.watchdog import Watchdog
@@ -38,28 +42,34 @@ def _skeleton(robot, elbow_roll: float) -> np.ndarray:
     ).astype(np.float32)
 
 
+@contextmanager
+def _loop_on(
+    robot: RobotDescription,
+    config: DaemonConfig,
+    clock: VirtualClock,
+    poses: queue.Queue[PoseFrame],
+    stats: RuntimeStats,
+) -> Iterator[tuple[GestureController, ControlLoop]]:
+    """The daemon's controller and control loop on the simulated robot, driven by `clock`."""
+    with MujocoBus(robot, control_period_s=config.control.control_period_s) as bus:
+        controller = make_controller(robot, config, robot.rest_pose, FPS)
+        retargeter = make_retargeter(robot, TRINITY46_JOINT_NAMES, None)
+        watchdog = Watchdog(clock, {})
+        yield (
+            controller,
+            make_control_loop(
+                robot, bus, config, controller, retargeter, poses, clock, FPS, watchdog, stats, None, simulated=True
+            ),
+        )
+
+
 def test_each_pose_counts_once_from_its_audio_to_the_first_write_that_moves_towards_it() -> None:
     robot = load_robot("nao_sim")
     config = load_config(overrides={"control.rate_hz": 100.0})
     period = config.control.control_period_s
     clock, poses = VirtualClock(), queue.Queue()
     stats = RuntimeStats(0.0)
-    with MujocoBus(robot, control_period_s=period) as bus:
-        controller = make_controller(robot, config, robot.rest_pose, FPS)
-        loop = make_control_loop(
-            robot,
-            bus,
-            config,
-            controller,
-            make_retargeter(robot, TRINITY46_JOINT_NAMES, None),
-            poses,
-            clock,
-            FPS,
-            Watchdog(clock, {}),
-            stats,
-            None,
-            simulated=True,
-        )
+    with _loop_on(robot, config, clock, poses, stats) as (controller, loop):
         moved_at_handover = []
         frames = 40
         for cycle in range(int(frames / FPS / period)):
@@ -97,22 +107,7 @@ def test_a_stall_of_the_model_stage_costs_only_the_poses_it_held_up() -> None:
     clock, poses = VirtualClock(), queue.Queue()
     stats = RuntimeStats(0.0)
     held = range(20, 25)
-    with MujocoBus(robot, control_period_s=period) as bus:
-        controller = make_controller(robot, config, robot.rest_pose, FPS)
-        loop = make_control_loop(
-            robot,
-            bus,
-            config,
-            controller,
-            make_retargeter(robot, TRINITY46_JOINT_NAMES, None),
-            poses,
-            clock,
-            FPS,
-            Watchdog(clock, {}),
-            stats,
-            None,
-            simulated=True,
-        )
+    with _loop_on(robot, config, clock, poses, stats) as (controller, loop):
         frames = 60
         commanded = []
         for cycle in range(int(frames / FPS / period)):

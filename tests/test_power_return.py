@@ -13,9 +13,9 @@ import time
 
 import numpy as np
 import pytest
-from bus_helpers import open_on_emulator
+from bus_helpers import emulated_hardware, torqued_bus
 from e2e_helpers import wait_for
-from fault_helpers import as_hardware, received_limit_check
+from fault_helpers import received_limit_check
 from test_reconnect import IN_PROCESS_JITTER_S, LoopThread
 
 from gesture_robot.description import RobotDescription, load_robot
@@ -58,31 +58,23 @@ def test_every_servo_is_back_under_torque_in_one_set_up_after_a_power_fault(
     robot = load_robot(robot_name)
     tick_map = TickMap.from_robot(robot)
     slumped = dict(zip(tick_map.servo_ids, (int(t) for t in tick_map.angles_to_ticks(robot.pos_min))))
-    with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
-        as_hardware(emulator)
-        bus = open_on_emulator(robot, emulator)
-        try:
-            bus.enable_torque(True)
-            with LoopThread(robot, bus, bus.read_positions()) as run:
-                time.sleep(0.5)  # the loop runs, goals flow
-                fault_s = time.monotonic()
-                if fault == "power loss":
-                    emulator.faults.unpowered_ids.update(emulator.servos)
-                    emulator.power_loss(slumped)
-                    time.sleep(POWER_OFF_S)
-                    power_back_s = time.monotonic()
-                    emulator.faults.unpowered_ids.clear()
-                else:
-                    power_back_s = time.monotonic()
-                    emulator.power_loss(slumped)  # RAM at power-on values; they never stopped answering
-                assert wait_for(lambda: all(_torque(emulator)), 10.0), _torque(emulator)
-                assert wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 15.0)
-            check = received_limit_check(
-                emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, sent_s=run.wire_stamps()
-            )
-            rows, origin_s = run.loop.recorder.rows(), run.loop.recorder.origin_s
-        finally:
-            bus.close()
+    with emulated_hardware(robot, tmp_path) as emulator, torqued_bus(robot, emulator) as bus:
+        with LoopThread(robot, bus, bus.read_positions()) as run:
+            time.sleep(0.5)  # the loop runs, goals flow
+            fault_s = time.monotonic()
+            if fault == "power loss":
+                emulator.faults.unpowered_ids.update(emulator.servos)
+                emulator.power_loss(slumped)
+                time.sleep(POWER_OFF_S)
+                power_back_s = time.monotonic()
+                emulator.faults.unpowered_ids.clear()
+            else:
+                power_back_s = time.monotonic()
+                emulator.power_loss(slumped)  # RAM at power-on values; they never stopped answering
+            assert wait_for(lambda: all(_torque(emulator)), 10.0), _torque(emulator)
+            assert wait_for(lambda: np.abs(_present_rad(robot, emulator) - robot.rest_pose).max() < 0.02, 15.0)
+        check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, sent_s=run.wire_stamps())
+        rows, origin_s = run.loop.recorder.rows(), run.loop.recorder.origin_s
     torque_on = _torque_ons_after(emulator, power_back_s)
     assert sorted(torque_on) == sorted(tick_map.servo_ids), torque_on
     assert len(set(torque_on.values())) == 1, {sid: round(t - power_back_s, 3) for sid, t in torque_on.items()}

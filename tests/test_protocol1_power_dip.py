@@ -12,14 +12,13 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from bus_helpers import open_on_emulator
+from bus_helpers import emulated_hardware, torqued_bus
 from e2e_helpers import wait_for
-from fault_helpers import as_hardware, received_limit_check
+from fault_helpers import received_limit_check
 from test_reconnect import IN_PROCESS_JITTER_S, LoopThread
 
 from gesture_robot.description import load_robot
 from gesture_robot.robot.ticks import TickMap
-from gesture_robot.sim.emulator import ServoEmulator
 from gesture_robot.sim.servo_table import VirtualServo
 
 #: How long the servos have no power (s): shorter than the bus's presence checks' 0.1 s.
@@ -59,11 +58,8 @@ def test_ax_and_mx_servos_come_back_under_torque_only_with_their_profile_read_ba
 ) -> None:
     robot = load_robot("poppy_torso")
     tick_map = TickMap.from_robot(robot)
-    with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
-        as_hardware(emulator)
-        bus = open_on_emulator(robot, emulator)
-        try:
-            bus.enable_torque(True)
+    with emulated_hardware(robot, tmp_path) as emulator:
+        with torqued_bus(robot, emulator) as bus:
             logs = {sid: ProfileAtTorqueOn(servo) for sid, servo in emulator.servos.items()}
             with LoopThread(robot, bus, bus.read_positions()) as run:
                 time.sleep(0.3)
@@ -77,8 +73,6 @@ def test_ax_and_mx_servos_come_back_under_torque_only_with_their_profile_read_ba
                 assert wait_for(back, 10.0), "not every servo came back under torque"
                 time.sleep(0.3)
             wire_s = run.wire_stamps()
-        finally:
-            bus.close()
         check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, sent_s=wire_s)
     for sid, log in logs.items():
         joint = robot.joints[tick_map.servo_ids.index(sid)].name

@@ -14,9 +14,9 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 import pytest
-from bus_helpers import open_on_emulator, recording_loop
+from bus_helpers import emulated_hardware, recording_loop, torqued_bus
 from e2e_helpers import wait_for
-from fault_helpers import as_hardware, received_limit_check
+from fault_helpers import received_limit_check
 
 from gesture_robot.control import GestureController
 from gesture_robot.description import RobotDescription, ServoModel, load_robot
@@ -74,17 +74,12 @@ def rig(request, short_gil_slices, tmp_path) -> Iterator[tuple[RobotDescription,
     """Servos 0.8 rad from rest (the homing move is under way when the fault strikes), a bus on
     them with torque on where they are."""
     robot = load_robot(request.param)
-    with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
-        as_hardware(emulator)
+    with emulated_hardware(robot, tmp_path) as emulator:
         tick_map = TickMap.from_robot(robot)
         away = np.clip(robot.rest_pose + 0.8, robot.pos_min + 0.05, robot.pos_max - 0.05)
         emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in tick_map.angles_to_ticks(away)))))
-        bus = open_on_emulator(robot, emulator)
-        try:
-            bus.enable_torque(True)
+        with torqued_bus(robot, emulator) as bus:
             yield robot, emulator, bus
-        finally:
-            bus.close()
 
 
 def _present_rad(robot: RobotDescription, emulator: ServoEmulator) -> np.ndarray:

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile as sf
+from cli_helpers import cli_flags
 from corpus_helpers import read_corpus_info, speech_mask
 
 from gesture_robot.audio import RECIPES
@@ -199,24 +200,8 @@ def test_corpus_loads_as_a_dataset(corpus: Path) -> None:
 
 
 def test_cli_writes_a_corpus_and_refuses_bad_options(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    assert (
-        main(
-            [
-                "-q",
-                "synth-corpus",
-                str(tmp_path / "c"),
-                "--takes",
-                "1",
-                "--seconds",
-                "5",
-                "--voice",
-                "synthetic",
-                "--seed",
-                "3",
-            ]
-        )
-        == 0
-    )
+    flags = cli_flags(takes=1, seconds=5, voice="synthetic", seed=3)
+    assert main(["-q", "synth-corpus", str(tmp_path / "c"), *flags]) == 0
     assert sorted(p.name for p in (tmp_path / "c").iterdir()) == [
         "corpus.json",
         "manifest.csv",
@@ -232,23 +217,8 @@ def test_cli_writes_a_corpus_and_refuses_bad_options(tmp_path: Path, capsys: pyt
     not (engine_available("espeak-ng") and engine_available("flite")), reason="needs espeak-ng and flite"
 )
 def test_cli_names_only_the_engines_the_speaker_patterns_leave(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    assert (
-        main(
-            [
-                "-q",
-                "synth-corpus",
-                str(tmp_path / "c"),
-                "--takes",
-                "1",
-                "--seconds",
-                "5",
-                "--speakers",
-                "flite:*",
-                "--no-augment",
-            ]
-        )
-        == 0
-    )
+    flags = cli_flags(takes=1, seconds=5, speakers="flite:*", augment=False)
+    assert main(["-q", "synth-corpus", str(tmp_path / "c"), *flags]) == 0
     last_line = capsys.readouterr().out.strip().splitlines()[-1]
     assert "voice flite)" in last_line and "espeak-ng" not in last_line, last_line
     assert read_corpus_info(tmp_path / "c").voice == "flite"

@@ -12,6 +12,7 @@ from gesture_robot.errors import CheckpointError
 from gesture_robot.model.train_loop import (
     StageSettings,
     TensorSource,
+    TrainingState,
     fit,
     load_state,
     save_state,
@@ -35,6 +36,12 @@ def _network() -> nn.Module:
 def _mse(network: nn.Module, batch: tuple[torch.Tensor, ...], training: bool) -> torch.Tensor:
     inputs, targets = batch
     return nn.functional.mse_loss(network(inputs), targets)
+
+
+def _fit_toy_from_scratch(settings: StageSettings, state_path: Path, resume: bool = False) -> TrainingState:
+    """A fresh toy network fitted on 128 training and 32 validation rows, its state at `state_path`."""
+    train, val = _regression_data(128, 0), _regression_data(32, 1)
+    return fit(_network(), _mse, train, val, settings, setup_distributed("cpu"), state_path=state_path, resume=resume)
 
 
 def test_fit_learns_a_regression_and_records_every_epoch(tmp_path: Path) -> None:
@@ -109,28 +116,11 @@ def test_resume_after_an_interruption_gives_the_same_weights_as_an_uninterrupted
 def test_a_corrupt_state_file_is_refused_clearly(tmp_path: Path) -> None:
     settings = StageSettings("toy", epochs=2, batch_size=64)
     state_path = tmp_path / "toy.state"
-    fit(
-        _network(),
-        _mse,
-        _regression_data(128, 0),
-        _regression_data(32, 1),
-        settings,
-        setup_distributed("cpu"),
-        state_path=state_path,
-    )
+    _fit_toy_from_scratch(settings, state_path)
     data = state_path.read_bytes()
     state_path.write_bytes(data[: len(data) // 2])  # truncated, as a full disk would leave it
     with pytest.raises(CheckpointError, match="truncated or corrupt"):
-        fit(
-            _network(),
-            _mse,
-            _regression_data(128, 0),
-            _regression_data(32, 1),
-            settings,
-            setup_distributed("cpu"),
-            state_path=state_path,
-            resume=True,
-        )
+        _fit_toy_from_scratch(settings, state_path, resume=True)
     state_path.write_bytes(b"not a checkpoint at all")
     with pytest.raises(CheckpointError, match="delete .* and train again without --resume"):
         load_state(state_path)
@@ -138,26 +128,9 @@ def test_a_corrupt_state_file_is_refused_clearly(tmp_path: Path) -> None:
 
 def test_resuming_with_other_settings_is_refused(tmp_path: Path) -> None:
     state_path = tmp_path / "toy.state"
-    fit(
-        _network(),
-        _mse,
-        _regression_data(128, 0),
-        _regression_data(32, 1),
-        StageSettings("toy", epochs=1, batch_size=64),
-        setup_distributed("cpu"),
-        state_path=state_path,
-    )
+    _fit_toy_from_scratch(StageSettings("toy", epochs=1, batch_size=64), state_path)
     with pytest.raises(CheckpointError, match="batch_size: saved 64, now 32"):
-        fit(
-            _network(),
-            _mse,
-            _regression_data(128, 0),
-            _regression_data(32, 1),
-            StageSettings("toy", epochs=1, batch_size=32),
-            setup_distributed("cpu"),
-            state_path=state_path,
-            resume=True,
-        )
+        _fit_toy_from_scratch(StageSettings("toy", epochs=1, batch_size=32), state_path, resume=True)
 
 
 def test_saving_is_atomic_and_leaves_no_temporary_files(tmp_path: Path) -> None:
