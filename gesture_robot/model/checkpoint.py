@@ -22,12 +22,15 @@ import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gesture_robot.atomic_file import atomic_output
 from gesture_robot.errors import CheckpointError, ConfigError
+
+if TYPE_CHECKING:
+    from gesture_robot.model.protocol import PoseModel
 
 log = logging.getLogger(__name__)
 
@@ -129,6 +132,18 @@ def _check_timing(metadata: dict[str, Any], path: Path) -> None:
                 f"{path}: metadata '{key}' = {value!r} is not a frame count in "
                 f"0..{MAX_CONTEXT_FRAMES}; write the checkpoint again"
             )
+
+
+def log_loaded(model: PoseModel, path: str | Path) -> None:
+    """The one line a loaded model is logged with (kind, file, joints, window), whichever loader read it."""
+    log.info(
+        "loaded %s model %s (%d joints, %d+1+%d frames)",
+        model.kind,
+        path,
+        model.n_joints,
+        model.past_frames,
+        model.future_frames,
+    )
 
 
 @contextmanager

@@ -11,7 +11,6 @@ it saves all of that in one checkpoint file (see `checkpoint.py`). It satisfies
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -21,7 +20,7 @@ import torch
 from torch import nn
 
 from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
-from gesture_robot.model.checkpoint import describing_a_model, read_checkpoint, write_checkpoint
+from gesture_robot.model.checkpoint import describing_a_model, log_loaded, read_checkpoint, write_checkpoint
 from gesture_robot.model.generation import PoseGeneration
 from gesture_robot.model.kinds import DEFAULT_MODEL_PATH, KIND_BASELINE, KIND_SPEECH_E_MOTION_D
 from gesture_robot.model.numpy_model import OFFLINE_BATCH_WINDOWS, checked_features, streamed_offline
@@ -36,7 +35,6 @@ if TYPE_CHECKING:
     from gesture_robot.model.streaming import PoseStreamer
     from gesture_robot.sampling_options import SamplingOptions
 
-log = logging.getLogger(__name__)
 
 __all__ = ["DEFAULT_MODEL_PATH", "KIND_BASELINE", "KIND_SPEECH_E_MOTION_D", "GestureModel", "Skeleton"]
 
@@ -270,14 +268,7 @@ class GestureModel(nn.Module, PoseGeneration):
             model = cls._from_metadata(metadata, {name: torch.from_numpy(a) for name, a in arrays.items()})
             model.sampling = sampling if model.sampler is not None else None
         model.name = Path(path).stem
-        log.info(
-            "loaded %s model %s (%d joints, %d+1+%d frames)",
-            model.kind,
-            path,
-            model.n_joints,
-            model.past_frames,
-            model.future_frames,
-        )
+        log_loaded(model, path)
         return model
 
     @classmethod

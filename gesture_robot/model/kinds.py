@@ -12,7 +12,6 @@ then one `ModelKind` row below (or `register_model_kind` from outside the packag
 from __future__ import annotations
 
 import importlib
-import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -24,7 +23,6 @@ if TYPE_CHECKING:
     from gesture_robot.model.protocol import PoseModel, PoseModelLoader
     from gesture_robot.sampling_options import SamplingOptions
 
-log = logging.getLogger(__name__)
 
 KIND_SPEECH_E_MOTION_D = "speech_e+motion_d"
 KIND_BASELINE = "baseline"
@@ -93,7 +91,7 @@ def load_model(
     `sampling`: how a model with a sampler draws (None: its regression output); by default the
     config's seed and temperature, read here, the one place in `model/` that asks the config.
     """
-    from gesture_robot.model.checkpoint import describing_a_model, read_checkpoint
+    from gesture_robot.model.checkpoint import describing_a_model, log_loaded, read_checkpoint
 
     path = resolve_model(name_or_path)
     metadata, arrays = read_checkpoint(path)
@@ -106,12 +104,5 @@ def load_model(
             from gesture_robot.config import default_sampling
 
             model = model.with_sampling(default_sampling())
-    log.info(
-        "loaded %s model %s (%d joints, %d+1+%d frames)",
-        model.kind,
-        path,
-        model.n_joints,
-        model.past_frames,
-        model.future_frames,
-    )
+    log_loaded(model, path)
     return model

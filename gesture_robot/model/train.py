@@ -408,6 +408,28 @@ def _skeleton(options: TrainOptions, data: PreparedDataset) -> Skeleton:
     )
 
 
+def _trained_model(
+    options: TrainOptions,
+    data: PreparedDataset,
+    recipe: Any,
+    encoder: SpeechEncoder,
+    pad_frame: np.ndarray,
+    **kind: Any,
+) -> GestureModel:
+    """The model a stage trained: its encoder (on the CPU) with the corpus's skeleton, rate and the
+    options' windows; `kind` is what tells the kinds apart (a DAE, or the baseline's normalisation)."""
+    return GestureModel(
+        encoder.cpu(),
+        recipe=recipe,
+        skeleton=_skeleton(options, data),
+        past_frames=options.past_frames,
+        future_frames=options.future_frames,
+        pad_frame=pad_frame,
+        fps=data.fps,
+        **kind,
+    )
+
+
 def _provenance(
     options: TrainOptions,
     data: PreparedDataset,
@@ -515,15 +537,8 @@ def _run_stages(options: TrainOptions, data: PreparedDataset, recipe: Any, conte
     if options.stage == "baseline":
         encoder = build_speech_encoder(options, int(recipe.n_features), 2 * n_pose)
         states["baseline"] = train_baseline(options, data, encoder, pad_frame, context, extra)
-        model = GestureModel(
-            encoder.cpu(),
-            recipe=recipe,
-            skeleton=_skeleton(options, data),
-            past_frames=options.past_frames,
-            future_frames=options.future_frames,
-            pad_frame=pad_frame,
-            normalisation=PoseNormalisation.identity(n_pose),
-            fps=data.fps,
+        model = _trained_model(
+            options, data, recipe, encoder, pad_frame, normalisation=PoseNormalisation.identity(n_pose)
         )
     else:
         autoencoder = build_autoencoder(options, fit_normalisation(options, data), len(data.joint_names))
@@ -535,16 +550,7 @@ def _run_stages(options: TrainOptions, data: PreparedDataset, recipe: Any, conte
         if options.stage in ("all", "speech"):
             encoder = build_speech_encoder(options, int(recipe.n_features), autoencoder.config.representation_size)
             states["speech"] = train_speech(options, data, autoencoder, encoder, pad_frame, context, extra)
-            model = GestureModel(
-                encoder.cpu(),
-                recipe=recipe,
-                skeleton=_skeleton(options, data),
-                past_frames=options.past_frames,
-                future_frames=options.future_frames,
-                pad_frame=pad_frame,
-                motion_autoencoder=autoencoder,
-                fps=data.fps,
-            )
+            model = _trained_model(options, data, recipe, encoder, pad_frame, motion_autoencoder=autoencoder)
     histories = {name: state.history for name, state in states.items()}
     plot = loss_plot_path(options.output)
     if context.is_main:
