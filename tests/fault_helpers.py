@@ -205,17 +205,22 @@ def arrivals_from_sends(
 #: How long after its send the emulator may read a goal and still be matched to it (s): a stall
 #: of the emulator's own process (its thread waiting for the GIL or its lock on a loaded machine).
 MAX_READ_DELAY_S = 0.5
+#: How long before its send a goal may be stamped (s): the emulator's thread stamps when it wakes,
+#: then waits for its lock, which a test may hold (tests/test_stopped_daemon.py: 60 ms).
+MAX_EARLY_STAMP_S = 0.1
 
 
 class RecordSends(NamedTuple):
     """The goal writes a daemon's `--record` says left: when each left the host (`time_s`, the
     bus's stamp before the write, time.monotonic), when the write returned (`end_s`; the bytes
-    went out in between) and each servo's goal in ticks (`ticks` (sends, servos), the record's
-    command through the bus's tick map)."""
+    went out in between), each servo's goal in ticks (`ticks` (sends, servos), the record's
+    command through the bus's tick map) and whether the write carried it (`to_servo`: False where
+    the servo was left out, silent, or found without power since)."""
 
     time_s: np.ndarray
     end_s: np.ndarray
     ticks: np.ndarray
+    to_servo: np.ndarray
 
     @classmethod
     def of(cls, record: dict[str, np.ndarray], robot: RobotDescription) -> RecordSends:
@@ -226,7 +231,9 @@ class RecordSends(NamedTuple):
         tick_map = TickMap.from_robot(robot)
         wide = np.full(len(robot.joints), np.inf)  # the bus admits a joint found outside its limits
         ticks = np.array([tick_map.angles_to_ticks(row, -wide, wide) for row in record["commanded"][sent]])
-        return cls(time_s, np.where(np.isfinite(end_s), end_s, time_s), ticks.reshape(-1, len(robot.joints)))
+        to_servo = record["applied"][sent].astype(bool) if "applied" in record else np.ones(ticks.shape, dtype=bool)
+        end_s = np.where(np.isfinite(end_s), end_s, time_s)
+        return cls(time_s, end_s, ticks.reshape(-1, len(robot.joints)), to_servo.reshape(-1, len(robot.joints)))
 
 
 def arrivals_from_record(
@@ -236,19 +243,20 @@ def arrivals_from_record(
 
     The servo applies its goals in the order they were sent, so the k-th goal it applied is the
     first send after the (k-1)-th's that carried the same ticks to it and left no later than the
-    emulator read it (before its next read, whose stamp bounds it) and not more than
-    `MAX_READ_DELAY_S` before. A matched goal is judged where it really reached the servo: a pty
-    delivers a write at once, so between its send and the write's return, plus `lag_s` (the
-    emulator stamps when its thread reads; a stamp later than that is its own stall, a stamp
-    earlier is a read that woke before the bytes came). Unlike matching by stamps alone
-    (`arrivals_from_sends`) nothing here depends on how close a send's stamp lies to a read: a
-    stalled emulator that read two goals together just after a third was stamped, but before its
-    bytes came, once put each goal on the send after its own, and every goal after them too (an
-    op3 soak run, the servo side judged a 41.7x acceleration the record did not have). A goal no
+    emulator read it (before its next read, whose stamp bounds it, and at most `MAX_EARLY_STAMP_S`
+    after the stamp) and not more than `MAX_READ_DELAY_S` before. A matched goal is judged where
+    it really reached the servo: a pty delivers a write at once, so between its send and the
+    write's return, plus `lag_s` (the emulator stamps when its thread reads; a stamp later than
+    that is its own stall, a stamp earlier is a read that woke before the bytes came). Unlike
+    matching by stamps alone (`arrivals_from_sends`), nothing here depends on how close a send's
+    stamp lies to a read: a stalled emulator that read two goals together just after a third was
+    stamped, but before its bytes came, had each put on the send after its own, and every goal
+    after them too (made on purpose: 60x the acceleration limit judged, 0.6x matched by content;
+    the signature of a soak's op3 breach, 41.7x, that its record did not have). A goal no
     send carried (a set-up's goal at the present position) keeps its stamp (`matched` False)."""
     stamps = np.asarray(stamps_s, dtype=np.float64)
     times, matched = stamps.copy(), np.zeros(stamps.size, dtype=bool)
-    sent_ticks = sends.ticks[:, joint_index]
+    sent_ticks = np.where(sends.to_servo[:, joint_index], sends.ticks[:, joint_index], -1)  # -1: no tick value
     next_read_s = np.append(stamps[1:], np.inf)
     for later in range(stamps.size - 2, -1, -1):  # the next read with a stamp of its own
         if stamps[later + 1] == stamps[later]:
@@ -256,14 +264,14 @@ def arrivals_from_record(
     pointer = 0
     for k in range(stamps.size):
         start = max(pointer, int(np.searchsorted(sends.time_s, stamps[k] - MAX_READ_DELAY_S)))
-        stop = int(np.searchsorted(sends.time_s, next_read_s[k], side="right"))
+        stop = int(np.searchsorted(sends.time_s, min(next_read_s[k], stamps[k] + MAX_EARLY_STAMP_S), side="right"))
         same = np.flatnonzero(sent_ticks[start:stop] == goal_ticks[k])
         if same.size == 0:
             continue
         send = start + int(same[0])
         times[k] = np.clip(stamps[k], sends.time_s[send], sends.end_s[send] + lag_s)
         matched[k], pointer = True, send + 1
-    return times, matched
+    return np.maximum.accumulate(times) if times.size else times, matched  # an unmatched goal after a moved one
 
 
 class JudgedSegment(NamedTuple):

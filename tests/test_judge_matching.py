@@ -79,17 +79,19 @@ def test_goals_the_host_sent_together_still_break_the_limits_when_matched_by_con
 
 
 def test_a_goal_no_write_carried_keeps_its_stamp() -> None:
-    """A set-up's goal at the present position (no record row) is judged where it was read."""
+    """A set-up's goal at the present position (no record row) is judged where it was read, also
+    where a later write carries the same ticks (the joint stands): a soak run's judge once put it
+    on that write, 250 ms after the read, and the next goal then went back in time."""
     robot = load_robot("nao_dynamixel")
     record = {
         "sent": np.ones(2, dtype=bool),
-        "sent_t": np.array([0.0, 0.01]),
+        "sent_t": np.array([0.0, 0.26]),
         "origin_s": np.float64(5.0),
         "commanded": np.tile(robot.rest_pose, (2, 1)),
     }
     sends = RecordSends.of(record, robot)
-    stamps = np.array([5.0002, 5.0050, 5.0102])
-    goals = np.array([sends.ticks[0, 0], sends.ticks[0, 0] + 7, sends.ticks[1, 0]])
+    stamps = np.array([5.0002, 5.0050, 5.2602])
+    goals = np.full(3, sends.ticks[0, 0])  # the joint stands: every goal has the same ticks
     times, matched = arrivals_from_record(stamps, goals, sends, 0, 1e-3)
     assert matched.tolist() == [True, False, True]
-    assert np.allclose(times, [5.0002, 5.0050, 5.0102])
+    assert np.allclose(times, [5.0002, 5.0050, 5.2602])
