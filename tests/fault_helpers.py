@@ -293,6 +293,7 @@ def judged_segments(
     since_s: float = -math.inf,
     sent_s: np.ndarray | None = None,
     record: dict[str, np.ndarray] | None = None,
+    control_period_s: float = DEFAULT_CONTROL_PERIOD_S,
 ) -> list[JudgedSegment]:
     """Every applied goal (arrived at or after `since_s`), per joint and torque-on segment, at
     the time the judge puts it: matched to its write by content where a `record` is given
@@ -312,6 +313,11 @@ def judged_segments(
                 sent = hold_first  # the hold keeps its stamp: it has no send of its own
                 if sends is not None:
                     times[sent:], _ = arrivals_from_record(times[sent:], ticks[sent:], sends, index, arrival_jitter_s)
+                    if hold_first and times.size > 1:
+                        # The torque-on came before the first goal's write (the bus reads it back
+                        # first); an emulator stalled past both stamped it late: the servo stood
+                        # from at least one period before that goal (the limiter's own seed).
+                        times[0] = min(times[0], times[1] - control_period_s)
                 else:
                     assert sent_s is not None
                     after_s = times[0] if hold_first else -math.inf
@@ -342,7 +348,7 @@ def received_limit_check(
     `sent_s`, the bus's wire stamps alone (`arrivals_from_sends`)."""
     tick_map = TickMap.from_robot(robot)
     check = LimitCheck()
-    for segment in judged_segments(emulator, robot, arrival_jitter_s, since_s, sent_s, record):
+    for segment in judged_segments(emulator, robot, arrival_jitter_s, since_s, sent_s, record, control_period_s):
         index = segment.joint_index
         tick_rad = 1.0 / float(tick_map.ticks_per_rad[index])
         _check_joint(

@@ -31,20 +31,24 @@ STALLED_AT = 40
 SKIPPED = 60
 
 
-def _motion(host_bunched: bool = False) -> tuple[ServoEmulator, dict[str, np.ndarray]]:
+def _motion(host_bunched: bool = False, stalled_start: bool = False) -> tuple[ServoEmulator, dict[str, np.ndarray]]:
     """HeadYaw moving smoothly, one Write per cycle handed to the emulator with its read stamps,
-    and the record the host would have written of it (`sent_t`, `commanded`)."""
+    and the record the host would have written of it (`sent_t`, `commanded`). `stalled_start`:
+    the emulator read the torque-on and the first 20 goals together, 0.3 s late."""
     robot = load_robot("nao_dynamixel")
     tick_map = TickMap.from_robot(robot)
     emulator = ServoEmulator(robot, wire_timing=False)
-    emulator.receive(dxl_wire.build_packet(1, 0x03, bytes([64, 0, 1])), 100.0, client_bps=robot.bus.baud)  # torque on
-    start_rad = float(tick_map.ticks_to_angles(np.array([emulator.servo(1).get("present_position")] * 14))[0])
     sends_s = 100.1 + PERIOD_S * np.delete(np.arange(100), SKIPPED)
+    torque_on_s = sends_s[20] + 0.1 if stalled_start else 100.0
+    emulator.receive(dxl_wire.build_packet(1, 0x03, bytes([64, 0, 1])), torque_on_s, client_bps=robot.bus.baud)
+    start_rad = float(tick_map.ticks_to_angles(np.array([emulator.servo(1).get("present_position")] * 14))[0])
     angles = start_rad + 0.3 * (1 - np.cos(np.pi * (sends_s - sends_s[0]))) ** 2  # v <= 1.9 rad/s, a <= 9 rad/s^2
     if host_bunched:  # the host itself sent the next four cycles' goals 20 us apart: a real jump
         sends_s[STALLED_AT + 1 : STALLED_AT + 5] = sends_s[STALLED_AT] + 2e-5 * np.arange(1, 5)
     stamps_s = sends_s + 2e-4
     stamps_s[STALLED_AT : STALLED_AT + 2] = sends_s[STALLED_AT + 2] + 1e-4
+    if stalled_start:
+        stamps_s[:20] = torque_on_s
     for angle, at_s in zip(angles, stamps_s):
         ticks = int(np.rint(tick_map.zero_offset_ticks[0] + tick_map.direction[0] * angle * tick_map.ticks_per_rad[0]))
         emulator.receive(dxl_wire.build_packet(1, 0x03, bytes([116, 0]) + ticks.to_bytes(4, "little")), at_s)
@@ -54,8 +58,8 @@ def _motion(host_bunched: bool = False) -> tuple[ServoEmulator, dict[str, np.nda
     return emulator, {**record, "commanded": commanded}
 
 
-def _judged(host_bunched: bool = False, by_content: bool = True) -> LimitCheck:
-    emulator, record = _motion(host_bunched)
+def _judged(host_bunched: bool = False, by_content: bool = True, stalled_start: bool = False) -> LimitCheck:
+    emulator, record = _motion(host_bunched, stalled_start)
     robot = load_robot("nao_dynamixel")
     if by_content:
         return received_limit_check(emulator, robot, record=record)
@@ -70,6 +74,14 @@ def test_a_stalled_read_just_after_a_send_was_stamped_shifts_the_stamp_matched_g
 
 def test_goals_matched_by_content_are_judged_at_their_own_writes() -> None:
     judged = _judged()
+    assert judged.goals_checked >= 99 and judged.ok, judged.summary()
+
+
+def test_a_torque_on_read_late_with_the_first_goals_stands_before_them() -> None:
+    """A starved emulator read the torque-on and the first goals 0.3 s late under one stamp; the
+    goals go back to their writes, the servo's hold at torque-on before the first of them (a
+    poppy_torso fault run's judge once kept the hold at its stamp: time went back, 6e5x)."""
+    judged = _judged(stalled_start=True)
     assert judged.goals_checked >= 99 and judged.ok, judged.summary()
 
 
