@@ -29,6 +29,12 @@ from gesture_robot.sim.emulator import ServoEmulator
 CONTROL_PERIOD_S = load_config().control.control_period_s
 #: Generous timeouts: the test machine is shared and busy; the fault tests use late replies far beyond it.
 MARGIN_MS = 25.0
+#: How long a test that must find every servo waits for each reply beyond wire time (ms): a wait, not
+#: a timing assertion. The emulator with MuJoCo physics simulates the physics due since its last
+#: packet before it answers (OP3's: up to 55 ms at load 12 under `nice 10`), so a margin in
+#: milliseconds lost servos on a busy machine; a present servo always answers, a missing one costs
+#: this once.
+REPLY_WAIT_MS = 1000.0
 
 
 def open_on_emulator(robot: RobotDescription, emulator: ServoEmulator, **options: object) -> SdkServoBus:

@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 import pytest
+from bus_helpers import REPLY_WAIT_MS
 
 from gesture_robot.description import load_robot
 from gesture_robot.description.limits_file import load_limits
@@ -89,9 +90,14 @@ def test_the_emulator_serves_every_servo_of_the_body_and_its_physics_follows(nam
     goal = robot.rest_pose.copy()
     goal[index] = robot.rest_pose[index] + 0.3
     with ServoEmulator(robot, backend=MujocoServoBackend(world, robot), wire_timing=False) as emulator:
-        bus = open_bus(robot, emulator.device_path, control_period_s=0.01)
+        bus = open_bus(robot, emulator.device_path, control_period_s=0.01, timeout_margin_ms=REPLY_WAIT_MS)
         try:
-            assert sorted(info.servo_id for info in bus.scan()) == sorted(j.servo.id for j in robot.joints)
+            ids = sorted(j.servo.id for j in robot.joints)
+            assert sorted(info.servo_id for info in bus.scan()) == ids
+            # The scan sees a servo that is not there: one taken off the cable is missing, only it.
+            emulator.plugged_ids.discard(ids[-1])
+            assert sorted(info.servo_id for info in bus.scan()) == ids[:-1]
+            emulator.plugged_ids.add(ids[-1])
             bus.enable_torque(True)
             deadline = time.monotonic() + 30.0  # a wait for the physics, not a timing assertion
             while time.monotonic() < deadline and abs(world.joint_positions()[index] - goal[index]) > 0.03:

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile
+from bus_helpers import REPLY_WAIT_MS
 from user_robot import write_user_robot
 
 from gesture_robot.description import load_robot
@@ -123,7 +124,7 @@ def test_the_emulator_serves_the_lab_robot_moved_by_its_physics(user_robot) -> N
     robot = load_robot(user_robot[1])
     world = SimWorld(robot)
     with ServoEmulator(robot, backend=MujocoServoBackend(world, robot), wire_timing=False) as emulator:
-        bus = open_bus(robot, emulator.device_path, control_period_s=0.01)
+        bus = open_bus(robot, emulator.device_path, control_period_s=0.01, timeout_margin_ms=REPLY_WAIT_MS)
         try:
             assert sorted(info.servo_id for info in bus.scan()) == [1, 2, 3, 4, 5]
             bus.enable_torque(True)
