@@ -49,13 +49,13 @@ def first_sound_seconds(repeats: int) -> tuple[list[float], str]:
     from gesture_robot.config import load_config
     from gesture_robot.description import load_robot
     from gesture_robot.errors import AudioError
-    from gesture_robot.retarget import Retargeter
     from gesture_robot.runtime.clocks import MonotonicClock
     from gesture_robot.runtime.model_process import ModelProcess, ModelSpec, SourceSpec
     from gesture_robot.runtime.say import DaemonWords
     from gesture_robot.runtime.speak import SpeakMode
     from gesture_robot.runtime.speech_prep import FIRST_PART_S
     from gesture_robot.runtime.watchdog import Watchdog
+    from gesture_robot.runtime.wiring import make_retargeter
 
     try:  # no sound card: nothing to time, so the model process is not started for nothing
         resolve_device(None, "output")
@@ -75,7 +75,7 @@ def first_sound_seconds(repeats: int) -> tuple[list[float], str]:
     stage.start()
     stage.go()
     words = DaemonWords(None, tuple(stage.joint_names), stage.fps)
-    retarget = Retargeter.for_skeleton(load_robot("nao_sim"), stage.joint_names)
+    retarget = make_retargeter(load_robot("nao_sim"), tuple(stage.joint_names), stage.mean_pose)
     speaker = SpeakMode(
         stage.prepare_speech, lambda q: retarget.sequence(q)[0], stage.fps, None, None, stage.prepare_speech_parts
     )

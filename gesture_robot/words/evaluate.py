@@ -97,11 +97,14 @@ def speech_files(folder: Path) -> list[tuple[Path, Path | None, Path | None]]:
     return found
 
 
-def _retargeted(robot: RobotDescription, joint_names: tuple[str, ...], positions: np.ndarray) -> np.ndarray:
-    """(T, n) robot angles of `positions` (T, J, 3), a fresh retargeting from rest."""
+def _retargeted(
+    robot: RobotDescription, joint_names: tuple[str, ...], mean_pose: np.ndarray, positions: np.ndarray
+) -> np.ndarray:
+    """(T, n) robot angles of `positions` (T, J, 3), a fresh retargeting from rest; `mean_pose` (J, 3),
+    the model's, gives the skeleton's neutral where its mapping has none, as in the runtime."""
     from gesture_robot.retarget import Retargeter
 
-    return Retargeter.for_skeleton(robot, joint_names).sequence(positions)[0]
+    return Retargeter.for_skeleton(robot, joint_names, neutral_pose=mean_pose).sequence(positions)[0]
 
 
 def evaluate_words(
@@ -109,7 +112,6 @@ def evaluate_words(
 ) -> WordsEvaluation:
     from gesture_robot.audio import load_audio
     from gesture_robot.audio.vad import speech_per_frame_with
-    from gesture_robot.retarget import Retargeter
 
     result = WordsEvaluation()
     gestures = UtteranceGestures(lexicon, tuple(model.joint_names))
@@ -135,9 +137,9 @@ def evaluate_words(
             result.plain_files += 1
             result.plain_unchanged += int(np.array_equal(laid, positions) and np.array_equal(speaking_laid, speaking))
             continue
-        plain_angles = Retargeter.for_skeleton(robot, model.joint_names).sequence(positions)[0]
-        laid_angles = Retargeter.for_skeleton(robot, model.joint_names).sequence(laid)[0]
         names = tuple(model.joint_names)
+        plain_angles = _retargeted(robot, names, model.mean_pose, positions)
+        laid_angles = _retargeted(robot, names, model.mean_pose, laid)
         plain = played_commands(robot, config, plain_angles, speaking_laid, model.fps, names)
         gestured = played_commands(robot, config, laid_angles, speaking_laid, model.fps, names)
         plans = hit_plans(
@@ -145,7 +147,7 @@ def evaluate_words(
             model.fps,
             hits,
             gestures.skeleton,
-            partial(_retargeted, robot, names),
+            partial(_retargeted, robot, names, model.mean_pose),
         )
         timings = stroke_timings(plans, model.fps, plain, gestured, period_s)
         for t in timings:
