@@ -303,22 +303,10 @@ def train_speech(
 ) -> TrainingState:
     """Fit SpeechE to the frozen MotionE's representation of each frame's pose."""
     autoencoder.eval()
-    train, val = _speech_sources(
-        options, data, _encoded(autoencoder, data.training_takes), _encoded(autoencoder, data.validation), pad_frame
-    )
-    network = ChunkedSpeechEncoder(encoder, options.past_frames + 1 + options.future_frames)
-    return fit(
-        network,
-        _regression_loss,
-        train,
-        val,
-        _stage_settings(options, "speech"),
-        context,
-        state_path_for(options.output, "speech"),
-        resume=options.resume,
-        extra_options={**extra, "dae_fingerprint": _weights_fingerprint(autoencoder)},
-        progress=options.progress,
-    )
+    representations = _encoded(autoencoder, data.training_takes), _encoded(autoencoder, data.validation)
+    sources = _speech_sources(options, data, *representations, pad_frame)
+    extra_options = {**extra, "dae_fingerprint": _weights_fingerprint(autoencoder)}
+    return _fit_chunked(options, "speech", encoder, sources, context, extra_options)
 
 
 def train_baseline(
@@ -330,26 +318,24 @@ def train_baseline(
     extra: dict[str, Any],
 ) -> TrainingState:
     """Fit the speech encoder straight to the raw pose + velocity (J * 6 values, skeleton units)."""
-    train, val = _speech_sources(
-        options,
-        data,
-        torch.from_numpy(raw_motion(data.training_takes)),
-        torch.from_numpy(raw_motion(data.validation)),
-        pad_frame,
-    )
+    raw = torch.from_numpy(raw_motion(data.training_takes)), torch.from_numpy(raw_motion(data.validation))
+    sources = _speech_sources(options, data, *raw, pad_frame)
+    return _fit_chunked(options, "baseline", encoder, sources, context, {**extra, "target": "raw"})
+
+
+def _fit_chunked(
+    options: TrainOptions,
+    stage: str,
+    encoder: SpeechEncoder,
+    sources: tuple[ChunkSource, ChunkSource],
+    context: DistributedContext,
+    extra: dict[str, Any],
+) -> TrainingState:
+    """SpeechE's and the baseline's one training loop: `encoder` fitted to the (train, validation)
+    chunks' targets through its chunked runner, with its stage's settings and state file."""
     network = ChunkedSpeechEncoder(encoder, options.past_frames + 1 + options.future_frames)
-    return fit(
-        network,
-        _regression_loss,
-        train,
-        val,
-        _stage_settings(options, "baseline"),
-        context,
-        state_path_for(options.output, "baseline"),
-        resume=options.resume,
-        extra_options={**extra, "target": "raw"},
-        progress=options.progress,
-    )
+    (train, val), settings, path = sources, _stage_settings(options, stage), state_path_for(options.output, stage)
+    return fit(network, _regression_loss, train, val, settings, context, path, options.resume, extra, options.progress)
 
 
 def _weights_fingerprint(module: nn.Module) -> str:
