@@ -40,6 +40,11 @@ def warnings_of(caplog: pytest.LogCaptureFixture) -> list[str]:
     return [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING and "kHz" in r.getMessage()]
 
 
+def _generate_with_the_published_model(wav: Path, out: Path) -> int:
+    """`gesture-robot generate WAV --model iva19_trinity --exact -o OUT` in this process."""
+    return main(["generate", str(wav), "--model", "iva19_trinity", "--exact", "-o", str(out)])
+
+
 def test_models_record_the_band_they_learned_from():
     published, demo = load_model("iva19_trinity"), load_model("demo_model")
     assert published.trained_audio_band_hz == 22050.0 and published.needed_audio_band_hz == pytest.approx(19845.0)
@@ -62,20 +67,7 @@ def test_generate_warns_once_on_an_8_khz_lowpassed_wav_and_says_what_to_do(
 ):
     soundfile.write(tmp_path / "narrow.wav", lowpassed(speechlike(3.0, RATE), 8000, RATE), RATE)
     with caplog.at_level(logging.WARNING):
-        assert (
-            main(
-                [
-                    "generate",
-                    str(tmp_path / "narrow.wav"),
-                    "--model",
-                    "iva19_trinity",
-                    "--exact",
-                    "-o",
-                    str(tmp_path / "g.npz"),
-                ]
-            )
-            == 0
-        )
+        assert _generate_with_the_published_model(tmp_path / "narrow.wav", tmp_path / "g.npz") == 0
     (message,) = warnings_of(caplog)
     assert "narrow.wav holds audio up to 7." in message and "'iva19_trinity'" in message
     assert "44.1 or 48 kHz microphone" in message and "another model" in message
@@ -84,20 +76,7 @@ def test_generate_warns_once_on_an_8_khz_lowpassed_wav_and_says_what_to_do(
 def test_guard_is_quiet_on_full_band_input(tmp_path: Path, caplog: pytest.LogCaptureFixture):
     soundfile.write(tmp_path / "full.wav", speechlike(3.0, RATE), RATE)
     with caplog.at_level(logging.WARNING):
-        assert (
-            main(
-                [
-                    "generate",
-                    str(tmp_path / "full.wav"),
-                    "--model",
-                    "iva19_trinity",
-                    "--exact",
-                    "-o",
-                    str(tmp_path / "g.npz"),
-                ]
-            )
-            == 0
-        )
+        assert _generate_with_the_published_model(tmp_path / "full.wav", tmp_path / "g.npz") == 0
     assert warnings_of(caplog) == []
 
 

@@ -14,6 +14,7 @@ import imageio_ffmpeg
 import numpy as np
 import pytest
 import soundfile
+from cli_helpers import cli_flags
 
 from gesture_robot.audio import RECIPES, FeatureRecipe
 from gesture_robot.cli import main
@@ -150,25 +151,8 @@ def test_generate_runs_the_plugged_in_kind(tiny_path: Path, speech: Path, tmp_pa
 
 def test_render_runs_the_plugged_in_kind(tiny_path: Path, speech: Path, tmp_path: Path) -> None:
     out = tmp_path / "tiny.mp4"
-    assert (
-        main(
-            [
-                "-q",
-                "render",
-                str(speech),
-                "--model",
-                str(tiny_path),
-                "-o",
-                str(out),
-                "--fps",
-                "20",
-                "--size",
-                "160x120",
-                "--skeleton",
-            ]
-        )
-        == 0
-    )
+    flags = cli_flags(model=tiny_path, output=out, fps=20, size="160x120", skeleton=True)
+    assert main(["-q", "render", str(speech), *flags]) == 0
     frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(out))
     assert frames == 60 and seconds == pytest.approx(3.0, abs=0.05)  # every frame of the 3 s
     decoded = [np.frombuffer(f, np.uint8).reshape(120, 160, 3) for f in list(imageio_ffmpeg.read_frames(str(out)))[1:]]
@@ -178,25 +162,8 @@ def test_render_runs_the_plugged_in_kind(tiny_path: Path, speech: Path, tmp_path
 
 def test_the_daemons_fast_path_runs_the_plugged_in_kind(tiny_path: Path, speech: Path, tmp_path: Path) -> None:
     record = tmp_path / "run.npz"
-    assert (
-        main(
-            [
-                "-q",
-                "--sim",
-                "--no-viewer",
-                "--input",
-                str(speech),
-                "--fast",
-                "--model",
-                str(tiny_path),
-                "--api-port",
-                "0",
-                "--record",
-                str(record),
-            ]
-        )
-        == 0
-    )
+    flags = cli_flags(sim=True, viewer=False, input=speech, fast=True, model=tiny_path, api_port=0, record=record)
+    assert main(["-q", *flags]) == 0
     commanded = load_record(record)["commanded"]
     assert commanded.shape[0] > 100 and np.isfinite(commanded).all()
     assert np.ptp(commanded, axis=0).max() > 1e-3  # the robot followed the model
