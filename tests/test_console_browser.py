@@ -28,6 +28,12 @@ from gesture_robot.sim.emulator import ServoEmulator
 
 TOKEN = "console-test-token-7f3a"
 EMULATED_ROBOT = "nao_dynamixel"
+#: The daemons here run their loop at 50 Hz, not the default 100: what the page shows and what
+#: these tests check (plots, records, stop at the servos, health, a lost bus) does not depend on
+#: the rate (the record test counts rows by the daemon's own period), and half the cycles halve
+#: the in-process emulator's and loop's CPU (7.1 -> 3.7 CPU-s per 20 s measured) and the rows
+#: the page draws, which is most of what this module costs.
+CONTROL_RATE_HZ = 50.0
 
 
 def api(port: int, method: str, path: str, body: object | None = None, token: str = "") -> tuple[int, dict]:
@@ -67,6 +73,7 @@ def sim(model_path, speech, tmp_path_factory):  # noqa: F811
         "model.path": str(model_path),
         "api.speak_dirs": [str(utterances)],
         "api.record_dir": str(records),
+        "control.rate_hz": CONTROL_RATE_HZ,
     }
     with running_daemon(overrides, sim=True, duration_s=300) as daemon:
         browser = chromium()
@@ -274,6 +281,7 @@ def servos(model_path, speech, tmp_path_factory):  # noqa: F811
             "audio.source": str(speech),
             "model.path": str(model_path),
             "api.token": TOKEN,
+            "control.rate_hz": CONTROL_RATE_HZ,
         }
         with running_daemon(overrides, port=emulator.device_path, duration_s=300) as daemon:
             browser = chromium()
