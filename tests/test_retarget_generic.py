@@ -2,7 +2,8 @@
 
 On the NAO-like robot the damped least-squares solve on `sim/nao_like.xml` must give the angles
 of the analytic IK (`retarget/ik.py`, which inverts `nao_kinematics` exactly) wherever both are
-defined: a straight elbow leaves its yaw, and a straight-on hand its wrist, undefined.
+defined: a straight elbow leaves its yaw, and a straight-on hand its wrist, undefined. A torso the
+robot has (Poppy's) follows the speaker's spine on the same solve.
 """
 
 from __future__ import annotations
@@ -93,3 +94,69 @@ def test_a_non_finite_frame_holds_the_previous_angles(nao) -> None:
     retargeter = Retargeter(nao, mapping)
     angles, _ = retargeter.sequence(poses)
     assert np.array_equal(angles[10], angles[9]) and retargeter.non_finite_frames == 1
+
+
+def _leaning_speaker(forward_rad: np.ndarray, left_rad: np.ndarray) -> np.ndarray:
+    """(T, 46, 3) a Trinity skeleton (cm; x left, y up, z forward), arms hanging, whose body above the hips
+    leans forward and to its left by these angles (a turn about the left axis, then about forward)."""
+    row = {n: i for i, n in enumerate(TRINITY46_JOINT_NAMES)}
+    upright = np.zeros((len(TRINITY46_JOINT_NAMES), 3))
+    for name, point in (("Spine3", (0, 45, 0)), ("Neck", (0, 55, 0)), ("Neck1", (0, 58, 0)), ("Head", (0, 65, 0))):
+        upright[row[name]] = point
+    for side, sign in (("Left", 1.0), ("Right", -1.0)):
+        upright[row[f"{side}Shoulder"]] = (sign * 8.0, 48.0, 0.0)
+        upright[row[f"{side}Arm"]] = (sign * 18.0, 48.0, 0.0)
+        upright[row[f"{side}ForeArm"]] = (sign * 18.0, 18.0, 2.0)
+        for name in TRINITY46_JOINT_NAMES:
+            if name.startswith(f"{side}Hand"):
+                upright[row[name]] = (sign * 18.0, -9.0, 4.0)
+    poses = []
+    for a, b in zip(forward_rad, left_rad):
+        # About +x (left) by a: up tilts towards +z (forward); about +z (forward) by -b: up tilts towards +x (left).
+        about_left = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+        about_forward = np.array([[np.cos(-b), -np.sin(-b), 0], [np.sin(-b), np.cos(-b), 0], [0, 0, 1]])
+        poses.append(upright @ (about_forward @ about_left).T)
+    return np.array(poses)
+
+
+def _torso_up(robot, angles: np.ndarray) -> np.ndarray:
+    """(T, 3) the robot's torso top's up axis in the frame of the body the torso chain hangs from."""
+    import mujoco
+
+    from gesture_robot.sim.body_model import compile_body_model
+
+    model = compile_body_model(robot)
+    data = mujoco.MjData(model)
+    joint = {n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in robot.joint_names}
+    chain = robot.chains["torso"]
+    top, base = model.jnt_bodyid[joint[chain[-1]]], model.body_parentid[model.jnt_bodyid[joint[chain[0]]]]
+    out = []
+    for frame in angles:
+        for name, value in zip(robot.joint_names, frame):
+            data.qpos[model.jnt_qposadr[joint[name]]] = value
+        mujoco.mj_kinematics(model, data)
+        out.append(data.xmat[base].reshape(3, 3).T @ data.xmat[top].reshape(3, 3)[:, 2])
+    return np.array(out)
+
+
+def test_poppys_torso_follows_the_speakers_spine_within_its_range() -> None:
+    """Issue 20: a torso the robot has follows the human's spine. Leans inside Poppy's bust range (forward and
+    back 0.2 rad, sideways 0.3 rad) are shown as they are (the chest's up axis within 0.01 rad of the
+    speaker's spine; measured 3e-6); a lean back past it (0.7 rad, the bust_y stop is 0.40 rad back) leans
+    the robot back as far as its range allows, never past it."""
+    robot = load_robot("poppy_torso")
+    t = np.arange(120) / FPS
+    forward, left = 0.2 * np.sin(2 * np.pi * 0.3 * t), 0.3 * np.sin(2 * np.pi * 0.2 * t + 1.0)
+    retargeter = Retargeter(robot, DRAWN_MAPPING)
+    angles, _ = retargeter.sequence(_leaning_speaker(forward, left))
+    shown = _torso_up(robot, angles)
+    # The speaker's spine in the robot's frame (x forward, y left, z up): the two turns applied to up.
+    wanted = np.stack([np.sin(forward), np.cos(forward) * np.sin(left), np.cos(forward) * np.cos(left)], axis=1)
+    apart = np.arccos(np.clip((shown * wanted).sum(axis=1), -1.0, 1.0))
+    assert apart.max() < 0.01, float(apart.max())
+    back = np.full(40, -0.7)
+    leaned_back, _ = Retargeter(robot, DRAWN_MAPPING).sequence(_leaning_speaker(back, np.zeros(40)))
+    bust_y = robot.index("bust_y")
+    assert np.all(leaned_back >= robot.pos_min) and np.all(leaned_back <= robot.pos_max)
+    assert leaned_back[-1, bust_y] > robot.pos_max[bust_y] - 0.02  # back as far as it goes
+    assert _torso_up(robot, leaned_back[-1:])[0, 0] < -0.3  # the chest leans back
