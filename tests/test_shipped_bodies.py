@@ -3,8 +3,9 @@
 Each is its robot file, its MJCF and its limits file with sources: it loads, its model simulates
 and renders, the generic retargeting puts the model's gestures inside its limits, and the
 emulator answers for every servo on its protocol (OP3: protocol 2.0 at 2 Mbps; Poppy: 1.0 with
-MX-28 and AX-12A), a goal moving the physics behind it. Retargeting quality is measured on
-model output: the robot's upper arms follow the speaker's.
+MX-28 and AX-12A), a goal moving the physics behind it; the commands a lab runs (`emulate --sim`
+and `scan`, `--sim --fast`, `render`) take each from its robot file. Retargeting quality is
+measured on model output: the robot's upper arms follow the speaker's.
 """
 
 from __future__ import annotations
@@ -107,6 +108,92 @@ def test_the_emulator_serves_every_servo_of_the_body_and_its_physics_follows(nam
         finally:
             bus.close()
     assert present[index] == pytest.approx(goal[index], abs=0.05)
+
+
+@pytest.mark.parametrize("name", ("op3", "poppy_torso"))
+def test_emulate_and_scan_commands_serve_and_find_every_servo_of_the_body(name: str, tmp_path, capsys) -> None:
+    """As a lab runs them: `gesture-robot emulate --robot NAME --sim` in its own process, then `scan`
+    on the link it makes: every servo with its model and joint, on the body's protocol and baud."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from e2e_helpers import wait_for
+
+    from gesture_robot.cli import main
+
+    robot = load_robot(name)
+    link = tmp_path / "ttyBODY"
+    emulate = subprocess.Popen(
+        [sys.executable, "-m", "gesture_robot", "emulate", "--robot", name, "--sim", "--link", str(link)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "MUJOCO_GL": "egl"},
+    )
+    try:
+        assert wait_for(link.exists, 120.0), "the emulator made its link"  # a wait, not a timing assertion
+        ids = sorted(j.servo.id for j in robot.joints)
+        code = main(
+            ["scan", "--port", str(link), "--robot", name, "--ids", ",".join(map(str, ids))]
+            + ["--timeout-ms", str(REPLY_WAIT_MS)]
+        )
+    finally:
+        emulate.send_signal(signal.SIGTERM)
+        out, err = emulate.communicate(timeout=60)
+    assert code == 0 and emulate.returncode == 0, err[-2000:]
+    rows = [line.split() for line in capsys.readouterr().out.splitlines()[2:]]
+    assert [int(row[0]) for row in rows] == ids
+    by_id = {j.servo.id: j for j in robot.joints}
+    assert [(row[1], row[2]) for row in rows] == [(by_id[i].servo.model, by_id[i].name) for i in ids]
+    assert f"{len(ids)} dynamixel servos" in out and not link.exists()
+
+
+@pytest.fixture(scope="module")
+def short_speech(tmp_path_factory):
+    """2 s of voice-like sound and 0.5 s of silence (16 kHz WAV)."""
+    import soundfile
+
+    from gesture_robot.bench.features import voice_like
+
+    path = tmp_path_factory.mktemp("speech") / "short.wav"
+    soundfile.write(path, np.concatenate([voice_like(2.0, 16000), np.zeros(8000, np.float32)]), 16000)
+    return path
+
+
+@pytest.mark.parametrize("name", ("op3", "poppy_torso"))
+def test_sim_and_render_commands_run_the_body_from_its_robot_file(name: str, short_speech, tmp_path) -> None:
+    """`gesture-robot --robot NAME --sim --fast` drives the body's own model (every command inside its
+    limits, the arms gesturing) and `gesture-robot render --robot NAME` draws it."""
+    import os
+    import subprocess
+    import sys
+
+    from gesture_robot.cli import main
+    from gesture_robot.runtime.recorder import load_record
+
+    robot = load_robot(name)
+    record_path = tmp_path / "run.npz"
+    command = ["--robot", name, "--sim", "--fast", "--input", str(short_speech), "--record", str(record_path)]
+    done = subprocess.run(
+        [sys.executable, "-m", "gesture_robot", *command, "--api-port", "0"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "MUJOCO_GL": "egl"},
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    record = load_record(record_path)
+    assert list(record["joint_names"]) == list(robot.joint_names)
+    commanded = record["commanded"]
+    assert np.all(commanded >= robot.pos_min - 1e-9) and np.all(commanded <= robot.pos_max + 1e-9)
+    arms = [robot.index(robot.chains[chain][0]) for chain in ("left_arm", "right_arm")]
+    assert np.ptp(commanded[:, arms], axis=0).max() > 0.02, "the arms gestured"
+    video, still = tmp_path / f"{name}.mp4", tmp_path / f"{name}.png"
+    render = ["render", str(short_speech), "-o", str(video), "--robot", name, "--size", "160x120"]
+    assert main([*render, "--still", str(still)]) == 0
+    assert video.stat().st_size > 1000 and still.stat().st_size > 1000
 
 
 @pytest.mark.parametrize("name", ("op3", "poppy_torso"))
