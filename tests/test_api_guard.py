@@ -192,21 +192,10 @@ def test_beyond_loopback_every_request_needs_the_token():
     server = ControlApiServer(control, ApiSettings(host="0.0.0.0", port=0, token="s3cret-token"))
     server.start()
     try:
-        without = request(server.port, "POST", "/gestures/stop", b"{}", {"Host": f"localhost:{server.port}"})
-        wrong = request(
-            server.port,
-            "POST",
-            "/gestures/stop",
-            b"{}",
-            {"Host": f"localhost:{server.port}", "Authorization": "Bearer guess"},
-        )
-        right = request(
-            server.port,
-            "POST",
-            "/gestures/stop",
-            b"{}",
-            {"Host": f"localhost:{server.port}", "Authorization": "Bearer s3cret-token"},
-        )
+        host = {"Host": f"localhost:{server.port}"}
+        without = request(server.port, "POST", "/gestures/stop", b"{}", host)
+        wrong = request(server.port, "POST", "/gestures/stop", b"{}", {**host, "Authorization": "Bearer guess"})
+        right = request(server.port, "POST", "/gestures/stop", b"{}", {**host, "Authorization": "Bearer s3cret-token"})
     finally:
         server.stop()
     assert without[0] == 401 and wrong[0] == 401 and "token" in without[1]["error"]

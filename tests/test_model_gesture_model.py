@@ -136,26 +136,11 @@ def test_model_rejects_inconsistent_parts():
         SpeechEncoderConfig(n_features=RECIPE.n_features, frame_widths=(8,), gru_units=4, output_size=5)
     )
     autoencoder = MotionAutoencoder(MotionAutoencoderConfig(n_pose, 6), normalisation)
+    windows = dict(recipe=RECIPE, skeleton=SKELETON, past_frames=2, future_frames=2)
     with pytest.raises(ValueError, match="SpeechE outputs 5 values, MotionD reads 6"):
-        GestureModel(
-            encoder,
-            recipe=RECIPE,
-            skeleton=SKELETON,
-            past_frames=2,
-            future_frames=2,
-            pad_frame=np.zeros(RECIPE.n_features),
-            motion_autoencoder=autoencoder,
-        )
+        GestureModel(encoder, **windows, pad_frame=np.zeros(RECIPE.n_features), motion_autoencoder=autoencoder)
     with pytest.raises(ValueError, match="pad_frame"):
-        GestureModel(
-            encoder,
-            recipe=RECIPE,
-            skeleton=SKELETON,
-            past_frames=2,
-            future_frames=2,
-            pad_frame=np.zeros(3),
-            normalisation=normalisation,
-        )
+        GestureModel(encoder, **windows, pad_frame=np.zeros(3), normalisation=normalisation)
 
 
 def test_generate_runs_the_models_recipe_on_audio():
