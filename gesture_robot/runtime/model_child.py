@@ -123,6 +123,7 @@ def _serve(
     uses more than `REALTIME_CPU_SHARE` of a core)."""
     cpu = CpuShare()
     last_beat = 0.0
+    lost_sent: bool | None = None
     finished_sent = False
     band_sent = False
     while True:
@@ -135,9 +136,13 @@ def _serve(
         for reply in preparer.replies():
             conn.send(reply)
         now = time.monotonic()
-        if now - last_beat >= BEAT_EVERY_S:
-            conn.send(messages.Beat(bool(source is not None and source.lost)))
-            last_beat = now
+        lost = bool(source is not None and source.lost)
+        # Every message is a beat to the parent: a Beat goes out only when nothing else did for
+        # BEAT_EVERY_S, or at once when the source is lost or back (live, the poses' 20 a second
+        # are the beat: half the messages, and the parent's reader woke for each).
+        if now - last_beat >= BEAT_EVERY_S or lost != lost_sent:
+            conn.send(messages.Beat(lost))
+            last_beat, lost_sent = now, lost
         if source is None or pipeline is None or finished_sent:  # a source always has its pipeline
             # Wake for a request or the preparer's answer at once: say's first sound waits on both.
             wait_for_messages([conn, *preparer.connections()], timeout=0.02)
@@ -165,6 +170,7 @@ def _serve(
                     np.array([p.audio_level_db for p in poses], np.float32),
                 )
             )
+            last_beat = time.monotonic()
         if not band_sent and pipeline.bandwidth.measured_hz is not None:
             conn.send(messages.Band(float(pipeline.bandwidth.measured_hz)))
             band_sent = True

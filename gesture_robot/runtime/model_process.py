@@ -18,11 +18,12 @@ Messages child -> parent (`runtime.stage_messages`, pickled by `multiprocessing`
 - `Poses`: each pose keeps its own audio capture time (a burst's first pose is not credited with
   its last's audio); `computed_s` is when the model stage finished them (the pipe's share of
   latency starts there);
-- `Beat` at least every `model_child.BEAT_EVERY_S` between computations (the watchdog's "model"
-  heartbeat; every message counts as one). Praat holds the GIL, so no thread of the child could
-  beat during a Praat call: the watchdog's limit is instead the recipe's work period plus the
-  config's margin (`model_stall_limit_s`), so a healthy child that keeps up with real time never
-  trips it, and a stuck one trips it that long after its last message;
+- `Beat` when no other message went for `model_child.BEAT_EVERY_S`, or at once when the source
+  was lost or came back (the watchdog's "model" heartbeat; every message counts as one). Praat
+  holds the GIL, so no thread of the child could beat during a Praat call: the watchdog's limit
+  is instead the recipe's work period plus the config's margin (`model_stall_limit_s`), so a
+  healthy child that keeps up with real time never trips it, and a stuck one trips it that long
+  after its last message;
 - `Speech` or `SpeechError` for speak mode, prepared beside this loop, in the preparer process of
   `runtime.speech_prep` (in the loop it would stall the stage past the watchdog's limit);
   `SpeechFirst` first for a request with a first part (say): computed in this loop, bounded
