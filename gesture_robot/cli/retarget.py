@@ -89,19 +89,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"skeleton '{retargeter.mapping.name}' has no [neutral]: calibrated from {args.motion.name} itself")
     angles, human = retargeter.sequence(motion.positions)
     commanded = limited_commands(robot, config, angles, motion.fps, motion.joint_names) if args.limited else None
-    save_angles(
-        args.output,
-        angles,
-        human,
-        robot.joint_names,
-        motion.fps,
-        robot.pos_min,
-        robot.pos_max,
-        robot.name,
-        retargeter.mapping.name,
-        commanded,
-        1.0 / control_period_s,
-    )
+    # What the angles file and the plot both show: robot and human angles per joint, over time, in the limits.
+    traces = (angles, human, robot.joint_names, motion.fps, robot.pos_min, robot.pos_max)
+    save_angles(args.output, *traces, robot.name, retargeter.mapping.name, commanded, 1.0 / control_period_s)
     margin = np.minimum(angles - robot.pos_min, robot.pos_max - angles).min(axis=0)
     print(
         f"wrote {args.output}: {angles.shape[0]} frames x {angles.shape[1]} joints "
@@ -111,18 +101,8 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         from gesture_robot.retarget.plot import plot_joint_traces
 
-        plot_joint_traces(
-            args.plot,
-            angles,
-            human,
-            robot.joint_names,
-            motion.fps,
-            robot.pos_min,
-            robot.pos_max,
-            title=f"{args.motion.name} on {robot.name}",
-            commanded=commanded,
-            control_period_s=control_period_s,
-        )
+        title = f"{args.motion.name} on {robot.name}"
+        plot_joint_traces(args.plot, *traces, title=title, commanded=commanded, control_period_s=control_period_s)
         print(f"wrote {args.plot}")
     return 0
 
