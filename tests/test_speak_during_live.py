@@ -118,7 +118,9 @@ def test_the_preparer_runs_time_shared_below_the_live_stage(live_stage, long_spe
     process.prepare_speech(long_speech, timeout_s=300.0)
     preparer = _preparer_pid(process)
     assert os.sched_getscheduler(preparer) == os.SCHED_OTHER  # never the live stage's real-time policy
-    assert os.getpriority(os.PRIO_PROCESS, preparer) == os.getpriority(os.PRIO_PROCESS, process.pid) + PREPARER_NICENESS
+    live_niceness = os.getpriority(os.PRIO_PROCESS, process.pid)
+    # Niceness stops at 19: a suite run under `nice -n 10` has the live stage at 10, its preparer at 19.
+    assert os.getpriority(os.PRIO_PROCESS, preparer) == min(19, live_niceness + PREPARER_NICENESS)
 
 
 def test_a_preparer_that_stops_answering_is_replaced_and_the_next_request_is_served(live_stage, long_speech):
