@@ -74,7 +74,9 @@ def test_a_finished_utterance_closes_its_speaker_stream(pulse_env, tmp_path):  #
 
     if "pulse" not in format_device_list("output"):
         pytest.skip("PortAudio in this process has no 'pulse' device (the server started after it loaded)")
-    fps, seconds = 20.0, 0.3
+    # 1 s, not 0.3: a test thread descheduled for longer than the utterance (seen at load 15-19)
+    # polled it first after it had ended, and no pose had been offered.
+    fps, seconds = 20.0, 1.0
     wav = tmp_path / "short.wav"
     soundfile.write(wav, np.zeros(int(seconds * SPEECH_RATE), np.float32), SPEECH_RATE)
     frames = int(seconds * fps)
