@@ -165,7 +165,8 @@ def short_speech(tmp_path_factory):
 @pytest.mark.parametrize("name", ("op3", "poppy_torso"))
 def test_sim_and_render_commands_run_the_body_from_its_robot_file(name: str, short_speech, tmp_path) -> None:
     """`gesture-robot --robot NAME --sim --fast` drives the body's own model (every command inside its
-    limits, the arms gesturing) and `gesture-robot render --robot NAME` draws it."""
+    limits, the arms gesturing, OP3's legs holding their stance) and `gesture-robot render --robot NAME`
+    draws it."""
     import os
     import subprocess
     import sys
@@ -190,6 +191,11 @@ def test_sim_and_render_commands_run_the_body_from_its_robot_file(name: str, sho
     assert np.all(commanded >= robot.pos_min - 1e-9) and np.all(commanded <= robot.pos_max + 1e-9)
     arms = [robot.index(robot.chains[chain][0]) for chain in ("left_arm", "right_arm")]
     assert np.ptp(commanded[:, arms], axis=0).max() > 0.02, "the arms gestured"
+    # Joints in no chain (OP3's legs) hold their stance: commanded at rest, and the physics keeps them there.
+    held = [i for i, n in enumerate(robot.joint_names) if not any(n in c for c in robot.chains.values())]
+    assert len(held) == {"op3": 12, "poppy_torso": 0}[name]  # OP3's 12 leg joints; all of Poppy's are in chains
+    assert np.array_equal(commanded[:, held], np.broadcast_to(robot.rest_pose[held], commanded[:, held].shape))
+    assert np.abs(record["present"][:, held] - robot.rest_pose[held]).max(initial=0.0) < 0.01
     video, still = tmp_path / f"{name}.mp4", tmp_path / f"{name}.png"
     render = ["render", str(short_speech), "-o", str(video), "--robot", name, "--size", "160x120"]
     assert main([*render, "--still", str(still)]) == 0
