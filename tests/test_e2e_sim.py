@@ -47,8 +47,12 @@ def speech_then_pause(iva19_dir: Path, tmp_path_factory) -> Path:
 
 @pytest.mark.slow
 def test_daemon_drives_the_simulated_robot_through_the_emulated_bus(
-    iva19_model_path: Path, speech_then_pause: Path, tmp_path: Path
+    iva19_model_path: Path, speech_then_pause: Path, tmp_path: Path, short_gil_slices: None
 ) -> None:
+    # The emulated servos stand for hardware with its own processor: their thread inherits the
+    # fixture's real-time priority, above the daemon's. On the default scheduler it starved
+    # behind the machine's other work (load 10): goals were refused and reads went unanswered
+    # for seconds, so the daemon rested for a stalled bus, or no read answered at the end.
     servo_robot = load_robot("nao_dynamixel")
     world = SimWorld(load_robot("nao_sim"))
     record = tmp_path / "session.npz"
