@@ -121,12 +121,12 @@ def test_a_late_rest_is_never_played_late_and_the_utterance_goes_on_from_what_is
     assert request.complete and request.angles_rad.shape[0] == frames
 
 
-def test_the_sound_starts_with_the_first_frames_retargeted_and_the_rest_follows_in_order(pulse_env, tmp_path):  # noqa: F811
-    """Only the frames the first moment needs are retargeted before the sound starts; the rest of
-    the first part and then the rest of the utterance are retargeted while it plays, on from the
-    last frame, and every frame reaches the control loop once, in order."""
+def test_the_sound_starts_before_its_gestures_are_computed_and_every_frame_follows_in_order(pulse_env, tmp_path):  # noqa: F811
+    """Say's sound starts before its first part's poses are prepared and retargeted (no frame is
+    offered before the output clock has settled); they, then the rest, follow while it plays, on
+    from the retargeter's last frame, and every frame reaches the control loop once, in order."""
     from gesture_robot.audio.devices import format_device_list
-    from gesture_robot.runtime.speak import SpeakMode, frames_before_sound
+    from gesture_robot.runtime.speak import SpeakMode
 
     if "pulse" not in format_device_list("output"):
         pytest.skip("PortAudio in this process has no 'pulse' device (the server started after it loaded)")
@@ -137,15 +137,14 @@ def test_the_sound_starts_with_the_first_frames_retargeted_and_the_rest_follows_
     positions = np.zeros((frames, 1, 3))
     positions[:, 0, 0] = np.arange(frames)
     calls: list[tuple[int, ...]] = []  # the frames of each retargeting call, in call order
-    held = threading.Event()  # retargeting after the head waits until the sound has started
+    held = threading.Event()  # the first part's poses wait until the sound has started
 
     def retarget(p):
-        if calls:
-            held.wait(10.0)
         calls.append(tuple(int(k) for k in p[:, 0, 0]))
         return p[:, :, 0].copy()
 
     def prepare_in_parts(path, first_part_s):
+        held.wait(10.0)
         samples, got_rate = soundfile.read(path, dtype="float32")
         return (positions[:first_frames], np.ones(first_frames, bool), samples, got_rate), lambda: (
             positions,
@@ -154,9 +153,9 @@ def test_the_sound_starts_with_the_first_frames_retargeted_and_the_rest_follows_
 
     speaker = SpeakMode(None, retarget, fps, "pulse", recorder=None, prepare_in_parts=prepare_in_parts)
     request = speaker.start(wav, first_part_s=first_frames / fps)
-    head = frames_before_sound(fps)
-    # The sound is started (start returned) with the head alone retargeted, the rest held back.
-    assert calls == [tuple(range(head))] and request.angles_rad.shape[0] == head and not request.complete
+    # The sound is started (start returned, its stream running) with no pose computed yet.
+    assert speaker.current is request and calls == [] and request.angles_rad.shape[0] == 0
+    assert not request.complete
     held.set()
     targets = _Targets()
     end = time.monotonic() + 15.0
@@ -172,27 +171,23 @@ def test_the_sound_starts_with_the_first_frames_retargeted_and_the_rest_follows_
 
 
 def test_a_newer_utterance_stops_the_retargeting_of_the_one_it_replaces(pulse_env, tmp_path):  # noqa: F811
-    """The retargeter goes on from its last frame, so once a newer say has retargeted its first
-    frames, no frame of the utterance it replaced is retargeted any more, even where the older
-    one's rest comes while the newer one's sound is still being started."""
+    """The retargeter goes on from its last frame, so once a newer say has started, no frame of
+    the utterance it replaced is retargeted any more."""
     from gesture_robot.audio.devices import format_device_list
-    from gesture_robot.runtime.speak import SpeakMode, frames_before_sound
+    from gesture_robot.runtime.speak import SpeakMode
 
     if "pulse" not in format_device_list("output"):
         pytest.skip("PortAudio in this process has no 'pulse' device (the server started after it loaded)")
-    fps, rate, seconds = 20.0, 16000, 2.0
+    fps, rate, seconds, first_frames = 20.0, 16000, 2.0, 10
     wav = tmp_path / "tone.wav"
     soundfile.write(wav, (0.1 * np.sin(np.arange(int(seconds * rate)) * 0.1)).astype(np.float32), rate)
-    frames, head = int(seconds * fps), frames_before_sound(fps)
+    frames = int(seconds * fps)
     calls: list[set[int]] = []  # which utterances each retargeting call had frames of
-    released, reached = threading.Event(), threading.Event()  # the first utterance's rest
+    in_rest, released = threading.Event(), threading.Event()  # the first utterance's rest
     utterances = iter((1, 2))
 
     def retarget(p):
         calls.append(set(p[:, 0, 1].astype(int)))
-        if calls[-1] == {2}:  # the second's head: the first's rest comes now, before its sound starts
-            released.set()
-            reached.wait(10.0)
         return p[:, :, 0].copy()
 
     def prepare_in_parts(path, first_part_s):
@@ -203,19 +198,21 @@ def test_a_newer_utterance_stops_the_retargeting_of_the_one_it_replaces(pulse_en
 
         def rest():
             if number == 1:
+                in_rest.set()
                 released.wait(10.0)
-                reached.set()
             return positions, np.ones(frames, bool)
 
-        return (positions[:head], np.ones(head, bool), samples, got_rate), rest
+        return (positions[:first_frames], np.ones(first_frames, bool), samples, got_rate), rest
 
     speaker = SpeakMode(None, retarget, fps, "pulse", recorder=None, prepare_in_parts=prepare_in_parts)
-    first = speaker.start(wav, first_part_s=head / fps)
-    second = speaker.start(wav, first_part_s=head / fps)
+    first = speaker.start(wav, first_part_s=first_frames / fps)
+    assert in_rest.wait(10.0)  # the first part retargeted, the rest being computed
+    second = speaker.start(wav, first_part_s=first_frames / fps)
+    released.set()
     end = time.monotonic() + 10.0
     while not (first.complete and second.complete) and time.monotonic() < end:
         time.sleep(0.01)
     speaker.stop()
-    assert reached.is_set() and first.complete and second.complete
-    assert calls[0] == {1} and all(call == {2} for call in calls[1:]), calls  # the first: its head alone
-    assert first.angles_rad.shape[0] == head and second.angles_rad.shape[0] == frames
+    assert first.complete and second.complete
+    assert calls[0] == {1} and all(call == {2} for call in calls[1:]), calls  # the first: its first part alone
+    assert first.angles_rad.shape[0] == first_frames and second.angles_rad.shape[0] == frames

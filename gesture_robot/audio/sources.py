@@ -459,6 +459,7 @@ class SpeechPlayer:
         self._agreeing_callbacks = 0
         self._lock = threading.Lock()
         self._done = threading.Event()
+        self._first_callback = threading.Event()
         self._stream: PortAudioStream | None = None
 
     @property
@@ -483,6 +484,7 @@ class SpeechPlayer:
             self._agreeing_callbacks += 1
             self._heard_start_s = estimate if self._heard_start_s is None else max(self._heard_start_s, estimate)
         self._next_index = start + frames
+        self._first_callback.set()
         if self._next_index >= self.samples.size + self.sample_rate // 10:
             self._done.set()
 
@@ -503,6 +505,10 @@ class SpeechPlayer:
                 f"cannot open speaker '{self.device.name}' ({exc}); devices:\n{format_device_list('output')}"
             ) from exc
         log.info("speaking %.1f s through '%s' at %d Hz", self.duration_s, self.device.name, self.sample_rate)
+
+    def wait_first_callback(self, timeout_s: float) -> bool:
+        """Wait until the stream's first callback has filled its first buffer (False after `timeout_s`)."""
+        return self._first_callback.wait(timeout_s)
 
     @property
     def heard_start_s(self) -> float | None:

@@ -9,20 +9,23 @@ samples were handed to PortAudio (`audio.sources.SpeechPlayer`).
 the control loop calls `feed(now_s, loop)` first in every cycle, which offers the loop the frames
 due and says whether speak mode owns the targets this cycle.
 
-`start(path, gestures, first_part_s=...)` (say) starts the sound once the poses of the first
-part are ready (`speech_prep.first_part`) and laid over, and the first of them retargeted (those
-its first moment needs, `frames_before_sound`); a thread retargets the rest of the first part, then
-lays the gestures over the rest of the utterance and retargets it, while the first part plays
-(`_complete`), a chunk at a time. Why not all before the sound: retargeting takes 1-9 ms a frame
-on this machine (more the busier it is), so the first part's 30 frames alone were a third of
-say's way to its first sound, while a frame lasts 50 ms. The frames only ever grow, those handed
-over unchanged, so the control loop reads whatever is there without a lock.
+`start(path, gestures, first_part_s=...)` (say) starts the sound at once, and a thread computes
+its gestures while it plays (`_complete`): the poses of the first part (`speech_prep.first_part`,
+in the features/model stage's loop), laid over and retargeted, then the rest of the utterance,
+handed to the control loop a chunk at a time. Why not before the sound: no frame is offered
+before the output clock has settled (`SpeechPlayer.position_s`: callbacks agreeing over 0.3 s),
+while the first part's poses take 30-60 ms and retargeting 1-9 ms a frame here; computed
+before the sound they were most of say's way to it. The thread first waits for the stream's
+first callback: computed at the daemon's real-time priority while the stream starts, they held
+the first sample back from the sound server (POST /say to first sound, median of 10: 0.10 s, and
+0.06 s waiting). A frame not there when it is due is never played late (the robot holds, then
+goes on from what is heard). The frames only ever grow, those handed over unchanged, so the
+control loop reads whatever is there without a lock.
 """
 
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -44,14 +47,10 @@ log = logging.getLogger(__name__)
 #: Frames go to the controller this long before they are heard (the controller moves towards
 #: each target over one frame, and the output stream's clock estimate settles within this).
 SPEAK_FEED_AHEAD_S = 0.2
+#: How long say's gestures wait for its sound's first callback before they are computed (s).
+FIRST_CALLBACK_WAIT_S = 0.2
 #: Frames a say's rest is retargeted and handed to the control loop in, while it plays (0.5 s).
 RETARGET_CHUNK_FRAMES = 10
-
-
-def frames_before_sound(fps: float) -> int:
-    """How many of a say's frames are retargeted before its sound starts: those offered the
-    moment its first sample is heard (`SPEAK_FEED_AHEAD_S` ahead), and one more."""
-    return math.ceil(SPEAK_FEED_AHEAD_S * fps) + 1
 
 
 #: path -> (positions (T, J, 3), speaking (T,), samples (n,), sample_rate): the model process's job.
@@ -136,35 +135,48 @@ class SpeakMode:
         while it plays."""
         from gesture_robot.audio.loading import AudioReader
         from gesture_robot.audio.sources import SpeechPlayer
-        from gesture_robot.runtime.speech_prep import check_utterance_length
+        from gesture_robot.runtime.speech_prep import check_utterance_length, read_utterance
 
         # A file that is missing, does not decode or is too long is refused now, not after preparing.
         check_utterance_length(AudioReader(path))
-        asked_s = time.monotonic()
-        rest = None
         if first_part_s is not None and self._prepare_in_parts is not None:
-            (positions, speaking, samples, rate), rest = self._prepare_in_parts(path, first_part_s)
-        else:
-            positions, speaking, samples, rate = self._prepare(path)
+            samples, rate = read_utterance(path)
+            request = SpeakRequest(
+                Path(path),
+                np.zeros((0, 0)),
+                np.zeros(0, bool),
+                self._fps,
+                SpeechPlayer(samples, rate, self._output_device),
+                audio_s=samples.size / rate,
+                complete=False,
+            )
+            with self._retarget_lock:
+                self._started += 1
+                number = self._started
+            self._play(request)
+            threading.Thread(
+                target=self._complete,
+                args=(request, number, path, first_part_s, gestures, samples, rate),
+                name="speak-rest",
+                daemon=True,
+            ).start()
+            return request
+        asked_s = time.monotonic()
+        positions, speaking, samples, rate = self._prepare(path)
         prepared_s = time.monotonic()
         if gestures is not None:
             positions, speaking = gestures(positions, speaking, samples, rate)
-        in_parts = first_part_s is not None and self._prepare_in_parts is not None
         with self._retarget_lock:
             self._started += 1
-            number = self._started
-            angles = self._retarget(positions[: frames_before_sound(self._fps)] if in_parts else positions)
+            angles = self._retarget(positions)
         log.info(
-            "speech %s: %.1f s, %d gesture frames computed ahead, %d retargeted before the sound "
-            "(prepared in %.3f s, laid over, retargeted in %.3f s)",
+            "speech %s: %.1f s, %d gesture frames computed ahead (prepared in %.3f s, laid over, retargeted in %.3f s)",
             shown(Path(path).name),
             samples.size / rate,
-            len(speaking),
             angles.shape[0],
             prepared_s - asked_s,
             time.monotonic() - prepared_s,
         )
-        level = frame_levels_db(samples, rate, self._fps, len(speaking))
         request = SpeakRequest(
             Path(path),
             angles,
@@ -172,54 +184,73 @@ class SpeakMode:
             self._fps,
             SpeechPlayer(samples, rate, self._output_device),
             positions=positions,
-            level_db=level,
+            level_db=frame_levels_db(samples, rate, self._fps, angles.shape[0]),
             audio_s=samples.size / rate,
-            complete=not in_parts,
         )
+        self._play(request)
+        return request
+
+    def _play(self, request: SpeakRequest) -> None:
+        """Start `request`'s sound; it replaces the utterance playing."""
         request.player.start()
         with self._lock:
             previous, self._current = self._current, request
         if previous is not None:
             previous.player.stop()
-        if in_parts:
-            threading.Thread(
-                target=self._complete,
-                args=(request, number, positions, rest, gestures, samples, rate),
-                name="speak-rest",
-                daemon=True,
-            ).start()
-        return request
 
     def _complete(
         self,
         request: SpeakRequest,
         number: int,
-        first: np.ndarray,
-        rest: Callable[[], tuple[np.ndarray, np.ndarray]] | None,
+        path: str | Path,
+        first_part_s: float,
         gestures: GestureLayer | None,
         samples: np.ndarray,
         rate: int,
     ) -> None:
-        """The frames of an utterance started from the head of its first part: the rest of the
-        first part (`first`, laid over), then, where `rest` gives more, the rest of the utterance
-        laid over and retargeted on from the first part's last frame; appended a chunk at a time."""
+        """The frames of a say whose sound has started: its first part's poses (laid over), then,
+        where there is more, the rest of the utterance laid over and retargeted on from the first
+        part's last frame; handed over a chunk at a time."""
         from gesture_robot.errors import GestureRobotError
 
-        n = first.shape[0]
+        assert self._prepare_in_parts is not None, "start() sends only a say in parts here"
+        asked_s = time.monotonic()
+        n = 0
+        request.player.wait_first_callback(FIRST_CALLBACK_WAIT_S)
         try:
-            if not self._retarget_into(request, number, first) or rest is None:
+            (first, speaking, _, _), rest = self._prepare_in_parts(path, first_part_s)
+            prepared_s = time.monotonic()
+            if gestures is not None:
+                first, speaking = gestures(first, speaking, samples, rate)
+            n = first.shape[0]
+            request.speaking = np.asarray(speaking, dtype=bool)  # what the loop reads beside each frame first
+            request.positions = np.asarray(first)
+            request.level_db = frame_levels_db(samples, rate, self._fps, n)
+            if not self._retarget_into(request, number, first):
+                return
+            log.info(
+                "speech %s: %.1f s, its first %d gesture frames prepared in %.3f s while it plays "
+                "(laid over, retargeted in %.3f s)",
+                shown(Path(path).name),
+                samples.size / rate,
+                n,
+                prepared_s - asked_s,
+                time.monotonic() - prepared_s,
+            )
+            if rest is None:
                 return
             positions, speaking = rest()
             if gestures is not None:
                 positions, speaking = gestures(positions, speaking, samples, rate)
-            # What the control loop reads beside each frame first, then the frames (angles last).
             request.speaking = np.concatenate([request.speaking[:n], np.asarray(speaking[n:], dtype=bool)])
             request.positions = np.asarray(positions)
             request.level_db = frame_levels_db(samples, rate, self._fps, positions.shape[0])
             if not self._retarget_into(request, number, positions):
                 return
         except GestureRobotError as exc:
-            log.error("the rest of %s could not be prepared (%s): stopped speaking it", shown(request.path.name), exc)
+            log.error(
+                "the gestures of %s could not be prepared (%s): stopped speaking it", shown(request.path.name), exc
+            )
             with self._lock:
                 if self._current is request:
                     self._current = None
@@ -244,7 +275,7 @@ class SpeakMode:
                 if self._started != number or self._current is not request:
                     return False
                 chunk = self._retarget(positions[done : done + RETARGET_CHUNK_FRAMES])
-            request.angles_rad = np.concatenate([request.angles_rad, chunk])
+            request.angles_rad = chunk if done == 0 else np.concatenate([request.angles_rad, chunk])
         return True
 
     def stop(self) -> None:
