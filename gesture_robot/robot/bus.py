@@ -64,6 +64,7 @@ class BusStats:
     refused_writes: int = 0  # goals refused because the servos must be re-seeded first
     stale_writes: int = 0  # goals not sent because they would have left after their deadline
     busy_writes: int = 0  # goals not sent because another transaction held the bus past the budget
+    reads_cut_short: int = 0  # present-position reads given up at their deadline (the next goal was due)
     reseeds: int = 0  # (re)connects and torque-ons that found the servos elsewhere
     not_responding: set[str] = field(default_factory=set)
 
@@ -119,8 +120,11 @@ class ServoBus(ABC):
         case nothing is sent. Buses without a wire ignore `not_after_s`."""
 
     @abstractmethod
-    def read_positions(self) -> np.ndarray:
-        """Present angles (rad, robot joint order); NaN for every joint whose read failed."""
+    def read_positions(self, not_after_s: float | None = None) -> np.ndarray:
+        """Present angles (rad, robot joint order); NaN for every joint whose read failed. With
+        `not_after_s` (time.monotonic()) the read waits for no reply after it (NaN for those
+        servos, which do not count as silent for it): the control cycle's next goal is due.
+        Buses without a wire ignore it."""
 
     #: Joints (robot order, bool (n,)) whose servos the last goal write went to; None: all of them.
     last_goal_applied: np.ndarray | None = None

@@ -29,6 +29,10 @@ from gesture_robot.robot.servo_presence import MISSES_BEFORE_NOT_RESPONDING
 
 log = logging.getLogger(__name__)
 
+#: After this many position reads in a row given up at their deadline before a servo answered,
+#: the next reads wait for it as long as its own timeout says (a cycle may start late), so a
+#: servo that stopped answering is still found silent (`MISSES_BEFORE_NOT_RESPONDING` such reads).
+CUT_READS_BEFORE_FULL = 4
 CLOSE_RETRIES = 3
 #: While closing, servos that did not confirm torque off are tried again this often (s).
 CLOSE_RETRY_EVERY_S = 0.1
@@ -250,15 +254,23 @@ class SdkServoBus(HealthReads):
         return ok
 
     # -------------------------------------------------------------------------- positions --
-    def read_positions(self) -> np.ndarray:
+    def read_positions(self, not_after_s: float | None = None) -> np.ndarray:
         ticks = np.full(len(self.servo_ids), np.nan)
         self.stats.reads += 1
-        if not self._connected or not self._lock.acquire(timeout=self.read_wait_s):
+        wait_s = self.read_wait_s if not_after_s is None else min(self.read_wait_s, not_after_s - time.monotonic())
+        if not self._connected or wait_s <= 0 or not self._lock.acquire(timeout=wait_s):
             self.stats.failed_reads += 1
             return ticks
+        port = self._port
+        if any(self._cut_misses[sid] >= CUT_READS_BEFORE_FULL for sid in self.servo_ids if sid not in self._silent):
+            not_after_s = None  # a servo unheard for several cut reads: wait for it in full
         try:
-            replies = self._read_positions_locked()
+            if port is not None:
+                port.read_deadline_s = not_after_s
+            replies = self._read_positions_locked(not_after_s)
         finally:
+            if port is not None:
+                port.read_deadline_s = None
             self._lock.release()
         for index, sid in enumerate(self.servo_ids):
             reply = replies.get(sid)
@@ -269,19 +281,33 @@ class SdkServoBus(HealthReads):
         self._service_pending()
         return self.tick_map.ticks_to_angles(ticks)
 
-    def _read_positions_locked(self) -> dict[int, Reply]:
+    def _read_positions_locked(self, not_after_s: float | None = None) -> dict[int, Reply]:
         address, length = self._position_register()
         asking = [sid for sid in self.servo_ids if sid not in self._silent]
         replies: dict[int, Reply] = {}
+        waited_in_full = False  # one attempt had its whole timeout: a servo missing from it missed
         for attempt in range(1 + self.read_retries):
             missing = [sid for sid in asking if sid not in replies]
             if not missing or not self._connected:
                 break
+            if not_after_s is not None and time.monotonic() >= not_after_s:
+                break  # the next goal is due: no retry
             if attempt:
                 self.stats.retries += 1
             got = self._transaction(lambda: self._wire_sync_read(address, length, missing)) or {}
             replies.update(got)
+            waited_in_full = waited_in_full or not getattr(self._port, "timeout_cut", False)
         now_s = time.monotonic()
+        for sid in asking:  # a miss in a full read leaves the count: the next reads wait in full too
+            if sid in replies:
+                self._cut_misses[sid] = 0
+            elif not waited_in_full:
+                self._cut_misses[sid] += 1
+        if len(replies) < len(asking) and not waited_in_full:
+            # Given up at the deadline before any servo had its reply's whole time: the rest stay
+            # unread, and none of them counts as silent for it.
+            self.stats.reads_cut_short += 1
+            asking = [sid for sid in asking if sid in replies]
         for sid in asking:
             if sid in replies:
                 self._answered_s[sid] = now_s

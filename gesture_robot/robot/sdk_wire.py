@@ -99,6 +99,8 @@ class SdkWire(SdkPackets):
         self._torque_wanted = False
         self._last_goal_ticks: np.ndarray | None = None
         self._misses = {sid: 0 for sid in self.servo_ids}
+        #: Reads in a row that gave up at their deadline before this servo answered (`read_positions`).
+        self._cut_misses = {sid: 0 for sid in self.servo_ids}
         self._silent: set[int] = set()
         self._last_probe = 0.0
         self._probe_turn = 0

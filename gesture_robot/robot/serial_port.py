@@ -10,6 +10,7 @@ Each vendor module mixes this into its own SDK's PortHandler, so this module imp
 
 from __future__ import annotations
 
+import math
 import select
 import time
 from typing import TYPE_CHECKING
@@ -67,6 +68,12 @@ class TimedPortMixin(_SdkPortHandler):
     #: ... and just after the kernel took them: the bytes left in between (a thread preempted
     #: after the deadline check sends late, and only this stamp shows it).
     last_write_end_s: float = 0.0
+    #: time.monotonic() by which a read gives up waiting for replies, whatever its own timeout
+    #: (the bus sets it around a present-position read in the control cycle); None: no deadline.
+    read_deadline_s: float | None = None
+    #: Whether `read_deadline_s` shortened the last packet timeout (its replies had less than
+    #: their own time: a servo missing from them has not been found silent).
+    timeout_cut: bool = False
 
     def configure_timing(self, latency_ms: float, margin_ms: float, write_timeout_s: float = 1.0) -> None:
         self.latency_ms = latency_ms
@@ -112,13 +119,17 @@ class TimedPortMixin(_SdkPortHandler):
     def setPacketTimeout(self, packet_length: int) -> None:  # noqa: N802
         self.packet_start_time = self.getCurrentTime()
         self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + self.margin_ms
+        left_ms = math.inf if self.read_deadline_s is None else self.read_deadline_s * 1000.0 - self.packet_start_time
+        self.timeout_cut = left_ms < self.packet_timeout  # the replies are awaited no later than the deadline
+        if self.timeout_cut:
+            self.packet_timeout = max(0.0, left_ms)
 
     def wait_for_wire(self, n_bytes: int) -> None:
         """Sleep until `n_bytes` of replies could have crossed the wire since the packet timer started.
 
         A sync read's replies arrive one status packet after another; waking for each costs a
         thread switch per servo. Nothing useful can be parsed before the last one could be here."""
-        due_ms = self.packet_start_time + self.tx_time_per_byte * n_bytes
+        due_ms = self.packet_start_time + min(self.tx_time_per_byte * n_bytes, self.packet_timeout)
         wait_ms = due_ms - self.getCurrentTime()
         if wait_ms > 0.05:
             time.sleep(wait_ms / 1000.0)

@@ -110,6 +110,7 @@ class ControlLoop:
         #: stop_bus_wait_seconds): the servos rest once it is back, before torque goes off.
         self.stop_bus_wait_s = stop_bus_wait_s
         self.realtime = False  # True when the loop got SCHED_FIFO
+        self.next_due_s: float | None = None  # when the next cycle's goal is due (`run` sets it)
         self.t0_s: float | None = None
         self.newest_audio_s = float("nan")  # of the newest frame that has moved a command
         #: (time after which a frame moves commands, its stamps from audio capture on), oldest first.
@@ -259,7 +260,7 @@ class ControlLoop:
             self._account_write(ok, ok and reason == "", write.written_s)
         present = None
         if self._cycle % self.present_every == 0:
-            present = self.bus.read_positions()
+            present = self.bus.read_positions(not_after_s=self._read_deadline_s(now_s))
         recorder = self.recorder  # read once: the API may swap it between cycles
         if recorder is not None:
             self._record_row(recorder, now_s - self.t0_s, write, present, reason == "")
@@ -273,6 +274,15 @@ class ControlLoop:
             self._write_telemetry(self.telemetry, now_s - self.t0_s, commanded, present, reason == "")
         self._cycle += 1
         return commanded
+
+    def _read_deadline_s(self, now_s: float) -> float | None:
+        """When this cycle's present read gives up (time.monotonic; None off the machine's clock):
+        two write slips before the next goal is due (a read waiting out late replies took 14-31 ms
+        at load 12, and each cycle that started late after one was a gap in the goal stream)."""
+        if not isinstance(self.clock, MonotonicClock):
+            return None
+        due_s = self.next_due_s if self.next_due_s is not None else now_s + self.controller.control_period_s
+        return due_s - 2 * self.writes.send_slip_s
 
     def _account_write(self, ok: bool, gesturing: bool, written_s: float) -> None:
         """The write in the stats: sent or not, how stale its audio was, and the latency of each
@@ -329,6 +339,7 @@ class ControlLoop:
             if stop.is_set() and not self.force_rest:
                 self.force_rest = True
                 shutdown_started = tick.started_s
+            self.next_due_s = tick.deadline_s + self.controller.control_period_s
             self.run_cycle(tick.started_s)
             blend_over = self.force_rest and _rest_blend_over(
                 shutdown_started, tick.started_s, self.writes.last_refused_s, self.stop_bus_wait_s

@@ -137,7 +137,7 @@ class MujocoBus(ServoBus):
             self.stats.writes += 1
         return True
 
-    def read_positions(self) -> np.ndarray:
+    def read_positions(self, not_after_s: float | None = None) -> np.ndarray:
         world = self._require_open()
         self.stats.reads += 1
         return world.joint_positions()
