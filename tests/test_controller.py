@@ -193,3 +193,18 @@ def test_breathe_idle_sways_slowly_around_rest_in_silence_and_rest_idle_holds_st
     assert np.abs(positions - robot.rest_pose).max() == 0.0
     with pytest.raises(SafetyError, match="idle mode"):
         GestureController(robot, DT, frame_fps=FRAME_FPS, idle="dance")
+
+
+@pytest.mark.parametrize("name", ["op3", "poppy_torso"])
+def test_every_shipped_body_breathes_with_its_own_idle_joints(name: str) -> None:
+    """The idle is the robot file's `[idle]`, not NAO's joints: each body sways exactly the joints it names,
+    by their peaks, around its rest pose, inside every limit; every other joint holds its rest."""
+    from gesture_robot.control.controller import BREATHE_HZ
+
+    body = load_robot(name)
+    breathing = GestureController(body, DT, frame_fps=FRAME_FPS, present_positions=body.rest_pose, idle="breathe")
+    positions, _ = run(breathing, 0.0, 2.0 / BREATHE_HZ)
+    sway = np.ptp(positions - body.rest_pose, axis=0)
+    assert np.count_nonzero(body.breathe_peak_rad) >= 3
+    assert sway == pytest.approx(2 * np.abs(body.breathe_peak_rad), rel=0.05, abs=1e-12)
+    assert_within_limits(body, np.vstack([body.rest_pose, positions]))
