@@ -437,27 +437,35 @@ def _check_segment(
         "velocity", joint, t[1:], np.maximum(0.0, np.abs(step) - q) / (vel_max * (dt + 2 * jitter)), np.abs(v) / vel_max
     )
     v_err = q / dt + np.minimum(np.abs(v), vel_max) * 2 * jitter / dt
-    span2 = t[2:] - t[:-2]
-    a = 2 * np.diff(v) / span2
-    a_noise = 2 * (v_err[1:] + v_err[:-1]) / span2
+    a, a_err = _check_next_difference(check, "acceleration", joint, t, 2, v, v_err, acc_max, jitter)
+    _check_next_difference(check, "jerk", joint, t, 3, a, a_err, jerk_max, jitter)
+
+
+def _check_next_difference(
+    check: LimitCheck,
+    name: str,
+    joint: str,
+    t: np.ndarray,
+    order: int,
+    lower: np.ndarray,
+    lower_err: np.ndarray,
+    limit: float,
+    jitter: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The `order`-th difference (acceleration from velocity, jerk from acceleration) against its
+    limit, past the noise its lower one's error bound `lower_err` carries; returns it and its own
+    error bound, for the next order."""
+    span = t[order:] - t[:-order]
+    value = order * np.diff(lower) / span
+    noise = order * (lower_err[1:] + lower_err[:-1]) / span
     check._note(
-        "acceleration",
+        name,
         joint,
-        t[2:],
-        np.maximum(0.0, np.abs(a) - a_noise) / (acc_max * (1 + 2 * jitter / span2)),
-        np.abs(a) / acc_max,
+        t[order:],
+        np.maximum(0.0, np.abs(value) - noise) / (limit * (1 + 2 * jitter / span)),
+        np.abs(value) / limit,
     )
-    a_err = a_noise + np.minimum(np.abs(a), acc_max) * 2 * jitter / span2
-    span3 = t[3:] - t[:-3]
-    j = 3 * np.diff(a) / span3
-    j_noise = 3 * (a_err[1:] + a_err[:-1]) / span3
-    check._note(
-        "jerk",
-        joint,
-        t[3:],
-        np.maximum(0.0, np.abs(j) - j_noise) / (jerk_max * (1 + 2 * jitter / span3)),
-        np.abs(j) / jerk_max,
-    )
+    return value, noise + np.minimum(np.abs(value), limit) * 2 * jitter / span
 
 
 def assert_received_within_limits(emulator: ServoEmulator, robot: RobotDescription, **kwargs) -> LimitCheck:

@@ -110,6 +110,11 @@ class ServoPresence(ServoSetup):
             return True
         if self._torque_on_at_present_locked(servo_id, lost_power=lost_power):
             return True
+        self._left_silent_after_set_up(servo_id)
+        return False
+
+    def _left_silent_after_set_up(self, servo_id: int) -> None:
+        """A servo whose set-up got no reply: no goals until the re-probe sets it up again."""
         log.warning(
             "%s (id %d): torque not restored (no reply while setting it up); no goals until it is",
             self._joint_of[servo_id],
@@ -117,7 +122,6 @@ class ServoPresence(ServoSetup):
         )
         self._silent.add(servo_id)
         self._report_silent(servo_id)
-        return False
 
     def _check_torque_locked(self) -> None:
         """Every holding servo at once (one or two sync reads): torque found off while wanted, or
@@ -197,13 +201,7 @@ class ServoPresence(ServoSetup):
         done = set(self._set_up_group_locked(servo_ids, lost_power=lost_power))
         for sid in servo_ids:
             if sid not in done:
-                log.warning(
-                    "%s (id %d): torque not restored (no reply while setting it up); no goals until it is",
-                    self._joint_of[sid],
-                    sid,
-                )
-                self._silent.add(sid)
-                self._report_silent(sid)
+                self._left_silent_after_set_up(sid)
         return done
 
     def _probe_silent_group_locked(self) -> None:
