@@ -19,7 +19,7 @@ from gesture_robot.motion.synth_corpus import write_corpus
 
 pytestmark = pytest.mark.slow
 
-#: The voices tools/make_demo_model.sh holds out of the model's training corpus.
+#: The voices tools/make_demo_model.sh holds out of the model's training corpus (HELD_OUT in tools/heldout_speech.sh).
 HELD_OUT_SPEAKERS = ["flite:slt", "festival:cmu_us_slt_arctic_hts", "espeak-ng:en-gb-x-gbcwmd+*", "espeak-ng:*+f5"]
 
 

@@ -20,18 +20,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 WORK_DIR="${1:-$(mktemp -d -t gesture-robot-demo.XXXXXX)}"
 mkdir -p "$WORK_DIR"
-HELD_OUT='flite:slt,festival:cmu_us_slt_arctic_hts,espeak-ng:en-gb-x-gbcwmd+*,espeak-ng:*+f5'
-NOT_HELD_OUT="!${HELD_OUT//,/,!}"
+# shellcheck source=tools/heldout_speech.sh
+source tools/heldout_speech.sh  # HELD_OUT, NOT_HELD_OUT, heldout_audio
 
 gesture-robot synth-corpus "$WORK_DIR/corpus" --takes 80 --seconds 30 --seed 0 --speakers "$NOT_HELD_OUT" --no-pause-sounds
 gesture-robot synth-corpus "$WORK_DIR/heldout" --takes 6 --seconds 30 --seed 7 --speakers "$HELD_OUT" --no-pause-sounds
-mkdir -p "$WORK_DIR/heldout_audio"
-for wav in "$WORK_DIR"/heldout/*.wav; do
-    stem="$(basename "$wav" .wav)"
-    sox "$wav" -r 16000 "$WORK_DIR/heldout_audio/${stem}_16k.wav"
-    sox "$wav" -r 44100 "$WORK_DIR/heldout_audio/${stem}_44k_reverb.wav" reverb 25 50 40
-    sox "$wav" -r 48000 "$WORK_DIR/heldout_audio/${stem}_48k_quiet.wav" highpass 100 gain -8
-done
+heldout_audio "$WORK_DIR/heldout" "$WORK_DIR/heldout_audio"
 
 gesture-robot train "$WORK_DIR/corpus" -o "$WORK_DIR/demo_model.pt" \
     --recipe mfcc --past-frames 10 --future-frames 10 \

@@ -25,20 +25,14 @@ mkdir -p "$WORK_DIR"
 AUDIO_COPIES="${AUDIO_COPIES:-8k,11k,mp3like}"
 #: The live model's lookahead: 4 frames at 20 fps = 0.2 s.
 LIVE_FUTURE_FRAMES=4
-HELD_OUT='flite:slt,festival:cmu_us_slt_arctic_hts,espeak-ng:en-gb-x-gbcwmd+*,espeak-ng:*+f5'
-NOT_HELD_OUT="!${HELD_OUT//,/,!}"
+# shellcheck source=tools/heldout_speech.sh
+source tools/heldout_speech.sh  # HELD_OUT, NOT_HELD_OUT, heldout_audio
 
 [ -f "$WORK_DIR/corpus/corpus.json" ] ||
     gesture-robot synth-corpus "$WORK_DIR/corpus" --takes 80 --seconds 30 --seed 0 --speakers "$NOT_HELD_OUT"
 [ -f "$WORK_DIR/heldout/corpus.json" ] ||
     gesture-robot synth-corpus "$WORK_DIR/heldout" --takes 6 --seconds 30 --seed 7 --speakers "$HELD_OUT"
-mkdir -p "$WORK_DIR/heldout_audio"
-for wav in "$WORK_DIR"/heldout/*.wav; do
-    stem="$(basename "$wav" .wav)"
-    sox "$wav" -r 16000 "$WORK_DIR/heldout_audio/${stem}_16k.wav"
-    sox "$wav" -r 44100 "$WORK_DIR/heldout_audio/${stem}_44k_reverb.wav" reverb 25 50 40
-    sox "$wav" -r 48000 "$WORK_DIR/heldout_audio/${stem}_48k_quiet.wav" highpass 100 gain -8
-done
+heldout_audio "$WORK_DIR/heldout" "$WORK_DIR/heldout_audio"
 # Recorded human speech neither model heard: settings are chosen on the tuning part, the held-out part only judges.
 for part in tuning held-out; do
     [ -d "$WORK_DIR/human_$part" ] ||
