@@ -124,27 +124,21 @@ def test_the_model_process_ends_when_the_daemon_is_killed(model_path, tmp_path):
     assert ended, f"model process {children} outlived the daemon"
 
 
+#: The signals whose default action does not end a process (signal(7): Ign, Stop, Cont).
+DEFAULT_DOES_NOT_END = {"SIGCHLD", "SIGCONT", "SIGURG", "SIGWINCH", "SIGSTOP", "SIGTSTP", "SIGTTIN", "SIGTTOU"}
+#: Those that do but are left out, as runtime/signals.py says why: uncatchable, a fault the kernel
+#: raises inside the process, and SIGPIPE (Python ignores it).
+LEFT_OUT = {"SIGKILL", "SIGSEGV", "SIGBUS", "SIGFPE", "SIGILL", "SIGSYS", "SIGPIPE"}
+
+
 def test_every_signal_that_ends_a_process_by_default_is_caught():
+    """Read from this platform's signal list, not from the daemon's own table: a signal the table
+    forgets is found here."""
     caught = set(stop_signals())
-    for name in (
-        "SIGINT",
-        "SIGTERM",
-        "SIGHUP",
-        "SIGQUIT",
-        "SIGUSR1",
-        "SIGUSR2",
-        "SIGALRM",
-        "SIGVTALRM",
-        "SIGPROF",
-        "SIGXCPU",
-        "SIGXFSZ",
-        "SIGPWR",
-        "SIGIO",
-        "SIGABRT",
-    ):
-        assert getattr(signal, name) in caught, name
+    ending = {sig for sig in signal.Signals if sig.name not in DEFAULT_DOES_NOT_END | LEFT_OUT}
+    assert not ending - caught, sorted(sig.name for sig in ending - caught)
     assert set(range(signal.SIGRTMIN, signal.SIGRTMAX + 1)) <= caught
-    assert signal.SIGKILL not in caught and signal.SIGSEGV not in caught
+    assert not caught & {getattr(signal, name) for name in DEFAULT_DOES_NOT_END | LEFT_OUT}
 
 
 @pytest.mark.parametrize("signum", [signal.SIGHUP, signal.SIGUSR2, signal.SIGXCPU, signal.SIGRTMIN + 3])
