@@ -24,11 +24,13 @@ TEMPERATURE_RANGE = (0.0, 3.0)
 #: A trained sampler's settings (`model/sampling.py` says what each does), as (low, high, whether low
 #: itself is allowed, whether high is): smoothing and persistence are fractions below 1 (at 1 the output, or
 #: the component, would never change); spread multiplies every learned sigma, up to 3 (as the
-#: temperature), and 0 would make the draws the mixture mean, which temperature 0 already gives.
+#: temperature), and 0 would make the draws the mixture mean, which temperature 0 already gives; the
+#: persistence's minimum weight is a fraction below 1 (at 1 no component would ever be kept).
 SAMPLER_SETTING_RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "smoothing": (0.0, 1.0, True, False),
     "spread": (0.0, 3.0, False, True),
     "persistence": (0.0, 1.0, True, False),
+    "persistence_min_weight": (0.0, 1.0, True, False),
 }
 
 

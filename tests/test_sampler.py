@@ -19,7 +19,7 @@ from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoder
 from gesture_robot.model.checkpoint import FORMAT_VERSION, HEADER_MEMBER, read_checkpoint
 from gesture_robot.model.evaluate import sampled_and_regression
 from gesture_robot.model.sampler import GestureSampler, negative_log_likelihood
-from gesture_robot.model.sampling import FrozenSampler, SamplerConfig, SamplingOptions
+from gesture_robot.model.sampling import PERSISTENCE_MIN_WEIGHT, FrozenSampler, SamplerConfig, SamplingOptions
 from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
 from gesture_robot.model.streaming import load_streamer
 
@@ -257,18 +257,19 @@ def test_smoothing_low_passes_what_motion_d_gets_but_not_the_draws_history() -> 
         SamplerConfig(4, 4, smoothing=1.0)
 
 
-def _two_opposite_steps(persistence: float) -> FrozenSampler:
-    """Two equally likely components, one step up and one down (every dimension), almost no spread."""
+def _two_opposite_steps(persistence: float, up_weight: float = 0.5, min_weight: float = 0.02) -> FrozenSampler:
+    """Two components, one step up (weighted `up_weight`) and one down (every dimension), almost no spread."""
     import dataclasses
 
     config = SamplerConfig(encoding_size=2, representation_size=3, hidden_widths=(4,), components=2)
     network = GestureSampler(config)
+    logits = [float(np.log(up_weight)), float(np.log(1.0 - up_weight))]
     with torch.no_grad():
         last = network.mlp[-1]
         last.weight.zero_()
-        last.bias.copy_(torch.tensor([0.0, 0.0] + [0.002] * 3 + [-0.002] * 3 + [-7.0] * 6))
+        last.bias.copy_(torch.tensor(logits + [0.002] * 3 + [-0.002] * 3 + [-7.0] * 6))
     return FrozenSampler(
-        dataclasses.replace(config, persistence=persistence).to_dict(),
+        dataclasses.replace(config, persistence=persistence, persistence_min_weight=min_weight).to_dict(),
         network,
         SamplingOptions(seed=0, temperature=1.0),
     )
@@ -298,3 +299,61 @@ def test_persistence_keeps_a_component_for_several_frames_and_zero_draws_as_befo
         np.testing.assert_array_equal(without.step(encoding, regression), with_zero.step(encoding, regression))
     with pytest.raises(ValueError, match="persistence"):
         SamplerConfig(4, 4, persistence=1.0)
+
+
+def test_a_kept_component_the_network_weights_below_the_minimum_weight_gives_way() -> None:
+    """The up step weighted 0.1: kept at persistence 0.9 while 0.1 counts (stationary share of up
+    steps 0.01 / (0.01 + 0.09) = 0.1), given up at once when the minimum weight is 0.15 (0.01 / 0.91)."""
+    frames = 2000
+    encoding, regression = np.zeros(2, np.float32), np.zeros(3, np.float32)
+    shares = {}
+    for min_weight in (0.02, 0.15):
+        sampler = _two_opposite_steps(0.9, up_weight=0.1, min_weight=min_weight)
+        draws = np.array([sampler.step(encoding, regression)[0] for _ in range(frames)])
+        shares[min_weight] = float(np.mean(np.diff(draws) > 0))
+    assert 0.05 < shares[0.02] < 0.2
+    assert shares[0.15] < 0.03
+    older = {k: v for k, v in SamplerConfig(4, 4).to_dict().items() if k != "persistence_min_weight"}
+    assert SamplerConfig.from_dict(older).persistence_min_weight == PERSISTENCE_MIN_WEIGHT  # files from before
+    with pytest.raises(ValueError, match="persistence_min_weight"):
+        SamplerConfig(4, 4, persistence_min_weight=1.0)
+
+
+@pytest.mark.parametrize("flag, value", [("--persistence-min-weight", "1"), ("--persistence-min-weight", "-0.1")])
+def test_a_drawing_setting_outside_its_range_is_one_line_naming_the_flag_and_range(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], flag: str, value: str
+) -> None:
+    """Checked before any model or data is read, so the line is about the flag, not a missing file."""
+    for extra in ([], ["--keep-weights"]):
+        args = ["train", str(tmp_path), "-o", str(tmp_path / "none.pt"), "--stage", "sampler", flag, value, *extra]
+        assert main(args) == 2
+        error = capsys.readouterr().err
+        assert error.count("\n") == 1 and f"{flag} {value}" in error and "0..1 (1 excluded)" in error, error
+
+
+def test_keep_weights_writes_the_same_sampler_with_only_the_given_drawing_settings_changed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import dataclasses
+
+    model = sampler_model()
+    model.sampler.config = dataclasses.replace(model.sampler.config, smoothing=0.5, persistence=0.85)
+    model.provenance = {"sampler": {"made_by": "gesture-robot train --stage sampler", "epochs": 7}}
+    base = model.save(tmp_path / "base.pt")
+    output = tmp_path / "changed.pt"
+    command = ["train", str(tmp_path / "no_data"), "-o", str(output), "--stage", "sampler", "--base-model", str(base)]
+    assert main([*command, "--keep-weights", "--persistence-min-weight", "0.15"]) == 0
+    assert "set: persistence_min_weight" in capsys.readouterr().out
+    changed = GestureModel.load(output, SAMPLING)
+    expected = dataclasses.replace(model.sampler.config, persistence_min_weight=0.15)
+    assert changed.sampler.config == expected  # smoothing 0.5 and persistence 0.85 as the file had them
+    _, before = read_checkpoint(base)
+    _, after = read_checkpoint(output)
+    assert before.keys() == after.keys() and all(np.array_equal(before[k], after[k]) for k in before)
+    record = changed.provenance["sampler"]
+    assert (record["epochs"], record["persistence_min_weight"]) == (7, 0.15)
+    assert record["settings_set_after_training"] == ["persistence_min_weight"]
+    assert main([*command, "--keep-weights"]) == 2  # nothing to set
+    assert "give at least one of --smoothing" in capsys.readouterr().err
+    assert main(["train", str(tmp_path), "-o", str(output), "--keep-weights", "--persistence", "0.5"]) == 2
+    assert "use it with --stage sampler" in capsys.readouterr().err

@@ -50,6 +50,8 @@ examples:
   gesture-robot train corpus/ -o model.pt --stage speech                    then SpeechE on it
   gesture-robot train corpus/ -o base.pt --stage baseline                   the paper's baseline
   gesture-robot train corpus/ -o model.pt --stage sampler --mixtures 4      then sample varied gestures
+  gesture-robot train corpus/ -o b.pt --stage sampler --base-model model.pt --keep-weights --persistence 0.9
+                                                                            the same sampler, drawn otherwise
   gesture-robot train corpus/ -o corpus.fgd.pt --stage fgd-embedder        for evaluate --fgd-embedder
   torchrun --nproc_per_node 2 -m gesture_robot train corpus/ -o model.pt    2 processes (DDP)
 """
@@ -95,6 +97,8 @@ def run(args: argparse.Namespace) -> int:
         raise GestureRobotError(f"-o {args.output}: give the model file a name with an extension, e.g. model.pt")
     if args.stage == "sampler":
         return _run_sampler(args)
+    if args.keep_weights:
+        raise GestureRobotError("--keep-weights sets a trained sampler's drawing settings; use it with --stage sampler")
     if args.stage == "fgd-embedder":
         return _run_fgd_embedder(args)
     epochs = {} if args.epochs is None else {"dae_epochs": args.epochs, "speech_epochs": args.epochs}
@@ -132,9 +136,20 @@ def _run_fgd_embedder(args: argparse.Namespace) -> int:
 
 
 def _run_sampler(args: argparse.Namespace) -> int:
+    from gesture_robot.model.sampling import SETTINGS
     from gesture_robot.model.train_options import SamplerTrainOptions, options_from_arguments
-    from gesture_robot.model.train_sampler import train_sampler
+    from gesture_robot.model.train_sampler import set_drawing_settings, train_sampler
 
+    if args.keep_weights:
+        given = [name for name in SETTINGS if getattr(args, name) is not None]
+        if not given:
+            raise GestureRobotError(
+                "--keep-weights changes drawing settings; give at least one of "
+                + ", ".join("--" + name.replace("_", "-") for name in SETTINGS)
+            )
+        written = set_drawing_settings(options_from_arguments(SamplerTrainOptions, args), given)
+        print(f"saved {written} (the sampler's weights kept; set: {', '.join(given)})")
+        return 0
     epochs = {} if args.epochs is None else {"epochs": args.epochs}
     result = train_sampler(options_from_arguments(SamplerTrainOptions, args, **epochs))
     print(

@@ -27,14 +27,16 @@ model fitted with the true history (teacher forcing) learns the spread of one st
 perfect past, and its free-running draws come out less varied than the data (exposure bias);
 the default model's spread is chosen by the gesture statistics of its free-running draws.
 `persistence` p keeps the previous frame's component with probability p (while the network still
-gives it at least `PERSISTENCE_MIN_WEIGHT`), else draws k ~ pi anew: the components are the kinds of
-next step (this hand lifts, that one sweeps), a movement phase spans several frames (a stroke
-0.3-0.5 s, McNeill 1992; Kita, van Gijn & van der Hulst 1998), and choosing the component afresh
-every 50 ms alternates between modes, whose steps then average out into the motion they share
-(both arms half lifting together). A self-transition bias on the chain of component choices is
-the "sticky" hidden Markov model's remedy for fast mode switching (Fox, Sudderth, Jordan & Willsky
-2011, Annals of Applied Statistics 5: 1020-1056); here it acts only at drawing. The expected run of
-one component is 1 / (1 - p) frames. z_t is clipped to
+gives it at least `persistence_min_weight`, by default `PERSISTENCE_MIN_WEIGHT`), else draws k ~ pi
+anew: the components are the kinds of next step (this hand lifts, that one sweeps), a movement phase
+spans several frames (a stroke 0.3-0.5 s, McNeill 1992; Kita, van Gijn & van der Hulst 1998), and
+choosing the component afresh every 50 ms alternates between modes, whose steps then average out
+into the motion they share (both arms half lifting together). A self-transition bias on the chain of
+component choices is the "sticky" hidden Markov model's remedy for fast mode switching (Fox,
+Sudderth, Jordan & Willsky 2011, Annals of Applied Statistics 5: 1020-1056); here it acts only at
+drawing. The expected run of one component is 1 / (1 - p) frames. A higher `persistence_min_weight`
+lets the network end a kept movement sooner: where speech stops the kept step's weight may fall and
+the chain then follows the network (the default model's card measures it on recorded speech). z_t is clipped to
 [-1, 1], the range of MotionE's tanh, so MotionD only ever decodes representations of the kind
 it was trained on. A fixed seed makes every run reproducible (`SamplingOptions`); the
 generator restarts at each utterance (`reset`). The seed and temperature used when no command
@@ -60,9 +62,12 @@ REPRESENTATION_LIMIT = 1.0
 #: log sigma is kept in [LOG_SIGMA_MIN, LOG_SIGMA_MAX] (numerical floor; a step never spreads over
 #: more than the whole representation range).
 LOG_SIGMA_MIN, LOG_SIGMA_MAX = -7.0, 0.0
-#: A persisting component is given up once the network weights it below this (chosen: it no longer
-#: fits the speech and history, so the chain follows the network).
+#: A persisting component is given up once the network weights it below this (it no longer fits the
+#: speech and history, so the chain follows the network): the default of `persistence_min_weight`,
+#: which files from before that setting existed draw with.
 PERSISTENCE_MIN_WEIGHT = 0.02
+#: The settings of a trained sampler that act only when drawing (set by train --stage sampler, kept in the file).
+SETTINGS = ("smoothing", "spread", "persistence", "persistence_min_weight")
 
 
 @dataclass(frozen=True)
@@ -77,9 +82,10 @@ class SamplerConfig:
     smoothing: float = 0.0  # 0..1: each output moves (1 - smoothing) of the way to its draw
     spread: float = 1.0  # every learned sigma is multiplied by this (and by the temperature)
     persistence: float = 0.0  # 0..1: probability of keeping the previous frame's component
+    persistence_min_weight: float = PERSISTENCE_MIN_WEIGHT  # a kept component is given up below this weight
 
     def __post_init__(self) -> None:
-        for name in ("smoothing", "spread", "persistence"):
+        for name in SETTINGS:
             problem = sampler_setting_problem(name, getattr(self, name))
             if problem is not None:
                 raise ValueError(f"sampler {name} {problem}")
@@ -101,6 +107,7 @@ class SamplerConfig:
             "smoothing": self.smoothing,
             "spread": self.spread,
             "persistence": self.persistence,
+            "persistence_min_weight": self.persistence_min_weight,
         }
 
     @classmethod
@@ -113,6 +120,7 @@ class SamplerConfig:
             float(values.get("smoothing", 0.0)),
             float(values.get("spread", 1.0)),
             float(values.get("persistence", 0.0)),
+            float(values.get("persistence_min_weight", PERSISTENCE_MIN_WEIGHT)),
         )
 
 
@@ -180,13 +188,13 @@ class FrozenSampler:
 
     def _component_for(self, weights: np.ndarray) -> int:
         """k ~ pi, or the previous frame's component with probability `persistence` while it
-        keeps at least PERSISTENCE_MIN_WEIGHT (no extra draw at persistence 0: older draws stay)."""
+        keeps at least `persistence_min_weight` (no extra draw at persistence 0: older draws stay)."""
         k = int(self._rng.choice(len(weights), p=weights))
         persistence = self.config.persistence
         if (
             persistence > 0.0
             and self._component is not None
-            and weights[self._component] >= PERSISTENCE_MIN_WEIGHT
+            and weights[self._component] >= self.config.persistence_min_weight
             and self._rng.random() < persistence
         ):
             k = self._component

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from gesture_robot.errors import GestureRobotError
+from gesture_robot.model.sampling import PERSISTENCE_MIN_WEIGHT
 from gesture_robot.ranges import SAMPLER_SETTING_RANGES
 
 STAGES = ("all", "dae", "speech", "baseline")
@@ -344,6 +345,19 @@ class SamplerTrainOptions:
         f"probability P when drawing, {_range_text('persistence')} (default 0: a new choice every frame; a movement "
         "spans frames)",
         metavar="P",
+    )
+    persistence_min_weight: float = option(
+        PERSISTENCE_MIN_WEIGHT,
+        "with --stage sampler: give a kept component up once the network weights it below W, "
+        f"{_range_text('persistence_min_weight')} (default {{default}}; higher: a movement ends sooner "
+        "where speech stops)",
+        metavar="W",
+    )
+    keep_weights: bool = option(
+        False,
+        "with --stage sampler: fit nothing and read no data; write the model at --base-model (default -o) to -o "
+        "with its trained sampler's weights and only the drawing settings given here changed (--smoothing, "
+        "--spread, --persistence, --persistence-min-weight act only when drawing)",
     )
     audio_copies: tuple[str, ...] = option((), "", cli=False)
     split: tuple[float, float, float] = shared_with(TrainOptions, "split")

@@ -9,7 +9,8 @@ which drift from the true ones, so the history is given Gaussian noise during tr
 (`history_noise`, chosen; a common remedy for exposure bias, e.g. Fragkiadaki et al. 2015 for
 motion). The first frames of a take start their history at z~_0, as inference does. Adam,
 early stopping on validation NLL, a resumable state beside the model (MODEL.sampler.state), as
-every stage (`train_loop.fit`).
+every stage (`train_loop.fit`). `--keep-weights` fits nothing: it writes the base model with its
+trained sampler and new drawing settings (`set_drawing_settings`), as the shipped model's were set.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Collection, Sequence
 
 import numpy as np
 import torch
@@ -26,7 +27,7 @@ from torch import nn
 from gesture_robot.errors import GestureRobotError
 from gesture_robot.model.gesture_model import GestureModel
 from gesture_robot.model.sampler import GestureSampler, negative_log_likelihood
-from gesture_robot.model.sampling import REPRESENTATION_LIMIT, SamplerConfig
+from gesture_robot.model.sampling import REPRESENTATION_LIMIT, SETTINGS, SamplerConfig
 from gesture_robot.model.train_data import dae_values, damaged_copies, prepare_dataset
 from gesture_robot.model.train_loop import (
     EpochRecord,
@@ -97,10 +98,18 @@ def _regression_nll(frames: tuple[torch.Tensor, ...]) -> float:
     return float(nll.mean())
 
 
-def train_sampler(options: SamplerTrainOptions) -> SamplerTrainResult:
-    """Fit a sampler onto the base model and write the model with it to `options.output`."""
-    base = options.base_model or options.output
-    if not Path(base).is_file():
+def check_settings(options: SamplerTrainOptions, names: Collection[str]) -> None:
+    """One line naming the flag and its range for a drawing setting outside it, before any file is read."""
+    for name in names:
+        problem = sampler_setting_problem(name, getattr(options, name))
+        if problem is not None:
+            raise GestureRobotError(f"--{name.replace('_', '-')} {problem}")
+
+
+def _base_model(options: SamplerTrainOptions) -> tuple[Path, GestureModel]:
+    """The trained SpeechE + MotionD model the stage starts from (--base-model, else -o)."""
+    base = Path(options.base_model or options.output)
+    if not base.is_file():
         raise GestureRobotError(
             f"--stage sampler needs a trained SpeechE + MotionD model, but {base} does not exist; "
             f"train one first (gesture-robot train DATASET -o {base}) or give --base-model"
@@ -111,12 +120,41 @@ def train_sampler(options: SamplerTrainOptions) -> SamplerTrainResult:
             f"{base}: a sampler draws MotionE's representation; this is a baseline model "
             "(train SpeechE + MotionD with --stage all)"
         )
+    return base, model
+
+
+def set_drawing_settings(options: SamplerTrainOptions, given: Collection[str]) -> Path:
+    """`--keep-weights`: the base model with its trained sampler's weights, and the drawing settings
+    named in `given` (a subset of `SETTINGS`) set from `options`, the others as the file has them.
+
+    Why: these settings act only when drawing (`sampling.py`), so choosing them needs no refit; a
+    refit would change the weights as well and mix two changes in one comparison. The provenance
+    keeps the training record and says which settings were set afterwards."""
+    unknown = sorted(set(given) - set(SETTINGS))
+    if unknown:
+        raise GestureRobotError(f"--keep-weights sets only drawing settings ({', '.join(SETTINGS)}), not {unknown}")
+    check_settings(options, given)
+    base, model = _base_model(options)
+    if model.sampler is None:
+        raise GestureRobotError(
+            f"{base}: --keep-weights needs a model with a trained sampler; fit one first "
+            f"(gesture-robot train DATASET -o {base} --stage sampler)"
+        )
+    changes = {name: float(getattr(options, name)) for name in SETTINGS if name in given}
+    model.sampler.config = SamplerConfig.from_dict({**model.sampler.config.to_dict(), **changes})
+    record = dict(model.provenance.get("sampler") or {})
+    record.update(changes)
+    record["settings_set_after_training"] = sorted({*record.get("settings_set_after_training", ()), *changes})
+    model.provenance = {**model.provenance, "sampler": record}
+    return model.save(options.output)
+
+
+def train_sampler(options: SamplerTrainOptions) -> SamplerTrainResult:
+    """Fit a sampler onto the base model and write the model with it to `options.output`."""
+    check_settings(options, SETTINGS)
     if options.components < 1:
         raise GestureRobotError(f"--mixtures must be at least 1, got {options.components}")
-    for name in ("smoothing", "spread", "persistence"):
-        problem = sampler_setting_problem(name, getattr(options, name))
-        if problem is not None:
-            raise GestureRobotError(f"--{name} {problem}")
+    base, model = _base_model(options)
     if options.threads > 0:
         torch.set_num_threads(options.threads)
     torch.manual_seed(options.seed)
@@ -145,6 +183,7 @@ def train_sampler(options: SamplerTrainOptions) -> SamplerTrainResult:
         smoothing=options.smoothing,
         spread=options.spread,
         persistence=options.persistence,
+        persistence_min_weight=options.persistence_min_weight,
     )
     network = GestureSampler(config)
     settings = StageSettings.of(STAGE, options)
@@ -180,6 +219,7 @@ def train_sampler(options: SamplerTrainOptions) -> SamplerTrainResult:
             "smoothing": options.smoothing,
             "spread": options.spread,
             "persistence": options.persistence,
+            "persistence_min_weight": options.persistence_min_weight,
             "epochs": state.epochs_done,
             "best_epoch": state.best_epoch,
             "validation_nll_per_frame": state.best_val_loss,
