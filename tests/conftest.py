@@ -65,3 +65,11 @@ def short_gil_slices():
     restore_thread_policy(policy)
     gc.unfreeze()
     sys.setswitchinterval(saved)
+
+
+@pytest.fixture(scope="session")
+def default_model():
+    """The shipped default model (`load_model(None)`), loaded once for every test that only reads it."""
+    from gesture_robot.model import load_model
+
+    return load_model(None)

@@ -16,7 +16,6 @@ is and the blend out of rest not done by the apex). Measured at the time of writ
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import soundfile
 
 import gesture_robot.runtime.say as say_module
@@ -29,13 +28,6 @@ from gesture_robot.words.measure import played_commands
 FIRST = "No, the train left at nine this morning."
 MIDDLE = "The train left at nine, no, at ten this morning."
 TOLERANCE = 0.15
-
-
-@pytest.fixture(scope="module")
-def model():
-    from gesture_robot.model import load_model
-
-    return load_model(None)
 
 
 def _shake_amplitude_rad(model, text: str) -> tuple[float, float]:
@@ -65,11 +57,11 @@ def _shake_amplitude_rad(model, text: str) -> tuple[float, float]:
     return float(np.ptp(stroke[:, yaw])), lead_s
 
 
-def test_a_first_word_gesture_reaches_the_amplitude_of_the_same_word_mid_sentence(model, monkeypatch):
-    middle, middle_lead_s = _shake_amplitude_rad(model, MIDDLE)
-    first, first_lead_s = _shake_amplitude_rad(model, FIRST)
+def test_a_first_word_gesture_reaches_the_amplitude_of_the_same_word_mid_sentence(default_model, monkeypatch):
+    middle, middle_lead_s = _shake_amplitude_rad(default_model, MIDDLE)
+    first, first_lead_s = _shake_amplitude_rad(default_model, FIRST)
     monkeypatch.setattr(say_module, "SAY_LEAD_MAX_S", 0.0)
-    unled, _ = _shake_amplitude_rad(model, FIRST)
+    unled, _ = _shake_amplitude_rad(default_model, FIRST)
     assert middle > np.radians(8)  # the shake is there (its keys swing 12 degrees in the skeleton)
     assert 0.3 <= first_lead_s - middle_lead_s <= SAY_LEAD_MAX_S  # only the first-word text waits
     assert abs(first / middle - 1) <= TOLERANCE, (first, middle)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,39 +20,54 @@ TEXT = "The train leaves at nine, so you should hurry now, because nobody will w
 
 
 @pytest.fixture(scope="module")
-def model():
-    from gesture_robot.model import load_model
-
-    return load_model(None)
-
-
-@pytest.fixture(scope="module")
 def utterance():
     from gesture_robot.words.tts import synthesize
 
     return synthesize(TEXT)
 
 
-def test_the_first_part_is_the_whole_utterances_first_frames(model, utterance):
+def test_the_first_part_is_the_whole_utterances_first_frames(default_model, utterance):
     from gesture_robot.audio.vad import speech_per_frame_with
 
     spec = ModelSpec(None)
     samples, rate = utterance.samples, utterance.sample_rate
-    whole = model.generate(samples, rate, spec.analysis_phases)
-    whole_speaking = speech_per_frame_with(spec, samples, rate, whole.shape[0], model.fps)
-    kind, positions, speaking, _, _ = first_part_of(model, spec, samples, rate, FIRST_PART_S, "test")
-    n = round(FIRST_PART_S * model.fps)
+    whole = default_model.generate(samples, rate, spec.analysis_phases)
+    whole_speaking = speech_per_frame_with(spec, samples, rate, whole.shape[0], default_model.fps)
+    kind, positions, speaking, _, _ = first_part_of(default_model, spec, samples, rate, FIRST_PART_S, "test")
+    n = round(FIRST_PART_S * default_model.fps)
     assert kind == "speech_first" and positions.shape[0] == n < whole.shape[0]
     # Equal up to float32 rounding (the matrix products over a shorter signal sum in another order).
     np.testing.assert_allclose(positions, whole[:n], rtol=1e-5, atol=1e-4 * np.abs(whole).max())
     np.testing.assert_array_equal(speaking, whole_speaking[:n])
 
 
-def test_an_utterance_shorter_than_the_first_part_and_its_lookahead_is_all_first_part(model, utterance):
+def test_an_utterance_shorter_than_the_first_part_and_its_lookahead_is_all_first_part(default_model, utterance):
     short = utterance.samples[: int(1.0 * utterance.sample_rate)]
-    kind, positions, _, samples, _ = first_part_of(model, ModelSpec(None), short, utterance.sample_rate, 1.5, "t")
-    assert kind == "speech" and positions.shape[0] == model.generate(short, utterance.sample_rate).shape[0]
+    kind, positions, _, samples, _ = first_part_of(
+        default_model, ModelSpec(None), short, utterance.sample_rate, 1.5, "t"
+    )
+    assert kind == "speech" and positions.shape[0] == default_model.generate(short, utterance.sample_rate).shape[0]
     assert samples.size == short.size
+
+
+def _tone_on_pulse(tmp_path: Path, seconds: float, rate: int = 16000) -> Path:
+    """A tone of `seconds` to say through the null sink; skips where this process's PortAudio has
+    no 'pulse' device to play it on."""
+    from gesture_robot.audio.devices import format_device_list
+
+    if "pulse" not in format_device_list("output"):
+        pytest.skip("PortAudio in this process has no 'pulse' device (the server started after it loaded)")
+    wav = tmp_path / "tone.wav"
+    soundfile.write(wav, (0.1 * np.sin(np.arange(int(seconds * rate)) * 0.1)).astype(np.float32), rate)
+    return wav
+
+
+def _numbered_frames(frames: int) -> np.ndarray:
+    """(frames, 1, 3) poses, each carrying its frame's index in its first coordinate through the
+    retargeting (the tests' retargeters keep it as the angle)."""
+    positions = np.zeros((frames, 1, 3))
+    positions[:, 0, 0] = np.arange(frames)
+    return positions
 
 
 class _Targets:
@@ -68,17 +84,12 @@ class _Targets:
 
 
 def test_a_late_rest_is_never_played_late_and_the_utterance_goes_on_from_what_is_heard(pulse_env, tmp_path):  # noqa: F811
-    from gesture_robot.audio.devices import format_device_list
     from gesture_robot.runtime.speak import SpeakMode
 
-    if "pulse" not in format_device_list("output"):
-        pytest.skip("PortAudio in this process has no 'pulse' device (the server started after it loaded)")
-    fps, rate, seconds, first_frames = 20.0, 16000, 3.0, 10
-    wav = tmp_path / "tone.wav"
-    soundfile.write(wav, (0.1 * np.sin(np.arange(int(seconds * rate)) * 0.1)).astype(np.float32), rate)
+    fps, seconds, first_frames = 20.0, 3.0, 10
+    wav = _tone_on_pulse(tmp_path, seconds)
     frames = int(seconds * fps)
-    positions = np.zeros((frames, 1, 3))
-    positions[:, 0, 0] = np.arange(frames)  # each frame carries its index through the retargeting
+    positions = _numbered_frames(frames)
     release = threading.Event()
 
     def prepare_in_parts(path, first_part_s):
@@ -125,17 +136,12 @@ def test_the_sound_starts_before_its_gestures_are_computed_and_every_frame_follo
     """Say's sound starts before its first part's poses are prepared and retargeted (no frame is
     offered before the output clock has settled); they, then the rest, follow while it plays, on
     from the retargeter's last frame, and every frame reaches the control loop once, in order."""
-    from gesture_robot.audio.devices import format_device_list
     from gesture_robot.runtime.speak import SpeakMode
 
-    if "pulse" not in format_device_list("output"):
-        pytest.skip("PortAudio in this process has no 'pulse' device (the server started after it loaded)")
-    fps, rate, seconds, first_frames = 20.0, 16000, 2.5, 30
-    wav = tmp_path / "tone.wav"
-    soundfile.write(wav, (0.1 * np.sin(np.arange(int(seconds * rate)) * 0.1)).astype(np.float32), rate)
+    fps, seconds, first_frames = 20.0, 2.5, 30
+    wav = _tone_on_pulse(tmp_path, seconds)
     frames = int(seconds * fps)
-    positions = np.zeros((frames, 1, 3))
-    positions[:, 0, 0] = np.arange(frames)
+    positions = _numbered_frames(frames)
     calls: list[tuple[int, ...]] = []  # the frames of each retargeting call, in call order
     held = threading.Event()  # the first part's poses wait until the sound has started
 
@@ -173,14 +179,10 @@ def test_the_sound_starts_before_its_gestures_are_computed_and_every_frame_follo
 def test_a_newer_utterance_stops_the_retargeting_of_the_one_it_replaces(pulse_env, tmp_path):  # noqa: F811
     """The retargeter goes on from its last frame, so once a newer say has started, no frame of
     the utterance it replaced is retargeted any more."""
-    from gesture_robot.audio.devices import format_device_list
     from gesture_robot.runtime.speak import SpeakMode
 
-    if "pulse" not in format_device_list("output"):
-        pytest.skip("PortAudio in this process has no 'pulse' device (the server started after it loaded)")
-    fps, rate, seconds, first_frames = 20.0, 16000, 2.0, 10
-    wav = tmp_path / "tone.wav"
-    soundfile.write(wav, (0.1 * np.sin(np.arange(int(seconds * rate)) * 0.1)).astype(np.float32), rate)
+    fps, seconds, first_frames = 20.0, 2.0, 10
+    wav = _tone_on_pulse(tmp_path, seconds)
     frames = int(seconds * fps)
     calls: list[set[int]] = []  # which utterances each retargeting call had frames of
     in_rest, released = threading.Event(), threading.Event()  # the first utterance's rest
@@ -193,8 +195,8 @@ def test_a_newer_utterance_stops_the_retargeting_of_the_one_it_replaces(pulse_en
     def prepare_in_parts(path, first_part_s):
         samples, got_rate = soundfile.read(path, dtype="float32")
         number = next(utterances)
-        positions = np.zeros((frames, 1, 3))
-        positions[:, 0, 0], positions[:, 0, 1] = np.arange(frames), number
+        positions = _numbered_frames(frames)
+        positions[:, 0, 1] = number
 
         def rest():
             if number == 1:

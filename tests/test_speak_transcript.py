@@ -9,7 +9,6 @@ import logging
 import threading
 
 import numpy as np
-import pytest
 import soundfile
 
 from gesture_robot.runtime.say import DaemonWords
@@ -18,25 +17,18 @@ TEXT = "The train leaves at nine, so you should hurry now."
 OTHER = "Nobody here knows the weather of tomorrow morning."
 
 
-@pytest.fixture(scope="module")
-def model():
-    from gesture_robot.model import load_model
-
-    return load_model(None)
-
-
 def _aligning_threads() -> list[threading.Thread]:
     return [t for t in threading.enumerate() if t.name.startswith("transcript-align")]
 
 
-def test_the_transcript_is_aligned_beside_the_preparation_and_its_gestures_laid_over(model, tmp_path, caplog):
+def test_the_transcript_is_aligned_beside_the_preparation_and_its_gestures_laid_over(default_model, tmp_path, caplog):
     from gesture_robot.audio.vad import speech_per_frame
     from gesture_robot.words.tts import synthesize
 
     utterance = synthesize(TEXT, "espeak-ng:en-us")
     wav = tmp_path / "said.wav"
     soundfile.write(wav, utterance.samples, utterance.sample_rate)
-    words = DaemonWords(None, tuple(model.joint_names), model.fps)
+    words = DaemonWords(None, tuple(default_model.joint_names), default_model.fps)
     try:
         before = set(_aligning_threads())
         layer = words.transcript_layer(wav, TEXT, "said.wav")
@@ -44,8 +36,8 @@ def test_the_transcript_is_aligned_beside_the_preparation_and_its_gestures_laid_
         # The alignment is under way on a thread of its own before any pose exists.
         assert set(_aligning_threads()) - before
         samples, rate = soundfile.read(wav, dtype="float32")
-        positions = model.generate(samples, rate)
-        speaking = speech_per_frame(samples, rate, positions.shape[0], model.fps)
+        positions = default_model.generate(samples, rate)
+        speaking = speech_per_frame(samples, rate, positions.shape[0], default_model.fps)
         with caplog.at_level(logging.INFO, logger="gesture_robot.words.plan"):
             laid, _ = layer(positions, speaking, samples, rate)
             unchanged, _ = other(positions, speaking, samples, rate)

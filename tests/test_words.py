@@ -28,13 +28,6 @@ def espeak_utterance():
     return synthesize(SENTENCE)
 
 
-@pytest.fixture(scope="module")
-def model():
-    from gesture_robot.model import load_model
-
-    return load_model(None)
-
-
 def words(*spec: tuple[str, float]) -> list[TimedWord]:
     return [TimedWord(w, t, t + 0.2) for w, t in spec]
 
@@ -269,14 +262,14 @@ def _poses(model, seconds: float = 3.0) -> np.ndarray:
     return model.generate(voice, 16000)
 
 
-def test_a_hand_to_chest_reaches_the_chest_at_the_apex_and_leaves_the_other_joints_alone(model):
-    poses = _poses(model)
+def test_a_hand_to_chest_reaches_the_chest_at_the_apex_and_leaves_the_other_joints_alone(default_model):
+    poses = _poses(default_model)
     lexicon = load_lexicon()
     hits = plan_gestures(words(("I", 1.5)), lexicon, "I")
-    skeleton = SkeletonGestures(find_mapping(model.joint_names))
-    laid = skeleton.apply(poses, model.fps, hits)
-    names = list(model.joint_names)
-    apex = round(hits[0].apex_s * model.fps)
+    skeleton = SkeletonGestures(find_mapping(default_model.joint_names))
+    laid = skeleton.apply(poses, default_model.fps, hits)
+    names = list(default_model.joint_names)
+    apex = round(hits[0].apex_s * default_model.fps)
     wrist, chest = laid[apex, names.index("RightHand")], laid[apex, names.index("Spine3")]
     arm = np.linalg.norm(
         poses[apex, names.index("RightArm")] - poses[apex, names.index("RightForeArm")]
@@ -287,34 +280,34 @@ def test_a_hand_to_chest_reaches_the_chest_at_the_apex_and_leaves_the_other_join
         "RightShoulder",
         "RightArm",
     }
-    outside = [k for k in range(poses.shape[0]) if not hits[0].start_s <= k / model.fps <= hits[0].end_s]
+    outside = [k for k in range(poses.shape[0]) if not hits[0].start_s <= k / default_model.fps <= hits[0].end_s]
     assert np.array_equal(laid[outside], poses[outside])  # the learned motion outside the gesture
 
 
-def test_a_head_shake_turns_the_robot_head_both_ways_and_nothing_else(model):
+def test_a_head_shake_turns_the_robot_head_both_ways_and_nothing_else(default_model):
     from gesture_robot.description import load_robot
     from gesture_robot.retarget import Retargeter
 
-    poses = _poses(model)
+    poses = _poses(default_model)
     hits = plan_gestures(words(("no", 1.0)), load_lexicon(), "no")
-    laid = SkeletonGestures(find_mapping(model.joint_names)).apply(poses, model.fps, hits)
+    laid = SkeletonGestures(find_mapping(default_model.joint_names)).apply(poses, default_model.fps, hits)
     robot = load_robot("nao_sim")
-    plain = Retargeter.for_skeleton(robot, model.joint_names).sequence(poses)[0]
-    shaken = Retargeter.for_skeleton(robot, model.joint_names).sequence(laid)[0]
+    plain = Retargeter.for_skeleton(robot, default_model.joint_names).sequence(poses)[0]
+    shaken = Retargeter.for_skeleton(robot, default_model.joint_names).sequence(laid)[0]
     yaw = shaken[:, robot.joint_names.index("HeadYaw")] - plain[:, robot.joint_names.index("HeadYaw")]
     assert yaw.max() > math.radians(10) and yaw.min() < -math.radians(10)
     others = [i for i, n in enumerate(robot.joint_names) if not n.startswith("Head")]
     assert np.abs(shaken[:, others] - plain[:, others]).max() < 1e-9
 
 
-def test_live_words_lay_their_gestures_at_their_time_and_drop_late_strokes(model):
-    skeleton = SkeletonGestures(find_mapping(model.joint_names))
+def test_live_words_lay_their_gestures_at_their_time_and_drop_late_strokes(default_model):
+    skeleton = SkeletonGestures(find_mapping(default_model.joint_names))
     live = LiveWordGestures(load_lexicon(), skeleton)
-    pose = _poses(model, 1.0)[5]
+    pose = _poses(default_model, 1.0)[5]
     assert live.add(words(("I", 10.0)), now_s=9.0) == {"words": 1, "gestures": 1}  # ahead: a stroke
     assert live.add(words(("you", 4.0)), now_s=9.0) == {"words": 1, "gestures": 0}  # late: no stroke
     assert live.add(words(("no", 8.5)), now_s=9.0) == {"words": 1, "gestures": 1}  # late: a head shake, now
-    hand = model.joint_names.index("RightHand")
+    hand = default_model.joint_names.index("RightHand")
     assert np.abs(live.frame(pose, 10.0 - 0.1)[hand] - pose[hand]).max() > 1.0  # the apex (cm)
     assert np.array_equal(live.frame(pose, 20.0), pose)
 
