@@ -329,8 +329,13 @@ class VirtualServo(ServoMemory, ABC):
         """Baud Rate register value -> bit/s, every value the family's manual lists."""
 
     @abstractmethod
+    def factory_values(self) -> dict[str, int]:
+        """The manual's factory value of each register that has one (the others stay 0)."""
+
     def put_factory_values(self) -> None:
-        """The manual's factory values of every register (memory starts zeroed)."""
+        """Every register at its factory value (memory starts zeroed)."""
+        for name, value in self.factory_values().items():
+            self.put(name, value)
 
     @abstractmethod
     def put_power_on_ram(self) -> None:

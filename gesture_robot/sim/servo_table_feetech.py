@@ -39,7 +39,7 @@ class FeetechServo(StatusFaultServo):
     def keep_set_up(self) -> None:
         self.flash = bytes(self.memory[: self.eeprom_end])  # what survives a power cycle
 
-    def put_factory_values(self) -> None:
+    def factory_values(self) -> dict[str, int]:
         """STS3215 / SCS0009 factory values (Feetech memory tables; ID 1, 1 Mbps, answer all)."""
         values = {
             "firmware_major": 3,
@@ -82,9 +82,7 @@ class FeetechServo(StatusFaultServo):
                     "acceleration_multiplier": 1,
                 }
             )
-        for name, value in values.items():
-            self.put(name, value)
-        self.flash = bytes(self.memory[: self.eeprom_end])
+        return values
 
     def put_power_on_ram(self) -> None:
         self.put("torque_enable", 0)

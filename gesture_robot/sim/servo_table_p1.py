@@ -60,7 +60,7 @@ class DynamixelP1Servo(StatusFaultServo):
     def take_model(self, model: ServoModel) -> None:
         self.mx = model.name.startswith("MX")
 
-    def put_factory_values(self) -> None:
+    def factory_values(self) -> dict[str, int]:
         """e-Manual AX-12A / MX-28 (Protocol 1.0) "Initial Value" columns."""
         values = {
             "model_number": self.model.model_number,
@@ -98,8 +98,7 @@ class DynamixelP1Servo(StatusFaultServo):
                     "punch": 32,
                 }
             )
-        for name, value in values.items():
-            self.put(name, value)
+        return values
 
     def put_power_on_ram(self) -> None:
         for name in ("torque_enable", "led", "moving_speed", "lock"):

@@ -40,10 +40,10 @@ class DynamixelServo(VirtualServo):
         self.x_model = x_series_model(model.name)
         self.turn_offset_ticks = 0  # what Clear (0x10) took off the multi-turn count
 
-    def put_factory_values(self) -> None:
+    def factory_values(self) -> dict[str, int]:
         """The model's e-Manual control table "Initial Value" column (`x_series_models`)."""
         facts = self.x_model
-        values = {
+        return {
             "model_number": self.model.model_number,
             "firmware_version": self.firmware_version,
             "id": 1,
@@ -72,8 +72,9 @@ class DynamixelServo(VirtualServo):
             "position_i_gain": facts.position_i_gain,
             "position_p_gain": facts.position_p_gain,
         }
-        for name, value in values.items():
-            self.put(name, value)
+
+    def put_factory_values(self) -> None:
+        super().put_factory_values()
         # Indirect Address n points at Indirect Data n by default (e-Manual: 208, 209, ... on XL330).
         for address_start, data_start, count in self.indirect.blocks:
             for k in range(count):
