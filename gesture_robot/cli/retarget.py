@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     from gesture_robot.description import load_robot
     from gesture_robot.errors import ConfigError
     from gesture_robot.retarget import Retargeter
-    from gesture_robot.retarget.motion_file import load_motion, save_angles
+    from gesture_robot.retarget.motion_file import JointTraces, load_motion, save_angles
     from gesture_robot.retarget.neutral_fit import neutral_from_motion
 
     if args.output.suffix != ".npz":
@@ -89,9 +89,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"skeleton '{retargeter.mapping.name}' has no [neutral]: calibrated from {args.motion.name} itself")
     angles, human = retargeter.sequence(motion.positions)
     commanded = limited_commands(robot, config, angles, motion.fps, motion.joint_names) if args.limited else None
-    # What the angles file and the plot both show: robot and human angles per joint, over time, in the limits.
-    traces = (angles, human, robot.joint_names, motion.fps, robot.pos_min, robot.pos_max)
-    save_angles(args.output, *traces, robot.name, retargeter.mapping.name, commanded, 1.0 / control_period_s)
+    traces = JointTraces(
+        angles, human, robot.joint_names, motion.fps, robot.pos_min, robot.pos_max, commanded, control_period_s
+    )
+    save_angles(args.output, traces, robot.name, retargeter.mapping.name)
     margin = np.minimum(angles - robot.pos_min, robot.pos_max - angles).min(axis=0)
     print(
         f"wrote {args.output}: {angles.shape[0]} frames x {angles.shape[1]} joints "
@@ -102,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
         from gesture_robot.retarget.plot import plot_joint_traces
 
         title = f"{args.motion.name} on {robot.name}"
-        plot_joint_traces(args.plot, *traces, title=title, commanded=commanded, control_period_s=control_period_s)
+        plot_joint_traces(args.plot, traces, title=title)
         print(f"wrote {args.plot}")
     return 0
 

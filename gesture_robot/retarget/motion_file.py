@@ -58,37 +58,42 @@ def load_motion(path: str | Path) -> Motion:
     return Motion(positions, names, fps)
 
 
-def save_angles(
-    path: str | Path,
-    angles: np.ndarray,
-    human_angles: np.ndarray,
-    joint_names: tuple[str, ...],
-    fps: float,
-    pos_min: np.ndarray,
-    pos_max: np.ndarray,
-    robot_name: str,
-    mapping_name: str,
-    commanded: np.ndarray | None = None,
-    control_rate_hz: float | None = None,
-) -> None:
-    """Write ANGLES.npz atomically (a partial file never replaces a good one).
+@dataclass(frozen=True)
+class JointTraces:
+    """What an angles file and its plot both show: robot and human angles per joint, over time,
+    inside the limits; and what the safety layer would send, where it was run."""
 
-    `commanded` (cycles, n), when given, is stored with `control_rate_hz`.
-    """
+    angles: np.ndarray  # (T, n) rad, robot joint order
+    human_angles: np.ndarray  # (T, n) rad, the raw IK angles
+    joint_names: tuple[str, ...]  # (n,)
+    fps: float
+    pos_min: np.ndarray  # (n,) rad
+    pos_max: np.ndarray  # (n,) rad
+    commanded: np.ndarray | None = None  # (cycles, n) rad, one row per control period
+    control_period_s: float | None = None  # given with `commanded`
+
+    def __post_init__(self) -> None:
+        if self.commanded is not None and self.control_period_s is None:
+            raise ValueError("JointTraces: commanded needs control_period_s (one row per control cycle)")
+
+
+def save_angles(path: str | Path, traces: JointTraces, robot_name: str, mapping_name: str) -> None:
+    """Write ANGLES.npz atomically (a partial file never replaces a good one); `commanded`, where
+    the traces have it, is stored with its `control_rate_hz`."""
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp.npz")
-    extra: dict[str, np.ndarray | np.float64] = (
-        {} if commanded is None else {"commanded": commanded, "control_rate_hz": np.float64(control_rate_hz)}
-    )
+    extra: dict[str, np.ndarray | np.float64] = {}
+    if traces.commanded is not None and traces.control_period_s is not None:
+        extra = {"commanded": traces.commanded, "control_rate_hz": np.float64(1.0 / traces.control_period_s)}
     np.savez(
         tmp,
         allow_pickle=False,  # numbers and strings only: nothing to pickle (np.load refuses pickles anyway)
-        angles=angles,
-        human_angles=human_angles,
-        joint_names=np.array(joint_names),
-        fps=np.float64(fps),
-        pos_min=pos_min,
-        pos_max=pos_max,
+        angles=traces.angles,
+        human_angles=traces.human_angles,
+        joint_names=np.array(traces.joint_names),
+        fps=np.float64(traces.fps),
+        pos_min=traces.pos_min,
+        pos_max=traces.pos_max,
         robot=np.array(robot_name),
         mapping=np.array(mapping_name),
         **extra,

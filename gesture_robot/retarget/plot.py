@@ -6,26 +6,15 @@ from pathlib import Path
 
 import numpy as np
 
+from gesture_robot.retarget.motion_file import JointTraces
 
-def plot_joint_traces(
-    path: str | Path,
-    angles: np.ndarray,
-    human_angles: np.ndarray,
-    joint_names: tuple[str, ...],
-    fps: float,
-    pos_min: np.ndarray,
-    pos_max: np.ndarray,
-    title: str = "",
-    commanded: np.ndarray | None = None,
-    control_period_s: float | None = None,
-) -> None:
+
+def plot_joint_traces(path: str | Path, traces: JointTraces, title: str = "") -> None:
     """One panel per joint: robot angle (solid), raw human angle (dashed), limits (red), over time.
 
     Every panel spans the joint's whole range, so a reader sees at a glance how much of it the
-    gestures use and how close they come to a limit.
-
-    `angles`, `human_angles` (T, n) rad; `pos_min`, `pos_max` (n,); `commanded` (cycles, n),
-    one row per `control_period_s`, when given, is drawn too (what the safety layer sends). Writes a PNG.
+    gestures use and how close they come to a limit. The traces' `commanded`, where they have it,
+    is drawn too (what the safety layer sends). Writes a PNG.
     """
     import matplotlib
 
@@ -35,11 +24,13 @@ def plot_joint_traces(
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    commanded_trace = _commanded_trace(commanded, control_period_s)
+    angles, human_angles, joint_names = traces.angles, traces.human_angles, traces.joint_names
+    pos_min, pos_max = traces.pos_min, traces.pos_max
+    commanded_trace = _commanded_trace(traces.commanded, traces.control_period_s)
     n = len(joint_names)
     cols = 2
     rows = (n + cols - 1) // cols
-    seconds = np.arange(angles.shape[0]) / fps
+    seconds = np.arange(angles.shape[0]) / traces.fps
     fig, axes = plt.subplots(rows, cols, figsize=(12, 1.7 * rows + 1.0), sharex=True, squeeze=False)
     for i, name in enumerate(joint_names):
         ax = axes[i // cols][i % cols]
@@ -99,8 +90,6 @@ def _commanded_trace(
     commanded: np.ndarray | None, control_period_s: float | None
 ) -> tuple[np.ndarray, np.ndarray, float] | None:
     """(seconds (cycles,), commanded (cycles, n) rad, period s) of the safety layer's trace, or None."""
-    if commanded is None:
+    if commanded is None or control_period_s is None:  # JointTraces has both or neither
         return None
-    if control_period_s is None:
-        raise ValueError("plot_joint_traces: commanded needs control_period_s (one row per control cycle)")
     return np.arange(commanded.shape[0]) * control_period_s, commanded, control_period_s
