@@ -165,8 +165,8 @@ def test_chunked_speech_encoder_equals_speech_e_on_each_window(gru_flavour: str)
     rng = np.random.default_rng(0)
     features = [rng.normal(size=(40, 5)).astype(np.float32), rng.normal(size=(25, 5)).astype(np.float32)]
     targets, pad = torch.randn(65, 3), np.full(5, -1.0, np.float32)
-    chunks = ChunkSource(features, targets, 3, 2, pad, chunk_frames=10)
     windows = WindowSource(features, targets, 3, 2, pad)
+    chunks = ChunkSource(windows, chunk_frames=10)
     # take 0 tiles as 0, 10, 20, 30; take 1 (from frame 40) as 40, 50 and 55 (aligned to its end)
     assert chunks.chunk_starts.tolist() == [0, 10, 20, 30, 40, 50, 55]
     picked = torch.tensor([1, 6])

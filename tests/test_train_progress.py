@@ -9,7 +9,7 @@ from torch import nn
 
 from gesture_robot.model.chunked import ChunkedSpeechEncoder
 from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
-from gesture_robot.model.train_data import ChunkSource
+from gesture_robot.model.train_data import ChunkSource, WindowSource
 from gesture_robot.model.train_loop import StageSettings, setup_distributed, train_one_epoch
 
 
@@ -20,7 +20,8 @@ def _mse(network: nn.Module, batch: tuple[torch.Tensor, ...], training: bool) ->
 
 def test_progress_bar_shows_frames_per_second_and_time_left_for_chunks(capsys: pytest.CaptureFixture[str]) -> None:
     features = [np.random.default_rng(0).normal(size=(80, 4)).astype(np.float32)]
-    source = ChunkSource(features, torch.randn(80, 3), 2, 2, np.zeros(4, dtype=np.float32), chunk_frames=10)
+    windows = WindowSource(features, torch.randn(80, 3), 2, 2, np.zeros(4, dtype=np.float32))
+    source = ChunkSource(windows, chunk_frames=10)
     encoder = SpeechEncoder(SpeechEncoderConfig(n_features=4, frame_widths=(8,), gru_units=4, output_size=3))
     network = ChunkedSpeechEncoder(encoder, 5)
     optimizer = torch.optim.Adam(network.parameters(), lr=1e-3)

@@ -90,11 +90,11 @@ def speech_throughput(
     features = [np.random.default_rng(0).normal(size=(n_frames, N_FEATURES)).astype(np.float32)]
     targets, pad = torch.randn(n_frames, BOTTLENECK), np.zeros(N_FEATURES, dtype=np.float32)
     encoder = SpeechEncoder(SpeechEncoderConfig(n_features=N_FEATURES, output_size=BOTTLENECK))
+    windows = WindowSource(features, targets, past_frames, future_frames, pad)
     if chunk_frames > 1:
-        chunks = ChunkSource(features, targets, past_frames, future_frames, pad, chunk_frames)
+        chunks = ChunkSource(windows, chunk_frames)
         network: nn.Module = ChunkedSpeechEncoder(encoder, past_frames + 1 + future_frames)
         return _frames_per_second(network, chunks, max(1, batch_frames // chunk_frames), repeats) * chunk_frames
-    windows = WindowSource(features, targets, past_frames, future_frames, pad)
     return _frames_per_second(encoder, windows, batch_frames, repeats)
 
 

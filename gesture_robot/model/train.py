@@ -51,6 +51,7 @@ from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfi
 from gesture_robot.model.train_data import (
     ChunkSource,
     PreparedDataset,
+    WindowSource,
     dae_values,
     damaged_copies,
     noisy_copies,
@@ -172,14 +173,10 @@ def _speech_sources(
     pad_frame: np.ndarray,
 ) -> tuple[ChunkSource, ChunkSource]:
     def source(takes: Sequence[Take], targets: torch.Tensor) -> ChunkSource:
-        return ChunkSource(
-            [t.features for t in takes],
-            targets,
-            options.past_frames,
-            options.future_frames,
-            pad_frame,
-            options.chunk_frames,
+        windows = WindowSource(
+            [t.features for t in takes], targets, options.past_frames, options.future_frames, pad_frame
         )
+        return ChunkSource(windows, options.chunk_frames)
 
     return source(data.training_takes, train_targets), source(data.validation, val_targets)
 

@@ -258,6 +258,7 @@ class WindowSource:
             offset += n_frames + past_frames + future_frames
         if sum(len(f) for f in features) != len(targets):
             raise ValueError(f"{sum(len(f) for f in features)} feature frames but {len(targets)} targets")
+        self.take_frames = [len(f) for f in features]
         self.padded = torch.from_numpy(np.concatenate(padded))  # (frames + pads, F)
         self.starts = torch.from_numpy(np.concatenate(starts))  # (N,)
         self.offsets = torch.arange(past_frames + 1 + future_frames)  # (W,)
@@ -273,7 +274,7 @@ class WindowSource:
 
 
 class ChunkSource:
-    """Runs of `chunk_frames` consecutive frames of one take, with their context and targets.
+    """Runs of `chunk_frames` consecutive frames of one take of `windows`, with their context and targets.
 
     The one input path of SpeechE and the baseline. An item is a chunk: the padded feature
     frames its windows need (chunk + past + future frames) and the chunk's targets; SpeechE's
@@ -284,30 +285,20 @@ class ChunkSource:
     shortened to the shortest take.
     """
 
-    def __init__(
-        self,
-        features: Sequence[np.ndarray],
-        targets: torch.Tensor,
-        past_frames: int,
-        future_frames: int,
-        pad_frame: np.ndarray,
-        chunk_frames: int,
-    ):
-        shortest = min(len(f) for f in features)
-        self.chunk_frames = max(1, min(int(chunk_frames), shortest))
+    def __init__(self, windows: WindowSource, chunk_frames: int):
+        self.chunk_frames = max(1, min(int(chunk_frames), min(windows.take_frames)))
         if self.chunk_frames < chunk_frames:
             log.info("chunks shortened to %d frames (the shortest take)", self.chunk_frames)
-        self.windows = WindowSource(features, targets, past_frames, future_frames, pad_frame)
+        self.windows = windows
         starts, take_start = [], 0
-        for take_features in features:
-            n_frames = len(take_features)
+        for n_frames in windows.take_frames:
             local = list(range(0, n_frames - self.chunk_frames + 1, self.chunk_frames))
             if local[-1] + self.chunk_frames < n_frames:
                 local.append(n_frames - self.chunk_frames)
             starts += [take_start + s for s in local]
             take_start += n_frames
         self.chunk_starts = torch.tensor(starts, dtype=torch.long)  # first frame index of each chunk
-        self.span = torch.arange(self.chunk_frames + past_frames + future_frames)
+        self.span = torch.arange(self.chunk_frames + len(windows.offsets) - 1)  # chunk + past + future
         self.chunk_offsets = torch.arange(self.chunk_frames)
 
     def __len__(self) -> int:
