@@ -216,14 +216,7 @@ def train_fgd_embedder(options: FgdEmbedderOptions) -> FgdEmbedder:
     """Train the embedder on the dataset's training motion and save it to `options.output`."""
     import torch
 
-    from gesture_robot.model.train_loop import (
-        StageSettings,
-        TensorSource,
-        fit,
-        setup_distributed,
-        shutdown_distributed,
-        state_path_for,
-    )
+    from gesture_robot.model.train_loop import TensorSource, fit_stage
     from gesture_robot.motion.dataset import discover_pairs, split_pairs
 
     pairs = discover_pairs(options.dataset)
@@ -256,23 +249,12 @@ def train_fgd_embedder(options: FgdEmbedderOptions) -> FgdEmbedder:
         (windows,) = batch
         return torch.nn.functional.mse_loss(model(windows), windows)
 
-    settings = StageSettings.of(STAGE, options)
-    context = setup_distributed(options.device)
-    try:
-        state = fit(
-            network,
-            loss,
-            TensorSource(torch.from_numpy(train_windows.astype(np.float32))),
-            TensorSource(torch.from_numpy(validation_windows.astype(np.float32))),
-            settings,
-            context,
-            state_path_for(options.output, STAGE),
-            False,
-            {"hidden": options.hidden, "latent": options.latent, "fps": options.fps},
-            options.progress and context.is_main,
-        )
-    finally:
-        shutdown_distributed(context)
+    sources = (
+        TensorSource(torch.from_numpy(train_windows.astype(np.float32))),
+        TensorSource(torch.from_numpy(validation_windows.astype(np.float32))),
+    )
+    extra = {"hidden": options.hidden, "latent": options.latent, "fps": options.fps}
+    state = fit_stage(STAGE, options, network, loss, sources, False, extra)
     layers = [module for module in network.cpu().encoder if isinstance(module, torch.nn.Conv1d)]
     embedder = FgdEmbedder(
         joint_names=tuple(joint_names),

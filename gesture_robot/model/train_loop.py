@@ -275,8 +275,16 @@ class TensorSource:
 
 
 class StageOptions(Protocol):
-    """A stage's options that carry its optimisation settings under `StageSettings`' own names
-    (the sampler's, the FGD embedder's)."""
+    """The options of a stage that is a `train --stage` run of its own (the sampler's, the FGD
+    embedder's): its optimisation settings under `StageSettings`' own names, where its model is
+    written, the device and whether a progress bar shows."""
+
+    @property
+    def output(self) -> Path: ...
+    @property
+    def device(self) -> str: ...
+    @property
+    def progress(self) -> bool: ...
 
     @property
     def epochs(self) -> int: ...
@@ -424,6 +432,35 @@ def train_one_epoch(
         bar.set_postfix(loss=f"{total / max(count, 1):.5f}")
     bar.close()
     return context.mean_over_ranks(total, count)
+
+
+def fit_stage(
+    stage: str,
+    options: StageOptions,
+    network: nn.Module,
+    loss_fn: LossFunction,
+    sources: tuple[BatchSource, BatchSource],
+    resume: bool,
+    extra_options: dict[str, Any],
+) -> TrainingState:
+    """`fit` of a stage that is a run of its own: its settings from its options
+    (`StageSettings.of`), a distributed context of its own, its state beside `options.output`;
+    `sources` are (training, validation)."""
+    context = setup_distributed(options.device)
+    try:
+        return fit(
+            network,
+            loss_fn,
+            *sources,
+            StageSettings.of(stage, options),
+            context,
+            state_path_for(options.output, stage),
+            resume,
+            extra_options,
+            options.progress and context.is_main,
+        )
+    finally:
+        shutdown_distributed(context)
 
 
 def fit(

@@ -29,15 +29,7 @@ from gesture_robot.model.gesture_model import GestureModel
 from gesture_robot.model.sampler import GestureSampler, negative_log_likelihood
 from gesture_robot.model.sampling import REPRESENTATION_LIMIT, SETTINGS, SamplerConfig
 from gesture_robot.model.train_data import dae_values, damaged_copies, prepare_dataset
-from gesture_robot.model.train_loop import (
-    EpochRecord,
-    StageSettings,
-    TensorSource,
-    fit,
-    setup_distributed,
-    shutdown_distributed,
-    state_path_for,
-)
+from gesture_robot.model.train_loop import EpochRecord, TensorSource, fit_stage
 from gesture_robot.model.train_options import SamplerTrainOptions
 from gesture_robot.motion import Take
 from gesture_robot.ranges import sampler_setting_problem
@@ -186,23 +178,9 @@ def train_sampler(options: SamplerTrainOptions) -> SamplerTrainResult:
         persistence_min_weight=options.persistence_min_weight,
     )
     network = GestureSampler(config)
-    settings = StageSettings.of(STAGE, options)
-    context = setup_distributed(options.device)
-    try:
-        state = fit(
-            network,
-            _loss(config, options.history_noise),
-            TensorSource(*train_frames),
-            TensorSource(*validation_frames),
-            settings,
-            context,
-            state_path_for(options.output, STAGE),
-            options.resume,
-            {"sampler": config.to_dict(), "history_noise": options.history_noise, "base_model": str(base)},
-            options.progress and context.is_main,
-        )
-    finally:
-        shutdown_distributed(context)
+    sources = (TensorSource(*train_frames), TensorSource(*validation_frames))
+    extra = {"sampler": config.to_dict(), "history_noise": options.history_noise, "base_model": str(base)}
+    state = fit_stage(STAGE, options, network, _loss(config, options.history_noise), sources, options.resume, extra)
     network = network.cpu().eval()
     regression_nll = _regression_nll(validation_frames)
     model.sampler = network
