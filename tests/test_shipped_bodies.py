@@ -19,6 +19,7 @@ from bus_helpers import REPLY_WAIT_MS
 from gesture_robot.description import load_robot
 from gesture_robot.description.limits_file import load_limits
 from gesture_robot.retarget import Retargeter
+from gesture_robot.retarget.quality import at_limit_share
 
 BODIES = ("nao_dynamixel", "op3", "poppy_torso")
 
@@ -71,10 +72,10 @@ def test_gestures_stay_inside_the_limits_and_the_upper_arms_follow_the_speaker(n
     retargeter = Retargeter.for_skeleton(robot, joint_names)
     angles, _ = retargeter.sequence(positions)
     assert np.all(angles >= robot.pos_min) and np.all(angles <= robot.pos_max)
-    at_limit = ((angles - robot.pos_min < 0.01) | (robot.pos_max - angles < 0.01)).mean(axis=0)
+    at_limit = at_limit_share(retargeter, angles)
     assert at_limit.max() < 0.02, dict(zip(robot.joint_names, at_limit.round(3)))
     for chain in ("left_arm", "right_arm"):
-        assert _upper_arm_correlation(Retargeter.for_skeleton(robot, joint_names), positions, angles, chain) > 0.8
+        assert _upper_arm_correlation(retargeter, positions, angles, chain) > 0.8
 
 
 @pytest.mark.parametrize("name", ("op3", "poppy_torso"))
