@@ -20,8 +20,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 FENCE = re.compile(r"^```([^\n`]*)\n(.*?)^```", re.M | re.S)
-#: Info strings a block may carry: shell blocks say whether they run here (bash) or not (console).
-KNOWN_INFO = {"bash", "console", "text", "ini", "toml", "python", "json", ""}
+#: Info strings a block may carry: shell blocks say whether they run here (bash) or not (console);
+#: a block with none is refused, so no command can slip past both lists.
+KNOWN_INFO = {"bash", "console", "text", "ini", "toml", "python", "json"}
 LINK = re.compile(r"\]\(([^)#\s]+)(#[^)]*)?\)")
 
 
@@ -41,7 +42,7 @@ def test_every_block_says_what_it_is() -> None:
         for match in FENCE.finditer(page.read_text())
         if match.group(1).strip() not in KNOWN_INFO
     ]
-    assert not unknown, f"blocks with an info string the test does not know (use bash or console): {unknown}"
+    assert not unknown, f"blocks with no info string or one the test does not know (use bash or console): {unknown}"
 
 
 def test_links_between_the_pages_point_at_files() -> None:
