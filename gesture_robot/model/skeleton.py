@@ -39,4 +39,4 @@ class Skeleton:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "Skeleton":
-        return cls(**{**values, "joint_names": tuple(values["joint_names"])})
+        return cls(**values)  # joint_names: a JSON list, made a tuple by __post_init__

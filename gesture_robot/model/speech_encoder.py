@@ -71,7 +71,7 @@ class SpeechEncoderConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "SpeechEncoderConfig":
-        return cls(**{**values, "frame_widths": tuple(values["frame_widths"])})
+        return cls(**values)  # frame_widths: a JSON list, made a tuple by __post_init__
 
 
 def _tanh_(x: torch.Tensor) -> torch.Tensor:
