@@ -212,9 +212,7 @@ def _options(args: argparse.Namespace) -> DaemonOptions:
         exact=args.exact,
         log_level=logging.getLogger().getEffectiveLevel(),
     )  # -q / -v reach the model process
-    if args.fast and options.input_path is None:
-        raise ConfigError(None, "--fast", "--fast needs --input FILE", "add --input speech.wav")
-    return options
+    return options  # what the command line alone makes impossible: `daemon_options.check_options`
 
 
 def run(args: argparse.Namespace) -> int:
