@@ -46,6 +46,19 @@ def test_after_the_move_every_arrival_waits_at_most_the_margin_and_the_grid_hold
     assert aligner.shift_s() == 0.0 and aligner.shifts == 1
 
 
+def test_fewer_than_one_pose_in_a_hundred_misses_its_cycle_so_the_p99_wait_is_not_a_period():
+    """A pose that arrives after its cycle started waits a whole period, so the wait's p99 is under
+    a period only while under 1 % miss. Arrivals: 97.5 % within 0.8 ms around 2 ms, a tail of 2.5 %
+    spread to 4 ms (a descheduled model process). The grid moves past 99.5 % of them: 0.5 % miss."""
+    main = _cluster(0.002, 0.0008, n=975)
+    tail = np.linspace(0.0025, 0.004, 25)
+    arrivals = np.concatenate([main, tail])
+    waits = np.mod(cycle_shift_s(arrivals, PERIOD_S) - arrivals, PERIOD_S)
+    missed = waits > PERIOD_S / 2  # the cycle started just before it: it waits for the next one
+    assert np.mean(missed) < 0.01
+    assert np.percentile(waits, 99) < 0.003  # the tail's width and the margin, not a period
+
+
 def test_the_scheduler_moves_its_grid_a_tenth_of_a_period_per_cycle():
     clock = VirtualClock(10.0)
     scheduler = DeadlineScheduler(clock, PERIOD_S, start_s=10.0)

@@ -33,7 +33,9 @@ log = logging.getLogger(__name__)
 WINDOW_POSES = 100
 FIRST_WINDOW_POSES = 10
 #: The share of arrivals a cycle should find already there, and the extra wait allowed behind them.
-ARRIVAL_QUANTILE = 0.98
+#: A pose that misses its cycle waits a whole period, so the pose latency's p99 stays below a period
+#: only while fewer than 1 % miss: 99.5 %, not 98 % (with which up to 2 % missed by design).
+ARRIVAL_QUANTILE = 0.995
 MARGIN_S = 0.0005
 #: A shift smaller than this is not worth a move; a cluster wider than this share of the period
 #: is not one.
