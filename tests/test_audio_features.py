@@ -93,7 +93,7 @@ def test_recipe_with_inconsistent_rate_is_refused():
 
 
 def test_extract_refuses_non_finite_samples():
-    samples = synthetic_voice(0.5, 16000)
+    samples = synthetic_voice(0.5, 16000).copy()  # the bench's signals are cached and read-only
     samples[100] = np.nan
     with pytest.raises(AudioError, match="NaN or infinite"):
         extract_features(samples, 16000, RECIPES["mfcc"])
