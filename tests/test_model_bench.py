@@ -16,10 +16,10 @@ def test_model_bench_rows_cover_the_issue_figures_with_goals():
     rows = model_bench.run(BenchOptions(quick=True))
     by_figure = {row.figure: row for row in rows}
     goals = {
-        "streaming, per window (median), published IVA'19 model": "<= 1.0 ms",
-        "streaming, per window (median), default model with its sampler": "<= 1.0 ms",
+        "streaming, per window (median), published IVA'19 model": "<= 1 ms",
+        "streaming, per window (median), default model with its sampler": "<= 1 ms",
         "offline 20 s of audio, features + model (warm)": "<= 0.2 s",
-        "start to first pose, fresh process (load_streamer)": "<= 2.0 s",
+        "start to first pose, fresh process (load_streamer)": "<= 2 s",
         "load_model('demo_model'), fresh process": "<= 1 s",
         "load_model('iva19_trinity'), fresh process": "<= 1 s",
         "generate 20 s of speech, whole process (default model)": "<= 1.5 s",

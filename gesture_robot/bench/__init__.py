@@ -64,6 +64,33 @@ class BenchOptions:
     shared: dict[str, object] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class Goal:
+    """A figure's goal, said once: the text a row shows and the verdict `met` both come from `bound`,
+    so a row can never print one bound and judge another (or `<=` in words and `<` in code)."""
+
+    bound: float
+    unit: str = ""
+    at_least: bool = False  # the figure must reach the bound (else stay under it)
+    strict: bool = False  # `<` / `>` instead of `<=` / `>=`
+    label: str = ""  # what the bound is, when it is not a plain number: "1.5x wire", "real time"
+
+    @property
+    def text(self) -> str:
+        """As the table prints it: "<= 12 ms", ">= 20x", "< 1 (real time)"."""
+        operator = (">" if self.at_least else "<") + ("" if self.strict else "=")
+        unit = self.unit if self.unit in ("", "x") else f" {self.unit}"
+        return f"{operator} {self.bound:.4g}{unit}" + (f" ({self.label})" if self.label else "")
+
+    def met(self, value: float) -> bool | None:
+        """Whether `value` meets the goal; None where nothing was measured (NaN)."""
+        if math.isnan(value):
+            return None
+        if self.at_least:
+            return bool(value > self.bound if self.strict else value >= self.bound)
+        return bool(value < self.bound if self.strict else value <= self.bound)
+
+
 @dataclass
 class BenchRow:
     area: str
@@ -73,6 +100,13 @@ class BenchRow:
     goal: str = ""  # e.g. "<= 1 ms"
     met: bool | None = None  # None where there is no goal
     note: str = ""
+
+    @classmethod
+    def judged(cls, area: str, figure: str, value: float, unit: str, goal: Goal | None, note: str = "") -> BenchRow:
+        """A row whose goal text and verdict are `goal`'s (no goal: neither)."""
+        if goal is None:
+            return cls(area, figure, value, unit, note=note)
+        return cls(area, figure, value, unit, goal.text, goal.met(value), note)
 
 
 def _format_value(value: float) -> str:
@@ -141,13 +175,12 @@ def run_bench(options: BenchOptions) -> list[BenchRow]:
     if not options.only:
         total_s, goal_s = time.perf_counter() - began_s, QUICK_GOAL_S if options.quick else FULL_GOAL_S
         timing.append(
-            BenchRow(
+            BenchRow.judged(
                 "bench",
                 f"whole run{' (--quick)' if options.quick else ''}: wall time",
                 total_s,
                 "s",
-                f"<= {goal_s:g} s",
-                total_s <= goal_s,
+                Goal(goal_s, "s"),
                 f"CPU {_cpu_s() - began_cpu_s:.1f} s; {_load()} at the end",
             )
         )

@@ -15,7 +15,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from gesture_robot.bench import BenchOptions, BenchRow
+from gesture_robot.bench import BenchOptions, BenchRow, Goal
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.robot.registry import PROTOCOLS, bus_entry, load_part, open_bus
 from gesture_robot.robot.sdk_bus import SdkServoBus
@@ -70,23 +70,21 @@ def _cycle_rows(
             "ms",
             note=f"{bus.baud} baud, 10 bits/byte, return delay {robot.bus.return_delay_us} us",
         ),
-        BenchRow(
+        BenchRow.judged(
             AREA,
             f"{label} cycle median, {len(robot.joints)} servos",
             median_ms,
             "ms",
-            f"<= {GOAL_RATIO * wire_ms:.2f} ms (1.5x wire)",
-            median_ms <= GOAL_RATIO * wire_ms,
+            Goal(GOAL_RATIO * wire_ms, "ms", label=f"{GOAL_RATIO:g}x wire"),
             note,
         ),
         BenchRow(AREA, f"{label} cycle p99", 1e3 * float(np.percentile(durations, 99)), "ms", note=note),
-        BenchRow(
+        BenchRow.judged(
             AREA,
             f"{label} cycle / wire time",
             median_ms / wire_ms,
             "x",
-            f"<= {GOAL_RATIO}",
-            median_ms / wire_ms <= GOAL_RATIO,
+            Goal(GOAL_RATIO),
             note,
         ),
     ]
@@ -112,13 +110,12 @@ def _missing_servo_row(robot: RobotDescription, reads: int, control_period_s: fl
             emulator.faults.silent_ids.clear()
             bus.close()
     cost_ms = 1e3 * float(np.median(costs))
-    return BenchRow(
+    return BenchRow.judged(
         AREA,
         f"{robot.bus.protocol} read of a silent servo (timeout)",
         cost_ms,
         "ms",
-        f"<= {1e3 * control_period_s:g} ms (one control cycle)",
-        cost_ms <= 1e3 * control_period_s,
+        Goal(1e3 * control_period_s, "ms", label="one control cycle"),
         f"the SDK's own timeout would be {SDK_MISSING_SERVO_MS:.0f} ms",
     )
 

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from gesture_robot.bench import BenchOptions, BenchRow
+from gesture_robot.bench.runtime import JITTER_P99_GOAL, MISSES_GOAL
 
 if TYPE_CHECKING:
     from selenium.webdriver.remote.webdriver import WebDriver
@@ -188,23 +189,21 @@ def run(options: BenchOptions) -> list[BenchRow]:
                 continue
             snap, cpu_fraction = measured
             rows += [
-                BenchRow(
+                BenchRow.judged(
                     AREA,
                     f"control jitter p99, {label}",
                     snap.jitter_p99_ms,
                     "ms",
-                    "<= 2 ms",
-                    snap.jitter_p99_ms <= 2.0,
+                    JITTER_P99_GOAL,
                     note=f"{head}; {note}" if note else head,
                 ),
                 BenchRow(AREA, f"control jitter max, {label}", snap.jitter_max_ms, "ms"),
-                BenchRow(
+                BenchRow.judged(
                     AREA,
                     f"deadline misses, {label}",
                     100.0 * snap.miss_fraction,
                     "%",
-                    "< 0.1 %",
-                    snap.miss_fraction < 0.001,
+                    MISSES_GOAL,
                     note=f"{snap.missed_deadlines} of {snap.cycles + snap.missed_deadlines}",
                 ),
                 BenchRow(

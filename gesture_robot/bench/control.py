@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from gesture_robot.bench import BenchOptions, BenchRow
+from gesture_robot.bench import BenchOptions, BenchRow, Goal
 from gesture_robot.control import GestureController
 from gesture_robot.description import NAO_JOINTS, Kinematics, load_robot
 from gesture_robot.retarget import MAPPINGS, NAO_ANGLE_NAMES, TRINITY46_JOINT_NAMES, Retargeter, nao_skeleton_positions
@@ -113,13 +113,12 @@ def run(options: BenchOptions) -> list[BenchRow]:
         ]
     median, p99 = _percentiles_ms(list(cycle_s))
     rows += [
-        BenchRow(
+        BenchRow.judged(
             AREA,
             "retarget + limiter per cycle median",
             median,
             "ms",
-            f"<= {GOAL_MS} ms",
-            median <= GOAL_MS,
+            Goal(GOAL_MS, "ms"),
             f"{cycles} cycles at {rate_hz:g} Hz, {int(retargeting.sum())} retarget a {FRAME_FPS:g} fps frame, "
             f"{len(robot.joints)} joints, robot {options.robot}",
         ),

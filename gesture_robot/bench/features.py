@@ -17,7 +17,7 @@ import numpy as np
 from tqdm import tqdm
 
 from gesture_robot.audio import RECIPES, StreamingExtractor, extract_features
-from gesture_robot.bench import BenchOptions, BenchRow
+from gesture_robot.bench import BenchOptions, BenchRow, Goal
 
 log = logging.getLogger(__name__)
 
@@ -78,15 +78,13 @@ def run(options: BenchOptions) -> list[BenchRow]:
         recipe = RECIPES[name]
         native = voice_like(seconds, recipe.sample_rate)
         offline = offline_seconds(native, recipe.sample_rate, name, repeats) * (20.0 / seconds)
-        goal = name == "iva19_trinity"
         rows.append(
-            BenchRow(
+            BenchRow.judged(
                 AREA,
                 f"offline {name}, 20 s of audio",
                 offline,
                 "s",
-                goal=f"<= {OFFLINE_GOAL_S} s" if goal else "",
-                met=bool(offline <= OFFLINE_GOAL_S) if goal else None,
+                Goal(OFFLINE_GOAL_S, "s") if name == "iva19_trinity" else None,
                 note=f"{recipe.sample_rate} Hz input, warm, best of {repeats}"
                 + ("" if not options.quick else ", scaled from 1 s"),
             )
@@ -99,13 +97,12 @@ def run(options: BenchOptions) -> list[BenchRow]:
             BenchRow(AREA, f"stream {name}: 10 ms block, p99", float(np.percentile(costs, 99)), "ms", note=note)
         )
         rows.append(
-            BenchRow(
+            BenchRow.judged(
                 AREA,
                 f"stream {name}: compute per audio second",
                 realtime,
                 "s/s",
-                goal="< 1 (real time)",
-                met=bool(realtime < 1.0),
+                Goal(1.0, strict=True, label="real time"),
                 note=f"max block {costs.max():.1f} ms",
             )
         )

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from tqdm import tqdm
 
-from gesture_robot.bench import BenchOptions, BenchRow
+from gesture_robot.bench import BenchOptions, BenchRow, Goal
 from gesture_robot.model.steadied import EXACT_PHASES
 
 if TYPE_CHECKING:
@@ -111,13 +111,12 @@ def _streaming_rows(model: Any, what: str, features: np.ndarray) -> list[BenchRo
     costs = _window_costs_ms(model, features)
     median, p99 = float(np.median(costs)), float(np.percentile(costs, 99))
     return [
-        BenchRow(
+        BenchRow.judged(
             AREA,
             f"streaming, per window (median), {what}",
             median,
             "ms",
-            goal=f"<= {WINDOW_GOAL_MS} ms",
-            met=median <= WINDOW_GOAL_MS,
+            Goal(WINDOW_GOAL_MS, "ms"),
             note=f"{len(costs)} windows; numpy, 1 BLAS thread; authors' TF 9.3 ms",
         ),
         BenchRow(AREA, f"streaming, per window (p99), {what}", p99, "ms", note="same run"),
@@ -192,13 +191,12 @@ def _command_rows(samples: np.ndarray, sample_rate: int, repeats: int) -> list[B
             script = f"from gesture_robot.model import load_model; load_model({name!r})"
             load_s = _median_wall_s([sys.executable, "-c", script], repeats)
             rows.append(
-                BenchRow(
+                BenchRow.judged(
                     AREA,
                     f"load_model({name!r}), fresh process",
                     load_s,
                     "s",
-                    goal=f"<= {LOAD_GOAL_S:g} s",
-                    met=load_s <= LOAD_GOAL_S,
+                    Goal(LOAD_GOAL_S, "s"),
                     note=f"python start + import + load; median of {max(1, repeats)}",
                 )
             )
@@ -221,13 +219,12 @@ def _command_rows(samples: np.ndarray, sample_rate: int, repeats: int) -> list[B
             ]
             wall_s = _median_wall_s(command, repeats)
             rows.append(
-                BenchRow(
+                BenchRow.judged(
                     AREA,
                     f"generate 20 s of speech, whole process ({' '.join(extra) or 'default model'})",
                     wall_s,
                     "s",
-                    goal=f"<= {goal_s:g} s",
-                    met=wall_s <= goal_s,
+                    Goal(goal_s, "s"),
                     note=f"{sample_rate} Hz WAV; median of {max(1, repeats)}",
                 )
             )
@@ -260,13 +257,12 @@ def run(options: BenchOptions) -> list[BenchRow]:
         progress.update(1)
         total, model_only = _offline_seconds(model, samples, sample_rate, features, repeats)
         rows.append(
-            BenchRow(
+            BenchRow.judged(
                 AREA,
                 "offline 20 s of audio, features + model (warm)",
                 total,
                 "s",
-                goal=f"<= {OFFLINE_GOAL_S} s",
-                met=total <= OFFLINE_GOAL_S,
+                Goal(OFFLINE_GOAL_S, "s"),
                 note=f"{what}; one analysis (--exact); best of {repeats}; authors' stack ~1.0 s",
             )
         )
@@ -287,13 +283,12 @@ def run(options: BenchOptions) -> list[BenchRow]:
             np.save(samples_path, samples[: 3 * sample_rate])
             start = _fresh_process_seconds(FIRST_POSE_SCRIPT, model_path, samples_path, starts)
         rows.append(
-            BenchRow(
+            BenchRow.judged(
                 AREA,
                 "start to first pose, fresh process (load_streamer)",
                 start,
                 "s",
-                goal=f"<= {START_GOAL_S} s",
-                met=start <= START_GOAL_S,
+                Goal(START_GOAL_S, "s"),
                 note=f"python start + import + load + features of {model.future_frames + 2} frames + "
                 f"first pose; median of {starts}; authors' stack 5.9 s",
             )

@@ -15,7 +15,7 @@ from typing import Any, Callable, TypeVar
 
 import numpy as np
 
-from gesture_robot.bench import BenchOptions, BenchRow
+from gesture_robot.bench import BenchOptions, BenchRow, Goal
 from gesture_robot.motion.bvh import BvhFile, parse_bvh
 from gesture_robot.motion.bvh_write import write_bvh
 from gesture_robot.motion.resample import resample_positions
@@ -49,13 +49,12 @@ def _bvh_rows(n_frames: int, folder: Path) -> list[BenchRow]:
         BenchRow(AREA, "BVH parse", n_frames / parse_s, "frames/s", note=note),
         BenchRow(AREA, "forward kinematics (vectorised)", n_frames / fk_s, "frames/s", note=note),
         BenchRow(AREA, "resample 60 -> 20 fps (cubic)", n_frames / resample_s, "frames/s", note=note),
-        BenchRow(
+        BenchRow.judged(
             AREA,
             "load 200k-frame corpus (parse+FK+resample)",
             load_200k_s,
             "s",
-            goal="<= 60 s",
-            met=load_200k_s <= 60.0,
+            Goal(60, "s"),
             note="extrapolated from the rates above",
         ),
     ]

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from gesture_robot.bench import BenchOptions, BenchRow
+from gesture_robot.bench import BenchOptions, BenchRow, Goal
 from gesture_robot.bench.control import gesturing_skeleton
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.paths import robots_dir
@@ -51,13 +51,12 @@ def run(options: BenchOptions) -> list[BenchRow]:
             wall.append(time.perf_counter() - started)
         cpu_ms, wall_ms = 1e3 * float(np.median(cpu)), 1e3 * float(np.median(wall))
         rows += [
-            BenchRow(
+            BenchRow.judged(
                 AREA,
                 f"{name}: one frame, CPU median",
                 cpu_ms,
                 "ms",
-                f"<= {GOAL_MS:g} ms",
-                cpu_ms <= GOAL_MS,
+                Goal(GOAL_MS, "ms"),
                 f"chains: {_chain_sizes(robot)}; {frames} frames",
             ),
             BenchRow(AREA, f"{name}: one frame, wall median", wall_ms, "ms"),

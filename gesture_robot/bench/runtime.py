@@ -30,7 +30,7 @@ import numpy as np
 import soundfile
 
 from gesture_robot.audio import load_audio
-from gesture_robot.bench import BenchOptions, BenchRow
+from gesture_robot.bench import BenchOptions, BenchRow, Goal
 from gesture_robot.runtime.latency import StatsSnapshot
 
 if TYPE_CHECKING:
@@ -41,8 +41,11 @@ log = logging.getLogger(__name__)
 AREA = "runtime"
 #: Goals (issue 22): a pose out in the cycle it arrives, cycles aligned with the arrivals (features +
 #: model + pipe + write, 2-5 ms measured, with room for a loaded machine); a fifth of a core live.
-POSE_LATENCY_P99_GOAL_MS = 12.0
-CPU_GOAL_PERCENT = 20.0
+POSE_LATENCY_P99_GOAL = Goal(12.0, "ms")
+CPU_GOAL = Goal(20.0, "%")
+#: The control loop's own goals (the console's bench measures the same loop with a browser open).
+JITTER_P99_GOAL = Goal(2.0, "ms")
+MISSES_GOAL = Goal(0.1, "%", strict=True)
 #: 30 s gives ~600 poses and 3,000 cycles at 100 Hz: p99s that moved less than a run-to-run spread
 #: against 40 s (2026-12-22); the unaligned run is the comparison, half as long.
 QUICK_SECONDS, FULL_SECONDS, UNALIGNED_SECONDS = 3.0, 30.0, 15.0
@@ -101,8 +104,8 @@ class LiveRun:
     seconds: float
 
 
-def _row(figure: str, value: float, unit: str, goal: str = "", met: bool | None = None, note: str = "") -> BenchRow:
-    return BenchRow(AREA, figure, float(value), unit, goal, met, note)
+def _row(figure: str, value: float, unit: str, goal: Goal | None = None, note: str = "") -> BenchRow:
+    return BenchRow.judged(AREA, figure, float(value), unit, goal, note)
 
 
 def _live(options: BenchOptions, duration_s: float, align: bool) -> tuple[Daemon, int]:
@@ -157,14 +160,13 @@ def run(options: BenchOptions) -> list[BenchRow]:
         options.shared[LIVE_RUN_KEY] = LiveRun(snap, daemon.live_cpu_fraction, duration_s)
     rows = [
         _row("control jitter p50", snap.jitter_p50_ms, "ms", note=note),
-        _row("control jitter p99", snap.jitter_p99_ms, "ms", "<= 2 ms", snap.jitter_p99_ms <= 2.0),
+        _row("control jitter p99", snap.jitter_p99_ms, "ms", JITTER_P99_GOAL),
         _row("control jitter max", snap.jitter_max_ms, "ms"),
         _row(
             "deadline misses",
             100.0 * snap.miss_fraction,
             "%",
-            "< 0.1 %",
-            snap.miss_fraction < 0.001,
+            MISSES_GOAL,
             note=f"{snap.missed_deadlines} of {snap.cycles + snap.missed_deadlines}",
         ),
         _row(
@@ -178,8 +180,7 @@ def run(options: BenchOptions) -> list[BenchRow]:
             "pose latency p99",
             snap.pose_latency_p99_ms,
             "ms",
-            f"<= {POSE_LATENCY_P99_GOAL_MS:g} ms",
-            snap.pose_latency_p99_ms <= POSE_LATENCY_P99_GOAL_MS,
+            POSE_LATENCY_P99_GOAL,
             note=f"each stage's own p99: {_by_stage(snap.pose_latency_parts_p99_ms)}; "
             f"{snap.superseded_poses} poses superseded (came late together)",
         ),
@@ -194,8 +195,7 @@ def run(options: BenchOptions) -> list[BenchRow]:
             "CPU while live",
             cpu_percent,
             "% of one core",
-            f"<= {CPU_GOAL_PERCENT:g} %",
-            cpu_percent <= CPU_GOAL_PERCENT,
+            CPU_GOAL,
             note="the daemon and its model process, all threads, from start of live running to stop",
         ),
     ]

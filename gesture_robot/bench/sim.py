@@ -15,7 +15,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from gesture_robot.bench import BenchOptions, BenchRow
+from gesture_robot.bench import BenchOptions, BenchRow, Goal
 from gesture_robot.description import RobotDescription, load_robot
 
 log = logging.getLogger(__name__)
@@ -88,13 +88,12 @@ def run(options: BenchOptions) -> list[BenchRow]:
     frames = 5 if options.quick else 60
     factor, step_us = real_time_factor(robot, seconds, options.control_period_s)
     rows = [
-        BenchRow(
+        BenchRow.judged(
             AREA,
             f"simulation speed, no rendering ({1.0 / options.control_period_s:g} Hz MujocoBus)",
             factor,
             "x real time",
-            f">= {REAL_TIME_GOAL:g}x",
-            factor >= REAL_TIME_GOAL,
+            Goal(REAL_TIME_GOAL, "x", at_least=True),
             f"{seconds:g} s of gestures, 14 joints",
         ),
         BenchRow(AREA, "physics step (2 ms timestep) incl. bus overhead", step_us, "us"),
@@ -102,13 +101,12 @@ def run(options: BenchOptions) -> list[BenchRow]:
     for camera in ("front", "three_quarter"):
         median, p95 = frame_ms(robot, frames, camera, options.control_period_s)
         rows.append(
-            BenchRow(
+            BenchRow.judged(
                 AREA,
                 f"render 640x480 frame, {camera} (median)",
                 median,
                 "ms",
-                f"<= {FRAME_GOAL_MS:g} ms",
-                median <= FRAME_GOAL_MS,
+                Goal(FRAME_GOAL_MS, "ms"),
                 f"p95 {p95:.1f} ms, {frames} frames",
             )
         )

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gesture_robot.bench import BenchOptions, BenchRow
+from gesture_robot.bench import BenchOptions, BenchRow, Goal
 from gesture_robot.bench.features import voice_like
 
 if TYPE_CHECKING:
@@ -113,7 +113,7 @@ def run(options: BenchOptions) -> list[BenchRow]:
     recipe_phases = int(model.recipe.analysis_phases)  # what the published model steadies over
     for phases in (recipe_phases,) if options.quick else PHASE_COUNTS:
         mean_cpu_ms, costs = stream_costs_ms(model, samples, phases)
-        goal = f"<= {STEADIED_GOAL_MS:g} ms" if phases == recipe_phases else ""
+        goal = Goal(STEADIED_GOAL_MS, "ms") if phases == recipe_phases else None
         positions = steadied_positions(model, samples, SAMPLE_RATE, phases)
         agreements = [
             median_correlation(
@@ -124,13 +124,12 @@ def run(options: BenchOptions) -> list[BenchRow]:
         label = f"K={phases}"
         note = f"{MODEL_NAME}, {samples.size / SAMPLE_RATE:.1f} s of {kind} at 44.1 kHz"
         rows += [
-            BenchRow(
+            BenchRow.judged(
                 AREA,
                 f"{label}: streaming cost per pose, mean CPU",
                 mean_cpu_ms,
                 "ms",
                 goal,
-                mean_cpu_ms <= STEADIED_GOAL_MS if goal else None,
                 note=f"{phases} x (MFCC + model) + one Praat prosody, 50 ms blocks; {note}",
             ),
             BenchRow(
@@ -150,13 +149,12 @@ def run(options: BenchOptions) -> list[BenchRow]:
                 )
                 for delay, agreement in zip(delays, agreements)
             ),
-            BenchRow(
+            BenchRow.judged(
                 AREA,
                 f"{label}: self-agreement, worst of {len(delays)} delays",
                 min(agreements),
                 "r",
-                goal=f">= {AGREEMENT_GOAL:g}",
-                met=min(agreements) >= AGREEMENT_GOAL,
+                Goal(AGREEMENT_GOAL, at_least=True),
                 note=f"delays {', '.join(f'{d * 1000:g}' for d in delays)} ms; {note}",
             ),
             BenchRow(AREA, f"{label}: acceleration", average_acceleration(positions), "cm/frame²", note=note),

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from gesture_robot.bench import BenchOptions, BenchRow
+from gesture_robot.bench import BenchOptions, BenchRow, Goal
 from gesture_robot.model.autoencoder import (
     MotionAutoencoder,
     MotionAutoencoderConfig,
@@ -170,13 +170,12 @@ def recurrence_rows(windows: int, repeats: int, note: str) -> list[BenchRow]:
     for label, units, flavour in cases:
         ratio = recurrence_gemm_ratio(units, flavour, windows, 61, 32, repeats)
         rows.append(
-            BenchRow(
+            BenchRow.judged(
                 AREA,
                 f"SpeechE recurrence FLOP/s / GEMM FLOP/s ({label})",
                 ratio,
                 "ratio",
-                goal=">= 0.5",
-                met=ratio >= 0.5,
+                Goal(0.5, at_least=True),
                 note=f"{note}; {windows} windows of 61 frames, 32-frame chunks, forward + backward, "
                 f"best of {max(1, repeats) + 1} by {_recurrence_clock()[1]}",
             )
@@ -257,13 +256,12 @@ def measure(sizes: CorpusSizes) -> list[BenchRow]:
     ):
         epoch_s = PAPER_CORPUS_FRAMES / speed
         rows.append(
-            BenchRow(
+            BenchRow.judged(
                 AREA,
                 f"SpeechE epoch of a 206,000-frame corpus ({label})",
                 epoch_s,
                 "s",
-                goal="< 60 s",
-                met=epoch_s < 60.0,
+                Goal(60, "s", strict=True),
                 note=f"scaled per frame from {frames} frames (x {PAPER_CORPUS_FRAMES / frames:.0f})",
             )
         )

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gesture_robot.bench import BenchOptions, BenchRow
+from gesture_robot.bench import BenchOptions, BenchRow, Goal
 
 log = logging.getLogger(__name__)
 
@@ -170,13 +170,12 @@ def run(options: BenchOptions) -> list[BenchRow]:
     daemon_s = float(np.median(times)) if times else float("nan")
     start_s = float(np.median(starts))
     rows = [
-        BenchRow(
+        BenchRow.judged(
             AREA,
             "say: command to first sound, 10 words",
             start_s + daemon_s,
             "s",
-            goal=f"<= {FIRST_SOUND_GOAL_S} s",
-            met=bool(start_s + daemon_s <= FIRST_SOUND_GOAL_S) if times else None,
+            Goal(FIRST_SOUND_GOAL_S, "s"),
             note="the two rows below added (their medians), a daemon running" if times else note,
         ),
         BenchRow(
@@ -200,25 +199,23 @@ def run(options: BenchOptions) -> list[BenchRow]:
         result = evaluate_words(corpus, load_model(None), load_robot(options.robot), load_config(), load_lexicon())
     errors = [abs(s.error_s) for s in result.strokes]
     rows.append(
-        BenchRow(
+        BenchRow.judged(
             AREA,
             "strokes: apex at the servos within 150 ms of the word",
             result.landed_share * 100,
             "%",
-            goal=">= 90 %",
-            met=bool(result.landed_share >= 0.9),
+            Goal(90, "%", at_least=True),
             note=f"{len(result.strokes)} lexicon hits, median |error| {np.median(errors) * 1e3:.0f} ms",
         )
     )
     align = float(np.median(result.alignment_errors_s)) if result.alignment_errors_s else float("nan")
     rows.append(
-        BenchRow(
+        BenchRow.judged(
             AREA,
             "alignment: median |aligned - engine| word start",
             align * 1e3,
             "ms",
-            goal="<= 60 ms",
-            met=bool(align <= 0.060),
+            Goal(60, "ms"),
             note=f"festival speech aligned with espeak-ng, {len(result.alignment_errors_s)} words",
         )
     )
