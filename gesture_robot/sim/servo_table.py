@@ -58,7 +58,30 @@ class GoalLog:
         self.max_ticks = ticks if self.max_ticks is None else max(self.max_ticks, ticks)
 
 
-class VirtualServo(ServoMemory, ABC):
+class PositionEncoding:
+    """How a family maps the shaft's ticks to its position registers and back. Identity here; every
+    shipped family gives its own (protocol 1.0: the position within a turn unless multi-turn;
+    X-series: signed, Homing Offset, Drive Mode's reverse; Feetech: a sign bit). Apart from
+    VirtualServo because it is the one job that differs by register format, not by behaviour."""
+
+    def register_from_shaft(self, ticks: int) -> int:
+        """Shaft ticks -> the ticks the Present Position register shows (offset, direction applied)."""
+        return ticks
+
+    def shaft_from_register(self, ticks: int) -> int:
+        """The inverse of `register_from_shaft`: where the shaft must go for a register goal."""
+        return ticks
+
+    def encode_position(self, ticks: int) -> int:
+        """Ticks -> position register value: unsigned as on protocol 1.0 (others override)."""
+        return ticks
+
+    def decode_position(self, raw: int) -> int:
+        """Position register value -> ticks (the inverse of `encode_position`)."""
+        return raw
+
+
+class VirtualServo(PositionEncoding, ServoMemory, ABC):
     """Control table + rules of one servo. Not thread-safe: the emulator calls it under its lock.
 
     `servo_id` is the id the robot file gave this servo: the motion backend's key and the name
@@ -269,20 +292,6 @@ class VirtualServo(ServoMemory, ABC):
 
     def present_position(self) -> int:
         return self.register_from_shaft(self.backend.present_ticks(self.servo_id))
-
-    def register_from_shaft(self, ticks: int) -> int:
-        return ticks
-
-    def shaft_from_register(self, ticks: int) -> int:
-        return ticks
-
-    def encode_position(self, ticks: int) -> int:
-        """Ticks -> position register value: unsigned as on protocol 1.0 (others override)."""
-        return ticks
-
-    def decode_position(self, raw: int) -> int:
-        """Position register value -> ticks (the inverse of `encode_position`)."""
-        return raw
 
     def motion_mode(self) -> str:
         """'position', 'velocity' or 'other' (a mode the emulator holds still in)."""
