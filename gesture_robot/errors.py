@@ -6,7 +6,11 @@ its message on one line and exits non-zero instead of showing a traceback.
 
 from __future__ import annotations
 
-from pathlib import Path
+#: For the type checker only: every command imports this module, and `say TEXT` to a running
+#: daemon needs no pathlib (gesture_robot.cli.say_client).
+TYPE_CHECKING = False
+if TYPE_CHECKING:
+    from pathlib import Path
 
 #: The fix for a value of the wrong type in a config, robot or limits file, by pydantic's error type
 #: (the files are validated strictly: `true` is not 1, `"100"` is not 100).

@@ -95,7 +95,8 @@ with contextlib.redirect_stdout(io.StringIO()):
         "gesture_robot.cli.sampling_args",
         "gesture_robot.cli.train",  # evaluate reuses train's split parser
         "gesture_robot.cli.run",
-    }  # say takes every option of run
+        "gesture_robot.cli.say_client",
+    }  # say takes every option of run, and tries its client's path to a running daemon first
 
 
 @pytest.mark.parametrize("command", SUBCOMMANDS, ids=lambda c: c.name)

@@ -17,11 +17,17 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Mapping
-from pathlib import Path
-from typing import Any, NamedTuple
+from collections import namedtuple
 
 from gesture_robot.errors import GestureRobotError
+
+#: For the type checker only: reading the address (`read_address`) is `say TEXT`'s path to a
+#: running daemon, which imports neither typing nor pathlib (a tenth of that command's own time).
+TYPE_CHECKING = False
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+    from pathlib import Path
+    from typing import Any, NamedTuple
 
 
 class NoDaemon(GestureRobotError):
@@ -29,19 +35,31 @@ class NoDaemon(GestureRobotError):
     is off): `say` may start one of its own for its text without two daemons fighting for a bus."""
 
 
-class ApiAddress(NamedTuple):
-    """What a client needs to reach the daemon's API: where it listens, its token, whose it is."""
+if TYPE_CHECKING:
 
-    host: str
-    port: int
-    token: str
-    pid: int
+    class ApiAddress(NamedTuple):
+        """What a client needs to reach the daemon's API: where it listens, its token, whose it is."""
+
+        host: str
+        port: int
+        token: str
+        pid: int
+
+else:  # the same named tuple as typing.NamedTuple makes, without importing typing
+    ApiAddress = namedtuple("ApiAddress", ("host", "port", "token", "pid"))
+    ApiAddress.__doc__ = "What a client needs to reach the daemon's API: where it listens, its token, whose it is."
+
+
+def _address_file(environ: Mapping[str, str]) -> str:
+    runtime = environ.get("XDG_RUNTIME_DIR")
+    folder = os.path.join(runtime, "gesture-robot") if runtime else f"/tmp/gesture-robot-{os.getuid()}"
+    return os.path.join(folder, "api.json")
 
 
 def address_file_path(environ: Mapping[str, str] = os.environ) -> Path:
-    runtime = environ.get("XDG_RUNTIME_DIR")
-    folder = Path(runtime) / "gesture-robot" if runtime else Path(f"/tmp/gesture-robot-{os.getuid()}")
-    return folder / "api.json"
+    from pathlib import Path
+
+    return Path(_address_file(environ))
 
 
 def write_address(address: ApiAddress, environ: Mapping[str, str] = os.environ) -> Path:
@@ -69,10 +87,11 @@ def remove_address(pid: int) -> None:
 
 def read_address() -> ApiAddress:
     """The running daemon's address, or an error saying why there is none and what to do."""
-    path = address_file_path()
+    path = _address_file(os.environ)
     start = "start one with `gesture-robot run ...` (its [api] port not 0), or give --api-port"
     try:
-        fields = json.loads(path.read_text(encoding="utf-8"))
+        with open(path, encoding="utf-8") as stream:
+            fields = json.load(stream)
         address = ApiAddress(str(fields["host"]), int(fields["port"]), str(fields["token"]), int(fields["pid"]))
     except FileNotFoundError:
         raise NoDaemon(f"no daemon with an API is running ({path} is missing): {start}") from None
@@ -99,6 +118,8 @@ def configured_address(config_path: Path | None, port: int | None) -> tuple[str,
     most of the command's time). None where a value is not plainly valid (a port that is no whole
     number in 0..65535, a host or a token that is no string): the caller then loads the config,
     whose validation is the one that says what is wrong and how to fix it."""
+    from pathlib import Path
+
     from gesture_robot.paths import default_config_path
     from gesture_robot.toml_file import read_toml
 

@@ -11,10 +11,13 @@ from __future__ import annotations
 
 import json
 import socket
-from typing import Any
 
 from gesture_robot.api.address_file import NoDaemon
 from gesture_robot.errors import GestureRobotError
+
+TYPE_CHECKING = False  # for the type checker only: no typing at the command's start
+if TYPE_CHECKING:
+    from typing import Any
 
 
 class NoDaemonListens(NoDaemon):

@@ -11,27 +11,36 @@ imported inside `run`). A new subcommand is one row here plus its module.
 
 from __future__ import annotations
 
-import argparse
 import importlib
-import logging
 import sys
-from collections.abc import Collection
-from typing import NamedTuple
 
 from gesture_robot import __version__
 from gesture_robot.errors import GestureRobotError
 
-log = logging.getLogger("gesture_robot")
+#: For the type checker only: `say TEXT` to a running daemon imports neither argparse nor typing
+#: (`gesture_robot.cli.say_client`; argparse and its help formatter's imports are a
+#: quarter of that command's own time), so they are imported where a parser is built.
+TYPE_CHECKING = False
+if TYPE_CHECKING:
+    import argparse
+    from collections.abc import Collection
 
 
-class Subcommand(NamedTuple):
+class Subcommand:
     """One subcommand: its name on the command line, its line in `gesture-robot --help`, and the
-    module (under gesture_robot.cli) that builds its arguments and runs it. A named tuple: a
-    dataclass would import `dataclasses` (and `inspect`) into every command's start."""
+    module (under gesture_robot.cli) that builds its arguments and runs it. A plain class: a
+    dataclass would import `dataclasses` (and `inspect`), a named tuple `typing`, into every
+    command's start."""
 
-    name: str
-    help: str
-    module: str
+    __slots__ = ("name", "help", "module")
+
+    def __init__(self, name: str, help: str, module: str) -> None:
+        self.name = name
+        self.help = help
+        self.module = module
+
+    def __repr__(self) -> str:
+        return f"Subcommand({self.name!r}, {self.help!r}, {self.module!r})"
 
 
 #: Every subcommand, in the order `--help` lists them.
@@ -72,6 +81,8 @@ def _add_subcommand(
     subparsers: argparse._SubParsersAction[argparse.ArgumentParser], command: Subcommand, full: bool
 ) -> None:
     """The subcommand's parser; with `full`, its module is imported and adds its arguments."""
+    import argparse
+
     if not full:
         subparsers.add_parser(command.name, help=command.help)
         return
@@ -90,6 +101,8 @@ def _add_subcommand(
 def build_parser(full: Collection[str] | None = None) -> argparse.ArgumentParser:
     """The whole command line. `full` names the subcommands whose arguments are built (their
     modules imported); None builds every one (tests, documentation)."""
+    import argparse
+
     parser = argparse.ArgumentParser(
         prog="gesture-robot",
         description="Make a humanoid robot gesture while speech is heard (Kucherenko et al., IVA 2019).",
@@ -106,6 +119,8 @@ def build_parser(full: Collection[str] | None = None) -> argparse.ArgumentParser
 
 
 def setup_logging(verbose: int, quiet: bool) -> None:
+    import logging  # here, not at the top: `say TEXT` to a running daemon logs nothing (5 ms)
+
     level = logging.WARNING if quiet else (logging.INFO if verbose < 2 else logging.DEBUG)
     logging.basicConfig(
         level=level, format="%(asctime)s %(levelname)-7s %(name)s: %(message)s", datefmt="%H:%M:%S", stream=sys.stderr
@@ -135,6 +150,10 @@ def _with_subcommand(argv: list[str]) -> tuple[list[str], str | None]:
 
 def main(argv: list[str] | None = None) -> int:
     argv, command = _with_subcommand(list(sys.argv[1:] if argv is None else argv))
+    if command == "say" and not any(a in ("-h", "--help", "--version") for a in argv[: argv.index("say")]):
+        said = _say_to_running_daemon(argv[argv.index("say") + 1 :])
+        if said is not None:
+            return said
     parser = build_parser(full=() if command is None else (command,))
     args = parser.parse_args(argv)
     if args.command is None:
@@ -143,6 +162,21 @@ def main(argv: list[str] | None = None) -> int:
     setup_logging(args.verbose, args.quiet)
     try:
         return int(args.func(args) or 0)
+    except GestureRobotError as exc:
+        print(f"gesture-robot: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+def _say_to_running_daemon(argv: list[str]) -> int | None:
+    """`say TEXT` handed to the daemon already running, before the whole command line is built
+    (run's every option, their modules: most of the command's own time); None where it takes
+    more than the running daemon's arguments or finds no daemon (the whole command decides)."""
+    from gesture_robot.cli.say_client import to_running_daemon
+
+    try:
+        return to_running_daemon(argv)
     except GestureRobotError as exc:
         print(f"gesture-robot: error: {exc}", file=sys.stderr)
         return 2

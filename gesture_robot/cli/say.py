@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import logging
-
-log = logging.getLogger(__name__)
 
 DESCRIPTION = """\
 Say TEXT through the speakers with an installed TTS engine (espeak-ng by default; festival,
@@ -59,6 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from gesture_robot.api.address_file import NoDaemon
     from gesture_robot.cli import run as run_command
+    from gesture_robot.cli.say_client import daemon_address, say_through
     from gesture_robot.errors import ConfigError
 
     if args.say is not None:
@@ -72,12 +70,14 @@ def run(args: argparse.Namespace) -> int:
             f"leave out --to-daemon to start one for this text, or leave out {setup[0]}",
         )
     if args.to_daemon:
-        return _say_through(_daemon_address(args), args)
+        return say_through(daemon_address(args.config, args.api_port), args.text, args.voice)
     if not (args.no_daemon or setup):
         try:
-            return _say_through(_daemon_address(args), args)
+            return say_through(daemon_address(args.config, args.api_port), args.text, args.voice)
         except NoDaemon as exc:
-            log.info("no running daemon takes the text (%s); starting one for it", exc)
+            import logging
+
+            logging.getLogger(__name__).info("no running daemon takes the text (%s); starting one for it", exc)
     args.say = args.text
     return run_command.run(args)
 
@@ -94,40 +94,3 @@ def setup_options_given(args: argparse.Namespace) -> list[str]:
         for action in probe._actions
         if action.dest not in TO_DAEMON_ARGUMENTS and getattr(args, action.dest, action.default) != action.default
     ]
-
-
-def _daemon_address(args: argparse.Namespace) -> tuple[str, int, str]:
-    """(host, port, token) of the daemon to send the text to: the address file's, or the [api] of
-    --config / --api-port; `NoDaemon` where there is none.
-
-    Neither path validates the whole config (pydantic alone takes ~0.4 s to import): the address
-    file holds the port and token, and a named [api] is read as plain TOML where it is plainly
-    valid (`configured_address`), else through the config, whose errors say what to fix."""
-    from gesture_robot.api.address_file import NoDaemon, configured_address, read_address
-
-    if args.config is None and args.api_port is None:
-        address = read_address()
-        return address.host, address.port, address.token
-    found = configured_address(args.config, args.api_port)
-    if found is None:
-        from gesture_robot.config import load_config
-
-        api = load_config(args.config, {"api.port": args.api_port}, {"api.port": "--api-port"}).api
-        found = api.host, api.port, api.token
-    if found[1] == 0:
-        raise NoDaemon(
-            "the [api] port is 0 there (the API is off): give the running daemon's --api-port, "
-            "or leave out --to-daemon to start one for this text"
-        )
-    return found
-
-
-def _say_through(daemon: tuple[str, int, str], args: argparse.Namespace) -> int:
-    """POST the text to the daemon's /say; its answer comes once the sound has started."""
-    from gesture_robot.api.client import post_json
-
-    host, port, token = daemon
-    body = {"text": args.text} if args.voice is None else {"text": args.text, "voice": args.voice}
-    answer = post_json(host, port, "/say", body, token)
-    print(f"saying: {answer.get('saying', args.text)} ({answer.get('duration_s', 0.0):.1f} s)")
-    return 0
