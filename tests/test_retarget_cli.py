@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +10,7 @@ import pytest
 
 from gesture_robot.cli import main
 from gesture_robot.description import load_robot
-from gesture_robot.retarget import MAPPINGS, TRINITY46_JOINT_NAMES, nao_skeleton_positions
+from gesture_robot.retarget import MAPPINGS, TRINITY46_JOINT_NAMES, Retargeter, nao_skeleton_positions
 from gesture_robot.retarget.nao_kinematics import ANGLE_INDEX
 
 TRINITY_AXES = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
@@ -54,7 +55,15 @@ def test_retarget_writes_angles_in_robot_order_and_a_plot(motion_file, tmp_path:
     assert angles.shape == (40, len(robot.joint_names))
     assert (angles >= robot.pos_min).all() and (angles <= robot.pos_max).all()
     elbow = robot.index("LElbowRoll")
-    assert np.abs(raw[:, elbow] - human[:, ANGLE_INDEX["LElbowRoll"]]).max() < 1e-4  # float32 file, cm
+    # The solved angles of the shipped mapping, whose limb table scales the wave's forearm swing into
+    # the robot's knees (retarget/limb_range.py); read as they are, they are the wave's own (1e-4: float32, cm).
+    with np.load(path) as motion:
+        positions, joint_names = motion["positions"].astype(np.float64), tuple(motion["joint_names"])
+    solved = Retargeter.for_skeleton(robot, joint_names).sequence(positions)[1]
+    assert np.abs(raw - solved).max() < 1e-9
+    plain = Retargeter(robot, MAPPINGS["trinity46"].with_neutral(replace(MAPPINGS["trinity46"].neutral, limbs=())))
+    as_it_is = plain.sequence(positions)[1]
+    assert np.abs(as_it_is[:, elbow] - human[:, ANGLE_INDEX["LElbowRoll"]]).max() < 1e-4
     assert np.corrcoef(angles[:, elbow], human[:, ANGLE_INDEX["LElbowRoll"]])[0, 1] > 0.99
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and plot.stat().st_size > 20_000
     assert "wrote" in capsys.readouterr().out

@@ -7,8 +7,8 @@
 Motion files are BVH takes or MOTION.npz files (`gesture-robot generate`), all of one skeleton;
 the mapping is found from their joint names (as the retargeter finds it). `--mean-pose` takes the
 neutral lean and head tilt from a dataset's mean pose ((J, 3) or (3J,) .npy, in the joint order of
-the motion files) and only the head's spread from the motion. Paste the output into
-gesture_robot/retarget/mappings/NAME.toml.
+the motion files) and only the head's spread and the limbs' reach (`[neutral.limbs]`) from the
+motion. Paste the output into gesture_robot/retarget/mappings/NAME.toml.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from gesture_robot.errors import GestureRobotError
     from gesture_robot.retarget import find_mapping
-    from gesture_robot.retarget.neutral_fit import neutral_from_motion
+    from gesture_robot.retarget.neutral_fit import limb_spreads, neutral_from_motion
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("motion", type=Path, nargs="+", help="BVH takes or MOTION.npz files of one skeleton")
@@ -56,7 +56,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.mean_pose is not None:
             mean = np.load(args.mean_pose).reshape(1, len(names), 3)
             posed = neutral_from_motion(mapping, mean, args.source, spread=False)
-            neutral = replace(neutral, spine_lean_rad=posed.spine_lean_rad, head_tilt_rad=posed.head_tilt_rad)
+            # The limbs are read in the torso frame that lean sets upright, as the retargeter will read them.
+            limbs = limb_spreads(mapping, positions, posed.spine_lean_rad)
+            lean, tilt = posed.spine_lean_rad, posed.head_tilt_rad
+            neutral = replace(neutral, spine_lean_rad=lean, head_tilt_rad=tilt, limbs=limbs)
     except (GestureRobotError, ValueError, OSError) as exc:
         print(f"skeleton_neutral: {exc}", file=sys.stderr)
         return 2

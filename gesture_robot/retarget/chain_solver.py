@@ -191,6 +191,16 @@ class ChainSolver:
             out.append((self.robot.index(name), k, float(np.sign(axis[k]))))
         return out
 
+    @property
+    def initial(self) -> np.ndarray:
+        """The angles the solve started from (those that map onto the robot's rest)."""
+        return self._rest.copy()
+
+    def restart(self, angles: np.ndarray) -> None:
+        """Forget the motion so far: the next frame starts from `angles` (n,), with no extrapolation."""
+        self.angles = np.asarray(angles, dtype=np.float64).copy()
+        self._previous = None
+
     # ------------------------------------------------------------------ per frame
     def solve(self, human: HumanDirections) -> np.ndarray:
         """One frame: the raw angles (n,) in robot order (warm-started from the last frame)."""

@@ -13,7 +13,13 @@ from the dataset's motion; or the training data's mean pose, which every checkpo
   tilts are read from it, so the usual head maps onto the robot's rest;
 - `head_spread_rad` (forward, sideways): the 98th percentile of |tilt - neutral|: the retargeter
   scales a head joint down where the robot file's gain would carry that spread past the joint's
-  soft knee (`Retargeter`), so real motion stays off the head's limits.
+  soft knee (`Retargeter`), so real motion stays off the head's limits;
+- `limbs` (`[neutral.limbs]`): each limb direction the solve matches (the spine, and per arm the
+  upper arm in the torso frame and the forearm in the upper arm's), its usual direction (the
+  median) and, towards each of `BEARINGS` bearings around it, how far its swing from there goes
+  (the 98th percentile over the frames that swing that way; `LimbSpread`):
+  `limb_range.LimbRanges` solves those extremes on the robot and scales a limb's swing where they
+  would carry a joint of its chain past the joint's soft knee.
 
 `HumanPoseReader` applies the two rotations; `neutral_fit.neutral_from_motion` computes the figures.
 """
@@ -26,6 +32,29 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: The limb directions a `[neutral.limbs]` table may give (`LimbSpread.limb`).
+LIMBS = ("spine", "left_upper", "left_fore", "right_upper", "right_fore")
+#: Bearings around a limb's usual direction at which its swing's reach is given (every 45 deg, from
+#: the first of `swing_axes`, towards the second).
+BEARINGS = 8
+
+
+@dataclass(frozen=True)
+class LimbSpread:
+    """One limb direction's usual direction and how far its swing goes each way, from a dataset.
+
+    `direction`: unit, the spine's in the lean frame, an upper arm's in the torso frame, a forearm's
+    in its upper arm's frame (the upper arm's swing from its own usual direction taken back, so a
+    bend of the elbow is the same figure wherever the arm points). `reach_rad` (`BEARINGS`,): per
+    bearing b (b x 45 deg along `swing_axes(direction)`) the 98th percentile of the swing's size
+    (rad) over the frames whose swing points within half a bearing's step of it; 0 where none does.
+    Per bearing, not per axis: a limb that swings along a diagonal (up and out) is far out on both
+    axes at once, which percentiles per axis put outside their ellipse in most of those frames."""
+
+    limb: str
+    direction: tuple[float, float, float]
+    reach_rad: tuple[float, ...]
+
 
 @dataclass(frozen=True)
 class SkeletonNeutral:
@@ -35,6 +64,7 @@ class SkeletonNeutral:
     head_tilt_rad: tuple[float, float]
     head_spread_rad: tuple[float, float] | None
     source: str
+    limbs: tuple[LimbSpread, ...] = ()
 
     def torso_correction(self) -> np.ndarray:
         """(3, 3) turning torso-frame directions so the neutral torso is upright (C: e_z -> the lean)."""
@@ -54,6 +84,12 @@ class SkeletonNeutral:
         if self.head_spread_rad is not None:
             lines.append(f"head_spread_rad = [{self.head_spread_rad[0]:.4f}, {self.head_spread_rad[1]:.4f}]")
         lines.append(f"source = {json.dumps(self.source)}")
+        if self.limbs:
+            lines += ["", "[neutral.limbs]"]
+            for spread in self.limbs:
+                direction = ", ".join(f"{v:.4f}" for v in spread.direction)
+                reach = ", ".join(f"{r:.4f}" for r in spread.reach_rad)
+                lines.append(f"{spread.limb} = {{ direction = [{direction}], reach_rad = [{reach}] }}")
         return "\n".join(lines) + "\n"
 
 
@@ -78,3 +114,54 @@ def rotation_from_z(v: np.ndarray) -> np.ndarray:
 def tilts(directions: np.ndarray) -> np.ndarray:
     """(T, 2) forward and sideways tilts of (T, 3) directions (x forward, y left, z up)."""
     return np.stack([np.arctan2(directions[:, 0], directions[:, 2]), np.arctan2(directions[:, 1], directions[:, 2])], 1)
+
+
+def swing_axes(direction: np.ndarray) -> np.ndarray:
+    """(2, 3) two unit axes across the unit `direction`: forward (x) made perpendicular to it (up, z,
+    where it points forward), and their cross product; a limb's swing is measured along them."""
+    n = np.asarray(direction, dtype=np.float64)
+    first = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    first = first - (first @ n) * n
+    first /= np.linalg.norm(first)
+    return np.stack([first, np.cross(n, first)])
+
+
+def swing_from(direction: np.ndarray, units: np.ndarray) -> np.ndarray:
+    """(T, 2) the swing of unit vectors `units` (T, 3) from `direction`, along `swing_axes` (rad):
+    the turn's angle times its unit tangent at `direction` (the logarithm on the sphere)."""
+    n = np.asarray(direction, dtype=np.float64)
+    units = np.asarray(units, dtype=np.float64).reshape(-1, 3)
+    cos = units @ n
+    across = units - cos[:, None] * n
+    sin = np.linalg.norm(across, axis=1)
+    angle = np.arctan2(sin, cos)
+    tangent = across * (angle / np.where(sin > 1e-12, sin, 1.0))[:, None]
+    return tangent @ swing_axes(n).T
+
+
+def swung(direction: np.ndarray, swing_rad: np.ndarray) -> np.ndarray:
+    """(T, 3) `direction` swung by (T, 2) swings along `swing_axes` (the inverse of `swing_from`)."""
+    n = np.asarray(direction, dtype=np.float64)
+    tangent = np.asarray(swing_rad, dtype=np.float64).reshape(-1, 2) @ swing_axes(n)
+    angle = np.linalg.norm(tangent, axis=1)
+    along = tangent / np.where(angle > 1e-12, angle, 1.0)[:, None]
+    return np.cos(angle)[:, None] * n + np.sin(angle)[:, None] * along
+
+
+def rotations_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) the smallest rotations taking unit `a` (3,) onto unit vectors `b` (T, 3) (Rodrigues;
+    a half turn about an axis across `a` where b is opposite)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64).reshape(-1, 3)
+    axis = np.cross(a, b)
+    cos = b @ a
+    skew = np.zeros((b.shape[0], 3, 3))
+    skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    skew -= skew.transpose(0, 2, 1)
+    opposite = cos < -1.0 + 1e-9
+    factor = 1.0 / np.where(opposite, 1.0, 1.0 + cos)
+    out = np.eye(3) + skew + (skew @ skew) * factor[:, None, None]
+    if opposite.any():
+        k = swing_axes(a)[0]
+        out[opposite] = 2.0 * np.outer(k, k) - np.eye(3)
+    return out

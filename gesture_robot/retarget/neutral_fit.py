@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from gesture_robot.retarget.human_pose import HumanPoseReader
+from gesture_robot.retarget.human_pose import HumanDirections, HumanPoseReader
 from gesture_robot.retarget.mapping import SkeletonMapping
-from gesture_robot.retarget.neutral import SkeletonNeutral, tilts
+from gesture_robot.retarget.neutral import BEARINGS, LimbSpread, SkeletonNeutral, rotations_between, swing_from, tilts
 
-#: The share of frames whose head tilt the spread covers.
+#: The share of frames whose head tilt the spread covers, and of those swinging each way whose
+#: limb swing the reach covers (so about 2 % of a dataset's frames pass a limb's reach).
 SPREAD_PERCENTILE = 98.0
+LIMB_PERCENTILE = 98.0
 
 
 def neutral_from_motion(
@@ -21,10 +23,8 @@ def neutral_from_motion(
 ) -> SkeletonNeutral:
     """The neutral of `mapping`'s skeleton (bound to its joint order) from motion (T, J, 3).
 
-    `spread=False` (a single mean pose, as a checkpoint stores) leaves the head's range unset."""
-    joint_names = mapping.joint_names
-    if joint_names is None:
-        raise ValueError(f"mapping {mapping.name!r} is not bound to a joint order (SkeletonMapping.bind)")
+    `spread=False` (a single mean pose, as a checkpoint stores) leaves the head's and limbs' ranges unset."""
+    joint_names = _joint_names(mapping)
     positions = np.asarray(positions, dtype=np.float64).reshape(-1, len(joint_names), 3)
     plain = HumanPoseReader(mapping.indices(joint_names), mapping.up_axis)
     spines = [d.spine for d in map(plain.read, positions) if d is not None and d.spine is not None]
@@ -38,12 +38,68 @@ def neutral_from_motion(
     heads = [d.head for d in map(upright.read, positions) if d is not None and d.head is not None]
     head = tilts(np.array(heads))
     head_tilt = (float(np.median(head[:, 0])), float(np.median(head[:, 1])))
-    head_spread = None
-    if spread:
-        level = SkeletonNeutral(spine_lean, head_tilt, None, "").head_correction()
-        around = np.abs(tilts(np.array(heads) @ level.T))
-        head_spread = (
-            float(np.percentile(around[:, 0], SPREAD_PERCENTILE)),
-            float(np.percentile(around[:, 1], SPREAD_PERCENTILE)),
-        )
-    return SkeletonNeutral(spine_lean, head_tilt, head_spread, source)
+    if not spread:
+        return SkeletonNeutral(spine_lean, head_tilt, None, source)
+    level = SkeletonNeutral(spine_lean, head_tilt, None, "").head_correction()
+    around = np.abs(tilts(np.array(heads) @ level.T))
+    head_spread = (
+        float(np.percentile(around[:, 0], SPREAD_PERCENTILE)),
+        float(np.percentile(around[:, 1], SPREAD_PERCENTILE)),
+    )
+    return SkeletonNeutral(spine_lean, head_tilt, head_spread, source, limb_spreads(mapping, positions, spine_lean))
+
+
+def limb_spreads(
+    mapping: SkeletonMapping, positions: np.ndarray, spine_lean_rad: tuple[float, float]
+) -> tuple[LimbSpread, ...]:
+    """Each limb direction's usual direction and reach per bearing (`neutral.LimbSpread`) in motion
+    (T, J, 3), read in the torso frame that the lean `spine_lean_rad` sets upright (the limb's
+    frames where they are defined; a limb defined in no frame is left out)."""
+    joint_names = _joint_names(mapping)
+    positions = np.asarray(positions, dtype=np.float64).reshape(-1, len(joint_names), 3)
+    reader = HumanPoseReader(
+        mapping.indices(joint_names), mapping.up_axis, SkeletonNeutral(spine_lean_rad, (0.0, 0.0), None, "")
+    )
+    frames = [d for d in map(reader.read, positions) if d is not None]
+    found = []
+    spines = np.array([d.spine for d in frames if d.spine is not None]).reshape(-1, 3)
+    if spines.size:
+        found.append(_spread("spine", spines))
+    for side in ("left", "right"):
+        arms = [_arm(d, side) for d in frames]
+        pairs = [(u, f) for u, f in arms if u is not None and f is not None]
+        if not pairs:
+            continue
+        uppers, fores = (np.array(column) for column in zip(*pairs))
+        upper = _spread(f"{side}_upper", uppers)
+        # The forearm in the upper arm's frame: the upper arm's swing from its usual direction taken back.
+        back = rotations_between(np.array(upper.direction), uppers).transpose(0, 2, 1)
+        found += [upper, _spread(f"{side}_fore", np.einsum("tij,tj->ti", back, fores))]
+    return tuple(found)
+
+
+def _arm(d: HumanDirections, side: str) -> tuple[np.ndarray | None, np.ndarray | None]:
+    arm = d.left if side == "left" else d.right
+    return arm.upper, arm.fore
+
+
+def _spread(limb: str, units: np.ndarray) -> LimbSpread:
+    """The usual direction (the normalised per-axis median) of unit vectors (T, 3) and, per bearing
+    around it, the percentile of the swing's size over the frames that swing towards that bearing."""
+    median = np.median(units, axis=0)
+    direction = median / np.linalg.norm(median)
+    swing = swing_from(direction, units)
+    size = np.hypot(swing[:, 0], swing[:, 1])
+    step = 2.0 * np.pi / BEARINGS
+    nearest = np.rint(np.arctan2(swing[:, 1], swing[:, 0]) / step).astype(np.intp) % BEARINGS
+    reach = [
+        float(np.percentile(size[nearest == b], LIMB_PERCENTILE)) if (nearest == b).any() else 0.0
+        for b in range(BEARINGS)
+    ]
+    return LimbSpread(limb, (float(direction[0]), float(direction[1]), float(direction[2])), tuple(reach))
+
+
+def _joint_names(mapping: SkeletonMapping) -> tuple[str, ...]:
+    if mapping.joint_names is None:
+        raise ValueError(f"mapping {mapping.name!r} is not bound to a joint order (SkeletonMapping.bind)")
+    return mapping.joint_names

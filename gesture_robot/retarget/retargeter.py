@@ -19,6 +19,7 @@ from gesture_robot.description import RobotDescription
 from gesture_robot.errors import ConfigError
 from gesture_robot.retarget.chain_solver import ChainSolver
 from gesture_robot.retarget.human_pose import HumanPoseReader
+from gesture_robot.retarget.limb_range import LimbRanges
 from gesture_robot.retarget.mapping import SkeletonMapping, find_mapping
 from gesture_robot.retarget.neutral_fit import neutral_from_motion
 from gesture_robot.retarget.soft_limits import SoftLimits
@@ -52,6 +53,9 @@ class Retargeter:
         initial_human = self._rest_in_human_terms()
         spread = neutral.head_spread_rad if neutral is not None else None
         self.solver = ChainSolver(robot, self.soft_limits, initial_human, spread)
+        # The dataset's usual limb extremes scaled into the soft knees (limb_range); None: as solved.
+        limbs = neutral.limbs if neutral is not None else ()
+        self.limb_ranges = LimbRanges.calibrate(self.solver, self.soft_limits, limbs) if limbs else None
         self.last_human_angles = initial_human.copy()
         self.non_finite_frames = 0
         self._frame_shape = (len(self.joint_names), 3)
@@ -91,13 +95,16 @@ class Retargeter:
             )
 
     def _human(self, positions: np.ndarray) -> np.ndarray:
-        """The raw solved angles (n,) of one pose, robot order (the previous ones if it is not finite)."""
+        """The raw solved angles (n,) of one pose, robot order (the previous ones if it is not finite); the
+        skeleton's limb swings are scaled into the robot's range first where the mapping has them."""
         directions = self.reader.read(positions)
         if directions is None:
             self.non_finite_frames += 1
             if self.non_finite_frames == 1:
                 log.warning("retarget: non-finite joint positions; holding the previous angles")
             return self.last_human_angles.copy()
+        if self.limb_ranges is not None:
+            directions = self.limb_ranges.compress(directions)
         self.last_human_angles = self.solver.solve(directions)
         return self.last_human_angles
 

@@ -1,0 +1,277 @@
+"""A skeleton's limb ranges (`[neutral.limbs]`, retarget/limb_range.py): the dataset's usual extremes
+land inside each robot's soft knees, the usual pose is shown as it is.
+
+The datasets here are made from the published model's motion for recorded speech (alsa-utils'
+voice prompts), as tests/test_retarget_neutral.py makes its Talking With Hands case: real motion
+capture swings the arms further than the model does (there is none on this machine), so the
+model's arm swings are widened threefold about their usual direction. Calibrated from that
+motion's own statistics, no joint of the NAO-like robot or Poppy sits within 0.01 rad of a hard
+limit in more than 2 % of frames; without the table the NAO-like robot's elbow yaw does (4.4 %).
+OP3's elbow is at its limit in 3.5 % of frames, 7 % without: its elbow bends either way (range
++-1.885 rad), and where motion takes the solve onto the other bend than the calibration's walk
+from the usual pose, the scales found do not hold it (`limb_range`: a good guess there, not a bound).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gesture_robot.description import load_robot
+from gesture_robot.errors import ConfigError
+from gesture_robot.retarget import MAPPINGS, Retargeter, find_mapping
+from gesture_robot.retarget.human_pose import ArmDirections, HumanDirections
+from gesture_robot.retarget.limb_range import CHAIN_OF
+from gesture_robot.retarget.mapping import load_mapping_file
+from gesture_robot.retarget.neutral import BEARINGS, LimbSpread, swing_from, swung
+from gesture_robot.retarget.neutral_fit import limb_spreads, neutral_from_motion
+from gesture_robot.retarget.quality import at_limit_share
+
+BODIES = ("nao_sim", "op3", "poppy_torso")
+SPEECH = sorted(p for p in Path("/usr/share/sounds/alsa").glob("*.wav") if p.stem != "Noise")[:4]
+MAPPING_FILE = Path(__file__).parents[1] / "gesture_robot/retarget/mappings/trinity46.toml"
+#: How much further than the model's the made dataset's arms swing from their usual direction.
+WIDER = 3.0
+#: Knee tolerance (rad): the calibration finds the crossing by linear interpolation within a walk step.
+KNEE_TOLERANCE_RAD = 0.03
+
+
+@pytest.fixture(scope="module")
+def wide_motion() -> tuple[np.ndarray, tuple[str, ...]]:
+    """(T, 46, 3) the published model's motion for recorded speech, its arms swinging `WIDER` times as far."""
+    if not SPEECH:
+        pytest.skip("no recorded speech (alsa-utils' /usr/share/sounds/alsa)")
+    from gesture_robot.audio import load_audio
+    from gesture_robot.model import load_model
+
+    model = load_model("iva19_trinity")
+    positions = np.concatenate([model.generate(*load_audio(path)) for path in SPEECH]).astype(np.float64)
+    rows = {name: i for i, name in enumerate(model.joint_names)}
+    for side in ("Left", "Right"):
+        shoulder, elbow, wrist = (rows[f"{side}{part}"] for part in ("Arm", "ForeArm", "Hand"))
+        hand = [rows[n] for n in model.joint_names if n.startswith(f"{side}Hand")]
+        upper = _widened(positions[:, elbow] - positions[:, shoulder])
+        fore = _widened(positions[:, wrist] - positions[:, elbow])
+        new_elbow = positions[:, shoulder] + upper
+        # The hand's joints move with the wrist.
+        positions[:, hand] += (new_elbow + fore - positions[:, wrist])[:, None, :]
+        positions[:, elbow] = new_elbow
+    return positions, tuple(model.joint_names)
+
+
+def _widened(segments: np.ndarray) -> np.ndarray:
+    """(T, 3) segments swung `WIDER` times as far from their median direction, lengths kept."""
+    length = np.linalg.norm(segments, axis=1, keepdims=True)
+    units = segments / length
+    usual = np.median(units, axis=0)
+    usual /= np.linalg.norm(usual)
+    return length * swung(usual, WIDER * swing_from(usual, units))
+
+
+def _calibrated(names: tuple[str, ...], positions: np.ndarray):
+    mapping = find_mapping(names)
+    return mapping, neutral_from_motion(mapping, positions, "the test's widened motion")
+
+
+@pytest.mark.parametrize("name", ("nao_sim", "poppy_torso"))
+def test_motion_swinging_further_than_the_model_stays_off_the_limits(name: str, wide_motion) -> None:
+    positions, names = wide_motion
+    mapping, neutral = _calibrated(names, positions)
+    robot = load_robot(name)
+    retargeter = Retargeter(robot, mapping.with_neutral(neutral))
+    at_limit = at_limit_share(retargeter, retargeter.sequence(positions)[0])
+    assert at_limit.max() <= 0.02, dict(zip(robot.joint_names, at_limit.round(3)))
+
+
+def test_without_the_limb_table_the_elbows_sit_at_their_limits_more(wide_motion) -> None:
+    """The NAO-like robot's elbow yaw and OP3's elbow, at a hard limit in more than 3 % of the wider
+    motion's frames as it is, less with the table (OP3's still 3.5 %: see the module's docstring)."""
+    positions, names = wide_motion
+    mapping, neutral = _calibrated(names, positions)
+    for name, elbow in (("nao_sim", "RElbowYaw"), ("op3", "r_el")):
+        robot = load_robot(name)
+        shares = []
+        for table in (neutral, replace(neutral, limbs=())):
+            retargeter = Retargeter(robot, mapping.with_neutral(table))
+            shares.append(at_limit_share(retargeter, retargeter.sequence(positions)[0])[robot.index(elbow)])
+        calibrated, as_it_is = shares
+        assert as_it_is > 0.03 and calibrated < as_it_is, (name, shares)
+
+
+def _wide_spreads() -> tuple[LimbSpread, ...]:
+    """The shipped Trinity table's usual directions, each reaching 1.2 rad every way (past every robot's knees)."""
+    neutral = MAPPINGS["trinity46"].neutral
+    assert neutral is not None and neutral.limbs
+    return tuple(replace(s, reach_rad=(1.2,) * BEARINGS) for s in neutral.limbs)
+
+
+def _directions(spreads: dict[str, LimbSpread], swings: dict[str, np.ndarray]) -> HumanDirections:
+    """Every limb at its usual direction but those in `swings`; a forearm's swing is in its upper arm's frame."""
+
+    def limb(name: str) -> np.ndarray:
+        usual = np.array(spreads[name].direction)
+        return swung(usual, swings[name])[0] if name in swings else usual
+
+    def arm(side: str) -> ArmDirections:
+        upper, fore = limb(f"{side}_upper"), limb(f"{side}_fore")
+        usual = np.array(spreads[f"{side}_upper"].direction)
+        axis = np.cross(usual, upper)
+        turned = fore
+        if np.linalg.norm(axis) > 1e-12:
+            k, angle = axis / np.linalg.norm(axis), math.atan2(np.linalg.norm(axis), float(usual @ upper))
+            turned = (
+                fore * math.cos(angle) + np.cross(k, fore) * math.sin(angle) + k * (k @ fore) * (1 - math.cos(angle))
+            )
+        return ArmDirections(upper, turned, None, None)
+
+    return HumanDirections(np.eye(3), limb("spine"), None, arm("left"), arm("right"))
+
+
+def _walked(retargeter: Retargeter, spreads: dict[str, LimbSpread], swings: dict[str, np.ndarray], compress: bool):
+    """The robot's angles (n,) after the limbs swing out to `swings` over 20 frames and hold there."""
+    solver = retargeter.solver
+    solver.restart(solver.initial)
+    angles = solver.initial
+    for k in list(range(21)) + [20] * 5:
+        frame = _directions(spreads, {n: k / 20 * s for n, s in swings.items()})
+        if compress:
+            assert retargeter.limb_ranges is not None
+            frame = retargeter.limb_ranges.compress(frame)
+        angles = solver.solve(frame)
+    return retargeter.soft_limits.linear(angles)
+
+
+def _outside_knees(retargeter: Retargeter, linear: np.ndarray, chain: str) -> float:
+    """How far (rad) the chain's joints are past their soft knees (0 inside)."""
+    robot, soft = retargeter.robot, retargeter.soft_limits
+    rows = [robot.index(j) for j in robot.chains[chain]]
+    low, high = (soft.pos_min + soft.margin)[rows], (soft.pos_max - soft.margin)[rows]
+    return float(np.maximum(np.maximum(low - linear[rows], linear[rows] - high), 0.0).max())
+
+
+#: Where the widened motion's arms have room (Poppy's), its table leaves every scale at 1.
+ROOMY = ("poppy_torso",)
+
+
+@pytest.mark.parametrize("name", BODIES)
+def test_each_limbs_usual_extreme_lands_inside_the_knees(name: str, wide_motion) -> None:
+    """Per limb and bearing, the dataset's reach there (the other limbs as usual) walked to as motion
+    arrives: inside the knees compressed; as it is, past them on some bearing where the robot has less room."""
+    positions, names = wide_motion
+    mapping, neutral = _calibrated(names, positions)
+    robot = load_robot(name)
+    retargeter = Retargeter(robot, mapping.with_neutral(neutral))
+    assert retargeter.limb_ranges is not None
+    by_name = {s.limb: s for s in neutral.limbs}
+    worst_as_it_is = 0.0
+    for limb in [s.limb for s in neutral.limbs if CHAIN_OF[s.limb] in robot.chains]:
+        for b in range(BEARINGS):
+            swings = {limb: _reach(by_name[limb], b)}
+            chain = CHAIN_OF[limb]
+            inside = _outside_knees(retargeter, _walked(retargeter, by_name, swings, True), chain)
+            assert inside <= KNEE_TOLERANCE_RAD, (limb, b, inside)
+            as_it_is = _outside_knees(retargeter, _walked(retargeter, by_name, swings, False), chain)
+            worst_as_it_is = max(worst_as_it_is, as_it_is)
+    scales = retargeter.limb_ranges.scales
+    if name in ROOMY:
+        assert worst_as_it_is == 0.0 and set(scales.values()) == {(1.0,) * BEARINGS}, scales
+    else:
+        assert worst_as_it_is > 0.1 and min(min(s) for s in scales.values()) < 0.9, scales
+
+
+def _reach(spread: LimbSpread, bearing: int) -> np.ndarray:
+    """(2,) the limb's swing out to its reach at bearing index `bearing`."""
+    angle = 2 * math.pi * bearing / BEARINGS
+    return spread.reach_rad[bearing] * np.array([math.cos(angle), math.sin(angle)])
+
+
+def test_the_usual_pose_and_every_limbs_bearing_are_kept() -> None:
+    robot = load_robot("op3")
+    spreads = {s.limb: s for s in _wide_spreads()}
+    neutral = MAPPINGS["trinity46"].neutral
+    assert neutral is not None
+    ranges = Retargeter(
+        robot, MAPPINGS["trinity46"].with_neutral(replace(neutral, limbs=tuple(spreads.values())))
+    ).limb_ranges
+    assert ranges is not None and min(min(s) for s in ranges.scales.values()) < 0.9
+    usual = _directions(spreads, {})
+    kept = ranges.compress(usual)
+    for side in ("left", "right"):
+        assert np.allclose(getattr(kept, side).upper, getattr(usual, side).upper, atol=1e-12)
+        assert np.allclose(getattr(kept, side).fore, getattr(usual, side).fore, atol=1e-12)
+    # A swing is shortened by its bearing's scale and keeps its bearing.
+    for b in range(BEARINGS):
+        angle = 2 * math.pi * b / BEARINGS
+        swing = 0.8 * np.array([math.cos(angle), math.sin(angle)])
+        upper = ranges.compress(_directions(spreads, {"left_upper": swing})).left.upper
+        assert upper is not None
+        direction = np.array(spreads["left_upper"].direction)
+        shown = swing_from(direction, upper)[0]
+        assert np.allclose(shown, ranges.scales["left_upper"][b] * swing, atol=1e-9), b
+
+
+NO_REACH = "reach_rad = [0, 0, 0, 0, 0, 0, 0, 0]"
+BAD_ENTRIES = [
+    (f"left_hand = {{ direction = [0.0, 0.0, 1.0], {NO_REACH} }}", "neutral.limbs.left_hand"),
+    ("spine = { direction = [0.0, 0.0, 1.0] }", "neutral.limbs.spine"),
+    (f"spine = {{ direction = [0.0, 0.0, 1.0], {NO_REACH}, low_rad = [0, 0] }}", "neutral.limbs.spine"),
+    ("spine = { direction = [0.0, 0.0, 1.0], reach_rad = [0.1, 0.1] }", "neutral.limbs.spine.reach_rad"),
+    (
+        "spine = { direction = [0.0, 0.0, 1.0], reach_rad = [-0.1, 0, 0, 0, 0, 0, 0, 0] }",
+        "neutral.limbs.spine.reach_rad",
+    ),
+    (f"spine = {{ direction = [0.0, 0.0, 0.0], {NO_REACH} }}", "neutral.limbs.spine.direction"),
+    (f"spine = {{ direction = [nan, 0.0, 1.0], {NO_REACH} }}", "neutral.limbs.spine.direction"),
+    (f'spine = {{ direction = "up", {NO_REACH} }}', "neutral.limbs.spine.direction"),
+]
+
+
+@pytest.mark.parametrize(("entry", "key"), BAD_ENTRIES)
+def test_a_bad_limbs_entry_is_one_line_naming_its_key(entry: str, key: str, tmp_path: Path) -> None:
+    text = MAPPING_FILE.read_text()
+    lines = [line for line in text.splitlines() if not line.startswith("spine = ")]
+    bad = tmp_path / "bad.toml"
+    bad.write_text("\n".join(lines) + "\n" + entry + "\n")
+    with pytest.raises(ConfigError) as raised:
+        load_mapping_file(bad)
+    assert raised.value.key == key and "\n" not in str(raised.value), str(raised.value)
+
+
+def test_a_forearm_without_its_upper_arm_is_refused(tmp_path: Path) -> None:
+    text = MAPPING_FILE.read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text("\n".join(line for line in text.splitlines() if not line.startswith("left_upper = ")) + "\n")
+    with pytest.raises(ConfigError, match="neutral.limbs.left_fore.*needs left_upper"):
+        load_mapping_file(bad)
+
+
+def test_the_tool_writes_the_limbs_table_the_mapping_file_reads(wide_motion, tmp_path: Path, capsys) -> None:
+    import importlib.util
+
+    positions, names = wide_motion
+    motion = tmp_path / "take.npz"
+    np.savez(motion, positions=positions, joint_names=np.array(names), fps=20.0)
+    mean_pose = tmp_path / "mean_pose.npy"
+    np.save(mean_pose, positions.mean(axis=0))
+    spec = importlib.util.spec_from_file_location(
+        "skeleton_neutral", Path(__file__).parents[1] / "tools/skeleton_neutral.py"
+    )
+    assert spec is not None and spec.loader is not None
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    assert tool.main([str(motion), "--mean-pose", str(mean_pose), "--source", "the test's take"]) == 0
+    text = MAPPING_FILE.read_text()
+    mapping_file = tmp_path / "trinity46.toml"
+    mapping_file.write_text(text[: text.index("[neutral]")] + capsys.readouterr().out)
+    mapping, _ = load_mapping_file(mapping_file)
+    assert mapping.neutral is not None
+    # The limbs are read in the torso frame the mean pose's lean sets upright, as the retargeter reads them.
+    expected = limb_spreads(find_mapping(names), positions, mapping.neutral.spine_lean_rad)
+    assert [s.limb for s in mapping.neutral.limbs] == [s.limb for s in expected]
+    for read, wanted in zip(mapping.neutral.limbs, expected):
+        assert read.direction == pytest.approx(wanted.direction, abs=1e-4)
+        assert read.reach_rad == pytest.approx(wanted.reach_rad, abs=1e-4)
