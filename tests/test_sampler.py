@@ -357,3 +357,21 @@ def test_keep_weights_writes_the_same_sampler_with_only_the_given_drawing_settin
     assert "give at least one of --smoothing" in capsys.readouterr().err
     assert main(["train", str(tmp_path), "-o", str(output), "--keep-weights", "--persistence", "0.5"]) == 2
     assert "use it with --stage sampler" in capsys.readouterr().err
+
+
+def test_base_model_takes_a_shipped_models_name_as_model_does(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from gesture_robot.paths import DEFAULT_MODEL_NAME, shipped_model_path
+
+    output = tmp_path / "changed.pt"
+    command = ["train", str(tmp_path / "no_data"), "-o", str(output), "--stage", "sampler", "--keep-weights"]
+    assert main([*command, "--base-model", DEFAULT_MODEL_NAME, "--persistence-min-weight", "0.1"]) == 0
+    _, before = read_checkpoint(shipped_model_path(DEFAULT_MODEL_NAME))
+    _, after = read_checkpoint(output)
+    assert before.keys() == after.keys() and all(np.array_equal(before[k], after[k]) for k in before)
+    assert GestureModel.load(output, SAMPLING).sampler.config.persistence_min_weight == 0.1
+    capsys.readouterr()
+    assert main([*command, "--base-model", "no_such_model", "--persistence-min-weight", "0.1"]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "no_such_model" in error and DEFAULT_MODEL_NAME in error, error

@@ -313,7 +313,10 @@ class SamplerTrainOptions:
     dataset: Path
     output: Path
     base_model: Path | None = option(
-        None, "with --stage sampler: the trained model to fit the sampler onto (default: -o)", metavar="MODEL"
+        None,
+        "with --stage sampler: the trained model to fit the sampler onto, a file or a shipped model's name "
+        "(default: -o)",
+        metavar="MODEL",
     )
     components: int = option(
         4, "with --stage sampler: mixture components per frame (default {default})", flag="--mixtures", metavar="K"

@@ -32,6 +32,7 @@ from gesture_robot.model.train_data import dae_values, damaged_copies, prepare_d
 from gesture_robot.model.train_loop import EpochRecord, TensorSource, fit_stage
 from gesture_robot.model.train_options import SamplerTrainOptions
 from gesture_robot.motion import Take
+from gesture_robot.paths import resolve_model
 from gesture_robot.ranges import sampler_setting_problem
 
 log = logging.getLogger(__name__)
@@ -99,8 +100,12 @@ def check_settings(options: SamplerTrainOptions, names: Collection[str]) -> None
 
 
 def _base_model(options: SamplerTrainOptions) -> tuple[Path, GestureModel]:
-    """The trained SpeechE + MotionD model the stage starts from (--base-model, else -o)."""
-    base = Path(options.base_model or options.output)
+    """The trained SpeechE + MotionD model the stage starts from: --base-model (a file or, as --model
+    takes it, a shipped model's name), else -o."""
+    if options.base_model is not None:
+        base = resolve_model(options.base_model)  # a CheckpointError naming the shipped models
+    else:
+        base = Path(options.output)
     if not base.is_file():
         raise GestureRobotError(
             f"--stage sampler needs a trained SpeechE + MotionD model, but {base} does not exist; "
