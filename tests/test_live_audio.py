@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import threading
@@ -111,6 +112,21 @@ class Daemon:
             time.sleep(0.05)
         return False
 
+    def wait_for_line_after(self, seen: int, text: str, timeout_s: float) -> bool:
+        """Whether a line past the first `seen` holds `text` within `timeout_s`."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end and self.process.poll() is None:
+            if any(text in line for line in self.lines[seen:]):
+                return True
+            time.sleep(0.05)
+        return any(text in line for line in self.lines[seen:])
+
+    def stop(self, timeout_s: float) -> int:
+        """SIGTERM (a clean stop: rest, torque off, the record written), then its exit status."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)
+        return self.finish(timeout_s)
+
     def finish(self, timeout_s: float) -> int:
         try:
             return self.process.wait(timeout=timeout_s)
@@ -123,18 +139,22 @@ class Daemon:
 @pytest.fixture(scope="module")
 def live_record(pulse_env, spoken_wav, model_path, tmp_path_factory):  # noqa: F811
     record = tmp_path_factory.mktemp("live") / "live.npz"
-    daemon = Daemon(pulse_env, "--model", str(model_path), "--record", str(record), "--duration", "10", "--stats", "2")
+    # --duration is only a cap: the run stops once the daemon says it hears silence after the
+    # speech (its stats line, every second), not at a time guessed to be after it.
+    daemon = Daemon(pulse_env, "--model", str(model_path), "--record", str(record), "--duration", "60", "--stats", "1")
     assert daemon.wait_for_line("running: microphone 'pulse'", 60), "\n".join(daemon.lines[-30:])
     time.sleep(1.5)  # silence first: the robot must rest
-    played = time.monotonic()
     subprocess.run(["paplay", "--device=vsink", str(spoken_wav)], env=pulse_env, check=True, timeout=30)
-    status = daemon.finish(40)
-    return status, load_record(record), daemon.lines, time.monotonic() - played
+    played = len(daemon.lines)
+    assert daemon.wait_for_line_after(played, "silence", 30), "\n".join(daemon.lines[-30:])
+    time.sleep(1.0)  # a second of that silence in the record, the hands on their way to rest
+    status = daemon.stop(40)
+    return status, load_record(record), daemon.lines
 
 
 @pytest.mark.slow
 def test_speech_heard_through_portaudio_makes_the_robot_gesture_and_silence_rest(live_record):
-    status, record, lines, _ = live_record
+    status, record, lines = live_record
     assert status == 0, "\n".join(lines[-30:])
     speaking, q = record["speaking"], record["commanded"]
     rest = load_robot("nao_sim").rest_pose
@@ -154,7 +174,7 @@ def test_live_capture_holds_every_limit(live_record):
 @pytest.mark.slow
 def test_live_run_reports_its_latency_in_the_stats_line(live_record):
     # The figure itself is measured by `gesture-robot bench` (area runtime), not asserted here.
-    _, _, lines, _ = live_record
+    _, _, lines = live_record
     stats = [line for line in lines if line.startswith("stats:") and "pose latency p50" in line]
     assert stats, "no --stats line printed"
     after = stats[-1].split("pose latency p50")[1]
@@ -167,13 +187,15 @@ def test_microphone_gone_mid_run_rests_logs_and_exits_cleanly(model_path, tmp_pa
     env = start_private_server(tmp_path / "state")  # our own server, so taking it away harms no one
     try:
         record = tmp_path / "gone.npz"
-        daemon = Daemon(env, "--model", str(model_path), "--record", str(record), "--duration", "6")
+        daemon = Daemon(env, "--model", str(model_path), "--record", str(record), "--duration", "60")
         assert daemon.wait_for_line("running: microphone 'pulse'", 60), "\n".join(daemon.lines[-30:])
         time.sleep(1.0)
     finally:
         stop_private_server(env)  # the "microphone" is unplugged
     assert daemon.wait_for_line("microphone 'pulse' lost", 10), "\n".join(daemon.lines[-30:])
-    status = daemon.finish(30)
+    assert daemon.wait_for_line("resting: microphone lost", 10), "\n".join(daemon.lines[-30:])
+    time.sleep(0.5)  # resting, as it would go on until stopped
+    status = daemon.stop(30)
     assert status == 0, "\n".join(daemon.lines[-30:])
     assert any("resting: microphone lost" in line for line in daemon.lines)
     assert any("torque off, bus closed" in line for line in daemon.lines)
