@@ -1,13 +1,13 @@
 """A skeleton's limb ranges (`[neutral.limbs]`, retarget/limb_range.py): the dataset's usual extremes
-land inside each robot's soft knees, the usual pose is shown as it is.
+land in each robot's soft knees, off the hard limits; the usual pose is shown as it is.
 
 The datasets here are made from the published model's motion for recorded speech (alsa-utils'
 voice prompts), as tests/test_retarget_neutral.py makes its Talking With Hands case: real motion
 capture swings the arms further than the model does (there is none on this machine), so the
 model's arm swings are widened threefold about their usual direction. Calibrated from that
 motion's own statistics, no joint of the NAO-like robot or Poppy sits within 0.01 rad of a hard
-limit in more than 2 % of frames; without the table the NAO-like robot's elbow yaw does (4.4 %).
-OP3's elbow is at its limit in 3.5 % of frames, 7 % without: its elbow bends either way (range
+limit in more than 2 % of frames (NAO's elbow yaw 0.9 %); without the table it does (4.4 %).
+OP3's elbow is at its limit in 4.4 % of frames, 7 % without: its elbow bends either way (range
 +-1.885 rad), and where motion takes the solve onto the other bend than the calibration's walk
 from the usual pose, the scales found do not hold it (`limb_range`: a good guess there, not a bound).
 """
@@ -36,8 +36,6 @@ SPEECH = sorted(p for p in Path("/usr/share/sounds/alsa").glob("*.wav") if p.ste
 MAPPING_FILE = Path(__file__).parents[1] / "gesture_robot/retarget/mappings/trinity46.toml"
 #: How much further than the model's the made dataset's arms swing from their usual direction.
 WIDER = 3.0
-#: Knee tolerance (rad): the calibration finds the crossing by linear interpolation within a walk step.
-KNEE_TOLERANCE_RAD = 0.03
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +87,7 @@ def test_motion_swinging_further_than_the_model_stays_off_the_limits(name: str, 
 
 def test_without_the_limb_table_the_elbows_sit_at_their_limits_more(wide_motion) -> None:
     """The NAO-like robot's elbow yaw and OP3's elbow, at a hard limit in more than 3 % of the wider
-    motion's frames as it is, less with the table (OP3's still 3.5 %: see the module's docstring)."""
+    motion's frames as it is, less with the table (OP3's still 4.4 %: see the module's docstring)."""
     positions, names = wide_motion
     mapping, neutral = _calibrated(names, positions)
     for name, elbow in (("nao_sim", "RElbowYaw"), ("op3", "r_el")):
@@ -145,42 +143,54 @@ def _walked(retargeter: Retargeter, spreads: dict[str, LimbSpread], swings: dict
     return retargeter.soft_limits.linear(angles)
 
 
-def _outside_knees(retargeter: Retargeter, linear: np.ndarray, chain: str) -> float:
-    """How far (rad) the chain's joints are past their soft knees (0 inside)."""
+def _off_limits(retargeter: Retargeter, linear: np.ndarray, chain: str) -> float:
+    """How far (rad) the chain's joints, soft-limited, keep from their hard limits (the nearest)."""
     robot, soft = retargeter.robot, retargeter.soft_limits
     rows = [robot.index(j) for j in robot.chains[chain]]
-    low, high = (soft.pos_min + soft.margin)[rows], (soft.pos_max - soft.margin)[rows]
-    return float(np.maximum(np.maximum(low - linear[rows], linear[rows] - high), 0.0).max())
+    angles = soft.apply(linear)[rows]
+    return float(np.minimum(angles - robot.pos_min[rows], robot.pos_max[rows] - angles).min())
+
+
+def _past_limits(retargeter: Retargeter, linear: np.ndarray, chain: str) -> float:
+    """How far (rad) the chain's joints are past their hard limits before the soft limits (0 inside)."""
+    robot = retargeter.robot
+    rows = [robot.index(j) for j in robot.chains[chain]]
+    return float(
+        np.maximum(np.maximum(robot.pos_min[rows] - linear[rows], linear[rows] - robot.pos_max[rows]), 0.0).max()
+    )
 
 
 #: Where the widened motion's arms have room (Poppy's), its table leaves every scale at 1.
 ROOMY = ("poppy_torso",)
+#: The usual extremes keep this far (rad) off the hard limits: twice the issue's "at a limit" (0.01).
+OFF_LIMIT_RAD = 0.02
 
 
 @pytest.mark.parametrize("name", BODIES)
-def test_each_limbs_usual_extreme_lands_inside_the_knees(name: str, wide_motion) -> None:
+def test_each_limbs_usual_extreme_stays_off_the_limits(name: str, wide_motion) -> None:
     """Per limb and bearing, the dataset's reach there (the other limbs as usual) walked to as motion
-    arrives: inside the knees compressed; as it is, past them on some bearing where the robot has less room."""
+    arrives: off the hard limits compressed (in the soft knee, `limb_range.KNEE_DEPTH`); as it is,
+    past a limit before the soft limits on some bearing where the robot has less room."""
     positions, names = wide_motion
     mapping, neutral = _calibrated(names, positions)
     robot = load_robot(name)
     retargeter = Retargeter(robot, mapping.with_neutral(neutral))
     assert retargeter.limb_ranges is not None
     by_name = {s.limb: s for s in neutral.limbs}
-    worst_as_it_is = 0.0
+    farthest_as_it_is = 0.0
     for limb in [s.limb for s in neutral.limbs if CHAIN_OF[s.limb] in robot.chains]:
         for b in range(BEARINGS):
             swings = {limb: _reach(by_name[limb], b)}
             chain = CHAIN_OF[limb]
-            inside = _outside_knees(retargeter, _walked(retargeter, by_name, swings, True), chain)
-            assert inside <= KNEE_TOLERANCE_RAD, (limb, b, inside)
-            as_it_is = _outside_knees(retargeter, _walked(retargeter, by_name, swings, False), chain)
-            worst_as_it_is = max(worst_as_it_is, as_it_is)
+            off = _off_limits(retargeter, _walked(retargeter, by_name, swings, True), chain)
+            assert off >= OFF_LIMIT_RAD, (limb, b, off)
+            as_it_is = _past_limits(retargeter, _walked(retargeter, by_name, swings, False), chain)
+            farthest_as_it_is = max(farthest_as_it_is, as_it_is)
     scales = retargeter.limb_ranges.scales
     if name in ROOMY:
-        assert worst_as_it_is == 0.0 and set(scales.values()) == {(1.0,) * BEARINGS}, scales
+        assert farthest_as_it_is == 0.0 and set(scales.values()) == {(1.0,) * BEARINGS}, scales
     else:
-        assert worst_as_it_is > 0.1 and min(min(s) for s in scales.values()) < 0.9, scales
+        assert farthest_as_it_is > 0.03 and min(min(s) for s in scales.values()) < 0.9, (farthest_as_it_is, scales)
 
 
 def _reach(spread: LimbSpread, bearing: int) -> np.ndarray:

@@ -8,8 +8,8 @@ around it, the 98th percentile of its swing from there, from the dataset) says h
 skeleton's motion usually goes. Per robot, `LimbRanges.calibrate` walks each limb from the usual
 pose (every limb at its usual direction) out to its reach at each bearing, in `WALK_STEPS` steps,
 on the robot's own solver (warm-started, as real motion arrives there), and notes how far it gets
-before a joint of its chain (the torso's, the arm's) passes its soft knee: the limb's scale at that
-bearing (1 where it gets all the way). A forearm is walked from the usual pose and again from its
+before a joint of its chain (the torso's, the arm's) passes `KNEE_DEPTH` into its soft knee: the
+limb's scale at that bearing (1 where it gets all the way). A forearm is walked from the usual pose and again from its
 upper arm's (scaled) reach at each bearing: where the elbow also serves the hand's place (a 3-joint
 arm), a raised upper arm bends it further. The walk follows the branch the solve takes from the
 usual pose; an elbow that bends either way (OP3's, range +-1.885 rad) can be on the other at run
@@ -17,10 +17,11 @@ time, where its demand differs, so there the scales are a good guess, not a boun
 
 `compress` then scales each frame's swing of each limb from its usual direction by the scale for
 the swing's bearing (interpolated between the two nearest), before the solve: the usual pose is
-shown as it is, every limb keeps its bearing, and the dataset's usual extremes land at the knees;
-the frames past them (about 2 % per bearing) go on into the knee's tanh (`soft_limits`), not onto
-the limit. A forearm is swung in its upper arm's frame and rides on the upper arm's scaled swing;
-the palm turns with the forearm. The head has its own spread (`neutral.head_spread_rad`, `chain_solver`).
+shown as it is, every limb keeps its bearing, and the dataset's usual extremes land in the knees,
+off the limits; the frames past them (about 2 % per bearing) go on into the knee's tanh
+(`soft_limits`), not onto the limit. A forearm is swung in its upper arm's frame and rides on the
+upper arm's scaled swing; the palm turns with the forearm. The head has its own spread
+(`neutral.head_spread_rad`, `chain_solver`).
 
 Per frame this is a few dozen float operations per limb, in plain Python floats (numpy's per-call
 cost dominates on 3-vectors, as in `human_pose`); a limb whose scales are all 1 is not touched.
@@ -44,6 +45,16 @@ WALK_STEPS = 4
 #: Solves of one pose at most while it settles, and the change (rad) at which it has.
 SETTLE_SOLVES = 2
 SETTLED_RAD = 1e-3
+#: How far past the soft knee (in margins) the dataset's usual extremes land: 1, the linear angle at
+#: the hard limit itself, which the knee's tanh shows tanh(1) = 0.76 margins past the knee, 0.24
+#: margins (0.036 rad at the robot files' 0.15) short of the limit, still off it; the frames beyond
+#: have 0.68 margins more before they come within 0.01 rad. At the knee itself (0), a limb whose
+#: usual pose is near its knee had every swing that way shrunk though none reached the limit, and
+#: one whose usual pose is just past it none. Real motion capture (bvhtoolbox 0.1.3's test takes on
+#: PyPI): a Mixamo take's right arm on the NAO-like robot, segment correlation 0.98 at 0 -> 0.94, at
+#: 1 0.98; a MoCapBank take (torso bent 0.66 rad forward; NAO's RShoulderPitch 1.94 rad as usual, its
+#: knee 1.94): RShoulderPitch at its limit in 13.6 % of frames at 0, none at 1.
+KNEE_DEPTH = 1.0
 #: An upper arm's reach below this (rad) at a bearing: its forearm is not walked again with it.
 HELD_MIN_RAD = 0.05
 #: Which chain's joints judge a limb's swing.
@@ -208,7 +219,7 @@ def _scales(solver: ChainSolver, soft: SoftLimits, spreads: dict[str, LimbSpread
     together with its upper arm towards the upper arm's (scaled) reach at every bearing, its scale
     the least share either gets: on an arm whose elbow also serves the hand's place (OP3's three
     joints) or sets the bend's plane about the upper arm (NAO's elbow yaw), a raised upper arm
-    leaves the forearm less room. Walked together, both extremes are scaled alike onto the knee,
+    leaves the forearm less room. Walked together, both extremes are scaled alike into the knee,
     not the forearm's alone into what room the upper arm's extreme leaves (none, where that is at
     the knee already)."""
     start = solver.initial
@@ -288,12 +299,12 @@ def _walk(
     along: dict[str, np.ndarray],
 ) -> dict[str, float]:
     """Per limb of `names` (walked together) the share of the way from the usual pose (raw angles
-    `centre`) to its reach at `bearing` that its chain's joints stay inside the soft knees (its upper
+    `centre`) to its reach at `bearing` that its chain's joints stay inside `KNEE_DEPTH` (its upper
     arm walked along the same share of the swing `along` gives it, if any); 1 where it gets there,
     and where the usual pose is already outside (nothing to keep)."""
     robot = solver.robot
     rows = {n: np.array([robot.index(j) for j in robot.chains[CHAIN_OF[n]]], dtype=np.intp) for n in names}
-    low, high = soft.pos_min + soft.margin, soft.pos_max - soft.margin
+    low, high = soft.pos_min + (1.0 - KNEE_DEPTH) * soft.margin, soft.pos_max - (1.0 - KNEE_DEPTH) * soft.margin
     ends = {n: _envelope(spreads[n], bearing) for n in names}
     before = soft.linear(centre)
     reached = {n: 1.0 for n in names}

@@ -19,7 +19,7 @@ from the dataset's motion; or the training data's mean pose, which every checkpo
   median) and, towards each of `BEARINGS` bearings around it, how far its swing from there goes
   (the 98th percentile over the frames that swing that way; `LimbSpread`):
   `limb_range.LimbRanges` solves those extremes on the robot and scales a limb's swing where they
-  would carry a joint of its chain past the joint's soft knee.
+  would carry a joint of its chain a margin into its soft knee (`limb_range.KNEE_DEPTH`).
 
 `HumanPoseReader` applies the two rotations; `neutral_fit.neutral_from_motion` computes the figures.
 """

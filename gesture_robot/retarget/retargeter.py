@@ -53,7 +53,7 @@ class Retargeter:
         initial_human = self._rest_in_human_terms()
         spread = neutral.head_spread_rad if neutral is not None else None
         self.solver = ChainSolver(robot, self.soft_limits, initial_human, spread)
-        # The dataset's usual limb extremes scaled into the soft knees (limb_range); None: as solved.
+        # The dataset's usual limb extremes scaled into the soft knees, off the limits (limb_range); None: as solved.
         limbs = neutral.limbs if neutral is not None else ()
         self.limb_ranges = LimbRanges.calibrate(self.solver, self.soft_limits, limbs) if limbs else None
         self.last_human_angles = initial_human.copy()
