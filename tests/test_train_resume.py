@@ -25,7 +25,7 @@ TINY = dict(recipe="mfcc", past_frames=3, future_frames=2, bottleneck=16, split=
 @pytest.fixture(scope="module")
 def corpus(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("synth")
-    write_corpus(folder, takes=6, seconds=10, seed=4, progress=False)
+    write_corpus(folder, takes=6, seconds=4, seed=4, progress=False)
     return folder
 
 
@@ -66,10 +66,8 @@ def test_training_killed_mid_run_resumes_losing_at_most_the_epoch_in_progress(co
     saved = load_state(state_file)  # the file is whole after a kill
     assert saved.epochs_done >= 2 and not saved.finished
     done = saved.epochs_done
-    resumed = subprocess.run(
-        [*command, "--dae-epochs", str(done + 2), "--resume"], env=env, capture_output=True, text=True, timeout=120
-    )
-    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    # The resume in this process (the command's own main): a fresh interpreter adds only its start.
+    assert main([*command[3:], "--dae-epochs", str(done + 2), "--resume"]) == 0
     final = load_state(state_file)
     assert [r.epoch for r in final.history] == list(range(1, done + 3))  # nothing lost, nothing repeated
     assert [r.train_loss for r in final.history[:done]] == [r.train_loss for r in saved.history]
