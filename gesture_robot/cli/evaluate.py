@@ -109,6 +109,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "onset, on the simulated robot) and how well transcripts align (docs/words.md)",
     )
     p.add_argument("--lexicon", type=Path, metavar="FILE", help="with --words: a gesture lexicon of your own")
+    p.add_argument(
+        "--robot",
+        default="nao_sim",
+        metavar="ROBOT",
+        help="with --words: the robot file whose simulated servos play the gestures, a name in robots/ "
+        "or a path (default: nao_sim)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -173,10 +180,11 @@ def _words(args: argparse.Namespace, model: PoseModel) -> int:
     from gesture_robot.words.evaluate import evaluate_words
     from gesture_robot.words.lexicon import load_lexicon
 
-    result = evaluate_words(args.dataset, model, load_robot("nao_sim"), load_config(), load_lexicon(args.lexicon))
+    robot = load_robot(args.robot)
+    result = evaluate_words(args.dataset, model, robot, load_config(), load_lexicon(args.lexicon))
     print(
         f"{args.dataset}: the words' gestures (model {Path(str(args.model[0] if args.model else 'demo')).stem}, "
-        "robot nao_sim, the daemon's control loop offline)"
+        f"robot {Path(args.robot).stem} ({robot.name}), the daemon's control loop offline)"
     )
     print(format_text_table([("figure", "value"), *result.rows()]))
     return 0
