@@ -32,10 +32,12 @@ PERIOD_S = 0.01
 #: In-process emulator on a shared machine (see test_control_loop_timing.IN_PROCESS_JITTER_S).
 IN_PROCESS_JITTER_S = 0.0015
 #: The fault starts this long into the homing move (still fast) and lasts this long; the issue's
-#: cable pull is 5 s (tests/test_fault_injection.py runs that through the daemon), 1 s shows
-#: the same here, since after 3 periods without a command the servos count as standing still.
+#: cable pull is 5 s (tests/test_fault_injection.py runs that through the daemon), 0.5 s shows
+#: the same here: after 3 periods without a command the servos count as standing still, and the
+#: bus finds the port gone and tries again (servo_presence.RECONNECT_BACKOFF_S: after 0.05, 0.1,
+#: 0.2 s, ...) in vain before it comes back.
 FAULT_AT_S = 0.15
-OUTAGE_S = 1.0
+OUTAGE_S = 0.5
 
 
 class LoopThread:
