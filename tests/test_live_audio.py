@@ -112,14 +112,19 @@ class Daemon:
             time.sleep(0.05)
         return False
 
-    def wait_for_line_after(self, seen: int, text: str, timeout_s: float) -> bool:
-        """Whether a line past the first `seen` holds `text` within `timeout_s`."""
+    def wait_for_line_after(self, seen: int, text: str, timeout_s: float, starting: str = "") -> bool:
+        """Whether a line past the first `seen` (one that starts with `starting`) holds `text`
+        within `timeout_s`."""
+
+        def found() -> bool:
+            return any(text in line for line in self.lines[seen:] if line.startswith(starting))
+
         end = time.monotonic() + timeout_s
         while time.monotonic() < end and self.process.poll() is None:
-            if any(text in line for line in self.lines[seen:]):
+            if found():
                 return True
             time.sleep(0.05)
-        return any(text in line for line in self.lines[seen:])
+        return found()
 
     def stop(self, timeout_s: float) -> int:
         """SIGTERM (a clean stop: rest, torque off, the record written), then its exit status."""
@@ -146,7 +151,7 @@ def live_record(pulse_env, spoken_wav, model_path, tmp_path_factory):  # noqa: F
     time.sleep(1.5)  # silence first: the robot must rest
     subprocess.run(["paplay", "--device=vsink", str(spoken_wav)], env=pulse_env, check=True, timeout=30)
     played = len(daemon.lines)
-    assert daemon.wait_for_line_after(played, "silence", 30), "\n".join(daemon.lines[-30:])
+    assert daemon.wait_for_line_after(played, "silence", 30, starting="stats:"), "\n".join(daemon.lines[-30:])
     time.sleep(1.0)  # a second of that silence in the record, the hands on their way to rest
     status = daemon.stop(40)
     return status, load_record(record), daemon.lines
