@@ -79,7 +79,7 @@ def test_gesture_robot_train_runs_under_torchrun_with_two_processes(tmp_path: Pa
     from gesture_robot.motion.synth_corpus import write_corpus
 
     corpus = tmp_path / "corpus"
-    write_corpus(corpus, takes=4, seconds=8, seed=1, progress=False)
+    write_corpus(corpus, takes=4, seconds=8, seed=1, voice="synthetic", progress=False)  # no TTS: any speech trains
     output = tmp_path / "ddp.pt"
     sizes = dict(bottleneck=8, frame_widths=(16,), gru_units=8, dae_epochs=2, speech_epochs=2, speech_batch=64)
     options = dict(recipe="mfcc", past_frames=3, future_frames=2, **sizes, split=(2, 1, 1), progress=False)

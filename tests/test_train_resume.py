@@ -25,7 +25,7 @@ TINY = dict(recipe="mfcc", past_frames=3, future_frames=2, bottleneck=16, split=
 @pytest.fixture(scope="module")
 def corpus(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("synth")
-    write_corpus(folder, takes=6, seconds=4, seed=4, progress=False)
+    write_corpus(folder, takes=6, seconds=4, seed=4, voice="synthetic", progress=False)  # no TTS: any speech trains
     return folder
 
 
