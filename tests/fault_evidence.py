@@ -7,8 +7,9 @@ bus's wire stamps, the fault phases' start times), the daemon's `--record` and i
 `judge.txt`: the judge's summary and, for each violation, the goals of that joint around it
 (the emulator's stamp, the time the judge put it at, the goal) beside the record's rows of the
 same moments (when each was planned, when it left, what the limiter bounded it for, late or
-not, applied or not), and the cycles that sent nothing in between. From that one can tell a
-goal that reached the servo late from one the host sent too close to the previous one.
+not, applied or not, carried or not), and the cycles that sent nothing in between. From that
+one can tell a goal that reached the servo late from one the host sent too close to the
+previous one.
 """
 
 from __future__ import annotations
@@ -92,7 +93,7 @@ def explain(
     lines = [
         f"== {violation}",
         "   stamped    judged     dt_ms   ticks  goal_rad |"
-        "   row  planned    left       left_by    bounded_for late applied cmd_rad",
+        "   row  planned    left       left_by    bounded_for late applied carried cmd_rad",
     ]
     for k in range(lo, hi):
         dt_ms = (segment.time_s[k] - segment.time_s[k - 1]) * 1e3 if k > 0 else math.nan
@@ -118,6 +119,7 @@ def _row_of(record: dict[str, np.ndarray], judged_t: float, joint: int) -> str:
     return (
         f"{row:5d} {record['t'][row]:10.4f} {record['sent_t'][row]:10.4f} {left_by:10.4f} "
         f"{record['limited_t'][row]:10.4f} "
-        f"{'late' if record['late'][row] else '    '} {bool(record['applied'][row, joint])!s:5} "
+        f"{'late' if record['late'][row] else '    '} {bool(record['applied'][row, joint])!s:7} "
+        f"{bool(record.get('carried', record['applied'])[row, joint])!s:7} "
         f"{record['commanded'][row, joint]:+.4f}"
     )

@@ -214,8 +214,13 @@ class RecordSends(NamedTuple):
     """The goal writes a daemon's `--record` says left: when each left the host (`time_s`, the
     bus's stamp before the write, time.monotonic), when the write returned (`end_s`; the bytes
     went out in between), each servo's goal in ticks (`ticks` (sends, servos), the record's
-    command through the bus's tick map) and whether the write carried it (`to_servo`: False where
-    the servo was left out, silent, or found without power since)."""
+    command through the bus's tick map) and whether the write carried it (`to_servo`: the record's
+    `carried`, False where the servo was left out of the write). Not its `applied`, which the bus
+    clears afterwards for the goals since a servo's last answer when it is found silent: a servo
+    that only stopped answering (an emulator stalled past three reads, a broken return line)
+    applied them all the same, and those goals, left unmatched, would be judged at the stall's
+    stamp (a soak run's nao_feetech judge: six writes read together 52 ms late, 8.4x the
+    acceleration limit; judged at their writes, 0.38x). Older records without `carried`: `applied`."""
 
     time_s: np.ndarray
     end_s: np.ndarray
@@ -231,7 +236,8 @@ class RecordSends(NamedTuple):
         tick_map = TickMap.from_robot(robot)
         wide = np.full(len(robot.joints), np.inf)  # the bus admits a joint found outside its limits
         ticks = np.array([tick_map.angles_to_ticks(row, -wide, wide) for row in record["commanded"][sent]])
-        to_servo = record["applied"][sent].astype(bool) if "applied" in record else np.ones(ticks.shape, dtype=bool)
+        carried = record.get("carried", record.get("applied"))
+        to_servo = carried[sent].astype(bool) if carried is not None else np.ones(ticks.shape, dtype=bool)
         end_s = np.where(np.isfinite(end_s), end_s, time_s)
         return cls(time_s, end_s, ticks.reshape(-1, len(robot.joints)), to_servo.reshape(-1, len(robot.joints)))
 

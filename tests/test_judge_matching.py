@@ -11,6 +11,10 @@ next late cycle the shifted times made a smooth step look like a jump. Here the 
 made with their stamps on a virtual clock (`ServoEmulator.receive`), so the case happens every
 run: the stamps-only judge reports the breach that is not there, the content-matched one does not,
 and a real burst (the host sending goals together) is still caught.
+
+A goal is matched to the writes that carried it to its servo (the record's `carried`), not to
+those the record says it applied: the bus marks the goals since a servo's last answer as not
+applied once it finds the servo silent, and a servo that only stopped answering applied them.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from fault_helpers import LimitCheck, RecordSends, arrivals_from_record, receive
 
 from gesture_robot.description import load_robot
 from gesture_robot.robot.ticks import TickMap
+from gesture_robot.runtime.recorder import CommandRecorder
 from gesture_robot.sim import dxl_wire
 from gesture_robot.sim.emulator import ServoEmulator
 
@@ -107,3 +112,69 @@ def test_a_goal_no_write_carried_keeps_its_stamp() -> None:
     times, matched = arrivals_from_record(stamps, goals, sends, 0, 1e-3)
     assert matched.tolist() == [True, False, True]
     assert np.allclose(times, [5.0002, 5.0050, 5.2602])
+
+
+#: The found-silent case: the emulator's thread reads the last STALLED_TOGETHER goals together,
+#: STALL_AFTER_LAST_S after the last of them left, and the host sends nothing after them.
+STALLED_TOGETHER, STALL_AFTER_LAST_S = 6, 0.052
+
+
+def _stalled_until_found_silent(carried_kept: bool) -> LimitCheck:
+    """HeadYaw moving, one write per cycle, until the emulator's own thread stalls: it reads the
+    last writes together 52 ms after the last left. The host's reads in that stall get no reply,
+    three in a row, so it counts every servo as silent, sends nothing more and marks in the record
+    every goal since their last answer as not applied (`applied`), though each write carried them
+    (`carried`; `carried_kept` False: a record without it). The signature of a soak round's
+    nao_feetech judge, 8.4x the acceleration limit at the stall's stamp."""
+    robot = load_robot("nao_dynamixel")
+    tick_map = TickMap.from_robot(robot)
+    emulator = ServoEmulator(robot, wire_timing=False)
+    emulator.receive(dxl_wire.build_packet(1, 0x03, bytes([64, 0, 1])), 100.0, client_bps=robot.bus.baud)
+    start_rad = float(tick_map.ticks_to_angles(np.array([emulator.servo(1).get("present_position")] * 14))[0])
+    sends_s = 100.1 + PERIOD_S * np.arange(80)
+    angles = start_rad + 0.3 * (1 - np.cos(np.pi * (sends_s - sends_s[0]))) ** 2
+    stamps_s = sends_s + 2e-4
+    stamps_s[-STALLED_TOGETHER:] = sends_s[-1] + STALL_AFTER_LAST_S
+    for angle, at_s in zip(angles, stamps_s):
+        ticks = int(np.rint(tick_map.zero_offset_ticks[0] + tick_map.direction[0] * angle * tick_map.ticks_per_rad[0]))
+        emulator.receive(dxl_wire.build_packet(1, 0x03, bytes([116, 0]) + ticks.to_bytes(4, "little")), at_s)
+    commanded = np.tile(robot.rest_pose, (angles.size, 1))
+    commanded[:, 0] = angles
+    carried = np.ones(commanded.shape, dtype=bool)
+    applied = carried.copy()
+    applied[-STALLED_TOGETHER - 2 :] = False  # since the last read answered, two cycles before the stall
+    record = {
+        "sent": np.ones(angles.size, dtype=bool),
+        "sent_t": sends_s - 100.0,
+        "origin_s": np.float64(100.0),
+        "commanded": commanded,
+        "applied": applied,
+    }
+    return received_limit_check(emulator, robot, record={**record, "carried": carried} if carried_kept else record)
+
+
+def test_goals_a_servo_applied_before_it_was_found_silent_are_judged_at_their_writes() -> None:
+    judged = _stalled_until_found_silent(carried_kept=True)
+    assert judged.goals_checked >= 80 and judged.ok, judged.summary()
+
+
+def test_judged_on_what_it_applied_the_stall_reads_as_a_jump() -> None:
+    """The event is real: matched only to writes the record says were applied, the stalled goals
+    keep their stamp and the last of them reads as one step from rest."""
+    stamped = _stalled_until_found_silent(carried_kept=False)
+    assert not stamped.ok and stamped.worst["acceleration"] > 3, stamped.summary()
+
+
+def test_the_record_keeps_what_each_write_carried_after_the_servo_is_found_silent() -> None:
+    """The recorder's side: `mark_unapplied` clears `applied`, never `carried`."""
+    robot = load_robot("nao_dynamixel")
+    recorder = CommandRecorder(robot, PERIOD_S)
+    recorder.origin_s = 0.0
+    left_out = np.ones(len(robot.joints), dtype=bool)
+    left_out[3] = False  # that servo was silent already: the write left it out
+    for row in range(4):
+        recorder.append(row * PERIOD_S, robot.rest_pose, None, False, sent_t_s=row * PERIOD_S, applied=left_out)
+    recorder.mark_unapplied(0, PERIOD_S)  # joint 0's servo found silent, its last answer at row 1
+    rows = recorder.rows()
+    assert rows["applied"][:, 0].tolist() == [True, False, False, False]
+    assert rows["carried"][:, 0].all() and not rows["carried"][:, 3].any()

@@ -30,7 +30,10 @@ positions before that cycle's command (the first cycle: where it started; then r
 servos back from a power loss); `applied` (frames, joints) bool: the command was sent and that
 joint's servo applied it: False for a servo left out of the write (silent) and for every command
 sent to one between the last check that found it holding and the check that found it without
-power, reset or silent (the bus reports those afterwards, `ServoBus.take_unapplied`).
+power, reset or silent (the bus reports those afterwards, `ServoBus.take_unapplied`: not known
+to be applied; a servo that only stopped answering still heard them); `carried` (frames, joints)
+bool: the write carried that joint's goal (False only for a servo left out of it), never revised
+afterwards: what reached the wire, by which a judge matches the goals a servo received to writes.
 `limit_ratios(record)` checks a record against its limits.
 
 Crash safety: with a path, rows are written every `flush_every_s` (1 s) by a background thread
@@ -74,6 +77,7 @@ _ROW_KEYS = (
     "speaking",
     "reseed",
     "applied",
+    "carried",
 )
 
 
@@ -163,6 +167,7 @@ class CommandRecorder:
             "speaking": np.zeros(k, dtype=bool),
             "reseed": np.full((k, n), np.nan),
             "applied": np.zeros((k, n), dtype=bool),
+            "carried": np.zeros((k, n), dtype=bool),
         }
 
     def append(
@@ -191,7 +196,8 @@ class CommandRecorder:
             block["t"][row] = t_s
             block["commanded"][row] = commanded_rad
             block["sent"][row] = sent_t_s is not None
-            block["applied"][row] = (sent_t_s is not None) & (True if applied is None else applied)
+            block["carried"][row] = (sent_t_s is not None) & (True if applied is None else applied)
+            block["applied"][row] = block["carried"][row]
             block["sent_t"][row] = np.nan if sent_t_s is None else sent_t_s
             block["sent_end_t"][row] = np.nan if sent_end_t_s is None else sent_end_t_s
             block["limited_t"][row] = np.nan if limited_t_s is None else limited_t_s
@@ -207,7 +213,8 @@ class CommandRecorder:
     def mark_unapplied(self, joint_index: int, since_t_s: float) -> None:
         """The servo of joint `joint_index` applied none of the commands sent at or after
         `since_t_s` (s since start; it was found without power, reset or silent): those rows
-        are marked not applied. Rows already in a crash chunk keep their mark there."""
+        are marked not applied (`carried` keeps what the writes held). Rows already in a crash
+        chunk keep their mark there."""
         with self._lock:
             for frame in range(self.frames - 1, -1, -1):
                 block_index, row = divmod(frame, self._block_frames)
