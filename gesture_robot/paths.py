@@ -43,6 +43,23 @@ def sim_dir() -> Path:
     return project_root() / "sim"
 
 
+#: The user's cache folder (`user_cache_dir`): a path, or "off" (or empty) for no caching.
+CACHE_ENV = "GESTURE_ROBOT_CACHE"
+CACHE_OFF = "off"
+
+
+def user_cache_dir() -> Path | None:
+    """Where computed files are kept between runs (feature extraction, limb-range calibrations): `$GESTURE_ROBOT_CACHE`
+    if set (`off` or empty: None, no caching), else `$XDG_CACHE_HOME/gesture-robot` (default `~/.cache/gesture-robot`).
+    """
+    setting = os.environ.get(CACHE_ENV)
+    if setting is not None and setting.strip().lower() in (CACHE_OFF, ""):
+        return None
+    if setting:
+        return Path(setting).expanduser()
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "gesture-robot"
+
+
 def resolve_robot(name_or_path: str | Path) -> Path:
     """A robot given as a path, or as a name of a file in robots/ (`nao_sim` -> robots/nao_sim.toml)."""
     candidate = Path(name_or_path)

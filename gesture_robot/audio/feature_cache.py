@@ -23,7 +23,6 @@ import hashlib
 import io
 import json
 import logging
-import os
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,14 +31,13 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from gesture_robot.atomic_file import atomic_output
+from gesture_robot.paths import CACHE_ENV, user_cache_dir
 
 if TYPE_CHECKING:
     from gesture_robot.audio.recipes import FeatureRecipe
 
 log = logging.getLogger(__name__)
 
-CACHE_ENV = "GESTURE_ROBOT_CACHE"
-CACHE_OFF = "off"
 #: Bumped when the entry layout changes.
 CACHE_FORMAT = 1
 _READ_BLOCK_BYTES = 1 << 20
@@ -154,13 +152,8 @@ class FeatureCache:
 
 def default_feature_cache() -> FeatureCache | None:
     """The cache `train` and `evaluate` share ($GESTURE_ROBOT_CACHE, or the user's cache folder); None if off."""
-    setting = os.environ.get(CACHE_ENV)
-    if setting is not None and setting.strip().lower() in (CACHE_OFF, ""):
-        return None
-    if setting:
-        return FeatureCache(Path(setting).expanduser() / "features")
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return FeatureCache(base / "gesture-robot" / "features")
+    base = user_cache_dir()
+    return None if base is None else FeatureCache(base / "features")
 
 
 def cached_features(

@@ -25,6 +25,8 @@ upper arm's scaled swing; the palm turns with the forearm. The head has its own 
 
 Per frame this is a few dozen float operations per limb, in plain Python floats (numpy's per-call
 cost dominates on 3-vectors, as in `human_pose`); a limb whose scales are all 1 is not touched.
+The walk (0.35-0.55 s a robot) runs once per robot file, model, mapping and code: its scales are kept
+on disk (`limb_range_cache`), so a process's start reads them.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ import numpy as np
 
 from gesture_robot.retarget.chain_solver import ChainSolver
 from gesture_robot.retarget.human_pose import ArmDirections, HumanDirections
+from gesture_robot.retarget.limb_range_cache import calibration_key, default_limb_range_cache
 from gesture_robot.retarget.neutral import BEARINGS, LimbSpread, swing_axes
 from gesture_robot.retarget.soft_limits import SoftLimits
 
@@ -110,8 +113,8 @@ def _envelope(spread: LimbSpread, bearing: int) -> np.ndarray:
     return spread.reach_rad[bearing] * np.array([math.cos(angle), math.sin(angle)])
 
 
-#: Calibrations already made in this process (deterministic: the same robot and spreads give the same scales).
-_CALIBRATED: dict[tuple, dict[str, np.ndarray]] = {}
+#: Calibrations already made or read in this process, by `limb_range_cache.calibration_key`.
+_CALIBRATED: dict[str, dict[str, np.ndarray]] = {}
 
 
 class LimbRanges:
@@ -133,9 +136,9 @@ class LimbRanges:
         given = {s.limb: s for s in spreads}
         framed = {name for name in given if not name.endswith("_fore") or name.replace("_fore", "_upper") in given}
         by_name = {name: s for name, s in given.items() if name in framed and CHAIN_OF[name] in chains}
-        key = _key(solver, soft, tuple(by_name.values()))
+        key = calibration_key(solver, soft, tuple(by_name.values()))
         if key not in _CALIBRATED:
-            _CALIBRATED[key] = _scales(solver, soft, by_name)
+            _CALIBRATED[key] = _stored_or_walked(key, solver, soft, by_name)
         return cls({name: _limb(by_name[name], scales) for name, scales in _CALIBRATED[key].items()})
 
     def compress(self, human: HumanDirections) -> HumanDirections:
@@ -195,21 +198,18 @@ def _turn(a: Vector, b: Vector, v: Vector) -> Vector:
 
 
 # ---------------------------------------------------------------------- calibration
-def _key(solver: ChainSolver, soft: SoftLimits, spreads: tuple[LimbSpread, ...]) -> tuple:
-    """What the scales depend on: the body model (its file as it is now), the chains, the soft limits,
-    the solve's start and the spreads."""
-    robot = solver.robot
-    path = robot.model_path
-    stat = path.stat() if path.is_file() else None
-    arrays = (soft.pos_min, soft.pos_max, soft.rest, soft.gain, soft.offset, soft.margin, solver.initial)
-    return (
-        str(path),
-        (stat.st_mtime_ns, stat.st_size) if stat is not None else None,
-        robot.joint_names,
-        tuple(sorted((name, tuple(joints)) for name, joints in robot.chains.items())),
-        tuple(a.tobytes() for a in arrays),
-        spreads,
-    )
+def _stored_or_walked(
+    key: str, solver: ChainSolver, soft: SoftLimits, spreads: dict[str, LimbSpread]
+) -> dict[str, np.ndarray]:
+    """The scales from the user's cache (`limb_range_cache`), else walked on the solver and stored there."""
+    cache = default_limb_range_cache()
+    stored = cache.load(key, set(spreads)) if cache is not None else None
+    if stored is not None:
+        return stored
+    walked = _scales(solver, soft, spreads)
+    if cache is not None:
+        cache.store(key, walked)
+    return walked
 
 
 def _scales(solver: ChainSolver, soft: SoftLimits, spreads: dict[str, LimbSpread]) -> dict[str, np.ndarray]:
