@@ -115,10 +115,10 @@ def test_the_plots_move_while_speech_plays(sim):
         _pixels(browser, ".joint canvas"),
         _pixels(browser, "#audio-plot"),
     )
-    time.sleep(1.5)
-    assert _arm_readouts(browser) != readouts
-    assert _pixels(browser, ".joint canvas") != joint_plot
-    assert _pixels(browser, "#audio-plot") != audio_plot
+    # Each changes at one of the page's next polls (console.js: every(...)), not after a set time.
+    assert wait_for(lambda: _arm_readouts(browser) != readouts, 10)
+    assert wait_for(lambda: _pixels(browser, ".joint canvas") != joint_plot, 10)
+    assert wait_for(lambda: _pixels(browser, "#audio-plot") != audio_plot, 10)
     # The plotted rows are the loop's own: the page's newest time is one the ring holds (read after it).
     page_newest = browser.execute_script("return ui.cycles.last(0)")
     ring = daemon.control.telemetry.cycles
