@@ -37,3 +37,25 @@ def test_empty_read_has_no_timestamp_and_waits_for_the_writer():
     chunk = ring.read_all(timeout_s=2.0)
     timer.join()
     assert chunk.samples.size == 3 and chunk.newest_sample_time_s == 5.0
+
+
+def test_a_reader_asking_for_at_least_n_samples_is_woken_once_they_are_in():
+    """The live model stage waits for its next pose's samples: blocks written before that do not
+    end the wait, the block that completes it does, and a timeout still returns what is there."""
+    ring = SampleRingBuffer(capacity_samples=1000, sample_rate=16000)
+    woke = []
+
+    def reader() -> None:
+        woke.append(ring.read_all(timeout_s=30.0, at_least=50))
+
+    thread = threading.Thread(target=reader)
+    thread.start()
+    for k in range(4):  # 40 samples: not yet enough
+        ring.write(np.full(10, k, dtype=np.float32), float(k))
+    thread.join(timeout=0.2)
+    assert thread.is_alive() and woke == []
+    ring.write(np.full(10, 4, dtype=np.float32), 4.0)
+    thread.join(timeout=30.0)
+    assert [chunk.samples.size for chunk in woke] == [50] and woke[0].newest_sample_time_s == 4.0
+    ring.write(np.ones(3, dtype=np.float32), 5.0)
+    assert ring.read_all(timeout_s=0.01, at_least=50).samples.size == 3  # the timeout: what is in

@@ -44,6 +44,7 @@ class SampleRingBuffer:
         self._newest_time_s = float("nan")
         self._lock = threading.Lock()
         self._has_data = threading.Condition(self._lock)
+        self._wanted = 1  # the waiting reader's `at_least`: a write wakes it only once that many are in
 
     @property
     def capacity(self) -> int:
@@ -61,17 +62,22 @@ class SampleRingBuffer:
             self._data[: block.size - first] = block[first:]
             self._written += block.size
             self._newest_time_s = float(newest_sample_time_s)
-            self._has_data.notify_all()
+            if self._written - self._read >= self._wanted:
+                self._has_data.notify_all()
 
     def available(self) -> int:
         with self._lock:
             return min(self._written - self._read, self.capacity)
 
-    def read_all(self, timeout_s: float = 0.0) -> AudioChunk:
-        """Everything written since the last read (waiting up to `timeout_s` for something)."""
+    def read_all(self, timeout_s: float = 0.0, at_least: int = 1) -> AudioChunk:
+        """Everything written since the last read, waiting up to `timeout_s` until at least
+        `at_least` samples are in (the live model stage waits for its next pose's samples: one
+        wake-up per pose, not one per block; the writer wakes it only then)."""
         with self._lock:
-            if self._written == self._read and timeout_s > 0:
-                self._has_data.wait(timeout_s)
+            if self._written - self._read < at_least and timeout_s > 0:
+                self._wanted = max(1, int(at_least))
+                self._has_data.wait_for(lambda: self._written - self._read >= self._wanted, timeout_s)
+                self._wanted = 1
             pending = self._written - self._read
             dropped = max(0, pending - self.capacity)
             count = pending - dropped

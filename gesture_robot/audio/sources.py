@@ -84,8 +84,9 @@ class SpeechSource(ABC):
         """Stop producing audio; safe to call twice."""
 
     @abstractmethod
-    def read(self, timeout_s: float) -> AudioChunk:
-        """Samples that arrived since the last read (waits up to `timeout_s` when none)."""
+    def read(self, timeout_s: float, at_least: int = 1) -> AudioChunk:
+        """Samples that arrived since the last read (waits up to `timeout_s` until at least
+        `at_least` are in: `SampleRingBuffer.read_all`)."""
 
     @property
     def finished(self) -> bool:
@@ -177,8 +178,8 @@ class FileSource(SpeechSource):
         if self._thread is not None:
             self._thread.join(timeout=1.0)
 
-    def read(self, timeout_s: float) -> AudioChunk:
-        chunk = self.ring.read_all(timeout_s)
+    def read(self, timeout_s: float, at_least: int = 1) -> AudioChunk:
+        chunk = self.ring.read_all(timeout_s, at_least)
         if self.error is not None and chunk.samples.size == 0 and self.ring.available() == 0:
             raise self.error
         return chunk
@@ -359,8 +360,8 @@ class MicrophoneSource(SpeechSource):
                 log.debug("closing the delay output: %s", exc)
             self._output_stream = None
 
-    def read(self, timeout_s: float) -> AudioChunk:
-        chunk = self.ring.read_all(timeout_s)
+    def read(self, timeout_s: float, at_least: int = 1) -> AudioChunk:
+        chunk = self.ring.read_all(timeout_s, at_least)
         if chunk.dropped_samples:
             log.warning(
                 "audio: %d samples overwritten before they were read (features stage too slow)", chunk.dropped_samples

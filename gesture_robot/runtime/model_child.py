@@ -32,6 +32,9 @@ log = logging.getLogger(__name__)
 
 #: The child's heartbeat (s) between computations (the parent's watchdog counts every message).
 BEAT_EVERY_S = 0.05
+#: The most the live loop waits for its next pose's samples (a pose period is 50 ms): a source
+#: that stalls still lets it beat well within the parent's watchdog ([watchdog] model_stall_seconds).
+POSE_WAIT_S = 0.075
 #: The most of one core the child may use at its real-time priority, over each `CPU_WINDOW_S`: a
 #: model too heavy for the machine would otherwise hold a core at it, and the kernel's real-time
 #: throttling (95 % of each second by default) would then stall the control loop too. Beyond it
@@ -148,7 +151,7 @@ def _serve(
             wait_for_messages([conn, *preparer.connections()], timeout=0.02)
             continue
         source.supervise()
-        chunk = source.read(timeout_s=0.02)
+        chunk = source.read(*_next_read(pipeline, model_spec.speak_requests))
         poses = pipeline.push(chunk.samples, chunk.newest_sample_time_s)
         share = cpu.completed_window() if realtime else None
         if share is not None and share > REALTIME_CPU_SHARE:
@@ -177,6 +180,18 @@ def _serve(
         if source.finished:
             conn.send(messages.Finished())
             finished_sent = True
+
+
+def _next_read(pipeline: GesturePipeline, requests: bool) -> tuple[float, int]:
+    """(timeout, at least how many samples) of the loop's next read. Where no request can come
+    (no say/speak), the blocks before the one that can complete the next pose are read together
+    and that one alone: two wake-ups per pose instead of one per audio block, and the pose is
+    computed from the same last block as before, at the same moment (`samples_to_next_pose`).
+    A request waits for at most the 20 ms of a plain read, as before."""
+    ahead = pipeline.samples_to_next_pose() - pipeline.stamp_samples
+    if requests or ahead <= 0:
+        return 0.02, 1
+    return POSE_WAIT_S, ahead
 
 
 def _take_speak(

@@ -92,21 +92,37 @@ class GesturePipeline:
             self.input_sample_rate, vad_aggressiveness, silence_to_rest_seconds=silence_to_rest_seconds
         )
         self.lookahead_s = model.future_frames / model.fps
-        self._stamp_samples = max(1, int(round(STAMP_SECONDS * self.input_sample_rate)))
+        self.stamp_samples = max(1, int(round(STAMP_SECONDS * self.input_sample_rate)))
         self._speaking_by_frame: deque[bool] = deque()
         self._level_by_frame: deque[float] = deque()
         self._frames_in = 0
         self._poses_out = 0
+        #: Input samples per pose (the model's frame period), and where the piece of a push that
+        #: completed the newest pose began (None before the first): `samples_to_next_pose`.
+        self._pose_period_samples = int(self.input_sample_rate / model.fps)
+        self._samples_in = 0
+        self._last_pose_piece_start: int | None = None
 
     def push(self, samples: np.ndarray, newest_audio_s: float) -> list[PoseFrame]:
         """Feed (n,) float32 samples at `input_sample_rate` whose last one was captured at monotonic
         time `newest_audio_s`; return the poses they completed."""
         out: list[PoseFrame] = []
         n = samples.size
-        for begin in range(0, n, self._stamp_samples):
-            end = min(n, begin + self._stamp_samples)
+        for begin in range(0, n, self.stamp_samples):
+            end = min(n, begin + self.stamp_samples)
             out += self._push_piece(samples[begin:end], newest_audio_s - (n - end) / self.input_sample_rate)
         return out
+
+    def samples_to_next_pose(self) -> int:
+        """How many more input samples the next pose can need at the least: the live model stage
+        reads the blocks before those together (`model_child._next_read`: fewer wake-ups than
+        one per audio block), and no pose comes later than fed block by block. Poses complete one frame period
+        apart, so the next one cannot complete before a period after the start of the push that
+        completed the newest (that push held its last sample; a push is fed in pieces of
+        `STAMP_SECONDS`, so the piece that did); 1 before the first pose."""
+        if self._last_pose_piece_start is None:
+            return 1
+        return max(1, self._last_pose_piece_start + self._pose_period_samples + 1 - self._samples_in)
 
     def _push_piece(self, samples: np.ndarray, newest_audio_s: float) -> list[PoseFrame]:
         if samples.size == 0:
@@ -114,6 +130,9 @@ class GesturePipeline:
         speaking = self.activity.push(samples)
         self.bandwidth.push(samples)
         new_frames, positions = self.poses.push(samples)
+        if len(positions):
+            self._last_pose_piece_start = self._samples_in
+        self._samples_in += samples.size
         level = level_db(samples)
         self._speaking_by_frame.extend([speaking] * new_frames)
         self._level_by_frame.extend([level] * new_frames)
