@@ -18,6 +18,7 @@ import time
 import numpy as np
 import pytest
 from bus_helpers import emulated_hardware, torqued_bus
+from e2e_helpers import wait_for
 from fault_helpers import received_limit_check
 from test_reconnect import IN_PROCESS_JITTER_S, PERIOD_S, LoopThread
 
@@ -26,6 +27,9 @@ from gesture_robot.runtime.monitor import HealthMonitor
 
 #: The monitor sweeps this often here (the daemon's: 1 s), so a short run holds many sweeps.
 SWEEP_EVERY_S = 0.2
+#: Sweeps the goal stream must go through untouched: each held the bus 30-50 ms (3-4 goals) when
+#: the monitor took it from its own thread, so every one of them would have made busy writes.
+SWEEPS = 3
 RUN_S = 2.0
 
 
@@ -44,13 +48,15 @@ def test_no_goal_waits_for_the_monitors_health_reads(robot_name, short_gil_slice
 
         monitor.poll_once = counted  # type: ignore[method-assign]
         with LoopThread(robot, bus, bus.read_positions()):
+            started_s = time.monotonic()
             monitor.start()
-            time.sleep(RUN_S)
+            swept = wait_for(lambda: len(sweeps) >= SWEEPS, 60.0)  # the sweeps, not a guessed time
+            ran_s = time.monotonic() - started_s
             stop.set()
             monitor.join(timeout=10)
-    assert len(sweeps) >= 3 and all(all(s) and len(s) == len(robot.joints) for s in sweeps), sweeps
+    assert swept and all(all(s) and len(s) == len(robot.joints) for s in sweeps), sweeps
     assert bus.stats.busy_writes == 0, bus.stats
-    assert bus.stats.writes > RUN_S / 0.02 and np.isfinite(bus.stats.writes)
+    assert bus.stats.writes > ran_s / 0.02 and np.isfinite(bus.stats.writes)  # goals flowed throughout
 
 
 #: The gap the servos may see between two goals (s): one period plus 5 ms (issue 19.6).
