@@ -28,7 +28,7 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def corpus(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("synth")
-    write_corpus(folder, takes=6, seconds=8, seed=5, progress=False)
+    write_corpus(folder, takes=6, seconds=8, seed=5, voice="synthetic", progress=False)  # no TTS: any speech does
     return folder
 
 

@@ -46,7 +46,7 @@ TINY = dict(
 @pytest.fixture(scope="module")
 def corpus(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("synth")
-    write_corpus(folder, takes=8, seconds=12, seed=3, progress=False)
+    write_corpus(folder, takes=8, seconds=12, seed=3, voice="synthetic", progress=False)  # no TTS: any speech trains
     return folder
 
 
