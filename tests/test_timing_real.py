@@ -1,11 +1,9 @@
-"""One real run of 11 s: the daemon live on MuJoCo while the model runs.
+"""One real run of more than 30 s: the daemon live on MuJoCo while the model runs.
 
 What is checked is what must hold on any machine, loaded or not: every cycle is accounted for
 (run or counted as missed), the record agrees with the statistics, no command breaks a limit and
-the run ends at rest. 11 s holds speech and its pauses and ten turns of every periodic job (the
-monitor's health sweep, the record's crash-safe flush, both once a second). How small the jitter
-and the misses were is a speed figure: `gesture-robot bench` (area runtime) measures it over 30 s
-against its goals; a unit test on a shared machine does not (it was a 31 s run while it did).
+the run ends at rest. How small the jitter and the misses were is a speed figure: `gesture-robot
+bench` (area runtime) measures it against its goals; a unit test on a shared machine does not.
 """
 
 from __future__ import annotations
@@ -19,7 +17,7 @@ from gesture_robot.config import load_config
 from gesture_robot.runtime.daemon import Daemon
 from gesture_robot.runtime.daemon_options import DaemonOptions
 
-RUN_SECONDS = 11.0
+RUN_SECONDS = 31.0
 
 
 @pytest.fixture(scope="module")
@@ -44,12 +42,12 @@ def live_run(model_path, tmp_path_factory):  # noqa: F811
 
 
 @pytest.mark.slow
-def test_a_live_run_accounts_for_every_cycle(live_run):
+def test_a_30_second_live_run_accounts_for_every_cycle(live_run):
     daemon, status, record = live_run
     assert status == 0
     snap = daemon.stats.snapshot()
     total = snap.cycles + snap.missed_deadlines
-    assert total * float(record["control_period_s"]) >= RUN_SECONDS - 1.0
+    assert total * float(record["control_period_s"]) >= 30.0
     assert 0.0 <= snap.miss_fraction < 1.0 and snap.jitter_p50_ms <= snap.jitter_p99_ms <= snap.jitter_max_ms
 
 
