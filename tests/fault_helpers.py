@@ -26,6 +26,13 @@ the `time.monotonic()` at which its packet reached the emulator (`ServoEmulator.
   HOLD_GAP_PERIODS) the servo stood at its last goal, and the next step counts as a step from
   rest one control period long (`gesture_robot.control.limits.held_segments`, the limiter's model).
   A goal 5 s after the previous one (a cable pulled and plugged back) must still be a small step.
+- A goal carried by a write the record marks `late` (held up between the port's deadline check
+  and the wire: ARCHITECTURE.md's "what the host cannot bound" (1)) that reached the servo later
+  than the write began (past the jitter; one that came at once is an ordinary goal) is checked
+  for position and for velocity over the time it really had, not for the acceleration and jerk
+  that end at it (its lateness reads as the stream slowing down for one step; a goal one hold
+  gap late would read as a hold). Every goal after it is judged in full
+  (tests/test_late_write_judge.py).
 
 Tolerances, and why (the allowed value is the limit plus what these two errors can explain):
 - Tick resolution: a goal is the commanded angle rounded to a tick, so each position carries up
@@ -105,6 +112,9 @@ class LimitCheck:
     violations: list[Violation] = field(default_factory=list)
     goals_checked: int = 0
     segments: int = 0
+    #: Goals carried by a write the record marks late whose own step was not judged for
+    #: acceleration and jerk (`_check_segment`): what the host cannot bound.
+    late_own_steps: int = 0
 
     @property
     def ok(self) -> bool:
@@ -113,6 +123,8 @@ class LimitCheck:
     def summary(self) -> str:
         ratios = ", ".join(f"{q} {self.worst[q]:.3g} (raw {self.worst_raw[q]:.3g})" for q in QUANTITIES)
         lines = [f"{self.goals_checked} goals in {self.segments} torque-on segments; worst measured/allowed: {ratios}"]
+        if self.late_own_steps:
+            lines[0] += f"; {self.late_own_steps} goals of late writes judged for position and velocity only"
         lines += [str(v) for v in self.violations[:10]]
         return "\n".join(lines)
 
@@ -226,6 +238,7 @@ class RecordSends(NamedTuple):
     end_s: np.ndarray
     ticks: np.ndarray
     to_servo: np.ndarray
+    late: np.ndarray  # (sends,): the record's `late` (returned past its slip), False where it has none
 
     @classmethod
     def of(cls, record: dict[str, np.ndarray], robot: RobotDescription) -> RecordSends:
@@ -239,13 +252,23 @@ class RecordSends(NamedTuple):
         carried = record.get("carried", record.get("applied"))
         to_servo = carried[sent].astype(bool) if carried is not None else np.ones(ticks.shape, dtype=bool)
         end_s = np.where(np.isfinite(end_s), end_s, time_s)
-        return cls(time_s, end_s, ticks.reshape(-1, len(robot.joints)), to_servo.reshape(-1, len(robot.joints)))
+        late = record["late"][sent].astype(bool) if "late" in record else np.zeros(time_s.size, dtype=bool)
+        shape = (-1, len(robot.joints))
+        return cls(time_s, end_s, ticks.reshape(shape), to_servo.reshape(shape), late)
 
 
 def arrivals_from_record(
     stamps_s: np.ndarray, goal_ticks: np.ndarray, sends: RecordSends, joint_index: int, lag_s: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Each goal one servo applied matched to the write that carried it, by its content: (times, matched).
+    """`matched_sends` as (times, matched): matched False where no send carried the goal."""
+    times, send_of = matched_sends(stamps_s, goal_ticks, sends, joint_index, lag_s)
+    return times, send_of >= 0
+
+
+def matched_sends(
+    stamps_s: np.ndarray, goal_ticks: np.ndarray, sends: RecordSends, joint_index: int, lag_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each goal one servo applied matched to the write that carried it, by its content.
 
     The servo applies its goals in the order they were sent, so the k-th goal it applied is the
     first send after the (k-1)-th's that carried the same ticks to it and left no later than the
@@ -259,9 +282,10 @@ def arrivals_from_record(
     stamped, but before its bytes came, had each put on the send after its own, and every goal
     after them too (made on purpose: 60x the acceleration limit judged, 0.6x matched by content;
     the signature of a soak's op3 breach, 41.7x, that its record did not have). A goal no
-    send carried (a set-up's goal at the present position) keeps its stamp (`matched` False)."""
+    send carried (a set-up's goal at the present position) keeps its stamp. Returns (times, send
+    index in `sends` of each goal's write, -1 where none carried it)."""
     stamps = np.asarray(stamps_s, dtype=np.float64)
-    times, matched = stamps.copy(), np.zeros(stamps.size, dtype=bool)
+    times, send_of = stamps.copy(), np.full(stamps.size, -1, dtype=np.int64)
     sent_ticks = np.where(sends.to_servo[:, joint_index], sends.ticks[:, joint_index], -1)  # -1: no tick value
     next_read_s = np.append(stamps[1:], np.inf)
     for later in range(stamps.size - 2, -1, -1):  # the next read with a stamp of its own
@@ -276,8 +300,8 @@ def arrivals_from_record(
             continue
         send = start + int(same[0])
         times[k] = np.clip(stamps[k], sends.time_s[send], sends.end_s[send] + lag_s)
-        matched[k], pointer = True, send + 1
-    return np.maximum.accumulate(times) if times.size else times, matched  # an unmatched goal after a moved one
+        send_of[k], pointer = send, send + 1
+    return np.maximum.accumulate(times) if times.size else times, send_of  # an unmatched goal after a moved one
 
 
 class JudgedSegment(NamedTuple):
@@ -290,6 +314,8 @@ class JudgedSegment(NamedTuple):
     time_s: np.ndarray
     goal_ticks: np.ndarray
     angles_rad: np.ndarray
+    #: (k,): carried by a write the record marks late (`late_mask`); all False without a record.
+    late: np.ndarray
 
 
 def judged_segments(
@@ -317,8 +343,13 @@ def judged_segments(
             if corrected:
                 times, own = times.copy(), np.ones(times.size, dtype=bool)
                 sent = hold_first  # the hold keeps its stamp: it has no send of its own
+                late = np.zeros(times.size, dtype=bool)
                 if sends is not None:
-                    times[sent:], _ = arrivals_from_record(times[sent:], ticks[sent:], sends, index, arrival_jitter_s)
+                    times[sent:], send_of = matched_sends(times[sent:], ticks[sent:], sends, index, arrival_jitter_s)
+                    # Its write marked late, and it did reach the servo later than that write began.
+                    of = np.maximum(send_of, 0)
+                    arrived_late = times[sent:] > sends.time_s[of] + arrival_jitter_s
+                    late[sent:] = (send_of >= 0) & sends.late[of] & arrived_late
                     if hold_first and times.size > 1:
                         # The torque-on came before the first goal's write (the bus reads it back
                         # first); an emulator stalled past both stamped it late: the servo stood
@@ -333,9 +364,11 @@ def judged_segments(
                 keep = np.flatnonzero(own)
                 last = np.append(times[keep][1:] != times[keep][:-1], True)  # moved onto one time: the last counts
                 keep = keep[last]
-                stamped, times, ticks = stamped[keep], times[keep], ticks[keep]
+                stamped, times, ticks, late = stamped[keep], times[keep], ticks[keep], late[keep]
+            else:
+                late = np.zeros(times.size, dtype=bool)
             angles = (ticks - tick_map.zero_offset_ticks[index]) * tick_map.direction[index] * tick_rad
-            judged.append(JudgedSegment(index, stamped, times, ticks, angles))
+            judged.append(JudgedSegment(index, stamped, times, ticks, angles, late))
     return judged
 
 
@@ -358,7 +391,15 @@ def received_limit_check(
         index = segment.joint_index
         tick_rad = 1.0 / float(tick_map.ticks_per_rad[index])
         _check_joint(
-            check, robot, index, segment.time_s, segment.angles_rad, tick_rad, arrival_jitter_s, control_period_s
+            check,
+            robot,
+            index,
+            segment.time_s,
+            segment.angles_rad,
+            tick_rad,
+            arrival_jitter_s,
+            control_period_s,
+            late=segment.late,
         )
     return check
 
@@ -399,8 +440,11 @@ def _check_joint(
     tick_rad: float,
     arrival_jitter_s: float,
     control_period_s: float,
+    late: np.ndarray | None = None,
 ) -> None:
-    """One torque-on segment of one joint, cut at its holds (`held_segments`)."""
+    """One torque-on segment of one joint, cut at its holds (`held_segments`). `late` (k,): goals
+    carried by a write the record marks late, whose own step `_check_segment` judges for position
+    and velocity only."""
     check.segments += 1
     check.goals_checked += int(times.size)
     limits = (
@@ -410,8 +454,11 @@ def _check_joint(
         robot.acc_max[index],
         robot.jerk_max[index],
     )
-    for t, p, _ in held_segments(times, angles, control_period_s, HOLD_GAP_PERIODS * control_period_s):
-        _check_segment(check, robot.joints[index].name, t, p, tick_rad, arrival_jitter_s, limits)
+    late = np.zeros(times.size, dtype=bool) if late is None else np.asarray(late, dtype=bool)
+    for t, p, first in held_segments(times, angles, control_period_s, HOLD_GAP_PERIODS * control_period_s):
+        own_late = np.concatenate((np.zeros(3, dtype=bool), late[first : first + t.size - 3]))
+        own_late[3] = False  # a segment's first goal is a step from rest: lateness explains nothing of it
+        _check_segment(check, robot.joints[index].name, t, p, tick_rad, arrival_jitter_s, limits, own_late)
 
 
 def _check_segment(
@@ -422,8 +469,17 @@ def _check_segment(
     q: float,
     jitter: float,
     limits: tuple[float, float, float, float, float],
+    own_late: np.ndarray | None = None,
 ) -> None:
-    """One stretch of motion (three hold samples first): every sample against every limit."""
+    """One stretch of motion (three hold samples first): every sample against every limit.
+
+    A goal in `own_late` (its write was held up inside the wire write, after the deadline check:
+    it reached the servo anywhere between the write's two stamps, later than it was planned for)
+    is judged for position and for velocity over the time it really had, but not for the
+    acceleration and jerk that end at it: a goal arriving late is the stream slowing down for
+    one step, which no host can bound (ARCHITECTURE.md, "what the host cannot bound" (1)); the
+    servo's own profile bounds the shaft there. What follows it is judged in full: any goal
+    within the hold gap after it carries the late step in its own differences."""
     pos_min, pos_max, vel_max, acc_max, jerk_max = limits
     outside = np.maximum(pos_min - p, p - pos_max)
     # Position: ratio = distance past the limit / half a tick (the rounding a goal may carry).
@@ -443,8 +499,10 @@ def _check_segment(
         "velocity", joint, t[1:], np.maximum(0.0, np.abs(step) - q) / (vel_max * (dt + 2 * jitter)), np.abs(v) / vel_max
     )
     v_err = q / dt + np.minimum(np.abs(v), vel_max) * 2 * jitter / dt
-    a, a_err = _check_next_difference(check, "acceleration", joint, t, 2, v, v_err, acc_max, jitter)
-    _check_next_difference(check, "jerk", joint, t, 3, a, a_err, jerk_max, jitter)
+    exempt = np.zeros(t.size, dtype=bool) if own_late is None else np.asarray(own_late, dtype=bool)
+    check.late_own_steps += int(np.count_nonzero(exempt))
+    a, a_err = _check_next_difference(check, "acceleration", joint, t, 2, v, v_err, acc_max, jitter, exempt[2:])
+    _check_next_difference(check, "jerk", joint, t, 3, a, a_err, jerk_max, jitter, exempt[3:])
 
 
 def _check_next_difference(
@@ -457,19 +515,22 @@ def _check_next_difference(
     lower_err: np.ndarray,
     limit: float,
     jitter: float,
+    exempt: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The `order`-th difference (acceleration from velocity, jerk from acceleration) against its
     limit, past the noise its lower one's error bound `lower_err` carries; returns it and its own
-    error bound, for the next order."""
+    error bound, for the next order. `exempt`: the samples, ending at a late write's goal, left
+    out of the check (`_check_segment`); their values still enter the next order."""
     span = t[order:] - t[:-order]
     value = order * np.diff(lower) / span
     noise = order * (lower_err[1:] + lower_err[:-1]) / span
+    judged = ~exempt
     check._note(
         name,
         joint,
-        t[order:],
-        np.maximum(0.0, np.abs(value) - noise) / (limit * (1 + 2 * jitter / span)),
-        np.abs(value) / limit,
+        t[order:][judged],
+        (np.maximum(0.0, np.abs(value) - noise) / (limit * (1 + 2 * jitter / span)))[judged],
+        (np.abs(value) / limit)[judged],
     )
     return value, noise + np.minimum(np.abs(value), limit) * 2 * jitter / span
 

@@ -1,0 +1,108 @@
+"""The servo-side judge and a goal write held up inside the wire write (the record marks it late).
+
+A soak round (20 rounds on main 29c96bf, round 1, nao_feetech quiet, load ~4) failed in the
+SIGTERM phase: acceleration 4.5x allowed (raw 9.17x) on HeadYaw and 4.44x on LShoulderPitch,
+RShoulderPitch and RElbowYaw at 11.0297 s. The joints were moving at their velocity limit (8.27
+rad/s, the move in from where the power loss had left them), and one goal write passed its
+deadline check at 11.0151 s but returned at 11.0298 s: held up 15 ms inside the wire write, its
+bytes reached the servo 24 ms after the previous goal instead of 10. The control loop did what
+the design says of such a write (`GoalWrites._after_late_write`): it marked the row late, counted
+it as sent at its return and sent nothing for the hold gap and its edge (the next goal 36 ms
+later, a step from rest of 0.1 mrad). The judge's 4.5x was that goal's own step: a goal arriving
+late reads as the stream slowing down (3.6 rad/s over 24 ms after 8.3 rad/s), which is what no
+host can bound (ARCHITECTURE.md, "what the host cannot bound" (1)); a goal 31 ms late instead
+would have been judged a hold. The judge now judges a late write's own goal for position and
+velocity only, and everything after it in full. The case is made here on a virtual clock
+(`ServoEmulator.receive` with the stamps), so it happens every run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from fault_helpers import LimitCheck, received_limit_check
+
+from gesture_robot.description import load_robot
+from gesture_robot.robot.ticks import TickMap
+from gesture_robot.sim import dxl_wire
+from gesture_robot.sim.emulator import ServoEmulator
+
+PERIOD_S = 0.01
+#: The cycle whose write is held up inside the wire write, and for how long (the soak's 15 ms).
+HELD_AT, HELD_UP_S = 50, 0.0147
+#: How long after the held-up write returned the host sends again: the design's hold gap (3
+#: periods) and its edge (`GoalWrites.quiet_until_s`), as in the soak (36 ms).
+QUIET_AFTER_S = 0.036
+
+
+def _judged(late_marked: bool = True, next_after_s: float = QUIET_AFTER_S, arrived_late: bool = True) -> LimitCheck:
+    """HeadYaw in a smooth move (peak 3 rad/s at the held-up cycle; 9.4 rad/s^2, 59 rad/s^3,
+    inside nao_dynamixel's 8.27, 20, 400), one write per cycle; the write of cycle `HELD_AT`
+    reaches the servo `HELD_UP_S` late, just before its return. The host sends again
+    `next_after_s` after that return: holding the late goal (after the hold gap, as the design
+    does), or, sooner, going on with the move as planned (what the design forbids).
+    `arrived_late` False: its bytes reached the servo at once (only the write's return was late),
+    and the goal is a double step."""
+    robot = load_robot("nao_dynamixel")
+    tick_map = TickMap.from_robot(robot)
+    emulator = ServoEmulator(robot, wire_timing=False)
+    emulator.receive(dxl_wire.build_packet(1, 0x03, bytes([64, 0, 1])), 100.0, client_bps=robot.bus.baud)
+    start_rad = float(tick_map.ticks_to_angles(np.array([emulator.servo(1).get("present_position")] * 14))[0])
+    planned_s = 100.1 + PERIOD_S * np.arange(HELD_AT + 1)
+    phase = (planned_s - planned_s[0]) / 1.0  # a 1 s move of 1.5 rad: v = 1.5 (1 - cos 2 pi phase)
+    angles = start_rad + 1.5 * (phase - np.sin(2 * np.pi * phase) / (2 * np.pi))
+    if not arrived_late:
+        angles[-1] += angles[-1] - angles[-2]
+    returned_s = planned_s[-1] + HELD_UP_S
+    after_s = returned_s + next_after_s + PERIOD_S * np.arange(20)
+    if next_after_s >= QUIET_AFTER_S:
+        after_angles = np.full(after_s.size, angles[-1])  # held where the late goal left it
+    else:
+        after_angles = angles[-1] + 3.0 * (after_s - planned_s[-1])  # the move going on at 3 rad/s
+    sends_s = np.concatenate((planned_s, after_s))
+    held_stamp_s = returned_s - 1e-4 if arrived_late else planned_s[-1]
+    stamps_s = np.concatenate((planned_s[:-1], [held_stamp_s], after_s)) + 2e-4
+    all_angles = np.concatenate((angles, after_angles))
+    for angle, at_s in zip(all_angles, stamps_s):
+        ticks = int(np.rint(tick_map.zero_offset_ticks[0] + tick_map.direction[0] * angle * tick_map.ticks_per_rad[0]))
+        emulator.receive(dxl_wire.build_packet(1, 0x03, bytes([116, 0]) + ticks.to_bytes(4, "little")), at_s)
+    commanded = np.tile(robot.rest_pose, (all_angles.size, 1))
+    commanded[:, 0] = all_angles
+    ends_s = sends_s + 1e-4
+    ends_s[HELD_AT] = returned_s
+    late = np.zeros(sends_s.size, dtype=bool)
+    late[HELD_AT] = late_marked
+    record = {
+        "sent": np.ones(sends_s.size, dtype=bool),
+        "sent_t": sends_s - 100.0,
+        "sent_end_t": ends_s - 100.0,
+        "late": late,
+        "origin_s": np.float64(100.0),
+        "commanded": commanded,
+    }
+    return received_limit_check(emulator, robot, record=record)
+
+
+def test_the_late_goal_read_as_a_step_in_time_breaks_the_acceleration_limit() -> None:
+    """The event is real: judged as an ordinary goal, the late one is the soak's breach."""
+    unmarked = _judged(late_marked=False)
+    assert not unmarked.ok and unmarked.worst["acceleration"] > 1.5, unmarked.summary()
+
+
+def test_a_late_writes_own_step_is_not_judged_for_acceleration_when_the_host_then_holds() -> None:
+    judged = _judged()
+    assert judged.goals_checked >= 70 and judged.ok, judged.summary()
+    assert judged.late_own_steps == 1 and judged.worst["velocity"] > 0.25, judged.summary()
+
+
+def test_a_goal_sent_too_soon_after_a_late_write_still_breaks_the_limits() -> None:
+    """What follows the late goal is judged in full: going on with the move 10 ms after the
+    held-up write returned (no hold) carries the late step in its own acceleration."""
+    too_soon = _judged(next_after_s=PERIOD_S)
+    assert not too_soon.ok and too_soon.worst["acceleration"] > 1.5, too_soon.summary()
+
+
+def test_a_late_marked_write_whose_goal_came_on_time_is_judged_in_full() -> None:
+    """Only lateness the servo saw is left out: a write whose return was late but whose bytes
+    came at once is an ordinary goal, and a double step in it breaks the limits."""
+    on_time = _judged(arrived_late=False)
+    assert not on_time.ok and on_time.late_own_steps == 0 and on_time.worst["acceleration"] > 1.5, on_time.summary()
