@@ -10,6 +10,7 @@ from __future__ import annotations
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,6 +27,24 @@ def _onsets_s(samples: np.ndarray, rate: int, threshold: float = 0.1) -> list[fl
         if not onsets or index / rate - onsets[-1] > 0.2:
             onsets.append(index / rate)
     return onsets
+
+
+def _heard(raw: Path) -> np.ndarray:
+    """What the recorder has written so far (16-bit little-endian, mono), as floats."""
+    data = raw.read_bytes()
+    return np.frombuffer(data[: len(data) // 2 * 2], dtype="<i2").astype(np.float32) / 32768.0
+
+
+def _wait_for_the_copy(raw: Path, rate: int, within_s: float) -> None:
+    """Until the recording holds the beep and its copy (two onsets) and 0.1 s after the copy began,
+    or `within_s` has passed (a lost copy: the caller tries again)."""
+    end = time.monotonic() + within_s
+    while time.monotonic() < end:
+        heard = _heard(raw)
+        onsets = _onsets_s(heard, rate)
+        if len(onsets) >= 2 and heard.size / rate > onsets[1] + 0.1:
+            return
+        time.sleep(0.05)
 
 
 @pytest.mark.slow
@@ -62,11 +81,10 @@ def test_delay_audio_replays_the_microphone_one_lookahead_later(model_path, tmp_
                 )
                 time.sleep(0.5)
                 subprocess.run(["paplay", "--device=vsink", str(beep_wav)], env=env, check=True, timeout=10)
-                time.sleep(delay_s + 2.0)
+                _wait_for_the_copy(raw, rate, within_s=delay_s + 2.0)
                 recorder.terminate()
                 recorder.wait(timeout=5)
-            heard = np.frombuffer(raw.read_bytes(), dtype="<i2").astype(np.float32) / 32768.0
-            attempts.append(_onsets_s(heard, rate))
+            attempts.append(_onsets_s(_heard(raw), rate))
             if len(attempts[-1]) >= 2:
                 break
         daemon.process.send_signal(signal.SIGTERM)
