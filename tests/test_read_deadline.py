@@ -12,13 +12,12 @@ read, both vendors, the real SDKs on a pty against the emulator.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from bus_helpers import open_on_emulator
+from e2e_helpers import wait_for
 from fault_helpers import as_hardware
-from test_goal_stream_gaps import GAP_ALLOWED_S, RUN_S
+from test_goal_stream_gaps import GAP_ALLOWED_S
 from test_reconnect import LoopThread
 
 from gesture_robot.description import load_robot
@@ -27,6 +26,9 @@ from gesture_robot.sim.emulator import ServoEmulator
 #: How late the slow servo's every reply comes (s): longer than a period, inside the test bus's
 #: packet timeout (its 25 ms margin), so without a deadline each read would wait for it.
 LATE_REPLY_S = 0.025
+#: Reads cut short the run lasts for (35-40 a second here; the 2 s run this replaced asserted 50):
+#: without the deadline each of them would have left a gap, and the slow servo counted silent.
+CUT_SHORT = 40
 
 
 @pytest.mark.parametrize("robot_name", ["nao_dynamixel", "nao_feetech"])
@@ -43,7 +45,7 @@ def test_a_late_reply_does_not_hold_up_the_next_goal_nor_make_its_servo_silent(
             start = bus.read_positions()
             emulator.faults.late_ids[slow] = LATE_REPLY_S
             with LoopThread(robot, bus, start):
-                time.sleep(RUN_S)
+                cut_short = wait_for(lambda: bus.stats.reads_cut_short >= CUT_SHORT, 30.0)
             emulator.faults.late_ids.clear()
             arrivals_s = np.unique(emulator.received_goals().of(robot.joints[0].servo.id)[0])
         finally:
@@ -52,5 +54,5 @@ def test_a_late_reply_does_not_hold_up_the_next_goal_nor_make_its_servo_silent(
     # Without the deadline every cycle waited for the slow reply (a gap at every goal); a shared
     # machine's own stalls may still leave one here and there: at most a quarter.
     assert (gaps > GAP_ALLOWED_S).sum() <= gaps.size // 4, np.round(gaps[gaps > GAP_ALLOWED_S] * 1e3, 1)
-    assert bus.stats.reads_cut_short >= RUN_S / 0.01 / 4, bus.stats
+    assert cut_short, bus.stats  # the reads gave up at their deadline (none without it)
     assert not bus.stats.not_responding, bus.stats  # the slow servo was never taken for a silent one
