@@ -284,12 +284,14 @@ def test_offline_features_of_a_long_file_take_memory_of_the_order_of_the_audio_i
 
 
 def test_quiet_reaches_the_model_process_too(files):
+    """The model process has loaded its model and said so before the daemon's --duration starts
+    (the control loop is built from what it reports), so a tenth of a second of the run is enough."""
     done = gesture_robot(
-        "-q", "--sim", "--input", NON_UTF8_NAME, "--duration", "1", "--api-port", "0", "--no-viewer", cwd=files
+        "-q", "--sim", "--input", NON_UTF8_NAME, "--duration", "0.1", "--api-port", "0", "--no-viewer", cwd=files
     )
     assert done.returncode == 0, done.stderr[-2000:]
     assert " INFO " not in done.stderr, done.stderr[-2000:]  # e.g. the model process's "loaded ... model"
     loud = gesture_robot(
-        "--sim", "--input", NON_UTF8_NAME, "--duration", "1", "--api-port", "0", "--no-viewer", cwd=files
+        "--sim", "--input", NON_UTF8_NAME, "--duration", "0.1", "--api-port", "0", "--no-viewer", cwd=files
     )
     assert "gesture_robot.model" in loud.stderr  # the line -q hides is there without it
