@@ -37,7 +37,9 @@ def sentence(tmp_path_factory: pytest.TempPathFactory) -> Path:
     "flags",
     [
         ("--fast",),  # the live pipeline on a virtual clock, in the daemon's process
-        ("--duration", "4"),  # a file played in real time: the model child's live source
+        # A file played in real time: the model child's live source. 2 s: the sentence (1.8 s) played
+        # through (the models are loaded, and logged, before --duration starts counting).
+        ("--duration", "2"),
     ],
 )
 def test_a_live_run_loads_the_live_model_and_not_the_whole_utterance_one(
