@@ -52,7 +52,11 @@ def test_list_devices_answers_even_without_a_sound_card():
 def test_live_sim_without_a_display_runs_headless_says_so_and_prints_stats(tmp_path, model_path, speech_wav):
     env_display = {k: v for k, v in __import__("os").environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     done = subprocess.run(
-        gesture_robot_command("-v", sim=True, input=speech_wav[0], model=model_path, duration=3, stats=1, api_port=0),
+        # Stats every 0.4 s of a 1.5 s run: three lines, the third 0.3 s before the stop (3 s at
+        # every 1 s had its third due at the stop itself).
+        gesture_robot_command(
+            "-v", sim=True, input=speech_wav[0], model=model_path, duration=1.5, stats=0.4, api_port=0
+        ),
         capture_output=True,
         text=True,
         timeout=90,
