@@ -24,11 +24,23 @@ def sentence(tmp_path_factory) -> Path:
     return path
 
 
+def _run_flags(sentence: Path, out: Path, *flags: str) -> tuple[str, ...]:
+    return ("--sim", "--no-viewer", "--input", str(sentence), "--fast", "--api-port", "0", "--record", str(out), *flags)
+
+
 def _commanded(sentence: Path, out: Path, *flags: str) -> np.ndarray:
-    done = run_cli(
-        "--sim", "--no-viewer", "--input", str(sentence), "--fast", "--api-port", "0", "--record", str(out), *flags
-    )
+    """The daemon's commands for the sentence: the real command, a fresh interpreter."""
+    done = run_cli(*_run_flags(sentence, out, *flags))
     assert done.returncode == 0, done.stderr[-3000:]
+    return load_record(out)["commanded"]
+
+
+def _commanded_here(sentence: Path, out: Path, *flags: str) -> np.ndarray:
+    """The same through the command's main in this process (--fast: the whole pipeline in this
+    thread on a virtual clock, no child process); a second run here draws after the first did."""
+    from gesture_robot.cli import main
+
+    assert main(["-q", *_run_flags(sentence, out, *flags)]) == 0
     return load_record(out)["commanded"]
 
 
@@ -54,8 +66,9 @@ def test_same_seed_same_poses_other_seed_other_poses(sentence, tmp_path):
     from gesture_robot.model import load_model
 
     assert load_model().has_sampler, "the default model samples its gestures"
-    first = _commanded(sentence, tmp_path / "a.npz", "--seed", "7")
-    again = _commanded(sentence, tmp_path / "b.npz", "--seed", "7")
+    # The same seed twice in one process: any draw not from the seed would differ the second time.
+    first = _commanded_here(sentence, tmp_path / "a.npz", "--seed", "7")
+    again = _commanded_here(sentence, tmp_path / "b.npz", "--seed", "7")
     other = _commanded(sentence, tmp_path / "c.npz", "--seed", "8")
     assert np.array_equal(first, again)
     assert first.shape == other.shape and not np.allclose(first, other, atol=1e-4)
