@@ -125,12 +125,14 @@ def test_the_preparer_runs_time_shared_below_the_live_stage(live_stage, long_spe
 
 def test_a_preparer_that_stops_answering_is_replaced_and_the_next_request_is_served(live_stage, long_speech):
     process, watchdog = live_stage
-    thread, answer = _prepare_in_background(process, long_speech, timeout_s=3.0)
+    # 1 s: the preparer is stopped as soon as its pid is found, so whatever the timeout, the
+    # preparation never ends; the stop, not the timeout's length, makes the case.
+    thread, answer = _prepare_in_background(process, long_speech, timeout_s=1.0)
     stuck = _preparer_pid(process)
     os.kill(stuck, signal.SIGSTOP)  # a preparation that never ends
     assert _stalled_polls_while(thread, watchdog) == 0
     assert isinstance(answer.get("error"), AudioError), answer
-    assert "took longer than 3 s" in str(answer["error"])
+    assert "took longer than 1 s" in str(answer["error"])
     assert not Path(f"/proc/{stuck}").exists() or "Z" in Path(f"/proc/{stuck}/stat").read_text().split()[2]
     positions, *_ = process.prepare_speech(long_speech, timeout_s=300.0)
     assert positions.shape[0] > 0
