@@ -48,6 +48,17 @@ CACHE_ENV = "GESTURE_ROBOT_CACHE"
 CACHE_OFF = "off"
 
 
+def source_digest(folder: Path) -> str:
+    """SHA-256 over the source of `folder`'s *.py files (names and bytes, in name order): what a
+    cache keys its entries by so that any change to the code that computed them rebuilds them."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for source in sorted(folder.glob("*.py")):
+        digest.update(source.name.encode() + b"\0" + source.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
 def user_cache_dir() -> Path | None:
     """Where computed files are kept between runs (feature extraction, limb-range calibrations): `$GESTURE_ROBOT_CACHE`
     if set (`off` or empty: None, no caching), else `$XDG_CACHE_HOME/gesture-robot` (default `~/.cache/gesture-robot`).

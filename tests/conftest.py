@@ -7,6 +7,7 @@ import os
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -65,6 +66,26 @@ def short_gil_slices():
     restore_thread_policy(policy)
     gc.unfreeze()
     sys.setswitchinterval(saved)
+
+
+#: Four of alsa-utils' recorded voice prompts: human speech the published model never trained on.
+ALSA_SPEECH = sorted(p for p in Path("/usr/share/sounds/alsa").glob("*.wav") if p.stem != "Noise")[:4]
+
+
+@pytest.fixture(scope="session")
+def published_speech_motion():
+    """(T, 46, 3) float64 positions the published model makes for `ALSA_SPEECH`, its joint names and
+    fps: the real-speech motion the retargeting tests build their skeletons' datasets from, made
+    once (read-only: a test that changes it works on a copy)."""
+    if not ALSA_SPEECH:
+        pytest.skip("no recorded speech (alsa-utils' /usr/share/sounds/alsa)")
+    from gesture_robot.audio import load_audio
+    from gesture_robot.model import load_model
+
+    model = load_model("iva19_trinity")
+    positions = np.concatenate([model.generate(*load_audio(path)) for path in ALSA_SPEECH]).astype(np.float64)
+    positions.flags.writeable = False
+    return positions, tuple(model.joint_names), float(model.fps)
 
 
 @pytest.fixture(scope="session")

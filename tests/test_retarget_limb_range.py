@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_retarget_neutral import skeleton_neutral_table
 
 from gesture_robot.description import load_robot
 from gesture_robot.errors import ConfigError
@@ -32,33 +33,27 @@ from gesture_robot.retarget.neutral_fit import limb_spreads, neutral_from_motion
 from gesture_robot.retarget.quality import at_limit_share
 
 BODIES = ("nao_sim", "op3", "poppy_torso")
-SPEECH = sorted(p for p in Path("/usr/share/sounds/alsa").glob("*.wav") if p.stem != "Noise")[:4]
 MAPPING_FILE = Path(__file__).parents[1] / "gesture_robot/retarget/mappings/trinity46.toml"
 #: How much further than the model's the made dataset's arms swing from their usual direction.
 WIDER = 3.0
 
 
 @pytest.fixture(scope="module")
-def wide_motion() -> tuple[np.ndarray, tuple[str, ...]]:
+def wide_motion(published_speech_motion) -> tuple[np.ndarray, tuple[str, ...]]:
     """(T, 46, 3) the published model's motion for recorded speech, its arms swinging `WIDER` times as far."""
-    if not SPEECH:
-        pytest.skip("no recorded speech (alsa-utils' /usr/share/sounds/alsa)")
-    from gesture_robot.audio import load_audio
-    from gesture_robot.model import load_model
-
-    model = load_model("iva19_trinity")
-    positions = np.concatenate([model.generate(*load_audio(path)) for path in SPEECH]).astype(np.float64)
-    rows = {name: i for i, name in enumerate(model.joint_names)}
+    recorded, joint_names, _ = published_speech_motion
+    positions = recorded.copy()
+    rows = {name: i for i, name in enumerate(joint_names)}
     for side in ("Left", "Right"):
         shoulder, elbow, wrist = (rows[f"{side}{part}"] for part in ("Arm", "ForeArm", "Hand"))
-        hand = [rows[n] for n in model.joint_names if n.startswith(f"{side}Hand")]
+        hand = [rows[n] for n in joint_names if n.startswith(f"{side}Hand")]
         upper = _widened(positions[:, elbow] - positions[:, shoulder])
         fore = _widened(positions[:, wrist] - positions[:, elbow])
         new_elbow = positions[:, shoulder] + upper
         # The hand's joints move with the wrist.
         positions[:, hand] += (new_elbow + fore - positions[:, wrist])[:, None, :]
         positions[:, elbow] = new_elbow
-    return positions, tuple(model.joint_names)
+    return positions, joint_names
 
 
 def _widened(segments: np.ndarray) -> np.ndarray:
@@ -260,23 +255,13 @@ def test_a_forearm_without_its_upper_arm_is_refused(tmp_path: Path) -> None:
 
 
 def test_the_tool_writes_the_limbs_table_the_mapping_file_reads(wide_motion, tmp_path: Path, capsys) -> None:
-    import importlib.util
-
     positions, names = wide_motion
-    motion = tmp_path / "take.npz"
-    np.savez(motion, positions=positions, joint_names=np.array(names), fps=20.0)
     mean_pose = tmp_path / "mean_pose.npy"
     np.save(mean_pose, positions.mean(axis=0))
-    spec = importlib.util.spec_from_file_location(
-        "skeleton_neutral", Path(__file__).parents[1] / "tools/skeleton_neutral.py"
-    )
-    assert spec is not None and spec.loader is not None
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
-    assert tool.main([str(motion), "--mean-pose", str(mean_pose), "--source", "the test's take"]) == 0
+    table = skeleton_neutral_table(positions, names, tmp_path, capsys, "--mean-pose", str(mean_pose))
     text = MAPPING_FILE.read_text()
     mapping_file = tmp_path / "trinity46.toml"
-    mapping_file.write_text(text[: text.index("[neutral]")] + capsys.readouterr().out)
+    mapping_file.write_text(text[: text.index("[neutral]")] + table)
     mapping, _ = load_mapping_file(mapping_file)
     assert mapping.neutral is not None
     # The limbs are read in the torso frame the mean pose's lean sets upright, as the retargeter reads them.

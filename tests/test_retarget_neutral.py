@@ -44,16 +44,10 @@ def _turn(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def twh_motion() -> tuple[np.ndarray, tuple[str, ...]]:
+def twh_motion(published_speech_motion) -> tuple[np.ndarray, tuple[str, ...]]:
     """(T, J, 3) the published model's motion for recorded speech, in the TWH layout with its own rest pose."""
-    if not SPEECH:
-        pytest.skip("no recorded speech (alsa-utils' /usr/share/sounds/alsa)")
-    from gesture_robot.audio import load_audio
-    from gesture_robot.model import load_model
-
-    model = load_model("iva19_trinity")
-    trinity = np.concatenate([model.generate(*load_audio(path)) for path in SPEECH]).astype(np.float64)
-    rows = {name: i for i, name in enumerate(model.joint_names)}
+    trinity, joint_names, fps = published_speech_motion
+    rows = {name: i for i, name in enumerate(joint_names)}
     names = tuple(TRINITY_TO_TWH.values())
     twh = trinity[:, [rows[n] for n in TRINITY_TO_TWH]]
     at = {name: i for i, name in enumerate(names)}
@@ -63,7 +57,7 @@ def twh_motion() -> tuple[np.ndarray, tuple[str, ...]]:
             for a in torso_axes(*(pose[at[n]].tolist() for n in ("b_root", "b_spine3", "b_l_arm", "b_r_arm")))
         )
         neck = pose[at["b_neck0"]]
-        nod = 0.3 * math.sin(2 * math.pi * 0.4 * t / model.fps)
+        nod = 0.3 * math.sin(2 * math.pi * 0.4 * t / fps)
         # A turn about the left axis by a positive angle takes up towards forward: the head tilts forward.
         pose[at["b_head"]] = neck + _turn(pose[at["b_head"]] - neck, left, math.radians(25.0) + nod)
         spine = pose[at["b_spine3"]] - pose[at["b_root"]]
@@ -122,11 +116,14 @@ def test_a_malformed_neutral_table_is_one_line_naming_the_key(tmp_path: Path) ->
         load_mapping_file(bad)
 
 
-def test_the_tool_writes_a_neutral_table_the_mapping_file_reads(twh_motion, tmp_path: Path, capsys) -> None:
+def skeleton_neutral_table(
+    positions: np.ndarray, names: tuple[str, ...], folder: Path, capsys: pytest.CaptureFixture[str], *flags: str
+) -> str:
+    """What tools/skeleton_neutral.py prints for a take of `positions` (saved in `folder` at 20 fps),
+    with `flags` after it: the tool run as a user runs it, in this process."""
     import importlib.util
 
-    positions, names = twh_motion
-    motion = tmp_path / "take.npz"
+    motion = folder / "take.npz"
     np.savez(motion, positions=positions, joint_names=np.array(names), fps=20.0)
     spec = importlib.util.spec_from_file_location(
         "skeleton_neutral", Path(__file__).parents[1] / "tools/skeleton_neutral.py"
@@ -134,8 +131,14 @@ def test_the_tool_writes_a_neutral_table_the_mapping_file_reads(twh_motion, tmp_
     assert spec is not None and spec.loader is not None
     tool = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(tool)
-    assert tool.main([str(motion), "--source", "the test's take"]) == 0
-    table = capsys.readouterr().out
+    capsys.readouterr()
+    assert tool.main([str(motion), *flags, "--source", "the test's take"]) == 0
+    return capsys.readouterr().out
+
+
+def test_the_tool_writes_a_neutral_table_the_mapping_file_reads(twh_motion, tmp_path: Path, capsys) -> None:
+    positions, names = twh_motion
+    table = skeleton_neutral_table(positions, names, tmp_path, capsys)
     mapping_file = tmp_path / "twh.toml"
     twh = (Path(__file__).parents[1] / "gesture_robot/retarget/mappings/twh.toml").read_text()
     mapping_file.write_text(twh + "\n" + table)

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from gesture_robot.atomic_file import atomic_output
-from gesture_robot.paths import CACHE_ENV, user_cache_dir
+from gesture_robot.paths import CACHE_ENV, source_digest, user_cache_dir
 
 if TYPE_CHECKING:
     from gesture_robot.audio.recipes import FeatureRecipe
@@ -63,10 +63,7 @@ def file_digest(path: str | Path) -> str:
 @functools.cache
 def extraction_code_digest() -> str:
     """SHA-256 over the source of gesture_robot/audio/*.py: any change there invalidates every entry."""
-    digest = hashlib.sha256()
-    for source in sorted(Path(__file__).resolve().parent.glob("*.py")):
-        digest.update(source.name.encode() + b"\0" + source.read_bytes() + b"\0")
-    return digest.hexdigest()
+    return source_digest(Path(__file__).resolve().parent)
 
 
 def _content_digest(features: np.ndarray, audio_seconds: float) -> str:

@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gesture_robot.atomic_file import atomic_output
-from gesture_robot.paths import CACHE_ENV, user_cache_dir
+from gesture_robot.paths import CACHE_ENV, source_digest, user_cache_dir
 from gesture_robot.retarget.neutral import BEARINGS, LimbSpread
 
 if TYPE_CHECKING:
@@ -51,10 +51,7 @@ SUBFOLDER = "limb_ranges"
 @functools.cache
 def retarget_code_digest() -> str:
     """SHA-256 over the source of gesture_robot/retarget/*.py: the walk's and the solver's constants and code."""
-    digest = hashlib.sha256()
-    for source in sorted(Path(__file__).resolve().parent.glob("*.py")):
-        digest.update(source.name.encode() + b"\0" + source.read_bytes() + b"\0")
-    return digest.hexdigest()
+    return source_digest(Path(__file__).resolve().parent)
 
 
 def _model_digest(solver: "ChainSolver") -> str:
