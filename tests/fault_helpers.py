@@ -77,8 +77,9 @@ import numpy as np
 from gesture_robot.config import load_config
 from gesture_robot.control.limiter import HOLD_GAP_PERIODS
 from gesture_robot.control.limits import held_segments
-from gesture_robot.description import RobotDescription
+from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.robot.ticks import TickMap
+from gesture_robot.sim import dxl_wire
 from gesture_robot.sim.emulator import ServoEmulator
 
 #: See the module docstring: how late the emulator may stamp a packet after the host wrote it.
@@ -541,6 +542,35 @@ def assert_received_within_limits(emulator: ServoEmulator, robot: RobotDescripti
     assert check.goals_checked > 0, "the servos received no goal"
     assert not check.violations, check.summary()
     return check
+
+
+class HeadYawWire:
+    """nao_dynamixel's HeadYaw (id 1) on an emulator fed Protocol 2.0 writes read at stamps the
+    test chooses: the judge's own tests make a record's events (a stalled read, a held-up write)
+    exactly, with no timing of this machine in them."""
+
+    def __init__(self, torque_on_s: float):
+        self.robot = load_robot("nao_dynamixel")
+        self.tick_map = TickMap.from_robot(self.robot)
+        self.emulator = ServoEmulator(self.robot, wire_timing=False)
+        torque_on = dxl_wire.build_packet(1, 0x03, bytes([64, 0, 1]))
+        self.emulator.receive(torque_on, torque_on_s, client_bps=self.robot.bus.baud)
+        present = np.array([self.emulator.servo(1).get("present_position")] * len(self.robot.joints))
+        #: Where HeadYaw stood when its torque came on (rad).
+        self.start_rad = float(self.tick_map.ticks_to_angles(present)[0])
+
+    def receive_goals(self, angles: np.ndarray, stamps_s: np.ndarray) -> np.ndarray:
+        """Each of `angles` (rad) written as HeadYaw's Goal Position and read at its stamp; returns
+        the record's `commanded` for them (every other joint at rest)."""
+        tick_map = self.tick_map
+        for angle, at_s in zip(angles, stamps_s):
+            ticks = int(
+                np.rint(tick_map.zero_offset_ticks[0] + tick_map.direction[0] * angle * tick_map.ticks_per_rad[0])
+            )
+            self.emulator.receive(dxl_wire.build_packet(1, 0x03, bytes([116, 0]) + ticks.to_bytes(4, "little")), at_s)
+        commanded = np.tile(self.robot.rest_pose, (len(angles), 1))
+        commanded[:, 0] = angles
+        return commanded
 
 
 def as_hardware(emulator: ServoEmulator) -> None:

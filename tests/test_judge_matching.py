@@ -20,7 +20,7 @@ applied once it finds the servo silent, and a servo that only stopped answering 
 from __future__ import annotations
 
 import numpy as np
-from fault_helpers import LimitCheck, RecordSends, arrivals_from_record, received_limit_check
+from fault_helpers import HeadYawWire, LimitCheck, RecordSends, arrivals_from_record, received_limit_check
 
 from gesture_robot.description import load_robot
 from gesture_robot.robot.ticks import TickMap
@@ -40,27 +40,19 @@ def _motion(host_bunched: bool = False, stalled_start: bool = False) -> tuple[Se
     """HeadYaw moving smoothly, one Write per cycle handed to the emulator with its read stamps,
     and the record the host would have written of it (`sent_t`, `commanded`). `stalled_start`:
     the emulator read the torque-on and the first 20 goals together, 0.3 s late."""
-    robot = load_robot("nao_dynamixel")
-    tick_map = TickMap.from_robot(robot)
-    emulator = ServoEmulator(robot, wire_timing=False)
     sends_s = 100.1 + PERIOD_S * np.delete(np.arange(100), SKIPPED)
     torque_on_s = sends_s[20] + 0.1 if stalled_start else 100.0
-    emulator.receive(dxl_wire.build_packet(1, 0x03, bytes([64, 0, 1])), torque_on_s, client_bps=robot.bus.baud)
-    start_rad = float(tick_map.ticks_to_angles(np.array([emulator.servo(1).get("present_position")] * 14))[0])
-    angles = start_rad + 0.3 * (1 - np.cos(np.pi * (sends_s - sends_s[0]))) ** 2  # v <= 1.9 rad/s, a <= 9 rad/s^2
+    wire = HeadYawWire(torque_on_s)
+    angles = wire.start_rad + 0.3 * (1 - np.cos(np.pi * (sends_s - sends_s[0]))) ** 2  # v <= 1.9 rad/s, a <= 9 rad/s^2
     if host_bunched:  # the host itself sent the next four cycles' goals 20 us apart: a real jump
         sends_s[STALLED_AT + 1 : STALLED_AT + 5] = sends_s[STALLED_AT] + 2e-5 * np.arange(1, 5)
     stamps_s = sends_s + 2e-4
     stamps_s[STALLED_AT : STALLED_AT + 2] = sends_s[STALLED_AT + 2] + 1e-4
     if stalled_start:
         stamps_s[:20] = torque_on_s
-    for angle, at_s in zip(angles, stamps_s):
-        ticks = int(np.rint(tick_map.zero_offset_ticks[0] + tick_map.direction[0] * angle * tick_map.ticks_per_rad[0]))
-        emulator.receive(dxl_wire.build_packet(1, 0x03, bytes([116, 0]) + ticks.to_bytes(4, "little")), at_s)
-    commanded = np.tile(robot.rest_pose, (angles.size, 1))
-    commanded[:, 0] = angles
+    commanded = wire.receive_goals(angles, stamps_s)
     record = {"sent": np.ones(angles.size, dtype=bool), "sent_t": sends_s - 100.0, "origin_s": np.float64(100.0)}
-    return emulator, {**record, "commanded": commanded}
+    return wire.emulator, {**record, "commanded": commanded}
 
 
 def _judged(host_bunched: bool = False, by_content: bool = True, stalled_start: bool = False) -> LimitCheck:

@@ -19,12 +19,7 @@ velocity only, and everything after it in full. The case is made here on a virtu
 from __future__ import annotations
 
 import numpy as np
-from fault_helpers import LimitCheck, received_limit_check
-
-from gesture_robot.description import load_robot
-from gesture_robot.robot.ticks import TickMap
-from gesture_robot.sim import dxl_wire
-from gesture_robot.sim.emulator import ServoEmulator
+from fault_helpers import HeadYawWire, LimitCheck, received_limit_check
 
 PERIOD_S = 0.01
 #: The cycle whose write is held up inside the wire write, and for how long (the soak's 15 ms).
@@ -42,14 +37,10 @@ def _judged(late_marked: bool = True, next_after_s: float = QUIET_AFTER_S, arriv
     does), or, sooner, going on with the move as planned (what the design forbids).
     `arrived_late` False: its bytes reached the servo at once (only the write's return was late),
     and the goal is a double step."""
-    robot = load_robot("nao_dynamixel")
-    tick_map = TickMap.from_robot(robot)
-    emulator = ServoEmulator(robot, wire_timing=False)
-    emulator.receive(dxl_wire.build_packet(1, 0x03, bytes([64, 0, 1])), 100.0, client_bps=robot.bus.baud)
-    start_rad = float(tick_map.ticks_to_angles(np.array([emulator.servo(1).get("present_position")] * 14))[0])
+    wire = HeadYawWire(100.0)
     planned_s = 100.1 + PERIOD_S * np.arange(HELD_AT + 1)
     phase = (planned_s - planned_s[0]) / 1.0  # a 1 s move of 1.5 rad: v = 1.5 (1 - cos 2 pi phase)
-    angles = start_rad + 1.5 * (phase - np.sin(2 * np.pi * phase) / (2 * np.pi))
+    angles = wire.start_rad + 1.5 * (phase - np.sin(2 * np.pi * phase) / (2 * np.pi))
     if not arrived_late:
         angles[-1] += angles[-1] - angles[-2]
     returned_s = planned_s[-1] + HELD_UP_S
@@ -62,11 +53,7 @@ def _judged(late_marked: bool = True, next_after_s: float = QUIET_AFTER_S, arriv
     held_stamp_s = returned_s - 1e-4 if arrived_late else planned_s[-1]
     stamps_s = np.concatenate((planned_s[:-1], [held_stamp_s], after_s)) + 2e-4
     all_angles = np.concatenate((angles, after_angles))
-    for angle, at_s in zip(all_angles, stamps_s):
-        ticks = int(np.rint(tick_map.zero_offset_ticks[0] + tick_map.direction[0] * angle * tick_map.ticks_per_rad[0]))
-        emulator.receive(dxl_wire.build_packet(1, 0x03, bytes([116, 0]) + ticks.to_bytes(4, "little")), at_s)
-    commanded = np.tile(robot.rest_pose, (all_angles.size, 1))
-    commanded[:, 0] = all_angles
+    commanded = wire.receive_goals(all_angles, stamps_s)
     ends_s = sends_s + 1e-4
     ends_s[HELD_AT] = returned_s
     late = np.zeros(sends_s.size, dtype=bool)
@@ -79,7 +66,7 @@ def _judged(late_marked: bool = True, next_after_s: float = QUIET_AFTER_S, arriv
         "origin_s": np.float64(100.0),
         "commanded": commanded,
     }
-    return received_limit_check(emulator, robot, record=record)
+    return received_limit_check(wire.emulator, wire.robot, record=record)
 
 
 def test_the_late_goal_read_as_a_step_in_time_breaks_the_acceleration_limit() -> None:
