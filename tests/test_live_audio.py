@@ -51,6 +51,15 @@ def stop_private_server(env: dict[str, str]) -> None:
     subprocess.run(["bash", str(SCRIPT), "stop"], env=env, capture_output=True, timeout=30)
 
 
+def skip_unless_pulse_output_here() -> None:
+    """Skip where this process's PortAudio lists no 'pulse' output: it enumerates devices once, when
+    first loaded, so a null sink a fixture started later is not there for playing in-process."""
+    from gesture_robot.audio.devices import format_device_list
+
+    if "pulse" not in format_device_list("output"):
+        pytest.skip("PortAudio in this process has no 'pulse' device (the server started after it loaded)")
+
+
 @pytest.fixture(scope="module")
 def pulse_env(tmp_path_factory):
     if _pactl_ok(dict(os.environ)):

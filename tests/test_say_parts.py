@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile
-from test_live_audio import pulse_env  # noqa: F401  (module fixture: a running null sink)
+from test_live_audio import pulse_env, skip_unless_pulse_output_here  # noqa: F401  (pulse_env: a module fixture)
 
 from gesture_robot.runtime.model_process import ModelSpec
 from gesture_robot.runtime.speech_prep import FIRST_PART_S, first_part_of
@@ -53,10 +53,7 @@ def test_an_utterance_shorter_than_the_first_part_and_its_lookahead_is_all_first
 def _tone_on_pulse(tmp_path: Path, seconds: float, rate: int = 16000) -> Path:
     """A tone of `seconds` to say through the null sink; skips where this process's PortAudio has
     no 'pulse' device to play it on."""
-    from gesture_robot.audio.devices import format_device_list
-
-    if "pulse" not in format_device_list("output"):
-        pytest.skip("PortAudio in this process has no 'pulse' device (the server started after it loaded)")
+    skip_unless_pulse_output_here()
     wav = tmp_path / "tone.wav"
     soundfile.write(wav, (0.1 * np.sin(np.arange(int(seconds * rate)) * 0.1)).astype(np.float32), rate)
     return wav

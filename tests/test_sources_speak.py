@@ -13,7 +13,7 @@ import pytest
 import soundfile
 from cli_helpers import gesture_robot_command
 from test_daemon import SENTENCE, SPEECH_RATE, assert_limits_held, espeak, load_record, model_path  # noqa: F401
-from test_live_audio import pulse_env  # noqa: F401  (module fixture: a running null sink)
+from test_live_audio import pulse_env, skip_unless_pulse_output_here  # noqa: F401  (pulse_env: a module fixture)
 
 LEAD_SILENCE_S = 1.0
 
@@ -69,11 +69,9 @@ def test_a_finished_utterance_closes_its_speaker_stream(pulse_env, tmp_path):  #
     in PortAudio's callback thread at a later garbage collection): finishing closes it."""
     from e2e_helpers import wait_for
 
-    from gesture_robot.audio.devices import format_device_list
     from gesture_robot.runtime.speak import SpeakMode
 
-    if "pulse" not in format_device_list("output"):
-        pytest.skip("PortAudio in this process has no 'pulse' device (the server started after it loaded)")
+    skip_unless_pulse_output_here()
     # 1 s, not 0.3: a test thread descheduled for longer than the utterance (seen at load 15-19)
     # polled it first after it had ended, and no pose had been offered.
     fps, seconds = 20.0, 1.0
@@ -94,12 +92,10 @@ def test_a_said_file_shows_its_hands_and_level_on_the_console(pulse_env, tmp_pat
     as live poses do (the hands' plot used to pause while a file was said)."""
     from e2e_helpers import wait_for
 
-    from gesture_robot.audio.devices import format_device_list
     from gesture_robot.runtime.speak import SpeakMode
     from gesture_robot.runtime.telemetry import Telemetry
 
-    if "pulse" not in format_device_list("output"):
-        pytest.skip("PortAudio in this process has no 'pulse' device (the server started after it loaded)")
+    skip_unless_pulse_output_here()
     fps, seconds = 20.0, 0.5
     frames = int(seconds * fps)
     tone = 0.1 * np.sin(2 * np.pi * 220 * np.arange(int(seconds * SPEECH_RATE)) / SPEECH_RATE)

@@ -8,7 +8,7 @@ import shutil
 import numpy as np
 import pytest
 import soundfile
-from test_live_audio import pulse_env  # noqa: F401  (module fixture: a running null sink)
+from test_live_audio import pulse_env, skip_unless_pulse_output_here  # noqa: F401  (pulse_env: a module fixture)
 
 from gesture_robot.cli import main
 
@@ -68,6 +68,7 @@ def test_the_words_bench_gives_its_rows(pulse_env, monkeypatch):  # noqa: F811
 
     for key, value in pulse_env.items():
         monkeypatch.setenv(key, value)
+    skip_unless_pulse_output_here()  # the bench's say path plays in this process
     assert "words" in BENCH_MODULES
     rows = bench_words.run(BenchOptions(quick=True))
     assert [r.figure for r in rows] == [
