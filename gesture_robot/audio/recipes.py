@@ -367,21 +367,12 @@ PAPER_PROSODY = ProsodyParams(
     step_seconds=0.005, average_frames=10, scope="segments", segment_seconds=0.25, margin_seconds=0.25
 )
 
-#: The published model's recipe, as ../shared/reference/iva19_trinity/README.md states it.
+#: The published model's recipe, as ../shared/reference/iva19_trinity/README.md states it: raw int16
+#: values, winlen / winstep / numcep as given, every 3rd frame, and "that function's other defaults"
+#: (nfilt 26, nfft 512, preemph 0.97, ceplifter 22, appendEnergy, a rectangular window, the last
+#: frames zero-padded), which are `MfccParams`' own.
 IVA19_MFCC = MfccParams(
-    window_seconds=0.06666666666,
-    hop_seconds=0.0166666666,
-    n_ceps=26,
-    n_filters=26,
-    n_fft=512,
-    preemphasis=0.97,
-    ceplifter=22.0,
-    append_energy=True,
-    window="rectangular",
-    framing="pad_end",
-    decimation="pick",
-    decimation_factor=3,
-    sample_scale=32768.0,
+    window_seconds=0.06666666666, hop_seconds=0.0166666666, n_ceps=26, decimation_factor=3, sample_scale=32768.0
 )
 #: `scope="whole"` is what the authors computed (up to `prosody.WHOLE_SCOPE_MAX_SECONDS`; a longer
 #: file is analysed in pieces that long, to bound memory). A stream runs the segmented twin; a 1 s margin
