@@ -15,13 +15,14 @@ values); `with_velocities=True` reads the paper's 6 values per joint (Sec. 3.2: 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any, Iterable
 
 import numpy as np
 import torch
 from torch import nn
 
+from gesture_robot.model.json_record import JsonRecord
 from gesture_robot.model.pose_layout import position_columns
 
 #: Added to max_val before scaling, as the authors' decoder does (`max_val + 1e-15`).
@@ -38,7 +39,7 @@ def default_bottleneck(input_width: int) -> int:
 
 
 @dataclass(frozen=True)
-class MotionAutoencoderConfig:
+class MotionAutoencoderConfig(JsonRecord):
     """`n_pose_values` = J * 3; `representation_size` = bottleneck width (112 published);
     `hidden_width` = None for a single tanh layer each way, else the width of the one hidden
     layer; `with_velocities`: MotionE reads (and MotionD rebuilds) positions + velocities."""
@@ -56,14 +57,10 @@ class MotionAutoencoderConfig:
     def to_dict(self) -> dict[str, Any]:
         """The config as checkpoint metadata; `with_velocities` only when set, so a positions-only
         model's metadata is what it was before the field existed (older readers still load it)."""
-        values = asdict(self)
+        values = super().to_dict()
         if not self.with_velocities:
             del values["with_velocities"]
         return values
-
-    @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> "MotionAutoencoderConfig":
-        return cls(**values)
 
 
 class PoseNormalisation(nn.Module):

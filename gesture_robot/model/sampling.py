@@ -54,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from gesture_robot.model.json_record import JsonRecord
 from gesture_robot.ranges import sampler_setting_problem
 from gesture_robot.sampling_options import SamplingOptions
 
@@ -71,7 +72,7 @@ SETTINGS = ("smoothing", "spread", "persistence", "persistence_min_weight")
 
 
 @dataclass(frozen=True)
-class SamplerConfig:
+class SamplerConfig(JsonRecord):
     """Widths: speech encoding (SpeechE's GRU units), representation (the DAE bottleneck), the MLP's
     hidden layers, and the number of mixture components."""
 
@@ -97,18 +98,6 @@ class SamplerConfig:
     @property
     def output_size(self) -> int:
         return self.components * (1 + 2 * self.representation_size)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "encoding_size": self.encoding_size,
-            "representation_size": self.representation_size,
-            "hidden_widths": list(self.hidden_widths),
-            "components": self.components,
-            "smoothing": self.smoothing,
-            "spread": self.spread,
-            "persistence": self.persistence,
-            "persistence_min_weight": self.persistence_min_weight,
-        }
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "SamplerConfig":

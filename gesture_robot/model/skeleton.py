@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-from typing import Any
+from dataclasses import dataclass
+
+from gesture_robot.model.json_record import JsonRecord
 
 SIGNED_AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
 
 @dataclass(frozen=True)
-class Skeleton:
+class Skeleton(JsonRecord):
     """The frame the positions are expressed in.
 
     `joint_names` in output order; `units` of the coordinates ("cm"); `up_axis` and `facing`
@@ -31,12 +32,3 @@ class Skeleton:
                 raise ValueError(f"skeleton {label} must be one of {SIGNED_AXES}, not {axis!r}")
         if self.up_axis[1] == self.facing[1]:
             raise ValueError(f"skeleton up axis {self.up_axis} and facing {self.facing} must differ")
-
-    def to_dict(self) -> dict[str, Any]:
-        values = asdict(self)
-        values["joint_names"] = list(self.joint_names)
-        return values
-
-    @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> "Skeleton":
-        return cls(**values)  # joint_names: a JSON list, made a tuple by __post_init__

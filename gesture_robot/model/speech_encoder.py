@@ -19,7 +19,7 @@ whole utterances here; the numpy streamer):
 from __future__ import annotations
 
 import weakref
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -33,12 +33,13 @@ from gesture_robot.model.gru_cells import (
     KerasResetBeforeCell,
     TorchResetAfterCell,
 )
+from gesture_robot.model.json_record import JsonRecord
 
 GRU_FLAVOURS = tuple(GRU_CELLS)
 
 
 @dataclass(frozen=True)
-class SpeechEncoderConfig:
+class SpeechEncoderConfig(JsonRecord):
     """Shape of a SpeechEncoder. Defaults are the paper's / the published model's.
 
     `frame_widths`: width of each per-frame fully connected layer (256, 256 in the paper).
@@ -63,15 +64,6 @@ class SpeechEncoderConfig:
         if self.n_features < 1 or self.gru_units < 1 or self.output_size < 1 or not self.frame_widths:
             raise ValueError("n_features, gru_units, output_size must be positive and frame_widths non-empty")
         object.__setattr__(self, "frame_widths", tuple(int(w) for w in self.frame_widths))
-
-    def to_dict(self) -> dict[str, Any]:
-        as_dict = asdict(self)
-        as_dict["frame_widths"] = list(self.frame_widths)
-        return as_dict
-
-    @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> "SpeechEncoderConfig":
-        return cls(**values)  # frame_widths: a JSON list, made a tuple by __post_init__
 
 
 def _tanh_(x: torch.Tensor) -> torch.Tensor:
