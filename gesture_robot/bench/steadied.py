@@ -3,7 +3,9 @@
 On the shipped `iva19_trinity` model (the recipe that needs it), for K in `PHASE_COUNTS`:
 - cost: the streaming path (K shifted MFCC extractors + K pose streamers + one shared Praat
   prosody stream) per pose, on 50 ms blocks of 44.1 kHz audio: mean CPU time over the stream
-  (Praat's segments included) and the 95th percentile of the wall time per block;
+  (Praat's segments included) and the 95th percentile of the wall time per block, on one BLAS
+  thread as the model process runs (with OpenBLAS on both cores of a busy machine, its threads
+  spin waiting for each other: K=8 cost 32-51 ms of CPU per pose instead of 7);
 - self-agreement: median over joint coordinates of the correlation between the motion for a
   signal and for the same signal delayed by 0.5, 1, 2.3, 5, 10 and 25 ms (sub-frame delays; 2.3 ms
   is 100 samples at 44.1 kHz), each and their minimum, with the goal >= 0.95 at every delay; 1
@@ -96,10 +98,12 @@ def stream_costs_ms(model: PoseModel, samples: np.ndarray, phases: int) -> tuple
 
 
 def run(options: BenchOptions) -> list[BenchRow]:
+    from gesture_robot.blas import use_threads
     from gesture_robot.model import load_model
     from gesture_robot.model.metrics import average_acceleration, average_jerk
     from gesture_robot.model.steadied import steadied_positions
 
+    use_threads(1)  # as the model process computes (gesture_robot/blas.py), also under --only steadied
     model = load_model(MODEL_NAME)
     speech = recorded_speech(SAMPLE_RATE)
     if speech is not None:
