@@ -5,11 +5,13 @@ The datasets here are made from the published model's motion for recorded speech
 voice prompts), as tests/test_retarget_neutral.py makes its Talking With Hands case: real motion
 capture swings the arms further than the model does (there is none on this machine), so the
 model's arm swings are widened threefold about their usual direction. Calibrated from that
-motion's own statistics, no joint of the NAO-like robot or Poppy sits within 0.01 rad of a hard
-limit in more than 2 % of frames (NAO's elbow yaw 0.9 %); without the table it does (4.4 %).
-OP3's elbow is at its limit in 4.4 % of frames, 7 % without: its elbow bends either way (range
-+-1.885 rad), and where motion takes the solve onto the other bend than the calibration's walk
-from the usual pose, the scales found do not hold it (`limb_range`: a good guess there, not a bound).
+motion's own statistics, no joint of any shipped robot sits within 0.01 rad of a hard limit in more
+than 2 % of frames (NAO's elbow yaw 0.9 %, OP3 and Poppy none); without the table the NAO-like
+robot's elbow yaw does (4.4 %) and OP3's right elbow (7.0 %). OP3's elbow bends either way (range
++-1.885 rad) and motion takes the solve onto the bend the walk from the usual pose does not take
+(the right elbow through most of the last two utterances); calibrated on that bend too
+(`limb_range._scales`), the elbow keeps off its limit (4.4 % of frames at it when only the first
+bend was walked). A bend changes between frames only through the straight arm, not by a jump.
 """
 
 from __future__ import annotations
@@ -70,7 +72,7 @@ def _calibrated(names: tuple[str, ...], positions: np.ndarray):
     return mapping, neutral_from_motion(mapping, positions, "the test's widened motion")
 
 
-@pytest.mark.parametrize("name", ("nao_sim", "poppy_torso"))
+@pytest.mark.parametrize("name", BODIES)
 def test_motion_swinging_further_than_the_model_stays_off_the_limits(name: str, wide_motion) -> None:
     positions, names = wide_motion
     mapping, neutral = _calibrated(names, positions)
@@ -82,7 +84,7 @@ def test_motion_swinging_further_than_the_model_stays_off_the_limits(name: str, 
 
 def test_without_the_limb_table_the_elbows_sit_at_their_limits_more(wide_motion) -> None:
     """The NAO-like robot's elbow yaw and OP3's elbow, at a hard limit in more than 3 % of the wider
-    motion's frames as it is, less with the table (OP3's still 4.4 %: see the module's docstring)."""
+    motion's frames as it is (4.4 %, 7.0 %), less with the table (0.9 %, none)."""
     positions, names = wide_motion
     mapping, neutral = _calibrated(names, positions)
     for name, elbow in (("nao_sim", "RElbowYaw"), ("op3", "r_el")):
@@ -124,11 +126,18 @@ def _directions(spreads: dict[str, LimbSpread], swings: dict[str, np.ndarray]) -
     return HumanDirections(np.eye(3), limb("spine"), None, arm("left"), arm("right"))
 
 
-def _walked(retargeter: Retargeter, spreads: dict[str, LimbSpread], swings: dict[str, np.ndarray], compress: bool):
-    """The robot's angles (n,) after the limbs swing out to `swings` over 20 frames and hold there."""
+def _walked(
+    retargeter: Retargeter,
+    spreads: dict[str, LimbSpread],
+    swings: dict[str, np.ndarray],
+    compress: bool,
+    start: np.ndarray | None = None,
+):
+    """The robot's angles (n,) after the limbs swing out to `swings` over 20 frames and hold there,
+    from the raw angles `start` (the solve's own start if None)."""
     solver = retargeter.solver
-    solver.restart(solver.initial)
-    angles = solver.initial
+    angles = solver.initial if start is None else start
+    solver.restart(angles)
     for k in list(range(21)) + [20] * 5:
         frame = _directions(spreads, {n: k / 20 * s for n, s in swings.items()})
         if compress:
@@ -186,6 +195,74 @@ def test_each_limbs_usual_extreme_stays_off_the_limits(name: str, wide_motion) -
         assert farthest_as_it_is == 0.0 and set(scales.values()) == {(1.0,) * BEARINGS}, scales
     else:
         assert farthest_as_it_is > 0.03 and min(min(s) for s in scales.values()) < 0.9, (farthest_as_it_is, scales)
+
+
+def test_only_op3s_elbows_bend_either_way() -> None:
+    """OP3's elbow is one hinge past the elbow, range +-1.885 rad; NAO's elbow turns with two joints
+    (its roll one-way), Poppy's bends one way."""
+    found = {}
+    for name in BODIES:
+        robot = load_robot(name)
+        solver = Retargeter(robot, MAPPINGS["trinity46"]).solver
+        found[name] = sorted(robot.joint_names[row] for row in solver.two_way_elbows)
+    assert found == {"nao_sim": [], "op3": ["l_el", "r_el"], "poppy_torso": []}
+
+
+def test_on_the_elbows_other_bend_each_limbs_usual_extreme_stays_off_the_limits(wide_motion) -> None:
+    """OP3's elbows held on the bend the usual pose does not take (`ChainSolver.bends_held`: motion
+    can keep the solve there, as the widened motion's last utterances do): walked from the usual pose
+    turned over onto it, every limb's reach at every bearing stays off the hard limits compressed, as
+    on the usual bend (with the usual bend alone walked, the right forearm's towards bearing 0 came 0.018 rad off)."""
+    positions, names = wide_motion
+    mapping, neutral = _calibrated(names, positions)
+    robot = load_robot("op3")
+    retargeter = Retargeter(robot, mapping.with_neutral(neutral))
+    solver = retargeter.solver
+    by_name = {s.limb: s for s in neutral.limbs}
+    solver.restart(solver.initial)
+    for _ in range(4):
+        centre = solver.solve(_directions(by_name, {}))
+    rows = list(solver.two_way_elbows)
+    flipped = centre.copy()
+    flipped[rows] = -centre[rows]
+    with solver.bends_held({row: float(np.sign(flipped[row])) for row in rows}):
+        for limb in [s.limb for s in neutral.limbs if CHAIN_OF[s.limb] in robot.chains]:
+            for b in range(BEARINGS):
+                walked = _walked(retargeter, by_name, {limb: _reach(by_name[limb], b)}, True, flipped)
+                assert np.all(np.sign(walked[rows]) * np.sign(flipped[rows]) >= 0.0)
+                off = _off_limits(retargeter, walked, CHAIN_OF[limb])
+                assert off >= OFF_LIMIT_RAD, (limb, b, off)
+
+
+#: A bend changes only where the elbow is this near straight (rad) on both frames.
+STRAIGHT_RAD = 0.15
+#: The speaker's upper arm and forearm turn less than this (rad) between frames: the motion runs on
+#: (the test's utterances are made one by one and joined, and where one starts the input jumps).
+SMOOTH_RAD = 0.3
+
+
+def test_op3s_elbow_changes_bend_only_through_the_straight_arm(wide_motion) -> None:
+    """Where the speaker's arm moves on smoothly, a frame whose elbow is on the other bend than the
+    frame before is one where both are near straight: the motion goes through the straight arm, not
+    a jump from one bend to the other (the limiter would clamp such a jump; the motion itself has none)."""
+    positions, names = wide_motion
+    mapping, neutral = _calibrated(names, positions)
+    robot = load_robot("op3")
+    retargeter = Retargeter(robot, mapping.with_neutral(neutral))
+    angles = retargeter.sequence(positions)[0]
+    rows = {n: i for i, n in enumerate(names)}
+    changes = 0
+    for side, elbow in (("Left", "l_el"), ("Right", "r_el")):
+        turn = np.zeros(len(positions) - 1)
+        for a, b in (("Arm", "ForeArm"), ("ForeArm", "Hand")):
+            segment = positions[:, rows[side + b]] - positions[:, rows[side + a]]
+            unit = segment / np.linalg.norm(segment, axis=1, keepdims=True)
+            turn = np.maximum(turn, np.arccos(np.clip((unit[1:] * unit[:-1]).sum(axis=1), -1.0, 1.0)))
+        q = angles[:, robot.index(elbow)]
+        for t in np.flatnonzero((np.sign(q[1:]) != np.sign(q[:-1])) & (turn < SMOOTH_RAD)):
+            assert max(abs(q[t]), abs(q[t + 1])) < STRAIGHT_RAD, (elbow, int(t), q[t], q[t + 1])
+            changes += 1
+    assert changes >= 2, changes  # the motion does change bend (each elbow once here)
 
 
 def _reach(spread: LimbSpread, bearing: int) -> np.ndarray:

@@ -22,18 +22,23 @@ value (at first the value that maps onto the rest pose). The solve's box is each
 taken back through the robot file's gain and offset and widened by `SOLVE_WIDEN_RAD` (the soft
 limits then fit it into the range without freezing at a limit), keeping the sign of a joint
 whose range lies on one side of zero, which picks the branch (NAO's ElbowRoll fixes ElbowYaw).
+An elbow whose range lies either side (OP3's, `two_way_elbows`) has two bends for a forearm
+direction; the warm start keeps the bend it is on, and it changes bend only through the straight
+arm, never by a jump (`bends_held` keeps it on one: the limb-range calibration walks both).
 Deterministic: the same frames give the same angles.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
 
 from gesture_robot.description import RobotDescription
-from gesture_robot.retarget.body_points import BodyPoint, arm_points, chain_parent_body
+from gesture_robot.retarget.body_points import DISTINCT_POINT_M, BodyPoint, arm_points, chain_parent_body
 from gesture_robot.retarget.direction_problem import AxisSpec, DirectionProblem, ElbowSpec, SegmentSpec
 from gesture_robot.retarget.human_pose import ArmDirections, HumanDirections
 from gesture_robot.retarget.soft_limits import SoftLimits
@@ -129,6 +134,7 @@ class ChainSolver:
         self._problems: dict[tuple[int, ...], DirectionProblem] = {}
         self._directions: dict[str, list[_Direction]] = {}
         self._build_directions()
+        self.two_way_elbows = self._two_way_elbows()
         self._head = self._head_axes()
         self._head_scale = self._head_scales(soft_limits, head_spread_rad)
 
@@ -177,6 +183,40 @@ class ChainSolver:
                 )
             self._directions[chain] = found
 
+    def _two_way_elbows(self) -> tuple[int, ...]:
+        """Robot rows of the arms' elbows that bend either way: where one hinge alone turns the forearm
+        and not the upper arm and its range lies either side of zero (OP3's +-1.885 rad), a forearm
+        direction has two bends, mirrored about the upper arm, and the solve keeps to the one it is on
+        (NAO's elbow turns with two joints, its roll one-way; Poppy's bends one way)."""
+        rows = []
+        for chain in ("left_arm", "right_arm"):
+            if chain not in self._directions:
+                continue
+            elbow = self._directions[chain][0].b
+            assert elbow is not None
+            rows_below = [self.robot.index(n) for n in self.robot.chains[chain]]
+            rows_below = [r for r in rows_below if self._turns_below(self._joint_ids[r], elbow)]
+            if len(rows_below) != 1:
+                continue
+            row = rows_below[0]
+            hinge = int(self.model.jnt_type[self._joint_ids[row]]) == int(self._mj.mjtJoint.mjJNT_HINGE)
+            if hinge and self.robot.pos_min[row] < 0.0 < self.robot.pos_max[row]:
+                rows.append(row)
+        return tuple(rows)
+
+    def _turns_below(self, joint_id: int, point: BodyPoint) -> bool:
+        """Whether the joint leaves `point` where it is: its body hangs below the point's, or it is the
+        point's body and turns about the point itself."""
+        body = int(self.model.jnt_bodyid[joint_id])
+        if body == point.body_id:
+            anchor = self.model.jnt_pos[joint_id]
+            return float(np.linalg.norm(anchor - point.offset)) <= DISTINCT_POINT_M
+        while body > 0:
+            body = int(self.model.body_parentid[body])
+            if body == point.body_id:
+                return True
+        return False
+
     def _head_axes(self) -> list[tuple[int, int, float]]:
         """(robot row, axis 0 x / 1 y / 2 z, sign) of each head joint, in the frame it hangs from."""
         names = self.robot.chains.get("head", ())
@@ -190,6 +230,21 @@ class ChainSolver:
             k = int(np.argmax(np.abs(axis)))
             out.append((self.robot.index(name), k, float(np.sign(axis[k]))))
         return out
+
+    @contextmanager
+    def bends_held(self, bends: dict[int, float]) -> Iterator[None]:
+        """Inside, each elbow (robot row) of `bends` keeps to one bend: its solve box cut at straight,
+        to the side of the sign given (+1: angles >= 0, -1: <= 0); the whole box again after."""
+        low, high = self._low.copy(), self._high.copy()
+        for row, sign in bends.items():
+            if sign > 0.0:
+                self._low[row] = max(self._low[row], 0.0)
+            else:
+                self._high[row] = min(self._high[row], 0.0)
+        try:
+            yield
+        finally:
+            self._low, self._high = low, high
 
     @property
     def initial(self) -> np.ndarray:

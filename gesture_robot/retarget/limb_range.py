@@ -11,9 +11,15 @@ on the robot's own solver (warm-started, as real motion arrives there), and note
 before a joint of its chain (the torso's, the arm's) passes `KNEE_DEPTH` into its soft knee: the
 limb's scale at that bearing (1 where it gets all the way). A forearm is walked from the usual pose and again from its
 upper arm's (scaled) reach at each bearing: where the elbow also serves the hand's place (a 3-joint
-arm), a raised upper arm bends it further. The walk follows the branch the solve takes from the
-usual pose; an elbow that bends either way (OP3's, range +-1.885 rad) can be on the other at run
-time, where its demand differs, so there the scales are a good guess, not a bound.
+arm), a raised upper arm bends it further. An elbow that bends either way (OP3's, range +-1.885 rad:
+`ChainSolver.two_way_elbows`) shows a forearm direction on two bends, mirrored about the upper arm,
+and the warm-started solve keeps to the one it is on; motion can take it onto the other, where the
+same swing may bend the elbow further (a frame of tests/test_retarget_limb_range.py's widened motion:
+the right elbow solved at -2.04 rad on one bend, +1.76 on the other, its limit 1.885). So every walk
+is made again with those elbows turned over and held on their other bend (`ChainSolver.bends_held`:
+at the usual pose OP3's other bend is no resting place, the solve drifts back through the straight
+arm, but motion keeps it there): a limb's scale is the least either bend gives, which holds the
+elbow in its knee on whichever bend the solve takes.
 
 `compress` then scales each frame's swing of each limb from its usual direction by the scale for
 the swing's bearing (interpolated between the two nearest), before the solve: the usual pose is
@@ -25,8 +31,8 @@ upper arm's scaled swing; the palm turns with the forearm. The head has its own 
 
 Per frame this is a few dozen float operations per limb, in plain Python floats (numpy's per-call
 cost dominates on 3-vectors, as in `human_pose`); a limb whose scales are all 1 is not touched.
-The walk (0.35-0.55 s a robot) runs once per robot file, model, mapping and code: its scales are kept
-on disk (`limb_range_cache`), so a process's start reads them.
+The walk (0.35-0.55 s a robot, twice that on OP3's two bends) runs once per robot file, model, mapping
+and code: its scales are kept on disk (`limb_range_cache`), so a process's start reads them.
 """
 
 from __future__ import annotations
@@ -221,9 +227,28 @@ def _scales(solver: ChainSolver, soft: SoftLimits, spreads: dict[str, LimbSpread
     joints) or sets the bend's plane about the upper arm (NAO's elbow yaw), a raised upper arm
     leaves the forearm less room. Walked together, both extremes are scaled alike into the knee,
     not the forearm's alone into what room the upper arm's extreme leaves (none, where that is at
-    the knee already)."""
+    the knee already). Where an elbow bends either way, all of it again with the elbow held on its
+    other bend, each scale the least of the two."""
     start = solver.initial
     centre = _settle(solver, _pose(spreads, {}), start)
+    walked = [_scales_from(solver, soft, spreads, centre)]
+    # The other bend of each elbow that bends either way, held there: the usual pose with those
+    # elbows turned over, settled and walked from as above.
+    rows = list(solver.two_way_elbows)
+    if rows:
+        other = {row: -1.0 if centre[row] >= 0.0 else 1.0 for row in rows}
+        flipped = centre.copy()
+        flipped[rows] = -centre[rows]
+        with solver.bends_held(other):
+            walked.append(_scales_from(solver, soft, spreads, _settle(solver, _pose(spreads, {}), flipped)))
+    solver.restart(start)
+    return {name: np.min([w[name] for w in walked], axis=0) for name in spreads}
+
+
+def _scales_from(
+    solver: ChainSolver, soft: SoftLimits, spreads: dict[str, LimbSpread], centre: np.ndarray
+) -> dict[str, np.ndarray]:
+    """Per limb its scale (BEARINGS,) at each bearing, each walk starting at the raw angles `centre`."""
     found = {name: np.ones(BEARINGS) for name in spreads}
     uppers = [n for n in PASSES[0] if n in spreads]
     for b in range(BEARINGS):
@@ -238,7 +263,6 @@ def _scales(solver: ChainSolver, soft: SoftLimits, spreads: dict[str, LimbSpread
         for b in range(BEARINGS):
             for name, reached in _walk(solver, soft, spreads, fores, b, centre, along).items():
                 found[name][b] = min(found[name][b], reached)
-    solver.restart(start)
     return found
 
 

@@ -1,8 +1,9 @@
 """Limb-range calibrations kept on disk, so building a Retargeter costs a file read, not the walk.
 
 `limb_range.LimbRanges.calibrate` walks every limb out on the robot's solver (0.35-0.55 s on this
-project's 2-core machine, 0.6-1.2 s when it is loaded), and every process that builds a Retargeter
-(the daemon, `say --sim`, `render`, `retarget`) did it again at start. The scales it finds are
+project's 2-core machine, 0.6-1.2 s when it is loaded; OP3's, on both its elbows' bends, twice
+that), and every process that builds a Retargeter (the daemon, `say --sim`, `render`, `retarget`)
+did it again at start. The scales it finds are
 a pure function of what it reads, so an entry is keyed by a SHA-256 of all of that
 (`calibration_key`): the robot's compiled body model as MuJoCo holds it (its MJB bytes: bodies,
 joints, axes, ranges, every kinematic figure, whatever file it came from), the robot file's joint
