@@ -277,25 +277,17 @@ class TensorSource:
 class StageOptions(Protocol):
     """The options of a stage that is a `train --stage` run of its own (the sampler's, the FGD
     embedder's): its optimisation settings under `StageSettings`' own names, where its model is
-    written, the device and whether a progress bar shows."""
+    written, the device and whether a progress bar shows: fields of the stage's options dataclass."""
 
-    @property
-    def output(self) -> Path: ...
-    @property
-    def device(self) -> str: ...
-    @property
-    def progress(self) -> bool: ...
+    output: Path
+    device: str
+    progress: bool
 
-    @property
-    def epochs(self) -> int: ...
-    @property
-    def batch_size(self) -> int: ...
-    @property
-    def learning_rate(self) -> float: ...
-    @property
-    def patience(self) -> int: ...
-    @property
-    def seed(self) -> int: ...
+    epochs: int
+    batch_size: int
+    learning_rate: float
+    patience: int
+    seed: int
 
 
 #: loss(network, batch tensors, training) -> scalar mean loss over the batch's items.
