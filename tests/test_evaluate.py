@@ -8,16 +8,15 @@ from pathlib import Path
 import matplotlib.image
 import numpy as np
 import pytest
+from model_helpers import random_gesture_model
 from train_helpers import run_train, train_small_mfcc_model
 
 from gesture_robot.audio import RECIPES
 from gesture_robot.cli import main
 from gesture_robot.errors import GestureRobotError
-from gesture_robot.model.autoencoder import PoseNormalisation
 from gesture_robot.model.evaluate import GROUND_TRUTH, STATIC_MEAN_POSE, evaluate_models, joint_group
 from gesture_robot.model.gesture_model import GestureModel, Skeleton
 from gesture_robot.model.metrics import average_position_error
-from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
 from gesture_robot.motion import discover_pairs, load_take
 from gesture_robot.motion.synth_corpus import write_corpus
 from gesture_robot.motion.trinity_skeleton import TRINITY_JOINT_NAMES
@@ -109,19 +108,7 @@ def test_joint_groups_follow_bvh_naming() -> None:
 
 
 def test_a_model_for_another_skeleton_is_refused(corpus: Path) -> None:
-    recipe = RECIPES["mfcc"]
-    encoder = SpeechEncoder(
-        SpeechEncoderConfig(n_features=recipe.n_features, frame_widths=(8,), gru_units=4, output_size=6)
-    )
-    two_joints = GestureModel(
-        encoder,
-        recipe=recipe,
-        skeleton=Skeleton("two", ("a", "b")),
-        past_frames=1,
-        future_frames=1,
-        pad_frame=np.zeros(recipe.n_features, np.float32),
-        normalisation=PoseNormalisation(np.zeros(6), np.ones(6)),
-    )
+    two_joints = random_gesture_model(RECIPES["mfcc"], Skeleton("two", ("a", "b")))
     with pytest.raises(GestureRobotError, match="2 joints .* 46"):
         evaluate_models(corpus, {"two": two_joints}, split=(4, 1, 1))
 

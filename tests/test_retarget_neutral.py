@@ -163,26 +163,12 @@ def test_the_runtime_retargeter_takes_the_models_mean_pose(twh_motion) -> None:
 
 def _twh_user_model(mean_pose: np.ndarray, names: tuple[str, ...]):
     """A user's model on the TWH layout (random weights; its training mean pose is `mean_pose`)."""
-    from gesture_robot.audio import RECIPES
-    from gesture_robot.model.autoencoder import PoseNormalisation
-    from gesture_robot.model.gesture_model import GestureModel
-    from gesture_robot.model.skeleton import Skeleton
-    from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
+    from model_helpers import random_gesture_model
 
-    recipe = RECIPES["mfcc"]
-    n_pose = 3 * len(names)
-    encoder = SpeechEncoder(
-        SpeechEncoderConfig(n_features=recipe.n_features, frame_widths=(8,), gru_units=4, output_size=n_pose)
-    )
-    return GestureModel(
-        encoder,
-        recipe=recipe,
-        skeleton=Skeleton("twh_user", names),
-        past_frames=1,
-        future_frames=1,
-        pad_frame=np.zeros(recipe.n_features, np.float32),
-        normalisation=PoseNormalisation(mean_pose.reshape(-1), np.ones(n_pose)),
-    ).eval()
+    from gesture_robot.audio import RECIPES
+    from gesture_robot.model.skeleton import Skeleton
+
+    return random_gesture_model(RECIPES["mfcc"], Skeleton("twh_user", names), mean_pose=mean_pose)
 
 
 def test_the_live_model_process_hands_the_daemon_its_models_mean_pose(twh_motion, tmp_path: Path) -> None:

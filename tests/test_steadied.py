@@ -64,33 +64,16 @@ def test_one_phase_is_exactly_the_plain_analysis():
 def _mfcc_prosody_model(phases: int):
     """A small real model (random weights) on the paper's `mfcc+prosody` recipe, which streams exactly."""
     import torch
+    from model_helpers import random_gesture_model
 
-    from gesture_robot.model.autoencoder import MotionAutoencoder, MotionAutoencoderConfig, PoseNormalisation
-    from gesture_robot.model.gesture_model import GestureModel, Skeleton
-    from gesture_robot.model.speech_encoder import SpeechEncoder, SpeechEncoderConfig
+    from gesture_robot.model.skeleton import Skeleton
 
     torch.manual_seed(0)
     recipe = dataclasses.replace(RECIPES["mfcc+prosody"], analysis_phases=phases)
-    joints = ("Hips", "Spine", "RightHand")
-    encoder = SpeechEncoder(
-        SpeechEncoderConfig(
-            n_features=recipe.n_features,
-            frame_widths=(16,),
-            gru_units=8,
-            gru_flavour="keras_reset_before",
-            output_size=5,
-        )
+    skeleton = Skeleton("three", ("Hips", "Spine", "RightHand"))
+    return random_gesture_model(
+        recipe, skeleton, 3, 2, frame_widths=(16,), gru_units=8, gru_flavour="keras_reset_before", bottleneck=5
     )
-    autoencoder = MotionAutoencoder(MotionAutoencoderConfig(9, 5, None), PoseNormalisation(np.zeros(9), np.ones(9)))
-    return GestureModel(
-        encoder,
-        recipe=recipe,
-        skeleton=Skeleton("three", joints),
-        past_frames=3,
-        future_frames=2,
-        pad_frame=np.zeros(recipe.n_features),
-        motion_autoencoder=autoencoder,
-    ).eval()
 
 
 @pytest.mark.parametrize("recipe_name", ["mfcc", "mfcc+prosody"])
