@@ -39,6 +39,19 @@ def goal_ticks(emulator: ServoEmulator) -> dict[int, int]:
     return {sid: servo.get("goal_position") for sid, servo in emulator.servos.items()}
 
 
+def gesturing(emulator: ServoEmulator, rest: dict[int, int]) -> bool:
+    """The daemon is gesturing: at least two servos' goals more than 40 ticks (3.5 degrees on a
+    4096-tick turn) from `rest` (their `goal_ticks` before it started), more than a hold's drift."""
+    return sum(abs(ticks - rest[sid]) > 40 for sid, ticks in goal_ticks(emulator).items()) >= 2
+
+
+def goals_changed_over(emulator: ServoEmulator, seconds: float, leaving_out: tuple[int, ...] = ()) -> int:
+    """How many servos' goals (but those of the ids `leaving_out`) changed over the next `seconds`."""
+    before = goal_ticks(emulator)
+    time.sleep(seconds)
+    return sum(ticks != before[sid] for sid, ticks in goal_ticks(emulator).items() if sid not in leaving_out)
+
+
 def start_daemon_on(
     emulator: ServoEmulator,
     robot: str,

@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 import soundfile
-from e2e_helpers import goal_ticks, start_daemon_on, wait_for
+from e2e_helpers import gesturing, goal_ticks, goals_changed_over, start_daemon_on, wait_for
 from fault_helpers import as_hardware, received_limit_check
 from test_daemon import model_path  # noqa: F401  (session fixture)
 
@@ -72,10 +72,7 @@ def test_hostile_requests_mid_gesture_change_nothing_and_a_proper_shutdown_still
         rest_goals = goal_ticks(emulator)
         process = start_daemon_on(emulator, ROBOT, wav, model_path, config=config)
         try:
-            moving = wait_for(
-                lambda: sum(abs(v - rest_goals[k]) > 40 for k, v in goal_ticks(emulator).items()) >= 2, 40
-            )
-            assert moving, "the arms never moved"
+            assert wait_for(lambda: gesturing(emulator, rest_goals), 40), "the arms never moved"
             phases = {"abuse": time.monotonic()}
             answers = {
                 "foreign origin": http(port, "POST", "/shutdown", b"{}", Origin="http://evil.example"),
@@ -93,9 +90,7 @@ def test_hostile_requests_mid_gesture_change_nothing_and_a_proper_shutdown_still
             }
             phases["idle connections"] = time.monotonic()
             idle = [socket.create_connection(("127.0.0.1", port), timeout=10) for _ in range(300)]
-            before = goal_ticks(emulator)
-            time.sleep(1.0)
-            still_gesturing = sum(v != before[k] for k, v in goal_ticks(emulator).items()) >= 2
+            still_gesturing = goals_changed_over(emulator, 1.0) >= 2
             for sock in idle:
                 sock.close()
             phases["closed"] = time.monotonic()

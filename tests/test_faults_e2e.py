@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 import pytest
-from e2e_helpers import goal_ticks, wait_for
+from e2e_helpers import goals_changed_over, wait_for
 from fault_helpers import as_hardware
 from test_daemon import assert_limits_held, load_record, model_path  # noqa: F401  (session fixture)
 
@@ -70,9 +70,7 @@ def fault_run(model_path, tmp_path_factory):  # noqa: F811
         ), "never gestured"
         silent = robot.joint("LShoulderPitch").servo.id
         emulator.faults.silent_ids.add(silent)
-        before = goal_ticks(emulator)
-        time.sleep(1.0)
-        seen["goals_changed_while_silent"] = sum(v != before[k] for k, v in goal_ticks(emulator).items() if k != silent)
+        seen["goals_changed_while_silent"] = goals_changed_over(emulator, 1.0, leaving_out=(silent,))
         emulator.faults.silent_ids.clear()
         emulator.faults.corrupt_ids.add(robot.joint("RElbowRoll").servo.id)
         emulator.faults.noise_bytes_per_s = 3000.0

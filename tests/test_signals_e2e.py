@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from e2e_helpers import goal_ticks, start_daemon_on, wait_for
+from e2e_helpers import gesturing, goal_ticks, start_daemon_on, wait_for
 from fault_helpers import as_hardware, received_limit_check
 from test_daemon import assert_limits_held, load_record, model_path  # noqa: F401  (session fixture)
 
@@ -56,8 +56,7 @@ def _start_daemon(emulator: ServoEmulator, wav: Path, model: Path, record: Path)
 
 def _wait_until_gesturing(emulator: ServoEmulator, process: subprocess.Popen) -> None:
     rest_goals = goal_ticks(emulator)
-    moving = wait_for(lambda: sum(abs(v - rest_goals[k]) > 40 for k, v in goal_ticks(emulator).items()) >= 2, 40)
-    if not moving:
+    if not wait_for(lambda: gesturing(emulator, rest_goals), 40):
         process.kill()
         pytest.fail("the arms never moved: " + process.communicate()[1][-2000:])
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import soundfile
 from cli_helpers import gesture_robot_command
-from e2e_helpers import goal_ticks, start_daemon_on, wait_for
+from e2e_helpers import gesturing, goal_ticks, goals_changed_over, start_daemon_on, wait_for
 from fault_helpers import as_hardware, received_limit_check
 from test_api_abuse_e2e import _free_port
 from test_daemon import load_record, model_path  # noqa: F401  (session fixture)
@@ -114,7 +114,7 @@ def test_api_say_and_live_words_answer_bad_input_clearly_and_keep_the_robot_movi
             emulator, ROBOT, wav, model_path, "-v", config=config, record=tmp_path / "api.npz", env=env
         )
         try:
-            assert wait_for(lambda: sum(abs(v - rest[k]) > 40 for k, v in goal_ticks(emulator).items()) >= 2, 60)
+            assert wait_for(lambda: gesturing(emulator, rest), 60)
 
             def post(path: str, body) -> tuple[int, dict]:
                 raw = body if isinstance(body, bytes) else json.dumps(body).encode()
@@ -156,9 +156,7 @@ def test_api_say_and_live_words_answer_bad_input_clearly_and_keep_the_robot_movi
             )
             address_written = (tmp_path / "run" / "gesture-robot" / "api.json").stat().st_mode & 0o777
             time.sleep(3.0)
-            before = goal_ticks(emulator)
-            time.sleep(0.5)
-            moving = sum(v != before[k] for k, v in goal_ticks(emulator).items()) >= 2
+            moving = goals_changed_over(emulator, 0.5) >= 2
             stopped = http(port, "POST", "/shutdown", b"{}", token="lab-secret")
             _, stderr = process.communicate(timeout=30)
         finally:
