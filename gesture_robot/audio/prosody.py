@@ -23,7 +23,9 @@ whole file. Two analysis scopes are therefore offered:
   window, the peak normalisation and the Viterbi search local context), and only the samples
   whose times fall inside the segment are kept. The samples handed to Praat depend only on the
   absolute stream position, never on how the audio was blocked, so a stream equals the offline
-  extraction exactly. Latency: `segment_seconds + margin_seconds`.
+  extraction exactly. Latency: `segment_seconds + margin_seconds`. Neighbouring segments' pieces
+  overlap (by 2 margins); each pitch frame is analysed by Praat once and shared between them
+  (`praat_pitch.PiecePitch`, the same values as `To Pitch` of each piece).
 """
 
 from __future__ import annotations
@@ -31,8 +33,12 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from gesture_robot.audio.praat_pitch import PiecePitch
 
 log = logging.getLogger(__name__)
 
@@ -63,12 +69,19 @@ def grid_count(n_samples: int, sample_rate: int, step_seconds: float, duration_s
 
 
 def praat_raw_values(
-    samples: np.ndarray, sample_rate: int, start_sample: int, times_s: np.ndarray, settings: PraatSettings
+    samples: np.ndarray,
+    sample_rate: int,
+    start_sample: int,
+    times_s: np.ndarray,
+    settings: PraatSettings,
+    pieces: "PiecePitch | None" = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Pitch (Hz, NaN unvoiced) and intensity (dB, NaN undefined) of `samples` at absolute times.
 
     `samples[0]` is absolute sample `start_sample`. A sound too short for Praat's analysis
     windows gives NaN everywhere (the features then read as silence), rather than an error.
+    `pieces`: the pitch of overlapping pieces of one signal, in order, each pitch frame analysed
+    once (`praat_pitch.PiecePitch`: the same values as `To Pitch` of each piece).
     """
     import parselmouth  # here, not at import: loading a model or any other recipe needs no Praat
 
@@ -80,12 +93,15 @@ def praat_raw_values(
         np.asarray(samples, dtype=np.float64), sampling_frequency=sample_rate, start_time=start_sample / sample_rate
     )
     try:
-        pitch = sound.to_pitch(
-            time_step=settings.step_seconds,
-            pitch_floor=settings.pitch_floor_hz,
-            pitch_ceiling=settings.pitch_ceiling_hz,
-        )
-        pitch_hz = np.array([pitch.get_value_at_time(t) for t in times_s], dtype=np.float64)
+        if pieces is not None:
+            pitch_hz = pieces.values(sound, np.asarray(samples, dtype=np.float64), start_sample, times_s)
+        else:
+            pitch = sound.to_pitch(
+                time_step=settings.step_seconds,
+                pitch_floor=settings.pitch_floor_hz,
+                pitch_ceiling=settings.pitch_ceiling_hz,
+            )
+            pitch_hz = np.array([pitch.get_value_at_time(t) for t in times_s], dtype=np.float64)
     except parselmouth.PraatError as exc:
         log.debug("Praat pitch skipped on %d samples: %s", samples.size, exc)
     try:
@@ -145,6 +161,7 @@ class ProsodyStream:
         self._previous: tuple[float, float] | None = None  # (E, P) of the last grid point
         self._pending = np.zeros((0, 4))  # rows not yet in a complete block
         self._flushed = False
+        self._pieces: PiecePitch | None = None  # the segments' pitch frames, each analysed once
 
     def push(self, samples: np.ndarray) -> np.ndarray:
         samples = np.array(samples, dtype=np.float64).reshape(-1)  # owned: a view would keep its base alive
@@ -201,7 +218,11 @@ class ProsodyStream:
         stop = min(self._n_seen, (segment + 1) * self.segment_samples + self.margin_samples)
         audio = self._buffer[start - self._buffer_start : stop - self._buffer_start]
         times = np.arange(first, last) * self.settings.step_seconds
-        pitch_hz, intensity_db = praat_raw_values(audio, self.sample_rate, start, times, self.settings)
+        if self._pieces is None:
+            from gesture_robot.audio.praat_pitch import PiecePitch
+
+            self._pieces = PiecePitch(self.settings, self.sample_rate)
+        pitch_hz, intensity_db = praat_raw_values(audio, self.sample_rate, start, times, self.settings, self._pieces)
         self._next_grid = last
         keep_from = max(0, (segment + 1) * self.segment_samples - self.margin_samples)
         if keep_from > self._buffer_start:
