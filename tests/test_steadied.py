@@ -76,6 +76,24 @@ def _mfcc_prosody_model(phases: int):
     )
 
 
+def test_phases_stepped_together_give_each_phase_its_own_streams_poses():
+    """`PhasePoseStreamer`: K streams in one array, each phase's poses those of its own `PoseStreamer`
+    (to float32 rounding: BLAS blocks K x 61 rows differently from 61), pushed in any pieces."""
+    model = _mfcc_prosody_model(3)
+    frames = np.random.default_rng(5).standard_normal((3, 40, model.recipe.n_features)).astype(np.float32)
+    together = model.streamer().phases(3)
+    pieces = [together.push(frames[:, a:b]) for a, b in ((0, 1), (1, 9), (9, 9), (9, 40))]
+    poses = np.concatenate([*pieces, together.finish()])
+    assert poses.shape == (40, 3, 3, 3)
+    for k in range(3):
+        alone = model.streamer()
+        own = np.concatenate([alone.push(frames[k]), alone.finish()])
+        assert np.abs(poses[:, k] - own).max() <= 1e-6 * np.abs(own).max(), f"phase {k}"
+        assert not np.array_equal(poses[:, k], poses[:, (k + 1) % 3])  # the phases' own frames, not one's
+    with pytest.raises(ValueError, match="sampler"):
+        load_model("demo_model").streamer().phases(2)  # its draws are per stream
+
+
 @pytest.mark.parametrize("recipe_name", ["mfcc", "mfcc+prosody"])
 def test_streaming_steadied_output_is_the_offline_one_for_the_same_k(recipe_name: str):
     """Per phase, the stream's features equal offline extraction of the shifted signal (the shared

@@ -29,6 +29,7 @@ import numpy as np
 if TYPE_CHECKING:
     from gesture_robot.audio import FeatureRecipe
     from gesture_robot.model.protocol import PoseModel
+    from gesture_robot.model.streaming import PhasePoseStreamer
 
 
 #: `--exact`: one analysis, no shift: the authors' own pipeline, frame for frame.
@@ -229,6 +230,15 @@ class PhaseFeatures:
         return per_phase
 
 
+def _phase_batch(streamer: object, phases: int) -> "PhasePoseStreamer | None":
+    """The phases stepped together where the model's streamer can (a `PoseStreamer` without a sampler)."""
+    from gesture_robot.model.streaming import PoseStreamer
+
+    if phases < 2 or not isinstance(streamer, PoseStreamer) or streamer.draws:
+        return None
+    return streamer.phases(phases)
+
+
 class SteadiedPoseStream:
     """Streaming: audio blocks in, averaged poses out; per phase a shifted extractor + a pose streamer.
 
@@ -254,11 +264,18 @@ class SteadiedPoseStream:
             None if shared_recipe is None else StreamingExtractor(shared_recipe, self.input_sample_rate)
         )
         self._streamers = [model.streamer() for _ in self._shifts]
+        self._batch = _phase_batch(self._streamers[0], self.phases)
+        if self._batch is not None:
+            self._streamers = []  # the batch steps every phase
         self._n_joints = model.n_joints
         self.reset()
 
     def reset(self) -> None:
         """A new, independent signal."""
+        if self._batch is not None:
+            self._batch.reset()
+        for streamer in self._streamers:
+            streamer.reset()
         empty_rows = np.zeros((0, self.extractors[0].n_features), np.float32)
         self._rows = [empty_rows for _ in self._shifts]
         self._shared = (
@@ -289,6 +306,8 @@ class SteadiedPoseStream:
         for k, (shift, extractor) in enumerate(zip(self._shifts, self.extractors)):
             self._rows[k] = np.concatenate([self._rows[k], extractor.push(shift.flush()), extractor.flush()])
         self._feed_streamers()  # what is left beyond the shortest part is cut
+        if self._batch is not None:
+            self._queue_batch(self._batch.finish())
         for k, streamer in enumerate(self._streamers):
             self._queue(k, streamer.finish())
         poses = self._take_poses()
@@ -297,6 +316,9 @@ class SteadiedPoseStream:
 
     def _feed_streamers(self) -> None:
         """Each phase takes the frames both its own rows and the shared rows have reached."""
+        if self._batch is not None:
+            self._feed_batch()
+            return
         for k, streamer in enumerate(self._streamers):
             done = self._frames[k]
             shared_left = None if self._shared is None else self._shared[done - self._shared_dropped :]
@@ -310,6 +332,32 @@ class SteadiedPoseStream:
             self._frames[k] += ready
             self._queue(k, streamer.push(features))
         self._trim_shared()
+
+    def _feed_batch(self) -> None:
+        """All phases together take the frames every phase's rows and the shared rows have reached."""
+        done = self._frames[0]  # the same for every phase: they advance together
+        shared_left = None if self._shared is None else self._shared[done - self._shared_dropped :]
+        ready = min(rows.shape[0] for rows in self._rows)
+        if shared_left is not None:
+            ready = min(ready, shared_left.shape[0])
+        if not ready:
+            return
+        features = np.stack(
+            [
+                join_columns(self.recipe, rows[:ready], None if shared_left is None else shared_left[:ready])
+                for rows in self._rows
+            ]
+        )
+        self._rows = [rows[ready:] for rows in self._rows]
+        self._frames = [done + ready] * self.phases
+        assert self._batch is not None
+        self._queue_batch(self._batch.push(features))
+        self._trim_shared()
+
+    def _queue_batch(self, poses: np.ndarray) -> None:
+        """(m, K, J, 3) poses of every phase."""
+        for k in range(self.phases):
+            self._queue(k, poses[:, k])
 
     def _trim_shared(self) -> None:
         """Drop shared rows every phase has used."""
@@ -330,6 +378,7 @@ class SteadiedPoseStream:
         return ready
 
     def _take_poses(self) -> np.ndarray:
+        """The poses every phase has produced, averaged (`mean_over_phases`, phase by phase in order)."""
         ready = min(p.shape[0] for p in self._pending)
         out = mean_over_phases([p[:ready] for p in self._pending])
         self._pending = [p[ready:] for p in self._pending]

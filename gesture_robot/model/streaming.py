@@ -23,6 +23,7 @@ weights after `streamer()` does not affect an existing streamer.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterator
@@ -157,22 +158,39 @@ class _FrozenSpeechEncoder:
         return self.output(self.encoding(state))
 
 
+def _flat_matmul_into(a: np.ndarray, b: np.ndarray, out: np.ndarray, bias: np.ndarray | None = None) -> np.ndarray:
+    """`a @ b` of stacked (..., n) operands as one 2-D product: one BLAS call for every phase's windows."""
+    if a.ndim > 2 and a.flags.c_contiguous and out.flags.c_contiguous:
+        np.matmul(a.reshape(-1, a.shape[-1]), b, out=out.reshape(-1, out.shape[-1]))
+    else:
+        np.matmul(a, b, out=out)
+    if bias is not None:
+        out += bias
+    return out
+
+
+#: NUMPY_OPS whose products flatten the leading axes (phases, windows) into one (`PhasePoseStreamer`).
+FLAT_NUMPY_OPS = dataclasses.replace(NUMPY_OPS, matmul_into=_flat_matmul_into)
+
+
 class _WindowsInFlight:
     """The GRU states of the `window_frames` windows that have begun and not ended, one row each.
 
     Row `k % W` belongs to the window that began at frame k. A new frame starts a window (its
     row set to the zero state), then every row takes one step with that frame (one batched
     step into preallocated arrays); the window that began W - 1 frames before it is then
-    complete, and its row is its last state.
+    complete, and its row is its last state. `batch` (the phases of a steadied stream): that
+    many independent streams, states (*batch, W, units), stepped together with one frame each.
     """
 
-    def __init__(self, encoder: _FrozenSpeechEncoder, window_frames: int):
+    def __init__(self, encoder: _FrozenSpeechEncoder, window_frames: int, batch: tuple[int, ...] = ()):
         self.encoder = encoder
         self.window_frames = window_frames
         units = encoder.units
-        self._states = np.zeros((window_frames, units), dtype=np.float32)
+        self._states = np.zeros((*batch, window_frames, units), dtype=np.float32)
         self._next = np.zeros_like(self._states)
-        self._step_cache = new_cache(encoder.cell, NUMPY_OPS, self._states, (window_frames,), units)
+        self._step_cache = new_cache(encoder.cell, NUMPY_OPS, self._states, (*batch, window_frames), units)
+        self._ops = FLAT_NUMPY_OPS if batch else NUMPY_OPS
         self.frames = 0
 
     def reset(self) -> None:
@@ -180,18 +198,24 @@ class _WindowsInFlight:
         self.frames = 0
 
     def step(self, projected: np.ndarray) -> np.ndarray | None:
-        """One projected frame (3 units,) -> the last state of the window it completed, if any."""
+        """A projected frame (*batch, 3 units) -> the completed window's last state (*batch, units), if any."""
         begun = self.frames % self.window_frames
-        self._states[begun] = 0.0
+        self._states[..., begun, :] = 0.0
         enc = self.encoder
         enc.cell.step_into(
-            NUMPY_OPS, projected, self._states, enc.recurrent, enc.recurrent_bias, self._step_cache, self._next
+            self._ops,
+            projected[..., None, :],
+            self._states,
+            enc.recurrent,
+            enc.recurrent_bias,
+            self._step_cache,
+            self._next,
         )
         self._states, self._next = self._next, self._states
         self.frames += 1
         if self.frames < self.window_frames:
             return None
-        return self._states[self.frames % self.window_frames].copy()
+        return self._states[..., self.frames % self.window_frames, :].copy()
 
 
 class _FrozenDecoder:
@@ -312,6 +336,11 @@ class PoseStreamer:
         """How many frames a pose comes out after its feature frame went in."""
         return self.future_frames
 
+    @property
+    def draws(self) -> bool:
+        """True where a sampler draws each window's representation (a stream of its own per utterance)."""
+        return self._sampler is not None
+
     def _append(self, row: np.ndarray) -> np.ndarray | None:
         """One projected frame in; returns the completed window's flat pose, if one completed."""
         state = self._windows.step(row)
@@ -344,3 +373,68 @@ class PoseStreamer:
         poses = self._poses(np.repeat(self._pad_row[None, :], self.future_frames, axis=0))
         self.reset()
         return poses
+
+    def phases(self, phases: int) -> "PhasePoseStreamer":
+        """`phases` streams of this model stepped together (steadied inference; not for a model with a sampler)."""
+        return PhasePoseStreamer(self, phases)
+
+
+class PhasePoseStreamer:
+    """`phases` independent pose streams of one model, each frame of all of them stepped together.
+
+    Why: a steadied stream (`steadied.SteadiedPoseStream`) runs K shifted analyses through the
+    same model; stepped one phase at a time, each GRU step of each phase paid numpy's per-call
+    overhead and a 61-row BLAS product. Here the phases' windows in flight are one (K, W, units)
+    array: one product of K x W rows and one set of element-wise passes per frame. Each phase's
+    poses equal its own `PoseStreamer`'s to float32 rounding (BLAS blocks K x W rows differently
+    from W). `push((K, n, F))` -> (m, K, J, 3); a model that draws with a sampler is refused (its
+    draws are per stream).
+    """
+
+    def __init__(self, streamer: PoseStreamer, phases: int):
+        if streamer.draws:
+            raise ValueError("phases of a model with a sampler are not stepped together; use one streamer each")
+        self.phases = int(phases)
+        self.n_features, self.n_joints = streamer.n_features, streamer.n_joints
+        self.past_frames, self.future_frames = streamer.past_frames, streamer.future_frames
+        self._encoder, self._decoder, self._pad_row = streamer._encoder, streamer._decoder, streamer._pad_row
+        self._windows = _WindowsInFlight(self._encoder, streamer.window_frames, batch=(self.phases,))
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new utterance in every phase: only the leading pad frames are in."""
+        self._windows.reset()
+        pad = np.repeat(self._pad_row[None, :], self.phases, axis=0)
+        for _ in range(self.past_frames):
+            self._windows.step(pad)
+
+    def push(self, feature_frames: np.ndarray) -> np.ndarray:
+        """(K, n, F) new feature frames, the same n for every phase -> (m, K, J, 3) positions."""
+        frames = np.asarray(feature_frames, dtype=np.float32)
+        if frames.ndim != 3 or frames.shape[0] != self.phases or frames.shape[2] != self.n_features:
+            raise ValueError(f"feature frames must be ({self.phases}, n, {self.n_features}), got {frames.shape}")
+        if not np.isfinite(frames).all():
+            raise ValueError("feature frames contain NaN or infinity")
+        n = frames.shape[1]
+        if n == 0:
+            return np.zeros((0, self.phases, self.n_joints, 3), dtype=np.float32)
+        projected = self._encoder.per_frame(frames.reshape(-1, self.n_features))
+        return self._poses(projected.reshape(self.phases, n, -1).transpose(1, 0, 2))
+
+    def finish(self) -> np.ndarray:
+        """End of the utterance: (future_frames or fewer, K, J, 3) poses; then reset."""
+        pad = np.repeat(self._pad_row[None, None, :], self.future_frames, axis=0)
+        poses = self._poses(np.repeat(pad, self.phases, axis=1))
+        self.reset()
+        return poses
+
+    def _poses(self, rows: np.ndarray) -> np.ndarray:
+        """(n, K, 3 units) projected frames -> (m, K, J, 3) poses of the windows they completed."""
+        poses = []
+        for row in rows:
+            state = self._windows.step(row)
+            if state is not None:
+                poses.append(self._decoder(self._encoder.from_state(state)))
+        if not poses:
+            return np.zeros((0, self.phases, self.n_joints, 3), dtype=np.float32)
+        return np.stack(poses).reshape(-1, self.phases, self.n_joints, 3).astype(np.float32, copy=False)
