@@ -31,6 +31,10 @@ class HealthReads(ServoPresence):
         super().__init__(*args, **kwargs)
         self._health_lock = threading.Lock()
         self._health_todo: list[int] = []
+        #: Servos of the sweep whose read is under way (taken from `_health_todo`, not yet answered).
+        self._health_reading: set[int] = set()
+        #: How many more times each servo of the sweep is read after a read that got no reply.
+        self._health_tries_left: dict[int, int] = {}
         self._health_got: dict[int, ServoHealth] = {}
         self._health_served = threading.Event()
 
@@ -39,27 +43,52 @@ class HealthReads(ServoPresence):
         one servo each time it reads present positions (`_service_pending`), after its write:
         then no other thread holds the bus when a goal is due (the monitor's sweep, 14 servos
         back to back, held it for 30-50 ms once a second: 3-4 goals unsent). Without goals
-        flowing the reads are made here, one servo per lock hold."""
+        flowing the reads are made here, one servo per lock hold. The sweep ends when every
+        servo's read has come back, not when the last one was taken: a read still under way in
+        the control thread is waited for (the monitor woken a cycle late used to report that
+        servo not responding). A read that got no reply is made once more (`read_retries`) before
+        the servo counts as not responding: one lost reply is not a silent servo."""
         self._require_open()
         with self._health_lock:
             self._health_todo = list(self.servo_ids)
+            self._health_reading = set()
+            self._health_tries_left = {sid: self.read_retries for sid in self.servo_ids}
             self._health_got = {}
             got = self._health_got
         deadline_s = time.monotonic() + HEALTH_SWEEP_LIMIT_S
         while True:
             with self._health_lock:
-                if not self._health_todo:
+                if not self._health_todo and (not self._health_reading or time.monotonic() >= deadline_s):
                     break
                 served_by_loop = self._goals_flowing() and time.monotonic() < deadline_s
-                sid = None if served_by_loop else self._health_todo.pop(0)
+                sid = None if served_by_loop or not self._health_todo else self._take_health_turn()
             if sid is None:
                 self._health_served.wait(GOALS_FLOWING_S)
                 self._health_served.clear()
                 continue
-            got[sid] = self._health_of(sid)
+            self._answer_health_turn(sid, self._health_of(sid))
         if not self._goals_flowing():
             self._service_pending()
         return [got.get(sid) or ServoHealth(self._joint_of[sid], responding=False) for sid in self.servo_ids]
+
+    def _take_health_turn(self) -> int:
+        """The next servo of the sweep to read, marked as under way (caller holds `_health_lock`)."""
+        sid = self._health_todo.pop(0)
+        self._health_reading.add(sid)
+        return sid
+
+    def _answer_health_turn(self, sid: int, health: ServoHealth) -> None:
+        """Keep a servo's health for the sweep, or queue its read once more when it got no reply
+        from a servo not known to be silent; then wake `read_health`."""
+        with self._health_lock:
+            self._health_reading.discard(sid)
+            unanswered = not health.responding and self._connected and sid not in self._silent
+            if unanswered and self._health_tries_left.get(sid, 0) > 0:
+                self._health_tries_left[sid] -= 1
+                self._health_todo.append(sid)
+            else:
+                self._health_got[sid] = health
+        self._health_served.set()
 
     def _goals_flowing(self) -> bool:
         """A goal went out within `GOALS_FLOWING_S`: a control loop is writing (and reading)."""
@@ -71,11 +100,9 @@ class HealthReads(ServoPresence):
         servo's health read of a sweep `read_health` is waiting for."""
         super()._service_pending()
         with self._health_lock:
-            sid = self._health_todo.pop(0) if self._health_todo else None
-            got = self._health_got
+            sid = self._take_health_turn() if self._health_todo else None
         if sid is not None:
-            got[sid] = self._health_of(sid)
-            self._health_served.set()
+            self._answer_health_turn(sid, self._health_of(sid))
 
     def _health_of(self, servo_id: int) -> ServoHealth:
         """One servo's health (one lock hold); a hardware error is noted (and its reboot queued)."""
