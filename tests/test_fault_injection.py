@@ -157,12 +157,11 @@ SOAK = os.environ.get("GESTURE_ROBOT_SOAK") == "1"
 #: The machines each vendor's sequence runs on: in CI the starved one (it holds whatever the quiet
 #: one does, and more); `tools/soak.sh` (GESTURE_ROBOT_SOAK=1) runs the whole matrix.
 MODES = ("quiet", "starved") if SOAK else ("starved",)
-#: In CI one sequence per vendor entry (Dynamixel 2.0, Feetech, Dynamixel 1.0); the soak adds OP3,
-#: a second Dynamixel 2.0 body (its goal deadlines, goal-stream gaps and reconnects run in CI in
-#: their own tests).
-ROBOTS = (
-    ("nao_dynamixel", "nao_feetech", "op3", "poppy_torso") if SOAK else ("nao_dynamixel", "nao_feetech", "poppy_torso")
-)
+#: In CI one sequence per vendor (NAO on Dynamixel 2.0 and on Feetech, issue 19.2); the soak adds
+#: Poppy Torso (Dynamixel 1.0) and OP3 (a second Dynamixel 2.0 body). Their cable pulls, power
+#: losses and dips, goal deadlines and goal-stream gaps run in CI in their own tests
+#: (test_reconnect.py, test_protocol1_power_dip.py, test_goal_deadline.py, test_goal_stream_gaps.py).
+ROBOTS = ("nao_dynamixel", "nao_feetech", "op3", "poppy_torso") if SOAK else ("nao_dynamixel", "nao_feetech")
 
 
 @pytest.fixture(
