@@ -121,7 +121,8 @@ class PiecePitch:
         self.sample_rate = int(sample_rate)
         self._frames: dict[int, _Frame] = {}
         self._pitch_header: tuple[float, int] | None = None  # (ceiling, maxnCandidates) as Praat writes them
-        self._folder = tempfile.mkdtemp(prefix="gesture-robot-pitch-")
+        memory = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
+        self._folder = tempfile.mkdtemp(prefix="gesture-robot-pitch-", dir=memory)  # Praat reads files only
         self._path = os.path.join(self._folder, "pitch.bin")
         weakref.finalize(self, shutil.rmtree, self._folder, True)
         self.frames_analysed = 0  # Praat pitch frames computed (what the sharing saves)

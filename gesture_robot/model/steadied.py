@@ -263,10 +263,10 @@ class SteadiedPoseStream:
         self.shared_extractor = (
             None if shared_recipe is None else StreamingExtractor(shared_recipe, self.input_sample_rate)
         )
-        self._streamers = [model.streamer() for _ in self._shifts]
-        self._batch = _phase_batch(self._streamers[0], self.phases)
-        if self._batch is not None:
-            self._streamers = []  # the batch steps every phase
+        first = model.streamer()
+        self._batch = _phase_batch(first, self.phases)
+        # The batch steps every phase; else one streamer each (the others built only then).
+        self._streamers = [] if self._batch is not None else [first] + [model.streamer() for _ in self._shifts[1:]]
         self._n_joints = model.n_joints
         self.reset()
 
