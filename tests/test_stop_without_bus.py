@@ -22,6 +22,7 @@ from test_daemon import model_path  # noqa: F401  (session fixture)
 from gesture_robot.bench.runtime import speech_with_pauses
 from gesture_robot.config import load_config
 from gesture_robot.description import load_robot
+from gesture_robot.runtime import control_loop
 from gesture_robot.runtime.daemon import Daemon
 from gesture_robot.runtime.daemon_options import DaemonOptions
 from gesture_robot.runtime.daemon_stop import TORQUE_NOT_CONFIRMED_STATUS
@@ -159,7 +160,10 @@ def test_a_stop_while_the_cable_is_pulled_rests_and_turns_torque_off_once_it_is_
 
 
 @pytest.mark.slow
-def test_a_stop_with_the_port_gone_for_good_exits_non_zero_with_one_line(model_path, tmp_path) -> None:  # noqa: F811
+def test_a_stop_with_the_port_gone_for_good_exits_non_zero_with_one_line(model_path, tmp_path, monkeypatch) -> None:  # noqa: F811
+    """What the stop says, not how long the blend to a rest it cannot reach lasts: that blend is
+    shortened from 4 s to 0.5 s here (the one above, with the cable back, has its whole blend)."""
+    monkeypatch.setattr(control_loop, "SHUTDOWN_BLEND_MAX_S", 0.5)
     seen = _stop_with_the_cable_pulled(model_path, tmp_path, wait_s=1.0, replug_after_s=None)
     assert seen["stopped"]
     assert seen["status"] == TORQUE_NOT_CONFIRMED_STATUS  # a supervisor sees that it could not
