@@ -117,31 +117,32 @@ def test_api_say_and_live_words_answer_bad_input_clearly_and_keep_the_robot_movi
             assert wait_for(lambda: gesturing(emulator, rest), 60)
 
             def post(path: str, body) -> tuple[int, dict]:
-                raw = body if isinstance(body, bytes) else json.dumps(body).encode()
+                """One request, answered before the next is sent (as a dialogue system sends them);
+                `body` a function of the daemon's clock at the moment it is sent (CLOCK_MONOTONIC,
+                shared by every process): a word's lateness is the one it is sent with, whatever
+                the requests before it took on this machine (a late word past
+                LATE_WORDS_LIMIT_S is refused)."""
+                made = body(time.monotonic())
+                raw = made if isinstance(made, bytes) else json.dumps(made).encode()
                 code, answer = http(port, "POST", path, raw, token="lab-secret")
-                time.sleep(0.2)  # one request at a time, as a dialogue system sends them
                 return code, json.loads(answer or b"{}")
 
-            now = time.monotonic()  # the daemon's clock: CLOCK_MONOTONIC, shared by every process
+            def words(*timed: tuple[str, float, float]):
+                """/words' body: each (word, start, end) in seconds from the moment it is sent."""
+                return lambda now: {"words": [{"word": w, "start_s": now + a, "end_s": now + b} for w, a, b in timed]}
+
             answers = {
-                "empty": post("/say", {"text": "  "}),
-                "unknown voice": post("/say", {"text": "hello", "voice": "klingon"}),
-                "not utf-8": post("/say", b'{"text": "caf\xe9"}'),
-                "100 kB": post("/say", {"text": "word " * 20_000}),
-                "out of order": post(
-                    "/words",
-                    {
-                        "words": [
-                            {"word": "no", "start_s": now + 1, "end_s": now + 1.2},
-                            {"word": "yes", "start_s": now, "end_s": now + 0.2},
-                        ]
-                    },
-                ),
-                "in the past": post("/words", {"words": [{"word": "no", "start_s": now - 60, "end_s": now - 59}]}),
-                "late no": post("/words", {"words": [{"word": "no", "start_s": now - 0.8, "end_s": now - 0.5}]}),
-                "late I": post("/words", {"words": [{"word": "I", "start_s": now - 0.4, "end_s": now - 0.3}]}),
+                "empty": post("/say", lambda now: {"text": "  "}),
+                "unknown voice": post("/say", lambda now: {"text": "hello", "voice": "klingon"}),
+                "not utf-8": post("/say", lambda now: b'{"text": "caf\xe9"}'),
+                "100 kB": post("/say", lambda now: {"text": "word " * 20_000}),
+                "out of order": post("/words", words(("no", 1.0, 1.2), ("yes", 0.0, 0.2))),
+                "in the past": post("/words", words(("no", -60.0, -59.0))),
+                "late no": post("/words", words(("no", -0.8, -0.5))),
+                "late I": post("/words", words(("I", -0.4, -0.3))),
                 "mismatched transcript": post(
-                    "/speak", {"path": str(speak_dir / "part.wav"), "text": "Yes, I am quite sure about this one."}
+                    "/speak",
+                    lambda now: {"path": str(speak_dir / "part.wav"), "text": "Yes, I am quite sure about this one."},
                 ),
             }
             time.sleep(1.0)
@@ -155,7 +156,6 @@ def test_api_say_and_live_words_answer_bad_input_clearly_and_keep_the_robot_movi
                 timeout=120,
             )
             address_written = (tmp_path / "run" / "gesture-robot" / "api.json").stat().st_mode & 0o777
-            time.sleep(3.0)
             moving = goals_changed_over(emulator, 0.5) >= 2
             stopped = http(port, "POST", "/shutdown", b"{}", token="lab-secret")
             _, stderr = process.communicate(timeout=30)
