@@ -37,9 +37,10 @@ def sentence(tmp_path_factory: pytest.TempPathFactory) -> Path:
     "flags",
     [
         ("--fast",),  # the live pipeline on a virtual clock, in the daemon's process
-        # A file played in real time: the model child's live source. 2 s: the sentence (1.8 s) played
-        # through (the models are loaded, and logged, before --duration starts counting).
-        ("--duration", "2"),
+        # A file played in real time: the model child's live source. What is checked is which model
+        # it loaded, logged before --duration starts counting, so 0.5 s of it will do (the
+        # sentence played through is test_daemon_cli's and test_timing_real's).
+        ("--duration", "0.5"),
     ],
 )
 def test_a_live_run_loads_the_live_model_and_not_the_whole_utterance_one(
