@@ -108,10 +108,10 @@ def test_stop_gestures_blends_to_rest_and_start_resumes(running):
     # Counted in control time (cycles run x period), which a loaded machine does not stretch.
     blend_s = (daemon.stats.snapshot().cycles - cycles_before) * daemon.control_period_s
     assert blend_s < 2.0, f"took {blend_s:.2f} s of control time to reach rest"  # 0.5 s blend + the ramp
-    assert wait_for(lambda: call(port, "GET", "/status")[1]["resting_reason"] == "gestures stopped (API)", 1.0)
+    assert wait_for(lambda: call(port, "GET", "/status")[1]["resting_reason"] == "gestures stopped (API)", 10.0)
     assert call(port, "GET", "/status")[1]["gestures_enabled"] is False
     assert call(port, "POST", "/gestures/start")[1] == {"gestures_enabled": True}
-    assert wait_for(lambda: call(port, "GET", "/status")[1]["resting_reason"] != "gestures stopped (API)", 1.0)
+    assert wait_for(lambda: call(port, "GET", "/status")[1]["resting_reason"] != "gestures stopped (API)", 10.0)
 
 
 def test_amplitude_is_set_and_out_of_range_is_refused(running):

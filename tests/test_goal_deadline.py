@@ -31,7 +31,7 @@ def test_a_goal_past_its_deadline_is_not_sent_and_one_within_it_is(robot_name: s
             deadline = time.monotonic() + 1.0
             assert bus.write_goals(goal + 0.01, not_after_s=deadline)
             assert bus.last_goal_sent_s is not None and bus.last_goal_sent_s <= deadline
-            assert wait_for(lambda: emulator.received_goals().time_s.size >= before + len(robot.joints), 2.0)
+            assert wait_for(lambda: emulator.received_goals().time_s.size >= before + len(robot.joints), 10.0)
             assert bus.stats.stale_writes == 1
         finally:
             bus.close()

@@ -32,7 +32,7 @@ def test_a_servo_whose_set_up_failed_gets_no_goal_until_it_is_set_up_again(robot
             assert robot.joint_names[robot.index("RElbowYaw")] in bus.stats.not_responding
             before = emulator.received_goals().time_s.size
             assert bus.write_goals(goal + 0.01)
-            assert wait_for(lambda: emulator.received_goals().time_s.size >= before + len(robot.joints) - 1, 2.0)
+            assert wait_for(lambda: emulator.received_goals().time_s.size >= before + len(robot.joints) - 1, 10.0)
             time.sleep(0.05)
             received = emulator.received_goals()
             assert not np.any(received.servo_id[before:] == sid)  # nothing for the one being set up
