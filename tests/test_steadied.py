@@ -107,15 +107,18 @@ def test_streaming_steadied_output_is_the_offline_one_for_the_same_k(recipe_name
     blocks = np.split(samples, cuts[cuts < samples.size])
     stream = SteadiedPoseStream(model, RATE)
     streamed_features = [[] for _ in range(3)]
-    originals = [extractor.push for extractor in stream.extractors]
-    for k, extractor in enumerate(stream.extractors):
+    phase_features = stream.phase_features
 
-        def recording_push(block, k=k, push=originals[k]):
-            rows = push(block)
-            streamed_features[k].append(rows)
+    def recording(step):
+        def recorded(*block):
+            rows = step(*block)
+            for k, phase_rows in enumerate(rows):
+                streamed_features[k].append(phase_rows)
             return rows
 
-        extractor.push = recording_push
+        return recorded
+
+    phase_features.push, phase_features.flush = recording(phase_features.push), recording(phase_features.flush)
     pushed = [stream.push(block) for block in blocks]
     poses = np.concatenate([p for _, p in pushed] + [stream.finish()])
     shifted_recipe, shared_recipe = split_recipe(model.recipe)
@@ -138,7 +141,7 @@ def test_streaming_steadied_output_is_the_offline_one_for_the_same_k(recipe_name
     assert poses.shape == offline_poses.shape
     assert np.abs(poses - offline_poses).max() < 1e-4 * np.abs(offline_poses).max()
     # All frames but those the extractors' latency (and the latest phase's shift) holds until the end.
-    extractors = stream.extractors + ([stream.shared_extractor] if stream.shared_extractor else [])
+    extractors = [stream.phase_features] + ([stream.shared_extractor] if stream.shared_extractor else [])
     held_frames = int(
         np.ceil((max(e.latency_bound_seconds for e in extractors) + stream.extra_latency_seconds) * model.fps)
     )

@@ -141,3 +141,132 @@ class FrameStream:
         if drop > 0:
             self._buffer = self._buffer[drop:].copy()  # a view would keep the whole block alive
             self._buffer_start += drop
+
+
+class ShiftedFrameStreams:
+    """K `FrameStream`s of one kind, phase k fed the signal shifted by `shifts[k]` samples, from one signal.
+
+    Phase k's signal is y_k[n] = x[n + s_k] for 0 <= n < N (zeros outside x; the same length N
+    as x: `model.steadied.shifted`). Steadied inference fed K copies of the signal, each through a
+    `StreamingShift` and a whole `FrameStream`: K pre-emphasis passes, buffers, gathers and
+    kernel calls per block. Pre-emphasis commutes with the shift: y_k's pre-emphasised sample n is
+    x's at n + s_k (x's continued past its end with zeros: -c x[N-1] at N, then 0), except y_k's
+    first sample, which the filter keeps as is (x[s_k] for a positive shift). So one
+    pre-emphasised buffer of x serves every phase, and each block's new frames of all phases are
+    gathered and go through the kernel together. `push(x block) -> [rows of phase k]`, `flush()`
+    likewise. Each phase's rows equal its own `FrameStream`'s to the rounding of the kernel's matrix
+    products (BLAS sums K phases' rows in one product in another order than one phase's: 1.3e-13
+    at most on alsa-utils' speech, in the near-zero cepstra of digital silence; the samples each
+    frame reads are the same bit for bit; tests/test_framing_phases.py).
+    """
+
+    def __init__(self, template: FrameStream, shifts: list[int]):
+        self.layout, self.kernel, self.finish = template.layout, template.kernel, template.finish
+        self.n_features = template.n_features
+        self.sample_scale = template.sample_scale
+        self.coefficient = template.preemphasis_coefficient
+        self.shifts = [int(s) for s in shifts]
+        self._buffer = np.zeros(0)  # x pre-emphasised, from absolute sample _buffer_start
+        self._buffer_start = 0
+        self._n_seen = 0
+        self._last_raw: float | None = None
+        self._first_raw = {s: 0.0 for s in self.shifts if s > 0}  # x[s] scaled: y_k[0] for a positive shift
+        self._next_output = [0] * len(self.shifts)
+        self._flushed = False
+
+    def push(self, samples: np.ndarray) -> list[np.ndarray]:
+        """x's next samples -> each phase's decimated frames now complete."""
+        self._append(np.asarray(samples, dtype=np.float64).reshape(-1) * self.sample_scale)
+        seen = [max(0, self._n_seen - s) if s > 0 else self._n_seen for s in self.shifts]
+        return self._emit([self.layout.outputs_for(self.layout.frames_complete(n)) for n in seen], final=False)
+
+    def flush(self) -> list[np.ndarray]:
+        """The end of x: each phase's last frames (its signal is as long as x)."""
+        if self._flushed:
+            return [np.zeros((0, self.n_features)) for _ in self.shifts]
+        self._flushed = True
+        if self.coefficient is not None and self._last_raw is not None:
+            self._extend(np.array([0.0 - self.coefficient * self._last_raw]))  # y_k's filter past x's end
+        total = self.layout.outputs_for(self.layout.frames_existing(self._n_seen))
+        return self._emit([total] * len(self.shifts), final=True)
+
+    def _append(self, scaled: np.ndarray) -> None:
+        if scaled.size == 0:
+            return
+        for s in self._first_raw:
+            if self._n_seen <= s < self._n_seen + scaled.size:
+                self._first_raw[s] = float(scaled[s - self._n_seen])
+        if self.coefficient is not None:
+            processed = preemphasis(scaled, self.coefficient, self._last_raw)
+        else:
+            processed = scaled
+        self._last_raw = float(scaled[-1])
+        self._n_seen += scaled.size
+        self._extend(processed)
+
+    def _extend(self, processed: np.ndarray) -> None:
+        self._buffer = np.concatenate([self._buffer, processed])
+
+    def _emit(self, ready: list[int], final: bool) -> list[np.ndarray]:
+        """Gather every phase's new frames (x's buffer at each frame's start + shift) and run the kernel once."""
+        layout, k = self.layout, self.layout.decimation_factor
+        per_phase: list[np.ndarray] = []
+        starts: list[np.ndarray] = []
+        for phase, shift in enumerate(self.shifts):
+            outputs = np.arange(self._next_output[phase], max(ready[phase], self._next_output[phase]))
+            per_phase.append(outputs)
+            if layout.decimation == "pick":
+                frame_index = outputs * k
+            else:
+                frame_index = (outputs[:, None] * k + np.arange(k)[None, :]).reshape(-1)
+            starts.append(frame_index * layout.hop_samples)
+        counts = [s.size for s in starts]
+        if not sum(counts):
+            return [np.zeros((0, self.n_features)) for _ in self.shifts]
+        frames = self._gather(starts, final)
+        features = self.kernel(frames)
+        out = []
+        for phase, rows in enumerate(np.split(features, np.cumsum(counts)[:-1])):
+            n_outputs = per_phase[phase].size
+            if n_outputs == 0:
+                rows = np.zeros((0, self.n_features))
+            elif layout.decimation == "mean":
+                rows = rows.reshape(n_outputs, k, -1).mean(axis=1)
+            if self.finish is not None and n_outputs:
+                rows = self.finish(rows)
+            out.append(rows)
+            self._next_output[phase] = max(self._next_output[phase], ready[phase])
+        self._trim()
+        return out
+
+    def _gather(self, starts: list[np.ndarray], final: bool) -> np.ndarray:
+        """(sum of frames, used_samples): phase k's frame at phase sample b is x's buffer at b + s_k,
+        with y_k's first sample as y_k has it and, at the end, zeros past y_k's last sample (n >= N)."""
+        used = self.layout.used_samples
+        offsets = np.arange(used)[None, :]
+        blocks = []
+        for phase_starts, shift in zip(starts, self.shifts):
+            phase_index = phase_starts[:, None] + offsets
+            index = phase_index + shift - self._buffer_start
+            low = min(0, int(index.min(initial=0)))
+            padded = np.concatenate(
+                [np.zeros(-low), self._buffer, np.zeros(max(0, int(index.max(initial=-1)) + 1 - self._buffer.size))]
+            )
+            frames = padded[index - low]
+            if shift > 0:
+                frames[phase_index == 0] = self._first_raw[shift]
+            if final:
+                frames[phase_index >= self._n_seen] = 0.0  # pad_end: zeros past the phase's own end
+            blocks.append(frames)
+        return np.concatenate(blocks)
+
+    def _trim(self) -> None:
+        """Drop samples no phase's future frame reads."""
+        k = self.layout.decimation_factor
+        next_start = min(
+            self._next_output[phase] * k * self.layout.hop_samples + shift for phase, shift in enumerate(self.shifts)
+        )
+        drop = min(next_start - self._buffer_start, self._buffer.size)
+        if drop > 0:
+            self._buffer = self._buffer[drop:].copy()
+            self._buffer_start += drop

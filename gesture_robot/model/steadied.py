@@ -27,7 +27,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from gesture_robot.audio import FeatureRecipe
+    from gesture_robot.audio import FeatureRecipe, StreamingExtractor
+    from gesture_robot.audio.framing import ShiftedFrameStreams
     from gesture_robot.model.protocol import PoseModel
     from gesture_robot.model.streaming import PhasePoseStreamer
 
@@ -230,6 +231,75 @@ class PhaseFeatures:
         return per_phase
 
 
+class PhaseFeatureStream:
+    """Streaming, the features each phase reads: `push(block) -> [phase k's new rows (n_k, F) float32]`.
+
+    `recipe`: the components the phases shift (`split_recipe`); `flush()` ends the signal and
+    starts a new one. Where they are one framed component computed at the input's own rate (the
+    published recipe's MFCC: 44.1 kHz in, 44.1 kHz analysed), every phase comes from one
+    `ShiftedFrameStreams` over the audio as it is (one pre-emphasis, gather and kernel call per
+    block for all phases); else each phase is its own `StreamingShift` + `StreamingExtractor`.
+    Either way phase k's rows are those of a `StreamingExtractor` fed the audio shifted by
+    `shifts[k]` (to the rounding of one matrix product over all phases' frames, see there).
+    """
+
+    def __init__(self, recipe: "FeatureRecipe", input_sample_rate: int, shifts: list[int]):
+        from gesture_robot.audio import StreamingExtractor
+
+        self.recipe = recipe
+        self.input_sample_rate = int(input_sample_rate)
+        self.shifts = list(shifts)
+        self._plain = StreamingExtractor(recipe, self.input_sample_rate)  # what one phase computes
+        self.n_features = self._plain.n_features
+        self._together: ShiftedFrameStreams | None = None
+        self._shifts: list[StreamingShift] = []
+        self._extractors: list[StreamingExtractor] = []
+        self.reset()
+
+    @property
+    def latency_bound_seconds(self) -> float:
+        """A phase's `StreamingExtractor.latency_bound_seconds` (the shifts' own lead aside)."""
+        return self._plain.latency_bound_seconds
+
+    @property
+    def together(self) -> bool:
+        """True where all phases come from one `ShiftedFrameStreams`."""
+        return self._together is not None
+
+    def reset(self) -> None:
+        from gesture_robot.audio import StreamingExtractor
+        from gesture_robot.audio.extract import FeaturePipeline
+        from gesture_robot.audio.framing import FrameStream, ShiftedFrameStreams
+
+        streams = FeaturePipeline(self._plain.computed_recipe).streams
+        same_rate = self.recipe.sample_rate == self.input_sample_rate and self._plain.exact
+        if same_rate and len(streams) == 1 and isinstance(streams[0], FrameStream):
+            self._together = ShiftedFrameStreams(streams[0], self.shifts)
+            return
+        self._together = None
+        self._shifts = [StreamingShift(shift) for shift in self.shifts]
+        self._extractors = [StreamingExtractor(self.recipe, self.input_sample_rate) for _ in self.shifts]
+
+    def push(self, block: np.ndarray) -> list[np.ndarray]:
+        if self._together is not None:
+            from gesture_robot.audio.extract import as_mono_samples
+
+            return [rows.astype(np.float32) for rows in self._together.push(as_mono_samples(block, "audio block"))]
+        return [extractor.push(shift.push(block)) for shift, extractor in zip(self._shifts, self._extractors)]
+
+    def flush(self) -> list[np.ndarray]:
+        """End of the signal: each phase's last rows; then a new signal starts."""
+        if self._together is not None:
+            rows = [rows.astype(np.float32) for rows in self._together.flush()]
+        else:
+            rows = [
+                np.concatenate([extractor.push(shift.flush()), extractor.flush()])
+                for shift, extractor in zip(self._shifts, self._extractors)
+            ]
+        self.reset()
+        return rows
+
+
 def _phase_batch(streamer: object, phases: int) -> "PhasePoseStreamer | None":
     """The phases stepped together where the model's streamer can (a `PoseStreamer` without a sampler)."""
     from gesture_robot.model.streaming import PoseStreamer
@@ -258,15 +328,16 @@ class SteadiedPoseStream:
         self.input_sample_rate = int(input_sample_rate)
         self.shifts_samples = analysis_shifts_samples(self.phases, model.fps, self.input_sample_rate)
         shifted_recipe, shared_recipe = split_recipe(model.recipe)
-        self._shifts = [StreamingShift(shift) for shift in self.shifts_samples]
-        self.extractors = [StreamingExtractor(shifted_recipe, self.input_sample_rate) for _ in self._shifts]
+        self.phase_features = PhaseFeatureStream(shifted_recipe, self.input_sample_rate, self.shifts_samples)
         self.shared_extractor = (
             None if shared_recipe is None else StreamingExtractor(shared_recipe, self.input_sample_rate)
         )
         first = model.streamer()
         self._batch = _phase_batch(first, self.phases)
         # The batch steps every phase; else one streamer each (the others built only then).
-        self._streamers = [] if self._batch is not None else [first] + [model.streamer() for _ in self._shifts[1:]]
+        self._streamers = (
+            [] if self._batch is not None else [first] + [model.streamer() for _ in self.shifts_samples[1:]]
+        )
         self._n_joints = model.n_joints
         self.reset()
 
@@ -276,12 +347,13 @@ class SteadiedPoseStream:
             self._batch.reset()
         for streamer in self._streamers:
             streamer.reset()
-        empty_rows = np.zeros((0, self.extractors[0].n_features), np.float32)
-        self._rows = [empty_rows for _ in self._shifts]
+        self.phase_features.reset()
+        empty_rows = np.zeros((0, self.phase_features.n_features), np.float32)
+        self._rows = [empty_rows for _ in self.shifts_samples]
         self._shared = (
             None if self.shared_extractor is None else np.zeros((0, self.shared_extractor.n_features), np.float32)
         )
-        self._pending = [np.zeros((0, self._n_joints, 3), np.float32) for _ in self._shifts]
+        self._pending = [np.zeros((0, self._n_joints, 3), np.float32) for _ in self.shifts_samples]
         self._frames = [0] * self.phases
         self._frames_reported = 0
         self._shared_dropped = 0  # shared rows every phase has used and that were let go
@@ -294,8 +366,8 @@ class SteadiedPoseStream:
     def push(self, block: np.ndarray) -> tuple[int, np.ndarray]:
         if self.shared_extractor is not None:
             self._shared = np.concatenate([self._shared, self.shared_extractor.push(block)])
-        for k, (shift, extractor) in enumerate(zip(self._shifts, self.extractors)):
-            self._rows[k] = np.concatenate([self._rows[k], extractor.push(shift.push(block))])
+        for k, rows in enumerate(self.phase_features.push(block)):
+            self._rows[k] = np.concatenate([self._rows[k], rows])
         self._feed_streamers()
         return self._take_frames(), self._take_poses()
 
@@ -303,8 +375,8 @@ class SteadiedPoseStream:
         """End of the signal: every phase's last poses, averaged; then ready for a new signal."""
         if self.shared_extractor is not None:
             self._shared = np.concatenate([self._shared, self.shared_extractor.flush()])
-        for k, (shift, extractor) in enumerate(zip(self._shifts, self.extractors)):
-            self._rows[k] = np.concatenate([self._rows[k], extractor.push(shift.flush()), extractor.flush()])
+        for k, rows in enumerate(self.phase_features.flush()):
+            self._rows[k] = np.concatenate([self._rows[k], rows])
         self._feed_streamers()  # what is left beyond the shortest part is cut
         if self._batch is not None:
             self._queue_batch(self._batch.finish())
