@@ -30,7 +30,6 @@ SWEEP_EVERY_S = 0.2
 #: Sweeps the goal stream must go through untouched: each held the bus 30-50 ms (3-4 goals) when
 #: the monitor took it from its own thread, so every one of them would have made busy writes.
 SWEEPS = 3
-RUN_S = 2.0
 
 
 @pytest.mark.parametrize("robot_name", ["nao_dynamixel", "nao_feetech", "op3", "poppy_torso"])
@@ -63,6 +62,9 @@ def test_no_goal_waits_for_the_monitors_health_reads(robot_name, short_gil_slice
 GAP_ALLOWED_S = PERIOD_S + 0.005
 #: Every HELD_EVERY-th goal write is held up this long before it reaches the wire (past its 1 ms slip).
 HELD_EVERY, HELD_S = 15, 0.002
+#: Held-up writes the run waits for (not a time: a loaded machine takes longer to make them), each
+#: but the last judged by the goals the servos received before and after it (2 s on a quiet machine).
+HELD_WRITES = 14
 
 
 class HeldUpWrites:
@@ -93,11 +95,11 @@ def test_a_goal_write_held_up_past_its_slip_is_sent_again_in_its_cycle(robot_nam
         with torqued_bus(robot, emulator) as bus:
             held = HeldUpWrites(bus._port, HELD_EVERY, HELD_S)
             with LoopThread(robot, bus, bus.read_positions()) as run:
-                time.sleep(RUN_S)
+                made = wait_for(lambda: len(held.held_at_s) >= HELD_WRITES, 60.0)
             wire_s = run.wire_stamps()
         arrivals_s = np.unique(emulator.received_goals().of(robot.joints[0].servo.id)[0])
         check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, sent_s=wire_s)
-    assert len(held.held_at_s) >= RUN_S / PERIOD_S / HELD_EVERY / 2 and bus.stats.stale_writes >= len(held.held_at_s)
+    assert made and bus.stats.stale_writes >= len(held.held_at_s) >= HELD_WRITES, (len(held.held_at_s), bus.stats)
     around = [(arrivals_s[arrivals_s <= t][-1], arrivals_s[arrivals_s > t][0]) for t in held.held_at_s[:-1]]
     gaps_ms = [round(1e3 * (after - before), 1) for before, after in around if after - before > GAP_ALLOWED_S]
     # Dropped and left to the next cycle, every held-up write left a gap (12 of 12, ~20 ms). A
