@@ -7,6 +7,7 @@ import parselmouth
 import pytest
 
 from gesture_robot.audio import load_audio
+from gesture_robot.audio.praat_intensity import piece_intensity
 from gesture_robot.audio.praat_pitch import PiecePitch, pitch_grid
 from gesture_robot.audio.prosody import PraatSettings, grid_count, praat_raw_values
 from gesture_robot.audio.recipes import IVA19_PROSODY
@@ -87,3 +88,18 @@ def test_an_intensity_clipped_against_a_smaller_peak_is_analysed_again_not_guess
         plain, _ = praat_raw_values(samples[:stop], sample_rate, 0, times, SETTINGS)
         np.testing.assert_array_equal(shared, plain)
     assert pieces.frames_analysed - before >= pitch_grid(0, samples.size, sample_rate, SETTINGS).n_frames
+
+
+@pytest.mark.parametrize(
+    "signal, sample_rate", [(recorded_speech, 44100), (clicks_and_silence, 44100), (clicks_and_silence, 16000)]
+)
+def test_intensity_from_the_frames_the_times_read_is_to_intensity_s_own(signal, sample_rate: int):
+    """`praat_intensity.piece_intensity`: Praat analyses the segment and a few frames around it, not
+    the 2 s of margins; bit for bit `To Intensity` of the whole piece, then `get_value`."""
+    samples = signal(sample_rate)
+    for start, stop, times in segment_pieces(samples.size, sample_rate):
+        sound = parselmouth.Sound(samples[start:stop], sampling_frequency=sample_rate, start_time=start / sample_rate)
+        whole = sound.to_intensity(minimum_pitch=SETTINGS.intensity_min_pitch_hz, time_step=SETTINGS.step_seconds)
+        plain = np.array([whole.get_value(t) for t in times])
+        part = piece_intensity(sound, samples[start:stop], sample_rate, start, times, SETTINGS)
+        np.testing.assert_array_equal(part, plain, err_msg=f"piece from sample {start}")

@@ -62,28 +62,37 @@ _CANDIDATE_BYTES = 16
 
 @dataclass(frozen=True)
 class PitchGrid:
-    """Praat's frame grid for a sound of `n_samples` starting at absolute sample `start_sample`."""
+    """Praat's frame grid (`Sampled_shortTermAnalysis`) on `n_samples` from absolute sample `start_sample`."""
 
     start_sample: int
     n_samples: int
-    first_time: float  # Pitch x1, seconds
+    first_time: float  # the analysis's x1, seconds
     n_frames: int
-    left_samples: np.ndarray  # absolute sample index (0-based) of each frame's left sample
+    left_samples: np.ndarray  # absolute sample index (0-based) of each frame's left (or nearest) sample
+
+
+def frame_grid(
+    start_sample: int, n_samples: int, sample_rate: int, step_seconds: float, window_seconds: float, nearest: bool
+) -> PitchGrid:
+    """Frames fitted symmetrically in the sound, computed in Praat's order of operations; each frame's
+    sample is `Sampled_xToLowIndex` of its time (`To Pitch`) or, `nearest`, `Sampled_xToNearestIndex`
+    (`To Intensity`, whose frame is centred on it)."""
+    dx = 1.0 / sample_rate
+    x1 = start_sample / sample_rate + 0.5 * dx  # parselmouth's Sound(start_time=...): xmin + dx / 2
+    duration = dx * n_samples
+    n_frames = math.floor((duration - window_seconds) / step_seconds) + 1 if duration >= window_seconds else 0
+    mid = x1 - 0.5 * dx + 0.5 * duration
+    first_time = mid - 0.5 * (n_frames * step_seconds) + 0.5 * step_seconds
+    times = first_time + np.arange(n_frames) * step_seconds  # Sampled_indexToX
+    position = (times - x1) / dx
+    index = np.floor(position + 0.5) if nearest else np.floor(position)  # Melder_iround, Melder_ifloor
+    return PitchGrid(start_sample, n_samples, first_time, n_frames, start_sample + index.astype(np.int64))
 
 
 def pitch_grid(start_sample: int, n_samples: int, sample_rate: int, settings: "PraatSettings") -> PitchGrid:
-    """The grid `To Pitch` puts on such a sound, computed in Praat's order of operations."""
-    dx = 1.0 / sample_rate
-    x1 = start_sample / sample_rate + 0.5 * dx  # parselmouth's Sound(start_time=...): xmin + dx / 2
-    step = settings.step_seconds
-    duration = dx * n_samples
+    """The grid `To Pitch` puts on such a sound (its window: 3 periods of the pitch floor)."""
     window = PERIODS_PER_WINDOW / settings.pitch_floor_hz
-    n_frames = math.floor((duration - window) / step) + 1 if duration >= window else 0
-    mid = x1 - 0.5 * dx + 0.5 * duration
-    first_time = mid - 0.5 * (n_frames * step) + 0.5 * step
-    times = first_time + np.arange(n_frames) * step  # Sampled_indexToX
-    left = start_sample + np.floor((times - x1) / dx).astype(np.int64)  # Sampled_xToLowIndex, 0-based
-    return PitchGrid(start_sample, n_samples, first_time, n_frames, left)
+    return frame_grid(start_sample, n_samples, sample_rate, settings.step_seconds, window, nearest=False)
 
 
 def global_peak(samples: np.ndarray) -> float:

@@ -81,7 +81,8 @@ def praat_raw_values(
     `samples[0]` is absolute sample `start_sample`. A sound too short for Praat's analysis
     windows gives NaN everywhere (the features then read as silence), rather than an error.
     `pieces`: the pitch of overlapping pieces of one signal, in order, each pitch frame analysed
-    once (`praat_pitch.PiecePitch`: the same values as `To Pitch` of each piece).
+    once (`praat_pitch.PiecePitch`: the same values as `To Pitch` of each piece); the intensity
+    then from the frames `times_s` read alone (`praat_intensity`: the same values too).
     """
     import parselmouth  # here, not at import: loading a model or any other recipe needs no Praat
 
@@ -105,8 +106,16 @@ def praat_raw_values(
     except parselmouth.PraatError as exc:
         log.debug("Praat pitch skipped on %d samples: %s", samples.size, exc)
     try:
-        intensity = sound.to_intensity(minimum_pitch=settings.intensity_min_pitch_hz, time_step=settings.step_seconds)
-        intensity_db = np.array([intensity.get_value(t) for t in times_s], dtype=np.float64)
+        if pieces is not None:
+            from gesture_robot.audio.praat_intensity import piece_intensity
+
+            values = np.asarray(samples, dtype=np.float64)
+            intensity_db = piece_intensity(sound, values, sample_rate, start_sample, times_s, settings)
+        else:
+            intensity = sound.to_intensity(
+                minimum_pitch=settings.intensity_min_pitch_hz, time_step=settings.step_seconds
+            )
+            intensity_db = np.array([intensity.get_value(t) for t in times_s], dtype=np.float64)
     except parselmouth.PraatError as exc:
         log.debug("Praat intensity skipped on %d samples: %s", samples.size, exc)
     return pitch_hz, intensity_db
