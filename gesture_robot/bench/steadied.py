@@ -45,6 +45,8 @@ DELAYS_SECONDS = (0.0005, 0.001, 0.0023, 0.005, 0.010, 0.025)
 QUICK_DELAYS_SECONDS = (0.0023, 0.010)
 AGREEMENT_GOAL = 0.95
 BLOCK_SECONDS = 0.05
+#: Audio a throwaway stream takes before the timed one: past the first Praat segment (1.5 s).
+WARM_UP_SECONDS = 2.0
 #: Recorded human speech a Debian machine with alsa-utils has (a voice saying "front left", ...).
 RECORDED_SPEECH = Path("/usr/share/sounds/alsa")
 
@@ -80,12 +82,16 @@ def stream_costs_ms(model: PoseModel, samples: np.ndarray, phases: int) -> tuple
     """(mean CPU ms per pose over the whole stream, wall ms of each 50 ms block push that completed poses).
 
     The mean counts every block (Praat runs in one block per segment); CPU time, so that other
-    jobs on a shared machine do not inflate it.
+    jobs on a shared machine do not inflate it. A throwaway stream first takes `WARM_UP_SECONDS`
+    (the first K measured paid for importing Praat: K=1 cost more than K=2).
     """
     from gesture_robot.model.steadied import SteadiedPoseStream
 
-    stream = SteadiedPoseStream(model, SAMPLE_RATE, phases)
     block = int(BLOCK_SECONDS * SAMPLE_RATE)
+    warm = SteadiedPoseStream(model, SAMPLE_RATE, phases)  # imports (Praat's at its first segment) not counted
+    for begin in range(0, min(samples.size, int(WARM_UP_SECONDS * SAMPLE_RATE)), block):
+        warm.push(samples[begin : begin + block])
+    stream = SteadiedPoseStream(model, SAMPLE_RATE, phases)
     costs, n_poses = [], 0
     cpu_started = time.process_time()
     for begin in range(0, samples.size, block):
