@@ -9,14 +9,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bus_helpers import open_on_emulator, write_ax12_robot_file
+from bus_helpers import CONTROL_PERIOD_S, MARGIN_MS, open_on_emulator, write_ax12_robot_file
 
 from gesture_robot.cli import build_parser
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.errors import ConfigError
 from gesture_robot.paths import robots_dir
 from gesture_robot.robot.registry import BUS_ENTRIES, PROTOCOLS, BusEntry, bus_class, bus_entry, load_part
-from gesture_robot.robot.sdk_bus import SdkServoBus
+from gesture_robot.robot.sdk_bus import OPEN_PING_PASSES, SdkServoBus
 from gesture_robot.sim.emulator import ServoEmulator
 from gesture_robot.sim.packet_stream import PacketStream
 from gesture_robot.sim.responder import Responder
@@ -49,6 +49,42 @@ def test_every_registered_bus_opens_moves_and_reads_on_the_emulator(entry: BusEn
             assert bus.write_goals(goal)
             present = bus.read_positions()
             assert np.isfinite(present).all()
+        finally:
+            bus.close()
+
+
+class LostFirstPings:
+    """A bus's pings whose replies the host loses the first `lost` times for each id (read too late
+    on a busy machine: the servo answered, the SDK's timeout had passed), then as the wire gives them."""
+
+    def __init__(self, bus: SdkServoBus, lost: int):
+        self.ping, self.lost = bus._wire_ping, lost
+        self.asked: dict[int, int] = {}
+        bus._wire_ping = self  # type: ignore[method-assign]
+
+    def __call__(self, servo_id: int):
+        self.asked[servo_id] = self.asked.get(servo_id, 0) + 1
+        reply = self.ping(servo_id)
+        return None if self.asked[servo_id] <= self.lost else reply
+
+
+@pytest.mark.parametrize("entry", BUS_ENTRIES, ids=[e.class_name for e in BUS_ENTRIES])
+def test_a_ping_pass_lost_at_open_finds_every_servo_and_one_that_never_answers_is_silent(
+    entry: BusEntry, tmp_path: Path
+) -> None:
+    """Every reply of the first ping passes lost: the bus still opens with every servo (one pass
+    would have refused to start: "no servo answered"), and a servo unplugged throughout is silent."""
+    robot = _robot_for(entry, tmp_path)
+    absent = robot.joints[-1].servo.id
+    with ServoEmulator(robot) as emulator:
+        emulator.plugged_ids.discard(absent)
+        options = {"control_period_s": CONTROL_PERIOD_S, "timeout_margin_ms": MARGIN_MS}
+        bus = bus_class(robot)(robot, emulator.device_path, **options)
+        pings = LostFirstPings(bus, lost=OPEN_PING_PASSES - 1)
+        bus.open()
+        try:
+            assert bus.stats.not_responding == {robot.joints[-1].name}, bus.stats.not_responding
+            assert pings.asked[absent] == OPEN_PING_PASSES and pings.asked[robot.joints[0].servo.id] == OPEN_PING_PASSES
         finally:
             bus.close()
 

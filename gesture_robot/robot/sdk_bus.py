@@ -34,6 +34,11 @@ log = logging.getLogger(__name__)
 #: servo that stopped answering is still found silent (`MISSES_BEFORE_NOT_RESPONDING` such reads).
 CUT_READS_BEFORE_FULL = 4
 CLOSE_RETRIES = 3
+#: Ping passes over the robot's ids when the bus opens: a servo is absent only when it answered
+#: none of them. One lost reply (a host too busy to read it before its timeout, a servo still
+#: booting after power-on) is not yet an absent servo, and with every reply of one pass lost the
+#: daemon would refuse to start.
+OPEN_PING_PASSES = 3
 #: While closing, servos that did not confirm torque off are tried again this often (s).
 CLOSE_RETRY_EVERY_S = 0.1
 
@@ -49,8 +54,7 @@ class SdkServoBus(HealthReads):
         self._find_port()
         with self._lock:
             self._open_port_locked()
-            models = {sid: self._ping_locked(sid) for sid in self.servo_ids}
-        found = {sid: m for sid, m in models.items() if m is not None}
+            found = self._ping_passes_locked()
         if not found:
             self._close_port_locked()
             raise BusError(
@@ -67,6 +71,18 @@ class SdkServoBus(HealthReads):
         self._stop.clear()
         self._configure()
         log.info("%s bus on %s: %d of %d servos answer", self.protocol, self.port_name, len(found), len(self.servo_ids))
+
+    def _ping_passes_locked(self) -> dict[int, int]:
+        """Model numbers of the servos that answered a ping in any of `OPEN_PING_PASSES` passes, each
+        pass asking only those that have not answered yet."""
+        found: dict[int, int] = {}
+        for _ in range(OPEN_PING_PASSES):
+            for sid in self.servo_ids:
+                if sid not in found and (model := self._ping_locked(sid)) is not None:
+                    found[sid] = model
+            if len(found) == len(self.servo_ids):
+                break
+        return found
 
     def open_port(self) -> None:
         """Open the port only, for tools that probe an unknown bus (`scan`): no servo needs to answer,
