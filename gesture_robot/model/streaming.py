@@ -197,6 +197,14 @@ class _WindowsInFlight:
         self._states[:] = 0.0
         self.frames = 0
 
+    def restart_from(self, states: np.ndarray, frames: int) -> None:
+        """Continue as if the frames that left `states` (W, units) had come in, in every stream of the batch."""
+        self._states[...] = states
+        self.frames = frames
+
+    def states(self) -> np.ndarray:
+        return self._states.copy()
+
     def step(self, projected: np.ndarray) -> np.ndarray | None:
         """A projected frame (*batch, 3 units) -> the completed window's last state (*batch, units), if any."""
         begun = self.frames % self.window_frames
@@ -312,17 +320,18 @@ class PoseStreamer:
         pad_frame = _numpy(model.pad_frame_tensor).astype(np.float32)
         self._pad_row = self._encoder.per_frame(pad_frame[None, :])[0]
         self._windows = self._encoder.windows_in_flight(self.window_frames)
+        for _ in range(self.past_frames):  # no window completes on pad frames alone: no pose, no draw
+            self._windows.step(self._pad_row)
+        self._lead_in = self._windows.states()  # what every utterance starts from
         self.reset()
 
     def reset(self) -> None:
-        """Start a new utterance: only the leading pad frames are in."""
-        self._windows.reset()
+        """Start a new utterance: only the leading pad frames are in (their states computed once)."""
+        self._windows.restart_from(self._lead_in, self.past_frames)
         self.frames_in = 0
         self.poses_out = 0
         if self._sampler is not None:
             self._sampler.reset()
-        for _ in range(self.past_frames):
-            self._append(self._pad_row)
 
     @property
     def recipe(self) -> Any:
@@ -399,14 +408,12 @@ class PhasePoseStreamer:
         self.past_frames, self.future_frames = streamer.past_frames, streamer.future_frames
         self._encoder, self._decoder, self._pad_row = streamer._encoder, streamer._decoder, streamer._pad_row
         self._windows = _WindowsInFlight(self._encoder, streamer.window_frames, batch=(self.phases,))
+        self._lead_in = streamer._lead_in  # the pad frames' states, the same in every phase
         self.reset()
 
     def reset(self) -> None:
         """Start a new utterance in every phase: only the leading pad frames are in."""
-        self._windows.reset()
-        pad = np.repeat(self._pad_row[None, :], self.phases, axis=0)
-        for _ in range(self.past_frames):
-            self._windows.step(pad)
+        self._windows.restart_from(self._lead_in, self.past_frames)
 
     def push(self, feature_frames: np.ndarray) -> np.ndarray:
         """(K, n, F) new feature frames, the same n for every phase -> (m, K, J, 3) positions."""
