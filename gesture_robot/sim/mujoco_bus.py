@@ -123,7 +123,7 @@ class MujocoBus(ServoBus):
         """
         world = self._require_open()
         goals = np.asarray(goal_rad, dtype=np.float64)
-        if goals.shape != (len(self.robot.joints),) or not np.all(np.isfinite(goals)):
+        if goals.shape != (len(self.robot.joints),) or not np.isfinite(goals).all():
             self.stats.failed_writes += 1
             log.warning(
                 "MuJoCo bus: refused goals of shape %s (finite: %s)",

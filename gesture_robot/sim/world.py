@@ -89,6 +89,11 @@ class SimWorld:
         self.lock = threading.RLock()
         self._qpos_index, self._dof_index, self._actuator_index = self._map_joints()
         self._narrow_control_ranges()
+        #: The narrowed control ranges (robot order), read once: goals are clamped into them every
+        #: control cycle.
+        self._ctrl_low = self.model.actuator_ctrlrange[self._actuator_index, 0].copy()
+        self._ctrl_high = self.model.actuator_ctrlrange[self._actuator_index, 1].copy()
+        self._speed_buffer = np.zeros(len(self.robot.joints))  # one physics step's |velocity|
         self._gain_kp = self.model.actuator_gainprm[self._actuator_index, 0].copy()
         self._torque_mask = np.ones(len(self.robot.joints), dtype=bool)
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
@@ -151,11 +156,11 @@ class SimWorld:
 
     @property
     def control_low(self) -> np.ndarray:
-        return self.model.actuator_ctrlrange[self._actuator_index, 0].copy()
+        return self._ctrl_low.copy()
 
     @property
     def control_high(self) -> np.ndarray:
-        return self.model.actuator_ctrlrange[self._actuator_index, 1].copy()
+        return self._ctrl_high.copy()
 
     @property
     def timestep_s(self) -> float:
@@ -194,11 +199,13 @@ class SimWorld:
         and the physics would diverge on them.
         """
         goals = self._checked(joint_angles_rad)
-        if not np.all(np.isfinite(goals)):
+        if not np.isfinite(goals).all():
             raise ValueError(
                 f"non-finite joint goals for {[n for n, g in zip(self.joint_names, goals) if not math.isfinite(g)]}"
             )
-        goals = np.clip(goals, self.control_low, self.control_high)
+        # np.minimum / np.maximum, not np.clip: the same for finite goals (low < high, checked at
+        # start), without np.clip's Python-level dispatch, every control cycle.
+        goals = np.minimum(np.maximum(goals, self._ctrl_low), self._ctrl_high)
         with self.lock:
             self.data.ctrl[self._actuator_index] = goals
         return goals
@@ -217,10 +224,11 @@ class SimWorld:
         """
         if not seconds > 0.0 or not math.isfinite(seconds):
             return 0
+        timestep_s = self.timestep_s
         with self.lock:
             self._pending_s += seconds
-            steps = int(self._pending_s / self.timestep_s + _STEP_ROUNDING)
-            self._pending_s = max(0.0, self._pending_s - steps * self.timestep_s)
+            steps = int(self._pending_s / timestep_s + _STEP_ROUNDING)
+            self._pending_s = max(0.0, self._pending_s - steps * timestep_s)
             self.step_count(steps)
         return steps
 
@@ -267,11 +275,13 @@ class SimWorld:
 
     def step_count(self, steps: int) -> None:
         """Advance exactly `steps` physics timesteps (0 is allowed), keeping the speed peaks."""
-        dofs = self._dof_index
+        dofs, model, data, speed = self._dof_index, self.model, self.data, self._speed_buffer
         with self.lock:
+            peak, qvel = self._peak_speed, data.qvel  # a view of MjData's own buffer, valid for the data's life
             for _ in range(steps):
-                mujoco.mj_step(self.model, self.data)
-                np.maximum(self._peak_speed, np.abs(self.data.qvel[dofs]), out=self._peak_speed)
+                mujoco.mj_step(model, data)
+                np.take(qvel, dofs, out=speed)  # into one buffer: no arrays made per physics step
+                np.maximum(peak, np.abs(speed, out=speed), out=peak)
 
     @property
     def torque_enabled(self) -> np.ndarray:
