@@ -8,10 +8,11 @@ spawned interpreter runs (`child_main`), the parent only starts, reads and resta
 from __future__ import annotations
 
 import logging
+import select
 import time
 from multiprocessing.connection import Connection
 from multiprocessing.connection import wait as wait_for_messages
-from typing import TYPE_CHECKING, TypeAlias
+from typing import TYPE_CHECKING, Callable, TypeAlias
 
 import numpy as np
 
@@ -113,6 +114,16 @@ def live_lag_message(lookahead_s: float, delay_output_s: float | None) -> str:
 DaemonConnection: TypeAlias = "Connection[messages.ChildMessage, messages.DaemonMessage]"
 
 
+def _readable(conn: DaemonConnection) -> Callable[[], bool]:
+    """`conn.poll()` (a message or the parent's end of the pipe is waiting) at the cost of one
+    poll(2): the loop asks twice a pose, and `Connection.poll` builds a selector each time (49 us
+    of the child's CPU a call, measured live). A message is read whole by `recv`, so the pipe's
+    descriptor being readable is all `Connection.poll` checks too."""
+    poller = select.poll()
+    poller.register(conn.fileno(), select.POLLIN)
+    return lambda: bool(poller.poll(0))
+
+
 def _serve(
     conn: DaemonConnection,
     source: FileSource | MicrophoneSource | None,
@@ -125,12 +136,13 @@ def _serve(
     """`realtime`: whether this thread runs at `MODEL_PRIORITY` (it gives it up for good once it
     uses more than `REALTIME_CPU_SHARE` of a core)."""
     cpu = CpuShare()
+    message_waiting = _readable(conn)
     last_beat = 0.0
     lost_sent: bool | None = None
     finished_sent = False
     band_sent = False
     while True:
-        while conn.poll():
+        while message_waiting():
             message = conn.recv()
             if isinstance(message, messages.Stop):
                 return
@@ -167,10 +179,10 @@ def _serve(
                 messages.Poses(
                     np.stack([p.positions for p in poses]),
                     poses[0].frame_index,
-                    np.array([p.newest_audio_s for p in poses]),
-                    np.array([p.speaking for p in poses]),
+                    tuple(float(p.newest_audio_s) for p in poses),
+                    tuple(bool(p.speaking) for p in poses),
                     time.monotonic(),
-                    np.array([p.audio_level_db for p in poses], np.float32),
+                    tuple(float(np.float32(p.audio_level_db)) for p in poses),
                 )
             )
             last_beat = time.monotonic()

@@ -83,14 +83,17 @@ class Band(NamedTuple):
 
 
 class Poses(NamedTuple):
-    """m poses the live stage computed, each with its own audio capture time."""
+    """m poses the live stage computed, each with its own audio capture time.
+
+    The per-pose scalars are tuples of Python numbers, not arrays: 20 messages a second live, and
+    an array costs its pickling and unpickling on either side of the pipe (half of the message's)."""
 
     positions: np.ndarray  # (m, J, 3) float32
     first_frame_index: int
-    newest_audio_s: np.ndarray  # (m,) float64, monotonic s
-    speaking: np.ndarray  # (m,) bool
+    newest_audio_s: tuple[float, ...]  # (m,) monotonic s
+    speaking: tuple[bool, ...]  # (m,)
     computed_s: float  # when the model stage finished them, monotonic s
-    audio_level_db: np.ndarray  # (m,) float32
+    audio_level_db: tuple[float, ...]  # (m,) dB re full scale
 
 
 class Beat(NamedTuple):
