@@ -58,6 +58,13 @@ __all__ = ["TORQUE_NOT_CONFIRMED_STATUS", "Daemon", "DaemonControl", "DaemonOpti
 
 log = logging.getLogger(__name__)
 
+#: How often the main thread looks at what it polls (the end of the input, a finished utterance),
+#: s: with the viewer, its refresh (`viewer.sync`, 20 a second); without, a fifth of a second,
+#: which no stop waits for (--duration and --stats are waited for to their moment, and the
+#: control thread wakes this thread when it ends).
+VIEWER_SYNC_S = 0.05
+POLL_S = 0.2
+
 
 class Daemon(DaemonParts):
     """Build with `Daemon(options)`, then `run()` (returns the exit status). The parts it builds
@@ -168,7 +175,12 @@ class Daemon(DaemonParts):
         started = time.monotonic()
         every = self.config.logging.stats_every_seconds
         next_stats = started + every if every else float("inf")
-        while not self.shutdown.event.wait(0.05):
+        duration = self.options.duration_s
+        ends = started + duration if duration is not None else float("inf")
+        poll_s = VIEWER_SYNC_S if viewer is not None else POLL_S
+        while not self.shutdown.event.wait(
+            max(0.0, min(poll_s, next_stats - time.monotonic(), ends - time.monotonic()))
+        ):
             if time.monotonic() >= next_stats:
                 self.print_stats()
                 next_stats += every
@@ -189,6 +201,9 @@ class Daemon(DaemonParts):
             except Exception:
                 log.exception("control loop failed")
                 self.control_failed = True
+            finally:
+                if not self.shutdown.event.is_set():  # it ended on its own: the main thread stops at once
+                    self.shutdown.request("control loop ended")
 
         return threading.Thread(target=loop, name="control", daemon=True)
 

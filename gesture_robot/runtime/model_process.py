@@ -138,6 +138,7 @@ class ModelProcess:
         self._conn: Connection[DaemonMessage, ChildMessage] | None = None
         self._process: SpawnProcess | None = None
         self._went_s: float | None = None  # when the source started ("go"), monotonic s
+        #: Set when the child failed, and by `stop()`: the supervisor sleeps on it, waking for nothing else.
         self._failed = threading.Event()
         self._stopping = threading.Event()
 
@@ -274,8 +275,7 @@ class ModelProcess:
         backoff_s = RESTART_BACKOFF_S[0]
         stop = self._stopping
         while not stop.is_set():
-            if not self._failed.wait(0.1):
-                continue
+            self._failed.wait()
             if stop.wait(backoff_s):
                 return
             with self._send_lock:
@@ -377,6 +377,7 @@ class ModelProcess:
 
     def stop(self) -> None:
         self._stopping.set()
+        self._failed.set()  # wakes the supervisor, which then ends
         try:
             self._send(Stop())
         except (OSError, ValueError, AttributeError):
