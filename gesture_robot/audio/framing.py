@@ -242,23 +242,17 @@ class ShiftedFrameStreams:
     def _gather(self, starts: list[np.ndarray], final: bool) -> np.ndarray:
         """(sum of frames, used_samples): phase k's frame at phase sample b is x's buffer at b + s_k,
         with y_k's first sample as y_k has it and, at the end, zeros past y_k's last sample (n >= N)."""
-        used = self.layout.used_samples
-        offsets = np.arange(used)[None, :]
-        blocks = []
-        for phase_starts, shift in zip(starts, self.shifts):
-            phase_index = phase_starts[:, None] + offsets
-            index = phase_index + shift - self._buffer_start
-            low = min(0, int(index.min(initial=0)))
-            padded = np.concatenate(
-                [np.zeros(-low), self._buffer, np.zeros(max(0, int(index.max(initial=-1)) + 1 - self._buffer.size))]
-            )
-            frames = padded[index - low]
-            if shift > 0:
-                frames[phase_index == 0] = self._first_raw[shift]
-            if final:
-                frames[phase_index >= self._n_seen] = 0.0  # pad_end: zeros past the phase's own end
-            blocks.append(frames)
-        return np.concatenate(blocks)
+        shifts = np.repeat(np.array(self.shifts), [phase_starts.size for phase_starts in starts])
+        phase_index = np.concatenate(starts)[:, None] + np.arange(self.layout.used_samples)[None, :]
+        index = phase_index + (shifts - self._buffer_start)[:, None]
+        low = min(0, int(index.min()))
+        high = max(0, int(index.max()) + 1 - self._buffer.size)
+        frames = np.concatenate([np.zeros(-low), self._buffer, np.zeros(high)])[index - low]
+        for row in np.flatnonzero((phase_index[:, 0] == 0) & (shifts > 0)):
+            frames[row, 0] = self._first_raw[int(shifts[row])]
+        if final:
+            frames[phase_index >= self._n_seen] = 0.0  # pad_end: zeros past the phase's own end
+        return frames
 
     def _trim(self) -> None:
         """Drop samples no phase's future frame reads."""
