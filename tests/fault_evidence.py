@@ -15,6 +15,7 @@ previous one.
 from __future__ import annotations
 
 import math
+import os
 import shutil
 from pathlib import Path
 
@@ -22,6 +23,7 @@ import numpy as np
 from fault_helpers import DEFAULT_ARRIVAL_JITTER_S, JudgedSegment, LimitCheck, Violation, judged_segments
 
 from gesture_robot.description import RobotDescription
+from gesture_robot.runtime.recorder import limit_ratios
 from gesture_robot.sim.emulator import ServoEmulator
 
 #: Where a soak keeps the evidence of failing runs (tools/soak.sh sets it per round).
@@ -32,6 +34,29 @@ EVIDENCE_ALWAYS_ENV = "GESTURE_ROBOT_EVIDENCE_ALWAYS"
 GOALS_BEFORE, GOALS_AFTER = 6, 3
 #: How many violations the report explains (the summary lists the rest).
 EXPLAINED = 8
+
+
+def evidence_if_breached(
+    emulator: ServoEmulator,
+    robot: RobotDescription,
+    check: LimitCheck,
+    record: dict[str, np.ndarray],
+    folder: Path,
+    name: str,
+    phases: list[tuple[str, float]],
+) -> Path | None:
+    """Keep a run's evidence where the servo-side judge or the record's own check found a breach;
+    returns its judge.txt, None if kept none. Every run's with GESTURE_ROBOT_EVIDENCE_ALWAYS=1 (to
+    study near misses). Kept in the soak's folder for this round, as `name`, where
+    GESTURE_ROBOT_EVIDENCE_DIR names one, else in `folder`/evidence beside the run's files
+    (`folder`'s daemon.log and run.npz are kept with it)."""
+    ratios = limit_ratios(record)
+    breached = bool(check.violations) or max(ratios[k] for k in ("velocity", "acceleration", "jerk")) > 1 + 1e-3
+    if not breached and os.environ.get(EVIDENCE_ALWAYS_ENV) != "1":
+        return None
+    where = Path(os.environ[EVIDENCE_ENV]) / name if os.environ.get(EVIDENCE_ENV) else folder / "evidence"
+    files = {"daemon.log": folder / "daemon.log", "run.npz": folder / "run.npz"}
+    return keep_evidence(where, emulator, robot, check, record, files, phases)
 
 
 def keep_evidence(

@@ -26,12 +26,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from e2e_helpers import start_daemon_on, wait_for
-from fault_evidence import EVIDENCE_ALWAYS_ENV, EVIDENCE_ENV, keep_evidence
+from fault_evidence import evidence_if_breached
 from fault_helpers import STARVED_EVERY_S, Starvation, as_hardware, received_limit_check
 from test_daemon import model_path  # noqa: F401  (session fixture)
 
 from gesture_robot.bench.runtime import speech_with_pauses
-from gesture_robot.description import RobotDescription, load_robot
+from gesture_robot.description import load_robot
 from gesture_robot.robot.ticks import TickMap
 from gesture_robot.runtime.recorder import limit_ratios, load_record
 from gesture_robot.sim.emulator import ServoEmulator
@@ -132,25 +132,12 @@ def _run_faults(robot_name: str, mode: str, model: Path, folder: Path) -> dict:
         seen["torque_at_exit"] = _torque(emulator)
         seen["record"] = load_record(record)
         seen["check"] = received_limit_check(emulator, robot, record=seen["record"])
-        seen["evidence"] = _evidence_if_breached(emulator, robot, seen, folder, f"{robot_name}-{mode}")
+        seen["evidence"] = evidence_if_breached(
+            emulator, robot, seen["check"], seen["record"], folder, f"{robot_name}-{mode}", seen["phases"]
+        )
     sys.setswitchinterval(saved_switch)
     seen["log"] = log_path.read_text()
     return seen
-
-
-def _evidence_if_breached(
-    emulator: ServoEmulator, robot: RobotDescription, seen: dict, folder: Path, name: str
-) -> Path | None:
-    """Where the evidence of a breach (servo side or record) was kept (`fault_evidence`), None if none
-    (every run's with GESTURE_ROBOT_EVIDENCE_ALWAYS=1, to study near misses): in the soak's folder
-    for this round where it names one, else beside the run's files."""
-    ratios = limit_ratios(seen["record"])
-    breached = seen["check"].violations or max(ratios[k] for k in ("velocity", "acceleration", "jerk")) > 1 + 1e-3
-    if not breached and os.environ.get(EVIDENCE_ALWAYS_ENV) != "1":
-        return None
-    where = Path(os.environ[EVIDENCE_ENV]) / name if os.environ.get(EVIDENCE_ENV) else folder / "evidence"
-    files = {"daemon.log": folder / "daemon.log", "run.npz": folder / "run.npz"}
-    return keep_evidence(where, emulator, robot, seen["check"], seen["record"], files, seen["phases"])
 
 
 SOAK = os.environ.get("GESTURE_ROBOT_SOAK") == "1"

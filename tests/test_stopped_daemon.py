@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from e2e_helpers import start_daemon_on, wait_for
+from fault_evidence import evidence_if_breached
 from fault_helpers import LimitCheck, as_hardware, received_limit_check
 from test_daemon import model_path  # noqa: F401  (session fixture)
 
@@ -99,19 +100,24 @@ def test_no_goal_breaks_a_limit_when_the_daemon_or_its_model_is_stopped(
                 stdout=log_file,
                 stderr=subprocess.STDOUT,
             )
+            phases: list[tuple[str, float]] = []
             try:
                 assert wait_for(lambda: _gesturing(emulator), 60), "the robot never gestured"
-                for _ in range(EMULATOR_STALLS):
+                for stall in range(EMULATOR_STALLS):
+                    phases.append((f"emulator stall {stall + 1}", time.monotonic()))
                     with emulator._lock:
                         time.sleep(EMULATOR_STALL_S)
                     time.sleep(0.3)
                 for seconds in DAEMON_STOPS_S:
+                    phases.append((f"daemon stopped {seconds} s", time.monotonic()))
                     _stop_for(process.pid, seconds)
                     assert wait_for(lambda: _gesturing(emulator), 20), f"no gestures after a {seconds} s stop"
                 models = _children(process.pid)
                 assert models, "no model process"
+                phases.append((f"model stopped {MODEL_STOP_S} s", time.monotonic()))
                 _stop_for(models[0], MODEL_STOP_S)
                 assert wait_for(lambda: _gesturing(emulator), 20), "no gestures after the model was stopped"
+                phases.append(("SIGTERM", time.monotonic()))
                 process.send_signal(signal.SIGTERM)
                 process.wait(timeout=30)
             finally:
@@ -121,10 +127,11 @@ def test_no_goal_breaks_a_limit_when_the_daemon_or_its_model_is_stopped(
             torque = [servo.get("torque_enable") for servo in emulator.servos.values()]
             run = load_record(record)
             check = received_limit_check(emulator, robot, record=run)
+            evidence = evidence_if_breached(emulator, robot, check, run, tmp_path, f"stopped-{robot_name}", phases)
     finally:
         sys.setswitchinterval(saved_switch)
     assert process.returncode == 0 and not any(torque), (tmp_path / "daemon.log").read_text()[-2000:]
-    assert check.goals_checked > 1000 and check.ok, check.summary()
+    assert check.goals_checked > 1000 and check.ok, (check.summary(), f"evidence: {evidence}")
 
 
 # --- the judge: goals the emulator's stalled thread read together are judged at their own sends ---
