@@ -30,8 +30,10 @@ the `time.monotonic()` at which its packet reached the emulator (`ServoEmulator.
   and the wire: ARCHITECTURE.md's "what the host cannot bound" (1)) that reached the servo later
   than the write began (past the jitter; one that came at once is an ordinary goal) is checked
   for position and for velocity over the time it really had, not for the acceleration and jerk
-  that end at it (its lateness reads as the stream slowing down for one step; a goal one hold
-  gap late would read as a hold). Every goal after it is judged in full
+  that end at it (its lateness reads as the stream slowing down for one step). One held up past
+  the hold gap reaches a servo that stopped, and its step reads as one from rest: left out the
+  same way where its write began within the hold gap after the goal before (a write that began
+  later was planned from rest, and is judged as such). Every goal after it is judged in full
   (tests/test_late_write_judge.py).
 
 Tolerances, and why (the allowed value is the limit plus what these two errors can explain):
@@ -317,6 +319,9 @@ class JudgedSegment(NamedTuple):
     angles_rad: np.ndarray
     #: (k,): carried by a write the record marks late (`late_mask`); all False without a record.
     late: np.ndarray
+    #: (k,): when the write that carried each goal began (its stamp after the port's deadline
+    #: check, time.monotonic); NaN where no write of the record carried it, or without a record.
+    began_s: np.ndarray
 
 
 def judged_segments(
@@ -345,12 +350,14 @@ def judged_segments(
                 times, own = times.copy(), np.ones(times.size, dtype=bool)
                 sent = hold_first  # the hold keeps its stamp: it has no send of its own
                 late = np.zeros(times.size, dtype=bool)
+                began = np.full(times.size, np.nan)
                 if sends is not None:
                     times[sent:], send_of = matched_sends(times[sent:], ticks[sent:], sends, index, arrival_jitter_s)
                     # Its write marked late, and it did reach the servo later than that write began.
                     of = np.maximum(send_of, 0)
                     arrived_late = times[sent:] > sends.time_s[of] + arrival_jitter_s
                     late[sent:] = (send_of >= 0) & sends.late[of] & arrived_late
+                    began[sent:] = np.where(send_of >= 0, sends.time_s[of], np.nan)
                     if hold_first and times.size > 1:
                         # The torque-on came before the first goal's write (the bus reads it back
                         # first); an emulator stalled past both stamped it late: the servo stood
@@ -365,11 +372,11 @@ def judged_segments(
                 keep = np.flatnonzero(own)
                 last = np.append(times[keep][1:] != times[keep][:-1], True)  # moved onto one time: the last counts
                 keep = keep[last]
-                stamped, times, ticks, late = stamped[keep], times[keep], ticks[keep], late[keep]
+                stamped, times, ticks, late, began = stamped[keep], times[keep], ticks[keep], late[keep], began[keep]
             else:
-                late = np.zeros(times.size, dtype=bool)
+                late, began = np.zeros(times.size, dtype=bool), np.full(times.size, np.nan)
             angles = (ticks - tick_map.zero_offset_ticks[index]) * tick_map.direction[index] * tick_rad
-            judged.append(JudgedSegment(index, stamped, times, ticks, angles, late))
+            judged.append(JudgedSegment(index, stamped, times, ticks, angles, late, began))
     return judged
 
 
@@ -401,6 +408,7 @@ def received_limit_check(
             arrival_jitter_s,
             control_period_s,
             late=segment.late,
+            began_s=segment.began_s,
         )
     return check
 
@@ -442,10 +450,16 @@ def _check_joint(
     arrival_jitter_s: float,
     control_period_s: float,
     late: np.ndarray | None = None,
+    began_s: np.ndarray | None = None,
 ) -> None:
     """One torque-on segment of one joint, cut at its holds (`held_segments`). `late` (k,): goals
     carried by a write the record marks late, whose own step `_check_segment` judges for position
-    and velocity only."""
+    and velocity only. `began_s` (k,): when each goal's write began (NaN: unknown). A late goal
+    that starts a stretch after a hold is left out of its acceleration and jerk only where its
+    write began within the hold gap after the goal before: it passed its deadline check as a
+    step of a going motion, and only its hold-up inside the write (ARCHITECTURE.md, "what the
+    host cannot bound" (1)) made it reach a servo that had stopped. A write that began after the
+    gap was planned from rest, and its goal is judged as one."""
     check.segments += 1
     check.goals_checked += int(times.size)
     limits = (
@@ -456,9 +470,13 @@ def _check_joint(
         robot.jerk_max[index],
     )
     late = np.zeros(times.size, dtype=bool) if late is None else np.asarray(late, dtype=bool)
-    for t, p, first in held_segments(times, angles, control_period_s, HOLD_GAP_PERIODS * control_period_s):
+    began = np.full(times.size, np.nan) if began_s is None else np.asarray(began_s, dtype=np.float64)
+    hold_gap_s = HOLD_GAP_PERIODS * control_period_s
+    for t, p, first in held_segments(times, angles, control_period_s, hold_gap_s):
         own_late = np.concatenate((np.zeros(3, dtype=bool), late[first : first + t.size - 3]))
-        own_late[3] = False  # a segment's first goal is a step from rest: lateness explains nothing of it
+        # A stretch's first goal is a step from rest; its lateness explains it only where that
+        # lateness is what made the servo stop (its write began within the gap: see above).
+        own_late[3] = bool(own_late[3] and first > 0 and began[first] - times[first - 1] <= hold_gap_s)
         _check_segment(check, robot.joints[index].name, t, p, tick_rad, arrival_jitter_s, limits, own_late)
 
 
