@@ -37,7 +37,8 @@ log = logging.getLogger(__name__)
 AREA = "steadied"
 MODEL_NAME = "iva19_trinity"
 SAMPLE_RATE = 44100
-PHASE_COUNTS = (1, 2, 4, 8)
+#: K = 6 too, the count below 8 nearest the goal (recipes.IVA19_ANALYSIS_PHASES' table): K is chosen from these rows.
+PHASE_COUNTS = (1, 2, 4, 6, 8)
 #: The published model steadied over its recipe's phases, per pose (issue 22).
 STEADIED_GOAL_MS = 2.0
 #: Sub-frame delays of the audio the motion should not depend on (the frame is 50 ms).
