@@ -53,6 +53,33 @@ def test_file_source_delivers_samples_at_the_pace_of_real_time_with_fresh_timest
     assert np.all(read_at - started_s >= np.cumsum(sizes) / source.sample_rate)  # real-time pace, never faster
 
 
+def test_file_source_writes_blocks_no_reader_waits_for_together_with_the_one_it_waits_for(tone_wav):
+    """A reader waiting for five blocks at a time (as the live model stage waits for its next
+    pose's samples) gets the same samples, stamped on the same time line, while the source writes
+    its ring once for every five blocks instead of once a block."""
+    source = FileSource(tone_wav, block_seconds=0.01)
+    writes = []
+    write = source.ring.write
+    source.ring.write = lambda samples, newest_sample_time_s: (
+        writes.append(samples.size),
+        write(samples, newest_sample_time_s),
+    )
+    source.start()
+    chunks, deadline = [], time.monotonic() + 20.0
+    try:
+        while not source.finished and time.monotonic() < deadline:
+            chunk = source.read(timeout_s=1.0, at_least=5 * source.block_samples)
+            if chunk.samples.size:
+                chunks.append(chunk)
+    finally:
+        source.stop()
+    sizes = np.array([chunk.samples.size for chunk in chunks])
+    stamps = np.array([chunk.newest_sample_time_s for chunk in chunks])
+    assert sizes.sum() == sum(writes) == 9600 and set(sizes) == {800}  # 12 reads of five blocks
+    np.testing.assert_allclose(np.diff(stamps), sizes[1:] / source.sample_rate, atol=1e-9)
+    assert len(writes) <= 2 * len(chunks) < 60  # 60 blocks of 160 samples, written one by one before
+
+
 def test_file_source_appends_the_trailing_silence_it_is_asked_for(tone_wav):
     source = FileSource(tone_wav, block_seconds=0.1, trailing_silence_s=0.5)
     blocks = list(source._blocks())

@@ -10,6 +10,7 @@ stale audio silently.
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +46,7 @@ class SampleRingBuffer:
         self._lock = threading.Lock()
         self._has_data = threading.Condition(self._lock)
         self._wanted = 1  # the waiting reader's `at_least`: a write wakes it only once that many are in
+        self._wait_ends_s: float | None = None  # when the waiting reader's wait times out (monotonic s)
 
     @property
     def capacity(self) -> int:
@@ -65,6 +67,16 @@ class SampleRingBuffer:
             if self._written - self._read >= self._wanted:
                 self._has_data.notify_all()
 
+    def waiting_reader(self) -> tuple[int, float] | None:
+        """(how many more samples the reader waiting in `read_all` needs before it wakes, when its
+        wait times out (time.monotonic s)), or None when no reader waits. A writer that holds
+        samples back until that many are due (`FileSource`) wakes it at the same moment with the
+        same samples, and itself less often."""
+        with self._lock:
+            if self._wait_ends_s is None:
+                return None
+            return max(0, self._wanted - (self._written - self._read)), self._wait_ends_s
+
     def available(self) -> int:
         with self._lock:
             return min(self._written - self._read, self.capacity)
@@ -76,8 +88,9 @@ class SampleRingBuffer:
         with self._lock:
             if self._written - self._read < at_least and timeout_s > 0:
                 self._wanted = max(1, int(at_least))
+                self._wait_ends_s = time.monotonic() + timeout_s
                 self._has_data.wait_for(lambda: self._written - self._read >= self._wanted, timeout_s)
-                self._wanted = 1
+                self._wanted, self._wait_ends_s = 1, None
             pending = self._written - self._read
             dropped = max(0, pending - self.capacity)
             count = pending - dropped

@@ -108,7 +108,8 @@ READ_BLOCKS = 50
 
 class FileSource(SpeechSource):
     """A file played in real time: a thread writes `block_seconds` blocks on absolute deadlines,
-    each stamped with the time it was "captured", exactly as a microphone would deliver them.
+    each stamped with the time it was "captured", exactly as a microphone would deliver them to
+    the reader (blocks no reader is waiting for yet go in with the next: `_may_hold`).
 
     The file is read a block at a time as it plays (`AudioReader`, as `generate` reads), so a
     6-hour file takes the memory of a short one; its header is checked at construction. A file
@@ -159,19 +160,49 @@ class FileSource(SpeechSource):
 
     def _play(self) -> None:
         start = time.monotonic()
+        held: list[np.ndarray] = []  # blocks due, held back while the waiting reader needs more (`_may_hold`)
+        taken = 0  # samples taken from the file so far: the last one's due time is start + taken / rate
         try:
             for block in self._blocks():
-                due = start + (self.samples_played + block.size) / self.sample_rate
-                if self._stop.wait(max(0.0, due - time.monotonic())):
-                    break
-                # Stamped with when its last sample was "captured" (its real-time due instant), as a
-                # microphone's ADC time is, not when this thread woke: a late wake-up is delay the
-                # daemon's latency figure must count, not hide.
-                self.ring.write(block, newest_sample_time_s=due)
-                self.samples_played += block.size
+                taken += block.size
+                due = start + taken / self.sample_rate
+                if self._may_hold(sum(b.size for b in held) + block.size, due):
+                    held.append(block)
+                    continue
+                if not self._deliver(held + [block], due):
+                    return
+                held = []
         except AudioError as exc:
             self.error = exc
-        self._done.set()
+        finally:
+            if held:  # the end of the file, or a damaged part: what came before it is delivered first
+                self._deliver(held, start + taken / self.sample_rate)
+            self._done.set()
+
+    def _may_hold(self, samples: int, due_s: float) -> bool:
+        """Whether `samples` that fall due at `due_s` may wait for the next block: a reader waits
+        for more than that, and will still be waiting a block after the next one is due. Written
+        together with the next, they wake it at the same moment with the same samples and stamp
+        as when written one by one, and this thread wakes once instead of once a block (the live
+        model stage waits for its next pose's samples: 60 wake-ups a second here instead of 100,
+        each 15-60 us of CPU on this project's machine)."""
+        reader = self.ring.waiting_reader()
+        if reader is None:
+            return False
+        needed, wait_ends_s = reader
+        return samples < needed and due_s + 2 * self.block_samples / self.sample_rate <= wait_ends_s
+
+    def _deliver(self, blocks: list[np.ndarray], due_s: float) -> bool:
+        """Write `blocks` (the newest due at `due_s`) at that moment; False once stopped."""
+        if self._stop.wait(max(0.0, due_s - time.monotonic())):
+            return False
+        samples = blocks[0] if len(blocks) == 1 else np.concatenate(blocks)
+        # Stamped with when its last sample was "captured" (its real-time due instant), as a
+        # microphone's ADC time is, not when this thread woke: a late wake-up is delay the
+        # daemon's latency figure must count, not hide.
+        self.ring.write(samples, newest_sample_time_s=due_s)
+        self.samples_played += samples.size
+        return True
 
     def stop(self) -> None:
         self._stop.set()
