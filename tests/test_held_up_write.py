@@ -8,6 +8,12 @@ limiter it left then, and sends nothing more until the servos surely stand at it
 ms after the held-up goal and sent it a fraction of a millisecond after that goal really reached
 the servos. The hold-up is injected into the real port's write (the bytes still go through the
 real pty to the emulator), at a known cycle, whatever the machine does.
+
+Held up past the hold gap (45 ms: a SIGSTOP inside the write), the goal reaches servos that
+stopped at the goal before: the servo-side judge took its step for one from rest (acceleration
+6.9x allowed, jerk 30.7x, on several joints at one instant, the signature of two nao_feetech
+breaches on a loaded machine) and now leaves its own acceleration and jerk out, as for any late
+goal (tests/test_late_write_judge.py makes the same event on a virtual clock).
 """
 
 from __future__ import annotations
@@ -26,23 +32,32 @@ from gesture_robot.runtime.scheduler import DeadlineScheduler, raise_thread_prio
 #: 0.8 rad away is fast then).
 HELD_UP_S = 0.012
 HELD_AT_CYCLE = 15
+#: A hold-up past the limiter's hold gap (3 periods) after the goal before.
+HELD_UP_S_PAST_THE_GAP = 0.045
+
+
+#: Protocol 2.0's Sync Write instruction (the goal write) and where a packet carries it.
+SYNC_WRITE, INSTRUCTION_AT = 0x83, 7
 
 
 class HeldUpSerial:
-    """The bus's own serial port, whose next write after `arm()` waits `HELD_UP_S` before its bytes
-    go out (after the port's deadline check, as a preemption there would); all else passes through."""
+    """The bus's own serial port, whose next goal write (a Sync Write) after `arm()` waits
+    `held_up_s` before its bytes go out (after the port's deadline check, as a preemption there
+    would); all else passes through. A cycle that sends no goal (skipped after a late one on a
+    busy machine) leaves the hold-up to the next goal write, never to a read."""
 
-    def __init__(self, serial: object):
+    def __init__(self, serial: object, held_up_s: float = HELD_UP_S):
         self._serial = serial
         self._armed = False
+        self.held_up_s = held_up_s
 
     def arm(self) -> None:
         self._armed = True
 
     def write(self, data: bytes) -> int:
-        if self._armed:
+        if self._armed and len(data) > INSTRUCTION_AT and data[INSTRUCTION_AT] == SYNC_WRITE:
             self._armed = False
-            time.sleep(HELD_UP_S)
+            time.sleep(self.held_up_s)
         return self._serial.write(data)  # type: ignore[attr-defined]
 
     def __getattr__(self, name: str) -> object:
@@ -58,11 +73,13 @@ def _run(loop, scheduler: DeadlineScheduler, held: HeldUpSerial, cycles: int) ->
         loop.run_cycle(tick.started_s)
 
 
-def test_a_write_held_up_inside_the_wire_write_is_marked_late_and_nothing_after_it_breaks_a_limit(dynamixel) -> None:
+def _held_up_run(dynamixel, held_up_s: float):  # noqa: F811
+    """80 cycles of the real control loop on the emulator, the goal write of `HELD_AT_CYCLE` held
+    up `held_up_s` inside the wire write: (robot, emulator, loop, record, the held row)."""
     robot, emulator, bus = dynamixel
     present = bus.read_positions()
     bus.enable_torque(True)
-    held = HeldUpSerial(bus._port.ser)
+    held = HeldUpSerial(bus._port.ser, held_up_s)
     bus._port.ser = held
     clock = MonotonicClock()
     loop = _loop(robot, bus, clock, present)
@@ -72,9 +89,14 @@ def test_a_write_held_up_inside_the_wire_write_is_marked_late_and_nothing_after_
     bus.read_positions()  # every goal handled by the emulator
     rows = loop.recorder.rows()
     record = {**rows, "origin_s": np.float64(loop.recorder.origin_s)}
-    held_rows = np.flatnonzero(rows["sent_end_t"] - rows["sent_t"] >= HELD_UP_S)
+    held_rows = np.flatnonzero(rows["sent_end_t"] - rows["sent_t"] >= held_up_s)
     assert held_rows.size == 1 and rows["late"][held_rows[0]], held_rows  # (the machine may add late ones)
-    held_row = int(held_rows[0])
+    return robot, emulator, loop, record, int(held_rows[0])
+
+
+def test_a_write_held_up_inside_the_wire_write_is_marked_late_and_nothing_after_it_breaks_a_limit(dynamixel) -> None:  # noqa: F811
+    robot, emulator, loop, record, held_row = _held_up_run(dynamixel, HELD_UP_S)
+    rows = record
     after = rows["sent_t"][held_row + 1 :][rows["sent"][held_row + 1 :]]
     assert after[0] - rows["sent_end_t"][held_row] > 3 * PERIOD_S  # the servos stood before the next goal
     assert loop.writes.writes_skipped_after_late >= 2
@@ -83,3 +105,19 @@ def test_a_write_held_up_inside_the_wire_write_is_marked_late_and_nothing_after_
     since_s = rows["sent_t"][held_row] + loop.recorder.origin_s
     check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, since_s=since_s, record=record)
     assert check.goals_checked > 50 * len(robot.joints) and check.ok, check.summary()
+
+
+def test_a_write_held_up_past_the_hold_gap_reaches_a_stopped_servo_and_is_judged_as_late(dynamixel) -> None:  # noqa: F811
+    """Held up 45 ms (a SIGSTOP of the daemon inside the wire write: the nao_feetech soak and
+    starved-run breaches), the goal reaches servos that stopped at the goal before, and its step
+    of the going motion reads as a step from rest. The judge leaves its own acceleration and jerk
+    out (its write began one period after the one before: only the hold-up made it late) and
+    judges every other goal of the run in full, the ones after the hold included."""
+    robot, emulator, loop, record, held_row = _held_up_run(dynamixel, HELD_UP_S_PAST_THE_GAP)
+    sent = np.flatnonzero(record["sent"])
+    before = sent[sent < held_row][-1]
+    assert record["sent_t"][held_row] - record["sent_t"][before] < loop.controller.limiter.hold_gap_s
+    assert record["sent_end_t"][held_row] - record["sent_t"][before] > loop.controller.limiter.hold_gap_s
+    check = received_limit_check(emulator, robot, arrival_jitter_s=IN_PROCESS_JITTER_S, record=record)
+    assert check.goals_checked > 50 * len(robot.joints) and check.ok, check.summary()
+    assert check.late_own_steps >= 1, check.summary()
