@@ -9,7 +9,8 @@ import pytest
 from gesture_robot.audio import load_audio
 from gesture_robot.audio.praat_intensity import piece_intensity
 from gesture_robot.audio.praat_pitch import PiecePitch, pitch_grid
-from gesture_robot.audio.prosody import PraatSettings, grid_count, praat_raw_values
+from gesture_robot.audio.praat_settings import PraatSettings
+from gesture_robot.audio.prosody import grid_count, praat_raw_values
 from gesture_robot.audio.recipes import IVA19_PROSODY
 from tests.conftest import ALSA_SPEECH
 

@@ -19,7 +19,8 @@ import numpy as np
 
 from gesture_robot.audio.framing import FrameLayout, FrameStream
 from gesture_robot.audio.mfcc import make_mfcc_kernel, round_half_up
-from gesture_robot.audio.prosody import PraatSettings, ProsodyStream
+from gesture_robot.audio.praat_settings import PraatSettings
+from gesture_robot.audio.prosody import ProsodyStream
 from gesture_robot.audio.recipes import FeatureRecipe, MfccParams, ProsodyParams, SpectrogramParams
 from gesture_robot.audio.resample import StreamingResampler
 from gesture_robot.audio.spectrogram import make_mel_kernel

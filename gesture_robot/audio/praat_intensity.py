@@ -29,7 +29,7 @@ import numpy as np
 from gesture_robot.audio.praat_pitch import PitchGrid, frame_grid
 
 if TYPE_CHECKING:
-    from gesture_robot.audio.prosody import PraatSettings
+    from gesture_robot.audio.praat_settings import PraatSettings
 
 #: `To Intensity`'s physical window: 2 x 3.2 periods of the minimum pitch (Sound_to_Intensity.cpp).
 WINDOW_PERIODS = 6.4

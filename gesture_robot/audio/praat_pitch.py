@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from gesture_robot.audio.prosody import PraatSettings
+    from gesture_robot.audio.praat_settings import PraatSettings
 
 #: Praat's `To Pitch` (Sound_to_Pitch -> Sound_to_Pitch_ac): 3 periods of the pitch floor per window,
 #: and the path finder's silence threshold, voicing threshold, octave cost, octave-jump cost and

@@ -32,10 +32,11 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from gesture_robot.audio.praat_settings import PraatSettings
 
 if TYPE_CHECKING:
     from gesture_robot.audio.praat_pitch import PiecePitch
@@ -50,16 +51,6 @@ WHOLE_SCOPE_MAX_SECONDS = 600.0
 #: peak normalisation then have 30 s of speech around every kept time, 60 times the margin the
 #: segmented streaming twin of the published recipe uses (1 s).
 WHOLE_SCOPE_MARGIN_SECONDS = 30.0
-
-
-@dataclass(frozen=True)
-class PraatSettings:
-    """Praat analysis parameters (Praat's own defaults for pitch floor / ceiling and intensity)."""
-
-    step_seconds: float
-    pitch_floor_hz: float = 75.0  # Praat "To Pitch" default
-    pitch_ceiling_hz: float = 600.0  # Praat "To Pitch" default
-    intensity_min_pitch_hz: float = 100.0  # Praat "To Intensity" default
 
 
 def grid_count(n_samples: int, sample_rate: int, step_seconds: float, duration_seconds: float | None = None) -> int:
