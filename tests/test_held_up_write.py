@@ -25,6 +25,7 @@ import numpy as np
 from fault_helpers import received_limit_check
 from test_control_loop_timing import IN_PROCESS_JITTER_S, PERIOD_S, _loop, dynamixel  # noqa: F401 (fixture)
 
+from gesture_robot.robot.serial_port import TimedPortMixin
 from gesture_robot.runtime.clocks import MonotonicClock
 from gesture_robot.runtime.scheduler import DeadlineScheduler, raise_thread_priority
 
@@ -40,31 +41,29 @@ HELD_UP_S_PAST_THE_GAP = 0.045
 SYNC_WRITE, INSTRUCTION_AT = 0x83, 7
 
 
-class HeldUpSerial:
-    """The bus's own serial port, whose next goal write (a Sync Write) after `arm()` waits
-    `held_up_s` before its bytes go out (after the port's deadline check, as a preemption there
-    would); all else passes through. A cycle that sends no goal (skipped after a late one on a
-    busy machine) leaves the hold-up to the next goal write, never to a read."""
+class HeldUpWrite:
+    """The bus's own port, whose next goal write (a Sync Write) after `arm()` waits `held_up_s`
+    between the port's deadline check and its write(2) (`TimedPortMixin._write_now`), as a
+    preemption there would; all else passes through. A cycle that sends no goal (skipped after a
+    late one on a busy machine) leaves the hold-up to the next goal write, never to a read."""
 
-    def __init__(self, serial: object, held_up_s: float = HELD_UP_S):
-        self._serial = serial
+    def __init__(self, port: TimedPortMixin, held_up_s: float = HELD_UP_S):
+        self._write_now = port._write_now
         self._armed = False
         self.held_up_s = held_up_s
+        port._write_now = self.write_now  # type: ignore[method-assign]
 
     def arm(self) -> None:
         self._armed = True
 
-    def write(self, data: bytes) -> int:
+    def write_now(self, fd: int, data: bytes) -> int:
         if self._armed and len(data) > INSTRUCTION_AT and data[INSTRUCTION_AT] == SYNC_WRITE:
             self._armed = False
             time.sleep(self.held_up_s)
-        return self._serial.write(data)  # type: ignore[attr-defined]
-
-    def __getattr__(self, name: str) -> object:
-        return getattr(self._serial, name)
+        return self._write_now(fd, data)
 
 
-def _run(loop, scheduler: DeadlineScheduler, held: HeldUpSerial, cycles: int) -> None:
+def _run(loop, scheduler: DeadlineScheduler, held: HeldUpWrite, cycles: int) -> None:
     raise_thread_priority()
     for _ in range(cycles):
         tick = scheduler.wait_next()
@@ -79,8 +78,7 @@ def _held_up_run(dynamixel, held_up_s: float):  # noqa: F811
     robot, emulator, bus = dynamixel
     present = bus.read_positions()
     bus.enable_torque(True)
-    held = HeldUpSerial(bus._port.ser, held_up_s)
-    bus._port.ser = held
+    held = HeldUpWrite(bus._port, held_up_s)
     clock = MonotonicClock()
     loop = _loop(robot, bus, clock, present)
     thread = threading.Thread(target=_run, args=(loop, DeadlineScheduler(clock, PERIOD_S), held, 80))

@@ -11,6 +11,7 @@ Each vendor module mixes this into its own SDK's PortHandler, so this module imp
 from __future__ import annotations
 
 import math
+import os
 import select
 import time
 from typing import TYPE_CHECKING
@@ -137,15 +138,41 @@ class TimedPortMixin(_SdkPortHandler):
     def writePort(self, packet: list[int]) -> int:  # noqa: N802
         """The SDK's write, checked against `send_deadline_s` and stamped right where the bytes
         go out (a thread held up between building a packet and writing it is caught here).
-        0 bytes written when too late: the SDK reports a failed transmission."""
+        0 bytes written when too late: the SDK reports a failed transmission. The bytes and the
+        descriptor are ready before the check, and the check is followed at once by the write(2)
+        (`_write_now`), not by pyserial's write (its Python before the write(2), where the thread
+        could be held up past its deadline, and its wait for the descriptor after it, which made
+        a write whose bytes had left return late)."""
+        data = bytes(packet)
+        fd = self._open_fd()
         now = time.monotonic()
         if self.send_deadline_s is not None and now > self.send_deadline_s:
             return 0
         self.last_write_s = now
         try:
-            return super().writePort(packet)
+            return self._write_now(fd, data)
         finally:
             self.last_write_end_s = time.monotonic()
+
+    def _open_fd(self) -> int:
+        """The open port's file descriptor; a port closed under us counts as lost (SerialException)."""
+        fd = getattr(self._open_serial(), "fd", None)
+        if fd is None:
+            raise serial.SerialException(f"{self.port_name}: the port is not open")
+        return int(fd)
+
+    def _write_now(self, fd: int, data: bytes) -> int:
+        """`data` handed to the kernel: one write(2); what a full buffer did not take (a slow or
+        stuck adapter) goes through pyserial's write, with its timeout. An error is a lost port."""
+        try:
+            written = os.write(fd, data)
+        except BlockingIOError:
+            written = 0
+        except OSError as error:
+            raise serial.SerialException(f"{self.port_name}: write failed: {error}") from error
+        if written < len(data):
+            self._open_serial().write(data[written:])
+        return len(data)
 
     def readPort(self, length: int) -> bytes:  # noqa: N802
         if length <= 0:
