@@ -11,6 +11,39 @@ import numpy as np
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+
+#: Test modules that play into or record from the machine's one audio server (the null sink
+#: `.ci/run` starts, or a module's own): under pytest-xdist they run on one worker, one at a time,
+#: so no test hears another's sound. tests/test_test_workers.py finds every module that plays or
+#: records and checks it is here.
+SOUND_MODULES = frozenset(
+    {
+        "test_live_audio",
+        "test_live_audio_delay",
+        "test_live_band_guard",
+        "test_say_parts",
+        "test_sources_speak",
+        "test_speak_during_live",
+        "test_words_e2e",
+        "test_words_render_bench",
+    }
+)
+
+
+def worker_group(module_name: str) -> str:
+    """The xdist work unit a test module's tests belong to: the sound group for `SOUND_MODULES`,
+    else the module itself (its module-scoped fixtures, a daemon run or a fault sequence, are then
+    made once, on one worker, as in a serial run)."""
+    return "sound" if module_name in SOUND_MODULES else module_name
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist reads the marks (its loadgroup scheduling)
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        module = item.module.__name__ if item.module is not None else item.nodeid.split("::")[0]
+        item.add_marker(pytest.mark.xdist_group(worker_group(module.rpartition(".")[2])))
+
+
 REFERENCE_DIR = Path(
     os.environ.get("GESTURE_ROBOT_REFERENCE", REPO_ROOT.parent / "shared" / "reference" / "iva19_trinity")
 )

@@ -4,6 +4,7 @@
 # daemon for 0.05, 0.2, 0.7 and 2 s, of its model for 2 s, three emulator stalls) repeated ROUNDS times
 # (default 20), each round with its own stop schedule (GESTURE_ROBOT_SOAK_SEED). Not in CI (which runs
 # the starved machine and the shortest stop sequence once per vendor): about 3.5 minutes a round on 2 cores.
+# One test at a time (-n 0), not on the suite's two workers: its quiet machine is quiet.
 #
 #   bash tools/soak.sh [ROUNDS] [OUT_DIR] [SELECTION]
 #
@@ -28,7 +29,7 @@ export GESTURE_ROBOT_SOAK=1             # the quiet machine too (CI runs the sta
 
 for round in $(seq 1 "$rounds"); do
     GESTURE_ROBOT_SOAK_SEED="$round" GESTURE_ROBOT_EVIDENCE_DIR="$out/round_$round.evidence" \
-        python3 -m pytest -q -rA -p no:cacheprovider "${selection[@]}" \
+        python3 -m pytest -q -rA -n 0 -p no:cacheprovider "${selection[@]}" \
         tests/test_fault_injection.py tests/test_stopped_daemon.py >"$out/round_$round.log" 2>&1
     echo "round $round: $(tail -n 1 "$out/round_$round.log")"
 done
