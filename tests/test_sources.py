@@ -56,14 +56,16 @@ def test_file_source_delivers_samples_at_the_pace_of_real_time_with_fresh_timest
 def test_file_source_writes_blocks_no_reader_waits_for_together_with_the_one_it_waits_for(tone_wav):
     """A reader waiting for five blocks at a time (as the live model stage waits for its next
     pose's samples) gets the same samples, stamped on the same time line, while the source writes
-    its ring once for every five blocks instead of once a block."""
+    its ring at most twice for every five blocks instead of once a block."""
     source = FileSource(tone_wav, block_seconds=0.01)
     writes = []
     write = source.ring.write
-    source.ring.write = lambda samples, newest_sample_time_s: (
-        writes.append(samples.size),
-        write(samples, newest_sample_time_s),
-    )
+
+    def counted_write(samples: np.ndarray, newest_sample_time_s: float) -> bool:
+        writes.append(samples.size)
+        return write(samples, newest_sample_time_s)
+
+    source.ring.write = counted_write
     source.start()
     chunks, deadline = [], time.monotonic() + 20.0
     try:

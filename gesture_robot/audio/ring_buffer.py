@@ -52,8 +52,9 @@ class SampleRingBuffer:
     def capacity(self) -> int:
         return self._data.size
 
-    def write(self, samples: np.ndarray, newest_sample_time_s: float) -> None:
-        """Append (n,) samples; `newest_sample_time_s` is the capture time of the last one."""
+    def write(self, samples: np.ndarray, newest_sample_time_s: float) -> bool:
+        """Append (n,) samples; `newest_sample_time_s` is the capture time of the last one. True
+        when a reader waiting in `read_all` has what it waits for now (it wakes)."""
         block = np.asarray(samples, dtype=np.float32).reshape(-1)
         if block.size > self.capacity:
             block = block[-self.capacity :]
@@ -64,8 +65,10 @@ class SampleRingBuffer:
             self._data[: block.size - first] = block[first:]
             self._written += block.size
             self._newest_time_s = float(newest_sample_time_s)
-            if self._written - self._read >= self._wanted:
-                self._has_data.notify_all()
+            if self._written - self._read < self._wanted:
+                return False
+            self._has_data.notify_all()
+            return self._wait_ends_s is not None
 
     def waiting_reader(self) -> tuple[int, float] | None:
         """(how many more samples the reader waiting in `read_all` needs before it wakes, when its

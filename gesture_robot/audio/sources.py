@@ -162,14 +162,18 @@ class FileSource(SpeechSource):
         start = time.monotonic()
         held: list[np.ndarray] = []  # blocks due, held back while the waiting reader needs more (`_may_hold`)
         taken = 0  # samples taken from the file so far: the last one's due time is start + taken / rate
+        # Whether the last write woke the reader: it is not waiting for the next block yet (and
+        # asking would only take the ring's lock from under it as it wakes).
+        woke: bool | None = False
         try:
             for block in self._blocks():
                 taken += block.size
                 due = start + taken / self.sample_rate
-                if self._may_hold(sum(b.size for b in held) + block.size, due):
+                if not woke and self._may_hold(sum(b.size for b in held) + block.size, due):
                     held.append(block)
                     continue
-                if not self._deliver(held + [block], due):
+                woke = self._deliver(held + [block], due)
+                if woke is None:
                     return
                 held = []
         except AudioError as exc:
@@ -192,17 +196,18 @@ class FileSource(SpeechSource):
         needed, wait_ends_s = reader
         return samples < needed and due_s + 2 * self.block_samples / self.sample_rate <= wait_ends_s
 
-    def _deliver(self, blocks: list[np.ndarray], due_s: float) -> bool:
-        """Write `blocks` (the newest due at `due_s`) at that moment; False once stopped."""
+    def _deliver(self, blocks: list[np.ndarray], due_s: float) -> bool | None:
+        """Write `blocks` (the newest due at `due_s`) at that moment: whether that woke the reader,
+        None once stopped."""
         if self._stop.wait(max(0.0, due_s - time.monotonic())):
-            return False
+            return None
         samples = blocks[0] if len(blocks) == 1 else np.concatenate(blocks)
         # Stamped with when its last sample was "captured" (its real-time due instant), as a
         # microphone's ADC time is, not when this thread woke: a late wake-up is delay the
         # daemon's latency figure must count, not hide.
-        self.ring.write(samples, newest_sample_time_s=due_s)
+        woke = self.ring.write(samples, newest_sample_time_s=due_s)
         self.samples_played += samples.size
-        return True
+        return woke
 
     def stop(self) -> None:
         self._stop.set()
