@@ -90,6 +90,18 @@ def _present_rad(robot: RobotDescription, emulator: ServoEmulator) -> np.ndarray
     return tick_map.ticks_to_angles(np.array([ticks[sid] for sid in tick_map.servo_ids]))
 
 
+def _into_the_homing_move(emulator: ServoEmulator) -> None:
+    """Returns `FAULT_AT_S` into the homing move, and not before every servo has received goals of
+    it: on a loaded machine the loop's first goals can take longer than that to reach them all, and
+    a servo without a segment before the fault leaves nothing of it to judge."""
+    started_s = time.monotonic()
+    every_servo_moving = wait_for(
+        lambda: all(emulator.received_goals().of(sid)[0].size >= 2 for sid in emulator.servos), 10.0
+    )
+    assert every_servo_moving, "the homing move never reached every servo"
+    time.sleep(max(0.0, FAULT_AT_S - (time.monotonic() - started_s)))
+
+
 def _torque(emulator: ServoEmulator) -> list[int]:
     return [servo.get("torque_enable") for servo in emulator.servos.values()]
 
@@ -97,7 +109,7 @@ def _torque(emulator: ServoEmulator) -> list[int]:
 def test_a_pulled_and_replugged_cable_moves_on_from_where_the_servos_are(rig) -> None:
     robot, emulator, bus = rig
     with LoopThread(robot, bus, bus.read_positions()) as run:
-        time.sleep(FAULT_AT_S)
+        _into_the_homing_move(emulator)
         emulator.close_port()
         time.sleep(OUTAGE_S)
         emulator.reopen_port()
@@ -115,7 +127,7 @@ def test_servos_back_from_a_power_loss_are_treated_as_new_and_move_within_limits
     tick_map = TickMap.from_robot(robot)
     slumped = tick_map.angles_to_ticks(robot.pos_min)  # the issue's slump: each to its minimum
     with LoopThread(robot, bus, bus.read_positions()) as run:
-        time.sleep(FAULT_AT_S)
+        _into_the_homing_move(emulator)
         emulator.faults.unpowered_ids.update(emulator.servos)  # no power: nobody hears or answers
         emulator.power_loss(dict(zip(tick_map.servo_ids, (int(t) for t in slumped))))
         time.sleep(OUTAGE_S)
