@@ -33,6 +33,14 @@ PROFILE_HEADROOM = 1.1
 #: A servo found outside its limits gets its position limits widened this far past where it
 #: stands (ticks): the goal's rounding to a tick and encoder noise while it is set up.
 ADMIT_MARGIN_TICKS = 2
+#: Two reads of a servo's present position at set-up must agree within this (rad), or the servo
+#: is not set up this time (it stays off; presence tries it again). A status packet names its
+#: servo but not its register, so a reply that came late to the read before it (the profile's
+#: read-back) was taken for the position: Profile Acceleration 118 of an XL330 hand read as
+#: position 118 while it stood at 2244, its goal set there, its limits widened to reach it, torque
+#: on: a jump of half a turn (a busy machine with line noise, tests/test_stale_reply.py). Two reads
+#: a few ms apart of a servo with torque off, sagging at a few rad/s, differ by far less.
+PRESENT_AGREE_RAD = 0.05
 
 
 class ServoSetup(SdkWire):
@@ -55,11 +63,10 @@ class ServoSetup(SdkWire):
             # Read back: torque goes on only once the servo's own profile is known to bound its motion.
             if not self._reads_back_locked(servo_id, reg.address, reg.size, value):
                 return False
-        address, length = self._position_register()
-        reply = self._transaction(lambda: self._wire_read(servo_id, address, length))
-        if reply is None:
+        agreed = self._present_agreed_locked([servo_id])
+        if servo_id not in agreed:
             return False
-        present = self._decode_position(reply.data)
+        present = agreed[servo_id]
         torque_address, torque_size = self._torque_register()
         torque = self._transaction(lambda: self._wire_read(servo_id, torque_address, torque_size))
         if torque is not None and torque.data[0] == 1 and not lost_power:
@@ -89,6 +96,45 @@ class ServoSetup(SdkWire):
             self._last_goal_ticks[index] = present
         return True
 
+    def _present_agreed_locked(self, ids: list[int]) -> dict[int, int]:
+        """Present position (ticks) of those `ids` whose two reads in a row agree within
+        `PRESENT_AGREE_RAD`: a late reply to another read, taken for the first, is not the second."""
+        first = self._present_ticks_locked(ids)
+        second = self._present_ticks_locked([sid for sid in ids if sid in first])
+        agreed: dict[int, int] = {}
+        for sid, ticks in second.items():
+            index = self.servo_ids.index(sid)
+            if abs(self._angle_of(index, ticks) - self._angle_of(index, first[sid])) <= PRESENT_AGREE_RAD:
+                agreed[sid] = ticks
+            else:
+                log.warning(
+                    "%s (id %d): two reads of its position disagree (%d, then %d ticks); not set up this time",
+                    self._joint_of[sid],
+                    sid,
+                    first[sid],
+                    ticks,
+                )
+        return agreed
+
+    def _present_ticks_locked(self, ids: list[int]) -> dict[int, int]:
+        """One read of `ids`' present position: a sync read where the bus sets up groups."""
+        if self.group_set_up and len(ids) > 1:
+            replies = self._sync_read_locked("present_position", ids)
+            return {sid: self._decode_position(reply.data) for sid, reply in replies.items()}
+        address, length = self._position_register()
+        present: dict[int, int] = {}
+        for sid in ids:
+            reply = self._transaction(lambda: self._wire_read(sid, address, length))
+            if reply is not None:
+                present[sid] = self._decode_position(reply.data)
+        return present
+
+    def _angle_of(self, index: int, ticks: int) -> float:
+        """Joint `index`'s angle (rad) at `ticks`."""
+        every = np.full(len(self.servo_ids), np.nan)
+        every[index] = ticks
+        return float(self.tick_map.ticks_to_angles(every)[index])
+
     def _reads_back_locked(self, servo_id: int, address: int, size: int, value: int) -> bool:
         """The register holds `value` (a read that got no reply is tried again, `read_retries`)."""
         for _ in range(1 + self.read_retries):
@@ -110,8 +156,7 @@ class ServoSetup(SdkWire):
         for name, _ in self._profile_registers(index[ids[0]]):
             values = {sid: dict(self._profile_registers(index[sid]))[name] for sid in ids}
             ids = self._write_and_read_back_locked(name, values)
-        positions = self._sync_read_locked("present_position", ids)
-        present = {sid: self._decode_position(reply.data) for sid, reply in positions.items()}
+        present = self._present_agreed_locked(ids)
         torque = {sid: reply.data[0] for sid, reply in self._sync_read_locked("torque_enable", ids).items()}
         ids = [sid for sid in ids if sid in present and sid in torque]
         holding = [sid for sid in ids if torque[sid] == 1 and not lost_power]
@@ -175,9 +220,7 @@ class ServoSetup(SdkWire):
                     self._joint_of[servo_id],
                     servo_id,
                 )
-        ticks = np.full(len(self.servo_ids), np.nan)
-        ticks[index] = present_ticks
-        angle = float(self.tick_map.ticks_to_angles(ticks)[index])
+        angle = self._angle_of(index, present_ticks)
         self._admitted_low_rad[index] = min(float(self.robot.pos_min[index]), angle)
         self._admitted_high_rad[index] = max(float(self.robot.pos_max[index]), angle)
         return True
@@ -209,9 +252,7 @@ class ServoSetup(SdkWire):
         self._admitted_high_rad = np.where(finite, np.maximum(self.robot.pos_max, goal_rad), self._admitted_high_rad)
 
     def _note_reseed(self, index: int, present_ticks: int) -> None:
-        ticks = np.full(len(self.servo_ids), np.nan)
-        ticks[index] = present_ticks
-        angle = float(self.tick_map.ticks_to_angles(ticks)[index])
+        angle = self._angle_of(index, present_ticks)
         if self._pending_reseed is None:
             self._pending_reseed = np.full(len(self.servo_ids), np.nan)
         self._pending_reseed[index] = angle
