@@ -156,7 +156,9 @@ def test_api_say_and_live_words_answer_bad_input_clearly_and_keep_the_robot_movi
                 timeout=120,
             )
             address_written = (tmp_path / "run" / "gesture-robot" / "api.json").stat().st_mode & 0o777
-            moving = goals_changed_over(emulator, 0.5) >= 2
+            # Still gesturing after it all: the goals keep changing (waited for, not after a guessed
+            # time: right as `say` returns, its utterance takes over from the one before).
+            moving = wait_for(lambda: goals_changed_over(emulator, 0.5) >= 2, 10.0)
             stopped = http(port, "POST", "/shutdown", b"{}", token="lab-secret")
             _, stderr = process.communicate(timeout=30)
         finally:
