@@ -55,6 +55,22 @@ class FrameLayout:
             return -(-n_frames // k)
         return n_frames // k
 
+    def frame_starts(self, outputs: np.ndarray) -> np.ndarray:
+        """First sample of each analysis frame the decimated frames `outputs` are made of, in order:
+        frame k*o for "pick", frames k*o .. k*o + k - 1 for "mean"."""
+        k = self.decimation_factor
+        if self.decimation == "pick":
+            frame_index = outputs * k
+        else:
+            frame_index = (outputs[:, None] * k + np.arange(k)[None, :]).reshape(-1)
+        return frame_index * self.hop_samples
+
+    def decimate(self, features: np.ndarray, n_outputs: int) -> np.ndarray:
+        """The kernel's rows for `frame_starts` of `n_outputs` frames -> one row per output."""
+        if self.decimation == "mean":
+            return features.reshape(n_outputs, self.decimation_factor, -1).mean(axis=1)
+        return features
+
 
 class FrameStream:
     """Incremental framed features: `push(samples) -> (n, F)`, `flush() -> (m, F)`.
@@ -117,16 +133,9 @@ class FrameStream:
         if ready <= self._next_output:
             return np.zeros((0, self.n_features))
         outputs = np.arange(self._next_output, ready)
-        k = self.layout.decimation_factor
-        if self.layout.decimation == "pick":
-            frame_index = outputs * k
-        else:
-            frame_index = (outputs[:, None] * k + np.arange(k)[None, :]).reshape(-1)
-        starts = frame_index * self.layout.hop_samples
+        starts = self.layout.frame_starts(outputs)
         frames = gather_frames(self._buffer, self._buffer_start, starts, self.layout.used_samples)
-        features = self.kernel(frames)
-        if self.layout.decimation == "mean":
-            features = features.reshape(len(outputs), k, -1).mean(axis=1)
+        features = self.layout.decimate(self.kernel(frames), len(outputs))
         if self.finish is not None:
             features = self.finish(features)
         self._next_output = ready
@@ -209,17 +218,12 @@ class ShiftedFrameStreams:
 
     def _emit(self, ready: list[int], final: bool) -> list[np.ndarray]:
         """Gather every phase's new frames (x's buffer at each frame's start + shift) and run the kernel once."""
-        layout, k = self.layout, self.layout.decimation_factor
         per_phase: list[np.ndarray] = []
         starts: list[np.ndarray] = []
-        for phase, shift in enumerate(self.shifts):
+        for phase in range(len(self.shifts)):
             outputs = np.arange(self._next_output[phase], max(ready[phase], self._next_output[phase]))
             per_phase.append(outputs)
-            if layout.decimation == "pick":
-                frame_index = outputs * k
-            else:
-                frame_index = (outputs[:, None] * k + np.arange(k)[None, :]).reshape(-1)
-            starts.append(frame_index * layout.hop_samples)
+            starts.append(self.layout.frame_starts(outputs))
         counts = [s.size for s in starts]
         if not sum(counts):
             return [np.zeros((0, self.n_features)) for _ in self.shifts]
@@ -230,8 +234,8 @@ class ShiftedFrameStreams:
             n_outputs = per_phase[phase].size
             if n_outputs == 0:
                 rows = np.zeros((0, self.n_features))
-            elif layout.decimation == "mean":
-                rows = rows.reshape(n_outputs, k, -1).mean(axis=1)
+            else:
+                rows = self.layout.decimate(rows, n_outputs)
             if self.finish is not None and n_outputs:
                 rows = self.finish(rows)
             out.append(rows)
