@@ -193,10 +193,6 @@ class _WindowsInFlight:
         self._ops = FLAT_NUMPY_OPS if batch else NUMPY_OPS
         self.frames = 0
 
-    def reset(self) -> None:
-        self._states[:] = 0.0
-        self.frames = 0
-
     def restart_from(self, states: np.ndarray, frames: int) -> None:
         """Continue as if the frames that left `states` (W, units) had come in, in every stream of the batch."""
         self._states[...] = states
