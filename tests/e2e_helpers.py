@@ -6,8 +6,10 @@ import os
 import signal
 import subprocess
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import IO, Callable
+from typing import IO, Any, Callable
 
 from cli_helpers import gesture_robot_command
 
@@ -69,3 +71,24 @@ def start_daemon_on(
         *arguments, port=emulator.device_path, robot=robot, input=wav, model=model, **options
     )
     return subprocess.Popen(command, stdout=stdout, stderr=stderr, env=env, text=True)
+
+
+@contextmanager
+def reaped(process: subprocess.Popen[str]) -> Iterator[subprocess.Popen[str]]:
+    """The process, killed on the way out if it still runs (a check failed, or a stop hung): no
+    daemon outlives its test to hold the emulator's port or the audio server."""
+    try:
+        yield process
+    finally:
+        if process.poll() is None:
+            process.kill()
+
+
+def names_by_code(answers: dict[str, tuple[int, Any]]) -> dict[int, list[str]]:
+    """The named requests each HTTP status answered, in the order they were sent (the answers
+    as `http` gave them: code, body): a test's table of the codes expected reads as which
+    requests are refused how."""
+    names: dict[int, list[str]] = {}
+    for name, (code, _) in answers.items():
+        names.setdefault(code, []).append(name)
+    return names

@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 import soundfile
-from e2e_helpers import gesturing, goal_ticks, goals_changed_over, start_daemon_on, wait_for
+from e2e_helpers import gesturing, goal_ticks, goals_changed_over, names_by_code, reaped, start_daemon_on, wait_for
 from fault_helpers import as_hardware, received_limit_check
 from test_daemon import model_path  # noqa: F401  (session fixture)
 
@@ -70,8 +70,7 @@ def test_hostile_requests_mid_gesture_change_nothing_and_a_proper_shutdown_still
     with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
         as_hardware(emulator)  # arrivals stamped when they arrive, whatever this process does
         rest_goals = goal_ticks(emulator)
-        process = start_daemon_on(emulator, ROBOT, wav, model_path, config=config)
-        try:
+        with reaped(start_daemon_on(emulator, ROBOT, wav, model_path, config=config)) as process:
             assert wait_for(lambda: gesturing(emulator, rest_goals), 40), "the arms never moved"
             phases = {"abuse": time.monotonic()}
             answers = {
@@ -100,23 +99,15 @@ def test_hostile_requests_mid_gesture_change_nothing_and_a_proper_shutdown_still
             phases["shutdown"] = time.monotonic()
             stopped = http(port, "POST", "/shutdown", b"{}")
             _, stderr = process.communicate(timeout=30)
-        finally:
-            if process.poll() is None:
-                process.kill()
         torque = [servo.get("torque_enable") for servo in emulator.servos.values()]
         received = received_limit_check(emulator, robot)
-    codes = {name: code for name, (code, _) in answers.items()}
+    codes = names_by_code(answers)
     assert codes == {
-        "foreign origin": 403,
-        "foreign host": 403,
-        "text/plain": 415,
-        "form": 415,
-        "length -1": 400,
-        "length abc": 400,
-        "length 10^400": 413,
-        "nested json": 400,
-        "outside speak_dirs": 403,
-        "1 Hz wav": 409,
+        403: ["foreign origin", "foreign host", "outside speak_dirs"],
+        415: ["text/plain", "form"],
+        400: ["length -1", "length abc", "nested json"],
+        413: ["length 10^400"],
+        409: ["1 Hz wav"],
     }, codes
     assert b"sample rate 1 Hz" in answers["1 Hz wav"][1]
     assert alive and still_gesturing and status_ok

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import soundfile
 from cli_helpers import gesture_robot_command
-from e2e_helpers import gesturing, goal_ticks, goals_changed_over, start_daemon_on, wait_for
+from e2e_helpers import gesturing, goal_ticks, goals_changed_over, names_by_code, reaped, start_daemon_on, wait_for
 from fault_helpers import as_hardware, received_limit_check
 from test_api_abuse_e2e import _free_port
 from test_daemon import load_record, model_path  # noqa: F401  (session fixture)
@@ -76,11 +76,8 @@ def test_say_plays_its_lexical_gestures_within_every_limit_at_the_servos(
             "-v", "say", TEXT, port=emulator.device_path, robot=ROBOT, model=model_path, api_port=0, record=record
         )
         process = subprocess.Popen(command, env=pulse_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        try:
+        with reaped(process):
             _, stderr = process.communicate(timeout=120)
-        finally:
-            if process.poll() is None:
-                process.kill()
         goals = emulator.received_goals()
         head_ticks = goals.goal_ticks[goals.servo_id == head]
         check = received_limit_check(emulator, robot, sent_s=_wire_stamps(record))
@@ -110,10 +107,9 @@ def test_api_say_and_live_words_answer_bad_input_clearly_and_keep_the_robot_movi
     with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
         as_hardware(emulator)
         rest = goal_ticks(emulator)
-        process = start_daemon_on(
-            emulator, ROBOT, wav, model_path, "-v", config=config, record=tmp_path / "api.npz", env=env
-        )
-        try:
+        with reaped(
+            start_daemon_on(emulator, ROBOT, wav, model_path, "-v", config=config, record=tmp_path / "api.npz", env=env)
+        ) as process:
             assert wait_for(lambda: gesturing(emulator, rest), 60)
 
             def post(path: str, body) -> tuple[int, dict]:
@@ -161,21 +157,11 @@ def test_api_say_and_live_words_answer_bad_input_clearly_and_keep_the_robot_movi
             moving = wait_for(lambda: goals_changed_over(emulator, 0.5) >= 2, 10.0)
             stopped = http(port, "POST", "/shutdown", b"{}", token="lab-secret")
             _, stderr = process.communicate(timeout=30)
-        finally:
-            if process.poll() is None:
-                process.kill()
         check = received_limit_check(emulator, robot, sent_s=_wire_stamps(tmp_path / "api.npz"))
-    codes = {name: code for name, (code, _) in answers.items()}
-    assert codes == {
-        "empty": 400,
-        "unknown voice": 400,
-        "not utf-8": 400,
-        "100 kB": 413,
-        "out of order": 400,
-        "in the past": 400,
-        "late no": 200,
-        "late I": 200,
-        "mismatched transcript": 200,
+    assert names_by_code(answers) == {
+        400: ["empty", "unknown voice", "not utf-8", "out of order", "in the past"],
+        413: ["100 kB"],
+        200: ["late no", "late I", "mismatched transcript"],
     }, answers
     assert "is empty" in answers["empty"][1]["error"]
     assert "unknown TTS engine" in answers["unknown voice"][1]["error"]
