@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from retarget_helpers import retargeted
 
 from gesture_robot.description import load_robot
 from gesture_robot.retarget import MAPPINGS, TRINITY46_JOINT_NAMES, Retargeter
@@ -47,9 +48,7 @@ def speech_motion(request) -> tuple[np.ndarray, tuple[str, ...]]:
 @pytest.mark.parametrize("name", BODIES)
 def test_the_hands_follow_the_speaker_and_no_joint_sits_at_a_limit(name: str, speech_motion) -> None:
     positions, joint_names = speech_motion
-    robot = load_robot(name)
-    retargeter = Retargeter.for_skeleton(robot, joint_names)
-    angles, _ = retargeter.sequence(positions)
+    robot, retargeter, angles = retargeted(name, positions, joint_names)
     for chain in ("left_arm", "right_arm"):
         quality = arm_quality(retargeter, positions, angles, chain)
         assert quality.hand_correlation >= 0.9, (chain, quality)
@@ -68,8 +67,7 @@ def test_the_three_robots_move_their_hands_alike_on_the_same_model_output(speech
     positions, joint_names = speech_motion
     hands, uppers = {}, {}
     for name in BODIES:
-        retargeter = Retargeter.for_skeleton(load_robot(name), joint_names)
-        angles, _ = retargeter.sequence(positions)
+        _, retargeter, angles = retargeted(name, positions, joint_names)
         for chain, side in (("left_arm", "left"), ("right_arm", "right")):
             segments = robot_segments(retargeter, angles, chain)
             hands[name, chain] = hand_place(segments, human_upper_shares(retargeter, positions, side))

@@ -15,6 +15,7 @@ import time
 import numpy as np
 import pytest
 from bus_helpers import REPLY_WAIT_MS
+from retarget_helpers import retargeted
 
 from gesture_robot.description import load_robot
 from gesture_robot.description.limits_file import load_limits
@@ -68,9 +69,7 @@ def _upper_arm_correlation(retargeter: Retargeter, positions: np.ndarray, angles
 @pytest.mark.parametrize("name", BODIES)
 def test_gestures_stay_inside_the_limits_and_the_upper_arms_follow_the_speaker(name: str, gestures) -> None:
     positions, joint_names = gestures
-    robot = load_robot(name)
-    retargeter = Retargeter.for_skeleton(robot, joint_names)
-    angles, _ = retargeter.sequence(positions)
+    robot, retargeter, angles = retargeted(name, positions, joint_names)
     assert np.all(angles >= robot.pos_min) and np.all(angles <= robot.pos_max)
     at_limit = at_limit_share(retargeter, angles)
     assert at_limit.max() < 0.02, dict(zip(robot.joint_names, at_limit.round(3)))
