@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import soundfile
+from config_helpers import refused_in_one_line
 from test_one_line_errors import voice
 
 from gesture_robot.audio.loading import AudioReader
@@ -33,11 +34,8 @@ NO_PORT = "/dev/gesture-robot-no-such-port"
     ],
 )
 def test_a_config_value_of_the_wrong_type_is_refused_not_coerced(tmp_path, text, key, fix):
-    path = tmp_path / "config.toml"
-    path.write_text(text)
-    with pytest.raises(ConfigError) as error:
-        load_config(path)
-    assert error.value.key == key and fix in str(error.value) and "\n" not in str(error.value)
+    error = refused_in_one_line(load_config, tmp_path / "config.toml", text)
+    assert error.key == key and fix in str(error)
 
 
 def test_a_robot_limit_of_the_wrong_type_is_refused_not_coerced(tmp_path):

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from config_helpers import refused_in_one_line
 
 from gesture_robot.errors import ConfigError
 from gesture_robot.retarget.mapping import find_mapping
@@ -182,12 +183,8 @@ def test_a_user_lexicon_extends_or_replaces_the_shipped_one(tmp_path):
     ],
 )
 def test_a_bad_user_lexicon_is_one_line_naming_the_file_key_and_fix(tmp_path, text, key, fix):
-    path = tmp_path / "mine.toml"
-    path.write_text(text)
-    with pytest.raises(ConfigError) as info:
-        load_lexicon(path)
-    message = str(info.value)
-    assert "mine.toml" in message and f"'{key}'" in message and fix in message and "\n" not in message
+    message = str(refused_in_one_line(load_lexicon, tmp_path / "mine.toml", text))
+    assert "mine.toml" in message and f"'{key}'" in message and fix in message
 
 
 def test_a_lexicon_that_is_not_utf8_says_so(tmp_path):
