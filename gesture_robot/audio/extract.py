@@ -19,7 +19,6 @@ import numpy as np
 
 from gesture_robot.audio.framing import FrameLayout, FrameStream
 from gesture_robot.audio.mfcc import make_mfcc_kernel, round_half_up
-from gesture_robot.audio.praat_settings import PraatSettings
 from gesture_robot.audio.prosody import ProsodyStream
 from gesture_robot.audio.recipes import FeatureRecipe, MfccParams, ProsodyParams, SpectrogramParams
 from gesture_robot.audio.resample import StreamingResampler
@@ -81,22 +80,7 @@ def spectrogram_stream(params: SpectrogramParams, sample_rate: int) -> FrameStre
 
 
 def prosody_stream(params: ProsodyParams, sample_rate: int) -> ProsodyStream:
-    settings = PraatSettings(
-        step_seconds=params.step_seconds,
-        pitch_floor_hz=params.pitch_floor_hz,
-        pitch_ceiling_hz=params.pitch_ceiling_hz,
-        intensity_min_pitch_hz=params.intensity_min_pitch_hz,
-    )
-    return ProsodyStream(
-        settings,
-        sample_rate,
-        params.average_frames,
-        params.scope,
-        params.segment_seconds,
-        params.margin_seconds,
-        params.energy_offset,
-        params.pitch_offset,
-    )
+    return ProsodyStream(params, sample_rate)
 
 
 class ComponentStream(Protocol):

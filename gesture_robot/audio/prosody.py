@@ -40,6 +40,7 @@ from gesture_robot.audio.praat_settings import PraatSettings
 
 if TYPE_CHECKING:
     from gesture_robot.audio.praat_pitch import PiecePitch
+    from gesture_robot.audio.recipes import ProsodyParams
 
 log = logging.getLogger(__name__)
 
@@ -128,30 +129,21 @@ class ProsodyStream:
 
     n_features = 4
 
-    def __init__(
-        self,
-        settings: PraatSettings,
-        sample_rate: int,
-        average_frames: int,
-        scope: str,
-        segment_seconds: float,
-        margin_seconds: float,
-        energy_offset: float = 3.0,
-        pitch_offset: float = 4.0,
-    ):
-        if scope not in ("whole", "segments"):
-            raise ValueError(f"prosody scope must be 'whole' or 'segments', not '{scope}'")
-        self.settings = settings
+    def __init__(self, params: ProsodyParams, sample_rate: int):
+        if params.scope not in ("whole", "segments"):
+            raise ValueError(f"prosody scope must be 'whole' or 'segments', not '{params.scope}'")
+        self.settings = params.praat
         self.sample_rate = sample_rate
-        self.average_frames = average_frames
-        self.scope = scope
-        if scope == "whole":  # used only once a signal outgrows one whole analysis
+        self.average_frames = params.average_frames
+        self.scope = params.scope
+        segment_seconds, margin_seconds = params.segment_seconds, params.margin_seconds
+        if params.scope == "whole":  # used only once a signal outgrows one whole analysis
             segment_seconds, margin_seconds = WHOLE_SCOPE_MAX_SECONDS, WHOLE_SCOPE_MARGIN_SECONDS
         self.segment_samples = max(1, round(segment_seconds * sample_rate))
         self.margin_samples = max(0, round(margin_seconds * sample_rate))
-        self.energy_offset = energy_offset
-        self.pitch_offset = pitch_offset
-        self.step_ms = settings.step_seconds * 1000.0
+        self.energy_offset = params.energy_offset
+        self.pitch_offset = params.pitch_offset
+        self.step_ms = self.settings.step_seconds * 1000.0
         self._chunks: list[np.ndarray] = []
         self._buffer = np.zeros(0)
         self._buffer_start = 0

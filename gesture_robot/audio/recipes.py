@@ -16,6 +16,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
+from gesture_robot.audio.praat_settings import PraatSettings
 from gesture_robot.errors import ConfigError
 
 PAD_KINDS = ("silence", "iva19_silence")
@@ -152,6 +153,11 @@ class ProsodyParams:
     @property
     def n_columns(self) -> int:
         return 4  # [E, dE, P, dP]
+
+    @property
+    def praat(self) -> PraatSettings:
+        """The settings of Praat's analyses: this recipe's fields of the same names."""
+        return PraatSettings(**{f.name: getattr(self, f.name) for f in dataclasses.fields(PraatSettings)})
 
     @property
     def lookahead_seconds(self) -> float:
