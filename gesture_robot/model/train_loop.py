@@ -290,6 +290,10 @@ class StageOptions(Protocol):
     seed: int
 
 
+#: The `StageOptions` fields that are `StageSettings` fields of the same names.
+STAGE_OPTION_SETTINGS = ("epochs", "batch_size", "learning_rate", "patience", "seed")
+
+
 #: loss(network, batch tensors, training) -> scalar mean loss over the batch's items.
 LossFunction = Callable[[nn.Module, tuple[torch.Tensor, ...], bool], torch.Tensor]
 
@@ -317,14 +321,7 @@ class StageSettings:
     @classmethod
     def of(cls, name: str, options: StageOptions) -> StageSettings:
         """The settings of stage `name` as its options give them (patience-stopped, no other rule)."""
-        return cls(
-            name=name,
-            epochs=options.epochs,
-            batch_size=options.batch_size,
-            learning_rate=options.learning_rate,
-            patience=options.patience,
-            seed=options.seed,
-        )
+        return cls(name=name, **{key: getattr(options, key) for key in STAGE_OPTION_SETTINGS})
 
     def options(self) -> dict[str, Any]:
         options = {
