@@ -324,7 +324,8 @@ def test_a_still_at_the_very_end_saves_the_last_frame(tmp_path: Path) -> None:
 def test_the_speech_caption_is_orange_while_speech_is_heard_and_grey_in_silence(world: SimWorld) -> None:
     world.reset()
     blank = np.full((480, 640, 3), 255, np.uint8)
-    captions = Captions(world, RenderOptions(), skeleton_world=None)
+    options = RenderOptions()
+    captions = Captions(world, options.camera, options.width, options.height, skeleton_world=None)
     speaking, silent = captions(blank, True).astype(int), captions(blank, False).astype(int)
     corner = (slice(0, 40), slice(0, 320))
 

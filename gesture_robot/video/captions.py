@@ -4,26 +4,11 @@ the skeleton which figure is the model's output and which the robot."""
 from __future__ import annotations
 
 import math
-from typing import Protocol
 
 import numpy as np
 
 from gesture_robot.sim.world import SimWorld, mujoco
 from gesture_robot.video.skeleton import CAPTION_ABOVE_HEAD_M, HEAD_RADIUS_M, ROBOT_HEAD_TOP_Z_M
-
-
-class CaptionedView(Protocol):
-    """What the captions need of a render's options (`render.RenderOptions` has them): the camera and frame size."""
-
-    @property
-    def camera(self) -> str: ...
-
-    @property
-    def width(self) -> int: ...
-
-    @property
-    def height(self) -> int: ...
-
 
 _CAPTION_RGB = np.array([0.12, 0.14, 0.20], dtype=np.float32)
 _SPEECH_RGB = np.array([0.85, 0.42, 0.05], dtype=np.float32)
@@ -91,9 +76,13 @@ def project_to_pixel(world: SimWorld, camera: str, point: np.ndarray, width: int
 class Captions:
     """Pastes the video's captions into each frame: speech state, and the two figures' names."""
 
-    def __init__(self, world: SimWorld, options: CaptionedView, skeleton_world: np.ndarray | None) -> None:
-        size = max(10, options.height // 30)
-        margin = max(4, options.height // 60)
+    def __init__(
+        self, world: SimWorld, camera: str, width: int, height: int, skeleton_world: np.ndarray | None
+    ) -> None:
+        """Captions for frames of `width` x `height` from `camera`, sized to the frame; the figures'
+        names only with the skeleton (`skeleton_world`, its joints over the video)."""
+        size = max(10, height // 30)
+        margin = max(4, height // 60)
         self.margin = margin
         self.speech = text_image("\u25cf speech heard: gesturing", size)
         self.silence = text_image("\u25cb no speech: resting", size)
@@ -107,7 +96,7 @@ class Captions:
             robot_top = np.array([0.0, 0.0, ROBOT_HEAD_TOP_Z_M + CAPTION_ABOVE_HEAD_M])
             for text, point in (("model's 3D joints", skeleton_top), ("robot", robot_top)):
                 image = text_image(text, size)
-                row, column = project_to_pixel(world, options.camera, point, options.width, options.height)
+                row, column = project_to_pixel(world, camera, point, width, height)
                 self.names.append((image, row - image.shape[0], column))
 
     def __call__(self, frame: np.ndarray, speaking: bool) -> np.ndarray:

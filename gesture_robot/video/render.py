@@ -152,7 +152,9 @@ def render_video(
         drawer = SkeletonDrawer(skeleton_world, model.fps, model.joint_names)
         widen_camera_for_skeleton(world, options.camera)
     world.camera_id(options.camera)  # a wrong camera name fails before any work
-    captions = Captions(world, options, skeleton_world) if options.labels else None
+    captions = (
+        Captions(world, options.camera, options.width, options.height, skeleton_world) if options.labels else None
+    )
     try:
         out_path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
