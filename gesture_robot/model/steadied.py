@@ -261,11 +261,6 @@ class PhaseFeatureStream:
         """A phase's `StreamingExtractor.latency_bound_seconds` (the shifts' own lead aside)."""
         return self._plain.latency_bound_seconds
 
-    @property
-    def together(self) -> bool:
-        """True where all phases come from one `ShiftedFrameStreams`."""
-        return self._together is not None
-
     def reset(self) -> None:
         from gesture_robot.audio import StreamingExtractor
         from gesture_robot.audio.extract import FeaturePipeline
