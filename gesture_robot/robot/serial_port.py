@@ -4,12 +4,16 @@ Both SDKs time a reply out after `bytes * 10 / baud + 2 * LATENCY_TIMER + 2` ms 
 LATENCY_TIMER fixed at 16 ms, so one missing servo costs ~34 ms, three control cycles. Here the
 latency term is the adapter's real latency timer (1 ms when set up right), and reading waits on
 the file descriptor (select) instead of spinning, which keeps a core free for the model.
-`clearPort` discards stale input before every transaction (Feetech's SDK only flushes output).
+`readPort` takes whatever the kernel holds in one read(2) and hands the SDK's small reads (a
+header, then the rest, per status packet) from that: a sync read's 14 replies cost one or two
+system calls, not four per packet. `clearPort` discards stale input, ours and the kernel's,
+before every transaction (Feetech's SDK only flushes output).
 Each vendor module mixes this into its own SDK's PortHandler, so this module imports no SDK.
 """
 
 from __future__ import annotations
 
+import errno
 import math
 import os
 import select
@@ -22,6 +26,8 @@ import serial
 #: (tens of microseconds) and the host's scheduling jitter on a busy machine.
 DEFAULT_MARGIN_MS = 3.0
 DEFAULT_LATENCY_MS = 1.0
+#: Most bytes one read(2) takes from the kernel (a status packet is at most a few hundred).
+READ_CHUNK = 4096
 
 if TYPE_CHECKING:
 
@@ -75,6 +81,15 @@ class TimedPortMixin(_SdkPortHandler):
     #: Whether `read_deadline_s` shortened the last packet timeout (its replies had less than
     #: their own time: a servo missing from them has not been found silent).
     timeout_cut: bool = False
+    #: getCurrentTime() (ms) by which the bytes written so far have crossed the wire: a reply
+    #: cannot begin before the request ahead of it (and the sync write before that) is out.
+    wire_free_ms: float = 0.0
+    #: Bytes read from the kernel that the SDK has not asked for yet (`readPort`).
+    _rx_buffer: bytearray
+
+    def __init__(self, port_name: str) -> None:
+        super().__init__(port_name)
+        self._rx_buffer = bytearray()
 
     def configure_timing(self, latency_ms: float, margin_ms: float, write_timeout_s: float = 1.0) -> None:
         self.latency_ms = latency_ms
@@ -94,6 +109,7 @@ class TimedPortMixin(_SdkPortHandler):
         )
         self.is_open = True
         self.ser.reset_input_buffer()
+        self._rx_buffer = bytearray()
         self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
         return True
 
@@ -106,6 +122,10 @@ class TimedPortMixin(_SdkPortHandler):
 
     def clearPort(self) -> None:  # noqa: N802
         self._open_serial().reset_input_buffer()
+        self._rx_buffer = bytearray()
+
+    def getBytesAvailable(self) -> int:  # noqa: N802
+        return len(self._rx_buffer) + int(self._open_serial().in_waiting)
 
     def closePort(self) -> None:  # noqa: N802
         try:
@@ -126,11 +146,14 @@ class TimedPortMixin(_SdkPortHandler):
             self.packet_timeout = max(0.0, left_ms)
 
     def wait_for_wire(self, n_bytes: int) -> None:
-        """Sleep until `n_bytes` of replies could have crossed the wire since the packet timer started.
+        """Sleep until `n_bytes` of replies could have crossed the wire after what was written
+        before them (`wire_free_ms`: the request, and a goal sync write just before it, are still
+        going out when the packet timer starts), and no later than the packet timeout.
 
         A sync read's replies arrive one status packet after another; waking for each costs a
         thread switch per servo. Nothing useful can be parsed before the last one could be here."""
-        due_ms = self.packet_start_time + min(self.tx_time_per_byte * n_bytes, self.packet_timeout)
+        replies_from_ms = max(self.packet_start_time, self.wire_free_ms)
+        due_ms = min(replies_from_ms + self.tx_time_per_byte * n_bytes, self.packet_start_time + self.packet_timeout)
         wait_ms = due_ms - self.getCurrentTime()
         if wait_ms > 0.05:
             time.sleep(wait_ms / 1000.0)
@@ -150,9 +173,11 @@ class TimedPortMixin(_SdkPortHandler):
             return 0
         self.last_write_s = now
         try:
-            return self._write_now(fd, data)
+            written = self._write_now(fd, data)
         finally:
             self.last_write_end_s = time.monotonic()
+        self.wire_free_ms = max(self.wire_free_ms, now * 1000.0) + self.tx_time_per_byte * written
+        return written
 
     def _open_fd(self) -> int:
         """The open port's file descriptor; a port closed under us counts as lost (SerialException)."""
@@ -175,11 +200,29 @@ class TimedPortMixin(_SdkPortHandler):
         return len(data)
 
     def readPort(self, length: int) -> bytes:  # noqa: N802
+        """Up to `length` bytes: from what an earlier read took from the kernel, else from one
+        read(2) of all it holds, waiting (select) for the first byte until the packet timeout."""
         if length <= 0:
             return b""
-        port = self._open_serial()
-        if port.in_waiting == 0:
-            remaining_ms = self.packet_timeout - (self.getCurrentTime() - self.packet_start_time)
-            if remaining_ms > 0:
-                select.select([port.fileno()], [], [], remaining_ms / 1000.0)
-        return port.read(length)
+        if len(self._rx_buffer) < length:
+            fd = self._open_fd()
+            chunk = self._read_available(fd)
+            if not chunk and not self._rx_buffer:
+                remaining_ms = self.packet_timeout - (self.getCurrentTime() - self.packet_start_time)
+                if remaining_ms > 0 and select.select([fd], [], [], remaining_ms / 1000.0)[0]:
+                    chunk = self._read_available(fd)
+                    if not chunk:  # ready but empty: as pyserial, a device that went away
+                        raise serial.SerialException(f"{self.port_name}: ready to read but returned no data")
+            self._rx_buffer += chunk
+        data = bytes(self._rx_buffer[:length])
+        del self._rx_buffer[:length]
+        return data
+
+    def _read_available(self, fd: int) -> bytes:
+        """What the kernel holds (b"" when nothing); an error other than "nothing yet" is a lost port."""
+        try:
+            return os.read(fd, READ_CHUNK)
+        except OSError as error:
+            if error.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EINTR):
+                return b""
+            raise serial.SerialException(f"{self.port_name}: read failed: {error}") from error
