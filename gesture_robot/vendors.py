@@ -36,7 +36,7 @@ class EmulatorParts(NamedTuple):
 class VendorEntry(NamedTuple):
     """One kind of serial bus: robot files with `protocol` (and `protocol_version`, where not
     None) are driven by `module.class_name`, emulated by `emulator`, and timed on the wire by
-    `wire_cost` (a function `(n_servos, fast_sync_read) -> (bytes on the wire, status packets)`
+    `wire_cost` (a function `(robot, fast_sync_read) -> (bytes on the wire, status packets)`
     of one control cycle, for the bench). `example_robot`: the shipped robot file a command line
     uses when it names only the protocol (`--protocol feetech`), None where another entry of the
     same protocol gives it."""

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
+import numpy as np
 import pytest
+from bus_helpers import open_on_emulator, write_ax12_robot_file
 
 from gesture_robot.bench import BENCH_MODULES, BenchOptions
 from gesture_robot.bench import bus as bus_bench
-from gesture_robot.description import load_robot
+from gesture_robot.description import RobotDescription, load_robot
+from gesture_robot.sim.emulator import ServoEmulator
 
 
 def test_wire_time_of_a_14_servo_dynamixel_cycle_is_232_bytes_at_1_mbps() -> None:
@@ -20,9 +24,50 @@ def test_wire_time_of_a_14_servo_dynamixel_cycle_is_232_bytes_at_1_mbps() -> Non
     assert bus_bench.cycle_wire_bytes(robot, fast_sync_read=False) == (322, 14)
 
 
-def test_wire_time_of_a_14_servo_feetech_cycle_is_184_bytes() -> None:
-    # sync write 8 + 14*3 = 50, sync read request 8 + 14 = 22, replies 14 * 8 = 112.
-    assert bus_bench.cycle_wire_bytes(load_robot("nao_feetech"), fast_sync_read=False) == (184, 14)
+def test_wire_time_of_a_14_servo_feetech_sts_cycle_is_254_bytes(tmp_path: Path) -> None:
+    # STS: sync write 8 + 14*(1+7) = 120 (each goal carries Acceleration .. Goal Speed), sync read
+    # request 8 + 14 = 22, replies 14 * 8 = 112. SCS, whose goal is Goal Position alone: 8 + 3*3.
+    assert bus_bench.cycle_wire_bytes(load_robot("nao_feetech"), fast_sync_read=False) == (254, 14)
+    assert bus_bench.cycle_wire_bytes(_scs_robot(tmp_path), fast_sync_read=False) == (17 + 11 + 24, 3)
+
+
+def _scs_robot(folder: Path) -> RobotDescription:
+    """Three joints on SCS0009 servos (big-endian, Goal Position alone in the goal write)."""
+    joints = "".join(
+        f"[joints.{name}]\nmin_rad = -0.5\nmax_rad = 0.5\nacc_max_rad_s2 = 20.0\njerk_max_rad_s3 = 400.0\n"
+        f'rest_rad = 0.0\nservo = {{ id = {servo_id}, model = "SCS0009", zero_offset_ticks = 512 }}\n\n'
+        for servo_id, name in enumerate(("HeadYaw", "HeadPitch", "LWristYaw"), start=1)
+    )
+    path = folder / "scs_head.toml"
+    path.write_text(f'name = "SCS head"\n\n[bus]\nprotocol = "feetech"\nprotocol_version = 1\n\n{joints}')
+    return load_robot(path)
+
+
+@pytest.mark.parametrize("kind", ["nao_dynamixel", "nao_feetech", "scs", "ax12"])
+def test_the_wire_model_counts_the_bytes_a_cycle_puts_on_the_wire(kind: str, tmp_path: Path) -> None:
+    """The bench's wire time is the bytes the bus really exchanges in one goal write and position
+    read (the emulator counts them), for every vendor's cycle: a goal block the model leaves out
+    would make the host look slower than it is."""
+    if kind == "scs":
+        robot = _scs_robot(tmp_path)
+    elif kind == "ax12":
+        robot = load_robot(write_ax12_robot_file(tmp_path))
+    else:
+        robot = load_robot(kind)
+    with ServoEmulator(robot, wire_timing=False) as emulator:
+        bus = open_on_emulator(robot, emulator)
+        try:
+            bus.enable_torque(True)
+            counts = []
+            for _ in range(5):  # the fewest: a cycle with a background read beside it counts more
+                before = emulator.stats.packet_bytes + emulator.stats.reply_bytes
+                bus.write_goals(robot.rest_pose)
+                assert np.isfinite(bus.read_positions()).all()
+                counts.append(emulator.stats.packet_bytes + emulator.stats.reply_bytes - before)
+            fast = bool(getattr(bus, "use_fast_sync_read", False))
+        finally:
+            bus.close()
+    assert min(counts) == bus_bench.cycle_wire_bytes(robot, fast_sync_read=fast)[0], counts
 
 
 @pytest.mark.slow
@@ -41,8 +86,6 @@ def test_bus_bench_produces_rows_for_both_protocols_against_the_emulator() -> No
 
 
 def test_bus_bench_with_a_port_measures_that_bus() -> None:
-    from gesture_robot.sim.emulator import ServoEmulator
-
     with ServoEmulator(load_robot("nao_feetech")) as emulator:
         rows = bus_bench.run(BenchOptions(quick=True, port=emulator.device_path, robot="nao_feetech"))
     assert [row.figure for row in rows] == [
@@ -51,5 +94,5 @@ def test_bus_bench_with_a_port_measures_that_bus() -> None:
         "feetech cycle p99",
         "feetech cycle / wire time",
     ]
-    assert rows[0].value == pytest.approx(1.84)
+    assert rows[0].value == pytest.approx(2.54)
     assert all(row.note.startswith("real bus on") for row in rows[1:])

@@ -90,15 +90,17 @@ def test_a_ping_pass_lost_at_open_finds_every_servo_and_one_that_never_answers_i
 
 
 @pytest.mark.parametrize("entry", BUS_ENTRIES, ids=[e.class_name for e in BUS_ENTRIES])
-def test_every_registered_vendor_names_a_bus_an_emulator_and_a_wire_cost_model(entry: BusEntry) -> None:
+def test_every_registered_vendor_names_a_bus_an_emulator_and_a_wire_cost_model(entry: BusEntry, tmp_path: Path) -> None:
     """A vendor entry is complete: its bus class, the emulator's servo, wire framing and responder,
     and the bench's wire-cost model all import and are of the right kind."""
     assert issubclass(load_part(f"{entry.module}:{entry.class_name}"), SdkServoBus)
     assert issubclass(load_part(entry.emulator.servo), VirtualServo)
     assert issubclass(load_part(entry.emulator.wire), PacketStream)
     assert issubclass(load_part(entry.emulator.responder), Responder)
-    cycle_bytes, replies = load_part(entry.wire_cost)(14, False)
-    assert isinstance(cycle_bytes, int) and cycle_bytes > 14 * 2 and 1 <= replies <= 14
+    robot = _robot_for(entry, tmp_path)
+    cycle_bytes, replies = load_part(entry.wire_cost)(robot, False)
+    n_servos = len(robot.joints)
+    assert isinstance(cycle_bytes, int) and cycle_bytes > n_servos * 2 and 1 <= replies <= n_servos
 
 
 @pytest.mark.parametrize("protocol", PROTOCOLS)

@@ -33,7 +33,7 @@ def cycle_wire_bytes(robot: RobotDescription, fast_sync_read: bool) -> tuple[int
     """(bytes on the wire, status packets) of one sync write + read of every Present Position,
     from the robot's vendor entry's wire-cost model (`gesture_robot.bench.wire_cost`)."""
     wire_cost = load_part(bus_entry(robot).wire_cost)
-    return wire_cost(len(robot.joints), fast_sync_read)
+    return wire_cost(robot, fast_sync_read)
 
 
 def wire_seconds(robot: RobotDescription, baud: int, fast_sync_read: bool) -> float:

@@ -355,6 +355,19 @@ def feetech_table(protocol_end: int) -> dict[str, Register]:
     return FEETECH_STS_TABLE if protocol_end == 0 else FEETECH_SCS_TABLE
 
 
+def feetech_goal_block(protocol_end: int) -> tuple[int, int]:
+    """(first address, bytes) of each servo's part of the goal sync write. STS: Acceleration(41)
+    through Goal Speed(46-47), 7 bytes, as Feetech's own SMS_STS::SyncWritePosEx sends them (ACC,
+    position, time 0, speed), so every goal carries the servo's profile; SCS has no Acceleration
+    register: Goal Position alone. The bus sends it (`FeetechBus`), the bench's wire model counts it."""
+    table = feetech_table(protocol_end)
+    if protocol_end != 0:
+        goal = table["goal_position"]
+        return goal.address, goal.size
+    first, last = table["acceleration"], table["goal_speed"]
+    return first.address, last.address + last.size - first.address
+
+
 def bits_in_words(bits: int, names: dict[int, str]) -> tuple[str, ...]:
     """Error bits as words, e.g. 0b100100 -> ("overheating", "overload")."""
     words = [name for bit, name in sorted(names.items()) if bits & (1 << bit)]

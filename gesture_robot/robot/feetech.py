@@ -109,15 +109,10 @@ class FeetechBus(Protocol1LayoutBus):
 
     # ---------------------------------------------------------------------------- wire --
     def _goal_block(self) -> tuple[int, int]:
-        """STS: Acceleration(41) through Goal Speed(46-47), 7 bytes, as Feetech's own
-        SMS_STS::SyncWritePosEx sends them (ACC, position, time 0, speed from SMS_STS_ACC = 41), so
-        every goal carries the servo's profile: a servo whose RAM went back to its power-on 0 =
-        unlimited in a dip too short to notice still moves to the goal at the joint's limits.
-        SCS has no Acceleration register: Goal Position alone."""
-        if self.end != 0:
-            return super()._goal_block()
-        first, last = self.table["acceleration"], self.table["goal_speed"]
-        return first.address, last.address + last.size - first.address
+        """`ct.feetech_goal_block`: on STS every goal carries the servo's profile (ACC, position,
+        time 0, speed, as SMS_STS::SyncWritePosEx), so a servo whose RAM went back to its power-on
+        0 = unlimited in a dip too short to notice still moves to the goal at the joint's limits."""
+        return ct.feetech_goal_block(self.end)
 
     def _goal_bytes(self, servo_id: int, ticks: int) -> list[int]:
         """One servo's part of the goal sync write (see `_goal_block`)."""

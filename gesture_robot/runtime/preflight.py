@@ -30,7 +30,7 @@ def cycle_wire_s(robot: RobotDescription, baud: int) -> float:
     from gesture_robot.robot.registry import bus_entry, load_part
 
     wire_cost = load_part(bus_entry(robot).wire_cost)
-    total_bytes, replies = wire_cost(len(robot.joints), True)
+    total_bytes, replies = wire_cost(robot, True)
     return total_bytes * BITS_PER_BYTE / baud + replies * robot.bus.return_delay_us * 1e-6
 
 

@@ -63,6 +63,9 @@ IDLE_ADVANCE_S = 0.01
 class EmulatorStats:
     packets: int = 0
     replies: int = 0
+    #: Bytes of the client's whole packets, and of the status packets written back (not noise).
+    packet_bytes: int = 0
+    reply_bytes: int = 0
     noise_bytes: int = 0
     closes: int = 0
     instructions: Counter[int] = field(default_factory=Counter)  # instruction byte -> packets
@@ -291,6 +294,7 @@ class ServoEmulator(EmulatorControls):
 
     def _on_packet(self, packet: Packet, received_at: float) -> None:
         self.stats.packets += 1
+        self.stats.packet_bytes += packet.wire_bytes
         self.stats.instructions[packet.instruction] += 1
         self._packet_received_at = received_at
         self._advance(received_at)
@@ -339,6 +343,7 @@ class ServoEmulator(EmulatorControls):
             _, _, data = heapq.heappop(self._outgoing)
             self._write(data)
             self.stats.replies += 1
+            self.stats.reply_bytes += len(data)
 
     def _write(self, data: bytes) -> None:
         self.pty.write(data)
