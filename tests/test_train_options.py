@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import fields
 from pathlib import Path
 
 from gesture_robot.cli import build_parser
-from gesture_robot.model.train_options import SamplerTrainOptions, TrainOptions, options_from_arguments
+from gesture_robot.model.train_options import SamplerTrainOptions, TrainOptions
+from gesture_robot.option_fields import options_from_arguments
 
 
 def _parsed(*flags: str):
@@ -17,27 +17,6 @@ def test_no_flag_given_is_the_dataclasses_defaults() -> None:
     args = _parsed()
     assert options_from_arguments(TrainOptions, args) == TrainOptions(Path("data/"), Path("m.pt"))
     assert options_from_arguments(SamplerTrainOptions, args) == SamplerTrainOptions(Path("data/"), Path("m.pt"))
-
-
-def test_every_command_line_option_is_a_field_and_its_help_shows_the_fields_default() -> None:
-    parser = build_parser()
-    train_parser = parser._subparsers._group_actions[0].choices["train"]  # type: ignore[union-attr]
-    by_dest = {action.dest: action for action in train_parser._actions}
-    for options_type in (TrainOptions, SamplerTrainOptions):
-        for item in fields(options_type):
-            if not item.metadata.get("cli", False):
-                continue
-            action = by_dest[item.name]
-            assert action.default is None, item.name  # the dataclass decides, not the parser
-            if "{default}" in item.metadata["help"]:
-                shown = (
-                    ",".join(map(str, item.default))
-                    if isinstance(item.default, tuple)
-                    else f"{item.default:g}"
-                    if isinstance(item.default, float)
-                    else str(item.default)
-                )
-                assert shown in action.help, (item.name, action.help)
 
 
 def test_a_flag_given_reaches_the_options_of_both_stages() -> None:

@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from gesture_robot.errors import GestureRobotError
+from gesture_robot.option_fields import option
 from gesture_robot.text_table import format_text_table
 
 log = logging.getLogger(__name__)
@@ -53,11 +54,17 @@ class BenchOptions:
     """`quick` shrinks every measurement to seconds (for tests and a first look); the control
     period is the daemon's (config/default.toml), so the figures are those of the rate it runs."""
 
-    quick: bool = False
-    port: str | None = None  # measure a real bus instead of the emulator
-    robot: str = "nao_sim"
-    only: list[str] = field(default_factory=list)
-    reference: Path | None = None  # a checkout of the authors' demo (bench/reference.py)
+    quick: bool = option(False, "seconds instead of minutes (rough figures)")
+    port: str | None = option(None, "measure a real servo bus on this serial port instead of the emulator")
+    robot: str = option("nao_sim", "robot file for bus figures (default: {default})")
+    only: list[str] = field(default_factory=list)  # areas of BENCH_MODULES; empty: every one
+    #: A checkout of the authors' demo (bench/reference.py).
+    reference: Path | None = option(
+        None,
+        "also time the authors' own stack: a checkout of their IVA'19 demo whose environment "
+        "(DIR/.venv, or $GESTURE_ROBOT_REFERENCE_PYTHON) has TensorFlow; printed beside ours as ratios",
+        metavar="DIR",
+    )
     control_period_s: float = field(default_factory=_configured_control_period_s)
     #: What one area measured that a later area of the same run reuses instead of measuring the
     #: same again (`bench.runtime.LIVE_RUN_KEY`), by key.

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from gesture_robot.bench import BENCH_MODULES, BenchOptions, format_table, run_bench, save_json
+from gesture_robot.option_fields import add_option_arguments, options_from_arguments
 
 EPILOG = """\
 examples:
@@ -25,32 +26,30 @@ DESCRIPTION = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--quick", action="store_true", help="seconds instead of minutes (rough figures)")
+    """The options of `BenchOptions` (`bench/__init__.py`, the one home of their defaults and help)
+    and --json."""
+    add_option_arguments(p, BenchOptions)  # --quick, --port, --robot, --reference
     p.add_argument(
         "--only",
         action="append",
-        default=[],
         choices=BENCH_MODULES,
         metavar="AREA",
         help=f"only this area (repeatable): {', '.join(BENCH_MODULES)}",
     )
-    p.add_argument("--port", help="measure a real servo bus on this serial port instead of the emulator")
-    p.add_argument("--robot", default="nao_sim", help="robot file for bus figures (default: nao_sim)")
     p.add_argument("--json", type=Path, metavar="OUT.json", help="also save the figures as JSON")
-    p.add_argument(
-        "--reference",
-        type=Path,
-        metavar="DIR",
-        help="also time the authors' own stack: a checkout of their IVA'19 demo whose environment "
-        "(DIR/.venv, or $GESTURE_ROBOT_REFERENCE_PYTHON) has TensorFlow; printed beside ours as ratios",
-    )
+
+
+def bench_options(args: argparse.Namespace) -> BenchOptions:
+    """What to measure: BenchOptions' defaults where a flag is not given; --reference with --only
+    adds the reference area."""
+    options: BenchOptions = options_from_arguments(BenchOptions, args)
+    if options.reference and options.only and "reference" not in options.only:
+        options.only.append("reference")
+    return options
 
 
 def run(args: argparse.Namespace) -> int:
-    only = args.only + (["reference"] if args.reference and args.only and "reference" not in args.only else [])
-    rows = run_bench(
-        BenchOptions(quick=args.quick, port=args.port, robot=args.robot, only=only, reference=args.reference)
-    )
+    rows = run_bench(bench_options(args))
     print(format_table(rows))
     if args.json:
         save_json(rows, args.json)

@@ -8,6 +8,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from gesture_robot.cli.sampling_args import add_sampling_arguments, apply_sampling
+from gesture_robot.option_fields import add_option_arguments, default_of, options_from_arguments
+from gesture_robot.video.render_options import RenderOptions
 
 if TYPE_CHECKING:
     import numpy as np
@@ -51,21 +53,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="ROBOT",
         help="robot file (name in robots/ or path) whose limits apply (default: nao_sim)",
     )
-    parser.add_argument("--skeleton", action="store_true", help="also draw the model's 3D skeleton beside the robot")
-    parser.add_argument("--camera", default="front", choices=("front", "three_quarter"), help="view (default: front)")
-    parser.add_argument("--fps", type=float, default=25.0, help="video frames per second (20..60, default 25)")
-    parser.add_argument("--size", default="640x480", metavar="WxH", help="video size in pixels (default 640x480)")
+    add_option_arguments(parser, RenderOptions)  # --fps, --camera, --skeleton, --no-labels
+    width, height = default_of(RenderOptions, "width"), default_of(RenderOptions, "height")
+    parser.add_argument("--size", metavar="WxH", help=f"video size in pixels (default {width}x{height})")
     parser.add_argument("--amplitude", type=float, help="gesture amplitude (default: config [control] amplitude)")
     parser.add_argument(
         "--rate", type=float, help="control rate in Hz (default: config [control] rate_hz, as the daemon)"
     )
     parser.add_argument("--config", type=Path, help="a TOML file overriding config/default.toml, as for `run`")
-    parser.add_argument(
-        "--no-labels",
-        dest="labels",
-        action="store_false",
-        help="leave out the captions (speech state; with --skeleton, which figure is which)",
-    )
     parser.add_argument("--still", type=Path, metavar="OUT.png", help="also save one frame as PNG")
     parser.add_argument("--still-at", type=float, metavar="SECONDS", help="time of that frame (default: the middle)")
     parser.add_argument(
@@ -95,9 +90,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_sampling_arguments(parser)
 
 
-def _parse_size(text: str) -> tuple[int, int]:
+def _parse_size(text: str | None) -> tuple[int, int]:
+    """--size WxH; not given: RenderOptions' width and height."""
     from gesture_robot.errors import ConfigError
 
+    if text is None:
+        return default_of(RenderOptions, "width"), default_of(RenderOptions, "height")
     try:
         width, height = (int(part) for part in text.lower().split("x"))
     except ValueError as exc:
@@ -114,7 +112,7 @@ def _check(args: argparse.Namespace) -> None:
 
     if args.output.suffix.lower() != ".mp4":
         raise ConfigError(None, "--output", f"{args.output} does not end in .mp4", "name the output OUT.mp4")
-    if not 20.0 <= args.fps <= 60.0:
+    if args.fps is not None and not 20.0 <= args.fps <= 60.0:
         raise ConfigError(None, "--fps", f"{args.fps} is outside 20..60", "give a video rate from 20 to 60")
     if args.threads < 1:
         raise ConfigError(None, "--threads", f"{args.threads} is not a thread count", "give 1 or more")
@@ -153,8 +151,11 @@ def _gesture_layer(args: argparse.Namespace, model: PoseModel) -> GestureLayer |
     return lay
 
 
-def run(args: argparse.Namespace) -> int:
+def render_options(args: argparse.Namespace) -> RenderOptions:
+    """The video the command line asks for: RenderOptions' defaults where a flag is not given, the
+    config with --config, --rate and --amplitude; no words' layer yet (it needs the model)."""
     from gesture_robot.config import load_config
+    from gesture_robot.model.steadied import phases_for
 
     _check(args)
     width, height = _parse_size(args.size)
@@ -163,32 +164,36 @@ def run(args: argparse.Namespace) -> int:
         {"control.rate_hz": args.rate, "control.amplitude": args.amplitude},
         {"control.rate_hz": "--rate", "control.amplitude": "--amplitude"},
     )
+    options: RenderOptions = options_from_arguments(
+        RenderOptions,
+        args,
+        width=width,
+        height=height,
+        config=config,
+        analysis_phases=phases_for(args.exact),
+        progress=logging.getLogger().getEffectiveLevel() < logging.WARNING,
+    )
+    return options
+
+
+def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
     from gesture_robot.blas import use_threads
     from gesture_robot.description import load_robot
     from gesture_robot.model import load_model
-    from gesture_robot.model.steadied import phases_for
-    from gesture_robot.video.render import RenderOptions, render_video
+    from gesture_robot.video.render import render_video
 
+    options = render_options(args)
     robot = load_robot(args.robot)
     use_threads(args.threads)
     model = apply_sampling(load_model(args.model), args)
-    options = RenderOptions(
-        width=width,
-        height=height,
-        fps=args.fps,
-        camera=args.camera,
-        skeleton=args.skeleton,
-        config=config,
-        labels=args.labels,
-        analysis_phases=phases_for(args.exact),
-        gesture_layer=_gesture_layer(args, model),
-        progress=logging.getLogger().getEffectiveLevel() < logging.WARNING,
-    )
+    options = replace(options, gesture_layer=_gesture_layer(args, model))
     result = render_video(
         args.audio, args.output, model, robot, options, still_path=args.still, still_at_s=args.still_at
     )
     print(
-        f"wrote {result.path}: {result.frames} frames at {args.fps:g} fps, {result.duration_s:.1f} s with audio"
+        f"wrote {result.path}: {result.frames} frames at {options.fps:g} fps, {result.duration_s:.1f} s with audio"
         + (f"; still frame {args.still}" if args.still else "")
     )
     return 0

@@ -6,7 +6,8 @@ import argparse
 from pathlib import Path
 
 from gesture_robot.errors import ConfigError
-from gesture_robot.motion.synth_choices import STRUCTURES, VOICES
+from gesture_robot.motion.synth_choices import CorpusOptions
+from gesture_robot.option_fields import add_option_arguments, options_from_arguments
 
 DESCRIPTION = """\
 Write a small corpus of real files (WAV + BVH) where the motion follows the speech with the
@@ -40,61 +41,29 @@ examples:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """DIR and the options of `CorpusOptions` (`motion/synth_choices.py`, the one home of their
+    defaults and help)."""
     p.add_argument("dir", type=Path, metavar="DIR", help="output folder (created; same-named takes are replaced)")
-    p.add_argument("--takes", type=int, default=12, metavar="N", help="number of takes (default 12)")
-    p.add_argument("--seconds", type=float, default=30.0, metavar="S", help="length of each take, >= 4 (default 30)")
-    p.add_argument("--seed", type=int, default=0, metavar="K", help="random seed (default 0)")
-    p.add_argument(
-        "--voice",
-        choices=("auto",) + VOICES,
-        default="auto",
-        help="speech source (default auto: every installed TTS engine; synthetic without one)",
-    )
-    p.add_argument(
-        "--speakers",
-        type=lambda text: [t.strip() for t in text.split(",") if t.strip()],
-        default=None,
-        metavar="PATTERNS",
-        help="comma-separated engine:voice patterns to draw speakers from, '!' to "
-        "exclude (e.g. 'espeak-ng:en-us+*,flite:*' or '!festival:*'; default: all)",
-    )
-    p.add_argument(
-        "--gestures",
-        choices=STRUCTURES,
-        default="units",
-        help="motion structure: units (phases, handedness, space, shapes; default) or beats",
-    )
-    p.add_argument("--no-augment", action="store_true", help="clean speech: no room noise, reverberation or level")
-    p.add_argument(
-        "--no-pause-sounds",
-        action="store_true",
-        help="no room tone, hum, breaths, clicks or cut silence in the pauses (the corpus before them)",
-    )
-    p.add_argument("--fps", type=float, default=60.0, help="BVH frame rate (default 60, as Trinity's mocap)")
+    add_option_arguments(p, CorpusOptions)
+
+
+def corpus_options(args: argparse.Namespace) -> CorpusOptions:
+    """The corpus the command line asks for (CorpusOptions' defaults where a flag is not given);
+    one line naming the flag for a value out of range."""
+    options: CorpusOptions = options_from_arguments(CorpusOptions, args, progress=not args.quiet)
+    if options.takes < 1:
+        raise ConfigError(None, "--takes", f"must be at least 1, got {options.takes}")
+    if not options.seconds >= 4.0:
+        raise ConfigError(None, "--seconds", f"must be at least 4 (one phrase and its pauses), got {options.seconds}")
+    if not options.fps > 0:
+        raise ConfigError(None, "--fps", f"must be positive, got {options.fps}")
+    return options
 
 
 def run(args: argparse.Namespace) -> int:
     from gesture_robot.motion.synth_corpus import write_corpus
 
-    if args.takes < 1:
-        raise ConfigError(None, "--takes", f"must be at least 1, got {args.takes}")
-    if not args.seconds >= 4.0:
-        raise ConfigError(None, "--seconds", f"must be at least 4 (one phrase and its pauses), got {args.seconds}")
-    if not args.fps > 0:
-        raise ConfigError(None, "--fps", f"must be positive, got {args.fps}")
-    info = write_corpus(
-        args.dir,
-        takes=args.takes,
-        seconds=args.seconds,
-        seed=args.seed,
-        voice=args.voice,
-        fps=args.fps,
-        progress=not args.quiet,
-        gestures=args.gestures,
-        speakers=args.speakers,
-        augmentation=not args.no_augment,
-        pause_sounds=not args.no_pause_sounds,
-    )
+    info = write_corpus(args.dir, corpus_options(args))
     total_s = sum(t.seconds for t in info.takes)
     beats = sum(len(t.beat_times_s) for t in info.takes)
     print(f"wrote {len(info.takes)} takes ({total_s:.0f} s, {beats} beats, voice {info.voice}) to {args.dir}")

@@ -60,7 +60,8 @@ examples:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of `TrainOptions` and `SamplerTrainOptions` (`model/train_options.py`, the one home of
     their defaults and help), plus the dataset, the output, --epochs and the DAE input switches."""
-    from gesture_robot.model.train_options import SamplerTrainOptions, TrainOptions, add_option_arguments
+    from gesture_robot.model.train_options import SamplerTrainOptions, TrainOptions
+    from gesture_robot.option_fields import add_option_arguments
 
     p.add_argument("dataset", type=Path, metavar="DATASET", help="folder of audio + .bvh pairs, or a CSV manifest")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="MODEL", help="model file to write (.pt)")
@@ -91,7 +92,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gesture_robot.model.train import train
-    from gesture_robot.model.train_options import TrainOptions, options_from_arguments
+    from gesture_robot.model.train_options import TrainOptions
+    from gesture_robot.option_fields import options_from_arguments
 
     if args.output.suffix == "":
         raise GestureRobotError(f"-o {args.output}: give the model file a name with an extension, e.g. model.pt")
@@ -137,8 +139,9 @@ def _run_fgd_embedder(args: argparse.Namespace) -> int:
 
 def _run_sampler(args: argparse.Namespace) -> int:
     from gesture_robot.model.sampling import SETTINGS
-    from gesture_robot.model.train_options import SamplerTrainOptions, options_from_arguments
+    from gesture_robot.model.train_options import SamplerTrainOptions
     from gesture_robot.model.train_sampler import set_drawing_settings, train_sampler
+    from gesture_robot.option_fields import options_from_arguments
 
     if args.keep_weights:
         given = [name for name in SETTINGS if getattr(args, name) is not None]

@@ -29,7 +29,8 @@ import numpy as np
 
 from gesture_robot.errors import CheckpointError, GestureRobotError
 from gesture_robot.model.checkpoint import read_checkpoint, write_checkpoint
-from gesture_robot.model.train_options import TrainOptions, shared_with
+from gesture_robot.model.train_options import TrainOptions
+from gesture_robot.option_fields import shared_with
 
 if TYPE_CHECKING:
     from gesture_robot.motion import Pair

@@ -1,20 +1,21 @@
 """Everything `gesture-robot train` can set, with its default and its help, written once.
 
 The dataclasses below are the one home of every training default: `cli/train.py` builds its
-options from their fields (`option(...)` carries the flag, the help and how a value is read), so
-a default changed here changes the command line, its help and the Python API together. This
-module imports no torch, so building the parser stays light.
+options from their fields (`option(...)`, `gesture_robot.option_fields`, carries the flag, the
+help and how a value is read), so a default changed here changes the command line, its help and
+the Python API together. This module imports no torch, so building the parser stays light.
 """
 
 from __future__ import annotations
 
 import argparse
-from dataclasses import MISSING, dataclass, field, fields, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from gesture_robot.errors import GestureRobotError
 from gesture_robot.model.sampling import PERSISTENCE_MIN_WEIGHT
+from gesture_robot.option_fields import option, shared_with
 from gesture_robot.ranges import SAMPLER_SETTING_RANGES
 
 STAGES = ("all", "dae", "speech", "baseline")
@@ -31,38 +32,6 @@ SPEECH_LEARNING_RATE = 1e-3
 #: The sampler stage's settings (chosen on the synthetic corpus; `sampling.py` says what each does).
 SAMPLER_EPOCHS = 60
 SAMPLER_PATIENCE = 10
-
-
-def option(
-    default: Any,
-    help: str,
-    *,
-    flag: str | None = None,
-    metavar: str | None = None,
-    parse: Callable[[str], Any] | None = None,
-    choices: tuple[str, ...] | None = None,
-    cli: bool = True,
-) -> Any:
-    """A dataclass field that is also a command-line option.
-
-    `help` may name `{default}`; `flag` defaults to the field name with dashes; `parse` turns the
-    text into the value (default: the field's type); `cli=False`: set from Python only. A bool
-    whose default is True becomes `--no-...` (store false), one whose default is False a switch.
-    """
-    metadata = {"help": help, "flag": flag, "metavar": metavar, "parse": parse, "choices": choices, "cli": cli}
-    if isinstance(default, (list, dict, set)):
-        return field(default_factory=lambda: type(default)(default), metadata=metadata)
-    return field(default=default, metadata=metadata)
-
-
-def shared_with(options_type: type, name: str) -> Any:
-    """`options_type`'s field `name` again, off the command line (the flag is that type's): a
-    setting several stages share keeps its default in one place."""
-    source = next(item for item in fields(options_type) if item.name == name)
-    metadata = {**source.metadata, "cli": False}
-    if source.default_factory is not MISSING:
-        return field(default_factory=source.default_factory, metadata=metadata)
-    return field(default=source.default, metadata=metadata)
 
 
 def _range_text(name: str) -> str:
@@ -369,64 +338,3 @@ class SamplerTrainOptions:
     resume: bool = shared_with(TrainOptions, "resume")
     device: str = shared_with(TrainOptions, "device")
     progress: bool = shared_with(TrainOptions, "progress")
-
-
-def add_option_arguments(parser: argparse.ArgumentParser, options_type: type) -> None:
-    """One argument per `option(...)` field of `options_type` that the command line sets."""
-    for item in fields(options_type):
-        meta = item.metadata
-        if not meta or not meta["cli"] or parser_has(parser, item.name):
-            continue
-        default = item.default if item.default is not MISSING else None
-        flag = meta["flag"] or "--" + item.name.replace("_", "-")
-        text = meta["help"].replace("{default}", _shown(default))
-        if isinstance(default, bool):
-            if default:
-                parser.add_argument(
-                    meta["flag"] or f"--no-{item.name.replace('_', '-')}",
-                    dest=item.name,
-                    action="store_false",
-                    default=None,
-                    help=text,
-                )
-            else:
-                parser.add_argument(flag, dest=item.name, action="store_true", default=None, help=text)
-            continue
-        parser.add_argument(
-            flag,
-            dest=item.name,
-            type=meta["parse"] or _scalar_type(item),
-            default=None,
-            metavar=meta["metavar"],
-            choices=meta["choices"],
-            help=text,
-        )
-
-
-def _shown(default: Any) -> str:
-    """A default as a user types it: 0.001 as 0.001, a tuple as comma-separated values."""
-    if isinstance(default, tuple):
-        return ",".join(_shown(value) for value in default)
-    return f"{default:g}" if isinstance(default, float) else str(default)
-
-
-def parser_has(parser: argparse.ArgumentParser, dest: str) -> bool:
-    return any(action.dest == dest for action in parser._actions)
-
-
-def _scalar_type(item: Any) -> Callable[[str], Any]:
-    annotation = str(item.type)
-    for name, kind in (("float", float), ("int", int), ("Path", Path)):
-        if annotation.startswith(name):
-            return kind
-    return str
-
-
-def options_from_arguments(options_type: type, args: argparse.Namespace, **given: Any) -> Any:
-    """`options_type` from the parsed arguments: a flag not given leaves the dataclass's default."""
-    values = {
-        item.name: getattr(args, item.name)
-        for item in fields(options_type)
-        if getattr(args, item.name, None) is not None
-    }
-    return options_type(**{**values, **given})

@@ -1,6 +1,6 @@
 """A small corpus of real files, WAV + BVH on the Trinity skeleton, where motion follows speech.
 
-`write_corpus(folder, takes=12, seconds=30, seed=0)` writes, for k = 0 .. takes - 1:
+`write_corpus(folder, takes=12, seconds=30, seed=0)` (`CorpusOptions`' fields) writes, for k = 0 .. takes - 1:
 
     synth_000.wav   mono 16-bit PCM at 22,050 Hz: phrases with pauses spoken by one speaker drawn
                     from the installed TTS engines (espeak-ng, flite, festival; or synthetic),
@@ -25,8 +25,9 @@ import csv
 import json
 import logging
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import soundfile as sf
@@ -35,6 +36,7 @@ from tqdm import tqdm
 from gesture_robot.errors import ConfigError
 from gesture_robot.motion.bvh_write import write_bvh
 from gesture_robot.motion.speech_events import speech_events
+from gesture_robot.motion.synth_choices import CorpusOptions
 from gesture_robot.motion.synth_gestures import STRUCTURES, GestureStyle, gesture_bvh
 from gesture_robot.motion.synth_phases import SpeakerStyle
 from gesture_robot.motion.synth_voice import choose_speakers, resolve_voice, synth_speech
@@ -120,31 +122,14 @@ def write_take(
 
 
 def write_corpus(
-    folder: str | Path,
-    takes: int = 12,
-    seconds: float = 30.0,
-    seed: int = 0,
-    voice: str = "auto",
-    fps: float = 60.0,
-    height_cm: float = DEFAULT_HEIGHT_CM,
-    progress: bool = True,
-    gestures: str = "units",
-    speakers: list[str] | None = None,
-    augmentation: bool = True,
-    pause_sounds: bool = True,
+    folder: str | Path, options: CorpusOptions | None = None, *, height_cm: float = DEFAULT_HEIGHT_CM, **settings: Any
 ) -> CorpusInfo:
     """Write the corpus into `folder` (created; same-named takes are replaced). See module doc.
 
-    speakers: fnmatch patterns on "engine:voice" ('!' excludes); pause_sounds: room tone, hum,
-    breaths, clicks and cut pauses in the pauses (`recording_noise.py`; False: the corpus before them)."""
-    if takes < 1:
-        raise ValueError(f"takes must be at least 1, got {takes}")
-    if not (seconds >= 4.0):
-        raise ValueError(f"seconds must be at least 4 (one phrase and its pauses), got {seconds}")
-    if not (fps > 0):
-        raise ValueError(f"fps must be positive, got {fps}")
-    if gestures not in STRUCTURES:
-        raise ValueError(f"gestures must be one of {', '.join(STRUCTURES)}, got {gestures!r}")
+    `options` (default: `CorpusOptions()`, the one home of the defaults), with `settings` (its
+    fields by name: `takes=2, seed=3`) over it."""
+    options = replace(options or CorpusOptions(), **settings)
+    _check(options)
     folder = Path(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)
@@ -155,34 +140,34 @@ def write_corpus(
             f"cannot create the corpus folder ({exc.strerror or exc})",
             "give a folder path you may write to",
         ) from None
-    resolved_voice = resolve_voice(voice)
+    resolved_voice = resolve_voice(options.voice)
     drawn_from = resolved_voice
     if resolved_voice != "synthetic":
-        pool = choose_speakers(resolved_voice, speakers)  # a pattern that matches nothing fails before any work
+        pool = choose_speakers(resolved_voice, options.speakers)  # a pattern that matches nothing fails before any work
         drawn_from = "+".join(dict.fromkeys(s.engine for s in pool))  # the engines --speakers leaves
     info = CorpusInfo(
-        seed=seed,
+        seed=options.seed,
         voice=drawn_from,
-        fps=fps,
+        fps=options.fps,
         sample_rate=0,
-        gestures=gestures,
-        speakers=list(speakers or []),
-        augmentation=augmentation,
-        pause_sounds=pause_sounds,
+        gestures=options.gestures,
+        speakers=list(options.speakers or []),
+        augmentation=options.augmentation,
+        pause_sounds=options.pause_sounds,
     )
-    for index in tqdm(range(takes), desc="synth-corpus", unit="take", disable=not progress):
+    for index in tqdm(range(options.takes), desc="synth-corpus", unit="take", disable=not options.progress):
         take, info.sample_rate = write_take(
             folder,
             f"synth_{index:03d}",
-            seconds,
-            np.random.default_rng([seed, index]),
+            options.seconds,
+            np.random.default_rng([options.seed, index]),
             resolved_voice,
-            fps,
+            options.fps,
             height_cm,
-            gestures,
-            speakers,
-            augmentation,
-            pause_sounds,
+            options.gestures,
+            options.speakers,
+            options.augmentation,
+            options.pause_sounds,
         )
         info.takes.append(take)
     with (folder / MANIFEST_FILE).open("w", newline="", encoding="utf-8") as handle:
@@ -191,3 +176,14 @@ def write_corpus(
         writer.writerows([t.name, f"{t.name}.wav", f"{t.name}.bvh"] for t in info.takes)
     (folder / CORPUS_INFO_FILE).write_text(json.dumps(asdict(info), indent=1), encoding="utf-8")
     return info
+
+
+def _check(options: CorpusOptions) -> None:
+    if options.takes < 1:
+        raise ValueError(f"takes must be at least 1, got {options.takes}")
+    if not (options.seconds >= 4.0):
+        raise ValueError(f"seconds must be at least 4 (one phrase and its pauses), got {options.seconds}")
+    if not (options.fps > 0):
+        raise ValueError(f"fps must be positive, got {options.fps}")
+    if options.gestures not in STRUCTURES:
+        raise ValueError(f"gestures must be one of {', '.join(STRUCTURES)}, got {options.gestures!r}")

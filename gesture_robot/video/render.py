@@ -19,15 +19,15 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, Generator
+from typing import TYPE_CHECKING, Generator
 
 import numpy as np
 
-from gesture_robot.config import DaemonConfig, load_config
 from gesture_robot.sim.world import SimError, SimWorld
 from gesture_robot.video.captions import Captions
+from gesture_robot.video.render_options import RenderOptions
 from gesture_robot.video.skeleton import SkeletonDrawer, skeleton_to_world, widen_camera_for_skeleton
 
 if TYPE_CHECKING:
@@ -35,28 +35,6 @@ if TYPE_CHECKING:
     from gesture_robot.model.protocol import PoseModel
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class RenderOptions:
-    """Video size and rate, camera, and the daemon's config (control period, amplitude, idle),
-    so a video shows what the daemon would do."""
-
-    width: int = 640
-    height: int = 480
-    fps: float = 25.0
-    camera: str = "front"
-    skeleton: bool = False
-    config: DaemonConfig = field(default_factory=load_config)
-    progress: bool = True
-    #: Captions drawn into the video: the speech state the controller is given (top left) and,
-    #: with the skeleton, which figure is the model's output and which the robot.
-    labels: bool = True
-    #: Shifted analyses averaged (`model.steadied`); None: the recipe's, 1: the single analysis.
-    analysis_phases: int | None = None
-    #: (positions, speaking, samples, rate) -> (positions, speaking): the words' gestures laid over
-    #: the model's poses before retargeting (`render --text`; `runtime.say`), None: audio only.
-    gesture_layer: Callable[[np.ndarray, np.ndarray, np.ndarray, int], tuple[np.ndarray, np.ndarray]] | None = None
 
 
 @dataclass(frozen=True)
