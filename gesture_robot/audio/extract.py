@@ -205,7 +205,7 @@ class OfflineExtractor:
         self._held_samples += resampled.size
         rows = []
         while self._held_samples >= self._block_samples or (final and self._held_samples):
-            joined = np.concatenate(self._held)
+            joined = self._held[0] if len(self._held) == 1 else np.concatenate(self._held)
             # Copies where a view would keep the whole joined array alive (a whole-file stage keeps blocks).
             block = joined if joined.size <= self._block_samples else joined[: self._block_samples].copy()
             rest = joined[self._block_samples :].copy()

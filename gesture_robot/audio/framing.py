@@ -126,7 +126,8 @@ class FrameStream:
         else:
             processed = scaled
         self._last_raw = float(scaled[-1])
-        self._buffer = np.concatenate([self._buffer, processed])
+        # `processed` is ours (made above): an empty buffer takes it as it is, not a copy (offline: the whole signal)
+        self._buffer = processed if not self._buffer.size else np.concatenate([self._buffer, processed])
         self._n_seen += scaled.size
 
     def _emit(self, ready: int) -> np.ndarray:

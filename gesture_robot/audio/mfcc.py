@@ -75,10 +75,12 @@ def preemphasis(samples: np.ndarray, coefficient: float, previous_sample: float 
     `previous_sample` lets a stream continue the filter across block boundaries exactly.
     """
     samples = np.asarray(samples, dtype=np.float64)
-    out = samples.copy()
-    out[1:] -= coefficient * samples[:-1]
-    if previous_sample is not None and samples.size:
-        out[0] -= coefficient * previous_sample
+    out = np.empty_like(samples)
+    if not samples.size:
+        return out
+    np.multiply(samples[:-1], coefficient, out=out[1:])  # c x[n-1] where y[n] goes: no temporary
+    np.subtract(samples[1:], out[1:], out=out[1:])
+    out[0] = samples[0] if previous_sample is None else samples[0] - coefficient * previous_sample
     return out
 
 
@@ -169,5 +171,9 @@ def gather_frames(signal: np.ndarray, signal_offset: int, frame_starts: np.ndarr
     `signal[0]` is absolute sample `signal_offset` (a stream keeps only a tail of the signal).
     """
     index = frame_starts[:, None] - signal_offset + np.arange(length)[None, :]
-    padded = np.concatenate([signal, np.zeros(max(0, int(index.max(initial=-1)) + 1 - signal.size))])
-    return padded[index] if index.size else np.zeros((0, length))
+    if not index.size:
+        return np.zeros((0, length))
+    past_end = int(index.max()) + 1 - signal.size
+    if past_end <= 0:  # no frame runs past the end: no padded copy of the signal (20 s offline: 7 MB)
+        return signal[index]
+    return np.concatenate([signal, np.zeros(past_end)])[index]

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -67,6 +67,7 @@ def praat_raw_values(
     times_s: np.ndarray,
     settings: PraatSettings,
     pieces: "PiecePitch | None" = None,
+    sound: "Any | None" = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Pitch (Hz, NaN unvoiced) and intensity (dB, NaN undefined) of `samples` at absolute times.
 
@@ -75,6 +76,7 @@ def praat_raw_values(
     `pieces`: the pitch of overlapping pieces of one signal, in order, each pitch frame analysed
     once (`praat_pitch.PiecePitch`: the same values as `To Pitch` of each piece); the intensity
     then from the frames `times_s` read alone (`praat_intensity`: the same values too).
+    `sound`: these samples as a parselmouth.Sound already made (from `start_sample`), not made again.
     """
     import parselmouth  # here, not at import: loading a model or any other recipe needs no Praat
 
@@ -82,9 +84,10 @@ def praat_raw_values(
     intensity_db = np.full(times_s.shape, np.nan)
     if times_s.size == 0 or samples.size == 0:
         return pitch_hz, intensity_db
-    sound = parselmouth.Sound(
-        np.asarray(samples, dtype=np.float64), sampling_frequency=sample_rate, start_time=start_sample / sample_rate
-    )
+    if sound is None:
+        sound = parselmouth.Sound(
+            np.asarray(samples, dtype=np.float64), sampling_frequency=sample_rate, start_time=start_sample / sample_rate
+        )
     try:
         if pieces is not None:
             pitch_hz = pieces.values(sound, np.asarray(samples, dtype=np.float64), start_sample, times_s)
@@ -185,6 +188,9 @@ class ProsodyStream:
         """Join the pushed chunks to the buffer, letting each go once copied (not twice the audio)."""
         if not self._chunks:
             return
+        if not self._buffer.size and len(self._chunks) == 1:  # one chunk (a whole file): it is ours, no copy
+            self._buffer = self._chunks.pop()
+            return
         joined = np.empty(self._buffer.size + sum(chunk.size for chunk in self._chunks))
         joined[: self._buffer.size] = self._buffer
         filled = self._buffer.size
@@ -225,13 +231,16 @@ class ProsodyStream:
     def _analyse_whole(self) -> np.ndarray:
         self._collect()
         sound_duration = self._n_seen / self.sample_rate
+        sound = None
         if self._n_seen:
             import parselmouth
 
-            sound_duration = parselmouth.Sound(self._buffer, sampling_frequency=self.sample_rate).get_total_duration()
+            # The one Praat Sound of the signal: its duration here, its analyses in praat_raw_values.
+            sound = parselmouth.Sound(self._buffer, sampling_frequency=self.sample_rate)
+            sound_duration = sound.get_total_duration()
         total = grid_count(self._n_seen, self.sample_rate, self.settings.step_seconds, sound_duration)
         times = np.arange(total) * self.settings.step_seconds
-        pitch_hz, intensity_db = praat_raw_values(self._buffer, self.sample_rate, 0, times, self.settings)
+        pitch_hz, intensity_db = praat_raw_values(self._buffer, self.sample_rate, 0, times, self.settings, sound=sound)
         self._next_grid = total
         return self._rows(pitch_hz, intensity_db)
 
