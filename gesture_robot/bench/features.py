@@ -71,6 +71,13 @@ def block_costs_ms(samples: np.ndarray, sample_rate: int, name: str) -> np.ndarr
 
 
 def run(options: BenchOptions) -> list[BenchRow]:
+    from gesture_robot.blas import use_threads
+
+    # One BLAS thread, as every command extracts features (generate's --threads 1, the model
+    # process) and the model and steadied areas measure: with OpenBLAS's second thread, which
+    # spins after each of the MFCC kernel's small products, beside Praat's own two pitch threads
+    # on 2 cores, the published recipe's 20 s cost 8 % more CPU (load 11).
+    use_threads(1)
     seconds, repeats = (1.0, 1) if options.quick else (20.0, 2)
     stream_seconds = 1.0 if options.quick else 6.0  # 600 blocks of 10 ms: a p99 over 6 blocks
     rows: list[BenchRow] = []
