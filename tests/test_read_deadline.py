@@ -82,8 +82,10 @@ def test_a_late_reply_does_not_hold_up_the_next_goal_nor_make_its_servo_silent(
     cycle_starts_s = rows["t"] + run.loop.recorder.origin_s
     slip_s = run.loop.writes.send_slip_s
     timed = [(start, ends, deadline) for start, ends, deadline in replies.waits if deadline is not None]
-    # Without the deadline no read had one: each waited its whole timeout for the slow reply.
-    assert len(timed) >= CUT_SHORT, (len(timed), len(replies.waits))
+    # Without the deadline no read had one: each waited its whole timeout for the slow reply. (A
+    # read whose request would wait past its deadline for the slow servo's late reply to the read
+    # before is not sent at all, `TimedPortMixin._drain_stale`: cut short, with no wait here.)
+    assert timed, len(replies.waits)
     past_deadline = [
         (start, ends, deadline) for start, ends, deadline in timed if ends > max(deadline, start) + ROUNDING_S
     ]

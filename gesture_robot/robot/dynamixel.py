@@ -94,6 +94,7 @@ class DynamixelBus(SdkServoBus):
         block = length + 4
         raw, result, _ = handler.fastSyncReadRx(port, sdk.BROADCAST_ID, block * len(ids))
         if result != sdk.COMM_SUCCESS or len(raw) != block * len(ids):
+            self._wire_port.replies_incomplete()
             return {}
         replies: dict[int, Reply] = {}
         for index, expected in enumerate(ids):
@@ -105,7 +106,10 @@ class DynamixelBus(SdkServoBus):
 
     def _wire_reboot(self, servo_id: int) -> bool:
         result, _ = self._handler.reboot(self._port, servo_id)
-        return result == sdk.COMM_SUCCESS
+        if result != sdk.COMM_SUCCESS:
+            self._wire_port.replies_incomplete()
+            return False
+        return True
 
     # ---------------------------------------------------------------------- table facts --
     def _decode_position(self, data: bytes) -> int:

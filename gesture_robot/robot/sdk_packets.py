@@ -128,12 +128,14 @@ class SdkPackets(ServoBus):
         while True:
             packet, result = self._rx_packet()
             if result != self.sdk.COMM_SUCCESS:
-                return None
+                break
             status = self.status_layout.reply(packet, length)
             if status is not None and status[0] == servo_id:
                 return status[1]
             if self._wire_port.isPacketTimeout():
-                return None
+                break
+        self._wire_port.replies_incomplete()
+        return None
 
     def _collect_sync_read(self, length: int, ids: list[int]) -> dict[int, Reply]:
         """After a Sync Read request: status packets until all ids answered or the timeout passes."""
@@ -152,12 +154,17 @@ class SdkPackets(ServoBus):
                 continue
             if result == self.sdk.COMM_RX_TIMEOUT or port.isPacketTimeout():
                 break
+        if len(replies) < len(wanted):
+            port.replies_incomplete()
         return replies
 
     def _wire_write(self, servo_id: int, address: int, size: int, value: int) -> int | None:
         """Write one register; the status error field, or None when there was no valid reply."""
         result, error = self._handler.writeTxRx(self._wire_port, servo_id, address, size, self._to_bytes(value, size))
-        return error if result == self.sdk.COMM_SUCCESS else None
+        if result != self.sdk.COMM_SUCCESS:
+            self._wire_port.replies_incomplete()
+            return None
+        return error
 
     # ---------------------------------------------------------------- vendor wire calls --
     @abstractmethod

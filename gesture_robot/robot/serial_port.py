@@ -7,7 +7,11 @@ the file descriptor (select) instead of spinning, which keeps a core free for th
 `readPort` takes whatever the kernel holds in one read(2) and hands the SDK's small reads (a
 header, then the rest, per status packet) from that: a sync read's 14 replies cost one or two
 system calls, not four per packet. `clearPort` discards stale input, ours and the kernel's,
-before every transaction (Feetech's SDK only flushes output).
+before every transaction (Feetech's SDK only flushes output); after an exchange that ended
+before all its replies had their time (`replies_incomplete`), the next packet that expects
+replies waits that time out and clears the input again (`_drain_stale`): a status packet names
+its servo, not its register, so a late reply of the same length would be taken for the next
+read's.
 Each vendor module mixes this into its own SDK's PortHandler, so this module imports no SDK.
 """
 
@@ -86,6 +90,12 @@ class TimedPortMixin(_SdkPortHandler):
     wire_free_ms: float = 0.0
     #: Bytes read from the kernel that the SDK has not asked for yet (`readPort`).
     _rx_buffer: bytearray
+    #: time.monotonic() ms until which replies to an exchange that ended early (given up at its
+    #: deadline, a garbled or missing packet) may still arrive: the exchange's own, uncut packet
+    #: timeout. None: none can. Set by `replies_incomplete`, waited out by `_drain_stale`.
+    stale_until_ms: float | None = None
+    #: When the replies of the last exchange that expects them have had their whole time (ms).
+    replies_until_ms: float = 0.0
 
     def __init__(self, port_name: str) -> None:
         super().__init__(port_name)
@@ -140,10 +150,34 @@ class TimedPortMixin(_SdkPortHandler):
     def setPacketTimeout(self, packet_length: int) -> None:  # noqa: N802
         self.packet_start_time = self.getCurrentTime()
         self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + self.margin_ms
+        self.replies_until_ms = self.packet_start_time + self.packet_timeout
         left_ms = math.inf if self.read_deadline_s is None else self.read_deadline_s * 1000.0 - self.packet_start_time
         self.timeout_cut = left_ms < self.packet_timeout  # the replies are awaited no later than the deadline
         if self.timeout_cut:
             self.packet_timeout = max(0.0, left_ms)
+
+    def replies_incomplete(self) -> None:
+        """The exchange under way ended before all its replies came (the bus says so): what is
+        still on its way may arrive until its own packet timeout, cut or not, has passed."""
+        self.stale_until_ms = max(self.stale_until_ms or -math.inf, self.replies_until_ms)
+
+    def _drain_stale(self) -> bool:
+        """Before a packet that expects replies: wait until no late reply of an exchange that
+        ended early can still come (`stale_until_ms`), then discard what came. False, and
+        nothing waited for, when that is past the read's deadline (`read_deadline_s`): that
+        read is not sent, and counts as cut short (`timeout_cut`)."""
+        until_ms = self.stale_until_ms
+        if until_ms is None:
+            return True
+        wait_ms = until_ms - self.getCurrentTime()
+        if wait_ms > 0:
+            if self.read_deadline_s is not None and until_ms > self.read_deadline_s * 1000.0:
+                self.timeout_cut = True
+                return False
+            time.sleep(wait_ms / 1000.0)
+        self.clearPort()
+        self.stale_until_ms = None
+        return True
 
     def wait_for_wire(self, n_bytes: int) -> None:
         """Sleep until `n_bytes` of replies could have crossed the wire after what was written
@@ -165,9 +199,12 @@ class TimedPortMixin(_SdkPortHandler):
         descriptor are ready before the check, and the check is followed at once by the write(2)
         (`_write_now`), not by pyserial's write (its Python before the write(2), where the thread
         could be held up past its deadline, and its wait for the descriptor after it, which made
-        a write whose bytes had left return late)."""
+        a write whose bytes had left return late). Every other packet first waits out late
+        replies of an exchange that ended early (`_drain_stale`; 0 bytes when it cannot)."""
         data = bytes(packet)
         fd = self._open_fd()
+        if self.send_deadline_s is None and not self._drain_stale():  # a goal write expects no reply
+            return 0
         now = time.monotonic()
         if self.send_deadline_s is not None and now > self.send_deadline_s:
             return 0
