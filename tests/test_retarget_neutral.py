@@ -22,6 +22,7 @@ from gesture_robot.errors import ConfigError
 from gesture_robot.retarget import MAPPINGS, Retargeter, find_mapping
 from gesture_robot.retarget.ik import torso_axes
 from gesture_robot.retarget.mapping import load_mapping_file
+from gesture_robot.retarget.neutral import PROVENANCE_KEY
 from gesture_robot.retarget.neutral_fit import neutral_from_motion
 from gesture_robot.retarget.quality import at_limit_share
 
@@ -172,8 +173,9 @@ def _twh_user_model(mean_pose: np.ndarray, names: tuple[str, ...]):
 
 
 def test_the_live_model_process_hands_the_daemon_its_models_mean_pose(twh_motion, tmp_path: Path) -> None:
-    """The live model runs in a child process: its mean pose comes back with its joint names, and
-    the daemon's retargeter is made with it (`Daemon._build_control`, `wire_live_speech`)."""
+    """The live model runs in a child process: its mean pose and its checkpoint's stored neutral come
+    back with its joint names, and the daemon's retargeter is made with them (`Daemon._build_control`,
+    `wire_live_speech`): the stored neutral first."""
     import queue
 
     from gesture_robot.runtime.clocks import MonotonicClock
@@ -183,7 +185,10 @@ def test_the_live_model_process_hands_the_daemon_its_models_mean_pose(twh_motion
     from gesture_robot.runtime.wiring import make_retargeter
 
     positions, names = twh_motion
-    model_path = _twh_user_model(positions.mean(axis=0), names).save(tmp_path / "twh_user.pt")
+    model = _twh_user_model(positions.mean(axis=0), names)
+    stored = neutral_from_motion(find_mapping(names), positions, "the test's TWH-layout motion")
+    model.provenance = {PROVENANCE_KEY: stored.as_table()}
+    model_path = model.save(tmp_path / "twh_user.pt")
     process = ModelProcess(
         ModelSpec(str(model_path)),
         SourceSpec(input_path=str(SPEECH[0]), trailing_silence_s=0.0),
@@ -198,5 +203,8 @@ def test_the_live_model_process_hands_the_daemon_its_models_mean_pose(twh_motion
         neutral = make_retargeter(load_robot("nao_sim"), process.joint_names, process.mean_pose).mapping.neutral
         expected = neutral_from_motion(find_mapping(names), positions.mean(axis=0)[None], "x", spread=False)
         assert neutral is not None and neutral.head_tilt_rad == pytest.approx(expected.head_tilt_rad, abs=1e-4)
+        assert process.dataset_neutral == stored.as_table()
+        made = make_retargeter(load_robot("nao_sim"), names, process.mean_pose, process.dataset_neutral)
+        assert made.mapping.neutral == stored
     finally:
         process.stop()

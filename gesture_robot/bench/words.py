@@ -75,7 +75,7 @@ def first_sound_seconds(repeats: int) -> tuple[list[float], str]:
     stage.start()
     stage.go()
     words = DaemonWords(None, tuple(stage.joint_names), stage.fps)
-    retarget = make_retargeter(load_robot("nao_sim"), tuple(stage.joint_names), stage.mean_pose)
+    retarget = make_retargeter(load_robot("nao_sim"), tuple(stage.joint_names), stage.mean_pose, stage.dataset_neutral)
     speaker = SpeakMode(
         stage.prepare_speech, lambda q: retarget.sequence(q)[0], stage.fps, None, None, stage.prepare_speech_parts
     )

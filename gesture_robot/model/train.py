@@ -420,13 +420,19 @@ def _provenance(
     states: dict[str, TrainingState],
 ) -> dict[str, Any]:
     from gesture_robot import __version__
+    from gesture_robot.retarget.neutral import PROVENANCE_KEY
+    from gesture_robot.retarget.neutral_fit import training_neutral
 
+    frames = sum(t.n_frames for t in data.train)
+    neutral = training_neutral(data.joint_names, [t.positions for t in data.train], data.source.name)
     return {
         "made_by": f"gesture-robot {__version__} train",
         "dataset": str(data.source),
         "dataset_fingerprint": data.fingerprint(),
         "split": data.split.to_dict(),
-        "train_frames": sum(t.n_frames for t in data.train),
+        "train_frames": frames,
+        # The skeleton's neutral from the motion the model imitates: its retargeter's (`Retargeter.for_model`).
+        **({PROVENANCE_KEY: neutral} if neutral is not None else {}),
         "seed": options.seed,
         "stages": {
             name: {"epochs": s.epochs_done, "best_epoch": s.best_epoch, "best_val_loss": s.best_val_loss}

@@ -8,7 +8,9 @@ a pure function of what it reads, so an entry is keyed by a SHA-256 of all of th
 (`calibration_key`): the robot's compiled body model as MuJoCo holds it (its MJB bytes: bodies,
 joints, axes, ranges, every kinematic figure, whatever file it came from), the robot file's joint
 order and chains, the soft limits (range, rest, gain, offset, knee margin) and the solve's start,
-the mapping's limb spreads, the source of the retargeting code (`gesture_robot/retarget/*.py`:
+the limb spreads of the neutral the retargeter uses (a model's stored one, the mapping file's: the
+only part of a neutral the walk reads, so two models of one skeleton with other tables get other
+entries), the source of the retargeting code (`gesture_robot/retarget/*.py`:
 the solver's and the walk's constants), the MuJoCo and numpy versions and `CACHE_FORMAT`. A
 changed robot file, model, mapping or code is another key, never the stale entry.
 

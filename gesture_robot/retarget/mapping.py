@@ -13,7 +13,6 @@ Mapping by names (not by skeleton name) lets any skeleton with these names work.
 
 from __future__ import annotations
 
-import math
 import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -22,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from gesture_robot.errors import ConfigError
-from gesture_robot.retarget.neutral import BEARINGS, LIMBS, LimbSpread, SkeletonNeutral
+from gesture_robot.retarget.neutral import SkeletonNeutral, neutral_from_table
 
 
 @dataclass(frozen=True)
@@ -189,69 +188,6 @@ def _axis(path: Path, name: str) -> tuple[float, float, float]:
     return (axis[0], axis[1], axis[2])
 
 
-def _numbers(value: Any, count: int) -> bool:
-    return (
-        isinstance(value, list)
-        and len(value) == count
-        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
-    )
-
-
-def _pair(path: Path, key: str, value: Any, fix: str = "give [forward, sideways] in rad") -> tuple[float, float]:
-    if not _numbers(value, 2):
-        raise ConfigError(path, f"neutral.{key}", f"{value!r} is not two numbers", fix)
-    return (float(value[0]), float(value[1]))
-
-
-def _limbs(path: Path, table: Any) -> tuple[LimbSpread, ...]:
-    """The `[neutral.limbs]` table: per limb direction its usual direction and its reach per bearing."""
-    fix = "rewrite the table with tools/skeleton_neutral.py"
-    if not isinstance(table, dict):
-        raise ConfigError(path, "neutral.limbs", "is not a table", fix)
-    found = [_limb(path, f"neutral.limbs.{limb}", limb, entry, fix) for limb, entry in table.items()]
-    for side in ("left", "right"):
-        if f"{side}_fore" in table and f"{side}_upper" not in table:
-            # A forearm's direction is given in its upper arm's usual frame: without it, it means nothing.
-            raise ConfigError(path, f"neutral.limbs.{side}_fore", f"needs {side}_upper beside it", fix)
-    return tuple(found)
-
-
-def _limb(path: Path, key: str, limb: str, entry: Any, fix: str) -> LimbSpread:
-    if limb not in LIMBS:
-        raise ConfigError(path, key, "is not a limb direction", f"use {', '.join(LIMBS)}")
-    if not isinstance(entry, dict) or set(entry) != {"direction", "reach_rad"}:
-        raise ConfigError(path, key, f"needs direction = [x, y, z] and reach_rad = [{BEARINGS} numbers], only", fix)
-    if not _numbers(entry["direction"], 3) or not all(math.isfinite(v) for v in entry["direction"]):
-        raise ConfigError(path, f"{key}.direction", f"{entry['direction']!r} is not three numbers", fix)
-    direction = np.array(entry["direction"], dtype=np.float64)
-    length = float(np.linalg.norm(direction))
-    if not length > 1e-9:
-        raise ConfigError(path, f"{key}.direction", "has no length", fix)
-    reach = entry["reach_rad"]
-    if not _numbers(reach, BEARINGS) or not all(0.0 <= v <= math.pi for v in reach):
-        raise ConfigError(path, f"{key}.reach_rad", f"{reach!r} is not {BEARINGS} angles in 0..pi", fix)
-    unit = direction / length
-    return LimbSpread(limb, (float(unit[0]), float(unit[1]), float(unit[2])), tuple(float(v) for v in reach))
-
-
-def _neutral(path: Path, table: Any) -> SkeletonNeutral:
-    """The `[neutral]` table (written by tools/skeleton_neutral.py from a dataset's motion)."""
-    fix = "rewrite the table with tools/skeleton_neutral.py"
-    if not isinstance(table, dict) or not isinstance(table.get("source"), str):
-        raise ConfigError(path, "neutral", "needs spine_lean_rad, head_tilt_rad and a source (text)", fix)
-    for key in ("spine_lean_rad", "head_tilt_rad"):
-        if key not in table:
-            raise ConfigError(path, f"neutral.{key}", "missing", fix)
-    spread = _pair(path, "head_spread_rad", table["head_spread_rad"]) if "head_spread_rad" in table else None
-    return SkeletonNeutral(
-        _pair(path, "spine_lean_rad", table["spine_lean_rad"]),
-        _pair(path, "head_tilt_rad", table["head_tilt_rad"]),
-        spread,
-        table["source"],
-        _limbs(path, table["limbs"]) if "limbs" in table else (),
-    )
-
-
 def load_mapping_file(path: str | Path) -> tuple[SkeletonMapping, tuple[str, ...]]:
     """A mapping file -> (mapping, joint names whose presence makes it the first one tried)."""
     path = Path(path)
@@ -265,7 +201,7 @@ def load_mapping_file(path: str | Path) -> tuple[SkeletonMapping, tuple[str, ...
     side_names = {side: str(values.get("side_names", {}).get(side, side)) for side in SIDES}
     order = values.get("joint_order")
     up = _axis(path, str(values.get("up_axis", "y")))
-    neutral = _neutral(path, values["neutral"]) if "neutral" in values else None
+    neutral = neutral_from_table(values["neutral"], path) if "neutral" in values else None
     mapping = SkeletonMapping(
         name=str(values["name"]),
         hips=str(values["hips"]),

@@ -4,8 +4,10 @@ A skeleton's geometry is not a robot's zero: the Trinity speaker's neck -> head 
 forward when the speaker looks ahead, a Talking With Hands skeleton's hips -> upper spine line is
 not its world's vertical, and read as they are, a head looking ahead tilts the robot's head onto
 its limit and arms hanging down swing forward. So each skeleton mapping carries its neutral, from
-a dataset's statistics (`[neutral]` in `mappings/NAME.toml`, written by `tools/skeleton_neutral.py`
-from the dataset's motion; or the training data's mean pose, which every checkpoint stores):
+a dataset's statistics: the training data's, which `gesture-robot train` stores in the checkpoint
+(`PROVENANCE_KEY`); `[neutral]` in `mappings/NAME.toml` (written by `tools/skeleton_neutral.py` from a
+dataset's motion); or the training data's mean pose, which every checkpoint stores (lean and tilt only).
+One format for all (`SkeletonNeutral.as_table`, read back by `neutral_from_table`):
 
 - `spine_lean_rad` (forward, sideways): the median lean of hips -> upper spine from the world's
   up; the speaker's torso frame is turned back by it, so a speaker standing as usual is upright;
@@ -28,15 +30,29 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+from gesture_robot.errors import ConfigError
 
 #: The limb directions a `[neutral.limbs]` table may give (`LimbSpread.limb`).
 LIMBS = ("spine", "left_upper", "left_fore", "right_upper", "right_fore")
 #: Bearings around a limb's usual direction at which its swing's reach is given (every 45 deg, from
 #: the first of `swing_axes`, towards the second).
 BEARINGS = 8
+#: The checkpoint provenance key under which `gesture-robot train` stores the training data's neutral
+#: (`SkeletonNeutral.as_table`: the `[neutral]` table's keys, full precision).
+PROVENANCE_KEY = "skeleton_neutral"
+#: The fix a bad table's error gives: a mapping file's, a checkpoint's.
+TABLE_FIX = "rewrite the table with tools/skeleton_neutral.py"
+CHECKPOINT_FIX = (
+    f"train the model again (`gesture-robot train` stores its data's neutral), or delete '{PROVENANCE_KEY}' "
+    "from its provenance to use the skeleton mapping's"
+)
 
 
 @dataclass(frozen=True)
@@ -74,6 +90,18 @@ class SkeletonNeutral:
         """(3, 3) turning head directions so the neutral head points straight up (H: the tilt -> e_z)."""
         return rotation_from_z(tilted_z(self.head_tilt_rad)).T
 
+    def as_table(self) -> dict[str, Any]:
+        """The `[neutral]` table as plain data (lists, floats at full precision, text): what a checkpoint
+        stores (`PROVENANCE_KEY`, JSON) and `neutral_from_table` reads back."""
+        table: dict[str, Any] = {"spine_lean_rad": list(self.spine_lean_rad), "head_tilt_rad": list(self.head_tilt_rad)}
+        if self.head_spread_rad is not None:
+            table["head_spread_rad"] = list(self.head_spread_rad)
+        table["source"] = self.source
+        if self.limbs:
+            limbs = {s.limb: {"direction": list(s.direction), "reach_rad": list(s.reach_rad)} for s in self.limbs}
+            table["limbs"] = limbs
+        return table
+
     def toml_table(self) -> str:
         """The `[neutral]` table of a mapping file."""
         lines = [
@@ -91,6 +119,82 @@ class SkeletonNeutral:
                 reach = ", ".join(f"{r:.4f}" for r in spread.reach_rad)
                 lines.append(f"{spread.limb} = {{ direction = [{direction}], reach_rad = [{reach}] }}")
         return "\n".join(lines) + "\n"
+
+
+def neutral_from_table(
+    table: Any, path: str | Path | None, key: str = "neutral", fix: str = TABLE_FIX
+) -> SkeletonNeutral:
+    """A neutral from its table (a mapping file's `[neutral]`, as TOML reads it, or a checkpoint's
+    `PROVENANCE_KEY`, as JSON reads it): the one reader of the format. A bad one is a `ConfigError`
+    naming `path` and the key under `key`, with `fix`."""
+    if not isinstance(table, Mapping) or not isinstance(table.get("source"), str):
+        raise ConfigError(path, key, "needs spine_lean_rad, head_tilt_rad and a source (text)", fix)
+    for name in ("spine_lean_rad", "head_tilt_rad"):
+        if name not in table:
+            raise ConfigError(path, f"{key}.{name}", "missing", fix)
+    spread = (
+        _pair(path, f"{key}.head_spread_rad", table["head_spread_rad"], fix) if "head_spread_rad" in table else None
+    )
+    return SkeletonNeutral(
+        _pair(path, f"{key}.spine_lean_rad", table["spine_lean_rad"], fix),
+        _pair(path, f"{key}.head_tilt_rad", table["head_tilt_rad"], fix),
+        spread,
+        table["source"],
+        _limbs(path, f"{key}.limbs", table["limbs"], fix) if "limbs" in table else (),
+    )
+
+
+def stored_neutral(provenance: Mapping[str, Any]) -> Any:
+    """The neutral table a checkpoint's provenance stores (`PROVENANCE_KEY`), as stored (None: an older
+    or imported model, none); `neutral_from_table(..., key=PROVENANCE_KEY, fix=CHECKPOINT_FIX)` reads it."""
+    return provenance.get(PROVENANCE_KEY)
+
+
+def _numbers(value: Any, count: int) -> bool:
+    return (
+        isinstance(value, list)
+        and len(value) == count
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    )
+
+
+def _pair(path: str | Path | None, key: str, value: Any, fix: str) -> tuple[float, float]:
+    if not _numbers(value, 2):
+        raise ConfigError(path, key, f"{value!r} is not two numbers", f"give [forward, sideways] in rad, or {fix}")
+    return (float(value[0]), float(value[1]))
+
+
+def _limbs(path: str | Path | None, key: str, table: Any, fix: str) -> tuple[LimbSpread, ...]:
+    """The limbs table: per limb direction its usual direction and its reach per bearing."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(path, key, "is not a table", fix)
+    found = [_limb(path, f"{key}.{limb}", limb, entry, fix) for limb, entry in table.items()]
+    # In `LIMBS` order, whatever order the table gives (a checkpoint's JSON keeps its keys sorted).
+    found.sort(key=lambda spread: LIMBS.index(spread.limb))
+    for side in ("left", "right"):
+        if f"{side}_fore" in table and f"{side}_upper" not in table:
+            # A forearm's direction is given in its upper arm's usual frame: without it, it means nothing.
+            raise ConfigError(path, f"{key}.{side}_fore", f"needs {side}_upper beside it", fix)
+    return tuple(found)
+
+
+def _limb(path: str | Path | None, key: str, limb: str, entry: Any, fix: str) -> LimbSpread:
+    if limb not in LIMBS:
+        raise ConfigError(path, key, "is not a limb direction", f"use {', '.join(LIMBS)}")
+    if not isinstance(entry, Mapping) or set(entry) != {"direction", "reach_rad"}:
+        raise ConfigError(path, key, f"needs direction = [x, y, z] and reach_rad = [{BEARINGS} numbers], only", fix)
+    if not _numbers(entry["direction"], 3) or not all(math.isfinite(v) for v in entry["direction"]):
+        raise ConfigError(path, f"{key}.direction", f"{entry['direction']!r} is not three numbers", fix)
+    direction = np.array(entry["direction"], dtype=np.float64)
+    length = float(np.linalg.norm(direction))
+    if not length > 1e-9:
+        raise ConfigError(path, f"{key}.direction", "has no length", fix)
+    reach = entry["reach_rad"]
+    if not _numbers(reach, BEARINGS) or not all(0.0 <= v <= math.pi for v in reach):
+        raise ConfigError(path, f"{key}.reach_rad", f"{reach!r} is not {BEARINGS} angles in 0..pi", fix)
+    # A unit direction (a checkpoint's, stored at full precision) is kept bit for bit: it reads back equal.
+    unit = direction if abs(length - 1.0) < 1e-12 else direction / length
+    return LimbSpread(limb, (float(unit[0]), float(unit[1]), float(unit[2])), tuple(float(v) for v in reach))
 
 
 def tilted_z(tilt_rad: tuple[float, float]) -> np.ndarray:

@@ -6,16 +6,25 @@ itself applies a neutral: the neutral is below the reader, the measurement above
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 
+from gesture_robot.errors import ConfigError
 from gesture_robot.retarget.human_pose import HumanDirections, HumanPoseReader
-from gesture_robot.retarget.mapping import SkeletonMapping
+from gesture_robot.retarget.mapping import SkeletonMapping, find_mapping
 from gesture_robot.retarget.neutral import BEARINGS, LimbSpread, SkeletonNeutral, rotations_between, swing_from, tilts
+
+log = logging.getLogger(__name__)
 
 #: The share of frames whose head tilt the spread covers, and of those swinging each way whose
 #: limb swing the reach covers (so about 2 % of a dataset's frames pass a limb's reach).
 SPREAD_PERCENTILE = 98.0
 LIMB_PERCENTILE = 98.0
+#: The most frames of a training split `training_neutral` reads (50 min at 20 fps).
+TRAINING_FRAMES = 60_000
 
 
 def neutral_from_motion(
@@ -47,6 +56,25 @@ def neutral_from_motion(
         float(np.percentile(around[:, 1], SPREAD_PERCENTILE)),
     )
     return SkeletonNeutral(spine_lean, head_tilt, head_spread, source, limb_spreads(mapping, positions, spine_lean))
+
+
+def training_neutral(joint_names: Sequence[str], motions: Sequence[np.ndarray], dataset: str) -> dict[str, Any] | None:
+    """The whole neutral (`neutral_from_motion`) of a training split's motions (each (T, J, 3), joints
+    in `joint_names` order) of `dataset` (its name), as the table a checkpoint stores
+    (`neutral.PROVENANCE_KEY`); None where no shipped mapping fits the skeleton or no frame has a
+    spine (nothing to retarget with: logged). At most `TRAINING_FRAMES` frames, evenly spread, are
+    read: medians and 98th percentiles are as well found from those, and the reading (0.35 ms a
+    frame on this project's machine) stays seconds for a dataset of many hours."""
+    try:
+        mapping = find_mapping(tuple(joint_names))
+        positions = np.concatenate([np.asarray(m, dtype=np.float64) for m in motions])
+        every = -(-positions.shape[0] // TRAINING_FRAMES)
+        read = f", 1 in {every} read" if every > 1 else ""
+        source = f"{dataset}: the training split's {positions.shape[0]} frames{read} (gesture-robot train)"
+        return neutral_from_motion(mapping, positions[::every], source).as_table()
+    except (ConfigError, ValueError) as exc:
+        log.info("no skeleton neutral stored with the model (%s)", exc)
+        return None
 
 
 def limb_spreads(

@@ -12,6 +12,8 @@ still clamps and rate-limits after this; retargeting only makes the motion fit.
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -21,10 +23,25 @@ from gesture_robot.retarget.chain_solver import ChainSolver
 from gesture_robot.retarget.human_pose import HumanPoseReader
 from gesture_robot.retarget.limb_range import LimbRanges
 from gesture_robot.retarget.mapping import SkeletonMapping, find_mapping
+from gesture_robot.retarget.neutral import CHECKPOINT_FIX, PROVENANCE_KEY, neutral_from_table, stored_neutral
 from gesture_robot.retarget.neutral_fit import neutral_from_motion
 from gesture_robot.retarget.soft_limits import SoftLimits
 
 log = logging.getLogger(__name__)
+
+
+class SkeletonModel(Protocol):
+    """What a retargeter reads of a model (`model.protocol.PoseModel` has it): its skeleton's joints,
+    its training data's mean pose and its checkpoint's provenance (where a stored neutral is)."""
+
+    @property
+    def joint_names(self) -> Sequence[str]: ...
+
+    @property
+    def mean_pose(self) -> np.ndarray: ...
+
+    @property
+    def provenance(self) -> Mapping[str, Any]: ...
 
 
 class Retargeter:
@@ -67,16 +84,34 @@ class Retargeter:
         joint_names: tuple[str, ...] | list[str],
         mapping_name: str | None = None,
         neutral_pose: np.ndarray | None = None,
+        dataset_neutral: Any = None,
     ) -> "Retargeter":
         """Find the shipped mapping for these joint names (or the named one) and build a retargeter.
 
-        `neutral_pose` (J, 3), e.g. a model's `mean_pose` (its training data's mean), gives the
-        skeleton's neutral where the mapping file has none (`neutral.py`)."""
+        For a model, its skeleton's neutral (`neutral.py`) is, first, `dataset_neutral`: the table
+        `gesture-robot train` stored in its checkpoint (`neutral.stored_neutral(model.provenance)`),
+        measured on the very motion the model learned to imitate, whole (lean, tilt, head spread,
+        limbs); then the mapping file's `[neutral]`, another dataset's of that skeleton (trinity46's,
+        from the published model's data: what a model imported or trained before tables were stored
+        has, as it had); then `neutral_pose` (J, 3), e.g. the model's `mean_pose` (its training
+        data's mean), which gives lean and head tilt only: one averaged pose has no spread, so the
+        head's and limbs' ranges stay uncalibrated. A bad stored table is a `ConfigError` naming the
+        provenance key."""
         mapping = find_mapping(joint_names, mapping_name)
-        if mapping.neutral is None and neutral_pose is not None:
+        if dataset_neutral is not None:
+            neutral = neutral_from_table(dataset_neutral, None, PROVENANCE_KEY, CHECKPOINT_FIX)
+            mapping = mapping.with_neutral(neutral)
+        elif mapping.neutral is None and neutral_pose is not None:
             source = "the mean pose given for this skeleton"
             mapping = mapping.with_neutral(neutral_from_motion(mapping, neutral_pose[None], source, spread=False))
         return cls(robot, mapping)
+
+    @classmethod
+    def for_model(cls, robot: RobotDescription, model: SkeletonModel) -> "Retargeter":
+        """The retargeter for a model's output: its skeleton's mapping and neutral (`for_skeleton`: the
+        neutral its checkpoint stores, else the mapping's, else its mean pose's)."""
+        neutral = stored_neutral(model.provenance)
+        return cls.for_skeleton(robot, tuple(model.joint_names), neutral_pose=model.mean_pose, dataset_neutral=neutral)
 
     def _rest_in_human_terms(self) -> np.ndarray:
         soft = self.soft_limits

@@ -22,10 +22,11 @@ import os
 import threading
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gesture_robot.retarget.neutral import stored_neutral
 from gesture_robot.runtime.api_records import ApiRecords
 from gesture_robot.runtime.clocks import Clock, MonotonicClock, VirtualClock
 from gesture_robot.runtime.daemon_control import DaemonControl
@@ -91,13 +92,14 @@ class Daemon(DaemonParts):
         lookahead_s: float,
         joint_names: tuple[str, ...],
         mean_pose: np.ndarray | None,
+        dataset_neutral: Any,
         initial: np.ndarray,
     ) -> None:
         o = self.options
         self.stats = RuntimeStats(lookahead_s)
         self.fps = fps
-        retargeter = self.retargeter = make_retargeter(self.robot, joint_names, mean_pose)
-        self.joint_names, self.mean_pose = joint_names, mean_pose
+        retargeter = self.retargeter = make_retargeter(self.robot, joint_names, mean_pose, dataset_neutral)
+        self.joint_names, self.mean_pose, self.dataset_neutral = joint_names, mean_pose, dataset_neutral
         self.controller = make_controller(self.robot, self.config, initial, fps)
         self.recorder = CommandRecorder(self.robot, self.control_period_s, o.record_path) if o.record_path else None
         simulated = self.robot.bus.protocol == "mujoco" or o.sim
@@ -239,7 +241,7 @@ class Daemon(DaemonParts):
         self._saved_policy = current_thread_policy()
         raise_thread_priority(HELPER_PRIORITY)
         shorten_gil_slices(self.control_period_s)
-        self._build_control(clock, p.fps, p.lookahead_s, p.joint_names, p.mean_pose, initial)
+        self._build_control(clock, p.fps, p.lookahead_s, p.joint_names, p.mean_pose, p.dataset_neutral, initial)
         p.go()
         p.start_supervisor()
         if self.options.speak_path is not None:
@@ -298,7 +300,8 @@ class Daemon(DaemonParts):
         """The whole pipeline in this thread as fast as the CPU allows, on the virtual clock."""
         model = load_fast_model(self.config)
         fps = float(model.fps)
-        self._build_control(clock, fps, model.future_frames / fps, tuple(model.joint_names), model.mean_pose, initial)
+        names, neutral = tuple(model.joint_names), stored_neutral(model.provenance)
+        self._build_control(clock, fps, model.future_frames / fps, names, model.mean_pose, neutral, initial)
         play_file_fast(self, self.options, model, clock)
         return 0
 

@@ -12,7 +12,7 @@ import logging
 import queue
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from gesture_robot.config import DaemonConfig
 from gesture_robot.description import RobotDescription, load_robot
@@ -74,6 +74,7 @@ class DaemonParts:
         self.fps = 0.0  # the model's frame rate, once known
         self.joint_names: tuple[str, ...] = ()  # the model's skeleton, once known
         self.mean_pose: np.ndarray | None = None  # (J, 3) the model's training mean pose, once known
+        self.dataset_neutral: Any = None  # the skeleton neutral the model's checkpoint stores, if any
         self.retargeter: Retargeter | WordRetargeter | None = None
         self.controller: GestureController | None = None
         self.control: ControlLoop | None = None

@@ -71,7 +71,7 @@ def wire_live_speech(parts: DaemonParts, options: DaemonOptions, process: ModelP
     mode, for the model's skeleton and frame rate (`parts.retargeter` is already made)."""
     words = parts.words = DaemonWords(options.lexicon_path, parts.joint_names, parts.fps)
     parts.retargeter = WordRetargeter(built(parts.retargeter, "retargeter"), words.live, clock.now)
-    retarget = make_retargeter(parts.robot, parts.joint_names, parts.mean_pose)
+    retarget = make_retargeter(parts.robot, parts.joint_names, parts.mean_pose, parts.dataset_neutral)
     parts.speaker = SpeakMode(
         process.prepare_speech,
         lambda q: retarget.sequence(q)[0],

@@ -18,6 +18,7 @@ import numpy as np
 
 from gesture_robot.blas import use_threads
 from gesture_robot.errors import GestureRobotError
+from gesture_robot.retarget.neutral import stored_neutral
 from gesture_robot.runtime import stage_messages as messages
 from gesture_robot.runtime.child_start import die_with_parent, load_sampling_model
 from gesture_robot.runtime.pipeline import GesturePipeline
@@ -274,6 +275,7 @@ def child_main(conn: DaemonConnection, model_spec: ModelSpec, source_spec: Sourc
                 model=str(model.name),
                 needed_band_hz=float(model.needed_audio_band_hz),
                 trained_band_hz=float(model.trained_audio_band_hz),
+                dataset_neutral=stored_neutral(model.provenance),
             )
         )
         # Audio starts flowing only once the parent's control loop is ready for it, so a file

@@ -174,7 +174,7 @@ class ModelProcess:
         self.fps = message.fps
         self.lookahead_s = message.future_frames / message.fps
         self.joint_names = message.joint_names
-        self.mean_pose = message.mean_pose
+        self.mean_pose, self.dataset_neutral = message.mean_pose, message.dataset_neutral
         self.model_name = message.model
         self.band_hz = {"needed_hz": message.needed_band_hz, "trained_hz": message.trained_band_hz}
         self.stall_limit_s = model_stall_limit_s(self.stall_margin_s, message.work_period_s)

@@ -14,6 +14,7 @@ import math
 import queue
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -35,6 +36,7 @@ class Utterance:
     fps: float
     joint_names: tuple[str, ...]  # the model's skeleton joints (for the loop's retargeter)
     mean_pose: np.ndarray | None = None  # (J, 3) the model's training mean pose (that retargeter's neutral)
+    dataset_neutral: Any = None  # the skeleton neutral the model's checkpoint stores, before the mean pose's
 
 
 class OfflinePlayer:
@@ -63,7 +65,7 @@ class OfflinePlayer:
             bus,
             config,
             controller,
-            make_retargeter(robot, utterance.joint_names, utterance.mean_pose),
+            make_retargeter(robot, utterance.joint_names, utterance.mean_pose, utterance.dataset_neutral),
             queue.Queue(),
             self.clock,
             utterance.fps,

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import NamedTuple, TypeAlias
+from typing import Any, NamedTuple, TypeAlias
 
 import numpy as np
 
@@ -74,6 +74,9 @@ class Ready(NamedTuple):
     #: The bandwidth an input needs for this model, and the one it learned from, Hz.
     needed_band_hz: float
     trained_band_hz: float
+    #: The skeleton neutral its checkpoint stores (`retarget.neutral.stored_neutral`; None: none), as stored:
+    #: the retargeter's neutral before the mapping's and `mean_pose`'s.
+    dataset_neutral: dict[str, Any] | None = None
 
 
 class Band(NamedTuple):

@@ -8,7 +8,7 @@ limited-commands file shows exactly what the daemon would command.
 from __future__ import annotations
 
 import queue
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -50,13 +50,14 @@ def make_controller(
 
 
 def make_retargeter(
-    robot: RobotDescription, joint_names: tuple[str, ...], mean_pose: np.ndarray | None
+    robot: RobotDescription, joint_names: tuple[str, ...], mean_pose: np.ndarray | None, dataset_neutral: Any = None
 ) -> "Retargeter":
-    """The retargeter for the model's skeleton; `mean_pose` (J, 3), the model's training mean, gives the
-    skeleton's neutral where its mapping has none (a user's model on the TWH layout: `Retargeter.for_skeleton`)."""
+    """The retargeter for the model's skeleton: its neutral is `dataset_neutral`, the table the model's
+    checkpoint stores (`neutral.stored_neutral`), else the mapping's, else from `mean_pose` (J, 3), the
+    model's training mean (`Retargeter.for_skeleton` says why in that order)."""
     from gesture_robot.retarget import Retargeter
 
-    return Retargeter.for_skeleton(robot, joint_names, neutral_pose=mean_pose)
+    return Retargeter.for_skeleton(robot, joint_names, neutral_pose=mean_pose, dataset_neutral=dataset_neutral)
 
 
 def make_control_loop(

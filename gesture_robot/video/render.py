@@ -93,6 +93,7 @@ def render_video(
     from gesture_robot.errors import ConfigError
     from gesture_robot.paths import shown
     from gesture_robot.retarget import Retargeter
+    from gesture_robot.retarget.neutral import stored_neutral
     from gesture_robot.runtime.offline import OfflinePlayer, Utterance
     from gesture_robot.sim.mujoco_bus import MujocoBus
 
@@ -120,8 +121,9 @@ def render_video(
     speaking = speech_per_frame_with(options.config.audio, samples, sample_rate, positions.shape[0], model.fps)
     if options.gesture_layer is not None:
         positions, speaking = options.gesture_layer(positions, speaking, samples, sample_rate)
-    angles, _ = Retargeter.for_skeleton(robot, model.joint_names, neutral_pose=model.mean_pose).sequence(positions)
-    utterance = Utterance(angles, speaking, model.fps, tuple(model.joint_names), model.mean_pose)
+    angles, _ = Retargeter.for_model(robot, model).sequence(positions)
+    neutral = stored_neutral(model.provenance)
+    utterance = Utterance(angles, speaking, model.fps, tuple(model.joint_names), model.mean_pose, neutral)
     drawer = None
     world = SimWorld(robot)
     skeleton_world = None

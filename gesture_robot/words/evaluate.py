@@ -97,14 +97,12 @@ def speech_files(folder: Path) -> list[tuple[Path, Path | None, Path | None]]:
     return found
 
 
-def _retargeted(
-    robot: RobotDescription, joint_names: tuple[str, ...], mean_pose: np.ndarray, positions: np.ndarray
-) -> np.ndarray:
-    """(T, n) robot angles of `positions` (T, J, 3), a fresh retargeting from rest; `mean_pose` (J, 3),
-    the model's, gives the skeleton's neutral where its mapping has none, as in the runtime."""
+def _retargeted(robot: RobotDescription, model: PoseModel, positions: np.ndarray) -> np.ndarray:
+    """(T, n) robot angles of `positions` (T, J, 3), a fresh retargeting from rest, with the model's
+    skeleton neutral as in the runtime (`Retargeter.for_model`)."""
     from gesture_robot.retarget import Retargeter
 
-    return Retargeter.for_skeleton(robot, joint_names, neutral_pose=mean_pose).sequence(positions)[0]
+    return Retargeter.for_model(robot, model).sequence(positions)[0]
 
 
 def evaluate_words(
@@ -138,8 +136,8 @@ def evaluate_words(
             result.plain_unchanged += int(np.array_equal(laid, positions) and np.array_equal(speaking_laid, speaking))
             continue
         names = tuple(model.joint_names)
-        plain_angles = _retargeted(robot, names, model.mean_pose, positions)
-        laid_angles = _retargeted(robot, names, model.mean_pose, laid)
+        plain_angles = _retargeted(robot, model, positions)
+        laid_angles = _retargeted(robot, model, laid)
         plain = played_commands(robot, config, plain_angles, speaking_laid, model.fps, names)
         gestured = played_commands(robot, config, laid_angles, speaking_laid, model.fps, names)
         plans = hit_plans(
@@ -147,7 +145,7 @@ def evaluate_words(
             model.fps,
             hits,
             gestures.skeleton,
-            partial(_retargeted, robot, names, model.mean_pose),
+            partial(_retargeted, robot, model),
         )
         timings = stroke_timings(plans, model.fps, plain, gestured, period_s)
         for t in timings:
