@@ -9,7 +9,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import IO, Any, Callable
+from typing import IO, Any, Callable, TypeVar
 
 from cli_helpers import gesture_robot_command
 
@@ -73,8 +73,11 @@ def start_daemon_on(
     return subprocess.Popen(command, stdout=stdout, stderr=stderr, env=env, text=True)
 
 
+Process = TypeVar("Process", bound="subprocess.Popen[Any]")
+
+
 @contextmanager
-def reaped(process: subprocess.Popen[str]) -> Iterator[subprocess.Popen[str]]:
+def reaped(process: Process) -> Iterator[Process]:
     """The process, killed on the way out if it still runs (a check failed, or a stop hung): no
     daemon outlives its test to hold the emulator's port or the audio server."""
     try:

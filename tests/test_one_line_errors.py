@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile
+from e2e_helpers import reaped
 
 from gesture_robot.config import load_config
 from gesture_robot.description import load_robot
@@ -243,22 +244,14 @@ def test_a_zip_bomb_is_refused_from_its_declared_sizes_before_unpacking(tmp_path
 # ------------------------------------------------------------------ lying messages --
 def test_emulate_removes_its_link_on_sigterm(tmp_path):
     link = tmp_path / "ttyEMU"
-    process = subprocess.Popen(
-        [sys.executable, "-m", "gesture_robot", "emulate", "--link", str(link)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
+    emulate = [sys.executable, "-m", "gesture_robot", "emulate", "--link", str(link)]
+    with reaped(subprocess.Popen(emulate, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)) as process:
         deadline = time.monotonic() + 60
         while not link.is_symlink() and time.monotonic() < deadline and process.poll() is None:
             time.sleep(0.05)
         assert link.is_symlink(), process.stderr.read() if process.poll() is not None else "no link"
         process.send_signal(signal.SIGTERM)
         process.wait(timeout=20)
-    finally:
-        if process.poll() is None:
-            process.kill()
     assert process.returncode == 0
     assert not link.is_symlink() and not link.exists()
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from e2e_helpers import gesturing, goal_ticks, start_daemon_on, wait_for
+from e2e_helpers import gesturing, goal_ticks, reaped, start_daemon_on, wait_for
 from fault_helpers import as_hardware, received_limit_check
 from test_daemon import assert_limits_held, load_record, model_path  # noqa: F401  (session fixture)
 
@@ -71,15 +71,11 @@ def test_a_signal_mid_gesture_rests_turns_torque_off_writes_the_record_and_exits
     record = tmp_path / "run.npz"
     with ServoEmulator(robot, link_path=tmp_path / "ttyEMU") as emulator:
         as_hardware(emulator)  # arrivals stamped when they arrive, whatever this process does
-        process = _start_daemon(emulator, wav, model_path, record)
-        try:
+        with reaped(_start_daemon(emulator, wav, model_path, record)) as process:
             _wait_until_gesturing(emulator, process)
             sent_s = time.monotonic()
             process.send_signal(signum)
             _, stderr = process.communicate(timeout=30)
-        finally:
-            if process.poll() is None:
-                process.kill()
         torque = {sid: servo.get("torque_enable") for sid, servo in emulator.servos.items()}
         last_goal_ticks = goal_ticks(emulator)
         received = received_limit_check(emulator, robot, since_s=sent_s)

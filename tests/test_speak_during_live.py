@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile
-from e2e_helpers import holds_while_stopped
+from e2e_helpers import holds_while_stopped, reaped
 from test_daemon import SENTENCE, SPEECH_RATE, espeak, model_path  # noqa: F401  (session fixture)
 from test_live_audio import Daemon, pulse_env  # noqa: F401  (module fixture: a running null sink)
 
@@ -185,7 +185,7 @@ def test_a_long_speak_request_through_the_api_never_rests_a_live_microphone_run(
     daemon = Daemon(
         pulse_env, "--model", str(model_path), "--config", str(config), "--api-port", str(port), "--duration", "300"
     )
-    try:
+    with reaped(daemon.process):
         assert daemon.wait_for_line("running: microphone 'pulse'", 60), "\n".join(daemon.lines[-30:])
         time.sleep(1.0)
         status, body = _post(port, "/speak", {"path": str(long_speech)}, timeout_s=240)
@@ -195,6 +195,3 @@ def test_a_long_speak_request_through_the_api_never_rests_a_live_microphone_run(
         assert not [line for line in daemon.lines if "model stalled" in line], "\n".join(daemon.lines[-30:])
         assert _post(port, "/shutdown", {}, timeout_s=10)[0] == 200
         assert daemon.finish(60) == 0, "\n".join(daemon.lines[-30:])
-    finally:
-        if daemon.process.poll() is None:
-            daemon.process.kill()

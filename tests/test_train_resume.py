@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from e2e_helpers import reaped
 from train_helpers import train_args
 
 from gesture_robot.cli import main
@@ -54,15 +55,11 @@ def test_training_killed_mid_run_resumes_losing_at_most_the_epoch_in_progress(co
     ]
     state_file = state_path_for(output, "dae")
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    process = subprocess.Popen([*command, "--dae-epochs", "1000"], env=env, stderr=subprocess.PIPE)
-    try:
+    with reaped(subprocess.Popen([*command, "--dae-epochs", "1000"], env=env, stderr=subprocess.PIPE)) as process:
         _wait_for_epochs(state_file, 2, process, timeout_s=120)
         time.sleep(0.13)  # somewhere inside a later epoch
         process.send_signal(signal.SIGKILL)
         process.wait(timeout=10)
-    finally:
-        if process.poll() is None:
-            process.kill()
     saved = load_state(state_file)  # the file is whole after a kill
     assert saved.epochs_done >= 2 and not saved.finished
     done = saved.epochs_done
