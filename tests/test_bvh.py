@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -102,6 +103,44 @@ def test_written_file_reads_back_identically(tmp_path: Path) -> None:
     assert written.joints == original.joints
     assert written.frame_time_s == pytest.approx(original.frame_time_s)
     np.testing.assert_allclose(written.global_positions(True), original.global_positions(True), atol=1e-4)
+
+
+def test_joints_not_in_hierarchy_order_are_written_with_their_own_motion(tmp_path: Path) -> None:
+    """A skeleton listing a leg after an arm (as Talking With Hands' bones may be listed): the file is
+    written depth first (Hips, Spine, Arm, Arm's End Site, Leg), so its MOTION columns must be too, or
+    Arm's angles read back as Leg's."""
+    rotations = ("Zrotation", "Xrotation", "Yrotation")
+    given = (
+        BvhJoint("Hips", -1, (0.0, 90.0, 0.0), ("Xposition", "Yposition", "Zposition", *rotations), 0),
+        BvhJoint("Spine", 0, (0.0, 10.0, 0.0), rotations, 6),
+        BvhJoint("Leg", 0, (8.0, -40.0, 0.0), ("Xrotation", "Yrotation", "Zrotation"), 9),
+        BvhJoint("Arm", 1, (15.0, 20.0, 0.0), ("Yrotation", "Xrotation"), 12),
+        BvhJoint("Arm_End", 3, (25.0, 0.0, 0.0), is_end_site=True),
+    )
+    frames = np.random.default_rng(5).uniform(-90.0, 90.0, (4, 14))
+    original = BvhFile(joints=given, frames=frames, frame_time_s=1.0 / 30.0)
+    parsed = parse_bvh(write_bvh(tmp_path / "out_of_order.bvh", original))
+    assert parsed.names(True) == ("Hips", "Spine", "Arm", "Arm_End", "Leg")
+    expected = dict(zip(original.names(True), original.global_positions(True).transpose(1, 0, 2)))
+    for name, positions in zip(parsed.names(True), parsed.global_positions(True).transpose(1, 0, 2)):
+        np.testing.assert_allclose(positions, expected[name], atol=1e-3, err_msg=name)
+    assert [j.channels for j in parsed.joints] == [j.channels for j in (given[k] for k in (0, 1, 3, 4, 2))]
+
+
+def test_a_joint_without_its_own_columns_or_off_the_tree_is_refused() -> None:
+    given = (
+        BvhJoint("Hips", -1, (0.0, 0.0, 0.0), ("Zrotation",), 0),
+        BvhJoint("Spine", 0, (0.0, 10.0, 0.0), ("Zrotation",), 0),
+    )
+    with pytest.raises(ValueError, match="each of the frames' 2 columns once"):
+        bvh_text(BvhFile(joints=given, frames=np.zeros((3, 2)), frame_time_s=0.05))
+    looped = (
+        given[0],
+        replace(given[1], first_channel=1, parent_index=2),
+        replace(given[1], name="Arm", parent_index=1),
+    )
+    with pytest.raises(ValueError, match="2 of the joints are not under the root Hips"):
+        bvh_text(BvhFile(joints=looped, frames=np.zeros((3, 3)), frame_time_s=0.05))
 
 
 def test_forward_kinematics_in_chunks_equals_one_pass(monkeypatch: pytest.MonkeyPatch) -> None:

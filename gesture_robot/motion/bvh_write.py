@@ -1,8 +1,11 @@
 """Writing a `BvhFile` back to disk (the synthetic corpus and test fixtures use it).
 
 The text round-trips through `parse_bvh`: same hierarchy, channels and frame time, values to
-`decimals` places. Writes go to a temporary file first and are renamed into place, so a crash never
-leaves half a take behind.
+`decimals` places. The HIERARCHY is written depth first (each joint's children in the order the
+joints are given), and the MOTION columns follow that order, each joint's values taken from its own
+`first_channel`: joints given in another order (a skeleton listing its legs after its arms, where a
+depth-first file has them after the head) still parse back with each joint's own motion. Writes go
+to a temporary file first and are renamed into place, so a crash never leaves half a take behind.
 """
 
 from __future__ import annotations
@@ -24,6 +27,25 @@ def _format_offset(offset: tuple[float, float, float]) -> str:
     return " ".join(f"{v:.6f}" for v in offset)
 
 
+def _depth_first(joints: tuple[BvhJoint, ...], index: int) -> list[int]:
+    """The joints under `index` (itself first) in the order the HIERARCHY writes them."""
+    order = [index]
+    for child in _children(joints, index):
+        order.extend(_depth_first(joints, child))
+    return order
+
+
+def _motion_columns(bvh: BvhFile, order: list[int]) -> np.ndarray:
+    """`bvh.frames` with its columns in the file's channel order: each joint's, in `order`."""
+    columns = [j.first_channel + k for j in (bvh.joints[i] for i in order) for k in range(len(j.channels))]
+    if sorted(columns) != list(range(bvh.n_channels)):
+        raise ValueError(
+            f"the joints' channels do not name each of the frames' {bvh.n_channels} columns once: "
+            "give each joint its own columns (first_channel, then one per channel)"
+        )
+    return bvh.frames[:, columns]
+
+
 def _hierarchy_lines(joints: tuple[BvhJoint, ...], index: int, depth: int) -> list[str]:
     joint = joints[index]
     pad = "\t" * depth
@@ -43,15 +65,21 @@ def _hierarchy_lines(joints: tuple[BvhJoint, ...], index: int, depth: int) -> li
 
 
 def bvh_text(bvh: BvhFile, decimals: int = 4) -> str:
-    """The file contents. Joints must be listed parents first with channel columns in file order."""
+    """The file contents. Joints may be listed in any order; each joint's `first_channel` says where
+    its values are in `bvh.frames` (parse_bvh lists them depth first, the order written here)."""
     roots = [k for k, j in enumerate(bvh.joints) if j.parent_index < 0]
     if len(roots) != 1:
         raise ValueError(f"a BVH file has exactly one root joint, this one has {len(roots)}")
+    order = _depth_first(bvh.joints, roots[0])
+    if len(order) != len(bvh.joints):
+        unreached = len(bvh.joints) - len(order)
+        raise ValueError(f"{unreached} of the joints are not under the root {bvh.joints[roots[0]].name}")
+    frames = _motion_columns(bvh, order)
     out = io.StringIO()
     out.write("HIERARCHY\n")
     out.write("\n".join(_hierarchy_lines(bvh.joints, roots[0], 0)))
     out.write(f"\nMOTION\nFrames: {bvh.n_frames}\nFrame Time: {bvh.frame_time_s:.8f}\n")
-    np.savetxt(out, bvh.frames, fmt=f"%.{decimals}f", delimiter=" ")
+    np.savetxt(out, frames, fmt=f"%.{decimals}f", delimiter=" ")
     return out.getvalue()
 
 
