@@ -19,6 +19,9 @@ from typing import NamedTuple
 
 #: The protocol a robot file names for the simulated robot (no serial bus, no vendor entry).
 SIMULATED_PROTOCOL = "mujoco"
+#: The shipped robot file of the simulated robot: what `--sim` drives, and the robot of the offline
+#: commands (render, retarget, evaluate --words, bench) where none is named.
+SIMULATED_ROBOT = "nao_sim"
 
 
 class EmulatorParts(NamedTuple):

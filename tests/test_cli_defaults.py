@@ -16,8 +16,10 @@ import pytest
 from gesture_robot.bench import BenchOptions
 from gesture_robot.cli import bench as bench_command
 from gesture_robot.cli import build_parser
+from gesture_robot.cli import evaluate as evaluate_command
 from gesture_robot.cli import render as render_command
 from gesture_robot.cli import synth_corpus as corpus_command
+from gesture_robot.model.evaluate_options import EvaluationOptions
 from gesture_robot.model.train_options import SamplerTrainOptions, TrainOptions
 from gesture_robot.motion.synth_choices import CorpusOptions
 from gesture_robot.option_fields import default_of, options_from_arguments, shown_default
@@ -35,7 +37,10 @@ COMMANDS: tuple[tuple[str, tuple[str, ...], type, Callable[[argparse.Namespace],
     ("render", ("speech.wav", "-o", "robot.mp4"), RenderOptions, render_command.render_options),
     ("synth-corpus", ("corpus/",), CorpusOptions, corpus_command.corpus_options),
     ("bench", (), BenchOptions, bench_command.bench_options),
+    ("evaluate", ("corpus/",), EvaluationOptions, evaluate_command.evaluation_options),
 )
+#: Fields set by a flag the command writes itself (an append list, a list of names), not by `option`.
+HAND_WRITTEN = ("only", "subset")
 IDS = [f"{command}-{options_type.__name__}" for command, _, options_type, _ in COMMANDS]
 
 
@@ -54,7 +59,7 @@ def test_no_flag_given_builds_the_dataclasses_defaults(
     args = build_parser().parse_args([command, *required])
     options = build(args)
     for item in fields(options_type):
-        if item.metadata or item.name in ("only",):  # every option field, and bench's hand-written --only
+        if item.metadata or item.name in HAND_WRITTEN:
             assert getattr(options, item.name) == default_of(options_type, item.name), item.name
 
 
@@ -102,6 +107,13 @@ def test_a_flag_given_reaches_the_options() -> None:
     args = build_parser().parse_args(["bench", "--robot", "nao_dynamixel", "--only", "bus", "--reference", "ref/"])
     bench = bench_command.bench_options(args)
     assert (bench.robot, bench.only, bench.reference) == ("nao_dynamixel", ["bus", "reference"], Path("ref/"))
+    args = build_parser().parse_args(["evaluate", "c/", "--joints", "paper64", "-s", "RightHand", "--no-gestures"])
+    evaluation = evaluate_command.evaluation_options(args)
+    assert (evaluation.joint_set, evaluation.subset, evaluation.gesture_statistics) == (
+        "paper64",
+        ("RightHand",),
+        False,
+    )
 
 
 def test_the_daemon_run_with_no_flags_is_daemon_options_defaults() -> None:
@@ -121,3 +133,18 @@ def test_emulate_with_no_flags_is_the_emulators_defaults() -> None:
 
     args = build_parser().parse_args(["emulate"])
     assert (not args.no_wire_timing) == inspect.signature(ServoEmulator).parameters["wire_timing"].default
+
+
+@pytest.mark.parametrize("command", ["generate", "render"])
+def test_inference_threads_default_to_the_daemons(command: str) -> None:
+    """--threads not given: the config's [model] torch_threads, the daemon's own (no second 1 in a parser)."""
+    from gesture_robot.cli.sampling_args import inference_threads
+    from gesture_robot.config import load_config
+    from gesture_robot.errors import ConfigError
+
+    out = "o.npz" if command == "generate" else "o.mp4"
+    parse = build_parser().parse_args
+    assert inference_threads(parse([command, "a.wav", "-o", out])) == load_config().model.torch_threads
+    assert inference_threads(parse([command, "a.wav", "-o", out, "--threads", "3"])) == 3
+    with pytest.raises(ConfigError, match="--threads"):
+        inference_threads(parse([command, "a.wav", "-o", out, "--threads", "0"]))

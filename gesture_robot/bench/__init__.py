@@ -22,6 +22,7 @@ from pathlib import Path
 from gesture_robot.errors import GestureRobotError
 from gesture_robot.option_fields import option
 from gesture_robot.text_table import format_text_table
+from gesture_robot.vendors import SIMULATED_ROBOT
 
 log = logging.getLogger(__name__)
 
@@ -56,7 +57,7 @@ class BenchOptions:
 
     quick: bool = option(False, "seconds instead of minutes (rough figures)")
     port: str | None = option(None, "measure a real servo bus on this serial port instead of the emulator")
-    robot: str = option("nao_sim", "robot file for bus figures (default: {default})")
+    robot: str = option(SIMULATED_ROBOT, "robot file for bus figures (default: {default})")
     only: list[str] = field(default_factory=list)  # areas of BENCH_MODULES; empty: every one
     #: A checkout of the authors' demo (bench/reference.py).
     reference: Path | None = option(

@@ -46,7 +46,9 @@ DESCRIPTION = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--protocol", choices=PROTOCOLS, default=PROTOCOLS[0], help="wire protocol (default dynamixel)")
+    p.add_argument(
+        "--protocol", choices=PROTOCOLS, default=PROTOCOLS[0], help=f"wire protocol (default {PROTOCOLS[0]})"
+    )
     p.add_argument("--robot", help="robot file whose servos to emulate (default nao_dynamixel / nao_feetech)")
     p.add_argument(
         "--fault",

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from gesture_robot.cli.sampling_args import add_sampling_arguments, sampling_options
-from gesture_robot.model.train_options import split_fractions
+from gesture_robot.model.evaluate_options import EvaluationOptions
+from gesture_robot.option_fields import add_option_arguments, options_from_arguments
+from gesture_robot.vendors import SIMULATED_ROBOT
 
 if TYPE_CHECKING:
     from gesture_robot.model.gesture_stats import GestureStatsTable
@@ -60,36 +63,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("-o", "--output", type=Path, metavar="TABLE.csv", help="also save the table as CSV")
     p.add_argument("--histograms", type=Path, metavar="OUT.png", help="save the acceleration histograms (Fig. 5)")
-    p.add_argument(
-        "--split",
-        type=split_fractions,
-        default=None,
-        metavar="TR,VA,TE",
-        help="split to take the test files from (default: the models' own)",
-    )
-    p.add_argument("--seed", type=int, default=0, help="split seed, with --split (default 0)")
-    p.add_argument(
-        "--joints",
-        choices=("model", "paper64"),
-        default="model",
-        help="joints Table 1's measures average over: model (every joint the model predicts; default) "
-        "or paper64 (the paper's 64 nodes incl. End Sites: models trained with --end-sites on the "
-        "paper's skeleton); the table says which",
-    )
+    add_option_arguments(p, EvaluationOptions)  # --split, --seed, --joints, --no-gestures
     p.add_argument(
         "-s",
         "--select",
+        dest="subset",
         nargs="+",
+        type=str,
         metavar="JOINT",
-        default=None,
         help="only these joints of the set, as the authors' calc_errors.py -s (e.g. -s RightHand LeftHand)",
     )
     add_sampling_arguments(p, seed_flag="--sampling-seed")
-    p.add_argument(
-        "--no-gestures",
-        action="store_true",
-        help="skip the gesture statistics (they run each model twice more per file: full band and band-limited)",
-    )
     p.add_argument("--per-file", action="store_true", help="also print the gesture statistics of every file")
     p.add_argument(
         "--gestures-csv", type=Path, metavar="OUT.csv", help="save the gesture statistics (per file and overall) as CSV"
@@ -111,10 +95,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lexicon", type=Path, metavar="FILE", help="with --words: a gesture lexicon of your own")
     p.add_argument(
         "--robot",
-        default="nao_sim",
+        default=SIMULATED_ROBOT,
         metavar="ROBOT",
         help="with --words: the robot file whose simulated servos play the gestures, a name in robots/ "
-        "or a path (default: nao_sim)",
+        f"or a path (default: {SIMULATED_ROBOT})",
     )
 
 
@@ -151,16 +135,7 @@ def run(args: argparse.Namespace) -> int:
         from gesture_robot.model.fgd_embedder import FgdEmbedder
 
         embedder = FgdEmbedder.load(args.fgd_embedder)
-    evaluation = evaluate_models(
-        args.dataset,
-        models,
-        split=args.split,
-        seed=args.seed,
-        gesture_statistics=not args.no_gestures,
-        joint_set=args.joints,
-        subset=args.select,
-        fgd_embedder=embedder,
-    )
+    evaluation = evaluate_models(args.dataset, models, evaluation_options(args), fgd_embedder=embedder)
     print(f"test split: {len(evaluation.test_files)} files of {args.dataset}")
     print(format_table(evaluation))
     if args.output:
@@ -171,6 +146,13 @@ def run(args: argparse.Namespace) -> int:
         print("\ngesture statistics ('!' misses the goal):")
         _print_gestures(evaluation.gestures, args)
     return 0
+
+
+def evaluation_options(args: argparse.Namespace) -> EvaluationOptions:
+    """The split and joints the command line asks for (EvaluationOptions' defaults where a flag is
+    not given)."""
+    options: EvaluationOptions = options_from_arguments(EvaluationOptions, args)
+    return replace(options, subset=tuple(options.subset)) if options.subset is not None else options
 
 
 def _words(args: argparse.Namespace, model: PoseModel) -> int:

@@ -11,7 +11,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gesture_robot.cli.sampling_args import add_sampling_arguments, apply_sampling, sampling_options
+from gesture_robot.cli.sampling_args import (
+    add_sampling_arguments,
+    add_threads_argument,
+    apply_sampling,
+    inference_threads,
+    sampling_options,
+)
 
 if TYPE_CHECKING:
     from gesture_robot.audio.vad import SpeechPerFrame
@@ -52,12 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "recipe's steadied average over shifted analyses, where it asks for one)",
     )
     parser.add_argument("--plot", type=Path, metavar="OUT.png", help="also draw hand and head trajectories")
-    parser.add_argument(
-        "--threads",
-        type=int,
-        default=1,
-        help="threads for inference (numpy's BLAS, torch for a torch model; default 1, as the daemon uses)",
-    )
+    add_threads_argument(parser)
     add_sampling_arguments(parser)
 
 
@@ -78,14 +79,13 @@ def run(args: argparse.Namespace) -> int:
     from gesture_robot.model.steadied import phases_for
     from gesture_robot.paths import resolve_model
 
-    if args.threads < 1:
-        raise ConfigError(None, "--threads", f"{args.threads} is not a thread count", "give 1 or more")
+    threads = inference_threads(args)
     if args.output.suffix != ".npz":
         raise ConfigError(None, "--output", f"{args.output} does not end in .npz", "name the output OUT.npz")
     sampling_options(args)  # a bad --temperature is refused before anything is read
     resolve_model(args.model)  # so is an unknown model name
     reader = AudioReader(args.audio)  # a bad file is refused before the model loads
-    use_threads(args.threads)
+    use_threads(threads)
     model = apply_sampling(load_model(args.model), args)
     block_samples = int(READ_BLOCK_SECONDS * reader.sample_rate)
     model.bandwidth_guard().check_blocks(lambda: reader.blocks(block_samples), reader.sample_rate, reader.where)

@@ -7,8 +7,14 @@ import logging
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from gesture_robot.cli.sampling_args import add_sampling_arguments, apply_sampling
+from gesture_robot.cli.sampling_args import (
+    add_sampling_arguments,
+    add_threads_argument,
+    apply_sampling,
+    inference_threads,
+)
 from gesture_robot.option_fields import add_option_arguments, default_of, options_from_arguments
+from gesture_robot.vendors import SIMULATED_ROBOT
 from gesture_robot.video.render_options import RenderOptions
 
 if TYPE_CHECKING:
@@ -49,9 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--robot",
-        default="nao_sim",
+        default=SIMULATED_ROBOT,
         metavar="ROBOT",
-        help="robot file (name in robots/ or path) whose limits apply (default: nao_sim)",
+        help=f"robot file (name in robots/ or path) whose limits apply (default: {SIMULATED_ROBOT})",
     )
     add_option_arguments(parser, RenderOptions)  # --fps, --camera, --skeleton, --no-labels
     width, height = default_of(RenderOptions, "width"), default_of(RenderOptions, "height")
@@ -63,12 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, help="a TOML file overriding config/default.toml, as for `run`")
     parser.add_argument("--still", type=Path, metavar="OUT.png", help="also save one frame as PNG")
     parser.add_argument("--still-at", type=float, metavar="SECONDS", help="time of that frame (default: the middle)")
-    parser.add_argument(
-        "--threads",
-        type=int,
-        default=1,
-        help="threads for inference (numpy's BLAS, torch for a torch model; default 1)",
-    )
+    add_threads_argument(parser)
     parser.add_argument(
         "--text",
         type=Path,
@@ -114,8 +115,6 @@ def _check(args: argparse.Namespace) -> None:
         raise ConfigError(None, "--output", f"{args.output} does not end in .mp4", "name the output OUT.mp4")
     if args.fps is not None and not 20.0 <= args.fps <= 60.0:
         raise ConfigError(None, "--fps", f"{args.fps} is outside 20..60", "give a video rate from 20 to 60")
-    if args.threads < 1:
-        raise ConfigError(None, "--threads", f"{args.threads} is not a thread count", "give 1 or more")
     if args.still is not None and args.still.suffix.lower() != ".png":
         raise ConfigError(None, "--still", f"{args.still} does not end in .png", "name it OUT.png")
 
@@ -185,8 +184,9 @@ def run(args: argparse.Namespace) -> int:
     from gesture_robot.video.render import render_video
 
     options = render_options(args)
+    threads = inference_threads(args, options.config)
     robot = load_robot(args.robot)
-    use_threads(args.threads)
+    use_threads(threads)
     model = apply_sampling(load_model(args.model), args)
     options = replace(options, gesture_layer=_gesture_layer(args, model))
     result = render_video(

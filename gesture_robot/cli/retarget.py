@@ -39,10 +39,14 @@ examples:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from gesture_robot.retarget.mapping import MAPPINGS
+    from gesture_robot.vendors import SIMULATED_ROBOT
 
     parser.add_argument("motion", type=Path, metavar="MOTION.npz", help="output of `gesture-robot generate`")
     parser.add_argument(
-        "--robot", default="nao_sim", metavar="ROBOT", help="robot file: a name in robots/ or a path (default: nao_sim)"
+        "--robot",
+        default=SIMULATED_ROBOT,
+        metavar="ROBOT",
+        help=f"robot file: a name in robots/ or a path (default: {SIMULATED_ROBOT})",
     )
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="ANGLES.npz", help="where to write")
     parser.add_argument(

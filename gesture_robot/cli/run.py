@@ -39,10 +39,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from gesture_robot.cli.sampling_args import add_sampling_arguments
     from gesture_robot.ranges import AMPLITUDE_RANGE, IDLE_MODES
     from gesture_robot.vendors import SERIAL_PROTOCOLS as PROTOCOLS
+    from gesture_robot.vendors import SIMULATED_ROBOT
+    from gesture_robot.words import DEFAULT_VOICE
 
     low, high = AMPLITUDE_RANGE
     where = p.add_argument_group("robot")
-    where.add_argument("--sim", action="store_true", help="drive the simulated MuJoCo robot (robot nao_sim)")
+    where.add_argument("--sim", action="store_true", help=f"drive the simulated MuJoCo robot (robot {SIMULATED_ROBOT})")
     where.add_argument("--port", help="serial port of a real servo bus (e.g. /dev/ttyUSB0, or an emulator's pty)")
     where.add_argument("--robot", help="robot file name in robots/ or a path (default: config [robot] file)")
     where.add_argument("--protocol", choices=PROTOCOLS, help="bus protocol (default: the robot file's)")
@@ -58,7 +60,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--voice",
         metavar="ENGINE[:NAME]",
         help="TTS voice for --say and the API's /say: espeak-ng[:VOICE], festival[:VOICE] or "
-        "flite[:VOICE] (default espeak-ng:en)",
+        f"flite[:VOICE] (default {DEFAULT_VOICE})",
     )
     speech.add_argument(
         "--lexicon",
@@ -135,12 +137,12 @@ def _robot_file(args: argparse.Namespace, configured: str) -> str | None:
     """--robot, else nao_sim for --sim; with --port and the (simulated) configured robot, the
     shipped robot file for that bus protocol; None keeps the configured one."""
     from gesture_robot.description import load_robot
-    from gesture_robot.vendors import SERIAL_PROTOCOLS, example_robot
+    from gesture_robot.vendors import SERIAL_PROTOCOLS, SIMULATED_ROBOT, example_robot
 
     if args.robot:
         return args.robot
     if args.sim:
-        return "nao_sim"
+        return SIMULATED_ROBOT
     if args.port and load_robot(configured).bus.protocol == "mujoco":
         return example_robot(args.protocol or SERIAL_PROTOCOLS[0])
     return None

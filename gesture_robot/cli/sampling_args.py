@@ -1,4 +1,4 @@
-"""The sampling options every command that runs a model takes: one definition."""
+"""The options every command that runs a model offline takes (sampling, inference threads): one definition."""
 
 from __future__ import annotations
 
@@ -37,6 +37,32 @@ def add_sampling_arguments(
         f"(deterministic), 1 = as learned (default {where} temperature); "
         f"{low:g}..{high:g}",
     )
+
+
+def add_threads_argument(parser: argparse._ActionsContainer) -> None:
+    """--threads: None means the daemon's own (config [model] torch_threads), read when the
+    command runs (`inference_threads`), so the default lives in config/default.toml only."""
+    parser.add_argument(
+        "--threads",
+        type=int,
+        metavar="N",
+        help="threads for inference (numpy's BLAS, torch for a torch model; default: config [model] "
+        "torch_threads, as the daemon uses)",
+    )
+
+
+def inference_threads(args: argparse.Namespace, config: Any = None) -> int:
+    """--threads, else `config`'s (default: config/default.toml) [model] torch_threads; a
+    ConfigError for a count below 1."""
+    from gesture_robot.errors import ConfigError
+
+    if args.threads is None:
+        from gesture_robot.config import load_config
+
+        return int((config or load_config()).model.torch_threads)
+    if args.threads < 1:
+        raise ConfigError(None, "--threads", f"{args.threads} is not a thread count", "give 1 or more")
+    return int(args.threads)
 
 
 def sampling_options(args: argparse.Namespace) -> Any:

@@ -37,8 +37,9 @@ TO_DAEMON_ARGUMENTS = frozenset({"text", "voice", "config", "api_port", "to_daem
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from gesture_robot.cli import run
+    from gesture_robot.words import MAX_TEXT_CHARS
 
-    parser.add_argument("text", metavar="TEXT", help="what to say (UTF-8, at most 5000 characters)")
+    parser.add_argument("text", metavar="TEXT", help=f"what to say (UTF-8, at most {MAX_TEXT_CHARS} characters)")
     which = parser.add_mutually_exclusive_group()
     which.add_argument(
         "--to-daemon",

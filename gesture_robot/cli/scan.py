@@ -36,7 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--protocol",
         choices=PROTOCOLS,
         default=PROTOCOLS[0],
-        help="wire protocol: dynamixel (2.0) or feetech (STS/SCS); default dynamixel",
+        help=f"wire protocol: dynamixel (2.0) or feetech (STS/SCS); default {PROTOCOLS[0]}",
     )
     p.add_argument(
         "--baud",

@@ -14,21 +14,24 @@ from __future__ import annotations
 
 import csv
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from tqdm import tqdm
 
 from gesture_robot.audio.recipes import FeatureRecipe
 from gesture_robot.errors import GestureRobotError
+from gesture_robot.model.evaluate_options import JOINT_SETS, EvaluationOptions
 from gesture_robot.model.fgd_embedder import FgdEmbedder, fgd
 from gesture_robot.model.gesture_stats import GestureStatsTable, arm_joints, dataset_stats, lateral_axis_of
 from gesture_robot.model.metrics import FileMetrics, MetricSummary, acceleration_magnitudes, file_metrics, summarise
 from gesture_robot.model.protocol import PoseModel
 from gesture_robot.model.sampling import SamplingOptions
+from gesture_robot.model.train_options import TrainOptions
 from gesture_robot.motion import Pair, Take, discover_pairs, load_takes, split_pairs
+from gesture_robot.option_fields import default_of
 from gesture_robot.text_table import format_text_table
 
 log = logging.getLogger(__name__)
@@ -71,7 +74,6 @@ PAPER64_JOINTS: tuple[str, ...] = (
     "RightToeBase",
     "RightToeBase_End",
 )
-JOINT_SETS = ("model", "paper64")
 
 
 @dataclass(frozen=True)
@@ -83,7 +85,7 @@ class JointSelection:
 
 
 def select_joints(
-    joint_names: Sequence[str], joint_set: str = "model", subset: Sequence[str] | None = None
+    joint_names: Sequence[str], joint_set: str = JOINT_SETS[0], subset: Sequence[str] | None = None
 ) -> JointSelection:
     """The joints of `joint_set` ("model": every joint the model predicts; "paper64": Table 1's
     64 nodes incl. End Sites), narrowed to `subset` (the authors' `calc_errors.py -s JOINT ...`)."""
@@ -174,7 +176,7 @@ def choose_test_pairs(
                 )
             return found
     try:
-        return list(split_pairs(pairs, split or (0.9, 0.05, 0.05), seed=seed).test)
+        return list(split_pairs(pairs, split or default_of(TrainOptions, "split"), seed=seed).test)
     except ValueError as exc:
         raise GestureRobotError(f"{dataset}: cannot split {len(pairs)} pairs: {exc}") from None
 
@@ -201,22 +203,21 @@ def _load_for(
 def evaluate_models(
     dataset: str | Path,
     models: dict[str, PoseModel],
-    split: Sequence[float] | None = None,
-    seed: int = 0,
-    gesture_statistics: bool = True,
-    joint_set: str = "model",
-    subset: Sequence[str] | None = None,
+    options: EvaluationOptions | None = None,
     fgd_embedder: "FgdEmbedder | None" = None,
+    **settings: Any,
 ) -> Evaluation:
-    """Evaluate each named model on the test split (see module docstring); with
-    `gesture_statistics`, also the six gesture figures (`gesture_stats.py`) of each model on the
-    test files' audio and of the ground truth. `joint_set` / `subset`: the joints the table's
-    measures average over (`select_joints`); the histograms always use every joint. With
-    `fgd_embedder` (trained on this dataset: `train --stage fgd-embedder`), also each row's FGD to
-    the test split's motion."""
+    """Evaluate each named model on the test split (see module docstring). `options` (default:
+    `EvaluationOptions()`, the one home of the defaults), with `settings` (its fields by name:
+    `split=(4, 1, 1)`) over it: with `gesture_statistics`, also the six gesture figures
+    (`gesture_stats.py`) of each model on the test files' audio and of the ground truth;
+    `joint_set` / `subset`: the joints the table's measures average over (`select_joints`); the
+    histograms always use every joint. With `fgd_embedder` (trained on this dataset: `train
+    --stage fgd-embedder`), also each row's FGD to the test split's motion."""
+    options = replace(options or EvaluationOptions(), **settings)
     if not models:
         raise GestureRobotError("no model to evaluate; give --model")
-    pairs = choose_test_pairs(dataset, list(models.values()), split, seed)
+    pairs = choose_test_pairs(dataset, list(models.values()), options.split, options.seed)
     cache: dict[str, list[Take]] = {}
     summaries: list[MetricSummary] = []
     accelerations: dict[str, np.ndarray] = {}
@@ -228,7 +229,7 @@ def evaluate_models(
         if not takes:
             raise GestureRobotError(f"{dataset}: no usable test file (of {len(pairs)}) for model {name}")
         _check_skeleton(model, name, takes[0].joint_names)
-        selection = select_joints(model.joint_names, joint_set, subset)
+        selection = select_joints(model.joint_names, options.joint_set, options.subset)
         joints = list(selection.indices)
         predictions = [
             model.predict_features(t.features)
@@ -250,7 +251,7 @@ def evaluate_models(
     summaries.append(summarise(GROUND_TRUTH, per_file[GROUND_TRUTH], first.fps))
     accelerations[GROUND_TRUTH] = np.concatenate([acceleration_magnitudes(t.positions) for t in reference_takes])
     gestures = None
-    if gesture_statistics:
+    if options.gesture_statistics:
         arm = arm_joints(reference_takes[0].joint_names, lateral_axis_of(first.skeleton.up_axis, first.skeleton.facing))
         gestures = dataset_stats(
             pairs, models, {t.name: t.positions for t in reference_takes}, arm, GROUND_TRUTH, first.fps

@@ -16,11 +16,9 @@ import threading
 import numpy as np
 
 from gesture_robot.errors import ConfigError
+from gesture_robot.words import DEFAULT_VOICE
 from gesture_robot.words.timed_words import WORD_PATTERN as _TEXT_WORD
 from gesture_robot.words.timed_words import TimedWord, Utterance, normalise
-
-#: espeak-ng's English, the default voice of every engine-less request.
-DEFAULT_VOICE = "espeak-ng:en"
 
 # speak_lib.h (espeak-ng 1.51): enum values and the event record.
 _AUDIO_OUTPUT_SYNCHRONOUS = 2

@@ -25,6 +25,7 @@ import numpy as np
 
 from gesture_robot.errors import ConfigError
 from gesture_robot.paths import shown
+from gesture_robot.words import DEFAULT_VOICE
 from gesture_robot.words.measure import StrokeTiming, hit_plans, played_commands, stroke_timings
 from gesture_robot.words.plan import UtteranceGestures, WordTimes, words_for_recording
 from gesture_robot.words.timed_words import read_words_json
@@ -179,7 +180,7 @@ WITHOUT_WORDS = (
 
 def words_corpus(
     folder: Path,
-    voice: str = "espeak-ng:en",
+    voice: str = DEFAULT_VOICE,
     texts: tuple[str, ...] = WITH_WORDS + WITHOUT_WORDS,
     reference_voice: str | None = "festival",
 ) -> Path:

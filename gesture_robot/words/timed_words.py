@@ -17,10 +17,8 @@ import numpy as np
 
 from gesture_robot.errors import ConfigError
 from gesture_robot.paths import shown
+from gesture_robot.words import MAX_TEXT_CHARS
 
-#: The longest text one say/speak request takes: about 5 minutes of speech at 150 words a
-#: minute and 6 characters a word. A longer text is a programme, not an utterance: split it.
-MAX_TEXT_CHARS = 5000
 #: The most words one JSON of timed words (or one POST /words) may hold.
 MAX_WORDS = 2000
 

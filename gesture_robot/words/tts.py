@@ -21,7 +21,8 @@ import tempfile
 from pathlib import Path
 
 from gesture_robot.errors import ConfigError
-from gesture_robot.words.espeak import DEFAULT_VOICE, espeak_engine
+from gesture_robot.words import DEFAULT_VOICE
+from gesture_robot.words.espeak import espeak_engine
 from gesture_robot.words.timed_words import TimedWord, Utterance, normalise
 
 ENGINES = ("espeak-ng", "festival", "flite")
