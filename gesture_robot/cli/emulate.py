@@ -49,7 +49,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--protocol", choices=PROTOCOLS, default=PROTOCOLS[0], help=f"wire protocol (default {PROTOCOLS[0]})"
     )
-    p.add_argument("--robot", help="robot file whose servos to emulate (default nao_dynamixel / nao_feetech)")
+    examples = " / ".join(example_robot(protocol) for protocol in PROTOCOLS)
+    p.add_argument("--robot", help=f"robot file whose servos to emulate (default {examples})")
     p.add_argument(
         "--fault",
         action="append",

@@ -44,13 +44,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         help="baud rate (default: the robot file's [bus] baud, 1000000 for the shipped robots)",
     )
-    p.add_argument("--ids", default="0-252", help="ids to ping, e.g. 1-14 or 1,2,5 (default 0-252)")
-    p.add_argument("--robot", help="robot file naming the joints (default: nao_dynamixel / nao_feetech)")
+    p.add_argument("--ids", default="0-252", help="ids to ping, e.g. 1-14 or 1,2,5 (default %(default)s)")
+    examples = " / ".join(example_robot(protocol) for protocol in PROTOCOLS)
+    p.add_argument("--robot", help=f"robot file naming the joints (default: {examples})")
     p.add_argument(
         "--timeout-ms",
         type=float,
         default=10.0,
-        help="extra wait for each reply beyond wire time and adapter latency (default 10)",
+        help="extra wait for each reply beyond wire time and adapter latency (default %(default)g)",
     )
 
 
