@@ -77,14 +77,13 @@ def test_the_parser_gives_no_default_and_the_help_shows_the_dataclasses(
 
 
 def test_render_size_help_and_camera_choices_are_the_options_and_the_models() -> None:
-    from gesture_robot.sim.body_model import CAMERAS
-    from gesture_robot.video.render_options import CAMERAS as RENDER_CAMERAS
+    from gesture_robot.sim.world import CAMERAS
 
     by_dest = {action.dest: action for action in _subparser("render")._actions}
     assert by_dest["size"].default is None
     width, height = default_of(RenderOptions, "width"), default_of(RenderOptions, "height")
     assert f"(default {width}x{height})" in (by_dest["size"].help or "")
-    assert RENDER_CAMERAS == CAMERAS  # the views the simulated robot's model has
+    assert by_dest["camera"].choices == CAMERAS  # the views the simulated robot's model has
 
 
 def test_a_flag_given_reaches_the_options() -> None:

@@ -9,7 +9,7 @@ URDF lacks is filled in here, the same way for every robot:
   figures of MuJoCo Menagerie's Robotis OP3 (`DEFAULT_KP_NM_RAD`, `DEFAULT_FORCE_NM`), and
   joint damping / armature of that model where the file gives none (an undamped URDF joint
   under a stiff position servo would ring);
-- the cameras render and the CLI name (`CAMERAS`: "front", "three_quarter"), placed from the
+- the cameras render and the CLI name (`gesture_robot.sim.CAMERAS`: "front", "three_quarter"), placed from the
   model's own extent, where the file has none;
 - for a URDF, contacts off (as in the shipped MJCFs: the torso is fixed and keeping the hands out
   of the body is the retargeting's job) and its `<collision>` shapes drawn (MuJoCo keeps those of
@@ -30,9 +30,8 @@ import mujoco  # noqa: E402  (MUJOCO_GL must be set first)
 
 from gesture_robot.description import RobotDescription  # noqa: E402
 from gesture_robot.errors import ConfigError  # noqa: E402
+from gesture_robot.sim import CAMERAS  # noqa: E402  (every model has them after compiling; placed here)
 
-#: Cameras every model has after compiling (the MJCF's own, else placed here).
-CAMERAS: tuple[str, ...] = ("front", "three_quarter")
 #: Position-servo figures for joints whose model has no actuator: MuJoCo Menagerie,
 #: robotis_op3/op3.xml, default class (kp 21.1 N m/rad, forcerange +-5 N m, damping 1.084
 #: N m s/rad, armature 0.045 kg m^2) -- a Dynamixel-driven humanoid's joints.

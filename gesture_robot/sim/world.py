@@ -35,7 +35,8 @@ import mujoco  # noqa: E402  (MUJOCO_GL must be set first)
 from gesture_robot.description import RobotDescription, load_robot  # noqa: E402
 from gesture_robot.errors import ConfigError, GestureRobotError  # noqa: E402
 from gesture_robot.paths import sim_dir  # noqa: E402
-from gesture_robot.sim.body_model import CAMERAS, compile_body_model  # noqa: E402
+from gesture_robot.sim import CAMERAS  # noqa: E402
+from gesture_robot.sim.body_model import compile_body_model  # noqa: E402
 
 log = logging.getLogger(__name__)
 

@@ -10,14 +10,12 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Callable
 
 from gesture_robot.option_fields import option
+from gesture_robot.sim import CAMERAS
 
 if TYPE_CHECKING:
     import numpy as np
 
     from gesture_robot.config import DaemonConfig
-
-#: The views the simulated robot's model has (`sim.body_model.CAMERAS`, which imports MuJoCo).
-CAMERAS: tuple[str, ...] = ("front", "three_quarter")
 
 
 def _daemon_config() -> DaemonConfig:
