@@ -76,14 +76,15 @@ class PreparedDataset:
 def prepare_dataset(
     source: str | Path,
     recipe: "FeatureRecipe",
-    split: Sequence[float] = (0.9, 0.05, 0.05),
-    seed: int = 0,
+    split: Sequence[float],
+    seed: int,
     progress: bool = True,
     parts: Sequence[str] = ("train", "validation", "test"),
     include_end_sites: bool = False,
 ) -> PreparedDataset:
     """Find the pairs, split them by file and load the parts asked for (others stay empty).
 
+    `split` and `seed` have no defaults here: the training options' (`TrainOptions`) are theirs.
     include_end_sites: the BVH End Sites are joints of the skeleton (`<parent>_End`).
     """
     pairs = discover_pairs(source)
