@@ -63,7 +63,8 @@ IDLE_ADVANCE_S = 0.01
 class EmulatorStats:
     packets: int = 0
     replies: int = 0
-    #: Bytes of the client's whole packets, and of the status packets written back (not noise).
+    #: Bytes of the client's whole packets, and of the status packets written back (not noise),
+    #: each counted before its reply goes out (`stats` is read without the serving thread's lock).
     packet_bytes: int = 0
     reply_bytes: int = 0
     noise_bytes: int = 0
@@ -341,9 +342,9 @@ class ServoEmulator(EmulatorControls):
     def _flush_due(self, now: float) -> None:
         while self._outgoing and self._outgoing[0][0] <= now + 50e-6:
             _, _, data = heapq.heappop(self._outgoing)
+            self.stats.reply_bytes += len(data)  # before the write: a client holding the reply finds it counted
             self._write(data)
             self.stats.replies += 1
-            self.stats.reply_bytes += len(data)
 
     def _write(self, data: bytes) -> None:
         self.pty.write(data)
