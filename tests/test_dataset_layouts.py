@@ -26,19 +26,26 @@ SECONDS = 1.5
 
 
 def _wav(path: Path, sample_rate: int, channels: int = 1, seconds: float = SECONDS) -> Path:
+    """A voiced tone, 16-bit PCM in a .wav; another suffix (.mp3, .flac) picks that format."""
     path.parent.mkdir(parents=True, exist_ok=True)
     times = np.arange(int(seconds * sample_rate)) / sample_rate
     voice = 0.3 * np.sin(2 * np.pi * 160 * times) * (0.5 + 0.5 * np.sin(2 * np.pi * 4 * times))
-    sf.write(path, np.repeat(voice[:, None], channels, axis=1).astype(np.float32), sample_rate, subtype="PCM_16")
+    subtype = "PCM_16" if path.suffix == ".wav" else None
+    sf.write(path, np.repeat(voice[:, None], channels, axis=1).astype(np.float32), sample_rate, subtype=subtype)
     return path
 
 
-def joints_of(spec: list[tuple[str, str | None, tuple[float, float, float]]]) -> tuple[BvhJoint, ...]:
-    """BVH joints from (name, parent name or None for the root, offset), in file order."""
+def joints_of(
+    spec: list[tuple[str, str | None, tuple[float, float, float]]],
+    root_channels: tuple[str, ...] = ROOT_CHANNELS,
+    rotation_channels: tuple[str, ...] = ROTATION_CHANNELS,
+) -> tuple[BvhJoint, ...]:
+    """BVH joints from (name, parent name or None for the root, offset), in file order (Trinity's
+    channels unless others are given)."""
     index = {name: i for i, (name, _, _) in enumerate(spec)}
     joints, column = [], 0
     for name, parent, offset in spec:
-        channels = ROOT_CHANNELS if parent is None else ROTATION_CHANNELS
+        channels = root_channels if parent is None else rotation_channels
         joints.append(BvhJoint(name, -1 if parent is None else index[parent], offset, channels, column))
         column += len(channels)
     return tuple(joints)

@@ -3,44 +3,52 @@
 `gesture-robot train` measures the neutral of the training split's motion (lean, head tilt, head
 spread and every limb's reach) and stores it in the checkpoint; every retargeter made for the model
 (`Retargeter.for_model`, the runtime's `make_retargeter`) takes it before the mapping file's table
-and the mean pose. There is no Talking With Hands motion on this machine, so a small GENEA 2023
-folder is written here in the TWH skeleton (its bone names; BVH at 30 fps) whose speaker moves as
-motion capture does and as no mapping's table knows: the head 22 deg forward nodding +-14 deg, the
-spine 8 deg back, the upper arms swinging from near the horizontal to hanging and from 20 deg back
-to 70 deg forward, the elbows bending 20-130 deg. Read through the mean pose alone (lean and tilt,
-what such a model had before), OP3's elbows sit within 0.01 rad of their limits in about 27-29 % of
-the frames; through the stored neutral no joint of any shipped robot does in more than 2 %.
+and the mean pose. There is no real motion capture on this machine, so a small dataset is written
+here in each supported skeleton that has no table of its own, as its dataset ships it: a GENEA 2023
+folder in the Talking With Hands skeleton (`twh`: its bone names, BVH at 30 fps) and a folder of
+audio + BVH pairs in Takeuchi et al.'s Perception Neuron skeleton (`takeuchi64`, the generic layout
+`train` reads it as). In both the speaker moves as motion capture does and as no mapping's table
+knows: the head 22 deg forward nodding +-14 deg, the spine 8 deg back, the upper arms swinging from
+near the horizontal to hanging and from 20 deg back to 70 deg forward, the elbows bending 20-130 deg.
+Read through the mean pose alone (lean and tilt, what such a model had before), OP3's elbows sit
+within 0.01 rad of their limits in about a quarter of the frames; through the stored neutral no
+joint of any shipped robot should in more than 2 %: true of the TWH case, not yet of Takeuchi's
+(OP3's left elbow, 5.5 %; `LIMIT_CASES` says why).
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 from test_dataset_layouts import _wav, joints_of
 
 from gesture_robot.description import load_robot
 from gesture_robot.errors import ConfigError
 from gesture_robot.motion.bvh import BvhFile, BvhJoint
 from gesture_robot.motion.bvh_write import write_bvh
+from gesture_robot.motion.dataset import scan_folder
+from gesture_robot.motion.rotations import euler_to_matrices
 from gesture_robot.retarget import MAPPINGS, Retargeter, find_mapping
 from gesture_robot.retarget.neutral import LIMBS, PROVENANCE_KEY, neutral_from_table, stored_neutral
 from gesture_robot.retarget.neutral_fit import neutral_from_motion
 from gesture_robot.retarget.quality import at_limit_share
 
 BODIES = ("nao_sim", "op3", "poppy_torso")
-BVH_FPS = 30.0
-TAKES, SECONDS = 4, 6.0
+TAKES, SECONDS, AUDIO_RATE = 4, 6.0, 16_000
+Spec = list[tuple[str, str | None, tuple[float, float, float]]]
 
 
 def _twh_skeleton() -> tuple[BvhJoint, ...]:
     """The Talking With Hands bones the mapping reads (and the clavicles and twist bones between),
     in hierarchy order, at rest in a T-pose: Y up, the speaker's left +X, facing +Z."""
-    spec: list[tuple[str, str | None, tuple[float, float, float]]] = [("body_world", None, (0.0, 0.0, 0.0))]
+    spec: Spec = [("body_world", None, (0.0, 0.0, 0.0))]
     parent = "body_world"
     for name, length in (("b_root", 95.0), ("b_spine0", 8.0), ("b_spine1", 10.0), ("b_spine2", 10.0)):
         spec.append((name, parent, (0.0, length, 0.0)))
@@ -59,61 +67,174 @@ def _twh_skeleton() -> tuple[BvhJoint, ...]:
     return joints_of(spec)
 
 
-def _take(joints: tuple[BvhJoint, ...], phase: float) -> np.ndarray:
-    """(N, C) channel values of one take (degrees; rotations Z, X, Y intrinsic, as the joints list them)."""
-    times = np.arange(int(round(SECONDS * BVH_FPS))) / BVH_FPS
-    frames = np.zeros((times.size, sum(len(j.channels) for j in joints)))
-    column = {j.name: {c[0]: j.first_channel + k for k, c in enumerate(j.channels)} for j in joints}
+def _chain(spec: Spec, parent: str, bones: list[tuple[str, tuple[float, float, float]]]) -> None:
+    for name, offset in bones:
+        spec.append((name, parent, offset))
+        parent = name
+
+
+#: Perception Neuron's rotation order: Axis Neuron, the suit's software, writes every joint's rotation
+#: channels "Yrotation Xrotation Zrotation" (a BVH header it streams, seen in public code with the
+#: project's search tool).
+AXIS_NEURON_ROTATIONS = ("Yrotation", "Xrotation", "Zrotation")
+
+
+def _takeuchi_skeleton() -> tuple[BvhJoint, ...]:
+    """Takeuchi et al.'s Perception Neuron bones as `mappings/takeuchi64.toml` and test_retarget_mapping
+    name them (legs, Spine..Spine2, Neck, Neck1, Head, each hand's palm bones `RightInHandIndex` ...),
+    in hierarchy order, T-pose as the TWH one (Y up, left +X, facing +Z); bone lengths in cm near
+    Axis Neuron's default actor (upper arm 29, forearm 28)."""
+    spec: Spec = [("Hips", None, (0.0, 100.0, 0.0))]
+    for side, sign in (("Right", -1.0), ("Left", 1.0)):
+        leg = [(f"{side}UpLeg", (sign * 11.0, -2.0, 0.0)), (f"{side}Leg", (0.0, -48.0, 0.0))]
+        _chain(spec, "Hips", leg + [(f"{side}Foot", (0.0, -48.0, 0.0))])
+    _chain(spec, "Hips", [("Spine", (0.0, 16.0, 0.0)), ("Spine1", (0.0, 11.0, 0.0)), ("Spine2", (0.0, 12.0, 0.0))])
+    _chain(spec, "Spine2", [("Neck", (0.0, 19.0, 0.0)), ("Neck1", (0.0, 4.0, 0.0)), ("Head", (0.0, 5.0, 0.0))])
+    for side, sign in (("Right", -1.0), ("Left", 1.0)):
+        arm = [(f"{side}Shoulder", (sign * 3.5, 8.0, 0.0)), (f"{side}Arm", (sign * 14.0, 0.0, 0.0))]
+        arm += [(f"{side}ForeArm", (sign * 29.0, 0.0, 0.0)), (f"{side}Hand", (sign * 28.0, 0.0, 0.0))]
+        _chain(spec, "Spine2", arm)
+        thumb = [(f"{side}HandThumb{k}", (sign * 3.0, 0.0, 3.0 if k == 1 else 0.0)) for k in (1, 2, 3)]
+        _chain(spec, f"{side}Hand", thumb)
+        for finger, across in (("Index", 2.0), ("Middle", 0.7), ("Ring", -0.5), ("Pinky", -1.5)):
+            palm = [(f"{side}InHand{finger}", (sign * 3.5, 0.5, across))]
+            bones = [(f"{side}Hand{finger}{k}", (sign * (5.5 if k == 1 else 3.0), 0.0, 0.0)) for k in (1, 2, 3)]
+            _chain(spec, f"{side}Hand", palm + bones)
+    return joints_of(spec, ("Xposition", "Yposition", "Zposition", *AXIS_NEURON_ROTATIONS), AXIS_NEURON_ROTATIONS)
+
+
+@dataclass(frozen=True)
+class Skeleton:
+    """A supported skeleton as its dataset ships it, and which of its bones the speaker moves."""
+
+    mapping: str  # the shipped mapping `find_mapping` binds to it
+    layout: str  # what `dataset.scan_folder` recognises its folder (named `mapping` here) as
+    joints: tuple[BvhJoint, ...]
+    bvh_fps: float
+    #: Take k's (audio, BVH) paths under the dataset folder (GENEA 2023: the interlocutor's too).
+    take_files: Callable[[int], list[tuple[str, str]]]
+    lean: str  # its X rotation leans the spine back
+    nod: str  # its X rotation tilts the head forward, Z sideways
+    arm: str  # "{side}": its Z lowers the T-pose arm, its Y swings it forward
+    forearm: str  # "{side}": its Y bends the elbow
+    sides: tuple[str, str]  # (right, left) as the names spell them
+
+
+def _genea2023_files(k: int) -> list[tuple[str, str]]:
+    takes = [(agent, f"trn_2023_v0_{k:03d}_{agent}") for agent in ("main-agent", "interloctr")]
+    return [(f"trn/{agent}/wav/{take}.wav", f"trn/{agent}/bvh/{take}.bvh") for agent, take in takes]
+
+
+TWH = Skeleton(
+    "twh", "genea2023", _twh_skeleton(), 30.0, _genea2023_files,
+    "b_root", "b_neck0", "b_{side}_arm", "b_{side}_forearm", ("r", "l"),
+)  # fmt: skip
+#: Takeuchi et al. (2017) stored each sentence's speech as mp3 beside its BVH (the paper's abstract);
+#: the BVH rate (60 fps) is this test's choice, `train` resamples any.
+TAKEUCHI = Skeleton(
+    "takeuchi64", "generic", _takeuchi_skeleton(), 60.0, lambda k: [(f"{k:03d}.mp3", f"{k:03d}.bvh")],
+    "Hips", "Neck", "{side}Arm", "{side}ForeArm", ("Right", "Left"),
+)  # fmt: skip
+SKELETONS = [pytest.param(TWH, id="twh"), pytest.param(TAKEUCHI, id="takeuchi64")]
+#: Measured (this test): through the stored neutral OP3's l_el sits within 0.01 rad of its
+#: limit in 5.5 % of Takeuchi's training frames (28.6 % through the mean pose). Not the skeleton: the
+#: same four takes in the TWH skeleton, trained on the other two-take splits, give 3.3-5.8 % (its
+#: split here, 0.4 %). limb_range's walk scales the forearm's swing to 0.54 at those bearings, yet
+#: with the upper arm between the walked poses the 3-joint arm's solve bends the elbow to 2.4 rad
+#: (limit 1.885). Strict: the case fails here once the calibration keeps it off the limit.
+LIMIT_CASES = [
+    pytest.param(TWH, id="twh"),
+    pytest.param(
+        TAKEUCHI,
+        id="takeuchi64",
+        marks=pytest.mark.xfail(
+            strict=True, raises=AssertionError, reason="OP3 l_el 5.5 % of frames at its limit: see LIMIT_CASES"
+        ),
+    ),
+]
+
+
+def _rotate(frames: np.ndarray, joint: BvhJoint, zxy_deg: np.ndarray) -> None:
+    """Set `joint`'s rotation channels to the rotation Rz Rx Ry of `zxy_deg` (N, 3), in its own order."""
+    matrices = euler_to_matrices(zxy_deg, "ZXY")
+    angles = Rotation.from_matrix(matrices).as_euler(joint.rotation_axes, degrees=True)
+    columns = [joint.first_channel + k for k, c in enumerate(joint.channels) if c.endswith("rotation")]
+    frames[:, columns] = angles
+
+
+def _take(skeleton: Skeleton, phase: float) -> np.ndarray:
+    """(N, C) channel values of one take: the same motion in every skeleton."""
+    times = np.arange(int(round(SECONDS * skeleton.bvh_fps))) / skeleton.bvh_fps
+    joints = {j.name: j for j in skeleton.joints}
+    frames = np.zeros((times.size, sum(len(j.channels) for j in skeleton.joints)))
 
     def wave(hz: float, shift: float = 0.0) -> np.ndarray:
         return np.sin(2.0 * math.pi * hz * times + phase + shift)
 
-    frames[:, column["b_neck0"]["X"]] = 22.0 + 14.0 * wave(0.45)  # the head forward, nodding
-    frames[:, column["b_neck0"]["Z"]] = 6.0 * wave(0.3, 1.0)
-    frames[:, column["b_root"]["X"]] = -8.0 + 3.0 * wave(0.2)  # the spine leaning back
-    for side, sign, shift in (("r", 1.0, 0.0), ("l", -1.0, 1.7)):
+    def rotate(bone: str, z: np.ndarray | float = 0.0, x: np.ndarray | float = 0.0, y: np.ndarray | float = 0.0):
+        _rotate(frames, joints[bone], np.stack([np.broadcast_to(a, times.shape) for a in (z, x, y)], axis=1))
+
+    rotate(skeleton.nod, z=6.0 * wave(0.3, 1.0), x=22.0 + 14.0 * wave(0.45))  # the head forward, nodding
+    rotate(skeleton.lean, x=-8.0 + 3.0 * wave(0.2))  # the spine leaning back
+    for side, sign, shift in zip(skeleton.sides, (1.0, -1.0), (0.0, 1.7)):
         # Z lowers the T-pose arm (90: hanging), Y swings it forward; the elbow bends about its Y.
-        frames[:, column[f"b_{side}_arm"]["Z"]] = sign * (62.0 + 25.0 * wave(0.37, shift))
-        frames[:, column[f"b_{side}_arm"]["Y"]] = sign * (25.0 + 45.0 * wave(0.23, shift + 0.5))
-        frames[:, column[f"b_{side}_forearm"]["Y"]] = sign * (75.0 + 55.0 * wave(0.61, shift + 1.1))
+        z, y = sign * (62.0 + 25.0 * wave(0.37, shift)), sign * (25.0 + 45.0 * wave(0.23, shift + 0.5))
+        rotate(skeleton.arm.format(side=side), z=z, y=y)
+        rotate(skeleton.forearm.format(side=side), y=sign * (75.0 + 55.0 * wave(0.61, shift + 1.1)))
     return frames
 
 
-def _write_corpus(root: Path) -> None:
-    """A GENEA 2023 folder (main agent and interlocutor) of `TAKES` takes in the TWH skeleton."""
-    joints = _twh_skeleton()
+def _write_corpus(folder: Path, skeleton: Skeleton) -> None:
+    """`TAKES` takes of speech and motion in `skeleton`, laid out as its dataset ships them."""
     for k in range(TAKES):
-        for agent in ("main-agent", "interloctr"):
-            take = f"trn_2023_v0_{k:03d}_{agent}"
-            _wav(root / "trn" / agent / "wav" / f"{take}.wav", 16_000, seconds=SECONDS)
-            bvh = root / "trn" / agent / "bvh" / f"{take}.bvh"
-            bvh.parent.mkdir(parents=True, exist_ok=True)
-            write_bvh(bvh, BvhFile(joints=joints, frames=_take(joints, 0.9 * k), frame_time_s=1.0 / BVH_FPS))
+        for audio, bvh in skeleton.take_files(k):
+            _wav(folder / audio, AUDIO_RATE, seconds=SECONDS)
+            (folder / bvh).parent.mkdir(parents=True, exist_ok=True)
+            frames = _take(skeleton, 0.9 * k)
+            write_bvh(folder / bvh, BvhFile(joints=skeleton.joints, frames=frames, frame_time_s=1.0 / skeleton.bvh_fps))
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory: pytest.TempPathFactory):
-    """(the model trained on the TWH-layout folder, its training split's motion (T, J, 3))."""
+def training(tmp_path_factory: pytest.TempPathFactory):
+    """skeleton -> (the model trained on its folder, its training split's motion (T, J, 3)); each
+    skeleton trained once in this module (the first training pays ~11 s of imports, the next ~2 s)."""
     from gesture_robot.model import load_model
     from gesture_robot.model.train import train
     from gesture_robot.model.train_options import TrainOptions
 
-    root = tmp_path_factory.mktemp("twh_mocap")
-    _write_corpus(root / "genea2023")
-    network = dict(recipe="mfcc", past_frames=3, future_frames=2, frame_widths=(16,), gru_units=8, stage="baseline")
-    run = dict(speech_epochs=1, split=(2, 1, 1), threads=1, progress=False, augment=False)
-    result = train(TrainOptions(dataset=root / "genea2023", output=root / "twh.pt", **network, **run))
-    assert result.model_path is not None
-    positions = np.concatenate([t.positions for t in result.dataset.train]).astype(np.float64)
-    return load_model(str(result.model_path)), positions
+    done: dict[str, tuple] = {}
+
+    def trained_on(skeleton: Skeleton):
+        if skeleton.mapping not in done:
+            folder = tmp_path_factory.mktemp("corpus") / skeleton.mapping
+            _write_corpus(folder, skeleton)
+            assert scan_folder(folder).layout == skeleton.layout
+            network = dict(recipe="mfcc", past_frames=3, future_frames=2, frame_widths=(16,), gru_units=8)
+            run = dict(speech_epochs=1, split=(2, 1, 1), threads=1, progress=False, augment=False)
+            options = TrainOptions(dataset=folder, output=folder.parent / "m.pt", stage="baseline", **network, **run)
+            result = train(options)
+            assert result.model_path is not None
+            positions = np.concatenate([t.positions for t in result.dataset.train]).astype(np.float64)
+            done[skeleton.mapping] = load_model(str(result.model_path)), positions
+        return done[skeleton.mapping]
+
+    return trained_on
 
 
-def test_training_stores_the_training_splits_whole_neutral(trained) -> None:
-    model, positions = trained
+@pytest.fixture(scope="module")
+def trained(training):
+    """The TWH model and its training motion, for the tests one skeleton answers for all."""
+    return training(TWH)
+
+
+@pytest.mark.parametrize("skeleton", SKELETONS)
+def test_training_stores_the_training_splits_whole_neutral(training, skeleton: Skeleton) -> None:
+    model, positions = training(skeleton)
+    assert find_mapping(model.joint_names).name == skeleton.mapping
     table = stored_neutral(model.provenance)
     neutral = neutral_from_table(json.loads(json.dumps(table)), None)
     assert {s.limb for s in neutral.limbs} == set(LIMBS) and neutral.head_spread_rad is not None
-    assert "genea2023" in neutral.source and f"{positions.shape[0]} frames" in neutral.source
+    assert neutral.source.startswith(f"{skeleton.mapping}: ") and f"{positions.shape[0]} frames" in neutral.source
     assert neutral == neutral_from_motion(find_mapping(model.joint_names), positions, neutral.source)
     # The speaker's own rest, which no mapping table knows: the head well forward, the spine back.
     assert neutral.head_tilt_rad[0] > 0.2 and neutral.spine_lean_rad[0] < -0.1
@@ -141,23 +262,48 @@ def _near_limit_shares(retargeter: Retargeter, positions: np.ndarray) -> dict[st
     return dict(zip(retargeter.robot.joint_names, shares.tolist()))
 
 
-def test_retargeting_through_the_models_neutral_stays_off_every_robots_limits(trained) -> None:
-    """<= 2 % of frames per joint within 0.01 rad of a hard limit on every shipped robot; through the
-    mean pose alone (what a model without a stored neutral gets), more on at least one."""
-    model, positions = trained
-    worst_before, worst_after = {}, {}
-    for name in BODIES:
-        robot = load_robot(name)
-        before = _near_limit_shares(
-            Retargeter.for_skeleton(robot, model.joint_names, neutral_pose=model.mean_pose), positions
-        )
-        after = _near_limit_shares(Retargeter.for_model(robot, model), positions)
-        worst_before[name], worst_after[name] = (
-            max(before.items(), key=lambda i: i[1]),
-            max(after.items(), key=lambda i: i[1]),
-        )
-    assert all(share <= 0.02 for _, share in worst_after.values()), worst_after
-    assert any(share > 0.02 for _, share in worst_before.values()), worst_before
+Worst = dict[str, tuple[str, float]]
+
+
+@pytest.fixture(scope="module")
+def worst_shares(training):
+    """skeleton -> per robot its worst joint and share through the mean pose alone (what a model
+    without a stored neutral gets) and through the model's stored neutral; each measured once."""
+    done: dict[str, tuple[Worst, Worst]] = {}
+
+    def measured(skeleton: Skeleton) -> tuple[Worst, Worst]:
+        if skeleton.mapping not in done:
+            model, positions = training(skeleton)
+            before, after = {}, {}
+            for name in BODIES:
+                robot = load_robot(name)
+                mean_pose = Retargeter.for_skeleton(robot, model.joint_names, neutral_pose=model.mean_pose)
+                before[name] = max(_near_limit_shares(mean_pose, positions).items(), key=lambda i: i[1])
+                after[name] = max(
+                    _near_limit_shares(Retargeter.for_model(robot, model), positions).items(), key=lambda i: i[1]
+                )
+            done[skeleton.mapping] = before, after
+        return done[skeleton.mapping]
+
+    return measured
+
+
+@pytest.mark.parametrize("skeleton", LIMIT_CASES)
+def test_retargeting_through_the_models_neutral_stays_off_every_robots_limits(worst_shares, skeleton: Skeleton) -> None:
+    """<= 2 % of frames per joint within 0.01 rad of a hard limit on every shipped robot."""
+    before, after = worst_shares(skeleton)
+    assert all(share <= 0.02 for _, share in after.values()), (after, "mean pose only:", before)
+
+
+@pytest.mark.parametrize("skeleton", SKELETONS)
+def test_through_the_mean_pose_alone_a_robot_sits_on_its_limits(worst_shares, skeleton: Skeleton) -> None:
+    """What the stored neutral is for, in each skeleton: through the mean pose alone more than 2 % of
+    the frames sit at a limit on some robot; through the stored neutral no robot's worst joint more,
+    and the worst of all less than half as often."""
+    before, after = worst_shares(skeleton)
+    assert any(share > 0.02 for _, share in before.values()), before
+    assert all(after[name][1] <= before[name][1] for name in BODIES), (after, "mean pose only:", before)
+    assert max(s for _, s in after.values()) < max(s for _, s in before.values()) / 2, (after, before)
 
 
 def test_the_runtime_retargeter_takes_the_stored_neutral_first(trained) -> None:
