@@ -16,7 +16,7 @@ from gesture_robot.paths import resolve_model
 from gesture_robot.runtime.clocks import MonotonicClock
 from gesture_robot.runtime.model_process import ModelProcess, ModelSpec, SourceSpec, model_stall_limit_s
 from gesture_robot.runtime.watchdog import Watchdog
-from tests.test_daemon import espeak, run_cli
+from tests.test_daemon import espeak, model_path, run_cli  # noqa: F401  (session fixture)
 
 pytestmark = pytest.mark.slow
 MARGIN_S = 0.2  # config/default.toml [watchdog] model_stall_seconds
@@ -38,6 +38,26 @@ def test_iva19_limit_is_the_recipe_segment_plus_the_margin():
     recipe = load_model("iva19_trinity").recipe
     assert recipe.streaming_twin().work_period_seconds == recipe.prosody.segment_seconds == 0.5
     assert model_stall_limit_s(MARGIN_S, recipe.streaming_twin().work_period_seconds) == pytest.approx(0.7)
+
+
+def test_the_stages_silence_before_go_is_not_a_stall(model_path, speech_file):  # noqa: F811
+    """Between "ready" and Go the child sends nothing: it waits for the daemon, which sets up its
+    bus and control loop meanwhile (0.36-0.41 s at load 7-11, where every start of
+    test_speak_during_live's API daemon logged "model stalled" at the control loop's first
+    cycle, 3 runs of 7). The stage is watched from Go: here Go comes later than the limit after
+    "ready" (an injected wait), and the watchdog sees no stall at it (before: "model")."""
+    watchdog = Watchdog(MonotonicClock(), {})
+    poses: queue.Queue = queue.Queue(maxsize=20000)
+    process = ModelProcess(
+        ModelSpec(str(model_path)), SourceSpec(input_path=speech_file), poses, watchdog, stall_margin_s=MARGIN_S
+    )
+    process.start()
+    try:
+        time.sleep(process.stall_limit_s + 0.1)  # the daemon's set-up, longer than the limit
+        process.go()
+        assert watchdog.stalled() == []
+    finally:
+        process.stop()
 
 
 def test_live_iva19_run_never_rests_for_a_model_stall(speech_file):

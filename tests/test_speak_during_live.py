@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 import queue
 import signal
 import socket
@@ -136,6 +137,54 @@ def test_a_preparer_that_stops_answering_is_replaced_and_the_next_request_is_ser
     assert not Path(f"/proc/{stuck}").exists() or "Z" in Path(f"/proc/{stuck}/stat").read_text().split()[2]
     positions, *_ = process.prepare_speech(long_speech, timeout_s=300.0)
     assert positions.shape[0] > 0
+
+
+#: The write(2) system call's number (/proc/PID/syscall), on the machines the suite runs on.
+WRITE_SYSCALL = {"x86_64": 1, "aarch64": 64}.get(platform.machine(), 1)
+#: How long the preparer stays stopped in the middle of its answer (s): four watchdog limits.
+STOPPED_S = 1.0
+
+
+def _stop_in_its_answer(pid: int, within_s: float = 240.0) -> None:
+    """SIGSTOP the preparer `pid` while it is inside the write(2) of an answer to its socket (the
+    descriptor its command line names): a minute of speech is megabytes, more than the socket
+    holds, so it writes for as long as the live stage takes them."""
+    socket_fd = int(Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")[3])
+    end = time.monotonic() + within_s
+    while time.monotonic() < end:
+        call = Path(f"/proc/{pid}/syscall").read_text().split()
+        if call[0] == str(WRITE_SYSCALL) and int(call[1], 16) == socket_fd:
+            os.kill(pid, signal.SIGSTOP)
+            return
+        time.sleep(0.0005)
+    raise AssertionError("the speech preparer never wrote an answer")
+
+
+def test_a_preparer_stopped_in_the_middle_of_its_answer_does_not_stop_the_live_stage(live_stage, long_speech):
+    """The preparer, a time-shared process far below the live stage, stopped while it writes a
+    minute of speech (4.5 MB) to the live stage: the live stage's loop goes on (its poses keep
+    coming) and takes the answer once the preparer goes on. Judged by the poses, not by how
+    long anything took. Before, the loop read each answer whole (`Connection.recv`) and waited
+    inside it for as long as the preparer was stopped (no pose for the whole stop); on a busy
+    machine, for the preparer to be scheduled (163-215 ms seen at load 7-10, the watchdog's
+    limit being 250)."""
+    process, _ = live_stage
+    thread, answer = _prepare_in_background(process, long_speech)
+    preparer = _preparer_pid(process)
+    try:
+        _stop_in_its_answer(preparer)
+        poses_before = process.poses.qsize()
+        time.sleep(STOPPED_S)
+        poses_while_stopped = process.poses.qsize() - poses_before
+        answered_while_stopped = not thread.is_alive()
+    finally:
+        os.kill(preparer, signal.SIGCONT)
+    thread.join(timeout=300)
+    assert not answered_while_stopped  # stopped in the middle of its answer
+    assert poses_while_stopped > 0
+    assert "speech" in answer, answer.get("error")
+    positions, speaking, samples, rate = answer["speech"]
+    assert positions.shape[0] == pytest.approx(samples.size / rate * process.fps, abs=2)  # the whole file
 
 
 def test_a_stopped_live_stage_still_trips_the_watchdog_while_a_speak_request_is_prepared(live_stage, long_speech):

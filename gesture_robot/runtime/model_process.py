@@ -367,9 +367,13 @@ class ModelProcess:
         return message
 
     def go(self) -> None:
-        """Start the speech source (the child waits for this after "ready")."""
+        """Start the speech source (the child waits for this after "ready"). The stage is watched
+        from here: before Go it sends nothing by design, however long the daemon takes to set up
+        its bus and control loop after "ready" (0.36-0.41 s at load 7-11: "model stalled" at the
+        control loop's first cycle, and the robot rested at start)."""
         self._went_s = time.monotonic()
         self._send(Go())
+        self.watchdog.arm("model")
 
     @property
     def pid(self) -> int | None:

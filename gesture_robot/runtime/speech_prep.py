@@ -14,7 +14,8 @@ error answer; the next request starts a new one.
 The preparer starts with the stage where speak requests can come (speak mode, `[api] speak_dirs`;
 the model is loaded a second time only there), else with the first request, and serves them in
 order. Messages in (`runtime.stage_messages`): the `ModelSpec` first, then `Prepare` and `Stop`;
-out: what `speech_reply` answers (`Speech` or `SpeechError`).
+out: what `speech_reply` answers (`Speech` or `SpeechError`), framed by `send_answer` and taken
+as it arrives (`AnswerFrames`): the live stage's loop never waits for the rest of an answer.
 
 Say's first part: an utterance to be said at once (`say`, `POST /say`) need not wait for the
 model over all of it. The poses of its first `FIRST_PART_S` need only that much audio and the
@@ -28,7 +29,10 @@ from __future__ import annotations
 
 import logging
 import os
+import pickle
+import select
 import socket
+import struct
 import subprocess
 import sys
 import time
@@ -78,6 +82,11 @@ ANSWER_MARGIN_S = 2.0
 UTTERANCE_MAX_SECONDS = 600.0
 #: How much of a file is read at once while it is checked against the limit (s).
 UTTERANCE_READ_BLOCK_SECONDS = 5.0
+#: An answer's frame on the socket: its length (8 bytes, big-endian), then the pickled answer.
+ANSWER_HEADER = struct.Struct("!Q")
+#: The most of an answer the live stage's loop takes from the socket in one pass (bytes): a
+#: minute of speech is about 4 MB of samples, taken over a few passes of the loop.
+ANSWER_READ_BYTES = 1 << 20
 
 
 def check_utterance_length(reader: AudioReader, read_s: float | None = None) -> None:
@@ -226,13 +235,57 @@ def preparer_main(conn: FromLiveStage, model_spec: ModelSpec, parent_pid: int) -
             if not isinstance(message, Prepare):
                 return  # Stop (or a second spec, which no live stage sends)
             if model is None:
-                conn.send(SpeechError(message.request, load_error))
+                send_answer(conn, SpeechError(message.request, load_error))
             else:
-                conn.send(speech_reply(model, model_spec, message.request, message.path))
+                send_answer(conn, speech_reply(model, model_spec, message.request, message.path))
     except (EOFError, OSError):
         return  # the live stage is gone
     finally:
         conn.close()
+
+
+def send_answer(conn: FromLiveStage, answer: Speech | SpeechError) -> None:
+    """One answer to the live stage, framed for `AnswerFrames` (the preparer may block here
+    until the live stage has taken it: the live stage never waits for the preparer)."""
+    data = pickle.dumps(answer, protocol=pickle.HIGHEST_PROTOCOL)
+    view = memoryview(ANSWER_HEADER.pack(len(data)) + data)
+    fd = conn.fileno()
+    while view:
+        view = view[os.write(fd, view) :]
+
+
+class AnswerFrames:
+    """The preparer's answers as they come, never waiting for the rest of one.
+
+    Why not `Connection.recv`: it reads a whole message before it returns, and a minute of
+    speech is a 4 MB answer from a process `PREPARER_NICENESS` below the live stage: on a busy
+    machine the live stage's loop waited in it for the preparer to be scheduled, 163-215 ms of
+    the watchdog's 250 at load 7-10 (two busy loops at the test's nice level), and for ever for
+    a preparer stopped in the middle of an answer. Here each `take` reads what the socket holds
+    (at most `ANSWER_READ_BYTES`) and returns the answers completed so far."""
+
+    def __init__(self, fd: int):
+        self.fd = fd
+        self._buffer = bytearray()
+
+    def take(self) -> list[Speech | SpeechError]:
+        """Answers completed by what has arrived; EOFError when the preparer's end is closed."""
+        read = 0
+        while read < ANSWER_READ_BYTES and select.select([self.fd], [], [], 0)[0]:
+            chunk = os.read(self.fd, ANSWER_READ_BYTES - read)
+            if not chunk:
+                raise EOFError("the speech preparer closed its socket")
+            self._buffer += chunk
+            read += len(chunk)
+        answers = []
+        while len(self._buffer) >= ANSWER_HEADER.size:
+            (size,) = ANSWER_HEADER.unpack_from(self._buffer)
+            end = ANSWER_HEADER.size + size
+            if len(self._buffer) < end:
+                break
+            answers.append(pickle.loads(self._buffer[ANSWER_HEADER.size : end]))
+            del self._buffer[:end]
+        return answers
 
 
 @dataclass(frozen=True)
@@ -252,6 +305,7 @@ class SpeechPreparer:
         self._model_spec = model_spec
         self._process: subprocess.Popen[bytes] | None = None
         self._conn: ToPreparer | None = None  # to the preparer, while one runs
+        self._answers: AnswerFrames | None = None  # from it, on the same socket
         self._pending: dict[int, _Pending] = {}  # by request id, in the order sent
 
     def submit(self, request: int, path: str, timeout_s: float) -> None:
@@ -272,8 +326,7 @@ class SpeechPreparer:
         it held are answered with an error, so no later request waits behind them."""
         out: list[Speech | SpeechError] = []
         try:
-            while self._conn is not None and self._conn.poll():
-                reply = self._conn.recv()
+            for reply in self._answers.take() if self._answers is not None else []:
                 self._pending.pop(reply.request, None)
                 out.append(reply)
         except (EOFError, OSError):
@@ -329,6 +382,7 @@ class SpeechPreparer:
             )
         theirs.close()  # only the preparer holds its end, so its death reads as EOF here
         self._conn = Connection(ours.detach())
+        self._answers = AnswerFrames(self._conn.fileno())
         self._process = process
         self._conn.send(self._model_spec)
 
@@ -356,7 +410,7 @@ class SpeechPreparer:
         once, so the live stage's loop never waits on a busy preparer."""
         if self._conn is not None:
             self._conn.close()
-        process, self._process, self._conn = self._process, None, None
+        process, self._process, self._conn, self._answers = self._process, None, None, None
         if process is None:
             return
         if grace_s > 0:
