@@ -165,9 +165,7 @@ def test_a_preparer_stopped_in_the_middle_of_its_answer_does_not_stop_the_live_s
     minute of speech (4.5 MB) to the live stage: the live stage's loop goes on (its poses keep
     coming) and takes the answer once the preparer goes on. Judged by the poses, not by how
     long anything took. Before, the loop read each answer whole (`Connection.recv`) and waited
-    inside it for as long as the preparer was stopped (no pose for the whole stop); on a busy
-    machine, for the preparer to be scheduled (163-215 ms seen at load 7-10, the watchdog's
-    limit being 250)."""
+    inside it for as long as the preparer was stopped (no pose for the whole stop)."""
     process, _ = live_stage
     thread, answer = _prepare_in_background(process, long_speech)
     preparer = _preparer_pid(process)

@@ -258,11 +258,11 @@ class AnswerFrames:
     """The preparer's answers as they come, never waiting for the rest of one.
 
     Why not `Connection.recv`: it reads a whole message before it returns, and a minute of
-    speech is a 4 MB answer from a process `PREPARER_NICENESS` below the live stage: on a busy
-    machine the live stage's loop waited in it for the preparer to be scheduled, 163-215 ms of
-    the watchdog's 250 at load 7-10 (two busy loops at the test's nice level), and for ever for
-    a preparer stopped in the middle of an answer. Here each `take` reads what the socket holds
-    (at most `ANSWER_READ_BYTES`) and returns the answers completed so far."""
+    speech is a 4.5 MB answer from a process `PREPARER_NICENESS` below the live stage: the live
+    stage's loop waited in it for as long as a preparer stopped (or not scheduled) in the middle
+    of writing it stayed so. Here each `take` reads what the socket holds (at most
+    `ANSWER_READ_BYTES`) and returns the answers completed so far. (Taking a whole answer still
+    costs the loop its unpickling: 5-20 ms here, once 214 ms at load 9 on this VM.)"""
 
     def __init__(self, fd: int):
         self.fd = fd
