@@ -117,7 +117,7 @@ def test_a_goal_write_held_up_past_its_slip_is_sent_again_in_its_cycle(robot_nam
     such a cycle and are the only exceptions: the re-planned write would leave at the limiter's
     hold edge (`GoalWrites._at_hold_edge`), or it was held up past its slip as well (the machine)
     and dropped too, never sent late. Dropped and left to the next cycle (before), every held-up
-    cycle sent nothing (12 of 12). Every goal the servos received keeps every limit."""
+    cycle sent nothing (14 of 14, reverted locally). Every goal the servos received keeps every limit."""
     robot = load_robot(robot_name)
     with emulated_hardware(robot, tmp_path) as emulator:
         with torqued_bus(robot, emulator) as bus:
