@@ -12,12 +12,13 @@ knows: the head 22 deg forward nodding +-14 deg, the spine 8 deg back, the upper
 near the horizontal to hanging and from 20 deg back to 70 deg forward, the elbows bending 20-130 deg.
 Read through the mean pose alone (lean and tilt, what such a model had before), OP3's elbows sit
 within 0.01 rad of their limits in about a quarter of the frames; through the stored neutral no
-joint of any shipped robot should in more than 2 %: true of the TWH case, not yet of Takeuchi's
-(OP3's left elbow, 5.5 %; `LIMIT_CASES` says why).
+joint of any shipped robot does in more than 2 %, in both skeletons and, not by luck of the split,
+through the neutral of every two-and-two split of the four takes.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import dataclass, replace
@@ -33,7 +34,7 @@ from gesture_robot.description import load_robot
 from gesture_robot.errors import ConfigError
 from gesture_robot.motion.bvh import BvhFile, BvhJoint
 from gesture_robot.motion.bvh_write import write_bvh
-from gesture_robot.motion.dataset import scan_folder
+from gesture_robot.motion.dataset import load_motion, scan_folder
 from gesture_robot.motion.rotations import euler_to_matrices
 from gesture_robot.retarget import MAPPINGS, Retargeter, find_mapping
 from gesture_robot.retarget.neutral import LIMBS, PROVENANCE_KEY, neutral_from_table, stored_neutral
@@ -136,22 +137,6 @@ TAKEUCHI = Skeleton(
     "Hips", "Neck", "{side}Arm", "{side}ForeArm", ("Right", "Left"),
 )  # fmt: skip
 SKELETONS = [pytest.param(TWH, id="twh"), pytest.param(TAKEUCHI, id="takeuchi64")]
-#: Measured (this test): through the stored neutral OP3's l_el sits within 0.01 rad of its
-#: limit in 5.5 % of Takeuchi's training frames (28.6 % through the mean pose). Not the skeleton: the
-#: same four takes in the TWH skeleton, trained on the other two-take splits, give 3.3-5.8 % (its
-#: split here, 0.4 %). limb_range's walk scales the forearm's swing to 0.54 at those bearings, yet
-#: with the upper arm between the walked poses the 3-joint arm's solve bends the elbow to 2.4 rad
-#: (limit 1.885). Strict: the case fails here once the calibration keeps it off the limit.
-LIMIT_CASES = [
-    pytest.param(TWH, id="twh"),
-    pytest.param(
-        TAKEUCHI,
-        id="takeuchi64",
-        marks=pytest.mark.xfail(
-            strict=True, raises=AssertionError, reason="OP3 l_el 5.5 % of frames at its limit: see LIMIT_CASES"
-        ),
-    ),
-]
 
 
 def _rotate(frames: np.ndarray, joint: BvhJoint, zxy_deg: np.ndarray) -> None:
@@ -288,11 +273,40 @@ def worst_shares(training):
     return measured
 
 
-@pytest.mark.parametrize("skeleton", LIMIT_CASES)
+@pytest.mark.parametrize("skeleton", SKELETONS)
 def test_retargeting_through_the_models_neutral_stays_off_every_robots_limits(worst_shares, skeleton: Skeleton) -> None:
     """<= 2 % of frames per joint within 0.01 rad of a hard limit on every shipped robot."""
     before, after = worst_shares(skeleton)
     assert all(share <= 0.02 for _, share in after.values()), (after, "mean pose only:", before)
+
+
+@pytest.fixture(scope="module")
+def twh_takes(trained, tmp_path_factory: pytest.TempPathFactory) -> tuple[list[np.ndarray], tuple[str, ...]]:
+    """The TWH corpus's takes (T, J, 3) at the model's rate, read as training reads them, and the joint names."""
+    model, _ = trained
+    folder = tmp_path_factory.mktemp("twh_takes")
+    takes = []
+    for k in range(TAKES):
+        path = folder / f"{k}.bvh"
+        write_bvh(path, BvhFile(joints=TWH.joints, frames=_take(TWH, 0.9 * k), frame_time_s=1.0 / TWH.bvh_fps))
+        positions, names, _ = load_motion(path, fps=model.fps)
+        takes.append(positions)
+    return takes, names
+
+
+@pytest.mark.parametrize("pair", list(itertools.combinations(range(TAKES), 2)), ids=lambda p: f"takes{p[0]}{p[1]}")
+def test_every_two_and_two_split_stays_off_every_robots_limits(twh_takes, pair: tuple[int, int]) -> None:
+    """Not luck of the split: through the neutral of any two of the four takes, their motion keeps every
+    joint of every shipped robot within 0.01 rad of a limit in <= 2 % of frames (OP3's elbows are what
+    fails: before limb_range walked each forearm from its upper arm held at its reach and walked the
+    elbow's other bend bent, not pressed at straight, OP3's l_el at its limit in 3.3-5.8 % on four of the six)."""
+    takes, names = twh_takes
+    positions = np.concatenate([takes[k] for k in pair])
+    neutral = neutral_from_motion(find_mapping(names), positions, f"takes {pair}")
+    for body in BODIES:
+        retargeter = Retargeter.for_skeleton(load_robot(body), names, dataset_neutral=neutral.as_table())
+        shares = _near_limit_shares(retargeter, positions)
+        assert max(shares.values()) <= 0.02, (body, {j: s for j, s in shares.items() if s > 0.0})
 
 
 @pytest.mark.parametrize("skeleton", SKELETONS)

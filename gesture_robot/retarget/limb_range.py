@@ -9,9 +9,11 @@ skeleton's motion usually goes. Per robot, `LimbRanges.calibrate` walks each lim
 pose (every limb at its usual direction) out to its reach at each bearing, in `WALK_STEPS` steps,
 on the robot's own solver (warm-started, as real motion arrives there), and notes how far it gets
 before a joint of its chain (the torso's, the arm's) passes `KNEE_DEPTH` into its soft knee: the
-limb's scale at that bearing (1 where it gets all the way). A forearm is walked from the usual pose and again from its
-upper arm's (scaled) reach at each bearing: where the elbow also serves the hand's place (a 3-joint
-arm), a raised upper arm bends it further. An elbow that bends either way (OP3's, range +-1.885 rad:
+limb's scale at that bearing (1 where it gets all the way). A forearm is walked from the usual pose, again
+together with its upper arm out to the upper arm's (scaled) reach at each bearing, and again from its
+upper arm held there (`compress` leaves an upper arm whose scale is 1 at its whole swing while it
+scales the forearm): where the elbow also serves the hand's place (a 3-joint arm), a raised upper arm
+bends it further. An elbow that bends either way (OP3's, range +-1.885 rad:
 `ChainSolver.two_way_elbows`) shows a forearm direction on two bends, mirrored about the upper arm,
 and the warm-started solve keeps to the one it is on; motion can take it onto the other, where the
 same swing may bend the elbow further (a frame of tests/test_retarget_limb_range.py's widened motion:
@@ -31,7 +33,7 @@ upper arm's scaled swing; the palm turns with the forearm. The head has its own 
 
 Per frame this is a few dozen float operations per limb, in plain Python floats (numpy's per-call
 cost dominates on 3-vectors, as in `human_pose`); a limb whose scales are all 1 is not touched.
-The walk (0.35-0.55 s a robot, twice that on OP3's two bends) runs once per robot file, model, mapping
+The walk (0.5-0.6 s CPU a robot, 1.4-1.6 s on OP3's two bends) runs once per robot file, model, mapping
 and code: its scales are kept on disk (`limb_range_cache`), so a process's start reads them.
 """
 
@@ -227,8 +229,15 @@ def _scales(solver: ChainSolver, soft: SoftLimits, spreads: dict[str, LimbSpread
     joints) or sets the bend's plane about the upper arm (NAO's elbow yaw), a raised upper arm
     leaves the forearm less room. Walked together, both extremes are scaled alike into the knee,
     not the forearm's alone into what room the upper arm's extreme leaves (none, where that is at
-    the knee already). Where an elbow bends either way, all of it again with the elbow held on its
-    other bend, each scale the least of the two."""
+    the knee already). But the per-frame scaling leaves an upper arm whose own scale is 1 at its whole
+    swing while it scales the forearm, a pose the walk together never made (there the forearm at
+    share s had its upper arm at s): so each forearm is walked once more from its upper arm held at
+    that (scaled) reach. Where an elbow bends either way, all of it again with the elbow held on its
+    other bend, each scale the least of the two; there every solve starts at least as far bent as the
+    usual pose (`_settle`'s `bent`): the other bend has no resting place at the usual pose, the held
+    solve is pressed at straight (its step points back to the usual bend), and walked on from there
+    (as fead9b7 did) it stayed straight and found nothing, though motion that came onto that bend
+    through the straight arm bends it past the limit at the same poses (OP3's left elbow +2.0 rad)."""
     start = solver.initial
     centre = _settle(solver, _pose(spreads, {}), start)
     walked = [_scales_from(solver, soft, spreads, centre)]
@@ -239,20 +248,31 @@ def _scales(solver: ChainSolver, soft: SoftLimits, spreads: dict[str, LimbSpread
         other = {row: -1.0 if centre[row] >= 0.0 else 1.0 for row in rows}
         flipped = centre.copy()
         flipped[rows] = -centre[rows]
+        # Each solve there starts at least as far into the held bend as the usual pose is bent: the other
+        # bend has no resting place at the usual pose, so the held solve is pressed at straight, where the
+        # step points back to the usual bend; started there, the walk saw only the straight arm.
+        bent = {row: float(flipped[row]) for row in rows}
         with solver.bends_held(other):
-            walked.append(_scales_from(solver, soft, spreads, _settle(solver, _pose(spreads, {}), flipped)))
+            other_centre = _settle(solver, _pose(spreads, {}), flipped, bent)
+            walked.append(_scales_from(solver, soft, spreads, other_centre, bent))
     solver.restart(start)
     return {name: np.min([w[name] for w in walked], axis=0) for name in spreads}
 
 
 def _scales_from(
-    solver: ChainSolver, soft: SoftLimits, spreads: dict[str, LimbSpread], centre: np.ndarray
+    solver: ChainSolver,
+    soft: SoftLimits,
+    spreads: dict[str, LimbSpread],
+    centre: np.ndarray,
+    bent: dict[int, float] | None = None,
 ) -> dict[str, np.ndarray]:
-    """Per limb its scale (BEARINGS,) at each bearing, each walk starting at the raw angles `centre`."""
+    """Per limb its scale (BEARINGS,) at each bearing, each walk starting at the raw angles `centre`: the
+    upper arms and spine; the forearms alone, with each upper arm's reach walked along, and from each
+    upper arm held at its reach (`_scales`)."""
     found = {name: np.ones(BEARINGS) for name in spreads}
     uppers = [n for n in PASSES[0] if n in spreads]
     for b in range(BEARINGS):
-        for name, reached in _walk(solver, soft, spreads, uppers, b, centre, {}).items():
+        for name, reached in _walk(solver, soft, spreads, uppers, b, centre, {}, bent=bent).items():
             found[name][b] = reached
     fores = [n for n in PASSES[1] if n in spreads]
     walks: list[dict[str, np.ndarray]] = [{}] if fores else []
@@ -261,7 +281,13 @@ def _scales_from(
             walks.append(along)
     for along in walks:
         for b in range(BEARINGS):
-            for name, reached in _walk(solver, soft, spreads, fores, b, centre, along).items():
+            for name, reached in _walk(solver, soft, spreads, fores, b, centre, along, bent=bent).items():
+                found[name][b] = min(found[name][b], reached)
+    for along in walks[1:]:
+        uppers_at = {n.replace("_fore", "_upper"): s for n, s in along.items()}
+        held = _settle(solver, _pose(spreads, uppers_at), centre, bent)
+        for b in range(BEARINGS):
+            for name, reached in _walk(solver, soft, spreads, fores, b, held, {}, uppers_at, bent).items():
                 found[name][b] = min(found[name][b], reached)
     return found
 
@@ -321,11 +347,15 @@ def _walk(
     bearing: int,
     centre: np.ndarray,
     along: dict[str, np.ndarray],
+    held: dict[str, np.ndarray] | None = None,
+    bent: dict[int, float] | None = None,
 ) -> dict[str, float]:
     """Per limb of `names` (walked together) the share of the way from the usual pose (raw angles
     `centre`) to its reach at `bearing` that its chain's joints stay inside `KNEE_DEPTH` (its upper
-    arm walked along the same share of the swing `along` gives it, if any); 1 where it gets there,
-    and where the usual pose is already outside (nothing to keep)."""
+    arm walked along the same share of the swing `along` gives it, if any; or, `held` given, its
+    upper arm held at the swing `held` gives it throughout, `centre` settled there; each solve started
+    as `_settle`'s `bent` says); 1 where it gets there, and where the start is already outside (nothing
+    to keep)."""
     robot = solver.robot
     rows = {n: np.array([robot.index(j) for j in robot.chains[CHAIN_OF[n]]], dtype=np.intp) for n in names}
     low, high = soft.pos_min + (1.0 - KNEE_DEPTH) * soft.margin, soft.pos_max - (1.0 - KNEE_DEPTH) * soft.margin
@@ -341,7 +371,8 @@ def _walk(
         shares = {n: share if n in active else reached[n] for n in names}
         swings = {n: shares[n] * ends[n] for n in names}
         swings |= {n.replace("_fore", "_upper"): shares[n] * s for n, s in along.items() if n in shares}
-        angles = _settle(solver, _pose(spreads, swings), angles)
+        swings |= held or {}
+        angles = _settle(solver, _pose(spreads, swings), angles, bent)
         after = soft.linear(angles)
         for n in list(active):
             r = rows[n]
@@ -352,8 +383,15 @@ def _walk(
     return reached
 
 
-def _settle(solver: ChainSolver, pose: HumanDirections, start: np.ndarray) -> np.ndarray:
-    """The raw angles (n,) the solver settles on for one pose held still, walking there from `start`."""
+def _settle(
+    solver: ChainSolver, pose: HumanDirections, start: np.ndarray, bent: dict[int, float] | None = None
+) -> np.ndarray:
+    """The raw angles (n,) the solver settles on for one pose held still, walking there from `start`
+    (each elbow row of `bent` started at least as far bent as the angle given, on its side)."""
+    if bent:
+        start = start.copy()
+        for row, angle in bent.items():
+            start[row] = math.copysign(max(abs(float(start[row])), abs(angle)), angle)
     solver.restart(start)
     angles = start
     for _ in range(SETTLE_SOLVES):
