@@ -65,15 +65,27 @@ class SkeletonMapping:
     #: The skeleton's neutral lean, head tilt and head range from a dataset (`neutral.py`); None: its
     #: geometry is read as it is.
     neutral: SkeletonNeutral | None = None
+    #: The upper spine joints taken, first present first, where a skeleton lacks `spine_upper` (one
+    #: skeleton's exports with and without a bone: `bind` and `indices` settle which).
+    spine_upper_fallback: tuple[str, ...] = ()
 
     def with_neutral(self, neutral: SkeletonNeutral | None) -> "SkeletonMapping":
         """This mapping with another neutral (a dataset's, or None to read the geometry as it is)."""
         return replace(self, neutral=neutral)
 
     def bind(self, joint_names: tuple[str, ...] | list[str]) -> "SkeletonMapping":
-        """This mapping for a skeleton with rows in `joint_names` order (checked: all present)."""
+        """This mapping for a skeleton with rows in `joint_names` order (checked: all present), its
+        upper spine the one of `spine_upper`, `spine_upper_fallback` that skeleton has."""
         self.indices(joint_names)
-        return replace(self, joint_names=tuple(joint_names))
+        return replace(self._settled(joint_names), joint_names=tuple(joint_names))
+
+    def _settled(self, joint_names: tuple[str, ...] | list[str]) -> "SkeletonMapping":
+        """This mapping with `spine_upper` the first of it and its fallbacks in `joint_names` (as it is
+        where none is: `missing` names it)."""
+        if not self.spine_upper_fallback or self.spine_upper in joint_names:
+            return self
+        present = [n for n in self.spine_upper_fallback if n in joint_names]
+        return replace(self, spine_upper=present[0], spine_upper_fallback=()) if present else self
 
     def required_names(self) -> tuple[str, ...]:
         """Every joint name this mapping reads."""
@@ -81,26 +93,27 @@ class SkeletonMapping:
 
     def missing(self, joint_names: tuple[str, ...] | list[str]) -> list[str]:
         present = set(joint_names)
-        return [n for n in self.required_names() if n not in present]
+        return [n for n in self._settled(joint_names).required_names() if n not in present]
 
     def indices(self, joint_names: tuple[str, ...] | list[str]) -> "MappingIndices":
         """Resolve names to row indices of a (J, 3) positions array with these `joint_names`."""
-        missing = self.missing(joint_names)
+        mapping = self._settled(joint_names)
+        missing = mapping.missing(joint_names)
         if missing:
             raise ConfigError(
                 None,
                 "joint_names",
-                f"skeleton lacks joints {missing} needed by mapping '{self.name}'",
+                f"skeleton lacks joints {missing} needed by mapping '{mapping.name}'",
                 "use a motion file from a model with this skeleton or pick another mapping",
             )
         row = {n: i for i, n in enumerate(joint_names)}
         return MappingIndices(
-            hips=row[self.hips],
-            spine_upper=row[self.spine_upper],
-            neck=row[self.neck],
-            head=row[self.head],
-            left=_arm_indices(self.left, row),
-            right=_arm_indices(self.right, row),
+            hips=row[mapping.hips],
+            spine_upper=row[mapping.spine_upper],
+            neck=row[mapping.neck],
+            head=row[mapping.head],
+            left=_arm_indices(mapping.left, row),
+            right=_arm_indices(mapping.right, row),
         )
 
 
@@ -202,6 +215,11 @@ def load_mapping_file(path: str | Path) -> tuple[SkeletonMapping, tuple[str, ...
     order = values.get("joint_order")
     up = _axis(path, str(values.get("up_axis", "y")))
     neutral = neutral_from_table(values["neutral"], path) if "neutral" in values else None
+    fallback = values.get("spine_upper_fallback", [])
+    if not isinstance(fallback, list) or not all(isinstance(n, str) for n in fallback):
+        raise ConfigError(
+            path, "spine_upper_fallback", f"{fallback!r} is not a list of joint names", 'give e.g. ["Spine1"]'
+        )
     mapping = SkeletonMapping(
         name=str(values["name"]),
         hips=str(values["hips"]),
@@ -213,6 +231,7 @@ def load_mapping_file(path: str | Path) -> tuple[SkeletonMapping, tuple[str, ...
         joint_names=tuple(str(n) for n in order) if order else None,
         up_axis=up,
         neutral=neutral,
+        spine_upper_fallback=tuple(fallback),
     )
     return mapping, tuple(str(n) for n in values.get("prefer_when_present", ()))
 
