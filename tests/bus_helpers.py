@@ -105,3 +105,16 @@ def hold_goal(bus: SdkServoBus, goal_rad: np.ndarray, seconds: float) -> np.ndar
         bus.write_goals(goal_rad)
         time.sleep(0.02)
     return bus.read_positions()
+
+
+def write_scs_head_robot(folder: Path) -> RobotDescription:
+    """Three joints on SCS0009 servos (Feetech protocol 1: 1024 steps over 300 deg, big-endian, Goal
+    Position alone in the goal write), the robot file written into `folder` and loaded."""
+    joints = "".join(
+        f"[joints.{name}]\nmin_rad = -0.5\nmax_rad = 0.5\nacc_max_rad_s2 = 20.0\njerk_max_rad_s3 = 400.0\n"
+        f'rest_rad = 0.0\nservo = {{ id = {servo_id}, model = "SCS0009", zero_offset_ticks = 512 }}\n\n'
+        for servo_id, name in enumerate(("HeadYaw", "HeadPitch", "LWristYaw"), start=1)
+    )
+    path = folder / "scs_head.toml"
+    path.write_text(f'name = "SCS head"\n\n[bus]\nprotocol = "feetech"\nprotocol_version = 1\n\n{joints}')
+    return load_robot(path)

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bus_helpers import open_on_emulator, write_ax12_robot_file
+from bus_helpers import open_on_emulator, write_ax12_robot_file, write_scs_head_robot
 
 from gesture_robot.bench import BENCH_MODULES, BenchOptions
 from gesture_robot.bench import bus as bus_bench
-from gesture_robot.description import RobotDescription, load_robot
+from gesture_robot.description import load_robot
 from gesture_robot.sim.emulator import ServoEmulator
 
 
@@ -28,19 +28,7 @@ def test_wire_time_of_a_14_servo_feetech_sts_cycle_is_254_bytes(tmp_path: Path) 
     # STS: sync write 8 + 14*(1+7) = 120 (each goal carries Acceleration .. Goal Speed), sync read
     # request 8 + 14 = 22, replies 14 * 8 = 112. SCS, whose goal is Goal Position alone: 8 + 3*3.
     assert bus_bench.cycle_wire_bytes(load_robot("nao_feetech"), fast_sync_read=False) == (254, 14)
-    assert bus_bench.cycle_wire_bytes(_scs_robot(tmp_path), fast_sync_read=False) == (17 + 11 + 24, 3)
-
-
-def _scs_robot(folder: Path) -> RobotDescription:
-    """Three joints on SCS0009 servos (big-endian, Goal Position alone in the goal write)."""
-    joints = "".join(
-        f"[joints.{name}]\nmin_rad = -0.5\nmax_rad = 0.5\nacc_max_rad_s2 = 20.0\njerk_max_rad_s3 = 400.0\n"
-        f'rest_rad = 0.0\nservo = {{ id = {servo_id}, model = "SCS0009", zero_offset_ticks = 512 }}\n\n'
-        for servo_id, name in enumerate(("HeadYaw", "HeadPitch", "LWristYaw"), start=1)
-    )
-    path = folder / "scs_head.toml"
-    path.write_text(f'name = "SCS head"\n\n[bus]\nprotocol = "feetech"\nprotocol_version = 1\n\n{joints}')
-    return load_robot(path)
+    assert bus_bench.cycle_wire_bytes(write_scs_head_robot(tmp_path), fast_sync_read=False) == (17 + 11 + 24, 3)
 
 
 @pytest.mark.parametrize("kind", ["nao_dynamixel", "nao_feetech", "scs", "ax12"])
@@ -49,7 +37,7 @@ def test_the_wire_model_counts_the_bytes_a_cycle_puts_on_the_wire(kind: str, tmp
     read (the emulator counts them), for every vendor's cycle: a goal block the model leaves out
     would make the host look slower than it is."""
     if kind == "scs":
-        robot = _scs_robot(tmp_path)
+        robot = write_scs_head_robot(tmp_path)
     elif kind == "ax12":
         robot = load_robot(write_ax12_robot_file(tmp_path))
     else:

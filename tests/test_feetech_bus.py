@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bus_helpers import CONTROL_PERIOD_S, MARGIN_MS, hold_goal, open_on_emulator
+from bus_helpers import CONTROL_PERIOD_S, MARGIN_MS, hold_goal, open_on_emulator, write_scs_head_robot
 
 from gesture_robot.description import RobotDescription, load_robot
 from gesture_robot.errors import BusError
@@ -31,22 +31,10 @@ def _open(robot: RobotDescription, emulator: ServoEmulator, **options: object) -
     return open_on_emulator(robot, emulator, **options)
 
 
-def _scs_robot(tmp_path: Path, robot: RobotDescription) -> RobotDescription:
-    """Three joints on SCS0009 servos (1024 steps over 300 deg, big-endian)."""
-    joints = "".join(
-        f"[joints.{name}]\nmin_rad = -0.5\nmax_rad = 0.5\nacc_max_rad_s2 = 20.0\njerk_max_rad_s3 = 400.0\n"
-        f"rest_rad = 0.0\nservo = {{ id = {servo_id}, model = \"SCS0009\", zero_offset_ticks = 512 }}\n\n"
-        for servo_id, name in enumerate(("HeadYaw", "HeadPitch", "LWristYaw"), start=1)
-    )
-    path = tmp_path / "scs_head.toml"
-    path.write_text(f'name = "SCS head"\n\n[bus]\nprotocol = "feetech"\nprotocol_version = 1\n\n{joints}')
-    return load_robot(path)
-
-
 def test_sts_and_scs_buses_cannot_share_a_process(
     robot: RobotDescription, emulator: ServoEmulator, tmp_path: Path
 ) -> None:
-    scs = _scs_robot(tmp_path, robot)
+    scs = write_scs_head_robot(tmp_path)
     sts_bus = _open(robot, emulator)
     try:
         with ServoEmulator(scs) as scs_emulator:
@@ -59,7 +47,7 @@ def test_sts_and_scs_buses_cannot_share_a_process(
 
 
 def test_scs_servos_talk_big_endian_with_1024_steps(robot: RobotDescription, tmp_path: Path) -> None:
-    scs = _scs_robot(tmp_path, robot)
+    scs = write_scs_head_robot(tmp_path)
     with ServoEmulator(scs) as emulator:
         bus = _open(scs, emulator)
         try:
